@@ -1,0 +1,1 @@
+"""viapoint: learning a handwritten letter through via-points on a physical arm."""

@@ -1,0 +1,215 @@
+"""The arm: compile the MJCF and read every parameter out of the compiled model.
+
+Only this module opens the MJCF. Every other part of viapoint receives an
+:class:`Arm` and takes its numbers from it, so the planner's analytic dynamics
+and MuJoCo's simulation share one source of truth.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from viapoint.errors import InvalidInput, ModelError, Unreachable
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+DEFAULT_MODEL = MODELS_DIR / "arm.xml"
+JOINTS = ("shoulder", "elbow")
+#: Distance [m] a pen target must keep from the inner and outer reach limits.
+REACH_MARGIN = 0.01
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Arm:
+    """A two-link planar arm read from a compiled MuJoCo model.
+
+    Attributes:
+        model: the compiled ``mujoco.MjModel`` (robot alone or a scene).
+        path: the MJCF file it was compiled from.
+        lengths: (2,) upper-arm length and forearm-to-pen length [m].
+        masses: (2,) segment masses [kg].
+        com: (2, 2) centre of mass of each segment in its own frame [m].
+        inertia: (2,) moment of inertia about z at each centre of mass [kg m^2].
+        armature: (2,) joint armature [kg m^2].
+        damping: (2, 2) joint viscosity B [N m s/rad], symmetric.
+        stiffness: (2, 2) joint stiffness K [N m/rad], symmetric.
+        q_rest: (2,) rest posture of the spring, K (q - q_rest) [rad].
+        home: (2,) the ``home`` keyframe posture [rad].
+        timestep: simulation step [s].
+        elbow_sign: +1 or -1, the sign of the elbow angle of the home posture;
+            inverse kinematics keeps to that branch.
+    """
+
+    model: mujoco.MjModel
+    path: Path
+    lengths: np.ndarray
+    masses: np.ndarray
+    com: np.ndarray
+    inertia: np.ndarray
+    armature: np.ndarray
+    damping: np.ndarray
+    stiffness: np.ndarray
+    q_rest: np.ndarray
+    home: np.ndarray
+    timestep: float
+    elbow_sign: float
+    #: Caches owned by this arm (planners keyed by criterion); not arm parameters.
+    cache: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def reach(self) -> tuple[float, float]:
+        """Inner and outer radius [m] of the usable annulus, margin included."""
+        l1, l2 = self.lengths
+        return abs(l1 - l2) + REACH_MARGIN, l1 + l2 - REACH_MARGIN
+
+    def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
+        """Pen position of joint angles ``q`` (..., 2) [rad] -> (..., 2) [m]."""
+        q = np.asarray(q, dtype=float)
+        l1, l2 = self.lengths
+        q12 = q[..., 0] + q[..., 1]
+        return np.stack(
+            [l1 * np.cos(q[..., 0]) + l2 * np.cos(q12), l1 * np.sin(q[..., 0]) + l2 * np.sin(q12)],
+            axis=-1,
+        )
+
+    def check_reachable(self, points: np.ndarray, what: str = "point") -> np.ndarray:
+        """Return ``points`` (m, 2) as floats, or raise naming the first bad one."""
+        points = np.asarray(points, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 2:
+            raise InvalidInput(f"{what}s must have shape (m, 2), got {points.shape}")
+        bad = ~np.isfinite(points).all(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InvalidInput(f"{what} {i} is not finite: {points[i].tolist()}")
+        r = np.linalg.norm(points, axis=1)
+        inner, outer = self.reach
+        out = (r < inner) | (r > outer)
+        if out.any():
+            i = int(np.flatnonzero(out)[0])
+            raise Unreachable(
+                f"{what} {i} at {points[i].round(4).tolist()} m is {r[i]:.4f} m from the "
+                f"shoulder, outside the reachable annulus [{inner:.3f}, {outer:.3f}] m"
+            )
+        return points
+
+    def inverse_kinematics(self, points: np.ndarray) -> np.ndarray:
+        """Joint angles (m, 2) [rad] that put the pen on ``points`` (m, 2) [m].
+
+        Keeps the elbow on the home posture's branch; raises :class:`Unreachable`.
+        """
+        points = self.check_reachable(np.atleast_2d(points))
+        l1, l2 = self.lengths
+        x, y = points[:, 0], points[:, 1]
+        c2 = (x**2 + y**2 - l1**2 - l2**2) / (2 * l1 * l2)
+        q2 = self.elbow_sign * np.arccos(np.clip(c2, -1.0, 1.0))
+        q1 = np.arctan2(y, x) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
+        # Keep the shoulder angle near home so consecutive points do not wrap.
+        q1 = self.home[0] + (q1 - self.home[0] + np.pi) % (2 * np.pi) - np.pi
+        return np.stack([q1, q2], axis=-1)
+
+    @property
+    def home_pen(self) -> np.ndarray:
+        """(2,) pen position of the home posture [m]: the writing area's centre."""
+        return self.forward_kinematics(self.home)
+
+
+def _name_id(model: mujoco.MjModel, objtype: mujoco.mjtObj, name: str, path: Path) -> int:
+    idx = mujoco.mj_name2id(model, objtype, name)
+    if idx < 0:
+        raise ModelError(f"{path}: no {objtype.name[6:].lower()} named {name!r}")
+    return idx
+
+
+def load_arm(path: str | Path | None = None) -> Arm:
+    """Compile an MJCF arm (default ``models/arm.xml``) and read its parameters.
+
+    Raises:
+        ModelError: the file is missing, does not compile, or is not the
+            expected two-hinge planar arm with ``pen`` site and joint motors.
+    """
+    path = Path(path) if path is not None else DEFAULT_MODEL
+    if not path.is_file():
+        raise ModelError(f"arm model file not found: {path}")
+    try:
+        model = mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as exc:
+        raise ModelError(f"{path} does not compile: {exc}") from exc
+    return arm_from_model(model, path)
+
+
+def arm_from_model(model: mujoco.MjModel, path: Path) -> Arm:
+    """Read an :class:`Arm` out of a compiled model; see :func:`load_arm`."""
+    if model.nq != 2 or model.nv != 2:
+        raise ModelError(f"{path}: expected 2 hinge joints, got nq={model.nq}")
+    joints = [_name_id(model, mujoco.mjtObj.mjOBJ_JOINT, n, path) for n in JOINTS]
+    bodies = [_name_id(model, mujoco.mjtObj.mjOBJ_BODY, n, path) for n in ("upper_arm", "forearm")]
+    pen = _name_id(model, mujoco.mjtObj.mjOBJ_SITE, "pen", path)
+    for j, name in zip(joints, JOINTS):
+        act = _name_id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name, path)
+        if model.actuator_trnid[act, 0] != j or model.actuator_gear[act, 0] != 1.0:
+            raise ModelError(f"{path}: actuator {name!r} must drive joint {name!r} with gear 1")
+        if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+            raise ModelError(f"{path}: joint {name!r} must be a hinge")
+        if not np.allclose(model.jnt_axis[j], [0, 0, 1]):
+            raise ModelError(f"{path}: joint {name!r} axis {model.jnt_axis[j]} is not z")
+    if np.any(model.opt.gravity[:2] != 0):
+        raise ModelError(f"{path}: gravity {model.opt.gravity} has an in-plane part")
+    if model.body_parentid[bodies[1]] != bodies[0] or model.site_bodyid[pen] != bodies[1]:
+        raise ModelError(f"{path}: expected upper_arm -> forearm -> site pen")
+
+    forearm_pos = model.body_pos[bodies[1]]
+    pen_pos = model.site_pos[pen]
+    if abs(forearm_pos[1]) > 1e-12 or abs(pen_pos[1]) > 1e-12:
+        raise ModelError(f"{path}: forearm and pen must lie on each link's x axis")
+    lengths = np.array([forearm_pos[0], pen_pos[0]])
+
+    masses = model.body_mass[bodies].copy()
+    com = model.body_ipos[bodies, :2].copy()
+    inertia = np.empty(2)
+    for i, b in enumerate(bodies):
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, model.body_iquat[b])
+        rot = rot.reshape(3, 3)
+        inertia[i] = (rot @ np.diag(model.body_inertia[b]) @ rot.T)[2, 2]
+
+    damping = np.diag(model.dof_damping.copy())
+    stiffness = np.diag(model.jnt_stiffness[joints].copy())
+    spring_force = stiffness @ model.qpos_spring[joints]  # K_joint q_spring
+    for t in range(model.ntendon):
+        adr, num = model.tendon_adr[t], model.tendon_num[t]
+        coef = np.zeros(2)
+        for w in range(adr, adr + num):
+            if model.wrap_type[w] != mujoco.mjtWrap.mjWRAP_JOINT:
+                raise ModelError(f"{path}: tendon {t} is not a fixed tendon")
+            coef[joints.index(model.wrap_objid[w])] = model.wrap_prm[w]
+        lo, hi = model.tendon_lengthspring[t]
+        if model.tendon_stiffness[t] and lo != hi:
+            raise ModelError(f"{path}: tendon {t} has a spring dead band [{lo}, {hi}]")
+        damping += model.tendon_damping[t] * np.outer(coef, coef)
+        stiffness += model.tendon_stiffness[t] * np.outer(coef, coef)
+        spring_force += model.tendon_stiffness[t] * coef * lo
+    if np.linalg.matrix_rank(stiffness) == 2:
+        q_rest = np.linalg.solve(stiffness, spring_force)
+    else:
+        q_rest = model.qpos_spring[joints].copy()
+
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+    home = model.key_qpos[key].copy() if key >= 0 else model.qpos0.copy()
+    return Arm(
+        model=model,
+        path=path,
+        lengths=lengths,
+        masses=masses,
+        com=com,
+        inertia=inertia,
+        armature=model.dof_armature.copy(),
+        damping=damping,
+        stiffness=stiffness,
+        q_rest=q_rest,
+        home=home,
+        timestep=float(model.opt.timestep),
+        elbow_sign=1.0 if home[1] >= 0 else -1.0,
+    )

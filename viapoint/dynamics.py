@@ -1,0 +1,75 @@
+"""Analytic two-link dynamics in casadi, built from an :class:`~viapoint.arm.Arm`.
+
+Commanded torque (minimum commanded torque change model, MODEL.md section 3):
+``tau_c = M(q) qdd + h(q, qd) + B qd + K (q - q_rest)``. MuJoCo applies
+``tau_c`` through the motors and ``-B qd - K (q - q_rest)`` through joint and
+tendon viscoelasticity, so both sides use the same numbers.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from viapoint.arm import Arm
+
+
+class Dynamics:
+    """casadi functions of one arm. ``viscoelastic=False`` drops B and K.
+
+    Functions (all column vectors):
+        mass(q) -> (2, 2) M [kg m^2]
+        bias(q, qd) -> (2,) Coriolis and centripetal torque h [N m]
+        passive(q, qd) -> (2,) viscoelastic torque -B qd - K (q - q_rest) [N m]
+        torque(q, qd, qdd) -> (2,) commanded torque [N m]
+        accel(q, qd, tau) -> (2,) forward dynamics qdd [rad/s^2]
+        pen(q) -> (2,) pen position [m]
+    """
+
+    def __init__(self, arm: Arm, viscoelastic: bool = True):
+        self.arm = arm
+        q = ca.SX.sym("q", 2)
+        qd = ca.SX.sym("qd", 2)
+        qdd = ca.SX.sym("qdd", 2)
+        tau = ca.SX.sym("tau", 2)
+        (m1, m2), (i1, i2) = arm.masses, arm.inertia
+        l1, l2 = arm.lengths
+        (c1x, c1y), (a, b) = arm.com
+        # l1 * (com of forearm) projected on the upper arm's axis, and its derivative.
+        p = l1 * (a * ca.cos(q[1]) - b * ca.sin(q[1]))
+        s = l1 * (a * ca.sin(q[1]) + b * ca.cos(q[1]))
+        c2sq = a * a + b * b
+        m12 = i2 + m2 * (c2sq + p)
+        mass = ca.vertcat(
+            ca.horzcat(i1 + m1 * (c1x**2 + c1y**2) + i2 + m2 * (l1**2 + c2sq + 2 * p) + arm.armature[0], m12),
+            ca.horzcat(m12, i2 + m2 * c2sq + arm.armature[1]),
+        )
+        bias = ca.vertcat(-m2 * s * (2 * qd[0] * qd[1] + qd[1] ** 2), m2 * s * qd[0] ** 2)
+        if viscoelastic:
+            passive = -ca.DM(arm.damping) @ qd - ca.DM(arm.stiffness) @ (q - ca.DM(arm.q_rest))
+        else:
+            passive = ca.SX.zeros(2)
+        self.mass = ca.Function("mass", [q], [mass])
+        self.bias = ca.Function("bias", [q, qd], [bias])
+        self.passive = ca.Function("passive", [q, qd], [passive])
+        self.torque = ca.Function("torque", [q, qd, qdd], [mass @ qdd + bias - passive])
+        self.accel = ca.Function("accel", [q, qd, tau], [ca.solve(mass, tau - bias + passive)])
+        q12 = q[0] + q[1]
+        self.pen = ca.Function(
+            "pen", [q], [ca.vertcat(l1 * ca.cos(q[0]) + l2 * ca.cos(q12), l1 * ca.sin(q[0]) + l2 * ca.sin(q12))]
+        )
+
+    def torque_np(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Commanded torque (n, 2) along a motion given as (n, 2) arrays."""
+        n = len(q)
+        return np.asarray(self.torque.map(n)(q.T, qd.T, qdd.T)).T
+
+    def accel_np(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Forward dynamics (n, 2) for (n, 2) arrays."""
+        n = len(q)
+        return np.asarray(self.accel.map(n)(q.T, qd.T, tau.T)).T
+
+    def passive_np(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Viscoelastic torque (n, 2) for (n, 2) arrays."""
+        n = len(q)
+        return np.asarray(self.passive.map(n)(q.T, qd.T)).T

@@ -1,0 +1,29 @@
+"""The exceptions viapoint raises. Each message names the offending value."""
+
+
+class ViapointError(Exception):
+    """Base class of every error viapoint raises on purpose."""
+
+
+class InvalidInput(ViapointError, ValueError):
+    """An argument has the wrong shape, a NaN, or a value out of its range."""
+
+
+class Unreachable(InvalidInput):
+    """A pen position lies outside the arm's reachable annulus (with margin)."""
+
+
+class ModelError(ViapointError):
+    """The MJCF is missing, does not compile, or lacks a required element."""
+
+
+class PlanningError(ViapointError):
+    """The optimal-control solver did not converge; ``status`` says why."""
+
+    def __init__(self, message: str, status: str = "unknown"):
+        super().__init__(message)
+        self.status = status
+
+
+class SimulationError(ViapointError):
+    """MuJoCo raised a warning or the simulated state diverged."""

@@ -1,0 +1,338 @@
+"""Trajectory generation through via-points by minimum commanded torque change.
+
+One optimal-control problem per (criterion, number of segments, free times):
+state ``x = (q, qd, tau)``, control ``u = d tau / dt`` held constant on each
+interval, RK4 multiple shooting, cost ``1/2 sum |u|^2 dt`` (eq. 4, exact for
+piecewise-constant ``u``). Via-points sit on segment boundaries of the grid.
+Each structure is built once and cached on a :class:`Planner`; a call only
+changes its parameters (points, segment durations) and bounds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+import time
+import warnings
+
+import casadi as ca
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from viapoint.arm import Arm
+from viapoint.dynamics import Dynamics
+from viapoint.errors import InvalidInput, PlanningError
+
+CRITERIA = ("ctc", "tc")
+#: Default grid intervals per movement; each segment gets at least MIN_INTERVALS.
+DEFAULT_INTERVALS = 100
+MIN_INTERVALS = 8
+#: With free times a segment keeps at least this fraction of an equal share.
+MIN_SEGMENT_FRACTION = 0.2
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverInfo:
+    """How the solver ended: IPOPT's return status, iterations, wall seconds."""
+
+    status: str
+    iterations: int
+    seconds: float
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Plan:
+    """A planned movement on the solver grid of n nodes.
+
+    Attributes:
+        t: (n,) time [s], starting at 0.
+        q, qd, qdd: (n, 2) joint angle [rad], velocity, acceleration.
+        tau: (n, 2) commanded torque [N m], linear between nodes (ctc).
+        pen: (n, 2) pen position [m].
+        points: (m, 2) start, via-points and end [m].
+        pass_times: (m,) times the pen passes ``points`` [s].
+        pass_nodes: (m,) node index of each pass.
+        cost: the criterion's objective, J of eq. (4) for "ctc" [N^2 m^2 s^-1].
+        criterion: "ctc" or "tc".
+        solver: :class:`SolverInfo`.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau: np.ndarray
+    pen: np.ndarray
+    points: np.ndarray
+    pass_times: np.ndarray
+    pass_nodes: np.ndarray
+    cost: float
+    criterion: str
+    solver: SolverInfo
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+
+class _Problem:
+    """One NLP structure: ``segments`` segments of ``n`` intervals each."""
+
+    def __init__(self, dyn: Dynamics, segments: int, n: int, free_times: bool, jit: bool):
+        self.segments, self.n, self.free_times = segments, n, free_times
+        N = segments * n
+        self.N = N
+        x = ca.SX.sym("x", 6)
+        u = ca.SX.sym("u", 2)
+        h = ca.SX.sym("h")
+
+        def f(x, u):
+            return ca.vertcat(x[2:4], dyn.accel(x[0:2], x[2:4], x[4:6]), u)
+
+        k1 = f(x, u)
+        k2 = f(x + h / 2 * k1, u)
+        k3 = f(x + h / 2 * k2, u)
+        k4 = f(x + h * k3, u)
+        step = ca.Function("rk4", [x, u, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
+        X = ca.MX.sym("X", 6, N + 1)
+        U = ca.MX.sym("U", 2, N)
+        P = ca.MX.sym("P", 2, max(segments - 1, 0))
+        if free_times:
+            T = ca.MX.sym("T", segments)
+            duration = ca.MX.sym("duration")
+            w = ca.vertcat(ca.vec(X), ca.vec(U), T)
+            p = ca.vertcat(ca.vec(P), duration)
+        else:
+            T = ca.MX.sym("T", segments)
+            w = ca.vertcat(ca.vec(X), ca.vec(U))
+            p = ca.vertcat(ca.vec(P), T)
+        dt = ca.repmat(ca.transpose(T / n), n, 1)  # (n, segments) -> column-major by segment
+        dt = ca.reshape(dt, 1, N)
+        X_next = step.map(N)(X[:, :-1], U, dt)
+        g = [ca.vec(X[:, 1:] - X_next)]
+        pen = dyn.pen
+        for s in range(1, segments):
+            g.append(pen(X[0:2, s * n]) - P[:, s - 1])
+        if free_times:
+            g.append(ca.sum1(T) - duration)
+        cost = 0.5 * ca.sum2(ca.sum1(U**2) * dt)
+        nlp = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
+        opts = {
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "print_time": False,
+            "ipopt.tol": 1e-10,
+            "ipopt.constr_viol_tol": 1e-10,
+            "ipopt.max_iter": 200,
+        }
+        if jit:  # about 2x faster per solve for 2-3 s of gcc per structure
+            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
+        else:
+            opts["expand"] = True
+        self.solver = ca.nlpsol("ctc", "ipopt", nlp, opts)
+        self.ng = nlp["g"].shape[0]
+        self.nw = w.shape[0]
+
+
+class Planner:
+    """Plans movements for one arm and criterion, caching each NLP structure.
+
+    Args:
+        arm: the arm.
+        criterion: "ctc" (minimum commanded torque change, the model's B and K)
+            or "tc" (minimum torque change, B = K = 0 in the criterion's torque).
+        intervals: grid intervals of a whole movement; each segment gets
+            ``max(MIN_INTERVALS, ceil(intervals / segments))``.
+        jit: compile each NLP with the system C compiler (default: when one
+            is on PATH, else casadi's SX virtual machine, about 2x slower).
+    """
+
+    def __init__(
+        self, arm: Arm, criterion: str = "ctc", intervals: int = DEFAULT_INTERVALS, jit: bool | None = None
+    ):
+        if criterion not in CRITERIA:
+            raise InvalidInput(f"unknown criterion {criterion!r}; choose one of {CRITERIA}")
+        if not isinstance(intervals, (int, np.integer)) or intervals < 1:
+            raise InvalidInput(f"intervals must be a positive integer, got {intervals!r}")
+        self.arm = arm
+        self.criterion = criterion
+        self.intervals = int(intervals)
+        self.dyn = Dynamics(arm, viscoelastic=criterion == "ctc")
+        self.full = Dynamics(arm) if criterion != "ctc" else self.dyn
+        self._problems: dict[tuple[int, int, bool], _Problem] = {}
+        if jit is None:
+            jit = shutil.which("gcc") is not None or shutil.which("cc") is not None
+            if not jit:
+                warnings.warn("no C compiler on PATH: planning without jit, about 2x slower", stacklevel=2)
+        self.jit = bool(jit)
+
+    def problem(self, segments: int, free_times: bool) -> _Problem:
+        n = max(MIN_INTERVALS, math.ceil(self.intervals / segments))
+        key = (segments, n, free_times)
+        if key not in self._problems:
+            self._problems[key] = _Problem(self.dyn, segments, n, free_times, self.jit)
+        return self._problems[key]
+
+    # -- input checks ---------------------------------------------------
+    def _check(self, points, times, duration, free_times):
+        points = np.asarray(points, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 2 or len(points) < 2:
+            raise InvalidInput(f"points must have shape (m, 2) with m >= 2, got {points.shape}")
+        self.arm.check_reachable(points)
+        m = len(points)
+        if times is not None:
+            times = np.asarray(times, dtype=float)
+            if times.shape != (m,):
+                raise InvalidInput(f"times must have shape ({m},) to match points, got {times.shape}")
+            if not np.isfinite(times).all():
+                raise InvalidInput(f"times must be finite, got {times.tolist()}")
+            if times[0] != 0.0:
+                raise InvalidInput(f"times must start at 0, got {times[0]}")
+            steps = np.diff(times)
+            if np.any(steps <= 0):
+                i = int(np.flatnonzero(steps <= 0)[0])
+                raise InvalidInput(
+                    f"pass times must be strictly increasing: times[{i}]={times[i]} >= times[{i + 1}]={times[i + 1]}"
+                )
+            if duration is not None and not math.isclose(duration, times[-1]):
+                raise InvalidInput(f"duration {duration} disagrees with times[-1]={times[-1]}")
+        else:
+            if duration is None:
+                raise InvalidInput("give times=, or duration= for equally spaced pass times")
+            if not (isinstance(duration, (int, float, np.floating)) and math.isfinite(duration) and duration > 0):
+                raise InvalidInput(f"duration must be a positive finite number of seconds, got {duration!r}")
+            times = np.linspace(0.0, float(duration), m)
+        return points, times
+
+    # -- solving ----------------------------------------------------------
+    def plan(self, points, times=None, duration=None, free_times: bool = False) -> Plan:
+        """Plan through ``points`` (m, 2) [m]; see :func:`viapoint.plan`."""
+        points, times = self._check(points, times, duration, free_times)
+        q_pts = self.arm.inverse_kinematics(points)
+        fixed = self._solve(points, q_pts, np.diff(times), free=False)
+        if not free_times or len(points) == 2:
+            return fixed
+        try:
+            free = self._solve(points, q_pts, np.diff(times), free=True, warm=fixed)
+        except PlanningError as exc:
+            return dataclasses.replace(
+                fixed, solver=dataclasses.replace(fixed.solver, status=f"kept fixed times; free search: {exc.status}")
+            )
+        # The free-time problem is nonconvex: never return worse than its start.
+        if free.cost > fixed.cost:
+            return dataclasses.replace(
+                fixed, solver=dataclasses.replace(fixed.solver, status="kept fixed times; free search ended worse")
+            )
+        return free
+
+    def _guess(self, q_pts, seg_T, prob: _Problem):
+        node_t = np.concatenate([[0.0], np.cumsum(np.repeat(seg_T / prob.n, prob.n))])
+        knots = np.concatenate([[0.0], np.cumsum(seg_T)])
+        spline = CubicSpline(knots, q_pts, bc_type="clamped")
+        q, qd, qdd = spline(node_t), spline(node_t, 1), spline(node_t, 2)
+        tau = self.dyn.torque_np(q, qd, qdd)
+        u = np.diff(tau, axis=0) / np.diff(node_t)[:, None]
+        return q, qd, tau, u
+
+    def _solve(self, points, q_pts, seg_T, free: bool, warm: Plan | None = None) -> Plan:
+        segments = len(points) - 1
+        prob = self.problem(segments, free)
+        N, n = prob.N, prob.n
+        if warm is not None:
+            X0 = np.hstack([warm.q, warm.qd, self._state_tau(warm)]).T
+            U0 = (np.diff(self._state_tau(warm), axis=0) / np.diff(warm.t)[:, None]).T
+        else:
+            q, qd, tau, u = self._guess(q_pts, seg_T, prob)
+            X0, U0 = np.hstack([q, qd, tau]).T, u.T
+        lbX = np.full((6, N + 1), -np.inf)
+        ubX = np.full((6, N + 1), np.inf)
+        for col, qb in ((0, q_pts[0]), (N, q_pts[-1])):
+            rest_tau = -np.asarray(self.dyn.passive(qb, np.zeros(2))).ravel()
+            lbX[:, col] = ubX[:, col] = np.concatenate([qb, np.zeros(2), rest_tau])
+        w0 = [X0.ravel(order="F"), U0.ravel(order="F")]
+        lbw = [lbX.ravel(order="F"), np.full(2 * N, -np.inf)]
+        ubw = [ubX.ravel(order="F"), np.full(2 * N, np.inf)]
+        via = points[1:-1].T.ravel(order="F")
+        total = float(seg_T.sum())
+        if free:
+            w0.append(seg_T)
+            lbw.append(np.full(segments, MIN_SEGMENT_FRACTION * total / segments))
+            ubw.append(np.full(segments, np.inf))
+            p = np.concatenate([via, [total]])
+        else:
+            p = np.concatenate([via, seg_T])
+        start = time.perf_counter()
+        sol = prob.solver(
+            x0=np.concatenate(w0), p=p, lbx=np.concatenate(lbw), ubx=np.concatenate(ubw), lbg=0.0, ubg=0.0
+        )
+        seconds = time.perf_counter() - start
+        stats = prob.solver.stats()
+        info = SolverInfo(str(stats["return_status"]), int(stats["iter_count"]), seconds)
+        if not stats["success"]:
+            raise PlanningError(
+                f"{self.criterion} planning through {len(points)} points over {total:.3f} s failed: {info.status} "
+                f"after {info.iterations} iterations",
+                status=info.status,
+            )
+        w = np.asarray(sol["x"]).ravel()
+        X = w[: 6 * (N + 1)].reshape(6, N + 1, order="F").T
+        if free:
+            seg_T = w[-segments:]
+        return self._make_plan(X, seg_T, n, points, float(sol["f"]), info)
+
+    def _state_tau(self, plan: Plan) -> np.ndarray:
+        """The solver's torque state: commanded torque less what the criterion's model leaves out."""
+        if self.dyn is self.full:
+            return plan.tau
+        return plan.tau + self.full.passive_np(plan.q, plan.qd)
+
+    def _make_plan(self, X, seg_T, n, points, cost, info) -> Plan:
+        t = np.concatenate([[0.0], np.cumsum(np.repeat(seg_T / n, n))])
+        q, qd, tau_state = X[:, 0:2], X[:, 2:4], X[:, 4:6]
+        qdd = self.dyn.accel_np(q, qd, tau_state)
+        tau = tau_state if self.dyn is self.full else tau_state - self.full.passive_np(q, qd)
+        nodes = np.arange(len(points)) * n
+        return Plan(
+            t=t,
+            q=q,
+            qd=qd,
+            qdd=qdd,
+            tau=tau,
+            pen=self.arm.forward_kinematics(q),
+            points=points,
+            pass_times=t[nodes],
+            pass_nodes=nodes,
+            cost=cost,
+            criterion=self.criterion,
+            solver=info,
+        )
+
+
+def planner_for(arm: Arm, criterion: str = "ctc") -> Planner:
+    """The :class:`Planner` cached on ``arm`` for ``criterion``."""
+    cache = arm.cache.setdefault("planners", {})
+    if criterion not in cache:
+        cache[criterion] = Planner(arm, criterion)
+    return cache[criterion]
+
+
+def plan(arm: Arm, points, times=None, duration=None, free_times: bool = False, criterion: str = "ctc") -> Plan:
+    """Plan a movement of the pen through ``points``.
+
+    Args:
+        arm: from :func:`viapoint.load_arm`.
+        points: (m, 2) pen positions [m]: start, via-points, end.
+        times: (m,) pass times [s] starting at 0, strictly increasing.
+        duration: total time [s]; with ``times=None`` the points are equally
+            spaced in time (and, with ``free_times``, that is the first guess).
+        free_times: optimize the pass times too (each segment keeps at least
+            ``MIN_SEGMENT_FRACTION`` of an equal share).
+        criterion: "ctc" (default) or "tc".
+
+    Raises:
+        InvalidInput, Unreachable: before solving, naming the bad value.
+        PlanningError: the solver did not converge (``.status`` holds why).
+    """
+    return planner_for(arm, criterion).plan(points, times=times, duration=duration, free_times=free_times)
