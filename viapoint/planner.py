@@ -79,7 +79,7 @@ class Plan:
 class _Problem:
     """One NLP structure: ``segments`` segments of ``n`` intervals each."""
 
-    def __init__(self, dyn: Dynamics, segments: int, n: int, free_times: bool, jit: bool):
+    def __init__(self, dyn: Dynamics, segments: int, n: int, free_times: bool, jit: bool, max_iter: int):
         self.segments, self.n, self.free_times = segments, n, free_times
         N = segments * n
         self.N = N
@@ -125,7 +125,7 @@ class _Problem:
             "print_time": False,
             "ipopt.tol": 1e-10,
             "ipopt.constr_viol_tol": 1e-10,
-            "ipopt.max_iter": 200,
+            "ipopt.max_iter": max_iter,
         }
         if jit:  # about 2x faster per solve for 2-3 s of gcc per structure
             opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
@@ -147,10 +147,16 @@ class Planner:
             ``max(MIN_INTERVALS, ceil(intervals / segments))``.
         jit: compile each NLP with the system C compiler (default: when one
             is on PATH, else casadi's SX virtual machine, about 2x slower).
+        max_iter: IPOPT's iteration limit; a solve that reaches it fails.
     """
 
     def __init__(
-        self, arm: Arm, criterion: str = "ctc", intervals: int = DEFAULT_INTERVALS, jit: bool | None = None
+        self,
+        arm: Arm,
+        criterion: str = "ctc",
+        intervals: int = DEFAULT_INTERVALS,
+        jit: bool | None = None,
+        max_iter: int = 200,
     ):
         if criterion not in CRITERIA:
             raise InvalidInput(f"unknown criterion {criterion!r}; choose one of {CRITERIA}")
@@ -167,12 +173,13 @@ class Planner:
             if not jit:
                 warnings.warn("no C compiler on PATH: planning without jit, about 2x slower", stacklevel=2)
         self.jit = bool(jit)
+        self.max_iter = int(max_iter)
 
     def problem(self, segments: int, free_times: bool) -> _Problem:
         n = max(MIN_INTERVALS, math.ceil(self.intervals / segments))
         key = (segments, n, free_times)
         if key not in self._problems:
-            self._problems[key] = _Problem(self.dyn, segments, n, free_times, self.jit)
+            self._problems[key] = _Problem(self.dyn, segments, n, free_times, self.jit, self.max_iter)
         return self._problems[key]
 
     # -- input checks ---------------------------------------------------

@@ -1,0 +1,103 @@
+"""The CTC planner: boundary conditions, via-points, accuracy, free times."""
+
+import mujoco
+import numpy as np
+import pytest
+
+import viapoint
+from viapoint.planner import Planner
+
+
+@pytest.fixture(scope="module")
+def ten_via(arm, letter_points):
+    return viapoint.plan(arm, letter_points, duration=2.6)
+
+
+def test_plan_starts_and_ends_at_rest(ten_via):
+    for k in (0, -1):
+        np.testing.assert_allclose(ten_via.qd[k], 0.0, atol=1e-9)
+        np.testing.assert_allclose(ten_via.qdd[k], 0.0, atol=1e-8)
+
+
+def test_plan_hits_every_via_point_at_its_pass_time(ten_via, letter_points):
+    np.testing.assert_allclose(ten_via.pass_times, np.linspace(0, 2.6, 11), atol=1e-12)
+    np.testing.assert_allclose(ten_via.pen[ten_via.pass_nodes], letter_points, atol=1e-6, rtol=0)
+    pen_at_times = np.stack([np.interp(ten_via.pass_times, ten_via.t, ten_via.pen[:, i]) for i in range(2)], -1)
+    np.testing.assert_allclose(pen_at_times, letter_points, atol=1e-6, rtol=0)
+
+
+def test_planned_torque_equals_mj_inverse_along_the_planned_motion(arm, ten_via):
+    data = mujoco.MjData(arm.model)
+    for q, qd, qdd, tau in zip(ten_via.q, ten_via.qd, ten_via.qdd, ten_via.tau):
+        data.qpos[:], data.qvel[:], data.qacc[:] = q, qd, qdd
+        mujoco.mj_inverse(arm.model, data)
+        np.testing.assert_allclose(data.qfrc_inverse, tau, atol=1e-6, rtol=0)
+
+
+def test_cost_is_within_one_percent_of_a_four_times_finer_grid(arm, letter_points, ten_via):
+    fine = Planner(arm, intervals=4 * (len(ten_via.t) - 1)).plan(letter_points, duration=2.6)
+    assert len(fine.t) - 1 == 4 * (len(ten_via.t) - 1)
+    assert abs(ten_via.cost - fine.cost) / fine.cost < 0.01
+
+
+def test_point_to_point_cost_is_within_one_percent_of_a_four_times_finer_grid(arm, letter_points):
+    pts = letter_points[[0, 5]]
+    coarse = viapoint.plan(arm, pts, duration=0.6)
+    fine = Planner(arm, intervals=400).plan(pts, duration=0.6)
+    assert abs(coarse.cost - fine.cost) / fine.cost < 0.01
+
+
+def test_cost_equals_half_integral_of_squared_torque_rate(ten_via):
+    rate = np.diff(ten_via.tau, axis=0) / np.diff(ten_via.t)[:, None]
+    assert ten_via.cost == pytest.approx(0.5 * np.sum(rate**2 * np.diff(ten_via.t)[:, None]), rel=1e-9)
+
+
+def test_free_pass_times_never_cost_more_than_equal_spacing(arm, letter_points):
+    rng = np.random.default_rng(3)
+    for trial in range(3):
+        idx = np.sort(rng.choice(np.arange(1, 10), size=4, replace=False))
+        pts = letter_points[np.r_[0, idx, 10]]
+        fixed = viapoint.plan(arm, pts, duration=1.5)
+        free = viapoint.plan(arm, pts, duration=1.5, free_times=True)
+        assert free.cost <= fixed.cost
+        assert free.duration == pytest.approx(1.5)
+        np.testing.assert_allclose(free.pen[free.pass_nodes], pts, atol=1e-6)
+        assert np.all(np.diff(free.pass_times) >= 0.2 * 1.5 / 5 - 1e-9)
+
+
+def test_free_pass_times_lower_the_cost_of_an_unevenly_spaced_path(arm):
+    c = arm.home_pen
+    pts = c + np.array([[-0.06, 0.0], [-0.05, 0.0], [0.06, 0.0]])  # a short hop, then a long one
+    fixed = viapoint.plan(arm, pts, duration=1.0)
+    free = viapoint.plan(arm, pts, duration=1.0, free_times=True)
+    assert free.cost < 0.8 * fixed.cost
+    assert free.pass_times[1] < 0.5
+
+
+def test_given_pass_times_are_respected(arm, letter_points):
+    times = np.array([0.0, 0.3, 0.9, 1.2])
+    p = viapoint.plan(arm, letter_points[:4], times=times)
+    np.testing.assert_allclose(p.pass_times, times, atol=1e-12)
+    np.testing.assert_allclose(p.pen[p.pass_nodes], letter_points[:4], atol=1e-6)
+
+
+def test_tc_criterion_hits_via_points_and_its_torque_is_consistent(arm, letter_points):
+    tc = viapoint.plan(arm, letter_points[:6], duration=1.2, criterion="tc")
+    ctc = viapoint.plan(arm, letter_points[:6], duration=1.2)
+    np.testing.assert_allclose(tc.pen[tc.pass_nodes], letter_points[:6], atol=1e-6)
+    data = mujoco.MjData(arm.model)
+    for q, qd, qdd, tau in zip(tc.q, tc.qd, tc.qdd, tc.tau):
+        data.qpos[:], data.qvel[:], data.qacc[:] = q, qd, qdd
+        mujoco.mj_inverse(arm.model, data)
+        np.testing.assert_allclose(data.qfrc_inverse, tau, atol=1e-6)
+    assert np.abs(tc.pen - ctc.pen).max() > 1e-4  # a different criterion, a different path
+
+
+def test_problem_structure_is_built_once_and_reused(arm, letter_points):
+    planner = Planner(arm)
+    planner.plan(letter_points[:3], duration=1.0)
+    problem = planner.problem(2, False)
+    for shift in (0.0, 0.01, -0.01):
+        planner.plan(letter_points[:3] + shift, duration=0.8 + shift)
+    assert planner.problem(2, False) is problem
+    assert len(planner._problems) == 1

@@ -1,0 +1,68 @@
+"""Open-loop execution in MuJoCo against the plan."""
+
+import numpy as np
+import pytest
+
+import viapoint
+from viapoint.errors import InvalidInput, SimulationError
+
+
+@pytest.fixture(scope="module")
+def ten_via_run(arm, letter_points):
+    plan = viapoint.plan(arm, letter_points, duration=2.6)
+    return plan, viapoint.execute(arm, plan)
+
+
+def test_ten_via_point_plan_executes_within_five_hundredths_of_a_millimetre(ten_via_run):
+    plan, run = ten_via_run
+    assert run.t[-1] == pytest.approx(2.6)
+    assert viapoint.compare(plan, run).pen_max_mm < 0.05
+
+
+def test_applied_torque_is_the_planned_torque_at_mid_step(ten_via_run):
+    plan, run = ten_via_run
+    cmp = viapoint.compare(plan, run)
+    assert cmp.tau_applied_max < 1e-9
+
+
+def test_inverse_dynamics_of_the_executed_motion_recovers_the_planned_torque(ten_via_run):
+    plan, run = ten_via_run
+    cmp = viapoint.compare(plan, run)
+    assert cmp.tau_inverse_rms < 1e-3  # central differences of qd, O(dt^2)
+    assert cmp.tau_inverse_max < 1e-2
+
+
+def test_execution_is_deterministic(arm, ten_via_run):
+    plan, run = ten_via_run
+    again = viapoint.execute(arm, plan)
+    assert np.array_equal(run.q, again.q) and np.array_equal(run.pen, again.pen)
+
+
+def test_without_the_off_diagonal_viscosity_the_path_is_missed(arm, ten_via_run, tmp_path):
+    from viapoint.arm import MODELS_DIR
+
+    text = (MODELS_DIR / "arm.xml").read_text().replace('damping="0.1"', 'damping="0"')
+    path = tmp_path / "arm.xml"
+    path.write_text(text)
+    diagonal = viapoint.load_arm(path)
+    plan, _ = ten_via_run
+    run = viapoint.execute(diagonal, plan)
+    assert viapoint.compare(plan, run).pen_max_mm > 1.0
+
+
+def test_non_finite_plan_raises_invalid_input(arm, ten_via_run):
+    import dataclasses
+
+    plan, _ = ten_via_run
+    tau = plan.tau.copy()
+    tau[5, 0] = np.nan
+    with pytest.raises(InvalidInput, match="plan.tau holds non-finite"):
+        viapoint.execute(arm, dataclasses.replace(plan, tau=tau))
+
+
+def test_divergent_simulation_raises_simulation_error(arm, ten_via_run):
+    import dataclasses
+
+    plan, _ = ten_via_run
+    with pytest.raises(SimulationError, match="warned|diverged"):
+        viapoint.execute(arm, dataclasses.replace(plan, tau=plan.tau * 1e300))

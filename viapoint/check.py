@@ -1,0 +1,103 @@
+"""Planned against executed: torques and pen path of one movement."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from viapoint.planner import Plan
+from viapoint.simulate import Execution
+
+
+@dataclasses.dataclass(frozen=True)
+class Comparison:
+    """Max and RMS differences between a plan and its open-loop execution.
+
+    Torques in N m (both joints pooled), pen path in mm.
+    """
+
+    tau_applied_max: float
+    tau_applied_rms: float
+    tau_inverse_max: float
+    tau_inverse_rms: float
+    pen_max_mm: float
+    pen_rms_mm: float
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _interp(t: np.ndarray, tp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    return np.stack([np.interp(t, tp, fp[:, i]) for i in range(fp.shape[1])], axis=-1)
+
+
+def _max_rms(diff: np.ndarray) -> tuple[float, float]:
+    return float(np.abs(diff).max()), float(np.sqrt(np.mean(diff**2)))
+
+
+def compare(plan: Plan, run: Execution) -> Comparison:
+    """Compare ``run`` with ``plan`` on the simulation's grid.
+
+    The planned torque is linear between plan nodes, so it is interpolated
+    exactly; the executed pen is interpolated onto the plan's nodes, where the
+    planned pen is known exactly.
+    """
+    dt = run.t[1] - run.t[0]
+    applied = run.tau_applied - _interp(run.t[:-1] + dt / 2, plan.t, plan.tau)
+    pen = np.linalg.norm(run.pen_at(plan.t) - plan.pen, axis=1) * 1e3
+    if run.tau_inverse is None:
+        inv_max = inv_rms = float("nan")
+    else:
+        inv_max, inv_rms = _max_rms(run.tau_inverse - _interp(run.t[1:-1], plan.t, plan.tau))
+    return Comparison(
+        *_max_rms(applied), inv_max, inv_rms, float(pen.max()), float(np.sqrt(np.mean(pen**2)))
+    )
+
+
+def write_report(plan: Plan, run: Execution, comparison: Comparison, out: Path) -> dict[str, Path]:
+    """Write ``check.json`` and ``check.png`` (torques per joint, both pen paths) into ``out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from viapoint.io import atomic_write_text
+
+    out.mkdir(parents=True, exist_ok=True)
+    data = {
+        "comparison": comparison.as_dict(),
+        "units": {"tau": "N m", "pen": "mm"},
+        "points_m": plan.points.tolist(),
+        "pass_times_s": plan.pass_times.tolist(),
+        "duration_s": plan.duration,
+        "criterion": plan.criterion,
+        "cost": plan.cost,
+        "solver": dataclasses.asdict(plan.solver),
+    }
+    json_path = out / "check.json"
+    atomic_write_text(json_path, json.dumps(data, indent=2))
+
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    dt = run.t[1] - run.t[0]
+    for j, (ax, name) in enumerate(zip(axes[:2], ("shoulder", "elbow"))):
+        ax.plot(plan.t, plan.tau[:, j], "k-", lw=2.5, label="planned")
+        ax.plot(run.t[:-1] + dt / 2, run.tau_applied[:, j], "C1--", lw=1.2, label="applied (actuator)")
+        if run.tau_inverse is not None:
+            ax.plot(run.t[1:-1], run.tau_inverse[:, j], "C0:", lw=1.2, label="mj_inverse of executed")
+        ax.set(title=f"{name} commanded torque", xlabel="time [s]", ylabel="torque [N m]")
+        ax.legend(fontsize=8)
+    ax = axes[2]
+    ax.plot(plan.pen[:, 0] * 1e3, plan.pen[:, 1] * 1e3, "k-", lw=2.5, label="planned")
+    ax.plot(run.pen[:, 0] * 1e3, run.pen[:, 1] * 1e3, "C1--", lw=1.2, label="executed (MuJoCo)")
+    ax.plot(plan.points[:, 0] * 1e3, plan.points[:, 1] * 1e3, "o", mfc="none", color="C3", label="via-points")
+    ax.set(title=f"pen path (max diff {comparison.pen_max_mm:.4f} mm)", xlabel="x [mm]", ylabel="y [mm]")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    png_path = out / "check.png"
+    fig.savefig(png_path, dpi=110)
+    plt.close(fig)
+    return {"json": json_path, "png": png_path}

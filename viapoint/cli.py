@@ -1,0 +1,85 @@
+"""The ``viapoint`` command."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from viapoint.errors import InvalidInput, ViapointError
+
+#: The default `check` movement, relative to the writing area's centre [m].
+DEFAULT_CHECK_OFFSETS = ((-0.06, -0.02), (-0.02, 0.03), (0.02, -0.01), (0.05, 0.025), (0.07, -0.02))
+
+
+def _point(text: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a point is 'x,y' in metres, got {text!r}") from None
+    return x, y
+
+
+def _cmd_check(args) -> int:
+    from viapoint.arm import load_arm
+    from viapoint.check import compare, write_report
+    from viapoint.planner import plan
+    from viapoint.simulate import execute
+
+    arm = load_arm(args.model)
+    if args.points:
+        points = np.array(args.points, dtype=float)
+    else:
+        points = arm.home_pen + np.array(DEFAULT_CHECK_OFFSETS)
+    pl = plan(arm, points, duration=args.duration, free_times=args.free_times, criterion=args.criterion)
+    run = execute(arm, pl)
+    cmp = compare(pl, run)
+    files = write_report(pl, run, cmp, Path(args.out))
+    print(f"{len(points)} points, {pl.duration:.3f} s, criterion {pl.criterion}, cost {pl.cost:.4f}, "
+          f"solver {pl.solver.status} in {pl.solver.iterations} iterations ({pl.solver.seconds * 1e3:.1f} ms)")
+    print(f"{'':28s}{'max':>12s}{'rms':>12s}")
+    print(f"{'planned vs applied [N m]':28s}{cmp.tau_applied_max:12.3e}{cmp.tau_applied_rms:12.3e}")
+    print(f"{'planned vs inverse [N m]':28s}{cmp.tau_inverse_max:12.3e}{cmp.tau_inverse_rms:12.3e}")
+    print(f"{'planned vs executed pen [mm]':28s}{cmp.pen_max_mm:12.3e}{cmp.pen_rms_mm:12.3e}")
+    for kind, path in files.items():
+        print(f"wrote {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="viapoint", description="Learn a handwritten letter through via-points on a simulated arm."
+    )
+    parser.add_argument("--model", default=None, help="MJCF arm file (default models/arm.xml)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    check = sub.add_parser("check", help="plan a movement, execute it in MuJoCo, compare torques and paths")
+    check.add_argument("--points", type=_point, nargs="+", metavar="X,Y",
+                       help="pen positions in metres, start first and end last (default: 5 points around the writing centre)")
+    check.add_argument("--duration", type=float, default=1.6, help="movement time [s] (default 1.6)")
+    check.add_argument("--free-times", action="store_true", help="optimize the pass times")
+    check.add_argument("--criterion", choices=("ctc", "tc"), default="ctc", help="planning criterion")
+    check.add_argument("--out", default="renders/check", help="output folder (default renders/check)")
+    check.set_defaults(func=_cmd_check)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    try:
+        return args.func(args)
+    except ViapointError as exc:
+        print(f"viapoint {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"viapoint {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
