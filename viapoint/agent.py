@@ -30,7 +30,7 @@ class AgentParams:
     T: float = 6.0
     window: int = 30  # W: reach window in samples (MODEL.md 2.5, the paper's p)
     initial_weight: float = 1.0  # actor weights start uniform and positive (MODEL.md 2.8)
-    prob_floor: float = 0.01  # Prob is clipped below here before renormalizing (MODEL.md 2.5)
+    prob_floor: float = 0.001  # Prob is clipped below here before renormalizing (MODEL.md 2.5)
 
     def __post_init__(self):
         for f in dataclasses.fields(self):

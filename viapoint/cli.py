@@ -48,6 +48,26 @@ def _cmd_check(args) -> int:
     return 0
 
 
+def _cmd_learn(args) -> int:
+    import json
+    import logging
+
+    from viapoint.arm import load_arm
+    from viapoint.learn import LearnConfig, finish_run, learn
+    from viapoint.letters import letter
+
+    logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
+    arm = load_arm(args.model)
+    teaching = letter(args.letter, arm)
+    config = LearnConfig(letter=args.letter, seed=args.seed, trials=args.trials, criterion=args.criterion)
+    out = Path(args.out or f"runs/{args.letter}-seed{args.seed}")
+    learner = learn(arm, teaching, config, out, resume=args.resume, progress=not args.quiet)
+    summary = finish_run(learner, out)
+    print(json.dumps(summary["final"]))
+    print(f"wrote {out}/trials.jsonl, summary.json, final.npz and figures fig7-fig12")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="viapoint", description="Learn a handwritten letter through via-points on a simulated arm."
@@ -62,6 +82,16 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--criterion", choices=("ctc", "tc"), default="ctc", help="planning criterion")
     check.add_argument("--out", default="renders/check", help="output folder (default renders/check)")
     check.set_defaults(func=_cmd_check)
+
+    learn = sub.add_parser("learn", help="learn a letter through via-points (the paper's experiment)")
+    learn.add_argument("--letter", default="a", help="Hershey 'scripts' letter or joined word (default a)")
+    learn.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    learn.add_argument("--trials", type=int, default=500, help="trial budget (default 500)")
+    learn.add_argument("--criterion", choices=("ctc", "tc"), default="ctc", help="planning criterion")
+    learn.add_argument("--out", default=None, help="run folder (default runs/LETTER-seedSEED)")
+    learn.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    learn.add_argument("--quiet", action="store_true", help="no progress bar")
+    learn.set_defaults(func=_cmd_learn)
     return parser
 
 

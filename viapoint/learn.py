@@ -10,7 +10,10 @@ How the later stages keep a learning signal and why fewer via-points win
   4x5, 1x10, so at most 30, 20, then 10 via-points), and the part of the
   letter a trial does not reach is scored as error (the pen rests at its last
   point while the teaching trajectory goes on). A trial that spends its
-  via-points on short steps runs out before the end and pays for it.
+  via-points on short steps runs out before the end and pays for it: in
+  stage 1 the last primitive is charged, in later stages every primitive of
+  the trial (each spent part of the via-point budget), since gamma = 0.2
+  would carry a charge on the last primitive back hardly at all.
 * Eq. (5) vanishes for long primitives (2.6 s at 4 mm gives 3e-4). In stages
   with several via-points per primitive the error integral is normalized by
   the primitive's duration over a reference duration ``tau_ref`` (0.1 s, a
@@ -53,7 +56,7 @@ class LearnConfig:
     trials: int = 500
     slots: tuple[int, ...] = (1, 5, 10)  # via-points per primitive, per stage
     caps: tuple[int, ...] = (30, 4, 1)  # primitives per trial (the paper's S), per stage
-    thresholds_mm: tuple[float, ...] = (2.5, 3.0, 4.0)  # mean error of the last `window_trials` to move on
+    thresholds_mm: tuple[float, ...] = (3.5, 4.0, 4.0)  # mean error of the last `window_trials` to move on
     window_trials: int = 5
     alpha: float = ALPHA
     tau_ref: float = 0.1
@@ -150,13 +153,18 @@ class Learner:
         t, pen = stitched_path(T, [p[0] for p in prims], [r for r in results])
         t_all, err = path_errors(T, t, pen)
         reached = prims[-1][-1] == T.K - 1
+        rest_integral = rest_duration = 0.0
+        if not reached:  # the unreached rest of the letter is error too
+            rest = t_all > t[-1]
+            rest_integral = float(np.trapezoid(np.r_[err[~rest][-1], err[rest]], np.r_[t[-1], t_all[rest]]))
+            rest_duration = T.duration - t[-1]
         rewards = []
         for i, (p, res) in enumerate(zip(prims, results)):
             integral, duration = res.integral, T.t[p[-1]] - T.t[p[0]]
-            if i == len(prims) - 1 and not reached:  # the unreached rest of the letter is error too
-                rest = t_all > t[-1]
-                integral += float(np.trapezoid(np.r_[err[~rest][-1], err[rest]], np.r_[t[-1], t_all[rest]]))
-                duration = T.duration - T.t[p[0]]
+            # Stage 1 charges the rest to the last primitive; with several via-points per
+            # primitive every primitive of the trial spent the budget, so each is charged.
+            if rest_duration and (i == len(prims) - 1 or c.slots[self.stage] > 1):
+                integral, duration = integral + rest_integral, duration + rest_duration
             scale = 1.0 if c.slots[self.stage] == 1 else c.tau_ref / duration
             rewards.append(float(np.exp(-c.alpha * scale * integral)))
         td = []
@@ -286,3 +294,37 @@ def read_trials(out: Path) -> list[dict]:
     if not records:
         raise InvalidInput(f"{path} holds no trials")
     return records
+
+
+def run_summary(records: list[dict], config: LearnConfig) -> dict:
+    """The numbers a person asks of a run: its final movement and stage switches."""
+    last = records[-1]
+    return {
+        "letter": config.letter,
+        "seed": config.seed,
+        "trials": len(records),
+        "finished": bool(last["stage"] == len(config.slots) and last["n_primitives"] == 1 and last["reached_end"]),
+        "final": {k: last[k] for k in ("trial", "stage", "n_primitives", "n_via", "mean_error_mm", "max_error_mm",
+                                        "speed_minima", "reached_end")},
+        "stage_first_trial": {str(s): next(r["trial"] for r in records if r["stage"] == s)
+                              for s in sorted({r["stage"] for r in records})},
+        "stage_mean_via": {str(s): float(np.mean([r["n_via"] for r in records if r["stage"] == s]))
+                           for s in sorted({r["stage"] for r in records})},
+        "stage1_last": {k: next(r for r in reversed(records) if r["stage"] == 1)[k]
+                        for k in ("trial", "n_primitives", "mean_error_mm")},
+        "first_minima": records[0]["speed_minima"],
+        "last_minima": last["speed_minima"],
+    }
+
+
+def finish_run(learner: "Learner", out: Path) -> dict:
+    """Write figures, final.npz and summary.json of a run in ``out``; return the summary."""
+    from viapoint.figures import write_figures, write_final
+    from viapoint.io import atomic_write_text
+
+    records = read_trials(out)
+    write_figures(learner, records, out)
+    write_final(learner, records[-1], out)
+    summary = run_summary(records, learner.config)
+    atomic_write_text(Path(out) / "summary.json", json.dumps(summary, indent=2))
+    return summary

@@ -27,6 +27,8 @@ MIN_CURVATURE = 5.0
 RAMP_LENGTH = 0.015
 #: Spline smoothing per glyph point, in squared font units.
 SMOOTHING = 0.15
+#: Largest gap [font units] between glyph strokes that still counts as joined.
+JOIN_GAP = 4.0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -55,8 +57,10 @@ class Teaching:
 def glyph_polyline(text: str) -> np.ndarray:
     """The Hershey ``scripts`` polyline of ``text`` (n, 2), y up, in font units.
 
-    The strokes of consecutive glyphs must join (end of one within one font
-    unit of the start of the next); a word that lifts the pen is rejected.
+    The strokes of consecutive glyphs must join: the end of one within
+    ``JOIN_GAP`` font units of the start of the next (the gap is bridged by a
+    straight line that the spline smooths); a word that lifts the pen further
+    is rejected.
     """
     from HersheyFonts import HersheyFonts
 
@@ -71,7 +75,7 @@ def glyph_polyline(text: str) -> np.ndarray:
     path = strokes[0]
     for s in strokes[1:]:
         gap = np.linalg.norm(s[0] - path[-1])
-        if gap > 1.0:
+        if gap > JOIN_GAP:
             raise InvalidInput(
                 f"{text!r} is not one continuous stroke: the pen lifts between {path[-1].tolist()} and "
                 f"{s[0].tolist()} (gap {gap:.1f} font units)"

@@ -1,0 +1,92 @@
+"""The trial loop end to end: files, determinism, resume, curriculum, errors."""
+
+import json
+
+import numpy as np
+import pytest
+
+from viapoint.cli import main
+from viapoint.errors import InvalidInput
+from viapoint.learn import LearnConfig, learn, read_trials
+from viapoint.letters import letter
+
+
+@pytest.fixture(scope="module")
+def teaching(arm):
+    return letter("a", arm)
+
+
+def test_short_learn_run_writes_trials_checkpoint_final_and_figures(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["learn", "--trials", "8", "--seed", "3", "--out", str(out), "--quiet"]) == 0
+    records = read_trials(out)
+    assert [r["trial"] for r in records] == list(range(1, 9))
+    first = records[0]
+    assert first["stage"] == 1 and first["slots"] == 1
+    assert first["primitives"][0][0] == 0 and first["primitives"][-1][-1] == 129
+    assert len(first["rewards"]) == first["n_primitives"] == len(first["td_errors"])
+    assert all(0 < r <= 1 for r in first["rewards"])
+    assert 1.0 < first["mean_error_mm"] < 30.0
+    for name in ("checkpoint.pkl", "final.npz", "summary.json", "fig7_stage1_error.png", "fig8_stage1_paths.png",
+                 "fig10_whole_run_error.png", "fig11_via_per_stage.png", "fig12_speed.png"):
+        assert (out / name).stat().st_size > 0, name
+    final = np.load(out / "final.npz")
+    assert final["teaching_pen"].shape == (130, 2)
+    np.testing.assert_allclose(final["executed_t"][-1], 2.58, atol=1e-9)
+    assert json.loads((out / "summary.json").read_text())["trials"] == 8
+
+
+def test_same_seed_gives_identical_trials(arm, teaching, tmp_path):
+    config = LearnConfig(seed=5, trials=6)
+    learn(arm, teaching, config, tmp_path / "a", progress=False)
+    learn(arm, teaching, config, tmp_path / "b", progress=False)
+    assert (tmp_path / "a" / "trials.jsonl").read_bytes() == (tmp_path / "b" / "trials.jsonl").read_bytes()
+    other = learn(arm, teaching, LearnConfig(seed=6, trials=6), tmp_path / "c", progress=False)
+    assert (tmp_path / "c" / "trials.jsonl").read_bytes() != (tmp_path / "a" / "trials.jsonl").read_bytes()
+    assert other.trial == 6
+
+
+def test_resumed_run_equals_uninterrupted_run_bit_for_bit(arm, teaching, tmp_path):
+    config = LearnConfig(seed=2, trials=8)
+    learn(arm, teaching, config, tmp_path / "whole", progress=False)
+    learn(arm, teaching, config, tmp_path / "split", progress=False, stop_after=3)
+    assert len(read_trials(tmp_path / "split")) == 3
+    learn(arm, teaching, config, tmp_path / "split", progress=False, resume=True)
+    assert (tmp_path / "split" / "trials.jsonl").read_bytes() == (tmp_path / "whole" / "trials.jsonl").read_bytes()
+
+
+def test_curriculum_moves_through_every_stage_to_one_primitive(arm, teaching, tmp_path):
+    # Thresholds so loose that every stage is left after its 5-trial window.
+    config = LearnConfig(seed=0, trials=40, thresholds_mm=(1e3, 1e3, 1e3))
+    learner = learn(arm, teaching, config, tmp_path / "run", progress=False)
+    records = read_trials(tmp_path / "run")
+    stages = [r["stage"] for r in records]
+    assert stages[:5] == [1] * 5 and stages[5:10] == [2] * 5 and set(stages[10:]) == {3}
+    assert all(r["n_primitives"] == 1 for r in records[10:])
+    assert all(len(p) - 1 <= 5 for r in records[5:10] for p in r["primitives"])
+    assert learner.done and records[-1]["reached_end"] and records[-1]["n_via"] <= 10
+
+
+def test_existing_run_is_not_overwritten_and_resume_needs_a_checkpoint(arm, teaching, tmp_path):
+    config = LearnConfig(seed=0, trials=2)
+    learn(arm, teaching, config, tmp_path / "run", progress=False)
+    with pytest.raises(InvalidInput, match="already holds a run"):
+        learn(arm, teaching, config, tmp_path / "run", progress=False)
+    with pytest.raises(InvalidInput, match="no checkpoint in"):
+        learn(arm, teaching, config, tmp_path / "empty", progress=False, resume=True)
+    with pytest.raises(InvalidInput, match="another configuration"):
+        learn(arm, teaching, LearnConfig(seed=1, trials=2), tmp_path / "run", progress=False, resume=True)
+
+
+def test_bad_config_is_rejected():
+    with pytest.raises(InvalidInput, match="one entry per stage"):
+        LearnConfig(slots=(1, 5), caps=(30, 4, 1))
+    with pytest.raises(InvalidInput, match="exactly one primitive"):
+        LearnConfig(caps=(30, 4, 2))
+    with pytest.raises(InvalidInput, match="trials must be a positive integer"):
+        LearnConfig(trials=0)
+
+
+def test_read_trials_of_a_folder_without_results_raises(tmp_path):
+    with pytest.raises(InvalidInput, match="not a learn run directory"):
+        read_trials(tmp_path)

@@ -1,0 +1,158 @@
+"""The paper's Figs. 7-12 from a learn run, and the run's final.npz."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from viapoint.evaluate import stitched_path
+from viapoint.io import atomic_write_bytes
+from viapoint.learn import Learner
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def trial_path(learner: Learner, record: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Executed pen of a recorded trial: (t (n,), pen (n, 2), via indices (v,))."""
+    prims = [tuple(p) for p in record["primitives"]]
+    runs = [learner.primitive(p) for p in prims]
+    t, pen = stitched_path(learner.teaching, [p[0] for p in prims], runs)
+    via = np.array(sorted({k for p in prims for k in p[1:]}), dtype=int)
+    return t, pen, via
+
+
+def block_means(values: np.ndarray, size: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Means of consecutive blocks of ``size`` trials: (block-centre trial numbers, means)."""
+    n = len(values) // size * size
+    if n == 0:
+        return np.array([1.0]), np.array([np.mean(values)])
+    means = np.asarray(values[:n]).reshape(-1, size).mean(axis=1)
+    return np.arange(len(means)) * size + (size + 1) / 2, means
+
+
+def _savefig(fig, path: Path) -> Path:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    _plt().close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def _draw(ax, learner, record, title):
+    T = learner.teaching
+    t, pen, via = trial_path(learner, record)
+    ax.plot(T.pen[:, 0] * 1e3, T.pen[:, 1] * 1e3, "--", color="0.6", lw=1.5, label="teaching")
+    ax.plot(pen[:, 0] * 1e3, pen[:, 1] * 1e3, "C0-", lw=1.5, label="executed")
+    ax.plot(T.pen[via, 0] * 1e3, T.pen[via, 1] * 1e3, "o", mfc="none", color="C3", label="via-points")
+    ax.set(
+        title=f"{title}\ntrial {record['trial']}: {record['n_primitives']} primitives, {record['n_via']} via-points, "
+        f"{record['mean_error_mm']:.2f} mm",
+        xlabel="x [mm]",
+        ylabel="y [mm]",
+    )
+    ax.title.set_fontsize(9)
+    ax.set_aspect("equal")
+
+
+def write_figures(learner: Learner, records: list[dict], out: Path) -> dict[str, Path]:
+    """Figs. 7-12 as PNGs in ``out``; returns their paths by name."""
+    plt = _plt()
+    out = Path(out)
+    files = {}
+    stage = np.array([r["stage"] for r in records])
+    err = np.array([r["mean_error_mm"] for r in records])
+    trial = np.array([r["trial"] for r in records])
+    first_of = {s: records[int(np.flatnonzero(stage == s)[0])] for s in np.unique(stage)}
+    last_of = {s: records[int(np.flatnonzero(stage == s)[-1])] for s in np.unique(stage)}
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    s1 = stage == 1
+    ax.plot(trial[s1], err[s1], ".", color="0.7", label="trial")
+    x, m = block_means(err[s1])
+    ax.plot(x, m, "C0-o", ms=3, label="mean of 5 trials")
+    thr = learner.config.thresholds_mm[0]
+    ax.axhline(thr, color="C3", ls=":", label=f"switch threshold {thr} mm")
+    ax.set(title="Fig. 7: position error, stage 1 (point-to-point)", xlabel="trial", ylabel="mean position error [mm]")
+    ax.legend(fontsize=8)
+    files["fig7_stage1_error"] = _savefig(fig, out / "fig7_stage1_error.png")
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    _draw(axes[0], learner, records[0], "Fig. 8 left: first trial")
+    _draw(axes[1], learner, last_of[1], "Fig. 8 right: end of stage 1")
+    axes[0].legend(fontsize=8)
+    files["fig8_stage1_paths"] = _savefig(fig, out / "fig8_stage1_paths.png")
+
+    later = [s for s in sorted(last_of) if s > 1]
+    if later:
+        fig, axes = plt.subplots(1, len(later), figsize=(5.5 * len(later), 4.2), squeeze=False)
+        for ax, s in zip(axes[0], later):
+            _draw(ax, learner, last_of[s], f"Fig. 9: {last_of[s]['slots']} via-points per primitive")
+        files["fig9_multi_via_paths"] = _savefig(fig, out / "fig9_multi_via_paths.png")
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    x, m = block_means(err)
+    ax.plot(x, m, "C0-o", ms=3)
+    for s in sorted(first_of)[1:]:
+        ax.axvline(first_of[s]["trial"] - 0.5, color="0.5", ls="--")
+        ax.text(first_of[s]["trial"], m.max(), f" {first_of[s]['slots']} via/prim", fontsize=8, va="top")
+    ax.set(title="Fig. 10: position error over the whole run (means of 5 trials)", xlabel="trial",
+           ylabel="mean position error [mm]")
+    files["fig10_whole_run_error"] = _savefig(fig, out / "fig10_whole_run_error.png")
+
+    fig, ax = plt.subplots(figsize=(5, 4))
+    stages = sorted(first_of)
+    via = [np.mean([r["n_via"] for r in records if r["stage"] == s]) for s in stages]
+    ax.bar([f"{first_of[s]['slots']} via/prim" for s in stages], via, color="C0")
+    for i, v in enumerate(via):
+        ax.text(i, v, f"{v:.1f}", ha="center", va="bottom")
+    ax.set(title="Fig. 11: via-points for the whole letter, per stage", ylabel="via-points per trial (stage mean)")
+    files["fig11_via_per_stage"] = _savefig(fig, out / "fig11_via_per_stage.png")
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for rec, style, label in ((records[0], "C1-", "early (trial 1)"), (records[-1], "C0-", f"late (trial {records[-1]['trial']})")):
+        t, pen, _ = trial_path(learner, rec)
+        v = np.linalg.norm(np.gradient(pen, t, axis=0), axis=1)
+        ax.plot(t / t[-1], v / v.max(), style, label=f"{label}: {rec['speed_minima']} minima")
+    ax.set(title="Fig. 12: normalized tangential speed", xlabel="normalized time", ylabel="normalized speed")
+    ax.legend(fontsize=8)
+    files["fig12_speed"] = _savefig(fig, out / "fig12_speed.png")
+    return files
+
+
+def write_final(learner: Learner, record: dict, out: Path) -> Path:
+    """``final.npz``: teaching trajectory, via-points, plan and executed path of ``record``."""
+    T = learner.teaching
+    t, pen, via = trial_path(learner, record)
+    plans = [learner.planner.plan(T.pen[list(p)], times=T.t[list(p)] - T.t[p[0]]) for p in record["primitives"]]
+    offsets = [T.t[p[0]] for p in record["primitives"]]
+    buf = io.BytesIO()
+    np.savez(
+        buf,
+        teaching_t=T.t,
+        teaching_pen=T.pen,
+        via_indices=via,
+        via_points=T.pen[via],
+        primitives=np.array(
+            [np.pad(np.array(p, float), (0, 64 - len(p)), constant_values=np.nan) for p in record["primitives"]]
+        ),
+        plan_t=np.concatenate([o + p.t for o, p in zip(offsets, plans)]),
+        plan_q=np.vstack([p.q for p in plans]),
+        plan_tau=np.vstack([p.tau for p in plans]),
+        plan_pen=np.vstack([p.pen for p in plans]),
+        executed_t=t,
+        executed_pen=pen,
+        trial=record["trial"],
+        mean_error_mm=record["mean_error_mm"],
+    )
+    path = Path(out) / "final.npz"
+    atomic_write_bytes(path, buf.getvalue())
+    return path
