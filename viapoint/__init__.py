@@ -8,11 +8,16 @@ Public API::
     report = viapoint.compare(plan, run)
 """
 
-from viapoint import errors
-from viapoint.arm import Arm, load_arm
-from viapoint.check import Comparison, compare
-from viapoint.planner import Plan, Planner, SolverInfo, plan
-from viapoint.simulate import Execution, execute
+import os
+
+# Headless rendering: EGL unless the user chose a backend; must precede `import mujoco`.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from viapoint import errors  # noqa: E402
+from viapoint.arm import Arm, load_arm  # noqa: E402
+from viapoint.check import Comparison, compare  # noqa: E402
+from viapoint.planner import Plan, Planner, SolverInfo, plan  # noqa: E402
+from viapoint.simulate import Execution, execute  # noqa: E402
 
 __all__ = [
     "Arm",

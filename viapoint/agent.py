@@ -66,17 +66,17 @@ class Agent:
     def value(self, i: int) -> float:
         return self.critic.value(i) if i < self.S else 0.0
 
-    def update(self, l: int, chosen: list[int], r: float, v_next: float) -> float:
+    def update(self, l: int, chosen: list[int], r: float, v_next: float, suppress: bool = True) -> float:
         """Eqs. (10)-(13) for primitive ``l`` with the points ``chosen`` by its slots.
 
         Returns the TD error E = r + gamma V(l+1) - V(l); ``v_next`` is V(l+1)
-        (0 after the trial's last primitive).
+        (0 after the trial's last primitive). ``suppress=False`` skips eq. (12).
         """
         p = self.params
         E = r + p.gamma * v_next - self.critic.value(l)  # eq. (10)
         for actor, j in zip(self.actors, chosen):
             actor.weights[l, j] += p.eta_actor * E * actor.basis_at(l, j)  # eq. (11)
-            if E > 0:
+            if E > 0 and suppress:
                 actor.weights[l, j + 1 :] += self._suppress(j)  # eq. (12)
         self.critic.weights += p.eta_critic * E * self.critic.B[l]  # eq. (13)
         return float(E)

@@ -68,6 +68,63 @@ def _cmd_learn(args) -> int:
     return 0
 
 
+def _cmd_render(args) -> int:
+    import pickle
+    import time
+
+    from viapoint.arm import load_arm
+    from viapoint.render import (Movement, Writer, check_writable, keyframe_strip, montage_records, parse_size,
+                                 pick_trial, trial_movement, write_png, write_video)
+
+    size = parse_size(args.size)
+    writer = Writer(size=size, camera=args.camera)  # checks camera and size before any work
+    start = time.perf_counter()
+    if args.plan:
+        from viapoint.planner import plan
+        from viapoint.simulate import execute
+
+        arm = load_arm(args.model)
+        points = np.array(args.points, dtype=float) if args.points else arm.home_pen + np.array(DEFAULT_CHECK_OFFSETS)
+        pl = plan(arm, points, duration=args.duration)
+        run = execute(arm, pl, inverse=False)
+        movements = [Movement(run.t, run.q, run.pen, via=points, caption=f"planned movement, {len(points)} points")]
+        name = "plan"
+    else:
+        if args.run_dir is None:
+            raise InvalidInput("give a learn run folder, or --plan")
+        from viapoint.learn import CHECKPOINT, Learner, read_trials
+        from viapoint.letters import letter
+
+        run_dir = Path(args.run_dir)
+        records = read_trials(run_dir)
+        ckpt = run_dir / CHECKPOINT
+        if not ckpt.is_file():
+            raise InvalidInput(f"{run_dir} holds no {CHECKPOINT}: not a complete learn run")
+        config = pickle.loads(ckpt.read_bytes())["config"]
+        arm = load_arm(args.model)
+        learner = Learner(arm, letter(config.letter, arm), config)
+        if args.montage:
+            movements = [trial_movement(learner, r, f"{label}\ntrial {r['trial']}: {r['n_via']} via-points, "
+                                        f"{r['mean_error_mm']:.2f} mm") for label, r in montage_records(records)]
+            name = f"{run_dir.name}-montage"
+        else:
+            record = pick_trial(records, args.trial)
+            movements = [trial_movement(learner, record)]
+            name = f"{run_dir.name}-trial{record['trial']}"
+    out = check_writable(Path(args.out or f"renders/{name}.mp4"))
+    if args.strip:
+        strip_path = write_png(keyframe_strip(writer, movements[-1], count=args.strip_frames), Path(args.strip))
+        print(f"wrote {strip_path}")
+    frames = []
+    for mv in movements:
+        frames += writer.frames(mv, fps=args.fps, speed=args.speed, hold=0.8 if len(movements) > 1 else 0.5)
+    write_video(frames, out, fps=args.fps)
+    seconds = time.perf_counter() - start
+    print(f"wrote {out}: {len(frames)} frames {size[0]}x{size[1]} at {args.fps} fps "
+          f"({len(frames) / seconds:.1f} frames/s end to end)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="viapoint", description="Learn a handwritten letter through via-points on a simulated arm."
@@ -92,6 +149,22 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     learn.add_argument("--quiet", action="store_true", help="no progress bar")
     learn.set_defaults(func=_cmd_learn)
+
+    render = sub.add_parser("render", help="headless video of a learn run's trial, a montage, or a planned movement")
+    render.add_argument("run_dir", nargs="?", default=None, help="a learn run folder (runs/NAME)")
+    render.add_argument("--trial", default="last", help="first, last or a trial number (default last)")
+    render.add_argument("--montage", action="store_true", help="first trial, stage ends and final movement in one video")
+    render.add_argument("--camera", default="top", help="top or oblique (default top)")
+    render.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (default 640x480, at most 1280x720)")
+    render.add_argument("--fps", type=float, default=30.0, help="video frames per second (default 30)")
+    render.add_argument("--speed", type=float, default=1.0, help="simulated seconds per video second (default 1)")
+    render.add_argument("--out", default=None, help="video path, .mp4 (h264) or .gif (default renders/NAME.mp4)")
+    render.add_argument("--strip", default=None, metavar="PNG", help="also write a keyframe strip of the last movement")
+    render.add_argument("--strip-frames", type=int, default=6, help="keyframes in the strip (default 6)")
+    render.add_argument("--plan", action="store_true", help="render a planned movement instead of a run")
+    render.add_argument("--points", type=_point, nargs="+", metavar="X,Y", help="with --plan: pen positions [m]")
+    render.add_argument("--duration", type=float, default=1.6, help="with --plan: movement time [s]")
+    render.set_defaults(func=_cmd_render)
     return parser
 
 

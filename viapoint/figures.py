@@ -23,11 +23,19 @@ def _plt():
 
 def trial_path(learner: Learner, record: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Executed pen of a recorded trial: (t (n,), pen (n, 2), via indices (v,))."""
+    t, _, pen, via = trial_motion(learner, record)
+    return t, pen, via
+
+
+def trial_motion(learner: Learner, record: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Executed motion of a recorded trial: (t (n,), q (n, 2), pen (n, 2), via indices (v,))."""
     prims = [tuple(p) for p in record["primitives"]]
     runs = [learner.primitive(p) for p in prims]
-    t, pen = stitched_path(learner.teaching, [p[0] for p in prims], runs)
+    starts = [p[0] for p in prims]
+    t, pen = stitched_path(learner.teaching, starts, runs)
+    q = np.vstack([r.q[1:] if i else r.q for i, r in enumerate(runs)])
     via = np.array(sorted({k for p in prims for k in p[1:]}), dtype=int)
-    return t, pen, via
+    return t, q, pen, via
 
 
 def block_means(values: np.ndarray, size: int = 5) -> tuple[np.ndarray, np.ndarray]:

@@ -61,6 +61,8 @@ class LearnConfig:
     alpha: float = ALPHA
     tau_ref: float = 0.1
     criterion: str = "ctc"
+    eq12_later: bool = True  # apply eq. (12) in stages with several via-points per primitive
+    force_end: bool = True  # the last primitive a stage allows ends at the letter's end
     agent: AgentParams = dataclasses.field(default_factory=AgentParams)
 
     def __post_init__(self):
@@ -83,6 +85,7 @@ class Primitive:
     """A cached primitive through teaching samples ``indices``."""
 
     t: np.ndarray  # (n,) s from the primitive's start
+    q: np.ndarray  # (n, 2) executed joint angles [rad]
     pen: np.ndarray  # (n, 2) executed pen [m]
     integral: float  # error integral over the primitive [m s]
     cost: float
@@ -121,14 +124,15 @@ class Learner:
         try:
             plan = self.planner.plan(T.pen[idx], times=T.t[idx] - T.t[idx[0]])
             run = execute(self.arm, plan, inverse=False)
-            prim = Primitive(run.t, run.pen, error_integral(T, idx[0], run), plan.cost)
+            prim = Primitive(run.t, run.q, run.pen, error_integral(T, idx[0], run), plan.cost)
         except (PlanningError, SimulationError) as exc:
             # One bad primitive must not end a long run: log it, score the pen as resting.
             log.warning("primitive %s failed: %s", indices, exc)
             t = np.arange(0.0, T.t[idx[-1]] - T.t[idx[0]] + 1e-12, self.arm.timestep)
             pen = np.repeat(T.pen[idx[:1]], len(t), axis=0)
             err = np.linalg.norm(pen - teaching_at(T, T.t[idx[0]] + t), axis=1)
-            prim = Primitive(t, pen, float(np.trapezoid(err, t)), float("nan"), failed=str(exc))
+            q = np.repeat(self.arm.inverse_kinematics(T.pen[idx[:1]]), len(t), axis=0)
+            prim = Primitive(t, q, pen, float(np.trapezoid(err, t)), float("nan"), failed=str(exc))
         self.cache[indices] = prim
         return prim
 
@@ -138,7 +142,11 @@ class Learner:
         k, prims = 0, []
         while k < K - 1 and len(prims) < cap:
             pts = [k]
+            last = len(prims) == cap - 1
             for slot in range(slots):
+                if last and slot == slots - 1 and self.config.force_end:
+                    pts.append(K - 1)
+                    break
                 pts.append(self.agent.choose(slot, len(prims), pts[-1], self.rng))
                 if pts[-1] == K - 1:
                     break
@@ -161,16 +169,15 @@ class Learner:
         rewards = []
         for i, (p, res) in enumerate(zip(prims, results)):
             integral, duration = res.integral, T.t[p[-1]] - T.t[p[0]]
-            # Stage 1 charges the rest to the last primitive; with several via-points per
-            # primitive every primitive of the trial spent the budget, so each is charged.
-            if rest_duration and (i == len(prims) - 1 or c.slots[self.stage] > 1):
+            if rest_duration and i == len(prims) - 1:
                 integral, duration = integral + rest_integral, duration + rest_duration
             scale = 1.0 if c.slots[self.stage] == 1 else c.tau_ref / duration
             rewards.append(float(np.exp(-c.alpha * scale * integral)))
         td = []
         for i, (p, r) in enumerate(zip(prims, rewards)):
             v_next = self.agent.value(i + 1) if i + 1 < len(prims) else 0.0
-            td.append(self.agent.update(i, list(p[1:]), r, v_next))
+            suppress = c.slots[self.stage] == 1 or c.eq12_later
+            td.append(self.agent.update(i, list(p[1:]), r, v_next, suppress=suppress))
         self.trial += 1
         record = {
             "trial": self.trial,
@@ -197,7 +204,11 @@ class Learner:
         recent = self.stage_errors[-c.window_trials :]
         if len(recent) == c.window_trials and np.mean(recent) < c.thresholds_mm[self.stage]:
             if self.stage == len(c.slots) - 1:
-                self.done = record["n_primitives"] == 1 and record["reached_end"]
+                self.done = (
+                    record["n_primitives"] == 1
+                    and record["reached_end"]
+                    and record["mean_error_mm"] < c.thresholds_mm[self.stage]
+                )
             else:
                 self.stage += 1
                 self.stage_errors = []

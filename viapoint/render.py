@@ -1,0 +1,287 @@
+"""Headless video of the arm writing: EGL offscreen frames, ink, video files.
+
+The ink (the path drawn so far), the faint teaching trajectory and the
+via-point markers are added to MuJoCo's scene each frame as line and sphere
+geoms (no bodies), then the frame is rendered offscreen. ``MUJOCO_GL=egl`` is
+set by ``viapoint/__init__`` before MuJoCo is first imported unless the user
+chose a backend.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from viapoint.arm import MODELS_DIR, Arm, load_arm
+from viapoint.errors import InvalidInput
+
+SCENE = MODELS_DIR / "scene.xml"
+CAMERAS = ("top", "oblique")
+INK_RGBA = np.array([0.05, 0.1, 0.6, 1.0], dtype=np.float32)
+TEACH_RGBA = np.array([0.6, 0.6, 0.6, 0.5], dtype=np.float32)
+VIA_RGBA = np.array([0.85, 0.1, 0.1, 1.0], dtype=np.float32)
+#: Height [m] of the ink above the pen site's plane (on the arm's plane).
+INK_Z = 0.0
+#: Opacity of the arm's geoms, so the ink under the forearm stays visible.
+ARM_ALPHA = 0.45
+MAX_INK_SEGMENTS = 400
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Movement:
+    """What a clip shows.
+
+    Attributes:
+        t: (n,) time [s]; q: (n, 2) joint angles [rad]; pen: (n, 2) pen [m].
+        teaching: (K, 2) teaching trajectory [m] or None.
+        via: (v, 2) via-points [m] (empty allowed).
+        caption: text drawn on every frame.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    pen: np.ndarray
+    teaching: np.ndarray | None = None
+    via: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))
+    caption: str = ""
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """'640x480' -> (640, 480); raises InvalidInput."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InvalidInput(f"size must look like 640x480, got {text!r}") from None
+    if w <= 0 or h <= 0:
+        raise InvalidInput(f"size must be positive, got {text!r}")
+    return w, h
+
+
+def scene_arm() -> Arm:
+    """The arm inside ``models/scene.xml`` (surface, lights, cameras)."""
+    return load_arm(SCENE)
+
+
+class Writer:
+    """Renders frames of :class:`Movement`s with one offscreen renderer.
+
+    Raises InvalidInput for an unknown camera or a size over the offscreen buffer.
+    """
+
+    def __init__(self, arm: Arm | None = None, size: tuple[int, int] = (640, 480), camera: str = "top"):
+        self.arm = arm if arm is not None else scene_arm()
+        model = self.arm.model
+        if camera not in CAMERAS or mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
+            raise InvalidInput(f"unknown camera {camera!r}; choose one of {CAMERAS}")
+        w, h = size
+        bw, bh = model.vis.global_.offwidth, model.vis.global_.offheight
+        if w > bw or h > bh:
+            raise InvalidInput(f"size {w}x{h} is larger than the offscreen buffer {bw}x{bh} of {self.arm.path.name}")
+        self.size, self.camera = (w, h), camera
+        self.data = mujoco.MjData(model)
+        arm_geoms = [i for i in range(model.ngeom) if model.geom_bodyid[i] != 0]
+        model.geom_rgba[arm_geoms, 3] = ARM_ALPHA
+        self.renderer = mujoco.Renderer(model, height=h, width=w, max_geom=model.ngeom + 2 * MAX_INK_SEGMENTS + 200)
+        self._z = None
+
+    def close(self) -> None:
+        self.renderer.close()
+
+    def _add_lines(self, pts: np.ndarray, rgba: np.ndarray, width: float) -> None:
+        scene = self.renderer.scene
+        z = np.full((len(pts), 1), self._z)
+        p3 = np.hstack([pts, z])
+        for a, b in zip(p3[:-1], p3[1:]):
+            if scene.ngeom >= scene.maxgeom:
+                return
+            g = scene.geoms[scene.ngeom]
+            mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba)
+            mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, a, b)
+            scene.ngeom += 1
+
+    def _add_spheres(self, pts: np.ndarray, rgba: np.ndarray, radius: float) -> None:
+        scene = self.renderer.scene
+        for p in pts:
+            if scene.ngeom >= scene.maxgeom:
+                return
+            g = scene.geoms[scene.ngeom]
+            mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius),
+                                np.array([p[0], p[1], self._z]), np.eye(3).ravel(), rgba)
+            scene.ngeom += 1
+
+    def frame(self, movement: Movement, t: float) -> np.ndarray:
+        """One (h, w, 3) uint8 frame of ``movement`` at time ``t`` [s]."""
+        model, data = self.arm.model, self.data
+        data.qpos[:] = [np.interp(t, movement.t, movement.q[:, i]) for i in range(2)]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_camlight(model, data)
+        if self._z is None:
+            self._z = float(data.site("pen").xpos[2]) + INK_Z
+        self.renderer.update_scene(data, camera=self.camera)
+        if movement.teaching is not None:
+            self._add_lines(movement.teaching, TEACH_RGBA, 2.0)
+        drawn = movement.pen[movement.t <= t]
+        if len(drawn) > MAX_INK_SEGMENTS:
+            drawn = drawn[np.linspace(0, len(drawn) - 1, MAX_INK_SEGMENTS + 1).round().astype(int)]
+        if len(drawn) > 1:
+            self._add_lines(drawn, INK_RGBA, 4.0)
+        if len(movement.via):
+            self._add_spheres(movement.via, VIA_RGBA, 0.003)
+        image = self.renderer.render()
+        if movement.caption:
+            image = caption(image, movement.caption)
+        return image
+
+    def frames(self, movement: Movement, fps: float = 30.0, speed: float = 1.0, hold: float = 0.5) -> list[np.ndarray]:
+        """Frames at ``fps`` of video time; ``speed`` simulated seconds per video second.
+
+        ``hold`` seconds of video show the finished movement at the end.
+        """
+        if not (fps > 0 and speed > 0 and hold >= 0):
+            raise InvalidInput(f"fps and speed must be positive and hold non-negative, got {fps}, {speed}, {hold}")
+        duration = float(movement.t[-1] - movement.t[0])
+        n = int(np.floor(duration / speed * fps + 1e-9)) + 1
+        times = movement.t[0] + np.arange(n) * speed / fps
+        out = [self.frame(movement, t) for t in times]
+        out += [out[-1]] * int(round(hold * fps))
+        return out
+
+
+def caption(image: np.ndarray, text: str) -> np.ndarray:
+    """``image`` with ``text`` in a light box at its top left."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    img = Image.fromarray(image)
+    draw = ImageDraw.Draw(img)
+    size = max(12, image.shape[0] // 28)
+    try:
+        font = ImageFont.load_default(size=size)
+    except TypeError:
+        font = ImageFont.load_default()
+    box = draw.multiline_textbbox((8, 6), text, font=font)
+    draw.rectangle((box[0] - 4, box[1] - 3, box[2] + 4, box[3] + 3), fill=(255, 255, 255))
+    draw.multiline_text((8, 6), text, fill=(20, 20, 20), font=font)
+    return np.asarray(img)
+
+
+def check_writable(path: Path) -> Path:
+    """Raise InvalidInput unless a file can be written at ``path``."""
+    path = Path(path)
+    parent = path.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InvalidInput(f"cannot write {path}: {exc.strerror}") from None
+    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)) or path.is_dir():
+        raise InvalidInput(f"cannot write {path}: not a writable file location")
+    return path
+
+
+def write_video(frames: list[np.ndarray], path: Path, fps: float = 30.0) -> Path:
+    """Encode ``frames`` as h264 mp4 (or GIF by suffix) through mediapy."""
+    import mediapy
+
+    path = check_writable(path)
+    if shutil.which("ffmpeg") is None:
+        import imageio_ffmpeg
+
+        mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    if path.suffix.lower() == ".gif":
+        mediapy.write_video(path, frames, fps=fps, codec="gif")
+    elif path.suffix.lower() == ".mp4":
+        mediapy.write_video(path, frames, fps=fps, codec="h264")
+    else:
+        raise InvalidInput(f"video path must end in .mp4 or .gif, got {path.name!r}")
+    return path
+
+
+def read_video_frames(path: Path) -> list[np.ndarray]:
+    """Decode a video with imageio-ffmpeg (mediapy.read_video fails with its binary)."""
+    import imageio_ffmpeg
+
+    reader = imageio_ffmpeg.read_frames(str(path))
+    meta = next(reader)
+    w, h = meta["size"]
+    return [np.frombuffer(f, np.uint8).reshape(h, w, 3) for f in reader]
+
+
+def keyframe_strip(writer: Writer, movement: Movement, count: int = 6) -> np.ndarray:
+    """``count`` frames of ``movement`` side by side, (h, count * w, 3)."""
+    times = np.linspace(movement.t[0], movement.t[-1], count)
+    return np.hstack([writer.frame(movement, t) for t in times])
+
+
+def write_png(image: np.ndarray, path: Path) -> Path:
+    import io
+
+    from PIL import Image
+
+    from viapoint.io import atomic_write_bytes
+
+    path = check_writable(path)
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="PNG")
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def project(writer: Writer, points: np.ndarray) -> np.ndarray:
+    """Pixel coordinates (n, 2) (column, row) of plane points (n, 2) [m] in ``writer``'s camera."""
+    model, data = writer.arm.model, writer.data
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, writer.camera)
+    pos, rot = data.cam_xpos[cam], data.cam_xmat[cam].reshape(3, 3)
+    w, h = writer.size
+    f = 0.5 * h / np.tan(np.deg2rad(model.cam_fovy[cam]) / 2)
+    z = writer._z if writer._z is not None else 0.0
+    rel = (np.hstack([points, np.full((len(points), 1), z)]) - pos) @ rot  # camera frame, looking along -z
+    return np.stack([w / 2 + f * rel[:, 0] / -rel[:, 2], h / 2 - f * rel[:, 1] / -rel[:, 2]], axis=-1)
+
+
+def trial_movement(learner, record: dict, caption_text: str | None = None) -> Movement:
+    """The :class:`Movement` of a recorded learn trial (re-planned and re-executed, deterministic)."""
+    from viapoint.figures import trial_motion
+
+    t, q, pen, via = trial_motion(learner, record)
+    T = learner.teaching
+    if caption_text is None:
+        caption_text = (
+            f"trial {record['trial']}  stage {record['stage']} ({record['slots']} via/primitive)\n"
+            f"{record['n_primitives']} primitives, {record['n_via']} via-points, error {record['mean_error_mm']:.2f} mm"
+        )
+    return Movement(t=t, q=q, pen=pen, teaching=T.pen, via=T.pen[via], caption=caption_text)
+
+
+def pick_trial(records: list[dict], which: str) -> dict:
+    """'first', 'last' or a trial number -> that record; raises InvalidInput."""
+    if which == "first":
+        return records[0]
+    if which == "last":
+        return records[-1]
+    try:
+        n = int(which)
+    except ValueError:
+        raise InvalidInput(f"--trial must be first, last or a number, got {which!r}") from None
+    for r in records:
+        if r["trial"] == n:
+            return r
+    raise InvalidInput(f"trial {n} is not in this run (trials {records[0]['trial']}..{records[-1]['trial']})")
+
+
+def montage_records(records: list[dict]) -> list[tuple[str, dict]]:
+    """The story of Figs. 8-9: first trial, end of stage 1, end of each later stage, final."""
+    picks = [("first trial", records[0])]
+    stages = sorted({r["stage"] for r in records})
+    for s in stages:
+        last = [r for r in records if r["stage"] == s][-1]
+        label = "end of stage 1 (point-to-point)" if s == 1 else f"end of stage {s} ({last['slots']} via/primitive)"
+        if last is records[-1]:
+            label = "final movement"
+        picks.append((label, last))
+    return picks
