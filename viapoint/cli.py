@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from viapoint.errors import InvalidInput, ViapointError
+from viapoint.planner import CRITERIA
 
 #: The default `check` movement, relative to the writing area's centre [m].
 DEFAULT_CHECK_OFFSETS = ((-0.06, -0.02), (-0.02, 0.03), (0.02, -0.01), (0.05, 0.025), (0.07, -0.02))
@@ -125,6 +126,73 @@ def _cmd_render(args) -> int:
     return 0
 
 
+def _teaching(arg: str, arm):
+    from viapoint.letters import letter, load_trajectory
+
+    return load_trajectory(arg, arm) if Path(arg).suffix in (".csv", ".npy") else letter(arg, arm)
+
+
+def _cmd_extract(args) -> int:
+    import json
+
+    from viapoint.arm import load_arm
+    from viapoint.extract import extract
+    from viapoint.figures import write_extraction_figure
+    from viapoint.io import atomic_write_text
+
+    arm = load_arm(args.model)
+    teaching = _teaching(args.letter, arm)
+    ex = extract(arm, teaching, max_via=args.max_via, threshold_mm=args.threshold, criterion=args.criterion)
+    print(f"{'via-points':>10s} {'mean [mm]':>10s} {'max [mm]':>10s}")
+    for n, m, x in zip(ex.counts, ex.mean_error_mm, ex.max_error_mm):
+        print(f"{n:10d} {m:10.3f} {x:10.3f}")
+    print(f"indices: {ex.indices}")
+    out = Path(args.out)
+    data = {
+        "teaching": teaching.name,
+        "criterion": args.criterion,
+        "via_points": ex.counts.tolist(),
+        "mean_error_mm": ex.mean_error_mm.tolist(),
+        "max_error_mm": ex.max_error_mm.tolist(),
+        "indices": ex.indices,
+        "history": ex.history,
+        "via_needed": {"4mm": ex.via_needed(4.0), "2mm": ex.via_needed(2.0)},
+        "executed_t": ex.run.t[::10].tolist(),
+        "executed_pen": ex.run.pen[::10].tolist(),
+    }
+    atomic_write_text(out / "extraction.json", json.dumps(data))
+    png = write_extraction_figure(ex, teaching.pen, out)
+    print(f"wrote {out / 'extraction.json'} and {png}")
+    return 0
+
+
+def _cmd_analyze(args) -> int:
+    import dataclasses
+    import json
+
+    from viapoint.analysis import analyze, load_recording
+    from viapoint.arm import load_arm
+    from viapoint.figures import write_analysis_figures
+    from viapoint.io import atomic_write_text
+
+    teaching = _teaching(args.teach, load_arm(args.model))
+    results, filtered, minima = [], [], []
+    for path in args.files:
+        rec = load_recording(path)
+        result, pen, mins = analyze(rec, teaching.t, teaching.pen, cutoff=args.cutoff)
+        results.append(result)
+        filtered.append((rec.t, pen))
+        minima.append(mins)
+        print(f"{result.name}: {result.duration_s:.2f} s, {result.minima} speed minima, error "
+              f"{result.time_aligned_error_mm:.2f} mm time-aligned, {result.shape_error_mm:.2f} mm shape")
+    out = Path(args.out)
+    files = write_analysis_figures(results, filtered, minima, teaching.pen, out)
+    atomic_write_text(out / "analysis.json", json.dumps({"teaching": teaching.name, "cutoff_hz": args.cutoff,
+                                                         "trials": [dataclasses.asdict(r) for r in results]}, indent=2))
+    print(f"wrote {out / 'analysis.json'} and {len(files)} figures")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="viapoint", description="Learn a handwritten letter through via-points on a simulated arm."
@@ -136,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="pen positions in metres, start first and end last (default: 5 points around the writing centre)")
     check.add_argument("--duration", type=float, default=1.6, help="movement time [s] (default 1.6)")
     check.add_argument("--free-times", action="store_true", help="optimize the pass times")
-    check.add_argument("--criterion", choices=("ctc", "tc"), default="ctc", help="planning criterion")
+    check.add_argument("--criterion", choices=CRITERIA, default="ctc", help="planning criterion")
     check.add_argument("--out", default="renders/check", help="output folder (default renders/check)")
     check.set_defaults(func=_cmd_check)
 
@@ -144,11 +212,26 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--letter", default="a", help="Hershey 'scripts' letter or joined word (default a)")
     learn.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     learn.add_argument("--trials", type=int, default=500, help="trial budget (default 500)")
-    learn.add_argument("--criterion", choices=("ctc", "tc"), default="ctc", help="planning criterion")
+    learn.add_argument("--criterion", choices=CRITERIA, default="ctc", help="planning criterion")
     learn.add_argument("--out", default=None, help="run folder (default runs/LETTER-seedSEED)")
     learn.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     learn.add_argument("--quiet", action="store_true", help="no progress bar")
     learn.set_defaults(func=_cmd_learn)
+
+    extract = sub.add_parser("extract", help="Wada & Kawato greedy via-point extraction (the baseline)")
+    extract.add_argument("--letter", default="a", help="letter, or a CSV/NPY teaching trajectory (default a)")
+    extract.add_argument("--max-via", type=int, default=12, help="via-point budget (default 12)")
+    extract.add_argument("--threshold", type=float, default=0.0, help="stop at this mean error [mm] (default 0)")
+    extract.add_argument("--criterion", choices=CRITERIA, default="ctc", help="planning criterion")
+    extract.add_argument("--out", default="renders/extract", help="output folder (default renders/extract)")
+    extract.set_defaults(func=_cmd_extract)
+
+    analyze = sub.add_parser("analyze", help="speed minima and errors of recorded pen data (Figs. 2-5)")
+    analyze.add_argument("files", nargs="+", help="CSV files of t,x,y in seconds and metres, one per trial")
+    analyze.add_argument("--teach", default="a", help="teaching letter or CSV/NPY trajectory (default a)")
+    analyze.add_argument("--cutoff", type=float, default=10.0, help="low-pass cut-off [Hz] (default 10)")
+    analyze.add_argument("--out", default="renders/analysis", help="output folder (default renders/analysis)")
+    analyze.set_defaults(func=_cmd_analyze)
 
     render = sub.add_parser("render", help="headless video of a learn run's trial, a montage, or a planned movement")
     render.add_argument("run_dir", nargs="?", default=None, help="a learn run folder (runs/NAME)")

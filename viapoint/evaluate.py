@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from viapoint.analysis import speed_minima
 from viapoint.letters import Teaching
 from viapoint.simulate import Execution
 
@@ -57,11 +58,6 @@ def path_errors(teaching: Teaching, t: np.ndarray, pen: np.ndarray) -> tuple[np.
     return t, np.linalg.norm(pen - teaching_at(teaching, t), axis=1)
 
 
-def speed_minima(t: np.ndarray, pen: np.ndarray, prominence: float = 0.05) -> int:
-    """Number of interior minima of the tangential speed, with a prominence
-    threshold of ``prominence`` times the peak speed so noise does not count."""
-    from scipy.signal import find_peaks
-
-    speed = np.linalg.norm(np.gradient(pen, t, axis=0), axis=1)
-    peaks, _ = find_peaks(-speed, prominence=prominence * speed.max())
-    return int(len(peaks))
+def speed_minima_count(t: np.ndarray, pen: np.ndarray) -> int:
+    """Number of tangential-speed minima of an executed path (see :mod:`viapoint.analysis`)."""
+    return int(len(speed_minima(t, pen)))

@@ -116,13 +116,18 @@ def write_figures(learner: Learner, records: list[dict], out: Path) -> dict[str,
            ylabel="mean position error [mm]")
     files["fig10_whole_run_error"] = _savefig(fig, out / "fig10_whole_run_error.png")
 
-    fig, ax = plt.subplots(figsize=(5, 4))
+    fig, ax = plt.subplots(figsize=(5.5, 4))
     stages = sorted(first_of)
-    via = [np.mean([r["n_via"] for r in records if r["stage"] == s]) for s in stages]
-    ax.bar([f"{first_of[s]['slots']} via/prim" for s in stages], via, color="C0")
-    for i, v in enumerate(via):
-        ax.text(i, v, f"{v:.1f}", ha="center", va="bottom")
-    ax.set(title="Fig. 11: via-points for the whole letter, per stage", ylabel="via-points per trial (stage mean)")
+    needed = [np.mean([r["n_via"] for r in records if r["stage"] == s][-5:]) for s in stages]
+    mean = [np.mean([r["n_via"] for r in records if r["stage"] == s]) for s in stages]
+    x = np.arange(len(stages))
+    ax.bar(x - 0.2, needed, 0.4, color="C0", label="needed: last 5 trials of the stage")
+    ax.bar(x + 0.2, mean, 0.4, color="C0", alpha=0.35, label="stage mean")
+    for i, v in enumerate(needed):
+        ax.text(i - 0.2, v, f"{v:.1f}", ha="center", va="bottom", fontsize=8)
+    ax.set_xticks(x, [f"{first_of[s]['slots']} via/prim" for s in stages])
+    ax.set(title="Fig. 11: via-points for the whole letter, per stage", ylabel="via-points per trial")
+    ax.legend(fontsize=8)
     files["fig11_via_per_stage"] = _savefig(fig, out / "fig11_via_per_stage.png")
 
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -164,3 +169,65 @@ def write_final(learner: Learner, record: dict, out: Path) -> Path:
     path = Path(out) / "final.npz"
     atomic_write_bytes(path, buf.getvalue())
     return path
+
+
+def write_analysis_figures(trials: list, filtered: list, minima: list, teach_pen: np.ndarray, out: Path) -> dict:
+    """Figs. 2-5 of the paper for analysed recordings (see :func:`viapoint.analysis.analyze`).
+
+    ``trials`` are TrialAnalysis results, ``filtered`` (t, pen) pairs, ``minima`` index arrays.
+    """
+    from viapoint.analysis import normalized_profile
+
+    plt = _plt()
+    out = Path(out)
+    files = {}
+    picks = [0, len(trials) - 1] if len(trials) > 1 else [0]
+    fig, axes = plt.subplots(1, len(picks), figsize=(5.5 * len(picks), 4.2), squeeze=False)
+    for ax, i in zip(axes[0], picks):
+        t, pen = filtered[i]
+        ax.plot(teach_pen[:, 0] * 1e3, teach_pen[:, 1] * 1e3, "--", color="0.6", label="teaching")
+        ax.plot(pen[:, 0] * 1e3, pen[:, 1] * 1e3, "C0-", label="recorded (filtered)")
+        ax.plot(pen[minima[i], 0] * 1e3, pen[minima[i], 1] * 1e3, "o", mfc="none", color="C3", label="speed minima")
+        ax.set(title=f"Fig. 2: {trials[i].name}, {trials[i].minima} minima", xlabel="x [mm]", ylabel="y [mm]")
+        ax.set_aspect("equal")
+    axes[0][0].legend(fontsize=8)
+    files["fig2_trajectory_minima"] = _savefig(fig, out / "fig2_trajectory_minima.png")
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for i, style in zip(picks, ("C1-", "C0-")):
+        tn, vn = normalized_profile(*filtered[i])
+        ax.plot(tn, vn, style, label=trials[i].name)
+    ax.set(title="Fig. 3: normalized tangential speed", xlabel="normalized time", ylabel="normalized speed")
+    ax.legend(fontsize=8)
+    files["fig3_speed_profiles"] = _savefig(fig, out / "fig3_speed_profiles.png")
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    n = np.arange(1, len(trials) + 1)
+    axes[0].plot(n, [r.time_aligned_error_mm for r in trials], "C0-o", ms=3, label="time-aligned")
+    axes[0].plot(n, [r.shape_error_mm for r in trials], "C1-s", ms=3, label="shape (nearest point)")
+    axes[0].set(title="Fig. 4: position error per trial", xlabel="trial", ylabel="mean error [mm]")
+    axes[0].legend(fontsize=8)
+    axes[1].plot(n, [r.minima for r in trials], "C0-o", ms=3)
+    axes[1].set(title="Fig. 5: speed minima per trial", xlabel="trial", ylabel="minima")
+    files["fig4_5_error_minima"] = _savefig(fig, out / "fig4_5_error_minima.png")
+    return files
+
+
+def write_extraction_figure(extraction, teach_pen: np.ndarray, out: Path) -> Path:
+    """Error against via-point count, and the final executed path with its via-points."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    axes[0].plot(extraction.counts, extraction.mean_error_mm, "C0-o", label="mean")
+    axes[0].plot(extraction.counts, extraction.max_error_mm, "C1--s", label="max")
+    axes[0].set(title="Wada & Kawato extraction", xlabel="interior via-points", ylabel="position error [mm]",
+                yscale="log")
+    axes[0].legend(fontsize=8)
+    ax = axes[1]
+    idx = extraction.indices
+    ax.plot(teach_pen[:, 0] * 1e3, teach_pen[:, 1] * 1e3, "--", color="0.6", label="teaching")
+    ax.plot(extraction.run.pen[:, 0] * 1e3, extraction.run.pen[:, 1] * 1e3, "C0-", label="executed")
+    ax.plot(teach_pen[idx, 0] * 1e3, teach_pen[idx, 1] * 1e3, "o", mfc="none", color="C3", label="via-points")
+    ax.set(title=f"{len(idx) - 2} via-points, {extraction.mean_error_mm[-1]:.2f} mm", xlabel="x [mm]", ylabel="y [mm]")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=8)
+    return _savefig(fig, Path(out) / "extraction.png")

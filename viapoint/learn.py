@@ -36,7 +36,7 @@ import numpy as np
 from viapoint.agent import Agent, AgentParams
 from viapoint.arm import Arm
 from viapoint.errors import InvalidInput, PlanningError, SimulationError, ViapointError
-from viapoint.evaluate import ALPHA, error_integral, path_errors, speed_minima, stitched_path, teaching_at
+from viapoint.evaluate import ALPHA, error_integral, path_errors, speed_minima_count, stitched_path, teaching_at
 from viapoint.io import atomic_write_bytes
 from viapoint.letters import Teaching
 from viapoint.planner import planner_for
@@ -191,7 +191,7 @@ class Learner:
             "td_errors": td,
             "mean_error_mm": float(np.mean(err) * 1e3),
             "max_error_mm": float(np.max(err) * 1e3),
-            "speed_minima": speed_minima(t, pen),
+            "speed_minima": speed_minima_count(t, pen),
             "cost": float(sum(r.cost for r in results)),
             "failed": [list(p) for p, r in zip(prims, results) if r.failed],
         }
@@ -321,6 +321,8 @@ def run_summary(records: list[dict], config: LearnConfig) -> dict:
                               for s in sorted({r["stage"] for r in records})},
         "stage_mean_via": {str(s): float(np.mean([r["n_via"] for r in records if r["stage"] == s]))
                            for s in sorted({r["stage"] for r in records})},
+        "stage_end_via": {str(s): float(np.mean([r["n_via"] for r in records if r["stage"] == s][-5:]))
+                          for s in sorted({r["stage"] for r in records})},
         "stage1_last": {k: next(r for r in reversed(records) if r["stage"] == 1)[k]
                         for k in ("trial", "n_primitives", "mean_error_mm")},
         "first_minima": records[0]["speed_minima"],
@@ -337,5 +339,33 @@ def finish_run(learner: "Learner", out: Path) -> dict:
     write_figures(learner, records, out)
     write_final(learner, records[-1], out)
     summary = run_summary(records, learner.config)
+    summary["criteria"] = paper_criteria(records, learner.config)
     atomic_write_text(Path(out) / "summary.json", json.dumps(summary, indent=2))
     return summary
+
+
+def paper_criteria(records: list[dict], config: LearnConfig) -> dict:
+    """Issue 3's checks (a)-(e) of a run against the paper's findings, with their numbers."""
+    stage = np.array([r["stage"] for r in records])
+    err = np.array([r["mean_error_mm"] for r in records])
+    s1 = err[stage == 1][:100]
+    rolling = np.convolve(s1, np.ones(5) / 5, mode="valid") if len(s1) >= 5 else np.array([np.mean(s1)])
+    left_stage1 = bool((stage > 1).any())
+    last = records[-1]
+    end_via = [float(np.mean([r["n_via"] for r in records if r["stage"] == s][-5:])) for s in sorted(set(stage))]
+    first_minima = float(np.mean([r["speed_minima"] for r in records[:5]]))
+    last_minima = float(np.mean([r["speed_minima"] for r in records[-5:]]))
+    finished = last["stage"] == len(config.slots) and last["n_primitives"] == 1 and last["reached_end"]
+    return {
+        "a_stage1_error_fall": float(rolling[0] / rolling.min()),
+        "a_holds": bool(rolling[0] / rolling.min() >= 2.0 and left_stage1),
+        "b_trials_to_one_movement": int(last["trial"]) if finished else None,
+        "b_holds": bool(finished and last["trial"] <= 500),
+        "c_final_via": int(last["n_via"]),
+        "c_final_error_mm": float(last["mean_error_mm"]),
+        "c_holds": bool(finished and last["n_via"] <= 12 and last["mean_error_mm"] <= 4.0),
+        "d_stage_end_via": end_via,
+        "d_holds": bool(len(end_via) == len(config.slots) and all(b < a for a, b in zip(end_via, end_via[1:]))),
+        "e_minima_first_last": [first_minima, last_minima],
+        "e_holds": bool(last_minima < first_minima),
+    }

@@ -24,7 +24,9 @@ from viapoint.arm import Arm
 from viapoint.dynamics import Dynamics
 from viapoint.errors import InvalidInput, PlanningError
 
-CRITERIA = ("ctc", "tc")
+CRITERIA = ("ctc", "tc", "hand_jerk", "angle_jerk")
+#: Criteria solved as an optimal-control problem (the others are closed-form, see viapoint.jerk).
+OPTIMAL_CONTROL = ("ctc", "tc")
 #: Default grid intervals per movement; each segment gets at least MIN_INTERVALS.
 DEFAULT_INTERVALS = 100
 MIN_INTERVALS = 8
@@ -141,8 +143,9 @@ class Planner:
 
     Args:
         arm: the arm.
-        criterion: "ctc" (minimum commanded torque change, the model's B and K)
-            or "tc" (minimum torque change, B = K = 0 in the criterion's torque).
+        criterion: "ctc" (minimum commanded torque change, the model's B and K),
+            "tc" (minimum torque change, B = K = 0 in the criterion's torque),
+            "hand_jerk" or "angle_jerk" (closed form, torques by inverse dynamics).
         intervals: grid intervals of a whole movement; each segment gets
             ``max(MIN_INTERVALS, ceil(intervals / segments))``.
         jit: compile each NLP with the system C compiler (default: when one
@@ -165,8 +168,8 @@ class Planner:
         self.arm = arm
         self.criterion = criterion
         self.intervals = int(intervals)
-        self.dyn = Dynamics(arm, viscoelastic=criterion == "ctc")
-        self.full = Dynamics(arm) if criterion != "ctc" else self.dyn
+        self.dyn = Dynamics(arm, viscoelastic=criterion != "tc")
+        self.full = Dynamics(arm) if criterion == "tc" else self.dyn
         self._problems: dict[tuple[int, int, bool], _Problem] = {}
         if jit is None:
             jit = shutil.which("gcc") is not None or shutil.which("cc") is not None
@@ -217,6 +220,12 @@ class Planner:
     def plan(self, points, times=None, duration=None, free_times: bool = False) -> Plan:
         """Plan through ``points`` (m, 2) [m]; see :func:`viapoint.plan`."""
         points, times = self._check(points, times, duration, free_times)
+        if self.criterion not in OPTIMAL_CONTROL:
+            from viapoint.jerk import kinematic_plan
+
+            if free_times:
+                raise InvalidInput(f"free_times is available for {OPTIMAL_CONTROL}, not for {self.criterion!r}")
+            return kinematic_plan(self.arm, points, times, self.criterion, self.dyn)
         q_pts = self.arm.inverse_kinematics(points)
         fixed = self._solve(points, q_pts, np.diff(times), free=False)
         if not free_times or len(points) == 2:
@@ -336,7 +345,7 @@ def plan(arm: Arm, points, times=None, duration=None, free_times: bool = False, 
             spaced in time (and, with ``free_times``, that is the first guess).
         free_times: optimize the pass times too (each segment keeps at least
             ``MIN_SEGMENT_FRACTION`` of an equal share).
-        criterion: "ctc" (default) or "tc".
+        criterion: "ctc" (default), "tc", "hand_jerk" or "angle_jerk".
 
     Raises:
         InvalidInput, Unreachable: before solving, naming the bad value.

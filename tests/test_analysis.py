@@ -1,0 +1,107 @@
+"""Movement analysis: filter, minima, errors, recordings."""
+
+import numpy as np
+import pytest
+
+from viapoint.analysis import (
+    analyze,
+    load_recording,
+    min_jerk_strokes,
+    normalized_profile,
+    shape_error,
+    speed_minima,
+    time_aligned_error,
+    zero_phase_lowpass,
+)
+from viapoint.errors import InvalidInput
+
+DISPLACEMENTS = np.array([[0.03, 0.01], [-0.01, 0.03], [-0.03, -0.01], [0.02, -0.03], [0.03, 0.02]])
+
+
+def test_filter_minus_3_db_point_sits_at_the_cut_off():
+    fs, fc = 250.0, 10.0
+    t = np.arange(0, 20, 1 / fs)
+    for f, gain in ((fc, 1 / np.sqrt(2)), (2.0, 1.0), (40.0, 0.0)):
+        x = np.sin(2 * np.pi * f * t)
+        y = zero_phase_lowpass(x, fs, fc)
+        inner = slice(len(t) // 4, -len(t) // 4)
+        measured = np.sqrt(2 * np.mean(y[inner] ** 2))
+        assert measured == pytest.approx(gain, abs=0.01), f
+    # Zero phase: a filtered sine at the cut-off peaks where the input does.
+    y = zero_phase_lowpass(np.sin(2 * np.pi * fc * t), fs, fc)
+    lag = np.argmax(np.correlate(y[1000:1500], np.sin(2 * np.pi * fc * t[1000:1500]), "full")) - 499
+    assert lag == 0
+
+
+def test_detector_finds_exactly_the_true_minima_of_noisy_strokes():
+    clean = min_jerk_strokes(DISPLACEMENTS, duration=0.5, onset_step=0.35)
+    truth = speed_minima(clean.t, clean.pen)
+    assert len(truth) == len(DISPLACEMENTS) - 1
+    for seed in range(5):
+        noisy = min_jerk_strokes(DISPLACEMENTS, 0.5, 0.35, noise_m=1e-4, rng=np.random.default_rng(seed))
+        assert len(speed_minima(noisy.t, noisy.pen)) > 10  # raw noise makes spurious minima
+        filtered = zero_phase_lowpass(noisy.pen, 250.0, 10.0)
+        found = speed_minima(noisy.t, filtered)
+        assert len(found) == len(truth)
+        np.testing.assert_allclose(noisy.t[found], clean.t[truth], atol=0.02)
+
+
+def test_time_aligned_error_matches_a_hand_computed_offset():
+    t = np.linspace(0, 1, 101)
+    teach = np.c_[t, np.zeros_like(t)]
+    pen = teach + [0.0, 0.003]
+    np.testing.assert_allclose(time_aligned_error(t, pen, t, teach), 0.003, atol=1e-15)
+    # A recording twice as slow compares at the same normalized time.
+    np.testing.assert_allclose(time_aligned_error(2 * t, teach, t, teach), 0.0, atol=1e-15)
+
+
+def test_shape_error_is_distance_to_the_nearest_point_of_the_polyline():
+    square = np.array([[0, 0], [1, 0], [1, 1]], dtype=float)
+    pen = np.array([[0.5, 0.2], [1.3, 0.5], [2.0, 2.0], [0.0, 0.0]])
+    np.testing.assert_allclose(shape_error(pen, square), [0.2, 0.3, np.sqrt(2), 0.0], atol=1e-15)
+
+
+def test_normalized_profile_runs_from_zero_to_one():
+    rec = min_jerk_strokes(DISPLACEMENTS[:1], 0.5, 0.35)
+    tn, vn = normalized_profile(rec.t, rec.pen)
+    assert tn[0] == 0 and tn[-1] == 1 and vn.max() == 1
+    assert abs(tn[np.argmax(vn)] - 0.5) < 0.01  # min-jerk speed is bell shaped, peak mid-way
+
+
+def _write(path, data, header="t,x,y"):
+    np.savetxt(path, data, delimiter=",", header=header, comments="")
+    return path
+
+
+def test_recording_round_trip_and_analysis(tmp_path):
+    rec = min_jerk_strokes(DISPLACEMENTS, 0.5, 0.35, noise_m=5e-5, rng=np.random.default_rng(0))
+    path = _write(tmp_path / "trial.csv", np.c_[rec.t, rec.pen])
+    loaded = load_recording(path)
+    np.testing.assert_allclose(loaded.pen, rec.pen)
+    result, _, minima = analyze(loaded, rec.t, rec.pen)
+    assert result.minima == 4 and result.shape_error_mm < 0.1
+
+
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda d: d.__setitem__((5, 0), d[4, 0]), "duplicate time stamp"),
+        (lambda d: d.__setitem__((5, 0), d[3, 0]), "time stamps go back at row 5"),
+        (lambda d: d.__setitem__((slice(10, 14), 1), np.nan), "NaN gap at rows 10..13"),
+    ],
+)
+def test_bad_recordings_are_rejected_with_the_row(tmp_path, mutate, message):
+    rec = min_jerk_strokes(DISPLACEMENTS, 0.5, 0.35)
+    data = np.c_[rec.t, rec.pen]
+    mutate(data)
+    with pytest.raises(InvalidInput, match=message):
+        load_recording(_write(tmp_path / "bad.csv", data))
+
+
+def test_wrong_columns_and_too_short_recordings_are_rejected(tmp_path):
+    with pytest.raises(InvalidInput, match="expected 3 columns t,x,y"):
+        load_recording(_write(tmp_path / "two.csv", np.zeros((50, 2)), header="x,y"))
+    short = np.c_[np.arange(12) / 250.0, np.zeros((12, 2))]
+    rec = load_recording(_write(tmp_path / "short.csv", short))
+    with pytest.raises(InvalidInput, match="12 samples are too few for the order-4 filter"):
+        analyze(rec, rec.t, rec.pen)

@@ -1,0 +1,102 @@
+"""Headless EGL rendering: frames, ink, video files, errors."""
+
+import numpy as np
+import pytest
+
+import viapoint
+from viapoint.errors import InvalidInput
+from viapoint.render import Movement, Writer, keyframe_strip, project, read_video_frames, write_png, write_video
+
+
+@pytest.fixture(scope="module")
+def movement(arm):
+    points = arm.home_pen + np.array([[-0.05, -0.02], [0.0, 0.03], [0.05, -0.02]])
+    plan = viapoint.plan(arm, points, duration=0.8)
+    run = viapoint.execute(arm, plan, inverse=False)
+    return Movement(run.t, run.q, run.pen, teaching=None, via=points, caption="test clip")
+
+
+@pytest.fixture(scope="module")
+def writer():
+    w = Writer(size=(320, 240), camera="top")
+    yield w
+    w.close()
+
+
+def test_clip_has_the_right_frame_count_and_size(writer, movement):
+    frames = writer.frames(movement, fps=20, hold=0.0)
+    assert len(frames) == int(np.floor(0.8 * 20 + 1e-9)) + 1
+    assert all(f.shape == (240, 320, 3) and f.dtype == np.uint8 for f in frames)
+
+
+def test_frames_are_not_blank(writer, movement):
+    frame = writer.frame(movement, 0.4)
+    assert frame.std() > 10
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 50
+
+
+def test_ink_is_visible_along_the_projected_pen_path(writer, movement):
+    bare = Movement(movement.t, movement.q, np.full_like(movement.pen, 10.0))  # its ink lies off-screen
+    final_t = movement.t[-1]
+    with_ink = writer.frame(Movement(movement.t, movement.q, movement.pen), final_t).astype(int)
+    without = writer.frame(bare, final_t).astype(int)
+    pix = project(writer, movement.pen[::25]).round().astype(int)
+    inside = (pix[:, 0] >= 0) & (pix[:, 0] < 320) & (pix[:, 1] >= 0) & (pix[:, 1] < 240)
+    assert inside.all()
+    changed = [np.abs(with_ink[r - 1 : r + 2, c - 1 : c + 2] - without[r - 1 : r + 2, c - 1 : c + 2]).sum() > 60
+               for c, r in pix]
+    assert np.mean(changed) > 0.8
+    # Far from the path nothing changes.
+    assert np.abs(with_ink[:30, -30:] - without[:30, -30:]).max() == 0
+
+
+def test_mp4_decodes_back_with_the_right_frame_count(writer, movement, tmp_path):
+    frames = writer.frames(movement, fps=15, hold=0.0)
+    path = write_video(frames, tmp_path / "clip.mp4", fps=15)
+    back = read_video_frames(path)
+    assert len(back) == len(frames)
+    assert back[0].shape == (240, 320, 3)
+    assert np.abs(back[-1].astype(int) - frames[-1].astype(int)).mean() < 8  # lossy h264, same picture
+
+
+def test_keyframe_strip_and_gif(writer, movement, tmp_path):
+    strip = keyframe_strip(writer, movement, count=4)
+    assert strip.shape == (240, 4 * 320, 3)
+    assert write_png(strip, tmp_path / "strip.png").stat().st_size > 1000
+    gif = write_video(writer.frames(movement, fps=10, hold=0.0), tmp_path / "clip.gif", fps=10)
+    assert gif.stat().st_size > 1000
+
+
+def test_unknown_camera_is_rejected():
+    with pytest.raises(InvalidInput, match="unknown camera 'side'"):
+        Writer(camera="side")
+
+
+def test_size_over_the_offscreen_buffer_is_rejected():
+    with pytest.raises(InvalidInput, match="1920x1080 is larger than the offscreen buffer 1280x720"):
+        Writer(size=(1920, 1080))
+
+
+def test_unwritable_output_path_is_rejected(writer, movement, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(InvalidInput, match="cannot write"):
+        write_video([writer.frame(movement, 0.0)], blocker / "clip.mp4")
+
+
+def test_render_cli_errors_on_a_run_directory_without_results(tmp_path, capsys):
+    from viapoint.cli import main
+
+    assert main(["render", str(tmp_path), "--out", str(tmp_path / "x.mp4")]) == 2
+    assert "not a learn run directory" in capsys.readouterr().err
+
+
+def test_render_cli_writes_a_learn_trial_video(tmp_path, capsys):
+    from viapoint.cli import main
+
+    run = tmp_path / "run"
+    assert main(["learn", "--trials", "2", "--out", str(run), "--quiet"]) == 0
+    out = tmp_path / "trial.mp4"
+    assert main(["render", str(run), "--trial", "first", "--size", "320x240", "--fps", "10", "--out", str(out)]) == 0
+    frames = read_video_frames(out)
+    assert len(frames) == int(np.floor(2.58 * 10 + 1e-9)) + 1 + 5
