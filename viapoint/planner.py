@@ -11,10 +11,15 @@ changes its parameters (points, segment durations) and bounds.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
+import os
 import shutil
+import subprocess
+import tempfile
 import time
 import warnings
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -30,6 +35,8 @@ OPTIMAL_CONTROL = ("ctc", "tc")
 #: Default grid intervals per movement; each segment gets at least MIN_INTERVALS.
 DEFAULT_INTERVALS = 100
 MIN_INTERVALS = 8
+#: Compiler flags for the NLP's C code (measured: -O1 compiles in 2-3 s; -O3 is no faster).
+JIT_FLAGS = "-O1 -fPIC -shared"
 #: With free times a segment keeps at least this fraction of an equal share.
 MIN_SEGMENT_FRACTION = 0.2
 
@@ -76,6 +83,42 @@ class Plan:
     @property
     def duration(self) -> float:
         return float(self.t[-1])
+
+
+def jit_cache_dir() -> Path:
+    """Where compiled NLPs are kept: $VIAPOINT_CACHE, else ~/.cache/viapoint/jit."""
+    root = os.environ.get("VIAPOINT_CACHE") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "viapoint"
+    return Path(root) / "jit"
+
+
+def _compiled(solver) -> str:
+    """Path of a shared library with ``solver``'s NLP functions, compiled once per distinct C source.
+
+    casadi's code generator writes only into the working directory, so it
+    runs inside a private temporary folder of the cache.
+    """
+    cache = jit_cache_dir()
+    cache.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=cache) as tmp:
+        cwd = os.getcwd()
+        os.chdir(tmp)
+        try:
+            solver.generate_dependencies("nlp.c")
+        finally:
+            os.chdir(cwd)
+        source = Path(tmp, "nlp.c").read_bytes()
+        digest = hashlib.sha256(source + JIT_FLAGS.encode()).hexdigest()[:20]
+        library = cache / f"nlp_{digest}.so"
+        if not library.is_file():
+            compiler = shutil.which("gcc") or shutil.which("cc")
+            built = Path(tmp, "nlp.so")
+            result = subprocess.run(
+                [compiler, *JIT_FLAGS.split(), Path(tmp, "nlp.c"), "-o", built], capture_output=True, text=True
+            )
+            if result.returncode != 0:
+                raise PlanningError(f"compiling the NLP failed: {result.stderr[-500:]}", status="compile_failed")
+            os.replace(built, library)  # atomic: a concurrent process sees all or nothing
+    return str(library)
 
 
 class _Problem:
@@ -129,11 +172,10 @@ class _Problem:
             "ipopt.constr_viol_tol": 1e-10,
             "ipopt.max_iter": max_iter,
         }
-        if jit:  # about 2x faster per solve for 2-3 s of gcc per structure
-            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
+        if jit:  # about 2x faster per solve; the compiled code is cached on disk
+            self.solver = ca.nlpsol("ctc", "ipopt", _compiled(ca.nlpsol("ctc", "ipopt", nlp, opts)), opts)
         else:
-            opts["expand"] = True
-        self.solver = ca.nlpsol("ctc", "ipopt", nlp, opts)
+            self.solver = ca.nlpsol("ctc", "ipopt", nlp, {**opts, "expand": True})
         self.ng = nlp["g"].shape[0]
         self.nw = w.shape[0]
 
