@@ -17,7 +17,7 @@
     <light name="overhead" pos="0 0.3 1.5" dir="0 0 -1" directional="true" castshadow="false" diffuse="0.4 0.4 0.4" specular="0 0 0"/>
     <geom name="surface" type="plane" pos="0 0.4 -0.04" size="1.2 1.2 0.01" material="paper"
           contype="0" conaffinity="0"/>
-    <camera name="top" pos="0 0.37 0.6" xyaxes="1 0 0 0 1 0" fovy="30"/>
+    <camera name="top" pos="0 0.385 0.42" xyaxes="1 0 0 0 1 0" fovy="30"/>
     <camera name="oblique" pos="0 0.02 0.38" xyaxes="1 0 0 0 0.7071 0.7071" fovy="45"/>
   </worldbody>
 </mujoco>

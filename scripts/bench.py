@@ -1,6 +1,10 @@
-"""Speed benchmarks: medians over repeats, measured side by side in one run.
+"""Benchmarks, measured side by side in one run: medians and ratios.
 
-Usage: python scripts/bench.py [--repeats 15] [--json renders/bench.json] [--skip-learn]
+Usage: python scripts/bench.py [--repeats 15] [--json renders/bench.json] [--seeds 0]
+
+Sections: planning times (jit and not), simulation speed, each criterion
+through the same via-points, the learner against Wada & Kawato extraction,
+a whole default learn run, and rendering frames per second.
 """
 
 from __future__ import annotations
@@ -64,11 +68,101 @@ def bench_simulation(arm, repeats: int) -> dict:
     }
 
 
+def bench_criteria(arm, teaching, indices, repeats: int) -> dict:
+    """Each criterion through the same via-points: plan time and executed error."""
+    from viapoint.planner import CRITERIA
+
+    rows = {}
+    for criterion in CRITERIA:
+        planner = viapoint.planner.planner_for(arm, criterion)
+        pts, times = teaching.pen[indices], teaching.t[indices]
+        ms = median_ms(lambda: planner.plan(pts, times=times), repeats)
+        run = viapoint.execute(arm, planner.plan(pts, times=times), inverse=False)
+        err = np.linalg.norm(run.pen_at(teaching.t) - teaching.pen, axis=1)
+        rows[f"{criterion}: plan [ms]"] = ms
+        rows[f"{criterion}: mean error [mm]"] = float(err.mean() * 1e3)
+    return rows
+
+
+def bench_learning(arm, teaching, seeds: list[int]) -> tuple[dict, list[int]]:
+    """The learner against the extraction baseline on the default letter."""
+    import tempfile
+
+    from viapoint.extract import extract
+    from viapoint.learn import LearnConfig, learn, read_trials
+
+    start = time.perf_counter()
+    ex = extract(arm, teaching, max_via=12)
+    ex_wall = time.perf_counter() - start
+    rows = {
+        "extraction: interior via-points for 4 mm": ex.via_needed(4.0),
+        "extraction: interior via-points for 2 mm": ex.via_needed(2.0),
+        "extraction: plans executed": len(ex.counts),
+        "extraction: wall [s]": ex_wall,
+    }
+    walls, trials, via4, via2, final = [], [], [], [], []
+    for seed in seeds:
+        with tempfile.TemporaryDirectory() as tmp:
+            start = time.perf_counter()
+            learn(arm, teaching, LearnConfig(seed=seed), Path(tmp), progress=False)
+            walls.append(time.perf_counter() - start)
+            records = read_trials(Path(tmp))
+        one = [r for r in records if r["n_primitives"] == 1 and r["reached_end"]]
+        trials.append(len(records))
+        final.append(records[-1]["n_via"] - 1)  # the learner chooses the end point too
+        for target, out in ((4.0, via4), (2.0, via2)):
+            good = [r["n_via"] - 1 for r in one if r["mean_error_mm"] <= target]
+            out.append(min(good) if good else None)
+    rows.update({
+        "learner: seeds": len(seeds),
+        "learner: final interior via-points (median)": statistics.median(final),
+        "learner: fewest interior via-points of a one-movement trial <= 4 mm (median)": _median(via4),
+        "learner: fewest interior via-points of a one-movement trial <= 2 mm (median)": _median(via2),
+        "learner: trials to one movement (median)": statistics.median(trials),
+        "learner: whole default run wall [s] (median)": statistics.median(walls),
+        "learner: whole default run wall [s] (max)": max(walls),
+    })
+    return rows, ex.indices
+
+
+def _median(values):
+    values = [v for v in values if v is not None]
+    return statistics.median(values) if values else float("nan")
+
+
+def bench_render(arm, teaching, indices) -> dict:
+    """Frames per second at 640x480, offscreen EGL, mp4 encoding included."""
+    import tempfile
+
+    from viapoint.render import Movement, Writer, write_video
+
+    plan = viapoint.plan(arm, teaching.pen[indices], times=teaching.t[indices])
+    run = viapoint.execute(arm, plan, inverse=False)
+    movement = Movement(run.t, run.q, run.pen, teaching.pen, teaching.pen[indices], caption="bench")
+    writer = Writer(size=(640, 480))
+    writer.frame(movement, 0.0)  # the first frame pays for EGL start-up
+    start = time.perf_counter()
+    frames = writer.frames(movement, fps=30, hold=0.0)
+    rendered = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        write_video(frames, Path(tmp) / "bench.mp4", fps=30)
+    done = time.perf_counter()
+    return {
+        "frames": len(frames),
+        "render only [frames/s]": len(frames) / (rendered - start),
+        "end to end with h264 encoding [frames/s]": len(frames) / (done - start),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--json", default="renders/bench.json")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
     args = parser.parse_args()
+    from viapoint.letters import letter
+
+    teaching = letter("a", viapoint.load_arm())
     arm = viapoint.load_arm()
     results = {"planning median [ms]": bench_planning(arm, args.repeats)}
     plan_rows = results["planning median [ms]"]
@@ -77,10 +171,13 @@ def main() -> None:
         for name in ("point-to-point", "5 via-points", "10 via-points")
     }
     results["simulation"] = bench_simulation(arm, args.repeats)
+    results["learner against extraction"], indices = bench_learning(arm, teaching, args.seeds)
+    results["criteria through the extraction's 12 via-points"] = bench_criteria(arm, teaching, indices, args.repeats)
+    results["rendering 640x480"] = bench_render(arm, teaching, indices)
     for section, rows in results.items():
         print(f"\n{section}")
         for name, value in rows.items():
-            print(f"  {name:45s} {value:10.2f}")
+            print(f"  {name:72s} {value:10.2f}")
     atomic_write_text(Path(args.json), json.dumps(results, indent=2))
     print(f"\nwrote {args.json}")
 

@@ -55,11 +55,10 @@ def _cmd_learn(args) -> int:
 
     from viapoint.arm import load_arm
     from viapoint.learn import LearnConfig, finish_run, learn
-    from viapoint.letters import letter
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     arm = load_arm(args.model)
-    teaching = letter(args.letter, arm)
+    teaching = _teaching(args.letter, arm)
     config = LearnConfig(letter=args.letter, seed=args.seed, trials=args.trials, criterion=args.criterion)
     out = Path(args.out or f"runs/{args.letter}-seed{args.seed}")
     learner = learn(arm, teaching, config, out, resume=args.resume, progress=not args.quiet)
@@ -94,7 +93,6 @@ def _cmd_render(args) -> int:
         if args.run_dir is None:
             raise InvalidInput("give a learn run folder, or --plan")
         from viapoint.learn import CHECKPOINT, Learner, read_trials
-        from viapoint.letters import letter
 
         run_dir = Path(args.run_dir)
         records = read_trials(run_dir)
@@ -103,7 +101,7 @@ def _cmd_render(args) -> int:
             raise InvalidInput(f"{run_dir} holds no {CHECKPOINT}: not a complete learn run")
         config = pickle.loads(ckpt.read_bytes())["config"]
         arm = load_arm(args.model)
-        learner = Learner(arm, letter(config.letter, arm), config)
+        learner = Learner(arm, _teaching(config.letter, arm), config)
         if args.montage:
             movements = [trial_movement(learner, r, f"{label}\ntrial {r['trial']}: {r['n_via']} via-points, "
                                         f"{r['mean_error_mm']:.2f} mm") for label, r in montage_records(records)]
@@ -209,7 +207,8 @@ def build_parser() -> argparse.ArgumentParser:
     check.set_defaults(func=_cmd_check)
 
     learn = sub.add_parser("learn", help="learn a letter through via-points (the paper's experiment)")
-    learn.add_argument("--letter", default="a", help="Hershey 'scripts' letter or joined word (default a)")
+    learn.add_argument("--letter", default="a",
+                       help="Hershey 'scripts' letter or joined word, or a t,x,y CSV/NPY teaching trajectory (default a)")
     learn.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     learn.add_argument("--trials", type=int, default=500, help="trial budget (default 500)")
     learn.add_argument("--criterion", choices=CRITERIA, default="ctc", help="planning criterion")
