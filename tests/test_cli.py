@@ -33,3 +33,48 @@ def test_bad_point_syntax_is_an_argparse_error(capsys):
     with pytest.raises(SystemExit):
         main(["check", "--points", "0;0.4"])
     assert "a point is 'x,y' in metres" in capsys.readouterr().err
+
+
+def test_extract_prints_and_writes_error_against_via_points(tmp_path, capsys):
+    assert main(["extract", "--max-via", "3", "--out", str(tmp_path)]) == 0
+    assert "via-points" in capsys.readouterr().out
+    data = json.loads((tmp_path / "extraction.json").read_text())
+    assert data["via_points"] == [0, 1, 2, 3]
+    assert data["mean_error_mm"][-1] < data["mean_error_mm"][0]
+    assert data["indices"][0] == 0 and data["indices"][-1] == 129 and len(data["indices"]) == 5
+    assert (tmp_path / "extraction.png").stat().st_size > 10_000
+
+
+def test_analyze_writes_figures_and_numbers_for_a_series_of_trials(tmp_path, capsys):
+    import numpy as np
+
+    from viapoint.analysis import min_jerk_strokes
+
+    files = []
+    for i, n in enumerate((5, 3, 2)):
+        rec = min_jerk_strokes(np.tile([[0.02, 0.01], [-0.01, 0.02]], (3, 1))[:n], 0.5, 0.35, noise_m=5e-5,
+                               rng=np.random.default_rng(i))
+        path = tmp_path / f"trial{i}.csv"
+        np.savetxt(path, np.c_[rec.t, rec.pen + [0.0, 0.4]], delimiter=",", header="t,x,y", comments="")
+        files.append(str(path))
+    assert main(["analyze", *files, "--out", str(tmp_path / "out")]) == 0
+    data = json.loads((tmp_path / "out" / "analysis.json").read_text())
+    assert [t["minima"] for t in data["trials"]] == [4, 2, 1]
+    for name in ("fig2_trajectory_minima.png", "fig3_speed_profiles.png", "fig4_5_error_minima.png"):
+        assert (tmp_path / "out" / name).stat().st_size > 5_000
+
+
+def test_analyze_reports_a_bad_recording_clearly(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x,y\n0,0,0.4\n0,0,0.4\n")
+    assert main(["analyze", str(bad), "--out", str(tmp_path)]) == 2
+    assert "duplicate time stamp" in capsys.readouterr().err
+
+
+def test_learn_resume_from_the_command_line_continues_the_run(tmp_path):
+    out = tmp_path / "run"
+    assert main(["learn", "--trials", "3", "--out", str(out), "--quiet"]) == 0
+    assert main(["learn", "--trials", "3", "--out", str(out), "--quiet"]) == 2  # refuses to overwrite
+    assert main(["learn", "--trials", "5", "--out", str(out), "--quiet", "--resume"]) == 0  # a larger budget
+    assert len((out / "trials.jsonl").read_text().splitlines()) == 5
+    assert main(["learn", "--trials", "5", "--seed", "1", "--out", str(out), "--quiet", "--resume"]) == 2

@@ -90,3 +90,26 @@ def test_bad_config_is_rejected():
 def test_read_trials_of_a_folder_without_results_raises(tmp_path):
     with pytest.raises(InvalidInput, match="not a learn run directory"):
         read_trials(tmp_path)
+
+
+def test_a_failing_primitive_is_logged_and_the_run_goes_on(arm, teaching, caplog, monkeypatch):
+    from viapoint.errors import PlanningError
+    from viapoint.learn import Learner
+
+    learner = Learner(arm, teaching, LearnConfig(seed=0, trials=3))
+    real_plan = learner.planner.plan
+    calls = {"n": 0}
+
+    def flaky(points, times=None, **kw):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise PlanningError("synthetic solver failure", status="Restoration_Failed")
+        return real_plan(points, times=times, **kw)
+
+    monkeypatch.setattr(learner.planner, "plan", flaky)
+    with caplog.at_level("WARNING", logger="viapoint.learn"):
+        record = learner.run_trial()
+    assert record["failed"] == [record["primitives"][1]]
+    assert "synthetic solver failure" in caplog.text
+    assert record["n_primitives"] >= 2 and np.isfinite(record["mean_error_mm"])
+    assert learner.run_trial()["trial"] == 2

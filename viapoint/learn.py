@@ -108,7 +108,7 @@ class Learner:
         self.trial = 0
         self.stage = 0
         self.stage_errors: list[float] = []
-        self.done = False
+        self.finished = False  # one primitive reproduced the letter under the final threshold
         self.agent = self._new_agent()
 
     def _new_agent(self) -> Agent:
@@ -204,7 +204,7 @@ class Learner:
         recent = self.stage_errors[-c.window_trials :]
         if len(recent) == c.window_trials and np.mean(recent) < c.thresholds_mm[self.stage]:
             if self.stage == len(c.slots) - 1:
-                self.done = (
+                self.finished = (
                     record["n_primitives"] == 1
                     and record["reached_end"]
                     and record["mean_error_mm"] < c.thresholds_mm[self.stage]
@@ -213,8 +213,10 @@ class Learner:
                 self.stage += 1
                 self.stage_errors = []
                 self.agent = self._new_agent()
-        if self.trial >= c.trials:
-            self.done = True
+
+    @property
+    def done(self) -> bool:
+        return self.finished or self.trial >= self.config.trials
 
     # -- persistence ------------------------------------------------------
     def state(self) -> dict:
@@ -223,14 +225,14 @@ class Learner:
             "trial": self.trial,
             "stage": self.stage,
             "stage_errors": list(self.stage_errors),
-            "done": self.done,
+            "finished": self.finished,
             "agent": self.agent.state(),
             "rng": self.rng.bit_generator.state,
         }
 
     def load_state(self, state: dict) -> None:
         self.trial, self.stage = state["trial"], state["stage"]
-        self.stage_errors, self.done = list(state["stage_errors"]), state["done"]
+        self.stage_errors, self.finished = list(state["stage_errors"]), state["finished"]
         self.agent = self._new_agent()
         self.agent.load_state(state["agent"])
         self.rng.bit_generator.state = state["rng"]
@@ -258,7 +260,8 @@ def learn(
         if not ckpt.is_file():
             raise InvalidInput(f"--resume: no checkpoint in {out}")
         state = pickle.loads(ckpt.read_bytes())
-        if state["config"] != config:
+        # A larger (or smaller) trial budget may continue a run; anything else is another experiment.
+        if dataclasses.replace(state["config"], trials=config.trials) != config:
             raise InvalidInput(f"--resume: {out} was started with another configuration: {state['config']}")
         learner.load_state(state)
         lines = trials_path.read_text().splitlines()[: learner.trial] if trials_path.is_file() else []
