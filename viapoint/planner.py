@@ -98,7 +98,11 @@ def _compiled(solver) -> str:
     runs inside a private temporary folder of the cache.
     """
     cache = jit_cache_dir()
-    cache.mkdir(parents=True, exist_ok=True)
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+    except OSError:  # a read-only home: keep the cache for this machine's session only
+        cache = Path(tempfile.gettempdir()) / "viapoint-jit"
+        cache.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=cache) as tmp:
         cwd = os.getcwd()
         os.chdir(tmp)
