@@ -100,3 +100,11 @@ def test_render_cli_writes_a_learn_trial_video(tmp_path, capsys):
     assert main(["render", str(run), "--trial", "first", "--size", "320x240", "--fps", "10", "--out", str(out)]) == 0
     frames = read_video_frames(out)
     assert len(frames) == int(np.floor(2.58 * 10 + 1e-9)) + 1 + 5
+
+
+def test_render_cli_rejects_a_bad_video_path_before_rendering(tmp_path, capsys):
+    from viapoint.cli import main
+
+    assert main(["render", "--plan", "--out", str(tmp_path / "clip.avi")]) == 2
+    assert "must end in .mp4 or .gif" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())

@@ -73,11 +73,13 @@ def _cmd_render(args) -> int:
     import time
 
     from viapoint.arm import load_arm
-    from viapoint.render import (Movement, Writer, check_writable, keyframe_strip, montage_records, parse_size,
+    from viapoint.render import (Movement, Writer, check_video_path, keyframe_strip, montage_records, parse_size,
                                  pick_trial, trial_movement, write_png, write_video)
 
     size = parse_size(args.size)
     writer = Writer(size=size, camera=args.camera)  # checks camera and size before any work
+    if args.out:
+        check_video_path(Path(args.out))
     start = time.perf_counter()
     if args.plan:
         from viapoint.planner import plan
@@ -110,7 +112,7 @@ def _cmd_render(args) -> int:
             record = pick_trial(records, args.trial)
             movements = [trial_movement(learner, record)]
             name = f"{run_dir.name}-trial{record['trial']}"
-    out = check_writable(Path(args.out or f"renders/{name}.mp4"))
+    out = check_video_path(Path(args.out or f"renders/{name}.mp4"))
     if args.strip:
         strip_path = write_png(keyframe_strip(writer, movements[-1], count=args.strip_frames), Path(args.strip))
         print(f"wrote {strip_path}")

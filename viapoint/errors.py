@@ -27,3 +27,7 @@ class PlanningError(ViapointError):
 
 class SimulationError(ViapointError):
     """MuJoCo raised a warning or the simulated state diverged."""
+
+
+class RenderError(ViapointError):
+    """Offscreen rendering or video encoding failed."""

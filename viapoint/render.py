@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from viapoint.arm import MODELS_DIR, Arm, load_arm
-from viapoint.errors import InvalidInput
+from viapoint.errors import InvalidInput, RenderError
 
 SCENE = MODELS_DIR / "scene.xml"
 CAMERAS = ("top", "oblique")
@@ -170,33 +170,52 @@ def caption(image: np.ndarray, text: str) -> np.ndarray:
 
 
 def check_writable(path: Path) -> Path:
-    """Raise InvalidInput unless a file can be written at ``path``."""
+    """Raise InvalidInput unless a file can really be created at ``path``."""
+    import tempfile
+
     path = Path(path)
-    parent = path.parent
+    if path.is_dir():
+        raise InvalidInput(f"cannot write {path}: it is a directory")
     try:
-        parent.mkdir(parents=True, exist_ok=True)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".probe")
+        os.close(fd)
+        os.unlink(probe)
     except OSError as exc:
         raise InvalidInput(f"cannot write {path}: {exc.strerror}") from None
-    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)) or path.is_dir():
-        raise InvalidInput(f"cannot write {path}: not a writable file location")
     return path
 
 
+VIDEO_CODECS = {".mp4": "h264", ".gif": "gif"}
+
+
+def check_video_path(path: Path) -> Path:
+    """Raise InvalidInput unless ``path`` is a writable .mp4 or .gif location."""
+    path = Path(path)
+    if path.suffix.lower() not in VIDEO_CODECS:
+        raise InvalidInput(f"video path must end in .mp4 or .gif, got {path.name!r}")
+    return check_writable(path)
+
+
 def write_video(frames: list[np.ndarray], path: Path, fps: float = 30.0) -> Path:
-    """Encode ``frames`` as h264 mp4 (or GIF by suffix) through mediapy."""
+    """Encode ``frames`` as h264 mp4 (or GIF by suffix) through mediapy, atomically."""
     import mediapy
 
-    path = check_writable(path)
+    path = check_video_path(path)
+    codec = VIDEO_CODECS[path.suffix.lower()]
     if shutil.which("ffmpeg") is None:
         import imageio_ffmpeg
 
         mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
-    if path.suffix.lower() == ".gif":
-        mediapy.write_video(path, frames, fps=fps, codec="gif")
-    elif path.suffix.lower() == ".mp4":
-        mediapy.write_video(path, frames, fps=fps, codec="h264")
-    else:
-        raise InvalidInput(f"video path must end in .mp4 or .gif, got {path.name!r}")
+    partial = path.with_name(f".{path.stem}.partial{path.suffix}")
+    try:
+        mediapy.write_video(partial, frames, fps=fps, codec=codec)
+        os.replace(partial, path)
+    except (RuntimeError, OSError) as exc:
+        raise RenderError(f"encoding {path} failed: {exc}") from None
+    finally:
+        if partial.exists():
+            partial.unlink()
     return path
 
 
