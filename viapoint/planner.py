@@ -282,12 +282,12 @@ class Planner:
             return dataclasses.replace(
                 fixed, solver=dataclasses.replace(fixed.solver, status=f"kept fixed times; free search: {exc.status}")
             )
+        total = SolverInfo(free.solver.status, fixed.solver.iterations + free.solver.iterations,
+                           fixed.solver.seconds + free.solver.seconds)
         # The free-time problem is nonconvex: never return worse than its start.
         if free.cost > fixed.cost:
-            return dataclasses.replace(
-                fixed, solver=dataclasses.replace(fixed.solver, status="kept fixed times; free search ended worse")
-            )
-        return free
+            return dataclasses.replace(fixed, solver=dataclasses.replace(total, status="kept fixed times; free search ended worse"))
+        return dataclasses.replace(free, solver=total)
 
     def _guess(self, q_pts, seg_T, prob: _Problem):
         node_t = np.concatenate([[0.0], np.cumsum(np.repeat(seg_T / prob.n, prob.n))])
