@@ -7,13 +7,13 @@ How the later stages keep a learning signal and why fewer via-points win
   reward eq. (5) with alpha = 800 per metre second, at most S = 30 primitives.
 * Structure supplies the pressure toward fewer via-points: stage s allows at
   most ``caps[s]`` primitives of ``slots[s]`` via-points each (default 30x1,
-  4x5, 1x10, so at most 30, 20, then 10 via-points), and the part of the
-  letter a trial does not reach is scored as error (the pen rests at its last
-  point while the teaching trajectory goes on). A trial that spends its
-  via-points on short steps runs out before the end and pays for it: in
-  stage 1 the last primitive is charged, in later stages every primitive of
-  the trial (each spent part of the via-point budget), since gamma = 0.2
-  would carry a charge on the last primitive back hardly at all.
+  4x5, 1x10, so at most 30, 20, then 10 via-points), and the last primitive a
+  stage allows ends at the letter's end (``force_end``). Every trial covers
+  the whole letter; one that spent its budget on short steps pays with a
+  long, inaccurate last stretch. (With ``force_end=False`` the unreached rest
+  of the letter is scored as error on the last primitive instead; with
+  gamma = 0.2 that charge hardly reaches earlier primitives and seed 0
+  stalled in the 5-via-point stage.)
 * Eq. (5) vanishes for long primitives (2.6 s at 4 mm gives 3e-4). In stages
   with several via-points per primitive the error integral is normalized by
   the primitive's duration over a reference duration ``tau_ref`` (0.1 s, a
@@ -35,7 +35,7 @@ import numpy as np
 
 from viapoint.agent import Agent, AgentParams
 from viapoint.arm import Arm
-from viapoint.errors import InvalidInput, PlanningError, SimulationError, ViapointError
+from viapoint.errors import InvalidInput, PlanningError, SimulationError
 from viapoint.evaluate import ALPHA, error_integral, path_errors, speed_minima_count, stitched_path, teaching_at
 from viapoint.io import atomic_write_bytes
 from viapoint.letters import Teaching
