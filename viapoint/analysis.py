@@ -14,6 +14,7 @@ import numpy as np
 from scipy.signal import butter, filtfilt, find_peaks
 
 from viapoint.errors import InvalidInput
+from viapoint.interp import interp_columns
 
 #: Default low-pass cut-off [Hz] and order (the paper: 4th order at 10 Hz, 250 Hz data).
 CUTOFF_HZ = 10.0
@@ -71,7 +72,7 @@ def speed_minima(t: np.ndarray, pen: np.ndarray, prominence: float = MIN_PROMINE
 def time_aligned_error(t: np.ndarray, pen: np.ndarray, teach_t: np.ndarray, teach_pen: np.ndarray) -> np.ndarray:
     """Distance (n,) [m] to the teaching position at the same normalized time."""
     tau = (t - t[0]) / (t[-1] - t[0]) * (teach_t[-1] - teach_t[0]) + teach_t[0]
-    ref = np.stack([np.interp(tau, teach_t, teach_pen[:, i]) for i in range(2)], axis=-1)
+    ref = interp_columns(tau, teach_t, teach_pen)
     return np.linalg.norm(pen - ref, axis=1)
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from viapoint.interp import interp_columns
 from viapoint.planner import Plan
 from viapoint.simulate import Execution
 
@@ -30,10 +31,6 @@ class Comparison:
         return dataclasses.asdict(self)
 
 
-def _interp(t: np.ndarray, tp: np.ndarray, fp: np.ndarray) -> np.ndarray:
-    return np.stack([np.interp(t, tp, fp[:, i]) for i in range(fp.shape[1])], axis=-1)
-
-
 def _max_rms(diff: np.ndarray) -> tuple[float, float]:
     return float(np.abs(diff).max()), float(np.sqrt(np.mean(diff**2)))
 
@@ -46,12 +43,12 @@ def compare(plan: Plan, run: Execution) -> Comparison:
     planned pen is known exactly.
     """
     dt = run.t[1] - run.t[0]
-    applied = run.tau_applied - _interp(run.t[:-1] + dt / 2, plan.t, plan.tau)
+    applied = run.tau_applied - interp_columns(run.t[:-1] + dt / 2, plan.t, plan.tau)
     pen = np.linalg.norm(run.pen_at(plan.t) - plan.pen, axis=1) * 1e3
     if run.tau_inverse is None:
         inv_max = inv_rms = float("nan")
     else:
-        inv_max, inv_rms = _max_rms(run.tau_inverse - _interp(run.t[1:-1], plan.t, plan.tau))
+        inv_max, inv_rms = _max_rms(run.tau_inverse - interp_columns(run.t[1:-1], plan.t, plan.tau))
     return Comparison(
         *_max_rms(applied), inv_max, inv_rms, float(pen.max()), float(np.sqrt(np.mean(pen**2)))
     )

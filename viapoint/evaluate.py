@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from viapoint.analysis import speed_minima
+from viapoint.interp import interp_columns
 from viapoint.letters import Teaching
 from viapoint.simulate import Execution
 
@@ -19,7 +20,7 @@ ALPHA = 800.0
 
 def teaching_at(teaching: Teaching, times: np.ndarray) -> np.ndarray:
     """Teaching pen (len(times), 2) [m] at absolute ``times`` [s], linearly interpolated."""
-    return np.stack([np.interp(times, teaching.t, teaching.pen[:, i]) for i in range(2)], axis=-1)
+    return interp_columns(times, teaching.t, teaching.pen)
 
 
 def error_integral(teaching: Teaching, k_start: int, run: Execution) -> float:

@@ -36,7 +36,8 @@ import numpy as np
 from viapoint.agent import Agent, AgentParams
 from viapoint.arm import Arm
 from viapoint.errors import InvalidInput, PlanningError, SimulationError
-from viapoint.evaluate import ALPHA, error_integral, path_errors, speed_minima_count, stitched_path, teaching_at
+from viapoint.evaluate import (ALPHA, error_integral, path_errors, reward, speed_minima_count, stitched_path,
+                               teaching_at)
 from viapoint.io import atomic_write_bytes
 from viapoint.letters import Teaching
 from viapoint.planner import planner_for
@@ -158,7 +159,7 @@ class Learner:
         c, T = self.config, self.teaching
         prims = self.choose_trial()
         results = [self.primitive(p) for p in prims]
-        t, pen = stitched_path(T, [p[0] for p in prims], [r for r in results])
+        t, pen = stitched_path(T, [p[0] for p in prims], results)
         t_all, err = path_errors(T, t, pen)
         reached = prims[-1][-1] == T.K - 1
         rest_integral = rest_duration = 0.0
@@ -172,7 +173,7 @@ class Learner:
             if rest_duration and i == len(prims) - 1:
                 integral, duration = integral + rest_integral, duration + rest_duration
             scale = 1.0 if c.slots[self.stage] == 1 else c.tau_ref / duration
-            rewards.append(float(np.exp(-c.alpha * scale * integral)))
+            rewards.append(reward(scale * integral, c.alpha))
         td = []
         for i, (p, r) in enumerate(zip(prims, rewards)):
             v_next = self.agent.value(i + 1) if i + 1 < len(prims) else 0.0

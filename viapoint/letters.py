@@ -16,6 +16,7 @@ from scipy.interpolate import splev, splprep
 
 from viapoint.arm import Arm
 from viapoint.errors import InvalidInput
+from viapoint.interp import interp_columns
 
 DEFAULT_K = 130
 DEFAULT_SAMPLE_DT = 0.02  # s; K = 130 -> 2.58 s
@@ -103,7 +104,7 @@ def _power_law_times(curve: np.ndarray, duration: float) -> np.ndarray:
 
 def _resample(t: np.ndarray, pen: np.ndarray, K: int) -> tuple[np.ndarray, np.ndarray]:
     tk = np.linspace(t[0], t[-1], K)
-    return tk - tk[0], np.stack([np.interp(tk, t, pen[:, i]) for i in range(2)], axis=-1)
+    return tk - tk[0], interp_columns(tk, t, pen)
 
 
 def _check_K(K) -> int:

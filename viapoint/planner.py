@@ -180,8 +180,6 @@ class _Problem:
             self.solver = ca.nlpsol("ctc", "ipopt", _compiled(ca.nlpsol("ctc", "ipopt", nlp, opts)), opts)
         else:
             self.solver = ca.nlpsol("ctc", "ipopt", nlp, {**opts, "expand": True})
-        self.ng = nlp["g"].shape[0]
-        self.nw = w.shape[0]
 
 
 class Planner:

@@ -19,6 +19,7 @@ import numpy as np
 
 from viapoint.arm import MODELS_DIR, Arm, load_arm
 from viapoint.errors import InvalidInput, RenderError
+from viapoint.interp import interp_columns
 
 SCENE = MODELS_DIR / "scene.xml"
 CAMERAS = ("top", "oblique")
@@ -117,7 +118,7 @@ class Writer:
     def frame(self, movement: Movement, t: float) -> np.ndarray:
         """One (h, w, 3) uint8 frame of ``movement`` at time ``t`` [s]."""
         model, data = self.arm.model, self.data
-        data.qpos[:] = [np.interp(t, movement.t, movement.q[:, i]) for i in range(2)]
+        data.qpos[:] = interp_columns(t, movement.t, movement.q)
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
         if self._z is None:

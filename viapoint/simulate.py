@@ -10,6 +10,7 @@ from mujoco import rollout
 
 from viapoint.arm import Arm
 from viapoint.errors import InvalidInput, SimulationError
+from viapoint.interp import interp_columns
 from viapoint.planner import Plan
 
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -37,7 +38,7 @@ class Execution:
 
     def pen_at(self, times: np.ndarray) -> np.ndarray:
         """Pen position (len(times), 2) linearly interpolated at ``times`` [s]."""
-        return np.stack([np.interp(times, self.t, self.pen[:, i]) for i in range(2)], axis=-1)
+        return interp_columns(times, self.t, self.pen)
 
 
 def _data(arm: Arm) -> mujoco.MjData:
@@ -65,7 +66,7 @@ def execute(arm: Arm, plan: Plan, inverse: bool = True) -> Execution:
     dt = arm.timestep
     steps = max(1, int(round(plan.duration / dt)))
     mid = (np.arange(steps) + 0.5) * dt
-    ctrl = np.stack([np.interp(mid, plan.t, plan.tau[:, i]) for i in range(2)], axis=-1)
+    ctrl = interp_columns(mid, plan.t, plan.tau)
 
     mujoco.mj_resetData(model, data)
     data.qpos[:] = plan.q[0]
