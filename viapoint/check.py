@@ -56,12 +56,9 @@ def compare(plan: Plan, run: Execution) -> Comparison:
 
 def write_report(plan: Plan, run: Execution, comparison: Comparison, out: Path) -> dict[str, Path]:
     """Write ``check.json`` and ``check.png`` (torques per joint, both pen paths) into ``out``."""
-    import matplotlib
+    from viapoint.io import atomic_write_text, pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from viapoint.io import atomic_write_text
+    plt = pyplot()
 
     out.mkdir(parents=True, exist_ok=True)
     data = {
@@ -94,7 +91,4 @@ def write_report(plan: Plan, run: Execution, comparison: Comparison, out: Path) 
     ax.set_aspect("equal")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    png_path = out / "check.png"
-    fig.savefig(png_path, dpi=110)
-    plt.close(fig)
-    return {"json": json_path, "png": png_path}
+    return {"json": json_path, "png": save_figure(fig, out / "check.png")}

@@ -69,7 +69,6 @@ def _cmd_learn(args) -> int:
 
 
 def _cmd_render(args) -> int:
-    import pickle
     import time
 
     from viapoint.arm import load_arm
@@ -94,14 +93,11 @@ def _cmd_render(args) -> int:
     else:
         if args.run_dir is None:
             raise InvalidInput("give a learn run folder, or --plan")
-        from viapoint.learn import CHECKPOINT, Learner, read_trials
+        from viapoint.learn import Learner, read_trials, run_config
 
         run_dir = Path(args.run_dir)
         records = read_trials(run_dir)
-        ckpt = run_dir / CHECKPOINT
-        if not ckpt.is_file():
-            raise InvalidInput(f"{run_dir} holds no {CHECKPOINT}: not a complete learn run")
-        config = pickle.loads(ckpt.read_bytes())["config"]
+        config = run_config(run_dir)
         arm = load_arm(args.model)
         learner = Learner(arm, _teaching(config.letter, arm), config)
         if args.montage:

@@ -8,17 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from viapoint.evaluate import stitched_path
-from viapoint.io import atomic_write_bytes
+from viapoint.io import atomic_write_bytes, pyplot, save_figure
 from viapoint.learn import Learner
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def trial_path(learner: Learner, record: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -47,14 +38,6 @@ def block_means(values: np.ndarray, size: int = 5) -> tuple[np.ndarray, np.ndarr
     return np.arange(len(means)) * size + (size + 1) / 2, means
 
 
-def _savefig(fig, path: Path) -> Path:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    _plt().close(fig)
-    atomic_write_bytes(path, buf.getvalue())
-    return path
-
-
 def _draw(ax, learner, record, title):
     T = learner.teaching
     t, pen, via = trial_path(learner, record)
@@ -73,7 +56,7 @@ def _draw(ax, learner, record, title):
 
 def write_figures(learner: Learner, records: list[dict], out: Path) -> dict[str, Path]:
     """Figs. 7-12 as PNGs in ``out``; returns their paths by name."""
-    plt = _plt()
+    plt = pyplot()
     out = Path(out)
     files = {}
     stage = np.array([r["stage"] for r in records])
@@ -91,20 +74,20 @@ def write_figures(learner: Learner, records: list[dict], out: Path) -> dict[str,
     ax.axhline(thr, color="C3", ls=":", label=f"switch threshold {thr} mm")
     ax.set(title="Fig. 7: position error, stage 1 (point-to-point)", xlabel="trial", ylabel="mean position error [mm]")
     ax.legend(fontsize=8)
-    files["fig7_stage1_error"] = _savefig(fig, out / "fig7_stage1_error.png")
+    files["fig7_stage1_error"] = save_figure(fig, out / "fig7_stage1_error.png")
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     _draw(axes[0], learner, records[0], "Fig. 8 left: first trial")
     _draw(axes[1], learner, last_of[1], "Fig. 8 right: end of stage 1")
     axes[0].legend(fontsize=8)
-    files["fig8_stage1_paths"] = _savefig(fig, out / "fig8_stage1_paths.png")
+    files["fig8_stage1_paths"] = save_figure(fig, out / "fig8_stage1_paths.png")
 
     later = [s for s in sorted(last_of) if s > 1]
     if later:
         fig, axes = plt.subplots(1, len(later), figsize=(5.5 * len(later), 4.2), squeeze=False)
         for ax, s in zip(axes[0], later):
             _draw(ax, learner, last_of[s], f"Fig. 9: {last_of[s]['slots']} via-points per primitive")
-        files["fig9_multi_via_paths"] = _savefig(fig, out / "fig9_multi_via_paths.png")
+        files["fig9_multi_via_paths"] = save_figure(fig, out / "fig9_multi_via_paths.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
     x, m = block_means(err)
@@ -114,7 +97,7 @@ def write_figures(learner: Learner, records: list[dict], out: Path) -> dict[str,
         ax.text(first_of[s]["trial"], m.max(), f" {first_of[s]['slots']} via/prim", fontsize=8, va="top")
     ax.set(title="Fig. 10: position error over the whole run (means of 5 trials)", xlabel="trial",
            ylabel="mean position error [mm]")
-    files["fig10_whole_run_error"] = _savefig(fig, out / "fig10_whole_run_error.png")
+    files["fig10_whole_run_error"] = save_figure(fig, out / "fig10_whole_run_error.png")
 
     fig, ax = plt.subplots(figsize=(5.5, 4))
     stages = sorted(first_of)
@@ -128,7 +111,7 @@ def write_figures(learner: Learner, records: list[dict], out: Path) -> dict[str,
     ax.set_xticks(x, [f"{first_of[s]['slots']} via/prim" for s in stages])
     ax.set(title="Fig. 11: via-points for the whole letter, per stage", ylabel="via-points per trial")
     ax.legend(fontsize=8)
-    files["fig11_via_per_stage"] = _savefig(fig, out / "fig11_via_per_stage.png")
+    files["fig11_via_per_stage"] = save_figure(fig, out / "fig11_via_per_stage.png")
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for rec, style, label in ((records[0], "C1-", "early (trial 1)"), (records[-1], "C0-", f"late (trial {records[-1]['trial']})")):
@@ -137,7 +120,7 @@ def write_figures(learner: Learner, records: list[dict], out: Path) -> dict[str,
         ax.plot(t / t[-1], v / v.max(), style, label=f"{label}: {rec['speed_minima']} minima")
     ax.set(title="Fig. 12: normalized tangential speed", xlabel="normalized time", ylabel="normalized speed")
     ax.legend(fontsize=8)
-    files["fig12_speed"] = _savefig(fig, out / "fig12_speed.png")
+    files["fig12_speed"] = save_figure(fig, out / "fig12_speed.png")
     return files
 
 
@@ -178,7 +161,7 @@ def write_analysis_figures(trials: list, filtered: list, minima: list, teach_pen
     """
     from viapoint.analysis import normalized_profile
 
-    plt = _plt()
+    plt = pyplot()
     out = Path(out)
     files = {}
     picks = [0, len(trials) - 1] if len(trials) > 1 else [0]
@@ -191,7 +174,7 @@ def write_analysis_figures(trials: list, filtered: list, minima: list, teach_pen
         ax.set(title=f"Fig. 2: {trials[i].name}, {trials[i].minima} minima", xlabel="x [mm]", ylabel="y [mm]")
         ax.set_aspect("equal")
     axes[0][0].legend(fontsize=8)
-    files["fig2_trajectory_minima"] = _savefig(fig, out / "fig2_trajectory_minima.png")
+    files["fig2_trajectory_minima"] = save_figure(fig, out / "fig2_trajectory_minima.png")
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for i, style in zip(picks, ("C1-", "C0-")):
@@ -199,7 +182,7 @@ def write_analysis_figures(trials: list, filtered: list, minima: list, teach_pen
         ax.plot(tn, vn, style, label=trials[i].name)
     ax.set(title="Fig. 3: normalized tangential speed", xlabel="normalized time", ylabel="normalized speed")
     ax.legend(fontsize=8)
-    files["fig3_speed_profiles"] = _savefig(fig, out / "fig3_speed_profiles.png")
+    files["fig3_speed_profiles"] = save_figure(fig, out / "fig3_speed_profiles.png")
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     n = np.arange(1, len(trials) + 1)
@@ -209,13 +192,13 @@ def write_analysis_figures(trials: list, filtered: list, minima: list, teach_pen
     axes[0].legend(fontsize=8)
     axes[1].plot(n, [r.minima for r in trials], "C0-o", ms=3)
     axes[1].set(title="Fig. 5: speed minima per trial", xlabel="trial", ylabel="minima")
-    files["fig4_5_error_minima"] = _savefig(fig, out / "fig4_5_error_minima.png")
+    files["fig4_5_error_minima"] = save_figure(fig, out / "fig4_5_error_minima.png")
     return files
 
 
 def write_extraction_figure(extraction, teach_pen: np.ndarray, out: Path) -> Path:
     """Error against via-point count, and the final executed path with its via-points."""
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     axes[0].plot(extraction.counts, extraction.mean_error_mm, "C0-o", label="mean")
     axes[0].plot(extraction.counts, extraction.max_error_mm, "C1--s", label="max")
@@ -230,4 +213,4 @@ def write_extraction_figure(extraction, teach_pen: np.ndarray, out: Path) -> Pat
     ax.set(title=f"{len(idx) - 2} via-points, {extraction.mean_error_mm[-1]:.2f} mm", xlabel="x [mm]", ylabel="y [mm]")
     ax.set_aspect("equal")
     ax.legend(fontsize=8)
-    return _savefig(fig, Path(out) / "extraction.png")
+    return save_figure(fig, Path(out) / "extraction.png")

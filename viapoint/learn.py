@@ -300,6 +300,14 @@ def learn(
     return learner
 
 
+def run_config(out: Path) -> LearnConfig:
+    """The configuration a learn run in ``out`` was started with; raises if it has no checkpoint."""
+    ckpt = Path(out) / CHECKPOINT
+    if not ckpt.is_file():
+        raise InvalidInput(f"{out} holds no {CHECKPOINT}: not a complete learn run")
+    return pickle.loads(ckpt.read_bytes())["config"]
+
+
 def read_trials(out: Path) -> list[dict]:
     """The records of ``out/trials.jsonl``; raises if the run has none."""
     path = Path(out) / TRIALS
