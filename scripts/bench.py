@@ -19,7 +19,7 @@ import numpy as np
 
 import viapoint
 from viapoint.io import atomic_write_text
-from viapoint.planner import Planner
+from viapoint.physics.planner import Planner
 
 
 def median_ms(fn, repeats: int) -> float:
@@ -70,11 +70,11 @@ def bench_simulation(arm, repeats: int) -> dict:
 
 def bench_criteria(arm, teaching, indices, repeats: int) -> dict:
     """Each criterion through the same via-points: plan time and executed error."""
-    from viapoint.planner import CRITERIA
+    from viapoint.physics.planner import CRITERIA
 
     rows = {}
     for criterion in CRITERIA:
-        planner = viapoint.planner.planner_for(arm, criterion)
+        planner = Planner(arm, criterion)
         pts, times = teaching.pen[indices], teaching.t[indices]
         ms = median_ms(lambda: planner.plan(pts, times=times), repeats)
         run = viapoint.execute(arm, planner.plan(pts, times=times), inverse=False)
@@ -88,11 +88,11 @@ def bench_learning(arm, teaching, seeds: list[int]) -> tuple[dict, list[int]]:
     """The learner against the extraction baseline on the default letter."""
     import tempfile
 
-    from viapoint.extract import extract
-    from viapoint.learn import LearnConfig, learn, read_trials
+    from viapoint.experiments.runs import learn, read_trials
+    from viapoint.learning.trial import TrialEnv
 
     start = time.perf_counter()
-    ex = extract(arm, teaching, max_via=12)
+    ex = viapoint.extract(TrialEnv(arm, teaching), max_via=12)
     ex_wall = time.perf_counter() - start
     rows = {
         "extraction: interior via-points for 4 mm": ex.via_needed(4.0),
@@ -104,14 +104,14 @@ def bench_learning(arm, teaching, seeds: list[int]) -> tuple[dict, list[int]]:
     for seed in seeds:
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
-            learn(arm, teaching, LearnConfig(seed=seed), Path(tmp), progress=False)
+            learn(viapoint.RunConfig(seed=seed), Path(tmp), progress=False)
             walls.append(time.perf_counter() - start)
             records = read_trials(Path(tmp))
-        one = [r for r in records if r["n_primitives"] == 1 and r["reached_end"]]
+        one = [r for r in records if r.n_primitives == 1 and r.reached_end]
         trials.append(len(records))
-        final.append(records[-1]["n_via"] - 1)  # the learner chooses the end point too
+        final.append(records[-1].n_via - 1)  # the learner chooses the end point too
         for target, out in ((4.0, via4), (2.0, via2)):
-            good = [r["n_via"] - 1 for r in one if r["mean_error_mm"] <= target]
+            good = [r.n_via - 1 for r in one if r.mean_error_mm <= target]
             out.append(min(good) if good else None)
     rows.update({
         "learner: seeds": len(seeds),
@@ -134,7 +134,7 @@ def bench_render(arm, teaching, indices) -> dict:
     """Frames per second at 640x480, offscreen EGL, mp4 encoding included."""
     import tempfile
 
-    from viapoint.render import Movement, Writer, write_video
+    from viapoint.media.render import Movement, Writer, write_video
 
     plan = viapoint.plan(arm, teaching.pen[indices], times=teaching.t[indices])
     run = viapoint.execute(arm, plan, inverse=False)
@@ -160,10 +160,8 @@ def main() -> None:
     parser.add_argument("--json", default="renders/bench.json")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
     args = parser.parse_args()
-    from viapoint.letters import letter
-
-    teaching = letter("a", viapoint.load_arm())
     arm = viapoint.load_arm()
+    teaching = viapoint.letter("a", arm)
     results = {"planning median [ms]": bench_planning(arm, args.repeats)}
     plan_rows = results["planning median [ms]"]
     results["jit speed-up (no jit / jit)"] = {

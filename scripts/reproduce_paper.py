@@ -13,10 +13,11 @@ import json
 import time
 from pathlib import Path
 
-import viapoint
+import dataclasses
+
+from viapoint.experiments.presets import preset
+from viapoint.experiments.runs import finish_run, learn
 from viapoint.io import atomic_write_text
-from viapoint.learn import LearnConfig, finish_run, learn
-from viapoint.letters import letter
 
 PAPER = {"stage-1 primitives (Fig. 8, trial 87)": 22, "via-points in one movement (Fig. 9)": 10, "trials in all (Fig. 10)": 300}
 
@@ -28,26 +29,25 @@ def main() -> None:
     parser.add_argument("--out", default="runs/paper")
     parser.add_argument("--resume", action="store_true")
     args = parser.parse_args()
-    arm = viapoint.load_arm()
-    teaching = letter("a", arm)
     rows = []
     for seed in args.seeds:
         out = Path(args.out) / f"seed{seed}"
         start = time.perf_counter()
-        learner = learn(arm, teaching, LearnConfig(seed=seed, trials=args.trials), out, resume=args.resume)
-        summary = finish_run(learner, out)
+        config = dataclasses.replace(preset("paper"), seed=seed, trials=args.trials)
+        run = learn(config, out, resume=args.resume)
+        summary = finish_run(run, out)
         summary["wall_s"] = time.perf_counter() - start
         rows.append(summary)
     atomic_write_text(Path(args.out) / "summary.json", json.dumps({"paper": PAPER, "runs": rows}, indent=2))
     lines = [
-        "| seed | finished | trials | stage-1 end: trial, primitives, error [mm] | final via-points | final error [mm] | "
+        "| seed | converged | trials | stage-1 end: trial, primitives, error [mm] | final via-points | final error [mm] | "
         "speed minima first -> last | wall [s] |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         s1, f = r["stage1_last"], r["final"]
         lines.append(
-            f"| {r['seed']} | {r['finished']} | {r['trials']} | {s1['trial']}, {s1['n_primitives']}, "
+            f"| {r['seed']} | {r['converged']} | {r['trials']} | {s1['trial']}, {s1['n_primitives']}, "
             f"{s1['mean_error_mm']:.2f} | {f['n_via']} | {f['mean_error_mm']:.2f} | "
             f"{r['first_minima']} -> {r['last_minima']} | {r['wall_s']:.0f} |"
         )

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from viapoint.agent import Agent, AgentParams
+from viapoint.learning.agent import ActorCritic, AgentParams
 from viapoint.errors import InvalidInput
-from viapoint.rbf import GridRBF2D, normalized_gaussian
+from viapoint.learning.rbf import GridRBF2D, normalized_gaussian
 
 
 def test_normalized_gaussian_rows_sum_to_one_and_have_the_right_shape():
@@ -44,7 +44,7 @@ def test_uniform_weights_give_uniform_prob():
 
 def test_one_td_update_by_hand():
     params = AgentParams()
-    agent = Agent(params, slots=1, S=3, K=50)
+    agent = ActorCritic(params, slots=1, S=3, K=50)
     agent.critic.weights[:] = [0.5, 0.3, 0.1]
     v = lambda i: float(agent.critic.B[i] @ agent.critic.weights)
     r, l, j = 0.9, 0, 10
@@ -66,7 +66,7 @@ def test_one_td_update_by_hand():
 
 
 def test_negative_td_error_does_not_suppress_later_points():
-    agent = Agent(AgentParams(), slots=1, S=2, K=40)
+    agent = ActorCritic(AgentParams(), slots=1, S=2, K=40)
     agent.critic.weights[:] = 1.0
     before = agent.actors[0].weights.copy()
     E = agent.update(0, [5], r=0.1, v_next=0.0)
@@ -76,7 +76,7 @@ def test_negative_td_error_does_not_suppress_later_points():
 
 
 def test_choices_stay_in_the_reach_window_and_are_seeded():
-    agent = Agent(AgentParams(window=30), slots=1, S=4, K=130)
+    agent = ActorCritic(AgentParams(window=30), slots=1, S=4, K=130)
     a = [agent.choose(0, 0, 100, np.random.default_rng(7)) for _ in range(50)]
     b = [agent.choose(0, 0, 100, np.random.default_rng(7)) for _ in range(50)]
     assert a == b

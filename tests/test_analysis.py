@@ -3,16 +3,17 @@
 import numpy as np
 import pytest
 
-from viapoint.analysis import (
+from helpers import min_jerk_strokes
+
+from viapoint.analysis.movement import (
     analyze,
-    load_recording,
-    min_jerk_strokes,
     normalized_profile,
     shape_error,
     speed_minima,
     time_aligned_error,
     zero_phase_lowpass,
 )
+from viapoint.data.trajectory import Trajectory, load_recording
 from viapoint.errors import InvalidInput
 
 DISPLACEMENTS = np.array([[0.03, 0.01], [-0.01, 0.03], [-0.03, -0.01], [0.02, -0.03], [0.03, 0.02]])
@@ -78,7 +79,7 @@ def test_recording_round_trip_and_analysis(tmp_path):
     path = _write(tmp_path / "trial.csv", np.c_[rec.t, rec.pen])
     loaded = load_recording(path)
     np.testing.assert_allclose(loaded.pen, rec.pen)
-    result, _, minima = analyze(loaded, rec.t, rec.pen)
+    result, _, minima = analyze(loaded, rec)
     assert result.minima == 4 and result.shape_error_mm < 0.1
 
 
@@ -87,7 +88,7 @@ def test_recording_round_trip_and_analysis(tmp_path):
     [
         (lambda d: d.__setitem__((5, 0), d[4, 0]), "duplicate time stamp"),
         (lambda d: d.__setitem__((5, 0), d[3, 0]), "time stamps go back at row 5"),
-        (lambda d: d.__setitem__((slice(10, 14), 1), np.nan), "NaN gap at rows 10..13"),
+        (lambda d: d.__setitem__((slice(10, 14), 1), np.nan), "rows 10..13 .4 rows. hold NaN"),
     ],
 )
 def test_bad_recordings_are_rejected_with_the_row(tmp_path, mutate, message):
@@ -99,9 +100,9 @@ def test_bad_recordings_are_rejected_with_the_row(tmp_path, mutate, message):
 
 
 def test_wrong_columns_and_too_short_recordings_are_rejected(tmp_path):
-    with pytest.raises(InvalidInput, match="expected 3 columns t,x,y"):
-        load_recording(_write(tmp_path / "two.csv", np.zeros((50, 2)), header="x,y"))
+    with pytest.raises(InvalidInput, match="expected columns t,x,y or x,y"):
+        load_recording(_write(tmp_path / "four.csv", np.zeros((50, 4)), header="t,x,y,z"))
     short = np.c_[np.arange(12) / 250.0, np.zeros((12, 2))]
     rec = load_recording(_write(tmp_path / "short.csv", short))
     with pytest.raises(InvalidInput, match="12 samples are too few for the order-4 filter"):
-        analyze(rec, rec.t, rec.pen)
+        analyze(rec, rec)

@@ -5,14 +5,20 @@ import pytest
 
 import viapoint
 from viapoint.errors import InvalidInput
-from viapoint.extract import extract
-from viapoint.jerk import min_jerk_spline
-from viapoint.letters import letter
+from viapoint.analysis.extract import extract
+from viapoint.data.letters import letter
+from viapoint.learning.trial import TrialEnv
+from viapoint.physics.jerk import min_jerk_spline
 
 
 @pytest.fixture(scope="module")
-def extraction(arm):
-    return extract(arm, letter("a", arm), max_via=10)
+def env(arm):
+    return TrialEnv(arm, letter("a", arm))
+
+
+@pytest.fixture(scope="module")
+def extraction(env):
+    return extract(env, max_via=10)
 
 
 def test_extraction_error_falls_as_via_points_are_added(extraction):
@@ -28,20 +34,20 @@ def test_extraction_with_ten_via_points_reaches_five_millimetres(extraction):
 
 
 def test_extraction_is_deterministic(arm, extraction):
-    again = extract(arm, letter("a", arm), max_via=4)
+    again = extract(TrialEnv(arm, letter("a", arm)), max_via=4)
     assert again.history == extraction.history[:5]
     np.testing.assert_array_equal(again.mean_error_mm, extraction.mean_error_mm[:5])
 
 
-def test_extraction_stops_at_the_error_threshold(arm, extraction):
+def test_extraction_stops_at_the_error_threshold(env, extraction):
     target = float(extraction.mean_error_mm[5]) + 1e-9
-    short = extract(arm, letter("a", arm), max_via=10, threshold_mm=target)
+    short = extract(env, max_via=10, threshold_mm=target)
     assert short.counts[-1] == 5 and short.mean_error_mm[-1] <= target
 
 
-def test_bad_extraction_budget_is_rejected(arm):
+def test_bad_extraction_budget_is_rejected(env):
     with pytest.raises(InvalidInput, match="max_via must be an integer"):
-        extract(arm, letter("a", arm), max_via=-1)
+        extract(env, max_via=-1)
 
 
 def _one_via_closed_form(x0, x1, xf, t1, tf, t):

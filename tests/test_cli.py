@@ -48,7 +48,7 @@ def test_extract_prints_and_writes_error_against_via_points(tmp_path, capsys):
 def test_analyze_writes_figures_and_numbers_for_a_series_of_trials(tmp_path, capsys):
     import numpy as np
 
-    from viapoint.analysis import min_jerk_strokes
+    from helpers import min_jerk_strokes
 
     files = []
     for i, n in enumerate((5, 3, 2)):
@@ -57,7 +57,7 @@ def test_analyze_writes_figures_and_numbers_for_a_series_of_trials(tmp_path, cap
         path = tmp_path / f"trial{i}.csv"
         np.savetxt(path, np.c_[rec.t, rec.pen + [0.0, 0.4]], delimiter=",", header="t,x,y", comments="")
         files.append(str(path))
-    assert main(["analyze", *files, "--out", str(tmp_path / "out")]) == 0
+    assert main(["analyze", *files, "--teach", "a", "--out", str(tmp_path / "out")]) == 0
     data = json.loads((tmp_path / "out" / "analysis.json").read_text())
     assert [t["minima"] for t in data["trials"]] == [4, 2, 1]
     for name in ("fig2_trajectory_minima.png", "fig3_speed_profiles.png", "fig4_5_error_minima.png"):

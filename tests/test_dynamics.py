@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from viapoint.dynamics import Dynamics
+from viapoint.physics.dynamics import Dynamics
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@ import pytest
 
 import viapoint
 from viapoint.errors import InvalidInput, PlanningError, Unreachable
-from viapoint.planner import Planner
+from viapoint.physics.planner import Planner
 
 
 @pytest.fixture()

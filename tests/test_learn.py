@@ -7,97 +7,99 @@ import pytest
 
 from viapoint.cli import main
 from viapoint.errors import InvalidInput
-from viapoint.learn import LearnConfig, learn, read_trials
-from viapoint.letters import letter
-
-
-@pytest.fixture(scope="module")
-def teaching(arm):
-    return letter("a", arm)
+from viapoint.experiments.config import RunConfig
+from viapoint.experiments.runs import learn, read_trials
+from viapoint.learning.stages import Stage
 
 
 def test_short_learn_run_writes_trials_checkpoint_final_and_figures(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["learn", "--trials", "8", "--seed", "3", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "NOT converged: stopped at its trial budget after 8 trials" in printed
     records = read_trials(out)
-    assert [r["trial"] for r in records] == list(range(1, 9))
+    assert [r.trial for r in records] == list(range(1, 9))
     first = records[0]
-    assert first["stage"] == 1 and first["slots"] == 1
-    assert first["primitives"][0][0] == 0 and first["primitives"][-1][-1] == 129
-    assert len(first["rewards"]) == first["n_primitives"] == len(first["td_errors"])
-    assert all(0 < r <= 1 for r in first["rewards"])
-    assert 1.0 < first["mean_error_mm"] < 30.0
-    for name in ("checkpoint.pkl", "final.npz", "summary.json", "fig7_stage1_error.png", "fig8_stage1_paths.png",
-                 "fig10_whole_run_error.png", "fig11_via_per_stage.png", "fig12_speed.png"):
+    assert first.stage == 1 and first.slots == 1
+    assert first.primitives[0][0] == 0 and first.primitives[-1][-1] == 129
+    assert len(first.rewards) == first.n_primitives == len(first.td_errors)
+    assert all(0 < r <= 1 for r in first.rewards)
+    assert 1.0 < first.mean_error_mm < 30.0
+    for name in ("config.toml", "checkpoint.npz", "final.npz", "summary.json", "fig7_stage1_error.png",
+                 "fig8_stage1_paths.png", "fig10_whole_run_error.png", "fig11_via_per_stage.png", "fig12_speed.png"):
         assert (out / name).stat().st_size > 0, name
-    final = np.load(out / "final.npz")
+    final = np.load(out / "final.npz", allow_pickle=False)
     assert final["teaching_pen"].shape == (130, 2)
     np.testing.assert_allclose(final["executed_t"][-1], 2.58, atol=1e-9)
-    assert json.loads((out / "summary.json").read_text())["trials"] == 8
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["trials"] == 8 and summary["converged"] is False and summary["stopped"] == "at its trial budget"
 
 
-def test_same_seed_gives_identical_trials(arm, teaching, tmp_path):
-    config = LearnConfig(seed=5, trials=6)
-    learn(arm, teaching, config, tmp_path / "a", progress=False)
-    learn(arm, teaching, config, tmp_path / "b", progress=False)
+def test_same_seed_gives_identical_trials(tmp_path):
+    config = RunConfig(seed=5, trials=6)
+    learn(config, tmp_path / "a", progress=False)
+    learn(config, tmp_path / "b", progress=False)
     assert (tmp_path / "a" / "trials.jsonl").read_bytes() == (tmp_path / "b" / "trials.jsonl").read_bytes()
-    other = learn(arm, teaching, LearnConfig(seed=6, trials=6), tmp_path / "c", progress=False)
+    other = learn(RunConfig(seed=6, trials=6), tmp_path / "c", progress=False)
     assert (tmp_path / "c" / "trials.jsonl").read_bytes() != (tmp_path / "a" / "trials.jsonl").read_bytes()
-    assert other.trial == 6
+    assert other.learner.trial == 6
 
 
-def test_resumed_run_equals_uninterrupted_run_bit_for_bit(arm, teaching, tmp_path):
-    config = LearnConfig(seed=2, trials=8)
-    learn(arm, teaching, config, tmp_path / "whole", progress=False)
-    learn(arm, teaching, config, tmp_path / "split", progress=False, stop_after=3)
+def test_resumed_run_equals_uninterrupted_run_bit_for_bit(tmp_path):
+    config = RunConfig(seed=2, trials=8)
+    learn(config, tmp_path / "whole", progress=False)
+    learn(config, tmp_path / "split", progress=False, stop_after=3)
     assert len(read_trials(tmp_path / "split")) == 3
-    learn(arm, teaching, config, tmp_path / "split", progress=False, resume=True)
+    learn(config, tmp_path / "split", progress=False, resume=True)
     assert (tmp_path / "split" / "trials.jsonl").read_bytes() == (tmp_path / "whole" / "trials.jsonl").read_bytes()
 
 
-def test_curriculum_moves_through_every_stage_to_one_primitive(arm, teaching, tmp_path):
+def test_curriculum_moves_through_every_stage_to_one_primitive(tmp_path):
     # Thresholds so loose that every stage is left after its 5-trial window.
-    config = LearnConfig(seed=0, trials=40, thresholds_mm=(1e3, 1e3, 1e3))
-    learner = learn(arm, teaching, config, tmp_path / "run", progress=False)
+    loose = tuple(Stage(s.slots, s.cap, 1e3, s.reward) for s in RunConfig().stages)
+    run = learn(RunConfig(seed=0, trials=40, stages=loose), tmp_path / "run", progress=False)
     records = read_trials(tmp_path / "run")
-    stages = [r["stage"] for r in records]
+    stages = [r.stage for r in records]
     assert stages[:5] == [1] * 5 and stages[5:10] == [2] * 5 and set(stages[10:]) == {3}
-    assert all(r["n_primitives"] == 1 for r in records[10:])
-    assert all(len(p) - 1 <= 5 for r in records[5:10] for p in r["primitives"])
-    assert learner.done and records[-1]["reached_end"] and records[-1]["n_via"] <= 10
+    assert all(r.n_primitives == 1 for r in records[10:])
+    assert all(len(p) - 1 <= 5 for r in records[5:10] for p in r.primitives)
+    assert run.learner.converged and records[-1].reached_end and records[-1].n_via <= 10
 
 
-def test_existing_run_is_not_overwritten_and_resume_needs_a_checkpoint(arm, teaching, tmp_path):
-    config = LearnConfig(seed=0, trials=2)
-    learn(arm, teaching, config, tmp_path / "run", progress=False)
+def test_existing_run_is_not_overwritten_and_resume_needs_a_run(tmp_path):
+    config = RunConfig(seed=0, trials=2)
+    learn(config, tmp_path / "run", progress=False)
     with pytest.raises(InvalidInput, match="already holds a run"):
-        learn(arm, teaching, config, tmp_path / "run", progress=False)
-    with pytest.raises(InvalidInput, match="no checkpoint in"):
-        learn(arm, teaching, config, tmp_path / "empty", progress=False, resume=True)
-    with pytest.raises(InvalidInput, match="another configuration"):
-        learn(arm, teaching, LearnConfig(seed=1, trials=2), tmp_path / "run", progress=False, resume=True)
+        learn(config, tmp_path / "run", progress=False)
+    with pytest.raises(InvalidInput, match="no run to resume"):
+        learn(config, tmp_path / "empty", progress=False, resume=True)
+    with pytest.raises(InvalidInput, match=r"another configuration; differing fields: seed: 0 -> 1"):
+        learn(RunConfig(seed=1, trials=2), tmp_path / "run", progress=False, resume=True)
 
 
 def test_bad_config_is_rejected():
-    with pytest.raises(InvalidInput, match="one entry per stage"):
-        LearnConfig(slots=(1, 5), caps=(30, 4, 1))
     with pytest.raises(InvalidInput, match="exactly one primitive"):
-        LearnConfig(caps=(30, 4, 2))
+        RunConfig(stages=(Stage(1, 30, 3.5), Stage(5, 2, 4.0)))
     with pytest.raises(InvalidInput, match="trials must be a positive integer"):
-        LearnConfig(trials=0)
+        RunConfig(trials=0)
+    with pytest.raises(InvalidInput, match="seed must be an integer >= 0"):
+        RunConfig(seed=-1)
+    with pytest.raises(InvalidInput, match="stage slots must be an integer"):
+        Stage(0, 3, 1.0)
 
 
 def test_read_trials_of_a_folder_without_results_raises(tmp_path):
-    with pytest.raises(InvalidInput, match="not a learn run directory"):
+    with pytest.raises(InvalidInput, match="not a learn run folder"):
         read_trials(tmp_path)
 
 
-def test_a_failing_primitive_is_logged_and_the_run_goes_on(arm, teaching, caplog, monkeypatch):
+def test_a_failing_primitive_is_logged_and_the_run_goes_on(caplog, monkeypatch):
     from viapoint.errors import PlanningError
-    from viapoint.learn import Learner
+    from viapoint.experiments.runs import build
 
-    learner = Learner(arm, teaching, LearnConfig(seed=0, trials=3))
-    real_plan = learner.planner.plan
+    run = build(RunConfig(seed=0, trials=3))
+    planner = run.env.planner
+    real_plan = planner.plan
     calls = {"n": 0}
 
     def flaky(points, times=None, **kw):
@@ -106,10 +108,10 @@ def test_a_failing_primitive_is_logged_and_the_run_goes_on(arm, teaching, caplog
             raise PlanningError("synthetic solver failure", status="Restoration_Failed")
         return real_plan(points, times=times, **kw)
 
-    monkeypatch.setattr(learner.planner, "plan", flaky)
-    with caplog.at_level("WARNING", logger="viapoint.learn"):
-        record = learner.run_trial()
-    assert record["failed"] == [record["primitives"][1]]
+    monkeypatch.setattr(planner, "plan", flaky)
+    with caplog.at_level("WARNING", logger="viapoint.trial"):
+        record = run.learner.step()
+    assert record.failed == (record.primitives[1],)
     assert "synthetic solver failure" in caplog.text
-    assert record["n_primitives"] >= 2 and np.isfinite(record["mean_error_mm"])
-    assert learner.run_trial()["trial"] == 2
+    assert record.n_primitives >= 2 and np.isfinite(record.mean_error_mm)
+    assert run.learner.step().trial == 2

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import viapoint
-from viapoint.arm import MODELS_DIR
+from viapoint.physics.arm import MODELS_DIR
 from viapoint.errors import ModelError
 
 NAMED = {

@@ -1,34 +1,36 @@
-"""The paper's results, reproduced by full default runs (issue 3, items a-e).
+"""The paper's results, reproduced by full default runs (checks a-e of the paper's findings).
 
-Seed 0 runs in the default suite (about 30 s); seeds 1-4 are `slow`.
+Seed 0 runs in the default suite; seeds 1-4 are `slow`.
 """
 
 import pytest
 
-from viapoint.learn import LearnConfig, learn, paper_criteria, read_trials
-from viapoint.letters import letter
+from viapoint.experiments.config import RunConfig
+from viapoint.experiments.runs import learn, read_trials
+from viapoint.experiments.summary import paper_criteria
+from viapoint.experiments.presets import preset
 
 
-def _criteria(arm, seed, tmp_path):
-    config = LearnConfig(seed=seed)
-    learn(arm, letter("a", arm), config, tmp_path / f"seed{seed}", progress=False)
+def _criteria(seed, tmp_path):
+    config = RunConfig(**{**preset("paper").__dict__, "seed": seed})
+    learn(config, tmp_path / f"seed{seed}", progress=False)
     return paper_criteria(read_trials(tmp_path / f"seed{seed}"), config)
 
 
 def _assert_all(c):
     assert c["a_holds"], c  # stage-1 error falls >= 2x in 100 trials and stage 1 is left below threshold
-    assert c["b_holds"], c  # one primitive covers the letter within 500 trials
+    assert c["b_holds"], c  # the run converges to one movement within 500 trials
     assert c["c_holds"], c  # with <= 12 via-points and <= 4 mm mean error
     assert c["d_holds"], c  # via-points needed fall from stage to stage
     assert c["e_holds"], c  # fewer speed minima at the end than at the start
 
 
-def test_default_run_seed_0_reproduces_the_paper(arm, tmp_path):
-    _assert_all(_criteria(arm, 0, tmp_path))
+def test_paper_preset_seed_0_reproduces_the_paper(tmp_path):
+    _assert_all(_criteria(0, tmp_path))
 
 
 @pytest.mark.slow
-def test_default_runs_seeds_1_to_4_reproduce_the_paper_on_at_least_three(arm, tmp_path):
-    results = [_criteria(arm, seed, tmp_path) for seed in (1, 2, 3, 4)]
+def test_paper_preset_seeds_1_to_4_reproduce_the_paper_on_at_least_three(tmp_path):
+    results = [_criteria(seed, tmp_path) for seed in (1, 2, 3, 4)]
     holds = [all(c[k] for k in ("a_holds", "b_holds", "c_holds", "d_holds", "e_holds")) for c in results]
     assert sum(holds) >= 3, results

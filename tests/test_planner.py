@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import viapoint
-from viapoint.planner import Planner
+from viapoint.physics.planner import Planner
 
 
 @pytest.fixture(scope="module")

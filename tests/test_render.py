@@ -5,7 +5,9 @@ import pytest
 
 import viapoint
 from viapoint.errors import InvalidInput
-from viapoint.render import Movement, Writer, keyframe_strip, project, read_video_frames, write_png, write_video
+from helpers import project, read_video_frames
+
+from viapoint.media.render import Movement, Writer, keyframe_strip, write_png, write_video
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +90,7 @@ def test_render_cli_errors_on_a_run_directory_without_results(tmp_path, capsys):
     from viapoint.cli import main
 
     assert main(["render", str(tmp_path), "--out", str(tmp_path / "x.mp4")]) == 2
-    assert "not a learn run directory" in capsys.readouterr().err
+    assert "not a learn run folder" in capsys.readouterr().err
 
 
 def test_render_cli_writes_a_learn_trial_video(tmp_path, capsys):

@@ -39,7 +39,7 @@ def test_execution_is_deterministic(arm, ten_via_run):
 
 
 def test_without_the_off_diagonal_viscosity_the_path_is_missed(arm, ten_via_run, tmp_path):
-    from viapoint.arm import MODELS_DIR
+    from viapoint.physics.arm import MODELS_DIR
 
     text = (MODELS_DIR / "arm.xml").read_text().replace('damping="0.1"', 'damping="0"')
     path = tmp_path / "arm.xml"
@@ -64,5 +64,5 @@ def test_divergent_simulation_raises_simulation_error(arm, ten_via_run):
     import dataclasses
 
     plan, _ = ten_via_run
-    with pytest.raises(SimulationError, match="warned|diverged"):
+    with pytest.raises(SimulationError, match="warned|diverge"):
         viapoint.execute(arm, dataclasses.replace(plan, tau=plan.tau * 1e300))

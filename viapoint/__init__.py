@@ -1,11 +1,22 @@
 """viapoint: learning a handwritten letter through via-points on a physical arm.
 
+The package follows the data of one trial::
+
+    data/        teaching trajectories: letters, recordings, LASA shapes
+    physics/     arm (MJCF), dynamics, planner (CTC), MuJoCo execution
+    learning/    trial environment, stages, agent, learner, Gymnasium env
+    analysis/    movement analysis, greedy via-point extraction
+    experiments/ configuration, run folders, summaries
+    media/       figures and headless video
+
 Public API::
 
     arm = viapoint.load_arm()
     plan = viapoint.plan(arm, points, duration=2.6)
     run = viapoint.execute(arm, plan)
     report = viapoint.compare(plan, run)
+    teaching = viapoint.teaching_trajectory("a", arm)
+    run = viapoint.learn(viapoint.RunConfig(), "runs/a-seed0")
 """
 
 import os
@@ -14,21 +25,25 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from viapoint import errors  # noqa: E402
-from viapoint.arm import Arm, load_arm  # noqa: E402
-from viapoint.check import Comparison, compare  # noqa: E402
-from viapoint.planner import Plan, Planner, SolverInfo, plan  # noqa: E402
-from viapoint.simulate import Execution, execute  # noqa: E402
+from viapoint.analysis.extract import Extraction, extract  # noqa: E402
+from viapoint.data.letters import letter  # noqa: E402
+from viapoint.data.sources import teaching_trajectory  # noqa: E402
+from viapoint.data.trajectory import Trajectory, load_recording  # noqa: E402
+from viapoint.experiments.config import RunConfig, load_config  # noqa: E402
+from viapoint.experiments.runs import learn  # noqa: E402
+from viapoint.learning.agent import AgentParams, PaperAgent, TrialAgent  # noqa: E402
+from viapoint.learning.learner import Learner  # noqa: E402
+from viapoint.learning.stages import Stage  # noqa: E402
+from viapoint.learning.trial import TrialEnv, TrialRecord  # noqa: E402
+from viapoint.physics.arm import Arm, load_arm  # noqa: E402
+from viapoint.physics.check import Comparison, compare  # noqa: E402
+from viapoint.physics.planner import Planner, plan  # noqa: E402
+from viapoint.physics.plans import Plan, SolverInfo  # noqa: E402
+from viapoint.physics.simulate import Execution, Simulator, execute  # noqa: E402
 
 __all__ = [
-    "Arm",
-    "Comparison",
-    "Execution",
-    "Plan",
-    "Planner",
-    "SolverInfo",
-    "compare",
-    "errors",
-    "execute",
-    "load_arm",
-    "plan",
+    "AgentParams", "Arm", "Comparison", "Execution", "Extraction", "Learner", "PaperAgent", "Plan", "Planner",
+    "RunConfig", "Simulator", "SolverInfo", "Stage", "Trajectory", "TrialAgent", "TrialEnv", "TrialRecord",
+    "compare", "errors", "execute", "extract", "learn", "letter", "load_arm", "load_config", "load_recording",
+    "plan", "teaching_trajectory",
 ]

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from viapoint.interp import interp_columns
-from viapoint.planner import Plan
-from viapoint.simulate import Execution
+from viapoint.physics.plans import Plan
+from viapoint.physics.simulate import Execution
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,6 +1,7 @@
-"""Analytic two-link dynamics in casadi, built from an :class:`~viapoint.arm.Arm`.
+"""Analytic two-link dynamics in casadi, built from an :class:`~viapoint.physics.arm.Arm`.
 
-Commanded torque (minimum commanded torque change model, MODEL.md section 3):
+Commanded torque of the minimum commanded torque change model, in which the
+muscles' viscoelasticity belongs to the arm:
 ``tau_c = M(q) qdd + h(q, qd) + B qd + K (q - q_rest)``. MuJoCo applies
 ``tau_c`` through the motors and ``-B qd - K (q - q_rest)`` through joint and
 tendon viscoelasticity, so both sides use the same numbers.
@@ -11,7 +12,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from viapoint.arm import Arm
+from viapoint.physics.arm import Arm, link_components
 
 
 class Dynamics:
@@ -54,10 +55,8 @@ class Dynamics:
         self.passive = ca.Function("passive", [q, qd], [passive])
         self.torque = ca.Function("torque", [q, qd, qdd], [mass @ qdd + bias - passive])
         self.accel = ca.Function("accel", [q, qd, tau], [ca.solve(mass, tau - bias + passive)])
-        q12 = q[0] + q[1]
-        self.pen = ca.Function(
-            "pen", [q], [ca.vertcat(l1 * ca.cos(q[0]) + l2 * ca.cos(q12), l1 * ca.sin(q[0]) + l2 * ca.sin(q12))]
-        )
+        (x1, y1), (x2, y2) = link_components(arm.lengths, q[0], q[0] + q[1], ca.cos, ca.sin)
+        self.pen = ca.Function("pen", [q], [ca.vertcat(x1 + x2, y1 + y2)])
 
     def torque_np(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Commanded torque (n, 2) along a motion given as (n, 2) arrays."""

@@ -15,10 +15,10 @@ import time
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
-from viapoint.arm import Arm
-from viapoint.dynamics import Dynamics
 from viapoint.errors import Unreachable
-from viapoint.planner import Plan, SolverInfo
+from viapoint.physics.arm import Arm
+from viapoint.physics.dynamics import Dynamics
+from viapoint.physics.plans import Plan, SolverInfo
 
 KINEMATIC_CRITERIA = ("hand_jerk", "angle_jerk")
 
@@ -27,21 +27,6 @@ def min_jerk_spline(times: np.ndarray, values: np.ndarray):
     """The minimum-jerk interpolant of ``values`` (m, d) at ``times`` (m,), at rest at both ends."""
     rest = [(1, np.zeros(values.shape[1])), (2, np.zeros(values.shape[1]))]
     return make_interp_spline(times, values, k=5, bc_type=(rest, rest))
-
-
-def _joint_rates(arm: Arm, q: np.ndarray, vel: np.ndarray, acc: np.ndarray):
-    """Exact joint velocity and acceleration (n, 2) of a hand path: J qd = v, J qdd = a - Jdot qd."""
-    l1, l2 = arm.lengths
-    s1, c1 = np.sin(q[:, 0]), np.cos(q[:, 0])
-    s12, c12 = np.sin(q[:, 0] + q[:, 1]), np.cos(q[:, 0] + q[:, 1])
-    J = np.empty((len(q), 2, 2))
-    J[:, 0, 0], J[:, 0, 1] = -l1 * s1 - l2 * s12, -l2 * s12
-    J[:, 1, 0], J[:, 1, 1] = l1 * c1 + l2 * c12, l2 * c12
-    qd = np.linalg.solve(J, vel[..., None])[..., 0]
-    w1, w12 = qd[:, 0], qd[:, 0] + qd[:, 1]
-    jdot_qd = np.stack([-l1 * c1 * w1**2 - l2 * c12 * w12**2, -l1 * s1 * w1**2 - l2 * s12 * w12**2], axis=-1)
-    qdd = np.linalg.solve(J, (acc - jdot_qd)[..., None])[..., 0]
-    return qd, qdd
 
 
 def kinematic_plan(arm: Arm, points: np.ndarray, times: np.ndarray, criterion: str, dyn: Dynamics) -> Plan:
@@ -56,7 +41,7 @@ def kinematic_plan(arm: Arm, points: np.ndarray, times: np.ndarray, criterion: s
             q = arm.inverse_kinematics(pen)
         except Unreachable as exc:
             raise Unreachable(f"the minimum hand jerk path leaves the workspace: {exc}") from None
-        qd, qdd = _joint_rates(arm, q, vel, acc)
+        qd, qdd = arm.joint_rates(q, vel, acc)
         jerk = spline(t, 3)
     else:
         q_pts = arm.inverse_kinematics(points)

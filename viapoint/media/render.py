@@ -10,6 +10,7 @@ chose a backend.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import shutil
 from pathlib import Path
@@ -17,9 +18,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from viapoint.arm import MODELS_DIR, Arm, load_arm
 from viapoint.errors import InvalidInput, RenderError
 from viapoint.interp import interp_columns
+from viapoint.physics.arm import MODELS_DIR, Arm, load_arm
 
 SCENE = MODELS_DIR / "scene.xml"
 CAMERAS = ("top", "oblique")
@@ -31,6 +32,10 @@ INK_Z = 0.0
 #: Opacity of the arm's geoms, so the ink under the forearm stays visible.
 ARM_ALPHA = 0.45
 MAX_INK_SEGMENTS = 400
+#: Smallest frame side [pixels] worth rendering.
+MIN_SIZE = 16
+#: Most frames one video may hold (about 11 minutes at 30 frames/s, 9 GB of 640x480 frames).
+MAX_FRAMES = 20_000
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -42,6 +47,8 @@ class Movement:
         teaching: (K, 2) teaching trajectory [m] or None.
         via: (v, 2) via-points [m] (empty allowed).
         caption: text drawn on every frame.
+        pen_down: (n,) False where the pen is lifted (no ink); None: always down.
+        teaching_down: (K,) the same for the teaching trajectory.
     """
 
     t: np.ndarray
@@ -50,6 +57,8 @@ class Movement:
     teaching: np.ndarray | None = None
     via: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))
     caption: str = ""
+    pen_down: np.ndarray | None = None
+    teaching_down: np.ndarray | None = None
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -71,16 +80,24 @@ def scene_arm() -> Arm:
 class Writer:
     """Renders frames of :class:`Movement`s with one offscreen renderer.
 
+    The writer draws on its own copy of the arm's model (it makes the arm
+    translucent), so the arm it was given is left as it was.
     Raises InvalidInput for an unknown camera or a size over the offscreen buffer.
     """
 
     def __init__(self, arm: Arm | None = None, size: tuple[int, int] = (640, 480), camera: str = "top"):
-        self.arm = arm if arm is not None else scene_arm()
-        model = self.arm.model
+        import copy
+
+        arm = arm if arm is not None else scene_arm()
+        self.model = copy.deepcopy(arm.model)
+        self.arm = arm
+        model = self.model
         if camera not in CAMERAS or mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
             raise InvalidInput(f"unknown camera {camera!r}; choose one of {CAMERAS}")
         w, h = size
         bw, bh = model.vis.global_.offwidth, model.vis.global_.offheight
+        if w < MIN_SIZE or h < MIN_SIZE:
+            raise InvalidInput(f"size {w}x{h} is too small; frames are at least {MIN_SIZE}x{MIN_SIZE}")
         if w > bw or h > bh:
             raise InvalidInput(f"size {w}x{h} is larger than the offscreen buffer {bw}x{bh} of {self.arm.path.name}")
         self.size, self.camera = (w, h), camera
@@ -117,7 +134,7 @@ class Writer:
 
     def frame(self, movement: Movement, t: float) -> np.ndarray:
         """One (h, w, 3) uint8 frame of ``movement`` at time ``t`` [s]."""
-        model, data = self.arm.model, self.data
+        model, data = self.model, self.data
         data.qpos[:] = interp_columns(t, movement.t, movement.q)
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
@@ -125,12 +142,18 @@ class Writer:
             self._z = float(data.site("pen").xpos[2]) + INK_Z
         self.renderer.update_scene(data, camera=self.camera)
         if movement.teaching is not None:
-            self._add_lines(movement.teaching, TEACH_RGBA, 2.0)
-        drawn = movement.pen[movement.t <= t]
-        if len(drawn) > MAX_INK_SEGMENTS:
-            drawn = drawn[np.linspace(0, len(drawn) - 1, MAX_INK_SEGMENTS + 1).round().astype(int)]
-        if len(drawn) > 1:
-            self._add_lines(drawn, INK_RGBA, 4.0)
+            for part in _down_parts(movement.teaching, movement.teaching_down):
+                self._add_lines(part, TEACH_RGBA, 2.0)
+        shown = movement.t <= t
+        down = movement.pen_down[shown] if movement.pen_down is not None else None
+        parts = _down_parts(movement.pen[shown], down)
+        total = sum(len(p) for p in parts)
+        for part in parts:
+            if total > MAX_INK_SEGMENTS:  # thin the ink evenly so it fits the scene's geom budget
+                keep = max(2, int(round(len(part) * MAX_INK_SEGMENTS / total)))
+                part = part[np.linspace(0, len(part) - 1, keep).round().astype(int)]
+            if len(part) > 1:
+                self._add_lines(part, INK_RGBA, 4.0)
         if len(movement.via):
             self._add_spheres(movement.via, VIA_RGBA, 0.003)
         image = self.renderer.render()
@@ -143,14 +166,34 @@ class Writer:
 
         ``hold`` seconds of video show the finished movement at the end.
         """
-        if not (fps > 0 and speed > 0 and hold >= 0):
-            raise InvalidInput(f"fps and speed must be positive and hold non-negative, got {fps}, {speed}, {hold}")
+        if not (hold >= 0):
+            raise InvalidInput(f"hold must be non-negative, got {hold}")
         duration = float(movement.t[-1] - movement.t[0])
+        check_frame_count([duration], fps, speed, hold)
         n = int(np.floor(duration / speed * fps + 1e-9)) + 1
         times = movement.t[0] + np.arange(n) * speed / fps
         out = [self.frame(movement, t) for t in times]
         out += [out[-1]] * int(round(hold * fps))
         return out
+
+
+def check_frame_count(durations: list[float], fps: float, speed: float, hold: float) -> int:
+    """The frames of clips of ``durations`` [s]; raises InvalidInput before any work if they exceed ``MAX_FRAMES``."""
+    if not (np.isfinite(fps) and fps > 0 and np.isfinite(speed) and speed > 0):
+        raise InvalidInput(f"fps and speed must be positive and finite, got {fps} and {speed}")
+    total = sum(math.floor(d / speed * fps + 1e-9) + 1 + round(hold * fps) for d in durations)
+    if total > MAX_FRAMES:
+        raise InvalidInput(f"{total} frames at {fps} fps and speed {speed} exceed the limit of {MAX_FRAMES}; "
+                           "lower --fps or raise --speed")
+    return int(total)
+
+
+def _down_parts(pen: np.ndarray, down: np.ndarray | None) -> list[np.ndarray]:
+    """The pen-down runs of a path (all of it when ``down`` is None)."""
+    if down is None:
+        return [pen]
+    edges = np.flatnonzero(np.diff(np.r_[0, np.asarray(down, dtype=int), 0]))
+    return [pen[a:b] for a, b in zip(edges[::2], edges[1::2])]
 
 
 def caption(image: np.ndarray, text: str) -> np.ndarray:
@@ -220,16 +263,6 @@ def write_video(frames: list[np.ndarray], path: Path, fps: float = 30.0) -> Path
     return path
 
 
-def read_video_frames(path: Path) -> list[np.ndarray]:
-    """Decode a video with imageio-ffmpeg (mediapy.read_video fails with its binary)."""
-    import imageio_ffmpeg
-
-    reader = imageio_ffmpeg.read_frames(str(path))
-    meta = next(reader)
-    w, h = meta["size"]
-    return [np.frombuffer(f, np.uint8).reshape(h, w, 3) for f in reader]
-
-
 def keyframe_strip(writer: Writer, movement: Movement, count: int = 6) -> np.ndarray:
     """``count`` frames of ``movement`` side by side, (h, count * w, 3)."""
     times = np.linspace(movement.t[0], movement.t[-1], count)
@@ -250,35 +283,20 @@ def write_png(image: np.ndarray, path: Path) -> Path:
     return path
 
 
-def project(writer: Writer, points: np.ndarray) -> np.ndarray:
-    """Pixel coordinates (n, 2) (column, row) of plane points (n, 2) [m] in ``writer``'s camera."""
-    model, data = writer.arm.model, writer.data
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_camlight(model, data)
-    cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, writer.camera)
-    pos, rot = data.cam_xpos[cam], data.cam_xmat[cam].reshape(3, 3)
-    w, h = writer.size
-    f = 0.5 * h / np.tan(np.deg2rad(model.cam_fovy[cam]) / 2)
-    z = writer._z if writer._z is not None else 0.0
-    rel = (np.hstack([points, np.full((len(points), 1), z)]) - pos) @ rot  # camera frame, looking along -z
-    return np.stack([w / 2 + f * rel[:, 0] / -rel[:, 2], h / 2 - f * rel[:, 1] / -rel[:, 2]], axis=-1)
-
-
-def trial_movement(learner, record: dict, caption_text: str | None = None) -> Movement:
-    """The :class:`Movement` of a recorded learn trial (re-planned and re-executed, deterministic)."""
-    from viapoint.figures import trial_motion
-
-    t, q, pen, via = trial_motion(learner, record)
-    T = learner.teaching
+def trial_movement(env, record, caption_text: str | None = None) -> Movement:
+    """The :class:`Movement` of a recorded learn trial, replayed on its trial environment (deterministic)."""
+    motion = env.replay(record)
+    T = env.teaching
     if caption_text is None:
         caption_text = (
-            f"trial {record['trial']}  stage {record['stage']} ({record['slots']} via/primitive)\n"
-            f"{record['n_primitives']} primitives, {record['n_via']} via-points, error {record['mean_error_mm']:.2f} mm"
+            f"trial {record.trial}  stage {record.stage} ({record.slots} via/primitive)\n"
+            f"{record.n_primitives} primitives, {record.n_via} via-points, error {record.mean_error_mm:.2f} mm"
         )
-    return Movement(t=t, q=q, pen=pen, teaching=T.pen, via=T.pen[via], caption=caption_text)
+    return Movement(t=motion.t, q=motion.q, pen=motion.pen, teaching=T.pen, via=T.pen[motion.via],
+                    caption=caption_text, pen_down=motion.pen_down, teaching_down=T.pen_down)
 
 
-def pick_trial(records: list[dict], which: str) -> dict:
+def pick_trial(records: list, which: str):
     """'first', 'last' or a trial number -> that record; raises InvalidInput."""
     if which == "first":
         return records[0]
@@ -289,18 +307,18 @@ def pick_trial(records: list[dict], which: str) -> dict:
     except ValueError:
         raise InvalidInput(f"--trial must be first, last or a number, got {which!r}") from None
     for r in records:
-        if r["trial"] == n:
+        if r.trial == n:
             return r
-    raise InvalidInput(f"trial {n} is not in this run (trials {records[0]['trial']}..{records[-1]['trial']})")
+    raise InvalidInput(f"trial {n} is not in this run (trials {records[0].trial}..{records[-1].trial})")
 
 
-def montage_records(records: list[dict]) -> list[tuple[str, dict]]:
+def montage_records(records: list) -> list[tuple[str, object]]:
     """The story of Figs. 8-9: first trial, end of stage 1, end of each later stage, final."""
     picks = [("first trial", records[0])]
-    stages = sorted({r["stage"] for r in records})
+    stages = sorted({r.stage for r in records})
     for s in stages:
-        last = [r for r in records if r["stage"] == s][-1]
-        label = "end of stage 1 (point-to-point)" if s == 1 else f"end of stage {s} ({last['slots']} via/primitive)"
+        last = [r for r in records if r.stage == s][-1]
+        label = "end of stage 1 (point-to-point)" if s == 1 else f"end of stage {s} ({last.slots} via/primitive)"
         if last is records[-1]:
             label = "final movement"
         picks.append((label, last))

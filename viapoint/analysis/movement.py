@@ -8,11 +8,11 @@ normalized time/speed profiles (Fig. 3).
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 from scipy.signal import butter, filtfilt, find_peaks
 
+from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
 from viapoint.interp import interp_columns
 
@@ -23,6 +23,8 @@ ORDER = 4
 MIN_PROMINENCE = 0.05
 #: The movement spans the samples faster than this fraction of the peak speed.
 MOVING_FRACTION = 0.1
+#: Working memory of one chunk of :func:`shape_error` [bytes].
+SHAPE_ERROR_CHUNK_BYTES = 64 * 2**20
 
 
 def zero_phase_lowpass(x: np.ndarray, fs: float, cutoff: float = CUTOFF_HZ, order: int = ORDER) -> np.ndarray:
@@ -77,13 +79,20 @@ def time_aligned_error(t: np.ndarray, pen: np.ndarray, teach_t: np.ndarray, teac
 
 
 def shape_error(pen: np.ndarray, teach_pen: np.ndarray) -> np.ndarray:
-    """Distance (n,) [m] from each point to the nearest point of the teaching polyline."""
+    """Distance (n,) [m] from each point to the nearest point of the teaching polyline.
+
+    Computed in chunks of points, so memory stays bounded for long recordings.
+    """
     a, b = teach_pen[:-1], teach_pen[1:]
     ab = b - a
     length2 = np.maximum((ab**2).sum(axis=1), 1e-30)
-    s = np.clip(((pen[:, None, :] - a[None]) * ab[None]).sum(axis=2) / length2[None], 0.0, 1.0)
-    nearest = a[None] + s[..., None] * ab[None]
-    return np.linalg.norm(pen[:, None, :] - nearest, axis=2).min(axis=1)
+    out = np.empty(len(pen))
+    chunk = max(1, SHAPE_ERROR_CHUNK_BYTES // (8 * 6 * max(1, len(a))))
+    for i in range(0, len(pen), chunk):
+        p = pen[i : i + chunk, None, :]
+        s = np.clip(((p - a[None]) * ab[None]).sum(axis=2) / length2[None], 0.0, 1.0)
+        out[i : i + chunk] = np.linalg.norm(p - (a[None] + s[..., None] * ab[None]), axis=2).min(axis=1)
+    return out
 
 
 def normalized_profile(t: np.ndarray, pen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -92,93 +101,36 @@ def normalized_profile(t: np.ndarray, pen: np.ndarray) -> tuple[np.ndarray, np.n
     return (t - t[0]) / (t[-1] - t[0]), speed / speed.max()
 
 
-@dataclasses.dataclass(frozen=True, eq=False)
-class Recording:
-    """A pen recording: t (n,) [s], pen (n, 2) [m], and its name."""
-
-    t: np.ndarray
-    pen: np.ndarray
-    name: str
-
-
-def load_recording(path: str | Path) -> Recording:
-    """A CSV of ``t,x,y`` (metres, seconds; one header line allowed), checked."""
-    path = Path(path)
-    if not path.is_file():
-        raise InvalidInput(f"recording not found: {path}")
-    lines = path.read_text().splitlines()
-    skip = 0
-    if lines:
-        try:
-            [float(v) for v in lines[0].split(",")]
-        except ValueError:
-            skip = 1
-    try:
-        data = np.genfromtxt(path, delimiter=",", skip_header=skip, ndmin=2)
-    except ValueError as exc:
-        raise InvalidInput(f"{path}: not a CSV of t,x,y: {exc}") from None
-    if data.ndim != 2 or data.shape[1] != 3:
-        raise InvalidInput(f"{path}: expected 3 columns t,x,y, got shape {data.shape}")
-    bad = ~np.isfinite(data).all(axis=1)
-    if bad.any():
-        rows = np.flatnonzero(bad)
-        raise InvalidInput(f"{path}: NaN gap at rows {rows[0]}..{rows[-1]} ({len(rows)} rows); fill or cut it first")
-    t = data[:, 0]
-    dt = np.diff(t)
-    if np.any(dt == 0):
-        i = int(np.flatnonzero(dt == 0)[0])
-        raise InvalidInput(f"{path}: duplicate time stamp {t[i]} at rows {i} and {i + 1}")
-    if np.any(dt < 0):
-        i = int(np.flatnonzero(dt < 0)[0])
-        raise InvalidInput(f"{path}: time stamps go back at row {i + 1}: {t[i + 1]} after {t[i]}")
-    return Recording(t=t, pen=data[:, 1:], name=path.name)
-
-
 @dataclasses.dataclass(frozen=True)
 class TrialAnalysis:
-    """Numbers of one analysed trial (errors in mm)."""
+    """Numbers of one analysed trial (errors in mm, None without a teaching trajectory)."""
 
     name: str
     duration_s: float
     minima: int
-    time_aligned_error_mm: float
-    shape_error_mm: float
+    peak_speed_m_s: float
+    time_aligned_error_mm: float | None
+    shape_error_mm: float | None
 
 
-def analyze(rec: Recording, teach_t: np.ndarray, teach_pen: np.ndarray, cutoff: float = CUTOFF_HZ):
-    """Filter a recording and measure it: returns (TrialAnalysis, filtered pen (n, 2), minima indices)."""
+def analyze(rec: Trajectory, teaching: Trajectory | None = None, cutoff: float = CUTOFF_HZ):
+    """Filter a recording and measure it: returns (TrialAnalysis, filtered pen (n, 2), minima indices).
+
+    With ``teaching`` the recording is also compared with it, time-aligned and by shape.
+    """
     fs = 1.0 / np.median(np.diff(rec.t))
     pen = zero_phase_lowpass(rec.pen, fs, cutoff)
     minima = speed_minima(rec.t, pen)
+    aligned = shape = None
+    if teaching is not None:
+        aligned = float(time_aligned_error(rec.t, pen, teaching.t, teaching.pen).mean() * 1e3)
+        shape = float(shape_error(pen, teaching.pen).mean() * 1e3)
     result = TrialAnalysis(
         name=rec.name,
         duration_s=float(rec.t[-1] - rec.t[0]),
         minima=int(len(minima)),
-        time_aligned_error_mm=float(time_aligned_error(rec.t, pen, teach_t, teach_pen).mean() * 1e3),
-        shape_error_mm=float(shape_error(pen, teach_pen).mean() * 1e3),
+        peak_speed_m_s=float(tangential_speed(rec.t, pen).max()),
+        time_aligned_error_mm=aligned,
+        shape_error_mm=shape,
     )
     return result, pen, minima
-
-
-def min_jerk_strokes(
-    displacements: np.ndarray, duration: float, onset_step: float, fs: float = 250.0, noise_m: float = 0.0,
-    rng: np.random.Generator | None = None, rest: float = 0.3,
-) -> Recording:
-    """A synthetic recording: a sum of minimum-jerk strokes (Flash & Henis superposition).
-
-    Stroke i moves the pen by ``displacements[i]`` (s, 2) [m] over ``duration`` s,
-    starting at ``rest + i * onset_step`` s, with the pen at rest for ``rest`` s
-    before and after; ``noise_m`` adds white position noise drawn from ``rng``.
-    """
-    displacements = np.asarray(displacements, dtype=float)
-    total = (len(displacements) - 1) * onset_step + duration + 2 * rest
-    t = np.arange(0.0, total + 0.5 / fs, 1.0 / fs)
-    pen = np.zeros((len(t), 2))
-    for i, d in enumerate(displacements):
-        s = np.clip((t - rest - i * onset_step) / duration, 0.0, 1.0)
-        pen += np.outer(10 * s**3 - 15 * s**4 + 6 * s**5, d)
-    if noise_m:
-        if rng is None:
-            raise InvalidInput("noise needs a numpy.random.Generator for reproducibility")
-        pen = pen + rng.normal(0.0, noise_m, pen.shape)
-    return Recording(t=t, pen=pen, name="synthetic")

@@ -8,6 +8,7 @@ and MuJoCo's simulation share one source of truth.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 from pathlib import Path
 
 import mujoco
@@ -15,7 +16,7 @@ import numpy as np
 
 from viapoint.errors import InvalidInput, ModelError, Unreachable
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
 DEFAULT_MODEL = MODELS_DIR / "arm.xml"
 JOINTS = ("shoulder", "elbow")
 #: Distance [m] a pen target must keep from the inner and outer reach limits.
@@ -56,8 +57,6 @@ class Arm:
     home: np.ndarray
     timestep: float
     elbow_sign: float
-    #: Caches owned by this arm (planners keyed by criterion); not arm parameters.
-    cache: dict = dataclasses.field(default_factory=dict, repr=False, compare=False)
 
     @property
     def reach(self) -> tuple[float, float]:
@@ -65,15 +64,29 @@ class Arm:
         l1, l2 = self.lengths
         return abs(l1 - l2) + REACH_MARGIN, l1 + l2 - REACH_MARGIN
 
+    def link_vectors(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Upper-arm and forearm-to-pen vectors (..., 2) [m] of joint angles ``q`` (..., 2) [rad]."""
+        q = np.asarray(q, dtype=float)
+        upper, fore = link_components(self.lengths, q[..., 0], q[..., 0] + q[..., 1], np.cos, np.sin)
+        return np.stack(upper, axis=-1), np.stack(fore, axis=-1)
+
     def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
         """Pen position of joint angles ``q`` (..., 2) [rad] -> (..., 2) [m]."""
-        q = np.asarray(q, dtype=float)
-        l1, l2 = self.lengths
-        q12 = q[..., 0] + q[..., 1]
-        return np.stack(
-            [l1 * np.cos(q[..., 0]) + l2 * np.cos(q12), l1 * np.sin(q[..., 0]) + l2 * np.sin(q12)],
-            axis=-1,
-        )
+        upper, fore = self.link_vectors(q)
+        return upper + fore
+
+    def joint_rates(self, q: np.ndarray, vel: np.ndarray, acc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Joint velocity and acceleration (n, 2) of a pen path with velocity ``vel`` and acceleration ``acc`` (n, 2).
+
+        Solves J qd = v and J qdd = a - dJ/dt qd exactly, J the pen Jacobian at ``q`` (n, 2).
+        """
+        upper, fore = self.link_vectors(q)
+        perp = lambda v: np.stack([-v[..., 1], v[..., 0]], axis=-1)  # d/dtheta of a rotating vector
+        J = np.stack([perp(upper + fore), perp(fore)], axis=-1)
+        qd = np.linalg.solve(J, vel[..., None])[..., 0]
+        centripetal = -(upper * qd[:, :1] ** 2 + fore * (qd[:, :1] + qd[:, 1:]) ** 2)
+        qdd = np.linalg.solve(J, (acc - centripetal)[..., None])[..., 0]
+        return qd, qdd
 
     def check_reachable(self, points: np.ndarray, what: str = "point") -> np.ndarray:
         """Return ``points`` (m, 2) as floats, or raise naming the first bad one."""
@@ -110,10 +123,27 @@ class Arm:
         q1 = self.home[0] + (q1 - self.home[0] + np.pi) % (2 * np.pi) - np.pi
         return np.stack([q1, q2], axis=-1)
 
+    def fingerprint(self) -> str:
+        """SHA-256 of the compiled model (MuJoCo's binary MJB form): equal models, equal prints."""
+        buffer = np.zeros(mujoco.mj_sizeModel(self.model), dtype=np.uint8)
+        mujoco.mj_saveModel(self.model, None, buffer)
+        return hashlib.sha256(buffer.tobytes()).hexdigest()
+
     @property
     def home_pen(self) -> np.ndarray:
         """(2,) pen position of the home posture [m]: the writing area's centre."""
         return self.forward_kinematics(self.home)
+
+
+def link_components(lengths, q1, q12, cos, sin):
+    """((x1, y1), (x2, y2)): the upper-arm and forearm-to-pen vectors for shoulder angle ``q1``
+    and absolute forearm angle ``q12``.
+
+    ``cos``/``sin`` are numpy's or casadi's, so the numeric and the symbolic
+    kinematics are one formula.
+    """
+    l1, l2 = lengths
+    return (l1 * cos(q1), l1 * sin(q1)), (l2 * cos(q12), l2 * sin(q12))
 
 
 def _name_id(model: mujoco.MjModel, objtype: mujoco.mjtObj, name: str, path: Path) -> int:

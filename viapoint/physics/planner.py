@@ -11,118 +11,30 @@ changes its parameters (points, segment durations) and bounds.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
-import os
 import shutil
-import subprocess
-import tempfile
 import time
 import warnings
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from viapoint.arm import Arm
-from viapoint.dynamics import Dynamics
 from viapoint.errors import InvalidInput, PlanningError
+from viapoint.physics.arm import Arm
+from viapoint.physics.dynamics import Dynamics
+from viapoint.physics.jerk import kinematic_plan
+from viapoint.physics.nlp_cache import compiled_library
+from viapoint.physics.plans import Plan, SolverInfo
 
 CRITERIA = ("ctc", "tc", "hand_jerk", "angle_jerk")
-#: Criteria solved as an optimal-control problem (the others are closed-form, see viapoint.jerk).
+#: Criteria solved as an optimal-control problem (the others are closed-form, see viapoint.physics.jerk).
 OPTIMAL_CONTROL = ("ctc", "tc")
 #: Default grid intervals per movement; each segment gets at least MIN_INTERVALS.
 DEFAULT_INTERVALS = 100
 MIN_INTERVALS = 8
-#: Compiler flags for the NLP's C code (measured: -O1 compiles in 2-3 s; -O3 is no faster).
-JIT_FLAGS = "-O1 -fPIC -shared"
 #: With free times a segment keeps at least this fraction of an equal share.
 MIN_SEGMENT_FRACTION = 0.2
-
-
-@dataclasses.dataclass(frozen=True)
-class SolverInfo:
-    """How the solver ended: IPOPT's return status, iterations, wall seconds."""
-
-    status: str
-    iterations: int
-    seconds: float
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Plan:
-    """A planned movement on the solver grid of n nodes.
-
-    Attributes:
-        t: (n,) time [s], starting at 0.
-        q, qd, qdd: (n, 2) joint angle [rad], velocity, acceleration.
-        tau: (n, 2) commanded torque [N m], linear between nodes (ctc).
-        pen: (n, 2) pen position [m].
-        points: (m, 2) start, via-points and end [m].
-        pass_times: (m,) times the pen passes ``points`` [s].
-        pass_nodes: (m,) node index of each pass.
-        cost: the criterion's objective, J of eq. (4) for "ctc" [N^2 m^2 s^-1].
-        criterion: "ctc" or "tc".
-        solver: :class:`SolverInfo`.
-    """
-
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    tau: np.ndarray
-    pen: np.ndarray
-    points: np.ndarray
-    pass_times: np.ndarray
-    pass_nodes: np.ndarray
-    cost: float
-    criterion: str
-    solver: SolverInfo
-
-    @property
-    def duration(self) -> float:
-        return float(self.t[-1])
-
-
-def jit_cache_dir() -> Path:
-    """Where compiled NLPs are kept: $VIAPOINT_CACHE, else ~/.cache/viapoint/jit."""
-    root = os.environ.get("VIAPOINT_CACHE") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "viapoint"
-    return Path(root) / "jit"
-
-
-def _compiled(solver) -> str:
-    """Path of a shared library with ``solver``'s NLP functions, compiled once per distinct C source.
-
-    casadi's code generator writes only into the working directory, so it
-    runs inside a private temporary folder of the cache.
-    """
-    cache = jit_cache_dir()
-    try:
-        cache.mkdir(parents=True, exist_ok=True)
-    except OSError:  # a read-only home: keep the cache for this machine's session only
-        cache = Path(tempfile.gettempdir()) / "viapoint-jit"
-        cache.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=cache) as tmp:
-        cwd = os.getcwd()
-        os.chdir(tmp)
-        try:
-            solver.generate_dependencies("nlp.c")
-        finally:
-            os.chdir(cwd)
-        source = Path(tmp, "nlp.c").read_bytes()
-        digest = hashlib.sha256(source + JIT_FLAGS.encode()).hexdigest()[:20]
-        library = cache / f"nlp_{digest}.so"
-        if not library.is_file():
-            compiler = shutil.which("gcc") or shutil.which("cc")
-            built = Path(tmp, "nlp.so")
-            result = subprocess.run(
-                [compiler, *JIT_FLAGS.split(), Path(tmp, "nlp.c"), "-o", built], capture_output=True, text=True
-            )
-            if result.returncode != 0:
-                raise PlanningError(f"compiling the NLP failed: {result.stderr[-500:]}", status="compile_failed")
-            os.replace(built, library)  # atomic: a concurrent process sees all or nothing
-    return str(library)
 
 
 class _Problem:
@@ -177,7 +89,7 @@ class _Problem:
             "ipopt.max_iter": max_iter,
         }
         if jit:  # about 2x faster per solve; the compiled code is cached on disk
-            self.solver = ca.nlpsol("ctc", "ipopt", _compiled(ca.nlpsol("ctc", "ipopt", nlp, opts)), opts)
+            self.solver = ca.nlpsol("ctc", "ipopt", compiled_library(ca.nlpsol("ctc", "ipopt", nlp, opts)), opts)
         else:
             self.solver = ca.nlpsol("ctc", "ipopt", nlp, {**opts, "expand": True})
 
@@ -265,8 +177,6 @@ class Planner:
         """Plan through ``points`` (m, 2) [m]; see :func:`viapoint.plan`."""
         points, times = self._check(points, times, duration, free_times)
         if self.criterion not in OPTIMAL_CONTROL:
-            from viapoint.jerk import kinematic_plan
-
             if free_times:
                 raise InvalidInput(f"free_times is available for {OPTIMAL_CONTROL}, not for {self.criterion!r}")
             return kinematic_plan(self.arm, points, times, self.criterion, self.dyn)
@@ -370,16 +280,12 @@ class Planner:
         )
 
 
-def planner_for(arm: Arm, criterion: str = "ctc") -> Planner:
-    """The :class:`Planner` cached on ``arm`` for ``criterion``."""
-    cache = arm.cache.setdefault("planners", {})
-    if criterion not in cache:
-        cache[criterion] = Planner(arm, criterion)
-    return cache[criterion]
-
-
 def plan(arm: Arm, points, times=None, duration=None, free_times: bool = False, criterion: str = "ctc") -> Plan:
-    """Plan a movement of the pen through ``points``.
+    """Plan one movement of the pen through ``points``.
+
+    A convenience that builds a :class:`Planner` for this call; to plan many
+    movements, hold a :class:`Planner` and call its ``plan``, which builds each
+    problem structure once.
 
     Args:
         arm: from :func:`viapoint.load_arm`.
@@ -395,4 +301,4 @@ def plan(arm: Arm, points, times=None, duration=None, free_times: bool = False, 
         InvalidInput, Unreachable: before solving, naming the bad value.
         PlanningError: the solver did not converge (``.status`` holds why).
     """
-    return planner_for(arm, criterion).plan(points, times=times, duration=duration, free_times=free_times)
+    return Planner(arm, criterion).plan(points, times=times, duration=duration, free_times=free_times)

@@ -8,12 +8,14 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from viapoint.arm import Arm
 from viapoint.errors import InvalidInput, SimulationError
 from viapoint.interp import interp_columns
-from viapoint.planner import Plan
+from viapoint.physics.arm import Arm
+from viapoint.physics.plans import Plan
 
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+#: MuJoCo treats larger controls as a diverged simulation (its mjMAXVAL).
+MAX_CTRL = 1e10
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -41,11 +43,16 @@ class Execution:
         return interp_columns(times, self.t, self.pen)
 
 
-def _data(arm: Arm) -> mujoco.MjData:
-    data = arm.cache.get("mjdata")
-    if data is None:
-        data = arm.cache["mjdata"] = mujoco.MjData(arm.model)
-    return data
+class Simulator:
+    """Executes plans on one arm; owns the ``MjData`` it simulates in."""
+
+    def __init__(self, arm: Arm):
+        self.arm = arm
+        self.data = mujoco.MjData(arm.model)
+
+    def execute(self, plan: Plan, inverse: bool = True) -> Execution:
+        """See :func:`execute`."""
+        return _execute(self.arm, self.data, plan, inverse)
 
 
 def execute(arm: Arm, plan: Plan, inverse: bool = True) -> Execution:
@@ -59,14 +66,23 @@ def execute(arm: Arm, plan: Plan, inverse: bool = True) -> Execution:
         InvalidInput: the plan holds non-finite values.
         SimulationError: MuJoCo warned or the state diverged.
     """
+    return _execute(arm, mujoco.MjData(arm.model), plan, inverse)
+
+
+def _execute(arm: Arm, data: mujoco.MjData, plan: Plan, inverse: bool) -> Execution:
+    if not isinstance(plan, Plan):
+        raise InvalidInput(f"execute needs a Plan, got {type(plan).__name__}")
     for name in ("t", "q", "qd", "tau"):
         if not np.isfinite(getattr(plan, name)).all():
             raise InvalidInput(f"plan.{name} holds non-finite values")
-    model, data = arm.model, _data(arm)
+    model = arm.model
     dt = arm.timestep
     steps = max(1, int(round(plan.duration / dt)))
     mid = (np.arange(steps) + 0.5) * dt
     ctrl = interp_columns(mid, plan.t, plan.tau)
+    peak = float(np.abs(ctrl).max())
+    if peak > MAX_CTRL:  # MuJoCo would flag the value as unstable and write a warning log
+        raise SimulationError(f"the simulation would diverge: commanded torque {peak:.3g} N m exceeds {MAX_CTRL:.0e} N m")
 
     mujoco.mj_resetData(model, data)
     data.qpos[:] = plan.q[0]

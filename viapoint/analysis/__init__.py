@@ -1,0 +1,1 @@
+"""Movement analysis of pen data and the greedy via-point extraction baseline."""

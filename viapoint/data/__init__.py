@@ -1,0 +1,1 @@
+"""Pen trajectories: Hershey letters and words, recordings, the LASA handwriting set."""

@@ -1,0 +1,180 @@
+"""Teaching trajectories of Hershey cursive letters and words, timed and placed.
+
+Each pen-down stroke of the glyphs is smoothed by a cubic smoothing spline and
+timed along its path by the two-thirds power law (speed proportional to
+curvature^(-1/3)). The whole text is scaled uniformly into a box and centred
+on the arm's writing centre (the pen at ``home``). Strokes are joined by
+straight pen-up transits. Unless a duration is given, the pen-down time
+follows the path length at :data:`PEN_SPEED`, the mean speed of the default
+'a', and samples are :data:`~viapoint.data.trajectory.SAMPLE_DT` apart, so
+longer texts get more samples.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import splev, splprep
+
+from viapoint.data.trajectory import BOX, SAMPLE_DT, Trajectory, fit_scale
+from viapoint.errors import InvalidInput
+from viapoint.interp import interp_columns
+
+FONT = "scripts"
+#: Points along each stroke's spline from which the samples are interpolated.
+DENSE_POINTS = 2600
+#: Mean pen-down speed [m/s]: the default 'a' (130 mm wide, a 0.387 m path) written in 2.58 s.
+PEN_SPEED = 0.15
+#: Curvature floor [1/m] so nearly straight parts do not get infinite speed.
+MIN_CURVATURE = 5.0
+#: Path length [m] over which the pen speeds up from rest and slows to rest.
+RAMP_LENGTH = 0.015
+#: Spline smoothing per glyph point, in squared font units.
+SMOOTHING = 0.15
+#: Largest gap [font units] between glyph strokes that still counts as joined (bridged by the spline).
+JOIN_GAP = 4.0
+#: Shortest pen-up transit [s] between strokes.
+MIN_TRANSIT = 0.2
+
+
+def glyph_strokes(text: str) -> list[np.ndarray]:
+    """The Hershey ``scripts`` pen-down strokes of ``text``: polylines (n, 2), y up, in font units.
+
+    Consecutive glyph strokes whose ends lie within ``JOIN_GAP`` font units
+    are one stroke (the spline smooths the bridge); a larger gap is a pen lift.
+    """
+    from HersheyFonts import HersheyFonts
+
+    if not isinstance(text, str) or not text:
+        raise InvalidInput("letter text is empty")
+    font = HersheyFonts()
+    font.load_default_font(FONT)
+    for ch in text:
+        if ch not in font.all_glyphs or not list(font.strokes_for_text(ch)):
+            raise InvalidInput(f"the Hershey {FONT!r} font has no glyph for {ch!r}")
+    strokes: list[np.ndarray] = []
+    for s in font.strokes_for_text(text):
+        s = np.array(list(s), dtype=float)
+        if strokes and np.linalg.norm(s[0] - strokes[-1][-1]) <= JOIN_GAP:
+            gap = np.linalg.norm(s[0] - strokes[-1][-1])
+            strokes[-1] = np.vstack([strokes[-1], s[1:] if gap == 0 else s])
+        else:
+            strokes.append(s)
+    out = []
+    for path in strokes:
+        path[:, 1] *= -1.0  # the font's y points down
+        keep = np.r_[True, np.any(np.diff(path, axis=0) != 0, axis=1)]
+        out.append(path[keep])
+    return out
+
+
+def glyph_polyline(text: str) -> np.ndarray:
+    """The polyline (n, 2) of a text written without lifting the pen; raises naming the lift otherwise."""
+    strokes = glyph_strokes(text)
+    if len(strokes) > 1:
+        raise InvalidInput(f"{text!r} lifts the pen: it has {len(strokes)} strokes")
+    return strokes[0]
+
+
+def _smooth(poly: np.ndarray) -> np.ndarray:
+    """``DENSE_POINTS`` points (n, 2) along the smoothing spline of a stroke polyline."""
+    k = min(3, len(poly) - 1)
+    if k < 1:
+        return np.repeat(poly[:1], DENSE_POINTS, axis=0)
+    tck, _ = splprep(poly.T, s=SMOOTHING * len(poly) if k == 3 else 0.0, k=k)
+    return np.array(splev(np.linspace(0, 1, DENSE_POINTS), tck)).T
+
+
+def _power_law_clock(curve: np.ndarray) -> np.ndarray:
+    """Cumulative time (n,) along a dense curve (n, 2) [m] at speed kappa^(-1/3), in the law's own units."""
+    d1 = np.gradient(curve, axis=0)
+    d2 = np.gradient(d1, axis=0)
+    ds = np.linalg.norm(d1, axis=1)
+    kappa = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.maximum(ds, 1e-15) ** 3
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+    to_end = np.minimum(s, s[-1] - s)
+    ramp = np.clip(np.sin(0.5 * np.pi * np.minimum(to_end / RAMP_LENGTH, 1.0)), 0.15, 1.0)
+    speed = np.maximum(kappa, MIN_CURVATURE) ** (-1.0 / 3.0) * ramp
+    seg = np.diff(s) / (0.5 * (speed[1:] + speed[:-1]))
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def _samples(duration: float, sample_dt: float) -> int:
+    return max(2, int(round(duration / sample_dt)) + 1)
+
+
+def letter(
+    text: str = "a",
+    arm=None,
+    size: tuple[float, float] = BOX,
+    duration: float | None = None,
+    sample_dt: float = SAMPLE_DT,
+    centre: np.ndarray | None = None,
+) -> Trajectory:
+    """The teaching trajectory of a Hershey cursive letter or word.
+
+    Args:
+        text: letters of the ``scripts`` font ("a" by default); pen lifts
+            become pen-up transits between strokes.
+        arm: gives the centre (its home pen position) and the reach check.
+        size: (width, height) [m] of the box the text is scaled into, aspect kept.
+        duration: pen-down writing time [s]; default path length / ``PEN_SPEED``.
+        sample_dt: time between samples [s].
+        centre: (2,) centre of the bounding box [m]; default the arm's home pen.
+
+    Raises:
+        InvalidInput: unknown glyph, empty text, bad size or duration.
+        Unreachable: a sample falls outside the arm's workspace at this size.
+    """
+    if not (isinstance(sample_dt, (int, float)) and np.isfinite(sample_dt) and sample_dt > 0):
+        raise InvalidInput(f"sample_dt must be a positive number of seconds, got {sample_dt!r}")
+    if duration is not None and not (isinstance(duration, (int, float)) and not isinstance(duration, bool)
+                                     and np.isfinite(duration) and duration > 0):
+        raise InvalidInput(f"duration must be a positive number of seconds, got {duration!r}")
+    dense = [_smooth(p) for p in glyph_strokes(text)]
+    lo, hi = np.vstack(dense).min(axis=0), np.vstack(dense).max(axis=0)
+    scale = fit_scale(hi - lo, size)
+    if centre is None:
+        centre = arm.home_pen if arm is not None else np.zeros(2)
+    dense = [(d - 0.5 * (lo + hi)) * scale + np.asarray(centre, dtype=float) for d in dense]
+    if duration is None:
+        duration = sum(float(np.linalg.norm(np.diff(d, axis=0), axis=1).sum()) for d in dense) / PEN_SPEED
+    # Each stroke gets the share of the pen-down time that one power law gives it.
+    clocks = [_power_law_clock(d) for d in dense]
+    total = sum(c[-1] for c in clocks)
+    times, pens, strokes = [], [], []
+    for i, (d, clock) in enumerate(zip(dense, clocks)):
+        K = _samples(duration * clock[-1] / total, sample_dt)
+        t_dense = clock * ((K - 1) * sample_dt) / clock[-1]
+        tk = np.linspace(t_dense[0], t_dense[-1], K)
+        pen = interp_columns(tk, t_dense, d)
+        offset = 0.0
+        if i:
+            transit = _transit(pens[-1][-1], pen[0], sample_dt)
+            offset = times[-1][-1] + sample_dt
+            times.append(offset + np.arange(len(transit)) * sample_dt)
+            pens.append(transit)
+            offset = times[-1][-1] + sample_dt if len(transit) else offset
+        start = sum(len(p) for p in pens)
+        strokes.append([start, start + K - 1])
+        times.append(offset + tk - tk[0])
+        pens.append(pen)
+    traj = Trajectory(t=np.concatenate(times), pen=np.vstack(pens), name=text, strokes=np.array(strokes))
+    return check_reachable(traj, arm)
+
+
+def _transit(a: np.ndarray, b: np.ndarray, sample_dt: float) -> np.ndarray:
+    """Interior samples (m, 2) of a pen-up straight move from ``a`` to ``b`` with a minimum-jerk profile."""
+    duration = max(MIN_TRANSIT, float(np.linalg.norm(b - a)) / PEN_SPEED)
+    s = np.linspace(0.0, 1.0, _samples(duration, sample_dt))[1:-1]
+    profile = 10 * s**3 - 15 * s**4 + 6 * s**5
+    return a + np.outer(profile, b - a)
+
+
+def check_reachable(traj: Trajectory, arm) -> Trajectory:
+    """``traj`` if every sample is inside ``arm``'s workspace (with margin); raises naming the sample."""
+    if arm is not None:
+        try:
+            arm.check_reachable(traj.pen, what="teaching sample")
+        except InvalidInput as exc:
+            raise type(exc)(f"{traj.name}: {exc}") from None
+    return traj

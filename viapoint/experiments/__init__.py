@@ -1,0 +1,1 @@
+"""Experiments: run configurations, run folders and their summaries."""

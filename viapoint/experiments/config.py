@@ -1,0 +1,296 @@
+"""The configuration of a learning run: every field in one TOML file.
+
+``RunConfig`` holds the teaching source and its size, the curriculum's
+stages, the reward, the agent (Table 1), the planning criterion, the arm
+model, the trial budget and the seed. It is read from TOML with the
+standard library's ``tomllib``, and ``key.path=value`` overrides change any
+field. Unknown keys and wrong types are errors that name the key.
+
+Fields that TOML cannot leave empty use a word: ``duration_s = "auto"``
+(follow the path length), ``size_mm = "native"`` (keep a recording's own
+coordinates), ``model = "default"`` (the packaged ``models/arm.xml``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+import typing
+from pathlib import Path
+
+import numpy as np
+
+from viapoint.errors import InvalidInput
+from viapoint.learning.agent import AgentParams
+from viapoint.learning.stages import DEFAULT_STAGES, WINDOW, Stage
+from viapoint.learning.trial import ALPHA, TAU_REF
+from viapoint.physics.planner import CRITERIA
+
+
+@dataclasses.dataclass(frozen=True)
+class TeachingConfig:
+    """Where the teaching trajectory comes from and how it is placed.
+
+    Attributes:
+        source: a letter or word, a ``.csv``/``.npy`` recording, or ``lasa:SHAPE[:DEMO]``.
+        size_mm: (width, height) of the box it is scaled into [mm], or "native".
+        duration_s: pen-down writing time [s], or "auto" (letters follow their
+            path length, recordings keep their clock).
+        sample_dt_s: time between teaching samples [s].
+    """
+
+    source: str = "a"
+    size_mm: tuple[float, float] | str = (130.0, 250.0)
+    duration_s: float | str = "auto"
+    sample_dt_s: float = 0.02
+
+    def __post_init__(self):
+        if not self.source:
+            raise InvalidInput("teaching.source must not be empty")
+        if isinstance(self.size_mm, str):
+            if self.size_mm != "native":
+                raise InvalidInput(f"teaching.size_mm must be [width, height] or \"native\", got {self.size_mm!r}")
+        elif len(self.size_mm) != 2 or not all(np.isfinite(v) and v > 0 for v in self.size_mm):
+            raise InvalidInput(f"teaching.size_mm must be two positive numbers [mm], got {list(self.size_mm)}")
+        if isinstance(self.duration_s, str):
+            if self.duration_s != "auto":
+                raise InvalidInput(f"teaching.duration_s must be a number or \"auto\", got {self.duration_s!r}")
+        elif not (np.isfinite(self.duration_s) and self.duration_s > 0):
+            raise InvalidInput(f"teaching.duration_s must be positive, got {self.duration_s!r}")
+        if not (np.isfinite(self.sample_dt_s) and self.sample_dt_s > 0):
+            raise InvalidInput(f"teaching.sample_dt_s must be positive, got {self.sample_dt_s!r}")
+
+    @property
+    def size_m(self) -> tuple[float, float] | None:
+        return None if isinstance(self.size_mm, str) else (self.size_mm[0] * 1e-3, self.size_mm[1] * 1e-3)
+
+    @property
+    def duration(self) -> float | None:
+        return None if isinstance(self.duration_s, str) else float(self.duration_s)
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardConfig:
+    """The evaluator's constants.
+
+    Attributes:
+        alpha: eq. (5)'s alpha [1/(m s)] (Table 1: 800).
+        tau_ref_s: reference duration of the duration-normalized reward [s].
+    """
+
+    alpha: float = ALPHA
+    tau_ref_s: float = TAU_REF
+
+    def __post_init__(self):
+        if not (np.isfinite(self.alpha) and self.alpha > 0 and np.isfinite(self.tau_ref_s) and self.tau_ref_s > 0):
+            raise InvalidInput(f"reward.alpha and reward.tau_ref_s must be positive, got {self.alpha!r}, {self.tau_ref_s!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunConfig:
+    """One learning run.
+
+    Attributes:
+        seed: seeds every random choice of the run (an integer >= 0).
+        trials: the trial budget.
+        criterion: the planning criterion ("ctc", "tc", "hand_jerk", "angle_jerk").
+        model: the MJCF arm file, or "default".
+        window: trials over which a stage's threshold is checked.
+        teaching, reward, agent: see their classes.
+        stages: the curriculum, first stage first.
+    """
+
+    seed: int = 0
+    trials: int = 500
+    criterion: str = "ctc"
+    model: str = "default"
+    window: int = WINDOW
+    teaching: TeachingConfig = TeachingConfig()
+    reward: RewardConfig = RewardConfig()
+    agent: AgentParams = AgentParams()
+    stages: tuple[Stage, ...] = DEFAULT_STAGES
+
+    def __post_init__(self):
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise InvalidInput(f"seed must be an integer >= 0, got {self.seed!r}")
+        if isinstance(self.trials, bool) or not isinstance(self.trials, int) or self.trials < 1:
+            raise InvalidInput(f"trials must be a positive integer, got {self.trials!r}")
+        if self.criterion not in CRITERIA:
+            raise InvalidInput(f"unknown criterion {self.criterion!r}; choose one of {CRITERIA}")
+        if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1:
+            raise InvalidInput(f"window must be a positive integer, got {self.window!r}")
+        if not self.stages:
+            raise InvalidInput("stages must hold at least one stage")
+        if self.stages[-1].cap != 1:
+            raise InvalidInput(f"the last stage must allow exactly one primitive per stroke, got cap {self.stages[-1].cap}")
+
+    @property
+    def model_path(self) -> Path | None:
+        return None if self.model == "default" else Path(self.model)
+
+
+# -- dataclass <-> plain data ------------------------------------------------------
+def to_data(obj) -> dict:
+    """A config dataclass as nested dicts and lists (what TOML and JSON hold)."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_data(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (tuple, list)):
+        return [to_data(v) for v in obj]
+    return obj
+
+
+def from_data(cls, data, where: str = ""):
+    """Build dataclass ``cls`` from nested dicts, checking every key and type; errors name the key."""
+    if not isinstance(data, dict):
+        raise InvalidInput(f"{where or 'the configuration'} must be a table, got {_kind(data)}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise InvalidInput(f"unknown configuration key {_join(where, unknown[0])!r}; "
+                           f"{where or 'the top level'} takes {sorted(names)}")
+    values = {k: _convert(hints[k], v, _join(where, k)) for k, v in data.items()}
+    try:
+        return cls(**values)
+    except InvalidInput as exc:
+        raise InvalidInput(f"{where + ': ' if where else ''}{exc}") from None
+
+
+def _join(where: str, key) -> str:
+    return f"{where}.{key}" if where else str(key)
+
+
+def _kind(v) -> str:
+    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "a list",
+            dict: "a table"}.get(type(v), type(v).__name__)
+
+
+def _convert(tp, v, key: str):
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        for option in args:
+            try:
+                return _convert(option, v, key)
+            except InvalidInput:
+                continue
+        raise InvalidInput(f"{key} has the wrong type: got {_kind(v)} {v!r}")
+    if dataclasses.is_dataclass(tp):
+        return from_data(tp, v, key)
+    if origin is tuple:
+        if not isinstance(v, (list, tuple)):
+            raise InvalidInput(f"{key} must be a list, got {_kind(v)} {v!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], x, f"{key}[{i}]") for i, x in enumerate(v))
+        if len(v) != len(args):
+            raise InvalidInput(f"{key} must hold {len(args)} values, got {len(v)}")
+        return tuple(_convert(a, x, f"{key}[{i}]") for i, (a, x) in enumerate(zip(args, v)))
+    if tp is bool:
+        if not isinstance(v, bool):
+            raise InvalidInput(f"{key} must be true or false, got {_kind(v)} {v!r}")
+        return v
+    if tp is int:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise InvalidInput(f"{key} must be an integer, got {_kind(v)} {v!r}")
+        return v
+    if tp is float:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise InvalidInput(f"{key} must be a number, got {_kind(v)} {v!r}")
+        return float(v)
+    if tp is str:
+        if not isinstance(v, str):
+            raise InvalidInput(f"{key} must be a string, got {_kind(v)} {v!r}")
+        return v
+    raise TypeError(f"unsupported configuration type {tp!r} at {key}")
+
+
+# -- TOML ------------------------------------------------------------------------
+def to_toml(config: RunConfig) -> str:
+    import tomli_w
+
+    return tomli_w.dumps(to_data(config))
+
+
+def from_toml(text: str, where: str = "configuration") -> RunConfig:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidInput(f"{where} is not valid TOML: {exc}") from None
+    return from_data(RunConfig, data)
+
+
+def load_config(path: str | Path) -> RunConfig:
+    """Read a run configuration from a TOML file; missing keys take their defaults."""
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidInput(f"configuration file not found: {path}")
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise InvalidInput(f"{path} is not a text file") from None
+    return from_toml(text, str(path))
+
+
+def override(config: RunConfig, assignments: list[str]) -> RunConfig:
+    """``config`` with ``key.path=value`` assignments applied; values are TOML (strings may be bare).
+
+    ``stages.2.threshold_mm=3`` indexes the stage list; ``teaching.source=b``.
+    """
+    data = to_data(config)
+    for text in assignments:
+        if "=" not in text:
+            raise InvalidInput(f"an override is key=value, got {text!r}")
+        key, raw = (s.strip() for s in text.split("=", 1))
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw  # a bare word is a string
+        node, parts = data, key.split(".")
+        for i, part in enumerate(parts[:-1]):
+            node = _step(node, part, ".".join(parts[: i + 1]))
+        last = parts[-1]
+        if isinstance(node, list):
+            node[_index(node, last, key)] = value
+        elif isinstance(node, dict) and last in node:
+            node[last] = value
+        else:
+            raise InvalidInput(f"unknown configuration key {key!r}")
+    return from_data(RunConfig, data)
+
+
+def _step(node, part: str, key: str):
+    if isinstance(node, list):
+        return node[_index(node, part, key)]
+    if isinstance(node, dict) and part in node:
+        return node[part]
+    raise InvalidInput(f"unknown configuration key {key!r}")
+
+
+def _index(node: list, part: str, key: str) -> int:
+    try:
+        i = int(part)
+    except ValueError:
+        raise InvalidInput(f"{key}: a list is indexed by a number, got {part!r}") from None
+    if not 0 <= i < len(node):
+        raise InvalidInput(f"{key}: index {i} is out of range (the list has {len(node)} entries)")
+    return i
+
+
+def differences(a: RunConfig, b: RunConfig, skip: tuple[str, ...] = ()) -> list[str]:
+    """Lines ``key: a -> b`` naming every field where two configurations differ."""
+    out: list[str] = []
+
+    def walk(x, y, key):
+        if key in skip:
+            return
+        if isinstance(x, dict) and isinstance(y, dict):
+            for k in sorted(set(x) | set(y)):
+                walk(x.get(k), y.get(k), _join(key, k))
+        elif isinstance(x, list) and isinstance(y, list) and len(x) == len(y):
+            for i, (u, v) in enumerate(zip(x, y)):
+                walk(u, v, _join(key, i))
+        elif x != y:
+            out.append(f"{key}: {x!r} -> {y!r}")
+
+    walk(to_data(a), to_data(b), "")
+    return out

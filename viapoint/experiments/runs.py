@@ -1,0 +1,307 @@
+"""Run folders: the one place where a learning run's files are written, read and resumed.
+
+A run folder holds
+
+* ``config.toml``: the resolved configuration (every field);
+* ``trials.jsonl``: one :class:`~viapoint.learning.trial.TrialRecord` per line;
+* ``checkpoint.npz``: the learner's state after the last written trial,
+  arrays only (read with ``allow_pickle=False``) plus a JSON header with the
+  fingerprints of the compiled arm model and of the teaching samples;
+* after a run: ``summary.json``, ``final.npz`` and the figures.
+
+Run folders are data, never code: nothing here unpickles or imports what it
+reads. One process at a time writes a folder: an exclusive lock (``.lock``,
+holding the writer's PID) is held for the whole run, and a lock left by a
+killed process is taken over. A kill at any moment leaves a folder that
+``resume`` continues bit for bit, or restarts cleanly from trial 0 when no
+trial was checkpointed yet.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import errno
+import fcntl
+import io
+import json
+import logging
+import os
+from pathlib import Path
+
+import numpy as np
+
+from viapoint.data.sources import teaching_trajectory
+from viapoint.data.trajectory import Trajectory
+from viapoint.errors import InvalidInput
+from viapoint.experiments.config import RunConfig, differences, from_toml, to_toml
+from viapoint.io import atomic_write_bytes, atomic_write_text
+from viapoint.learning.agent import PaperAgent
+from viapoint.learning.learner import Learner
+from viapoint.learning.stages import converged
+from viapoint.learning.trial import TrialEnv, TrialRecord
+from viapoint.physics.arm import Arm, load_arm
+
+log = logging.getLogger("viapoint.runs")
+
+CONFIG = "config.toml"
+TRIALS = "trials.jsonl"
+CHECKPOINT = "checkpoint.npz"
+SUMMARY = "summary.json"
+LOCK = ".lock"
+#: Format of checkpoint.npz; a different one is refused rather than misread.
+CHECKPOINT_FORMAT = 1
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Run:
+    """The objects of one run, built from its configuration."""
+
+    config: RunConfig
+    arm: Arm
+    teaching: Trajectory
+    env: TrialEnv
+    learner: Learner
+
+
+def build(config: RunConfig) -> Run:
+    """Arm, teaching trajectory, trial environment and learner of ``config``."""
+    arm = load_arm(config.model_path)
+    t = config.teaching
+    teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
+    env = TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s)
+    learner = Learner(env, PaperAgent(config.agent), config.stages, config.seed, config.window)
+    return Run(config, arm, teaching, env, learner)
+
+
+def replay_env(config: RunConfig) -> TrialEnv:
+    """The trial environment of a run, to replay its records (no learner)."""
+    arm = load_arm(config.model_path)
+    t = config.teaching
+    teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
+    return TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s)
+
+
+# -- the lock ---------------------------------------------------------------------
+class RunLock:
+    """An exclusive ``flock`` on ``folder/.lock`` that names its holder's PID.
+
+    The kernel drops the lock when its process dies, so a lock file left by a
+    killed process is simply taken over.
+    """
+
+    def __init__(self, folder: Path):
+        self.path = Path(folder) / LOCK
+        self._file = None
+
+    def __enter__(self) -> "RunLock":
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        f = open(self.path, "a+")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            if exc.errno not in (errno.EAGAIN, errno.EACCES):
+                f.close()
+                raise
+            f.seek(0)
+            holder = f.read().strip() or "unknown"
+            f.close()
+            raise InvalidInput(f"{self.path.parent} is in use by another viapoint process (PID {holder}); "
+                               "wait for it or choose another --out") from None
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        self._file = f
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._file is not None:
+            fcntl.flock(self._file, fcntl.LOCK_UN)
+            self._file.close()
+            self._file = None
+
+
+def remove_stale_temporaries(folder: Path) -> list[Path]:
+    """Delete the ``.NAME.*.tmp`` files an atomic write left when its process was killed (call under the lock)."""
+    stale = [p for p in Path(folder).glob(".*.tmp") if p.is_file()]
+    stale += [p for p in Path(folder).glob(".*.partial.*") if p.is_file()]
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return stale
+
+
+# -- reading ------------------------------------------------------------------------
+def run_config(out: Path) -> RunConfig:
+    """The configuration a run in ``out`` was started with."""
+    path = Path(out) / CONFIG
+    if not path.is_file():
+        raise InvalidInput(f"{out} holds no {CONFIG}: not a learn run folder")
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise InvalidInput(f"{path} is not a text file") from None
+    return from_toml(text, str(path))
+
+
+def read_trials(out: Path, limit: int | None = None) -> list[TrialRecord]:
+    """The records of ``out/trials.jsonl`` (the first ``limit``), each checked; raises naming a bad line."""
+    path = Path(out) / TRIALS
+    if not path.is_file():
+        raise InvalidInput(f"{out} holds no {TRIALS}: not a learn run folder")
+    records = []
+    with path.open("rb") as f:
+        for n, raw in enumerate(f, start=1):
+            if limit is not None and len(records) >= limit:
+                break
+            try:
+                line = raw.decode()
+            except UnicodeDecodeError:
+                raise InvalidInput(f"{path} line {n} is not text") from None
+            if not line.endswith("\n"):
+                break  # a line cut by a kill is not a record
+            try:
+                record = TrialRecord.from_json(line)
+            except InvalidInput as exc:
+                raise InvalidInput(f"{path} line {n}: {exc}") from None
+            if record.trial != len(records) + 1:
+                raise InvalidInput(f"{path} line {n} holds trial {record.trial}, expected {len(records) + 1}")
+            records.append(record)
+    return records
+
+
+def read_checkpoint(out: Path) -> tuple[dict, dict[str, np.ndarray]]:
+    """(header, arrays) of ``out/checkpoint.npz``; raises InvalidInput if it is torn or not a checkpoint."""
+    path = Path(out) / CHECKPOINT
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+        header = json.loads(str(arrays.pop("header")))
+    except FileNotFoundError:
+        raise
+    except (ValueError, OSError, KeyError, EOFError, json.JSONDecodeError) as exc:
+        raise InvalidInput(f"{path} is damaged or not a viapoint checkpoint ({type(exc).__name__}: {exc}); "
+                           "delete it to restart the run from trial 0") from None
+    if not isinstance(header, dict) or header.get("format") != CHECKPOINT_FORMAT:
+        raise InvalidInput(f"{path} has checkpoint format {header.get('format') if isinstance(header, dict) else None}"
+                           f", this viapoint reads format {CHECKPOINT_FORMAT}")
+    return header, arrays
+
+
+def _write_checkpoint(out: Path, run: Run) -> None:
+    scalars, arrays = run.learner.state()
+    header = {"format": CHECKPOINT_FORMAT, "learner": scalars, "model_fingerprint": run.arm.fingerprint(),
+              "teaching_fingerprint": run.teaching.fingerprint()}
+    buf = io.BytesIO()
+    np.savez(buf, header=np.array(json.dumps(header)), **arrays)
+    atomic_write_bytes(Path(out) / CHECKPOINT, buf.getvalue())
+
+
+# -- running ------------------------------------------------------------------------
+def learn(
+    config: RunConfig,
+    out: Path,
+    resume: bool = False,
+    progress: bool = True,
+    stop_after: int | None = None,
+) -> Run:
+    """Run (or resume) the learning run of ``config`` in folder ``out``.
+
+    ``resume`` continues a run from its checkpoint; the configuration must
+    equal the stored one except for the trial budget, and the compiled model
+    and the teaching samples must be unchanged. ``stop_after`` ends this call
+    after that many trials, leaving a resumable run.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InvalidInput(f"--out {out} is a file, not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    with RunLock(out):
+        remove_stale_temporaries(out)
+        run = build(config)
+        trials_path = out / TRIALS
+        has_checkpoint = (out / CHECKPOINT).is_file()
+        if resume:
+            if not has_checkpoint and not (out / CONFIG).is_file():
+                raise InvalidInput(f"--resume: no run to resume in {out} (no {CHECKPOINT})")
+            if has_checkpoint:
+                _restore(run, out)
+            else:
+                log.warning("%s has no checkpoint yet: restarting the run from trial 0", out)
+        elif has_checkpoint or (trials_path.is_file() and trials_path.stat().st_size > 0):
+            raise InvalidInput(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+        if run.learner.trial == 0:
+            atomic_write_text(out / CONFIG, to_toml(config))
+            atomic_write_bytes(trials_path, b"")
+            _write_checkpoint(out, run)
+        _loop(run, out, progress, stop_after)
+    return run
+
+
+def _restore(run: Run, out: Path) -> None:
+    header, arrays = read_checkpoint(out)
+    stored = run_config(out)
+    changed = differences(stored, run.config, skip=("trials",))
+    if changed:
+        raise InvalidInput(f"--resume: {out} was started with another configuration; differing fields: "
+                           + "; ".join(changed))
+    for key, now, what in (("model_fingerprint", run.arm.fingerprint(), "the compiled arm model"),
+                           ("teaching_fingerprint", run.teaching.fingerprint(), "the teaching samples")):
+        if header.get(key) != now:
+            raise InvalidInput(f"--resume: {what} changed since {out} was started "
+                               f"({key} {str(header.get(key))[:12]} -> {now[:12]}); start a new run")
+    try:
+        run.learner.load_state(header["learner"], arrays)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InvalidInput(f"{out / CHECKPOINT} does not fit this run: {exc}") from None
+    n = run.learner.trial
+    records = read_trials(out, limit=n)
+    if len(records) != n:
+        raise InvalidInput(f"--resume: {out / TRIALS} holds {len(records)} complete trials, the checkpoint {n}")
+    # Trials written after the last checkpoint (a kill in between) are dropped and rerun identically.
+    atomic_write_bytes(out / TRIALS, "".join(r.to_json() + "\n" for r in records).encode())
+
+
+def _loop(run: Run, out: Path, progress: bool, stop_after: int | None) -> None:
+    learner, budget = run.learner, run.config.trials
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=budget, initial=min(learner.trial, budget), unit="trial", dynamic_ncols=True)
+    count = 0
+    try:
+        with (out / TRIALS).open("a") as f:
+            while not learner.done(budget) and (stop_after is None or count < stop_after):
+                record = learner.step()
+                f.write(record.to_json() + "\n")
+                f.flush()
+                _write_checkpoint(out, run)
+                count += 1
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(stage=record.stage, err=f"{record.mean_error_mm:.2f}mm", via=record.n_via,
+                                    prims=record.n_primitives)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def is_converged(records: list[TrialRecord], config: RunConfig, strokes: int) -> bool:
+    """Whether the run of ``records`` converged (see :func:`viapoint.learning.stages.converged`)."""
+    return converged(records, config.stages, config.window, strokes)
+
+
+def finish_run(run: Run, out: Path) -> dict:
+    """Write figures, ``final.npz`` and ``summary.json`` of a finished (or stopped) run; return the summary."""
+    from viapoint.experiments.summary import run_summary
+    from viapoint.media.figures import write_figures, write_final
+
+    out = Path(out)
+    records = read_trials(out)
+    if not records:
+        raise InvalidInput(f"{out / TRIALS} holds no trials")
+    summary = run_summary(records, run.config, len(run.teaching.strokes))
+    write_figures(run.env, records, run.config, summary, out)
+    write_final(run.env, records[-1], out)
+    atomic_write_text(out / SUMMARY, json.dumps(summary, indent=2))
+    return summary

@@ -1,0 +1,81 @@
+"""The numbers a person asks of a finished run, and the paper's findings checked against them."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from viapoint.experiments.config import RunConfig
+from viapoint.learning.stages import converged
+from viapoint.learning.trial import TrialRecord
+
+#: The paper reaches the one-movement letter in about 300 trials (Fig. 10); (b) allows up to this many.
+PAPER_TRIALS_BOUND = 500
+
+
+def _by_stage(records: list[TrialRecord]) -> dict[int, list[TrialRecord]]:
+    out: dict[int, list[TrialRecord]] = {}
+    for r in records:
+        out.setdefault(r.stage, []).append(r)
+    return out
+
+
+def run_summary(records: list[TrialRecord], config: RunConfig, strokes: int = 1) -> dict:
+    """Outcome of a run: converged or stopped at its budget, the final movement, the stage ends."""
+    last, w = records[-1], config.window
+    stages = _by_stage(records)
+    done = converged(records, config.stages, w, strokes)
+    stage1 = stages.get(1, [last])[-1]
+    return {
+        "source": config.teaching.source,
+        "seed": config.seed,
+        "trials": len(records),
+        "budget": config.trials,
+        "converged": done,
+        "stopped": "converged" if done else ("at its trial budget" if len(records) >= config.trials else "interrupted"),
+        "final": {k: getattr(last, k) for k in ("trial", "stage", "n_primitives", "n_via", "mean_error_mm",
+                                                  "max_error_mm", "speed_minima", "reached_end")},
+        "stage_first_trial": {str(s): rs[0].trial for s, rs in stages.items()},
+        "stage_mean_via": {str(s): float(np.mean([r.n_via for r in rs])) for s, rs in stages.items()},
+        "stage_end_via": {str(s): float(np.mean([r.n_via for r in rs][-w:])) for s, rs in stages.items()},
+        "stage1_last": {"trial": stage1.trial, "n_primitives": stage1.n_primitives,
+                        "mean_error_mm": stage1.mean_error_mm},
+        "first_minima": records[0].speed_minima,
+        "last_minima": last.speed_minima,
+        "criteria": paper_criteria(records, config, strokes),
+    }
+
+
+def paper_criteria(records: list[TrialRecord], config: RunConfig, strokes: int = 1) -> dict:
+    """The paper's findings (a)-(e), checked on a run, with their numbers.
+
+    (a) the stage-1 error, averaged over ``window`` trials, falls at least 2x
+        within 100 trials and stage 1 is left;
+    (b) the run converges to one movement within ``PAPER_TRIALS_BOUND`` trials;
+    (c) its final movement uses at most 12 via-points at most 4 mm mean error;
+    (d) the via-points needed at the end of each stage fall from stage to stage;
+    (e) the last trials have fewer speed minima than the first.
+    """
+    w = config.window
+    stage = np.array([r.stage for r in records])
+    err = np.array([r.mean_error_mm for r in records])
+    s1 = err[stage == 1][:100]
+    rolling = np.convolve(s1, np.ones(w) / w, mode="valid") if len(s1) >= w else np.array([np.mean(s1)])
+    left_stage1 = bool((stage > 1).any())
+    last = records[-1]
+    end_via = [float(np.mean([r.n_via for r in rs][-w:])) for _, rs in sorted(_by_stage(records).items())]
+    first_minima = float(np.mean([r.speed_minima for r in records[:w]]))
+    last_minima = float(np.mean([r.speed_minima for r in records[-w:]]))
+    done = converged(records, config.stages, w, strokes)
+    return {
+        "a_stage1_error_fall": float(rolling[0] / rolling.min()),
+        "a_holds": bool(rolling[0] / rolling.min() >= 2.0 and left_stage1),
+        "b_trials_to_one_movement": int(last.trial) if done else None,
+        "b_holds": bool(done and last.trial <= PAPER_TRIALS_BOUND),
+        "c_final_via": int(last.n_via),
+        "c_final_error_mm": float(last.mean_error_mm),
+        "c_holds": bool(done and last.n_via <= 12 * strokes and last.mean_error_mm <= 4.0),
+        "d_stage_end_via": end_via,
+        "d_holds": bool(len(end_via) == len(config.stages) and all(b < a for a, b in zip(end_via, end_via[1:]))),
+        "e_minima_first_last": [first_minima, last_minima],
+        "e_holds": bool(last_minima < first_minima),
+    }

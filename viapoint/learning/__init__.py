@@ -1,0 +1,1 @@
+"""Learning via-points: the trial environment, the curriculum's stages, the agent and the learner."""

@@ -1,0 +1,182 @@
+"""The actor-critic agent of the paper (section 3.2.1 and 3.3): eqs. (10)-(13), Table 1.
+
+One actor per via-point slot of a primitive, each a normalized Gaussian RBF
+network over (l, k): l the primitive's index in the trial, k the candidate
+teaching sample; a critic over the primitive index. Every random draw takes
+the caller's ``numpy.random.Generator``.
+
+Any agent with the :class:`TrialAgent` methods can replace it in the learner.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Protocol
+
+import numpy as np
+
+from viapoint.errors import InvalidInput
+from viapoint.learning.rbf import GridRBF1D, GridRBF2D
+from viapoint.learning.stages import Stage
+
+
+class TrialAgent(Protocol):
+    """What the learner needs of an agent."""
+
+    def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int) -> None:
+        """Start a stage on a teaching trajectory of ``K`` samples with pen-down ``strokes`` (s, 2)."""
+
+    def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
+        """The primitives (tuples of sample indices) of the next trial."""
+
+    def update(self, primitives: list[tuple[int, ...]], rewards: tuple[float, ...]) -> list[float]:
+        """Learn from one trial's rewards; returns one TD error per primitive."""
+
+    def state(self) -> dict[str, np.ndarray]:
+        """The learned parameters as named arrays (for checkpoints)."""
+
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore what :meth:`state` returned, after :meth:`begin_stage` of the same stage."""
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentParams:
+    """Table 1 of the paper, plus the points it leaves open.
+
+    Attributes:
+        M_actor_l, M_actor_k: shape of the actor's units along l and k (M^A_i, M^A_j).
+        M_critic: shape of the critic's units (M^C_k).
+        gamma: discount rate of eq. (6).
+        eta_actor, eta_critic: learning rates of eqs. (11) and (13).
+        G, p, T: gain, position and softness of eq. (12)'s suppression [samples].
+        window: reach window W [samples]: a primitive starting at k_s may
+            choose k_s < k <= k_s + W (the paper's p).
+        initial_weight: actor weights start uniform and positive.
+        prob_floor: Prob is clipped below here before renormalizing over the
+            reach window (0.001: at 0.01 the floor's mass in a 30-point window
+            made almost every stage-1 trial stray from the learned chain).
+    """
+
+    M_actor_l: float = 10.0
+    M_actor_k: float = 12.0
+    M_critic: float = 10.0
+    gamma: float = 0.20
+    eta_actor: float = 2.00
+    eta_critic: float = 0.15
+    G: float = 5.0
+    p: float = 30.0
+    T: float = 6.0
+    window: int = 30
+    initial_weight: float = 1.0
+    prob_floor: float = 0.001
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise InvalidInput(f"agent parameter {f.name} must be a number, got {v!r}")
+            if f.name != "gamma" and not (np.isfinite(v) and v > 0):
+                raise InvalidInput(f"agent parameter {f.name} must be positive and finite, got {v!r}")
+        if not 0 <= self.gamma <= 1:
+            raise InvalidInput(f"gamma must lie in [0, 1], got {self.gamma}")
+        if not isinstance(self.window, (int, np.integer)) or self.window < 1:
+            raise InvalidInput(f"agent parameter window must be an integer >= 1, got {self.window!r}")
+
+
+class ActorCritic:
+    """Actors (one per slot) and a critic for primitives l = 0..S-1 over K candidates (eqs. 1-3, 7-13)."""
+
+    def __init__(self, params: AgentParams, slots: int, S: int, K: int):
+        if slots < 1 or S < 1 or K < 2:
+            raise InvalidInput(f"need slots >= 1, S >= 1, K >= 2; got {slots}, {S}, {K}")
+        self.params, self.slots, self.S, self.K = params, slots, S, K
+        self.actors = [GridRBF2D(S, K, params.M_actor_l, params.M_actor_k, params.initial_weight) for _ in range(slots)]
+        self.critic = GridRBF1D(S, params.M_critic)
+        k = np.arange(K)
+        self._suppress = lambda j: -params.G / (1.0 + np.exp(-((k[j + 1 :] - j) - params.p) / params.T))
+
+    def candidates(self, start: int, end: int | None = None) -> np.ndarray:
+        """Indices a slot may choose after ``start``: start < k <= min(end, start + W); ``end`` defaults to K - 1."""
+        end = self.K - 1 if end is None else end
+        return np.arange(start + 1, min(end, start + self.params.window) + 1)
+
+    def choose(self, slot: int, l: int, start: int, rng: np.random.Generator, end: int | None = None) -> int:
+        """Draw the next point from Prob(l, .) over the reach window, floored and renormalized."""
+        cand = self.candidates(start, end)
+        prob = np.maximum(self.actors[slot].prob_row(l)[cand], self.params.prob_floor)
+        return int(rng.choice(cand, p=prob / prob.sum()))
+
+    def value(self, i: int) -> float:
+        return self.critic.value(i) if i < self.S else 0.0
+
+    def update(self, l: int, chosen: list[int], r: float, v_next: float, suppress: bool = True) -> float:
+        """Eqs. (10)-(13) for primitive ``l`` with the points ``chosen`` by its slots.
+
+        Returns the TD error E = r + gamma V(l+1) - V(l); ``v_next`` is V(l+1)
+        (0 after the trial's last primitive). ``suppress=False`` skips eq. (12).
+        """
+        p = self.params
+        E = r + p.gamma * v_next - self.critic.value(l)  # eq. (10)
+        for actor, j in zip(self.actors, chosen):
+            actor.weights[l, j] += p.eta_actor * E * actor.basis_at(l, j)  # eq. (11)
+            if E > 0 and suppress:
+                actor.weights[l, j + 1 :] += self._suppress(j)  # eq. (12)
+        self.critic.weights += p.eta_critic * E * self.critic.B[l]  # eq. (13)
+        return float(E)
+
+
+class PaperAgent:
+    """The paper's agent: a fresh :class:`ActorCritic` per stage, trials built slot by slot.
+
+    Within each pen-down stroke, a primitive starts where the previous one
+    ended; its slots choose increasing points in turn, and a choice of the
+    stroke's last sample ends it. With ``force_end`` the last primitive the
+    stage's cap allows ends at the stroke's last sample.
+    """
+
+    def __init__(self, params: AgentParams = AgentParams()):
+        self.params = params
+        self.stage: Stage | None = None
+        self.net: ActorCritic | None = None
+
+    def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int) -> None:
+        self.stage, self.strokes = stage, np.asarray(strokes)
+        self.net = ActorCritic(self.params, stage.slots, stage.cap * len(self.strokes), K)
+
+    def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
+        stage, net = self.stage, self.net
+        prims: list[tuple[int, ...]] = []
+        for first, last in self.strokes:
+            k, count = int(first), 0
+            while k < last and count < stage.cap:
+                pts = [k]
+                final = count == stage.cap - 1
+                for slot in range(stage.slots):
+                    if final and slot == stage.slots - 1 and stage.force_end:
+                        pts.append(int(last))
+                        break
+                    pts.append(net.choose(slot, len(prims), pts[-1], rng, end=int(last)))
+                    if pts[-1] == last:
+                        break
+                prims.append(tuple(pts))
+                count += 1
+                k = pts[-1]
+        return prims
+
+    def update(self, primitives: list[tuple[int, ...]], rewards: tuple[float, ...]) -> list[float]:
+        td = []
+        for i, (p, r) in enumerate(zip(primitives, rewards)):
+            v_next = self.net.value(i + 1) if i + 1 < len(primitives) else 0.0
+            td.append(self.net.update(i, list(p[1:]), r, v_next, suppress=self.stage.suppress))
+        return td
+
+    def state(self) -> dict[str, np.ndarray]:
+        return {"actors": np.stack([a.weights for a in self.net.actors]), "critic": self.net.critic.weights.copy()}
+
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        actors = np.asarray(state["actors"], dtype=float)
+        if actors.shape != (len(self.net.actors), *self.net.actors[0].weights.shape):
+            raise InvalidInput(f"agent state: actor weights of shape {actors.shape} do not fit this stage")
+        for a, w in zip(self.net.actors, actors):
+            a.weights[:] = w
+        self.net.critic.weights[:] = state["critic"]

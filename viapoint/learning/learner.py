@@ -1,0 +1,88 @@
+"""The learner: an agent and the curriculum's stages, run trial after trial on a trial environment.
+
+The learner holds no physics and no files: the :class:`~viapoint.learning.trial.TrialEnv`
+executes and scores a trial, the agent chooses its via-points and learns
+from its rewards, and :mod:`viapoint.experiments.runs` writes run folders.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from viapoint.learning.agent import TrialAgent
+from viapoint.learning.stages import WINDOW, Stage, check_stages, final_trial_passes, window_passed
+from viapoint.learning.trial import TrialEnv, TrialRecord, count_via
+
+
+class Learner:
+    """Runs the curriculum's trials.
+
+    Args:
+        env: the trial environment (teaching trajectory, arm, planner).
+        agent: chooses primitives and learns (see :class:`~viapoint.learning.agent.TrialAgent`).
+        stages: the curriculum; each stage starts the agent afresh.
+        seed: seeds the one ``numpy.random.Generator`` of all choices.
+        window: trials over which a stage's threshold is checked.
+    """
+
+    def __init__(self, env: TrialEnv, agent: TrialAgent, stages: Sequence[Stage], seed: int, window: int = WINDOW):
+        self.env, self.agent, self.stages, self.window = env, agent, check_stages(stages), int(window)
+        self.rng = np.random.default_rng(seed)
+        self.trial = 0
+        self.stage = 0
+        self.stage_errors: list[float] = []
+        self.converged = False
+        self.agent.begin_stage(self.stages[0], env.strokes, env.K)
+
+    @property
+    def current(self) -> Stage:
+        return self.stages[self.stage]
+
+    def step(self) -> TrialRecord:
+        """Run one trial: choose, execute and score, learn, and move through the curriculum."""
+        stage = self.current
+        prims = self.agent.choose(self.rng)
+        ev = self.env.evaluate(prims, stage.reward)
+        td = self.agent.update(prims, ev.rewards)
+        self.trial += 1
+        record = TrialRecord(
+            trial=self.trial, stage=self.stage + 1, slots=stage.slots,
+            primitives=tuple(tuple(int(k) for k in p) for p in prims), n_primitives=len(prims),
+            n_via=count_via(prims), reached_end=ev.reached_end, rewards=ev.rewards, td_errors=tuple(td),
+            mean_error_mm=ev.mean_error_mm, max_error_mm=ev.max_error_mm, speed_minima=ev.speed_minima,
+            cost=ev.cost, failed=ev.failed,
+        )
+        self._advance(record)
+        return record
+
+    def _advance(self, record: TrialRecord) -> None:
+        self.stage_errors.append(record.mean_error_mm)
+        if not window_passed(self.stage_errors, self.current, self.window):
+            return
+        if self.stage == len(self.stages) - 1:
+            self.converged = final_trial_passes(record, self.current, len(self.env.strokes))
+        else:
+            self.stage += 1
+            self.stage_errors = []
+            self.agent.begin_stage(self.current, self.env.strokes, self.env.K)
+
+    def done(self, budget: int) -> bool:
+        return self.converged or self.trial >= budget
+
+    # -- checkpoint state -------------------------------------------------------------
+    def state(self) -> tuple[dict, dict[str, np.ndarray]]:
+        """(scalars, arrays) that restore this learner exactly: JSON-able values and named arrays."""
+        scalars = {"trial": self.trial, "stage": self.stage, "converged": self.converged,
+                   "rng": self.rng.bit_generator.state}
+        arrays = {"stage_errors": np.array(self.stage_errors, dtype=float)}
+        arrays.update({f"agent.{k}": v for k, v in self.agent.state().items()})
+        return scalars, arrays
+
+    def load_state(self, scalars: dict, arrays: dict[str, np.ndarray]) -> None:
+        self.trial, self.stage, self.converged = int(scalars["trial"]), int(scalars["stage"]), bool(scalars["converged"])
+        self.stage_errors = [float(e) for e in arrays["stage_errors"]]
+        self.agent.begin_stage(self.current, self.env.strokes, self.env.K)
+        self.agent.load_state({k[len("agent."):]: v for k, v in arrays.items() if k.startswith("agent.")})
+        self.rng.bit_generator.state = scalars["rng"]

@@ -1,0 +1,353 @@
+"""The trial environment: via-point indices in, executed movements and their rewards out.
+
+A trial writes the teaching trajectory as a chain of *primitives*. A primitive
+is a tuple of teaching-sample indices ``(k_start, k_1, ..., k_end)``: one
+movement that starts and ends at rest, passes the via-points at the teaching
+samples' times, is planned by the chosen criterion and executed open-loop in
+MuJoCo. It is scored against the teaching trajectory over its own time
+interval (time-aligned), from the *simulated* pen. Between pen-down strokes
+the arm makes a pen-up transit, planned and executed like any movement but
+neither scored nor inked.
+
+The environment owns the cache of executed primitives. Planning and
+simulation are deterministic, so a cached primitive equals a recomputed one
+bit for bit. Nothing here chooses points: that is the agent's job.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+from typing import Callable
+
+import numpy as np
+
+from viapoint.analysis.movement import speed_minima
+from viapoint.data.trajectory import Trajectory
+from viapoint.errors import InvalidInput, PlanningError, SimulationError
+from viapoint.physics.arm import Arm
+from viapoint.physics.planner import Planner
+from viapoint.physics.simulate import Simulator
+
+log = logging.getLogger("viapoint.trial")
+
+#: alpha of eq. (5) [1/(m s)], Table 1.
+ALPHA = 800.0
+#: Reference duration [s] of the duration-normalized reward: a stage-1 stroke.
+TAU_REF = 0.1
+
+
+# -- rewards ------------------------------------------------------------------
+def eq5_reward(integral: float, duration: float, alpha: float, tau_ref: float) -> float:
+    """Eq. (5): r = exp(-alpha * integral of the position error over the primitive)."""
+    return float(np.exp(-alpha * integral))
+
+
+def duration_normalized_reward(integral: float, duration: float, alpha: float, tau_ref: float) -> float:
+    """Eq. (5) with the integral scaled by ``tau_ref / duration``: r = exp(-alpha tau_ref / T * integral).
+
+    Eq. (5) vanishes for long primitives (2.6 s at 4 mm mean error gives
+    3e-4), and favours short ones. Scaled, it is a function of the mean error
+    alone, equal to eq. (5) for a primitive of ``tau_ref`` seconds.
+    """
+    return float(np.exp(-alpha * ((tau_ref / duration) * integral)))
+
+
+#: The named reward shapings a stage can use.
+REWARDS: dict[str, Callable[[float, float, float, float], float]] = {
+    "eq5": eq5_reward,
+    "duration_normalized": duration_normalized_reward,
+}
+
+
+# -- value types --------------------------------------------------------------
+@dataclasses.dataclass(frozen=True, eq=False)
+class Primitive:
+    """One executed primitive through teaching samples ``indices``.
+
+    Attributes:
+        indices: (k_start, via..., k_end) teaching-sample indices.
+        t: (n,) time from the primitive's start [s] (MuJoCo's grid).
+        q: (n, 2) executed joint angles [rad].
+        pen: (n, 2) executed pen [m].
+        integral: integral of the time-aligned pen error over the primitive [m s].
+        cost: the criterion's cost of the plan (NaN if it failed).
+        failed: why planning or simulation failed, else None; a failed
+            primitive is scored as the pen resting at its start.
+    """
+
+    indices: tuple[int, ...]
+    t: np.ndarray
+    q: np.ndarray
+    pen: np.ndarray
+    integral: float
+    cost: float
+    failed: str | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class Evaluation:
+    """What a trial's primitives earned.
+
+    Attributes:
+        rewards: one per scored primitive.
+        reached_end: the last primitive ends at the teaching trajectory's last sample.
+        mean_error_mm, max_error_mm: time-aligned pen error over the pen-down
+            part of the letter, on the simulation grid [mm].
+        speed_minima: tangential-speed minima of the executed pen-down path.
+        cost: summed criterion cost of the primitives.
+        failed: the primitives whose planning or simulation failed.
+    """
+
+    rewards: tuple[float, ...]
+    reached_end: bool
+    mean_error_mm: float
+    max_error_mm: float
+    speed_minima: int
+    cost: float
+    failed: tuple[tuple[int, ...], ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class TrialRecord:
+    """One line of a run's ``trials.jsonl``.
+
+    ``primitives`` are the scored primitives (pen-up transits are implied by
+    the teaching trajectory's strokes); ``rewards`` and ``td_errors`` have
+    one entry per primitive. Errors in mm.
+    """
+
+    trial: int
+    stage: int
+    slots: int
+    primitives: tuple[tuple[int, ...], ...]
+    n_primitives: int
+    n_via: int
+    reached_end: bool
+    rewards: tuple[float, ...]
+    td_errors: tuple[float, ...]
+    mean_error_mm: float
+    max_error_mm: float
+    speed_minima: int
+    cost: float
+    failed: tuple[tuple[int, ...], ...]
+
+    def to_json(self) -> str:
+        d = dataclasses.asdict(self)
+        for key in ("primitives", "failed"):
+            d[key] = [list(p) for p in d[key]]
+        for key in ("rewards", "td_errors"):
+            d[key] = list(d[key])
+        return json.dumps(d)
+
+    @classmethod
+    def from_json(cls, line: str) -> "TrialRecord":
+        """Parse one JSON line; raises InvalidInput naming what is wrong."""
+        try:
+            d = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise InvalidInput(f"not a JSON trial record: {exc}") from None
+        if not isinstance(d, dict):
+            raise InvalidInput(f"a trial record is a JSON object, got {type(d).__name__}")
+        names = [f.name for f in dataclasses.fields(cls)]
+        missing, extra = set(names) - set(d), set(d) - set(names)
+        if missing or extra:
+            raise InvalidInput(f"trial record fields differ: missing {sorted(missing)}, unknown {sorted(extra)}")
+        try:
+            return cls(
+                trial=_int(d["trial"]), stage=_int(d["stage"]), slots=_int(d["slots"]),
+                primitives=tuple(tuple(_int(k) for k in p) for p in d["primitives"]),
+                n_primitives=_int(d["n_primitives"]), n_via=_int(d["n_via"]), reached_end=_bool(d["reached_end"]),
+                rewards=tuple(_float(r) for r in d["rewards"]), td_errors=tuple(_float(e) for e in d["td_errors"]),
+                mean_error_mm=_float(d["mean_error_mm"]), max_error_mm=_float(d["max_error_mm"]),
+                speed_minima=_int(d["speed_minima"]), cost=_float(d["cost"]),
+                failed=tuple(tuple(_int(k) for k in p) for p in d["failed"]),
+            )
+        except (TypeError, ValueError) as exc:
+            raise InvalidInput(f"a trial record field has the wrong type: {exc}") from None
+
+
+def _int(v) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise TypeError(f"expected an integer, got {v!r}")
+    return v
+
+
+def _float(v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise TypeError(f"expected a number, got {v!r}")
+    return float(v)
+
+
+def _bool(v) -> bool:
+    if not isinstance(v, bool):
+        raise TypeError(f"expected true or false, got {v!r}")
+    return v
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Motion:
+    """The executed motion of a whole trial on one time line, transits included.
+
+    Attributes:
+        t: (n,) time [s]; q: (n, 2) joint angles [rad]; pen: (n, 2) pen [m].
+        pen_down: (n,) False during pen-up transits (no ink).
+        via: (v,) teaching-sample indices the trial's primitives passed or ended at.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    pen: np.ndarray
+    pen_down: np.ndarray
+    via: np.ndarray
+
+
+# -- the environment ------------------------------------------------------------
+class TrialEnv:
+    """Executes and scores trials on one teaching trajectory.
+
+    Args:
+        arm: the arm.
+        teaching: the teaching trajectory (equally spaced samples).
+        criterion: the planner's criterion ("ctc" by default).
+        alpha: eq. (5)'s alpha [1/(m s)].
+        tau_ref: reference duration [s] of the duration-normalized reward.
+    """
+
+    def __init__(self, arm: Arm, teaching: Trajectory, criterion: str = "ctc", alpha: float = ALPHA,
+                 tau_ref: float = TAU_REF):
+        self.arm, self.teaching = arm, teaching
+        self.alpha, self.tau_ref = float(alpha), float(tau_ref)
+        self.planner = Planner(arm, criterion)
+        self.simulator = Simulator(arm)
+        self.cache: dict[tuple[int, ...], Primitive] = {}
+
+    @property
+    def K(self) -> int:
+        return self.teaching.K
+
+    @property
+    def strokes(self) -> np.ndarray:
+        """(s, 2) first and last sample of each pen-down stroke."""
+        return self.teaching.strokes
+
+    def primitive(self, indices: tuple[int, ...]) -> Primitive:
+        """Plan and execute the movement through ``indices`` (cached)."""
+        indices = tuple(int(k) for k in indices)
+        hit = self.cache.get(indices)
+        if hit is not None:
+            return hit
+        T, idx = self.teaching, list(indices)
+        if len(idx) < 2 or any(b <= a for a, b in zip(idx, idx[1:])) or idx[0] < 0 or idx[-1] >= T.K:
+            raise InvalidInput(f"a primitive is increasing sample indices in [0, {T.K - 1}], got {list(indices)}")
+        try:
+            plan = self.planner.plan(T.pen[idx], times=T.t[idx] - T.t[idx[0]])
+            run = self.simulator.execute(plan, inverse=False)
+            prim = Primitive(indices, run.t, run.q, run.pen, self._integral(idx[0], run.t, run.pen), plan.cost)
+        except (PlanningError, SimulationError) as exc:
+            # One bad primitive must not end a long run: log it, score the pen as resting at its start.
+            log.warning("primitive %s failed: %s", list(indices), exc)
+            t = np.arange(0.0, T.t[idx[-1]] - T.t[idx[0]] + 1e-12, self.arm.timestep)
+            pen = np.repeat(T.pen[idx[:1]], len(t), axis=0)
+            q = np.repeat(self.arm.inverse_kinematics(T.pen[idx[:1]]), len(t), axis=0)
+            prim = Primitive(indices, t, q, pen, self._integral(idx[0], t, pen), float("nan"), failed=str(exc))
+        self.cache[indices] = prim
+        return prim
+
+    def _integral(self, k_start: int, t: np.ndarray, pen: np.ndarray) -> float:
+        """Integral of ||p(t) - p~(t)|| dt over a primitive [m s] (trapezoid on the simulation grid)."""
+        err = np.linalg.norm(pen - self.teaching.pen_at(self.teaching.t[k_start] + t), axis=1)
+        return float(np.sum(0.5 * (err[1:] + err[:-1]) * np.diff(t)))
+
+    def transits(self) -> list[tuple[int, int]]:
+        """The pen-up transits (end of stroke, start of next stroke) of every trial."""
+        s = self.strokes
+        return [(int(s[i, 1]), int(s[i + 1, 0])) for i in range(len(s) - 1)]
+
+    def path(self, primitives: list[tuple[int, ...]]) -> Motion:
+        """The executed motion of ``primitives``, pen-up transits inserted, on one time line."""
+        T = self.teaching
+        pieces = sorted([(p, True) for p in primitives] + [(p, False) for p in self.transits()
+                                                            if p[1] <= primitives[-1][-1]])
+        ts, qs, pens, downs = [], [], [], []
+        for i, (p, down) in enumerate(pieces):
+            res = self.primitive(p)
+            cut = slice(1, None) if i else slice(None)
+            ts.append(T.t[p[0]] + res.t[cut])
+            qs.append(res.q[cut])
+            pens.append(res.pen[cut])
+            downs.append(np.full(len(res.t[cut]), down))
+        via = np.array(sorted({k for p in primitives for k in p[1:]}), dtype=int)
+        return Motion(np.concatenate(ts), np.vstack(qs), np.vstack(pens), np.concatenate(downs), via)
+
+    def errors(self, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+        """Time-aligned pen error [m] over the pen-down part of the letter: (times (n,), errors (n,)).
+
+        The part of the letter after the motion's last time, which the trial
+        never reached, is scored too, with the pen resting at its last position.
+        """
+        T = self.teaching
+        t, pen = motion.t, motion.pen
+        dt = np.median(np.diff(t)) if len(t) > 1 else T.t[1] - T.t[0]
+        if t[-1] < T.t[-1] - 1e-9:
+            extra = np.arange(t[-1] + dt, T.t[-1] + 0.5 * dt, dt)
+            t = np.concatenate([t, extra])
+            pen = np.vstack([pen, np.repeat(pen[-1:], len(extra), axis=0)])
+        down = T.down_at(t) if len(T.strokes) > 1 else np.ones(len(t), dtype=bool)
+        return t[down], np.linalg.norm(pen[down] - T.pen_at(t[down]), axis=1)
+
+    def evaluate(self, primitives: list[tuple[int, ...]], reward: str = "eq5") -> Evaluation:
+        """Execute ``primitives`` (cached) and score them with the named reward shaping.
+
+        If the trial stops short of the letter's end, the unreached rest is
+        charged to its last primitive as error (the pen resting there).
+        """
+        if reward not in REWARDS:
+            raise InvalidInput(f"unknown reward {reward!r}; choose one of {sorted(REWARDS)}")
+        if not primitives:
+            raise InvalidInput("a trial needs at least one primitive")
+        T, shaping = self.teaching, REWARDS[reward]
+        results = [self.primitive(p) for p in primitives]
+        motion = self.path(primitives)
+        t_all, err = self.errors(motion)
+        reached = primitives[-1][-1] == T.K - 1
+        rest_integral = rest_duration = 0.0
+        if not reached:
+            last_t = motion.t[-1]
+            rest = t_all > last_t
+            before = err[~rest][-1] if (~rest).any() else err[0]
+            rest_integral = float(np.trapezoid(np.r_[before, err[rest]], np.r_[last_t, t_all[rest]]))
+            rest_duration = T.t[-1] - last_t
+        rewards = []
+        for i, (p, res) in enumerate(zip(primitives, results)):
+            integral, duration = res.integral, T.t[p[-1]] - T.t[p[0]]
+            if rest_duration and i == len(primitives) - 1:
+                integral, duration = integral + rest_integral, duration + rest_duration
+            rewards.append(shaping(integral, duration, self.alpha, self.tau_ref))
+        down = motion.pen_down
+        return Evaluation(
+            rewards=tuple(rewards),
+            reached_end=bool(reached),
+            mean_error_mm=float(np.mean(err) * 1e3),
+            max_error_mm=float(np.max(err) * 1e3),
+            speed_minima=sum(int(len(speed_minima(motion.t[a:b], motion.pen[a:b])))
+                             for a, b in _runs(down)),
+            cost=float(sum(r.cost for r in results)),
+            failed=tuple(p for p, r in zip(primitives, results) if r.failed),
+        )
+
+    def replay(self, record: TrialRecord) -> Motion:
+        """The executed motion of a recorded trial (re-planned and re-executed: deterministic)."""
+        return self.path([tuple(p) for p in record.primitives])
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) slices of the True runs of ``mask``."""
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(int), 0]))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+
+
+def count_via(primitives) -> int:
+    """Via-points of a trial: every point its primitives chose (each primitive's end included)."""
+    return int(sum(len(p) - 1 for p in primitives))

@@ -1,0 +1,232 @@
+"""Figures: the paper's Figs. 7-12 of a learn run and its final.npz; analysis and extraction figures.
+
+A run's figures are drawn from its trial records, and a trial's motion comes
+from replaying it on the trial environment.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from viapoint.io import atomic_write_bytes, pyplot, save_figure
+from viapoint.learning.trial import TrialEnv, TrialRecord
+
+
+def block_means(values: np.ndarray, size: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Means of consecutive blocks of ``size`` trials: (block-centre trial numbers, means)."""
+    n = len(values) // size * size
+    if n == 0:
+        return np.array([1.0]), np.array([np.mean(values)])
+    means = np.asarray(values[:n]).reshape(-1, size).mean(axis=1)
+    return np.arange(len(means)) * size + (size + 1) / 2, means
+
+
+def _pen_down_lines(ax, pen: np.ndarray, down: np.ndarray, style: str, **kw):
+    """Plot the pen-down runs of a path as separate lines (pen-up parts are not drawn)."""
+    edges = np.flatnonzero(np.diff(np.r_[0, down.astype(int), 0]))
+    for i, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
+        ax.plot(pen[a:b, 0] * 1e3, pen[a:b, 1] * 1e3, style, **(kw if i == 0 else {k: v for k, v in kw.items()
+                                                                                   if k != "label"}))
+
+
+def _draw(ax, env: TrialEnv, record: TrialRecord, title: str):
+    T = env.teaching
+    motion = env.replay(record)
+    _pen_down_lines(ax, T.pen, T.pen_down, "--", color="0.6", lw=1.5, label="teaching")
+    _pen_down_lines(ax, motion.pen, motion.pen_down, "C0-", lw=1.5, label="executed")
+    via = motion.via
+    ax.plot(T.pen[via, 0] * 1e3, T.pen[via, 1] * 1e3, "o", mfc="none", color="C3", label="via-points")
+    ax.set(
+        title=f"{title}\ntrial {record.trial}: {record.n_primitives} primitives, {record.n_via} via-points, "
+        f"{record.mean_error_mm:.2f} mm",
+        xlabel="x [mm]",
+        ylabel="y [mm]",
+    )
+    ax.title.set_fontsize(9)
+    ax.set_aspect("equal")
+
+
+def outcome_line(summary: dict) -> str:
+    """How the run ended, for figure titles: converged at trial N, or stopped without converging."""
+    if summary["converged"]:
+        return f"converged at trial {summary['trials']}"
+    return f"NOT converged: stopped {summary['stopped']} after {summary['trials']} trials"
+
+
+def write_figures(env: TrialEnv, records: list[TrialRecord], config, summary: dict, out: Path) -> dict[str, Path]:
+    """Figs. 7-12 as PNGs in ``out``; returns their paths by name."""
+    plt = pyplot()
+    out = Path(out)
+    files = {}
+    w = config.window
+    stage = np.array([r.stage for r in records])
+    err = np.array([r.mean_error_mm for r in records])
+    trial = np.array([r.trial for r in records])
+    first_of = {s: records[int(np.flatnonzero(stage == s)[0])] for s in np.unique(stage)}
+    last_of = {s: records[int(np.flatnonzero(stage == s)[-1])] for s in np.unique(stage)}
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    s1 = stage == 1
+    ax.plot(trial[s1], err[s1], ".", color="0.7", label="trial")
+    x, m = block_means(err[s1], w)
+    ax.plot(x, m, "C0-o", ms=3, label=f"mean of {w} trials")
+    thr = config.stages[0].threshold_mm
+    ax.axhline(thr, color="C3", ls=":", label=f"switch threshold {thr} mm")
+    ax.set(title="Fig. 7: position error, stage 1 (point-to-point)", xlabel="trial", ylabel="mean position error [mm]")
+    ax.legend(fontsize=8)
+    files["fig7_stage1_error"] = save_figure(fig, out / "fig7_stage1_error.png")
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    _draw(axes[0], env, records[0], "Fig. 8 left: first trial")
+    _draw(axes[1], env, last_of[1], "Fig. 8 right: end of stage 1")
+    axes[0].legend(fontsize=8)
+    files["fig8_stage1_paths"] = save_figure(fig, out / "fig8_stage1_paths.png")
+
+    later = [s for s in sorted(last_of) if s > 1]
+    if later:
+        fig, axes = plt.subplots(1, len(later), figsize=(5.5 * len(later), 4.2), squeeze=False)
+        for ax, s in zip(axes[0], later):
+            _draw(ax, env, last_of[s], f"Fig. 9: {last_of[s].slots} via-points per primitive")
+        files["fig9_multi_via_paths"] = save_figure(fig, out / "fig9_multi_via_paths.png")
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    x, m = block_means(err, w)
+    ax.plot(x, m, "C0-o", ms=3)
+    for s in sorted(first_of)[1:]:
+        ax.axvline(first_of[s].trial - 0.5, color="0.5", ls="--")
+        ax.text(first_of[s].trial, m.max(), f" {first_of[s].slots} via/prim", fontsize=8, va="top")
+    ax.set(title=f"Fig. 10: position error over the whole run (means of {w} trials)\n{outcome_line(summary)}",
+           xlabel="trial", ylabel="mean position error [mm]")
+    ax.title.set_fontsize(10)
+    files["fig10_whole_run_error"] = save_figure(fig, out / "fig10_whole_run_error.png")
+
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    stages = sorted(first_of)
+    needed = [np.mean([r.n_via for r in records if r.stage == s][-w:]) for s in stages]
+    mean = [np.mean([r.n_via for r in records if r.stage == s]) for s in stages]
+    x = np.arange(len(stages))
+    ax.bar(x - 0.2, needed, 0.4, color="C0", label=f"needed: last {w} trials of the stage")
+    ax.bar(x + 0.2, mean, 0.4, color="C0", alpha=0.35, label="stage mean")
+    for i, v in enumerate(needed):
+        ax.text(i - 0.2, v, f"{v:.1f}", ha="center", va="bottom", fontsize=8)
+    ax.set_xticks(x, [f"{first_of[s].slots} via/prim" for s in stages])
+    ax.set(title="Fig. 11: via-points for the whole letter, per stage", ylabel="via-points per trial")
+    ax.legend(fontsize=8)
+    files["fig11_via_per_stage"] = save_figure(fig, out / "fig11_via_per_stage.png")
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for rec, style, label in ((records[0], "C1-", "early (trial 1)"), (records[-1], "C0-", f"late (trial {records[-1].trial})")):
+        motion = env.replay(rec)
+        v = np.linalg.norm(np.gradient(motion.pen, motion.t, axis=0), axis=1)
+        ax.plot(motion.t / motion.t[-1], v / v.max(), style, label=f"{label}: {rec.speed_minima} minima")
+    ax.set(title="Fig. 12: normalized tangential speed", xlabel="normalized time", ylabel="normalized speed")
+    ax.legend(fontsize=8)
+    files["fig12_speed"] = save_figure(fig, out / "fig12_speed.png")
+    return files
+
+
+def write_final(env: TrialEnv, record: TrialRecord, out: Path) -> Path:
+    """``final.npz``: teaching trajectory, via-points, plans and executed path of ``record``."""
+    T = env.teaching
+    motion = env.replay(record)
+    via = motion.via
+    plans = [env.planner.plan(T.pen[list(p)], times=T.t[list(p)] - T.t[p[0]]) for p in record.primitives]
+    offsets = [T.t[p[0]] for p in record.primitives]
+    width = max(len(p) for p in record.primitives)
+    buf = io.BytesIO()
+    np.savez(
+        buf,
+        teaching_t=T.t,
+        teaching_pen=T.pen,
+        teaching_strokes=T.strokes,
+        via_indices=via,
+        via_points=T.pen[via],
+        primitives=np.array(
+            [np.pad(np.array(p, float), (0, width - len(p)), constant_values=np.nan) for p in record.primitives]
+        ),
+        plan_t=np.concatenate([o + p.t for o, p in zip(offsets, plans)]),
+        plan_q=np.vstack([p.q for p in plans]),
+        plan_tau=np.vstack([p.tau for p in plans]),
+        plan_pen=np.vstack([p.pen for p in plans]),
+        executed_t=motion.t,
+        executed_pen=motion.pen,
+        executed_pen_down=motion.pen_down,
+        trial=record.trial,
+        mean_error_mm=record.mean_error_mm,
+    )
+    path = Path(out) / "final.npz"
+    atomic_write_bytes(path, buf.getvalue())
+    return path
+
+
+def write_analysis_figures(trials: list, filtered: list, minima: list, teaching, out: Path) -> dict:
+    """Figs. 2-5 of the paper for analysed recordings (see :func:`viapoint.analysis.movement.analyze`).
+
+    ``trials`` are TrialAnalysis results, ``filtered`` (t, pen) pairs, ``minima`` index arrays,
+    ``teaching`` the trajectory they were compared with, or None.
+    """
+    from viapoint.analysis.movement import normalized_profile
+
+    plt = pyplot()
+    out = Path(out)
+    files = {}
+    picks = [0, len(trials) - 1] if len(trials) > 1 else [0]
+    fig, axes = plt.subplots(1, len(picks), figsize=(5.5 * len(picks), 4.2), squeeze=False)
+    for ax, i in zip(axes[0], picks):
+        t, pen = filtered[i]
+        if teaching is not None:
+            _pen_down_lines(ax, teaching.pen, teaching.pen_down, "--", color="0.6", label=f"teaching {teaching.name}")
+        ax.plot(pen[:, 0] * 1e3, pen[:, 1] * 1e3, "C0-", label="recorded (filtered)")
+        ax.plot(pen[minima[i], 0] * 1e3, pen[minima[i], 1] * 1e3, "o", mfc="none", color="C3", label="speed minima")
+        ax.set(title=f"Fig. 2: {trials[i].name}, {trials[i].minima} minima", xlabel="x [mm]", ylabel="y [mm]")
+        ax.set_aspect("equal")
+    axes[0][0].legend(fontsize=8)
+    files["fig2_trajectory_minima"] = save_figure(fig, out / "fig2_trajectory_minima.png")
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for i, style in zip(picks, ("C1-", "C0-")):
+        tn, vn = normalized_profile(*filtered[i])
+        ax.plot(tn, vn, style, label=trials[i].name)
+    ax.set(title="Fig. 3: normalized tangential speed", xlabel="normalized time", ylabel="normalized speed")
+    ax.legend(fontsize=8)
+    files["fig3_speed_profiles"] = save_figure(fig, out / "fig3_speed_profiles.png")
+
+    n = np.arange(1, len(trials) + 1)
+    fig, axes = plt.subplots(1, 2 if teaching is not None else 1, figsize=(11 if teaching is not None else 5.5, 4),
+                             squeeze=False)
+    if teaching is not None:
+        ax = axes[0][0]
+        ax.plot(n, [r.time_aligned_error_mm for r in trials], "C0-o", ms=3, label="time-aligned")
+        ax.plot(n, [r.shape_error_mm for r in trials], "C1-s", ms=3, label="shape (nearest point)")
+        ax.set(title=f"Fig. 4: position error against {teaching.name}", xlabel="trial", ylabel="mean error [mm]")
+        ax.legend(fontsize=8)
+    ax = axes[0][-1]
+    ax.plot(n, [r.minima for r in trials], "C0-o", ms=3)
+    ax.set(title="Fig. 5: speed minima per trial", xlabel="trial", ylabel="minima")
+    files["fig4_5_error_minima"] = save_figure(fig, out / "fig4_5_error_minima.png")
+    return files
+
+
+def write_extraction_figure(extraction, teaching, out: Path) -> Path:
+    """Error against via-point count, and the final executed path with its via-points."""
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    axes[0].plot(extraction.counts, extraction.mean_error_mm, "C0-o", label="mean")
+    axes[0].plot(extraction.counts, extraction.max_error_mm, "C1--s", label="max")
+    axes[0].set(title="Wada & Kawato extraction", xlabel="interior via-points", ylabel="position error [mm]",
+                yscale="log")
+    axes[0].legend(fontsize=8)
+    ax = axes[1]
+    idx = extraction.indices
+    teach_pen, motion = teaching.pen, extraction.motion
+    _pen_down_lines(ax, teach_pen, teaching.pen_down, "--", color="0.6", label="teaching")
+    _pen_down_lines(ax, motion.pen, motion.pen_down, "C0-", label="executed")
+    ax.plot(teach_pen[idx, 0] * 1e3, teach_pen[idx, 1] * 1e3, "o", mfc="none", color="C3", label="via-points")
+    ax.set(title=f"{extraction.counts[-1]} interior via-points, {extraction.mean_error_mm[-1]:.2f} mm",
+           xlabel="x [mm]", ylabel="y [mm]")
+    ax.set_aspect("equal")
+    ax.legend(fontsize=8)
+    return save_figure(fig, Path(out) / "extraction.png")
