@@ -47,3 +47,7 @@ __all__ = [
     "compare", "errors", "execute", "extract", "learn", "letter", "load_arm", "load_config", "load_recording",
     "plan", "teaching_trajectory",
 ]
+
+from viapoint.learning import gym_env as _gym_env  # noqa: E402
+
+_gym_env.register()

@@ -68,8 +68,6 @@ def check_stages(stages: Sequence[Stage]) -> tuple[Stage, ...]:
     stages = tuple(stages)
     if not stages or not all(isinstance(s, Stage) for s in stages):
         raise InvalidInput("stages must be a non-empty list of Stage")
-    if stages[-1].cap != 1:
-        raise InvalidInput(f"the last stage must allow exactly one primitive, got cap {stages[-1].cap}")
     return stages
 
 

@@ -1,0 +1,63 @@
+"""The Gymnasium interface: registered, passes the env checker, seeded and equal to the trial environment."""
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import viapoint  # noqa: F401  (registers viapoint/Letter-v0)
+from viapoint.learning.gym_env import LetterEnv
+from viapoint.learning.trial import TrialEnv
+
+
+@pytest.fixture(scope="module")
+def trials(arm):
+    return TrialEnv(arm, viapoint.letter("a", arm))
+
+
+def _episode(env, seed):
+    env.action_space.seed(seed)
+    obs, _ = env.reset(seed=seed)
+    steps = [obs.tolist()]
+    while True:
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        steps.append((obs.tolist(), reward))
+        if terminated or truncated:
+            return steps, info
+
+
+def test_env_is_registered_and_passes_the_gymnasium_checker(trials):
+    env = gymnasium.make("viapoint/Letter-v0", env=trials)
+    assert isinstance(env.unwrapped, LetterEnv)
+    check_env(env.unwrapped)
+    assert env.action_space.n == 30 and list(env.observation_space.nvec) == [130, 30, 1]
+
+
+def test_same_seed_gives_the_same_episode(trials):
+    env = LetterEnv(env=trials)
+    a, info_a = _episode(env, 11)
+    b, info_b = _episode(env, 11)
+    c, _ = _episode(env, 12)
+    assert a == b and info_a == info_b
+    assert a != c
+
+
+def test_episode_rewards_are_the_learner_rewards_of_its_primitives(trials):
+    env = LetterEnv(env=trials)
+    steps, info = _episode(env, 3)
+    rewards = [r for _, r in steps[1:] if r != 0.0]
+    ev = trials.evaluate(info["primitives"], env.stage.reward)
+    np.testing.assert_allclose(rewards, ev.rewards, rtol=0, atol=0)
+    assert info["mean_error_mm"] == ev.mean_error_mm
+    assert info["primitives"][0][0] == 0 and info["primitives"][-1][-1] == 129
+    assert len(info["primitives"]) <= 30
+
+
+def test_rgb_array_render_shows_the_last_movement(trials):
+    env = LetterEnv(env=trials, render_mode="rgb_array", size=(160, 120))
+    env.reset(seed=0)
+    for a in (5, 9, 14):
+        env.step(a)
+    frame = env.render()
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8 and frame.std() > 10
+    env.close()
