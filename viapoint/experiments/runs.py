@@ -35,7 +35,7 @@ from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences, from_toml, to_toml
 from viapoint.io import atomic_write_bytes, atomic_write_text
-from viapoint.learning.agent import PaperAgent
+from viapoint.learning.agent import make_agent
 from viapoint.learning.learner import Learner
 from viapoint.learning.stages import converged
 from viapoint.learning.trial import TrialEnv, TrialRecord
@@ -69,7 +69,7 @@ def build(config: RunConfig) -> Run:
     t = config.teaching
     teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
     env = TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s)
-    learner = Learner(env, PaperAgent(config.agent), config.stages, config.seed, config.window)
+    learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window)
     return Run(config, arm, teaching, env, learner)
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from viapoint.errors import InvalidInput
 from viapoint.learning.rbf import GridRBF1D, GridRBF2D
 from viapoint.learning.stages import Stage
+from viapoint.learning.trial import POINT_REWARDS
 
 
 class TrialAgent(Protocol):
@@ -55,6 +56,13 @@ class AgentParams:
         prob_floor: Prob is clipped below here before renormalizing over the
             reach window (0.001: at 0.01 the floor's mass in a 30-point window
             made almost every stage-1 trial stray from the learned chain).
+        eta_preference: step of the softmax actors of :class:`LocalCreditAgent`
+            per unit of normalized advantage (1.0: 'a', 'k', 'l' settled
+            within 300 trials; 0.5 had not settled at 300).
+        baseline_rate: rate of the running reward baseline (the critic) and
+            of the running advantage scale of :class:`LocalCreditAgent`.
+        kind: which agent: "paper" (:class:`PaperAgent`) or "local_credit"
+            (:class:`LocalCreditAgent`).
     """
 
     M_actor_l: float = 10.0
@@ -69,9 +77,16 @@ class AgentParams:
     window: int = 30
     initial_weight: float = 1.0
     prob_floor: float = 0.001
+    eta_preference: float = 1.0
+    baseline_rate: float = 0.1
+    kind: str = "local_credit"
 
     def __post_init__(self):
+        if self.kind not in AGENT_KINDS:
+            raise InvalidInput(f"unknown agent kind {self.kind!r}; choose one of {sorted(AGENT_KINDS)}")
         for f in dataclasses.fields(self):
+            if f.name == "kind":
+                continue
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
                 raise InvalidInput(f"agent parameter {f.name} must be a number, got {v!r}")
@@ -81,6 +96,10 @@ class AgentParams:
             raise InvalidInput(f"gamma must lie in [0, 1], got {self.gamma}")
         if not isinstance(self.window, (int, np.integer)) or self.window < 1:
             raise InvalidInput(f"agent parameter window must be an integer >= 1, got {self.window!r}")
+
+
+#: The agents a configuration can name (their classes are defined below).
+AGENT_KINDS = ("paper", "local_credit")
 
 
 class ActorCritic:
@@ -125,6 +144,11 @@ class ActorCritic:
         return float(E)
 
 
+def stroke_layout(stage: Stage, strokes: np.ndarray) -> list[tuple[int, int]]:
+    """(slots, cap) of ``stage`` on each pen-down stroke."""
+    return [(stage.slots_for(int(b - a + 1)), stage.cap_for(int(b - a + 1))) for a, b in strokes]
+
+
 class PaperAgent:
     """The paper's agent: a fresh :class:`ActorCritic` per stage, trials built slot by slot.
 
@@ -141,18 +165,19 @@ class PaperAgent:
 
     def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int) -> None:
         self.stage, self.strokes = stage, np.asarray(strokes)
-        self.net = ActorCritic(self.params, stage.slots, stage.cap * len(self.strokes), K)
+        self.layout = stroke_layout(stage, self.strokes)
+        self.net = ActorCritic(self.params, max(s for s, _ in self.layout), sum(c for _, c in self.layout), K)
 
     def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
         stage, net = self.stage, self.net
         prims: list[tuple[int, ...]] = []
-        for first, last in self.strokes:
+        for (first, last), (slots, cap) in zip(self.strokes, self.layout):
             k, count = int(first), 0
-            while k < last and count < stage.cap:
+            while k < last and count < cap:
                 pts = [k]
-                final = count == stage.cap - 1
-                for slot in range(stage.slots):
-                    if final and slot == stage.slots - 1 and stage.force_end:
+                final = count == cap - 1
+                for slot in range(slots):
+                    if final and slot == slots - 1 and stage.force_end:
                         pts.append(int(last))
                         break
                     pts.append(net.choose(slot, len(prims), pts[-1], rng, end=int(last)))
@@ -180,3 +205,116 @@ class PaperAgent:
         for a, w in zip(self.net.actors, actors):
             a.weights[:] = w
         self.net.critic.weights[:] = state["critic"]
+
+
+class LocalCreditAgent(PaperAgent):
+    """The paper's agent, with local credit in stages rewarded per via-point.
+
+    In a stage whose reward is a point reward (``"local"``) every choice of a
+    slot gets its own reward, from the error between its two neighbouring
+    points, instead of sharing one reward with all slots of its primitive.
+    Each (primitive l, slot) has a softmax actor over the candidate samples
+    k, learned by the policy gradient of a bandit with a baseline: with
+    advantage A = (r - b) / s (b a running mean of the slot's reward, the
+    critic; s a running scale of A over the stage),
+    ``h[k] += eta A (1[k chosen] - pi(k))``. The softmax sharpens until a
+    slot repeats its choice, which a ``settle`` stage waits for. Other stages
+    run the paper's actor-critic unchanged.
+    """
+
+    def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int) -> None:
+        super().begin_stage(stage, strokes, K)
+        self.local = stage.reward in POINT_REWARDS
+        if self.local:
+            rows, slots = self.net.S, self.net.slots
+            self.preference = self._prior(K)
+            self.baseline = np.zeros((rows, slots))
+            self.seen = np.zeros((rows, slots), dtype=bool)
+            self.scale = np.zeros(1)
+        self._decisions: list[tuple[int, int, int, int, np.ndarray]] = []
+
+    def _prior(self, K: int) -> np.ndarray:
+        """Initial softmax preferences: each slot's point near its share of the stroke if the
+        cap's primitives spread their slots evenly (a Gaussian of one spacing), so that the reach
+        window rarely cuts a choice short. It uses only the stroke's sample count, not its shape."""
+        pref = np.zeros((self.net.S, self.net.slots, K))
+        k = np.arange(K)
+        row = 0
+        for (first, last), (slots, cap) in zip(self.strokes, self.layout):
+            spacing = (last - first) / (slots * cap)
+            for l in range(cap):
+                for slot in range(slots):
+                    nominal = first + (l * slots + slot + 1) * spacing
+                    pref[row + l, slot] = -0.5 * ((k - nominal) / max(spacing, 1.0)) ** 2
+            row += cap
+        return pref
+
+    def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
+        if not self.local:
+            return super().choose(rng)
+        stage = self.stage
+        prims: list[tuple[int, ...]] = []
+        self._decisions = []
+        point = 0
+        for (first, last), (slots, cap) in zip(self.strokes, self.layout):
+            k, count = int(first), 0
+            while k < last and count < cap:
+                pts = [k]
+                final = count == cap - 1
+                for slot in range(slots):
+                    if final and slot == slots - 1 and stage.force_end:
+                        pts.append(int(last))
+                        point += 1
+                        break
+                    cand = self.net.candidates(pts[-1], int(last))
+                    h = self.preference[len(prims), slot, cand]
+                    pi = np.exp(h - h.max())
+                    pi /= pi.sum()
+                    choice = int(rng.choice(cand, p=pi))
+                    self._decisions.append((point, len(prims), slot, choice, cand))
+                    pts.append(choice)
+                    point += 1
+                    if choice == last:
+                        break
+                prims.append(tuple(pts))
+                count += 1
+                k = pts[-1]
+        return prims
+
+    def update(self, primitives: list[tuple[int, ...]], rewards: tuple[float, ...]) -> list[float]:
+        if not self.local:
+            return super().update(primitives, rewards)
+        p, td = self.params, [0.0] * len(rewards)
+        for point, l, slot, k, cand in self._decisions:
+            r = rewards[point]
+            if not self.seen[l, slot]:
+                self.baseline[l, slot], self.seen[l, slot] = r, True
+            delta = r - self.baseline[l, slot]
+            self.scale[0] += p.baseline_rate * (delta * delta - self.scale[0])
+            advantage = delta / np.sqrt(self.scale[0]) if self.scale[0] > 0 else 0.0
+            h = self.preference[l, slot, cand]
+            pi = np.exp(h - h.max())
+            pi /= pi.sum()
+            self.preference[l, slot, cand] -= p.eta_preference * advantage * pi
+            self.preference[l, slot, k] += p.eta_preference * advantage
+            self.baseline[l, slot] += p.baseline_rate * delta
+            td[point] = float(delta)
+        return td
+
+    def state(self) -> dict[str, np.ndarray]:
+        out = super().state()
+        if self.local:
+            out.update(preference=self.preference.copy(), baseline=self.baseline.copy(), seen=self.seen.copy(),
+                       scale=self.scale.copy())
+        return out
+
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        super().load_state(state)
+        if self.local:
+            for name in ("preference", "baseline", "seen", "scale"):
+                getattr(self, name)[...] = state[name]
+
+
+def make_agent(params: AgentParams) -> TrialAgent:
+    """The agent ``params.kind`` names."""
+    return {"paper": PaperAgent, "local_credit": LocalCreditAgent}[params.kind](params)

@@ -12,7 +12,7 @@ from typing import Sequence
 import numpy as np
 
 from viapoint.learning.agent import TrialAgent
-from viapoint.learning.stages import WINDOW, Stage, check_stages, final_trial_passes, window_passed
+from viapoint.learning.stages import WINDOW, Stage, check_stages, final_trial_passes, stage_met
 from viapoint.learning.trial import TrialEnv, TrialRecord, count_via
 
 
@@ -32,7 +32,8 @@ class Learner:
         self.rng = np.random.default_rng(seed)
         self.trial = 0
         self.stage = 0
-        self.stage_errors: list[float] = []
+        self.stage_trials = 0
+        self.stage_records: list[TrialRecord] = []  # this stage's trials (only their last ``window`` matter)
         self.converged = False
         self.agent.begin_stage(self.stages[0], env.strokes, env.K)
 
@@ -58,14 +59,16 @@ class Learner:
         return record
 
     def _advance(self, record: TrialRecord) -> None:
-        self.stage_errors.append(record.mean_error_mm)
-        if not window_passed(self.stage_errors, self.current, self.window):
-            return
-        if self.stage == len(self.stages) - 1:
-            self.converged = final_trial_passes(record, self.current, len(self.env.strokes))
-        else:
+        stage = self.current
+        self.stage_records = self.stage_records[-(self.window - 1):] + [record] if self.window > 1 else [record]
+        self.stage_trials += 1
+        last = self.stage == len(self.stages) - 1
+        met = stage_met(self.stage_records, stage, self.window)
+        if last:
+            self.converged = met and final_trial_passes(record, stage, len(self.env.strokes))
+        elif met or (stage.max_trials and self.stage_trials >= stage.max_trials):
             self.stage += 1
-            self.stage_errors = []
+            self.stage_records, self.stage_trials = [], 0
             self.agent.begin_stage(self.current, self.env.strokes, self.env.K)
 
     def done(self, budget: int) -> bool:
@@ -74,15 +77,17 @@ class Learner:
     # -- checkpoint state -------------------------------------------------------------
     def state(self) -> tuple[dict, dict[str, np.ndarray]]:
         """(scalars, arrays) that restore this learner exactly: JSON-able values and named arrays."""
-        scalars = {"trial": self.trial, "stage": self.stage, "converged": self.converged,
-                   "rng": self.rng.bit_generator.state}
-        arrays = {"stage_errors": np.array(self.stage_errors, dtype=float)}
+        scalars = {"trial": self.trial, "stage": self.stage, "stage_trials": self.stage_trials,
+                   "converged": self.converged, "rng": self.rng.bit_generator.state,
+                   "stage_records": [r.to_json() for r in self.stage_records]}
+        arrays = {}
         arrays.update({f"agent.{k}": v for k, v in self.agent.state().items()})
         return scalars, arrays
 
     def load_state(self, scalars: dict, arrays: dict[str, np.ndarray]) -> None:
         self.trial, self.stage, self.converged = int(scalars["trial"]), int(scalars["stage"]), bool(scalars["converged"])
-        self.stage_errors = [float(e) for e in arrays["stage_errors"]]
+        self.stage_trials = int(scalars["stage_trials"])
+        self.stage_records = [TrialRecord.from_json(r) for r in scalars["stage_records"]]
         self.agent.begin_stage(self.current, self.env.strokes, self.env.K)
         self.agent.load_state({k[len("agent."):]: v for k, v in arrays.items() if k.startswith("agent.")})
         self.rng.bit_generator.state = scalars["rng"]

@@ -9,6 +9,7 @@ its last ``window`` trials falls below its threshold.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Sequence
 
 import numpy as np
@@ -23,12 +24,21 @@ class Stage:
 
     Attributes:
         slots: via-points per primitive (the last one is the primitive's end).
-        cap: primitives per trial at most (the paper's S).
+        cap: primitives per pen-down stroke at most (the paper's S).
         threshold_mm: leave the stage when the mean error of the last
             ``window`` trials is below this [mm].
         reward: the reward shaping, a name in :data:`viapoint.learning.trial.REWARDS`.
         suppress: apply eq. (12) (make points far beyond a rewarded choice less likely).
-        force_end: the last primitive the cap allows ends at the letter's end.
+        force_end: the last primitive the cap allows ends at the stroke's end.
+        per_samples: 0: ``slots`` and ``cap`` are as given; N > 0: they are
+            per N samples of a stroke and scale with its length, rounded up
+            (the paper's numbers are for its K = 130). A cap of 1, one
+            movement per stroke, is never scaled.
+        max_trials: leave the stage after this many trials even above its
+            threshold (0: never); a safeguard for intermediate stages.
+        settle: the stage is met only once its last ``window`` trials chose
+            the same via-points, so the result is what the learned policy
+            does, not a lucky draw.
     """
 
     slots: int
@@ -37,6 +47,9 @@ class Stage:
     reward: str = "duration_normalized"
     suppress: bool = True
     force_end: bool = True
+    per_samples: int = 0
+    max_trials: int = 0
+    settle: bool = False
 
     def __post_init__(self):
         for name in ("slots", "cap"):
@@ -48,17 +61,40 @@ class Stage:
             raise InvalidInput(f"stage threshold_mm must be a positive number, got {self.threshold_mm!r}")
         if self.reward not in REWARDS:
             raise InvalidInput(f"unknown stage reward {self.reward!r}; choose one of {sorted(REWARDS)}")
-        for name in ("suppress", "force_end"):
+        for name in ("suppress", "force_end", "settle"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidInput(f"stage {name} must be true or false, got {getattr(self, name)!r}")
+        for name in ("per_samples", "max_trials"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise InvalidInput(f"stage {name} must be an integer >= 0, got {v!r}")
+
+    def slots_for(self, samples: int) -> int:
+        """Via-points per primitive on a stroke of ``samples`` samples."""
+        return self.slots if not self.per_samples else max(1, math.ceil(self.slots * samples / self.per_samples))
+
+    def cap_for(self, samples: int) -> int:
+        """Primitives at most on a stroke of ``samples`` samples."""
+        if not self.per_samples or self.cap == 1:
+            return self.cap
+        return max(1, math.ceil(self.cap * samples / self.per_samples))
 
 
-#: The default curriculum: 30 x 1, 4 x 5, then 1 x 10 via-points (at most 30, 20, 10 per trial).
-#: Stage 1 is the paper's literal eq. (5); later stages use the duration-normalized reward.
-DEFAULT_STAGES: tuple[Stage, ...] = (
+#: The paper's curriculum as the first version read it: 30 x 1, 4 x 5, then 1 x 10 via-points
+#: (at most 30, 20, 10 per trial); stage 1 is the literal eq. (5), later stages use the
+#: duration-normalized reward.
+PAPER_STAGES: tuple[Stage, ...] = (
     Stage(slots=1, cap=30, threshold_mm=3.5, reward="eq5"),
     Stage(slots=5, cap=4, threshold_mm=4.0),
     Stage(slots=10, cap=1, threshold_mm=4.0),
+)
+#: The default curriculum: the paper's numbers per 130 samples of each stroke (its K), local
+#: credit after stage 1, a safeguard on the intermediate stages' length, and a last stage that
+#: ends only when the learned policy has settled.
+DEFAULT_STAGES: tuple[Stage, ...] = (
+    Stage(slots=1, cap=30, threshold_mm=3.5, reward="eq5", per_samples=130, max_trials=150),
+    Stage(slots=5, cap=4, threshold_mm=4.0, reward="local", per_samples=130, max_trials=150),
+    Stage(slots=10, cap=1, threshold_mm=4.0, reward="local", per_samples=130, settle=True),
 )
 #: Trials over which the mean error is compared with a stage's threshold.
 WINDOW = 5
@@ -75,6 +111,20 @@ def window_passed(errors_mm: Sequence[float], stage: Stage, window: int = WINDOW
     """The mean of the last ``window`` errors [mm] is below the stage's threshold."""
     recent = list(errors_mm)[-window:]
     return len(recent) == window and float(np.mean(recent)) < stage.threshold_mm
+
+
+def settled(primitives: Sequence, stage: Stage, window: int = WINDOW) -> bool:
+    """For a ``settle`` stage: the last ``window`` trials chose the same primitives (else always True)."""
+    if not stage.settle:
+        return True
+    recent = list(primitives)[-window:]
+    return len(recent) == window and all(p == recent[0] for p in recent)
+
+
+def stage_met(records: Sequence[TrialRecord], stage: Stage, window: int = WINDOW) -> bool:
+    """The stage's threshold holds over the last ``window`` of ``records`` (all of one stage), settled if asked."""
+    return (window_passed([r.mean_error_mm for r in records], stage, window)
+            and settled([r.primitives for r in records], stage, window))
 
 
 def one_movement(record: TrialRecord, strokes: int = 1) -> bool:
@@ -96,5 +146,5 @@ def converged(records: Sequence[TrialRecord], stages: Sequence[Stage], window: i
     """
     if not records or records[-1].stage != len(stages):
         return False
-    last_stage = [r.mean_error_mm for r in records if r.stage == len(stages)]
-    return window_passed(last_stage, stages[-1], window) and final_trial_passes(records[-1], stages[-1], strokes)
+    last_stage = [r for r in records if r.stage == len(stages)]
+    return stage_met(last_stage, stages[-1], window) and final_trial_passes(records[-1], stages[-1], strokes)

@@ -54,11 +54,22 @@ def duration_normalized_reward(integral: float, duration: float, alpha: float, t
     return float(np.exp(-alpha * ((tau_ref / duration) * integral)))
 
 
-#: The named reward shapings a stage can use.
+#: The named reward shapings a stage can use. "local" gives one reward per chosen via-point:
+#: the duration-normalized reward of the error between its two neighbouring points, the part
+#: of the letter that moving it changes (credit where the choice acts, instead of one reward
+#: shared by every via-point of a primitive).
 REWARDS: dict[str, Callable[[float, float, float, float], float]] = {
     "eq5": eq5_reward,
     "duration_normalized": duration_normalized_reward,
+    "local": duration_normalized_reward,
+    "local_rms": duration_normalized_reward,
+    "local_l4": duration_normalized_reward,
+    "to_go": duration_normalized_reward,
 }
+#: Shapings that reward each chosen point rather than each primitive.
+POINT_REWARDS = frozenset({"local", "local_rms", "local_l4", "to_go"})
+#: The power mean of the error a point reward takes over its window (1: the mean).
+POINT_POWER = {"local_rms": 2, "local_l4": 4}
 
 
 # -- value types --------------------------------------------------------------
@@ -91,7 +102,7 @@ class Evaluation:
     """What a trial's primitives earned.
 
     Attributes:
-        rewards: one per scored primitive.
+        rewards: one per scored primitive, or one per chosen point for a point reward.
         reached_end: the last primitive ends at the teaching trajectory's last sample.
         mean_error_mm, max_error_mm: time-aligned pen error over the pen-down
             part of the letter, on the simulation grid [mm].
@@ -115,7 +126,8 @@ class TrialRecord:
 
     ``primitives`` are the scored primitives (pen-up transits are implied by
     the teaching trajectory's strokes); ``rewards`` and ``td_errors`` have
-    one entry per primitive. Errors in mm.
+    one entry per primitive, or per chosen via-point under a point reward
+    ("local"). Errors in mm.
     """
 
     trial: int
@@ -320,7 +332,13 @@ class TrialEnv:
             rest_integral = float(np.trapezoid(np.r_[before, err[rest]], np.r_[last_t, t_all[rest]]))
             rest_duration = T.t[-1] - last_t
         rewards = []
+        if reward in POINT_REWARDS:
+            for integral, duration in self._point_windows(primitives, t_all, err, rest_integral, rest_duration,
+                                                          to_go=reward == "to_go", power=POINT_POWER.get(reward, 1)):
+                rewards.append(shaping(integral, duration, self.alpha, self.tau_ref))
         for i, (p, res) in enumerate(zip(primitives, results)):
+            if reward in POINT_REWARDS:
+                break
             integral, duration = res.integral, T.t[p[-1]] - T.t[p[0]]
             if rest_duration and i == len(primitives) - 1:
                 integral, duration = integral + rest_integral, duration + rest_duration
@@ -336,6 +354,30 @@ class TrialEnv:
             cost=float(sum(r.cost for r in results)),
             failed=tuple(p for p, r in zip(primitives, results) if r.failed),
         )
+
+    def _point_windows(self, primitives, t_all, err, rest_integral, rest_duration, to_go=False, power=1):
+        """(integral [m s], duration [s]) of the error between each chosen point's two neighbours.
+
+        Points are taken in order within each pen-down stroke; the stroke's
+        start and end bound the first and last windows. The unreached rest of
+        a letter is charged to the trial's last point.
+        """
+        T = self.teaching
+        e = err**power
+        cumulative = np.concatenate([[0.0], np.cumsum(0.5 * (e[1:] + e[:-1]) * np.diff(t_all))])
+        out = []
+        for first, last in T.strokes:
+            chain = [int(first)] + [k for p in primitives if first <= p[0] < last for k in p[1:]]
+            for i in range(1, len(chain)):
+                a, b = T.t[chain[i - 1]], T.t[chain[-1] if to_go else chain[min(i + 1, len(chain) - 1)]]
+                value = float(np.interp(b, t_all, cumulative) - np.interp(a, t_all, cumulative))
+                if power != 1:  # as an integral of the power mean, so the shaping sees exp(-alpha tau_ref mean_p)
+                    value = float((max(value, 0.0) / (b - a)) ** (1.0 / power)) * (b - a)
+                out.append([value, b - a])
+        if rest_duration:
+            out[-1][0] += rest_integral
+            out[-1][1] += rest_duration
+        return out
 
     def replay(self, record: TrialRecord) -> Motion:
         """The executed motion of a recorded trial (re-planned and re-executed: deterministic)."""

@@ -1,0 +1,128 @@
+"""The handwriting suite: letters, words and LASA shapes over seeds, each learner run beside greedy extraction.
+
+For every run the table gives: converged, trials, via-points, the learner's
+final mean and max error, the greedy extraction's errors with the same number
+of interior via-points (Wada & Kawato insertion on the same teaching
+trajectory, scored by the same trial environment), their ratios, whether
+learning degraded within a stage, and the wall time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import string
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from viapoint.experiments.config import RunConfig, TeachingConfig, from_toml, to_toml
+from viapoint.experiments.sweep import SweepRun, run_name, run_sweep, write_results
+from viapoint.io import atomic_write_text
+
+LETTERS = tuple(string.ascii_lowercase)
+WORDS = ("hello", "nun", "quick", "brown", "jumps")
+LASA = ("lasa:Sshape", "lasa:GShape", "lasa:NShape", "lasa:Worm", "lasa:heee", "lasa:Leaf_1")
+#: Trials over which "learning does not degrade" is checked within a stage.
+DEGRADE_WINDOW = 50
+
+
+def suite_runs(sources, seeds, base: RunConfig) -> list[SweepRun]:
+    runs = []
+    for source in sources:
+        for seed in seeds:
+            config = dataclasses.replace(base, seed=seed,
+                                         teaching=dataclasses.replace(base.teaching, source=source))
+            varied = {"teaching.source": source, "seed": seed}
+            runs.append(SweepRun(run_name(varied), varied, config))
+    return runs
+
+
+def greedy_curve(config_toml: str, max_via: int) -> dict:
+    """Greedy extraction errors on a run's teaching trajectory, 0..max_via interior via-points."""
+    from viapoint.analysis.extract import extract
+    from viapoint.experiments.runs import replay_env
+
+    config = from_toml(config_toml)
+    env = replay_env(config)
+    start = time.perf_counter()
+    ex = extract(env, max_via=max_via)
+    return {"counts": ex.counts.tolist(), "mean": ex.mean_error_mm.tolist(), "max": ex.max_error_mm.tolist(),
+            "strokes": int(len(env.strokes)), "K": int(env.K), "wall_s": time.perf_counter() - start}
+
+
+def degradation(records) -> float:
+    """Worst ratio, over stages, of the last ``DEGRADE_WINDOW``-trial mean error to the stage's best such mean."""
+    worst = 1.0
+    for stage in sorted({r.stage for r in records}):
+        err = np.array([r.mean_error_mm for r in records if r.stage == stage])
+        w = min(DEGRADE_WINDOW, len(err))
+        means = np.convolve(err, np.ones(w) / w, mode="valid")
+        worst = max(worst, float(means[-1] / means.min()))
+    return worst
+
+
+def run_suite(sources, seeds, out: Path, base: RunConfig = RunConfig(), jobs: int = 2, progress: bool = True,
+              greedy_limit: int = 80) -> list[dict]:
+    """Run the learner on every source and seed, then greedy extraction per source; write the tables."""
+    from viapoint.experiments.runs import read_trials
+
+    out = Path(out)
+    runs = suite_runs(sources, seeds, base)
+    table = run_sweep(runs, out, jobs=jobs, progress=progress)
+    # Greedy, once per source, up to the largest interior count any seed ended with.
+    need: dict[str, int] = {}
+    for run, row in zip(runs, table):
+        if row.get("final_via"):
+            strokes = row["final_primitives"]
+            need[run.varied["teaching.source"]] = max(need.get(run.varied["teaching.source"], 0),
+                                                      int(row["final_via"]) - int(strokes))
+    cache_path = out / "greedy.json"
+    cache = json.loads(cache_path.read_text()) if cache_path.is_file() else {}
+    todo = {s: n for s, n in need.items() if s not in cache or cache[s]["counts"][-1] < min(n, greedy_limit)}
+    configs = {r.varied["teaching.source"]: r.config for r in runs}
+    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+        futures = {s: pool.submit(greedy_curve, to_toml(configs[s]), min(n, greedy_limit)) for s, n in todo.items()}
+        for s, f in futures.items():
+            cache[s] = f.result()
+    atomic_write_text(cache_path, json.dumps(cache, indent=1))
+    rows = []
+    for run, row in zip(runs, table):
+        source = run.varied["teaching.source"]
+        entry = {"source": source, "seed": run.config.seed, **{k: row.get(k) for k in (
+            "converged", "trials", "final_via", "final_primitives", "final_mean_error_mm", "final_max_error_mm",
+            "wall_s", "error")}}
+        if row.get("final_via") and source in cache:
+            g = cache[source]
+            interior = int(row["final_via"]) - int(row["final_primitives"])
+            i = min(int(np.searchsorted(g["counts"], interior)), len(g["counts"]) - 1)
+            entry.update(interior_via=interior, greedy_mean_mm=g["mean"][i], greedy_max_mm=g["max"][i],
+                         ratio_mean=row["final_mean_error_mm"] / g["mean"][i],
+                         ratio_max=row["final_max_error_mm"] / g["max"][i],
+                         degradation=degradation(read_trials(out / "runs" / run.name)))
+        rows.append(entry)
+    write_results(rows, out / "suite.csv")
+    atomic_write_text(out / "suite.md", markdown(rows))
+    return rows
+
+
+def markdown(rows: list[dict]) -> str:
+    lines = ["| source | seed | converged | trials | via-points | learner mean / max [mm] | greedy mean / max [mm] "
+             "| ratio mean / max | degradation | wall [s] |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r.get("error"):
+            lines.append(f"| {r['source']} | {r['seed']} | error: {r['error']} | | | | | | | |")
+            continue
+        g = (f"{r['greedy_mean_mm']:.2f} / {r['greedy_max_mm']:.2f}" if "greedy_mean_mm" in r else "-")
+        ratio = (f"{r['ratio_mean']:.2f} / {r['ratio_max']:.2f}" if "ratio_mean" in r else "-")
+        lines.append(
+            f"| {r['source']} | {r['seed']} | {'yes' if r['converged'] else 'NO'} | {r['trials']} | {r['final_via']} "
+            f"| {r['final_mean_error_mm']:.2f} / {r['final_max_error_mm']:.2f} | {g} | {ratio} "
+            f"| {r.get('degradation', float('nan')):.2f} | {r['wall_s'] or 0:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def teaching_of(source: str) -> TeachingConfig:
+    return dataclasses.replace(TeachingConfig(), source=source)
