@@ -86,3 +86,55 @@ def test_file_errors_name_the_problem(tmp_path, arm):
     np.savetxt(nan, data, delimiter=",")
     with pytest.raises(InvalidInput, match="rows 17..17 .1 rows. hold NaN"):
         teaching_trajectory(str(nan), arm)
+
+
+def test_every_letter_of_the_alphabet_loads_fits_the_box_and_is_reachable(arm):
+    import string
+
+    for ch in string.ascii_lowercase:
+        T = letter(ch, arm)  # raises Unreachable if any sample leaves the workspace
+        extent = np.ptp(T.pen[T.pen_down], axis=0)
+        assert extent[0] <= 0.13 + 1e-6 and extent[1] <= 0.25 + 1e-6, ch
+        assert max(extent[0] / 0.13, extent[1] / 0.25) == pytest.approx(1.0, abs=2e-3), ch
+        np.testing.assert_allclose(np.diff(T.t), 0.02, atol=1e-9)
+        r = np.linalg.norm(T.pen, axis=1)
+        assert r.min() > arm.reach[0] + 0.05 and r.max() < arm.reach[1] - 0.02, ch
+
+
+def test_pen_lifts_become_strokes_joined_by_pen_up_transits(arm):
+    i = letter("i", arm)  # the dot, then the stem
+    assert len(i.strokes) == 2
+    (a0, a1), (b0, b1) = i.strokes
+    assert a0 == 0 and b1 == i.K - 1 and a1 < b0 - 1
+    transit = i.pen[a1 : b0 + 1]
+    # A straight pen-up line from the end of one stroke to the start of the next.
+    direction = (transit[-1] - transit[0]) / np.linalg.norm(transit[-1] - transit[0])
+    offsets = (transit - transit[0]) @ np.array([-direction[1], direction[0]])
+    assert np.abs(offsets).max() < 1e-12
+    assert not i.pen_down[a1 + 1 : b0].any() and i.pen_down[: a1 + 1].all() and i.pen_down[b0:].all()
+
+
+def test_a_lasa_shape_loads_with_its_own_timing(arm):
+    from viapoint.data import lasa
+
+    raw = lasa.demonstration("Sshape", 3)
+    assert raw.K == 1000 and raw.duration == pytest.approx(4.860087, abs=1e-6)
+    T = teaching_trajectory("lasa:Sshape:3", arm)
+    assert T.K == round(raw.duration / 0.02) + 1
+    assert max(np.ptp(T.pen, axis=0) / np.array([0.13, 0.25])) == pytest.approx(1.0)
+    # Its own clock: the pen's progress along the path follows the recording, not a power law of ours.
+    s_raw = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(raw.pen, axis=0), axis=1))])
+    s_T = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(T.pen, axis=0), axis=1))])
+    frac = np.interp(T.t * raw.duration / T.duration, raw.t, s_raw / s_raw[-1])
+    np.testing.assert_allclose(s_T / s_T[-1], frac, atol=0.01)
+
+
+@pytest.mark.parametrize("source, message", [
+    ("lasa:NoSuchShape", "unknown LASA shape 'NoSuchShape'"),
+    ("lasa:Sshape:7", "from 0 to 6, got 7"),
+    ("lasa:Sshape:x", "from 0 to 6, got 'x'"),
+    ("lasa:", "lasa:SHAPE or lasa:SHAPE:DEMO"),
+])
+def test_bad_lasa_sources_are_rejected(arm, source, message):
+    with pytest.raises(InvalidInput, match=message):
+        teaching_trajectory(source, arm)

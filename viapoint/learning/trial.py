@@ -289,7 +289,9 @@ class TrialEnv:
             ts.append(T.t[p[0]] + res.t[cut])
             qs.append(res.q[cut])
             pens.append(res.pen[cut])
-            downs.append(np.full(len(res.t[cut]), down))
+            flags = np.full(len(res.t[cut]), down)
+            flags[-1] = True  # a transit's last sample is the next stroke's first
+            downs.append(flags)
         via = np.array(sorted({k for p in primitives for k in p[1:]}), dtype=int)
         return Motion(np.concatenate(ts), np.vstack(qs), np.vstack(pens), np.concatenate(downs), via)
 

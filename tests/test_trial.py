@@ -1,0 +1,83 @@
+"""The trial environment: scoring from the simulated pen, pen-up transits, point rewards, replay."""
+
+import numpy as np
+import pytest
+
+import viapoint
+from viapoint.errors import InvalidInput
+from viapoint.learning.trial import TrialEnv, TrialRecord
+
+
+@pytest.fixture(scope="module")
+def dotted(arm):
+    return TrialEnv(arm, viapoint.letter("i", arm))
+
+
+def test_pen_up_transits_are_executed_but_not_scored(dotted):
+    T = dotted.teaching
+    prims = [(int(a), int(b)) for a, b in T.strokes]
+    motion = dotted.path(prims)
+    ev = dotted.evaluate(prims)
+    # The transit is in the motion, pen up ...
+    transit = (motion.t > T.t[T.strokes[0, 1]] + 1e-9) & (motion.t < T.t[T.strokes[1, 0]] - 1e-9)
+    assert transit.any() and not motion.pen_down[transit].any() and motion.pen_down[~transit].all()
+    # ... and the error is the time-aligned error over the pen-down times alone.
+    down = ~transit
+    err = np.linalg.norm(motion.pen[down] - T.pen_at(motion.t[down]), axis=1)
+    assert ev.mean_error_mm == pytest.approx(err.mean() * 1e3, rel=1e-12)
+    assert len(ev.rewards) == 2  # one per scored primitive, none for the transit
+    every = np.linalg.norm(motion.pen - T.pen_at(motion.t), axis=1)
+    assert abs(every.mean() - err.mean()) > 0.05 * err.mean()  # scoring the transit would have changed it
+
+
+def test_pen_up_transits_draw_no_ink(dotted):
+    from helpers import project
+
+    from viapoint.media.render import Writer, trial_movement
+
+    T = dotted.teaching
+    record = TrialRecord(1, 1, 1, tuple((int(a), int(b)) for a, b in T.strokes), 2, 2, True, (1.0, 1.0), (0.0, 0.0),
+                         1.0, 1.0, 0, 0.0, ())
+    movement = trial_movement(dotted, record)
+    writer = Writer(size=(320, 240))
+    try:
+        inked = writer.frame(movement, movement.t[-1]).astype(int)
+        blank = type(movement)(movement.t, movement.q, movement.pen, pen_down=np.zeros(len(movement.t), bool))
+        bare = writer.frame(blank, movement.t[-1]).astype(int)
+        transit = ~movement.pen_down
+        mid = movement.pen[np.flatnonzero(transit)[len(np.flatnonzero(transit)) // 2]][None]
+        stroke = movement.pen[np.flatnonzero(~transit)[::40]]
+        c, r = project(writer, mid).round().astype(int)[0]
+        assert np.abs(inked[r - 1 : r + 2, c - 1 : c + 2] - bare[r - 1 : r + 2, c - 1 : c + 2]).sum() == 0
+        changed = [np.abs(inked[r - 1 : r + 2, c - 1 : c + 2] - bare[r - 1 : r + 2, c - 1 : c + 2]).sum() > 60
+                   for c, r in project(writer, stroke).round().astype(int)]
+        assert np.mean(changed) > 0.5
+    finally:
+        writer.close()
+
+
+def test_local_point_rewards_score_each_via_point_between_its_neighbours(arm):
+    env = TrialEnv(arm, viapoint.letter("a", arm))
+    prims = [(0, 20, 45, 70, 100, 129)]
+    ev = env.evaluate(prims, "local")
+    assert len(ev.rewards) == 5
+    t, err = env.errors(env.path(prims))
+    T = env.teaching
+    chain = [0, 20, 45, 70, 100, 129]
+    for i, r in enumerate(ev.rewards, start=1):
+        a, b = T.t[chain[i - 1]], T.t[chain[min(i + 1, 5)]]
+        inside = (t >= a) & (t <= b)
+        mean = np.trapezoid(err[inside], t[inside]) / (b - a)
+        assert r == pytest.approx(np.exp(-800 * 0.1 * mean), rel=1e-3)
+
+
+def test_replay_gives_the_recorded_motion_and_bad_primitives_are_rejected(arm):
+    env = TrialEnv(arm, viapoint.letter("a", arm))
+    prims = [(0, 40), (40, 90, 129)]
+    first = env.path(prims)
+    again = TrialEnv(arm, env.teaching).path(prims)  # a fresh cache: recomputed, bit for bit
+    assert np.array_equal(first.pen, again.pen) and np.array_equal(first.q, again.q)
+    with pytest.raises(InvalidInput, match="increasing sample indices"):
+        env.primitive((40, 30))
+    with pytest.raises(InvalidInput, match="unknown reward"):
+        env.evaluate(prims, "nope")
