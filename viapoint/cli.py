@@ -121,15 +121,14 @@ def _cmd_check(args) -> int:
 def _cmd_learn(args) -> int:
     import logging
 
-    from viapoint.experiments.runs import finish_run, learn
+    from viapoint.experiments.runs import learn_and_finish
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     config = _run_config(args)
     name = Path(config.teaching.source).stem if config.teaching.source.endswith((".csv", ".npy")) \
         else config.teaching.source.replace(":", "-")
     out = Path(args.out or f"runs/{name}-seed{config.seed}")
-    run = learn(config, out, resume=args.resume, progress=not args.quiet)
-    summary = finish_run(run, out)
+    _, summary = learn_and_finish(config, out, resume=args.resume, progress=not args.quiet)
     print(json.dumps(summary["final"]))
     if summary["converged"]:
         print(f"converged: one movement per stroke after {summary['trials']} trials")
@@ -151,21 +150,26 @@ def _cmd_config(args) -> int:
 def _cmd_render(args) -> int:
     import time
 
-    from viapoint.media.render import (Movement, Writer, check_frame_count, check_video_path, keyframe_strip,
-                                       montage_records, parse_size, pick_trial, trial_movement, write_png,
+    from viapoint.media.render import (MAX_STRIP_FRAMES, Movement, Writer, check_fps, check_frame_count,
+                                       check_video_path, check_writable, keyframe_strip, montage_records,
+                                       parse_size, pick_trial, record_duration, trial_movement, write_png,
                                        write_video)
 
-    size = parse_size(args.size)
-    writer = Writer(size=size, camera=args.camera)  # checks camera and size before any work
+    size = parse_size(args.size)  # size, fps, strip and video path are checked before any work
+    check_fps(args.fps)
+    if args.strip_frames > MAX_STRIP_FRAMES:
+        raise InvalidInput(f"--strip-frames must be at most {MAX_STRIP_FRAMES}, got {args.strip_frames}")
     if args.out:
         check_video_path(Path(args.out))
-    if args.strip and args.strip_frames < 1:
-        raise InvalidInput(f"--strip-frames must be at least 1, got {args.strip_frames}")
+    if args.strip:
+        check_writable(Path(args.strip))
     start = time.perf_counter()
     if args.plan:
         from viapoint.physics.planner import Planner
         from viapoint.physics.simulate import execute
 
+        check_frame_count([args.duration], args.fps, args.speed, 0.5)
+        writer = Writer(size=size, camera=args.camera)
         arm = _arm(args)
         points = np.array(args.points, dtype=float) if args.points else arm.home_pen + np.array(DEFAULT_CHECK_OFFSETS)
         pl = Planner(arm).plan(points, duration=args.duration)
@@ -183,12 +187,16 @@ def _cmd_render(args) -> int:
         if not records:
             raise InvalidInput(f"{run_dir} holds no trials yet")
         env = replay_env(config)
+        picks = montage_records(records) if args.montage else [(None, pick_trial(records, args.trial))]
+        check_frame_count([record_duration(env, r) for _, r in picks], args.fps, args.speed,
+                          0.8 if len(picks) > 1 else 0.5)
+        writer = Writer(size=size, camera=args.camera)
         if args.montage:
             movements = [trial_movement(env, r, f"{label}\ntrial {r.trial}: {r.n_via} via-points, "
-                                                 f"{r.mean_error_mm:.2f} mm") for label, r in montage_records(records)]
+                                                 f"{r.mean_error_mm:.2f} mm") for label, r in picks]
             name = f"{run_dir.name}-montage"
         else:
-            record = pick_trial(records, args.trial)
+            record = picks[0][1]
             movements = [trial_movement(env, record)]
             name = f"{run_dir.name}-trial{record.trial}"
     hold = 0.8 if len(movements) > 1 else 0.5
@@ -285,6 +293,22 @@ def _recording(source: str):
     return load_recording(source)
 
 
+def _cmd_cache(args) -> int:
+    from viapoint.physics import nlp_cache
+
+    if args.clear:
+        folder, files, freed = nlp_cache.clear()
+        print(f"cleared {folder}: removed {files} files, {freed / 2**20:.1f} MiB")
+        return 0
+    i = nlp_cache.info()
+    print(f"folder      {i.folder}")
+    print(f"libraries   {i.libraries} ({i.verified} verified, {i.libraries - i.verified} to be compiled again)")
+    print(f"size        {i.bytes / 2**20:.1f} MiB of a {i.cap_bytes / 2**20:.0f} MiB cap "
+          "(least recently used libraries are evicted beyond it)")
+    print(f"builds      {i.builds} build folders (in progress, or left by killed compiles)")
+    return 0
+
+
 # -- the parser ---------------------------------------------------------------------
 def _subparser(sub, name: str, help_text: str) -> argparse.ArgumentParser:
     p = sub.add_parser(name, help=help_text, description=help_text)
@@ -367,11 +391,17 @@ def build_parser() -> argparse.ArgumentParser:
                         help="simulated seconds per video second (default 1)")
     render.add_argument("--out", default=None, help="video path, .mp4 (h264) or .gif (default renders/NAME.mp4)")
     render.add_argument("--strip", default=None, metavar="PNG", help="also write a keyframe strip of the last movement")
-    render.add_argument("--strip-frames", type=int, default=6, help="keyframes in the strip (default 6)")
+    render.add_argument("--strip-frames", type=_positive(int), default=6, help="keyframes in the strip (default 6)")
     render.add_argument("--plan", action="store_true", help="render a planned movement instead of a run")
     render.add_argument("--points", type=_point, nargs="+", metavar="X,Y", help="with --plan: pen positions [m]")
     render.add_argument("--duration", type=_positive(float), default=1.6, help="with --plan: movement time [s]")
     render.set_defaults(func=_cmd_render)
+
+    cache = _subparser(sub, "cache", "report on (--info) or empty (--clear) the cache of compiled NLPs")
+    what = cache.add_mutually_exclusive_group(required=True)
+    what.add_argument("--info", action="store_true", help="folder, libraries, size and cap")
+    what.add_argument("--clear", action="store_true", help="delete every compiled library")
+    cache.set_defaults(func=_cmd_cache)
     return parser
 
 

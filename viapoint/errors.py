@@ -31,3 +31,7 @@ class SimulationError(ViapointError):
 
 class RenderError(ViapointError):
     """Offscreen rendering or video encoding failed."""
+
+
+class CacheError(ViapointError):
+    """The compiled-NLP cache folder is unusable or unsafe (wrong owner or permissions)."""

@@ -23,8 +23,11 @@ ORDER = 4
 MIN_PROMINENCE = 0.05
 #: The movement spans the samples faster than this fraction of the peak speed.
 MOVING_FRACTION = 0.1
-#: Working memory of one chunk of :func:`shape_error` [bytes].
-SHAPE_ERROR_CHUNK_BYTES = 64 * 2**20
+#: Below this peak speed [m/s] the pen is at rest: the speed is noise and has no minima to count
+#: (handwriting moves at 50-300 mm/s; a resting pen's tablet noise, low-passed, is about 1 mm/s).
+MIN_MOVING_SPEED = 0.005
+#: Points of one chunk of :func:`shape_error` (bounds its working memory to a few tens of MB).
+SHAPE_ERROR_CHUNK = 65_536
 
 
 def zero_phase_lowpass(x: np.ndarray, fs: float, cutoff: float = CUTOFF_HZ, order: int = ORDER) -> np.ndarray:
@@ -63,9 +66,12 @@ def speed_minima(t: np.ndarray, pen: np.ndarray, prominence: float = MIN_PROMINE
 
     Only minima inside the movement count: from the first to the last sample
     above ``MOVING_FRACTION`` of the peak speed, so that noise while the pen
-    rests before and after the movement is not taken for via-points.
+    rests before and after the movement is not taken for via-points. A pen
+    that never reaches ``MIN_MOVING_SPEED`` does not move and has none.
     """
     speed = tangential_speed(t, pen)
+    if not speed.max() >= MIN_MOVING_SPEED:
+        return np.zeros(0, dtype=int)
     peaks, _ = find_peaks(-speed, prominence=prominence * speed.max())
     moving = np.flatnonzero(speed > MOVING_FRACTION * speed.max())
     return peaks[(peaks > moving[0]) & (peaks < moving[-1])]
@@ -79,20 +85,56 @@ def time_aligned_error(t: np.ndarray, pen: np.ndarray, teach_t: np.ndarray, teac
 
 
 def shape_error(pen: np.ndarray, teach_pen: np.ndarray) -> np.ndarray:
-    """Distance (n,) [m] from each point to the nearest point of the teaching polyline.
+    """Distance (n,) [m] from each point to the nearest point of the teaching polyline (exact).
 
-    Computed in chunks of points, so memory stays bounded for long recordings.
+    Long segments are split (which leaves the polyline as it is) so that no
+    piece is much longer than the typical one. The nearest piece's midpoint
+    then lies within ``d0 + h`` of a point, where ``d0`` is the distance to
+    the nearest midpoint and ``h`` the longest half-length, so a KD-tree's
+    k nearest midpoints hold it once the k-th is farther; k doubles for the
+    points where it is not. Points go in chunks, so memory stays bounded.
     """
-    a, b = teach_pen[:-1], teach_pen[1:]
-    ab = b - a
+    from scipy.spatial import cKDTree
+
+    pen, teach_pen = np.asarray(pen, dtype=float), np.asarray(teach_pen, dtype=float)
+    if len(teach_pen) == 1:
+        return np.linalg.norm(pen - teach_pen[0], axis=1)
+    a, ab = _split_segments(teach_pen[:-1], np.diff(teach_pen, axis=0))
     length2 = np.maximum((ab**2).sum(axis=1), 1e-30)
+    half = 0.5 * float(np.sqrt(length2.max()))
+    tree = cKDTree(a + 0.5 * ab)
     out = np.empty(len(pen))
-    chunk = max(1, SHAPE_ERROR_CHUNK_BYTES // (8 * 6 * max(1, len(a))))
-    for i in range(0, len(pen), chunk):
-        p = pen[i : i + chunk, None, :]
-        s = np.clip(((p - a[None]) * ab[None]).sum(axis=2) / length2[None], 0.0, 1.0)
-        out[i : i + chunk] = np.linalg.norm(p - (a[None] + s[..., None] * ab[None]), axis=2).min(axis=1)
+    for i in range(0, len(pen), SHAPE_ERROR_CHUNK):
+        p = pen[i : i + SHAPE_ERROR_CHUNK]
+        todo = np.arange(len(p))
+        k = min(8, len(a))
+        while len(todo):
+            d, idx = tree.query(p[todo], k=k)
+            d, idx = d.reshape(len(todo), k), idx.reshape(len(todo), k)
+            q = p[todo, None, :]
+            s = np.clip(((q - a[idx]) * ab[idx]).sum(axis=2) / length2[idx], 0.0, 1.0)
+            out[i + todo] = np.linalg.norm(q - (a[idx] + s[..., None] * ab[idx]), axis=2).min(axis=1)
+            if k == len(a):
+                break
+            todo = todo[d[:, -1] <= d[:, 0] + half]  # the nearest piece may lie beyond the k-th midpoint
+            k = min(2 * k, len(a))
     return out
+
+
+def _split_segments(a: np.ndarray, ab: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Segments ``a + s ab`` (s in [0, 1]) cut into pieces no longer than the median segment
+    (or than 1/10 of the mean when that would make over 10 pieces per segment)."""
+    length = np.linalg.norm(ab, axis=1)
+    positive = length[length > 0]
+    if not len(positive):
+        return a, ab
+    piece = max(float(np.median(positive)), float(length.sum()) / (10 * len(length)))
+    parts = np.maximum(1, np.ceil(length / piece)).astype(int)
+    seg = np.repeat(np.arange(len(a)), parts)
+    first = np.cumsum(parts) - parts
+    j = np.arange(len(seg)) - np.repeat(first, parts)
+    step = ab[seg] / parts[seg, None]
+    return a[seg] + j[:, None] * step, step
 
 
 def normalized_profile(t: np.ndarray, pen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -118,8 +160,16 @@ def analyze(rec: Trajectory, teaching: Trajectory | None = None, cutoff: float =
 
     With ``teaching`` the recording is also compared with it, time-aligned and by shape.
     """
+    if len(rec.t) < 2:
+        raise InvalidInput(f"{rec.name}: {len(rec.t)} samples; a recording needs at least 2")
     fs = 1.0 / np.median(np.diff(rec.t))
-    pen = zero_phase_lowpass(rec.pen, fs, cutoff)
+    try:
+        pen = zero_phase_lowpass(rec.pen, fs, cutoff)
+    except InvalidInput as exc:
+        raise InvalidInput(f"{rec.name}: {exc}") from None
+    if not np.isfinite(pen).all():
+        raise InvalidInput(f"{rec.name}: the filtered pen is not finite (values too large, up to "
+                           f"{np.abs(rec.pen).max():.3g})")
     minima = speed_minima(rec.t, pen)
     aligned = shape = None
     if teaching is not None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import re
 from pathlib import Path
 
 import numpy as np
@@ -86,6 +87,131 @@ class Trajectory:
         return float(sum(np.linalg.norm(np.diff(self.pen[a : b + 1], axis=0), axis=1).sum() for a, b in self.strokes))
 
 
+#: Largest magnitude a recording's value may have (metres, millimetres or pixels all fit; far enough
+#: below float overflow that squares, speeds and filters stay finite).
+MAX_ABS_VALUE = 1e6
+#: A time step longer than this many median steps is a gap in the recording, not jitter.
+MAX_GAP_STEPS = 10.0
+#: Byte-order marks of the text encodings a CSV may use (what spreadsheet programs export).
+_BOMS = ((b"\xef\xbb\xbf", "utf-8-sig"), (b"\xff\xfe", "utf-16"), (b"\xfe\xff", "utf-16"))
+
+
+def load_recording(path: str | Path, duration: float | None = None) -> Trajectory:
+    """A pen recording from CSV (one header line allowed) or NPY: columns ``t,x,y`` or ``x,y``.
+
+    Units are seconds and metres. ``x,y`` data need ``duration`` [s] and are
+    taken as equally spaced in time. A CSV is UTF-8, or UTF-16 with a
+    byte-order mark. Every value must be a finite number of magnitude at most
+    ``MAX_ABS_VALUE``, there must be at least 2 samples, and the time stamps
+    must increase strictly, with no step over ``MAX_GAP_STEPS`` median steps;
+    errors name the line (CSV) or row (NPY).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidInput(f"trajectory file not found: {path}")
+    if path.suffix.lower() == ".npy":
+        data = _read_npy(path)
+
+        def where(i: int) -> str:
+            return f"row {i}"
+    else:
+        data, where = _read_csv(path)
+    if data.ndim != 2 or data.shape[1] not in (2, 3):
+        raise InvalidInput(f"{path}: expected columns t,x,y or x,y, got shape {data.shape}")
+    if len(data) < 2:
+        raise InvalidInput(f"{path}: {len(data)} samples; a recording needs at least 2")
+    bad = ~np.isfinite(data).all(axis=1)
+    if bad.any():
+        rows = np.flatnonzero(bad)
+        more = f" ({len(rows)} rows in all, the last at {where(rows[-1])})" if len(rows) > 1 else ""
+        raise InvalidInput(f"{path}: {where(rows[0])} holds NaN or inf{more}; fill or cut them first")
+    huge = (np.abs(data) > MAX_ABS_VALUE).any(axis=1)
+    if huge.any():
+        i = int(np.flatnonzero(huge)[0])
+        raise InvalidInput(f"{path}: {where(i)} holds {data[i].tolist()}, beyond the largest magnitude "
+                           f"{MAX_ABS_VALUE:g} a recording value may have")
+    if data.shape[1] == 3:
+        t, pen = data[:, 0], data[:, 1:]
+        _check_times(path, t, where)
+    else:
+        if duration is None or not duration > 0:
+            raise InvalidInput(f"{path}: x,y data need a positive duration, got {duration!r}")
+        t, pen = np.linspace(0.0, duration, len(data)), data
+    return Trajectory(t=t, pen=pen, name=path.name)
+
+
+def _check_times(path: Path, t: np.ndarray, where) -> None:
+    dt = np.diff(t)
+    if np.any(dt == 0):
+        i = int(np.flatnonzero(dt == 0)[0])
+        raise InvalidInput(f"{path}: duplicate time stamp {t[i]} at {where(i)} and {where(i + 1)}")
+    if np.any(dt < 0):
+        i = int(np.flatnonzero(dt < 0)[0])
+        raise InvalidInput(f"{path}: time stamps go back at {where(i + 1)}: {t[i + 1]} after {t[i]}")
+    step = float(np.median(dt))
+    gaps = np.flatnonzero(dt > MAX_GAP_STEPS * step)
+    if len(gaps):
+        i = int(gaps[0])
+        raise InvalidInput(f"{path}: a gap of {dt[i]:.6g} s in the time stamps between {where(i)} (t = {t[i]:.6g}) "
+                           f"and {where(i + 1)} (t = {t[i + 1]:.6g}), over {MAX_GAP_STEPS:g} times the median step "
+                           f"{step:.3g} s{f' ({len(gaps)} gaps in all)' if len(gaps) > 1 else ''}; "
+                           "split the recording there")
+
+
+def _read_npy(path: Path) -> np.ndarray:
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise InvalidInput(f"{path}: not a numeric .npy array: {exc}") from None
+    if not isinstance(data, np.ndarray):
+        raise InvalidInput(f"{path}: holds a {type(data).__name__}, not a single .npy array")
+    if data.dtype.kind not in "iuf":
+        raise InvalidInput(f"{path}: holds {data.dtype} values, not numbers")
+    return data.astype(float)
+
+
+def _decode(path: Path, raw: bytes) -> tuple[str, str]:
+    """(text, encoding) of a CSV file's bytes; raises InvalidInput for binary or undecodable files."""
+    for bom, encoding in _BOMS:
+        if raw.startswith(bom):
+            break
+    else:
+        encoding = "utf-8"
+        if b"\x00" in raw[:65536]:
+            raise InvalidInput(f"{path}: not a text CSV file (it holds NUL bytes: binary data, or UTF-16 "
+                               "without a byte-order mark)")
+    try:
+        return raw.decode(encoding), encoding
+    except UnicodeDecodeError as exc:
+        raise InvalidInput(f"{path}: not a text CSV file (byte {exc.start} is not {encoding})") from None
+
+
+def _read_csv(path: Path):
+    """(data (n, c), where(i) naming data row i's file line); parsed by numpy, checked line by line on error."""
+    text, encoding = _decode(path, path.read_bytes())
+    if not re.search(r"\S", text):
+        raise InvalidInput(f"{path}: the file is empty")
+    end = text.find("\n")
+    skip = _header_rows(text[: end if end >= 0 else len(text)])
+    if skip and (end < 0 or not re.search(r"\S", text[end:])):
+        raise InvalidInput(f"{path}: no data rows after the header")
+    try:
+        data = np.loadtxt(path, delimiter=",", skiprows=skip, comments=None, ndmin=2, encoding=encoding)
+    except ValueError as exc:
+        _explain_csv(path, text, skip)  # names the line and cell
+        raise InvalidInput(f"{path}: not a numeric CSV: {exc}") from None
+    if len(data) == 0:
+        raise InvalidInput(f"{path}: no data rows after the header")
+    lines: list[int] = []
+
+    def where(i: int) -> str:
+        if not lines:  # the file lines of the data rows, only when an error needs one
+            lines.extend(n for n, line in enumerate(text.splitlines()[skip:], start=skip + 1) if line.strip())
+        return f"line {lines[i]}"
+
+    return data, where
+
+
 def _header_rows(first_line: str) -> int:
     try:
         [float(v) for v in first_line.split(",")]
@@ -94,68 +220,22 @@ def _header_rows(first_line: str) -> int:
         return 1
 
 
-def load_recording(path: str | Path, duration: float | None = None) -> Trajectory:
-    """A pen recording from CSV (one header line allowed) or NPY: columns ``t,x,y`` or ``x,y``.
-
-    Units are seconds and metres. ``x,y`` data need ``duration`` [s] and are
-    taken as equally spaced in time. Every row must be finite and the time
-    stamps must increase strictly; errors name the row.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise InvalidInput(f"trajectory file not found: {path}")
-    if path.suffix == ".npy":
-        try:
-            data = np.load(path, allow_pickle=False)
-        except ValueError as exc:
-            raise InvalidInput(f"{path}: not a numeric .npy array: {exc}") from None
-    else:
-        data = _read_csv(path)
-    data = np.asarray(data, dtype=float)
-    if data.ndim != 2 or data.shape[1] not in (2, 3):
-        raise InvalidInput(f"{path}: expected columns t,x,y or x,y, got shape {data.shape}")
-    bad = ~np.isfinite(data).all(axis=1)
-    if bad.any():
-        rows = np.flatnonzero(bad)
-        raise InvalidInput(f"{path}: rows {rows[0]}..{rows[-1]} ({len(rows)} rows) hold NaN or inf; fill or cut them first")
-    if data.shape[1] == 3:
-        t, pen = data[:, 0], data[:, 1:]
-        dt = np.diff(t)
-        if np.any(dt == 0):
-            i = int(np.flatnonzero(dt == 0)[0])
-            raise InvalidInput(f"{path}: duplicate time stamp {t[i]} at rows {i} and {i + 1}")
-        if np.any(dt < 0):
-            i = int(np.flatnonzero(dt < 0)[0])
-            raise InvalidInput(f"{path}: time stamps go back at row {i + 1}: {t[i + 1]} after {t[i]}")
-    else:
-        if duration is None or not duration > 0:
-            raise InvalidInput(f"{path}: x,y data need a positive duration, got {duration!r}")
-        t, pen = np.linspace(0.0, duration, len(data)), data
-    return Trajectory(t=t, pen=pen, name=path.name)
-
-
-def _read_csv(path: Path) -> np.ndarray:
-    try:
-        text = path.read_text()
-    except UnicodeDecodeError:
-        raise InvalidInput(f"{path}: not a text CSV file (it holds bytes that are not UTF-8)") from None
-    lines = text.splitlines()
-    if not lines or not any(line.strip() for line in lines):
-        raise InvalidInput(f"{path}: the file is empty")
-    skip = _header_rows(lines[0])
-    rows = []
-    for i, line in enumerate(lines[skip:], start=skip):
+def _explain_csv(path: Path, text: str, skip: int) -> None:
+    """Raise InvalidInput naming the first line of ``text`` that is not a row of numbers like the first."""
+    width = None
+    for n, line in enumerate(text.splitlines()[skip:], start=skip + 1):
         if not line.strip():
             continue
-        try:
-            rows.append([float(v) for v in line.split(",")])
-        except ValueError:
-            raise InvalidInput(f"{path}: line {i + 1} is not numeric: {line[:60]!r}") from None
-    if not rows:
-        raise InvalidInput(f"{path}: no data rows after the header")
-    if len({len(r) for r in rows}) != 1:
-        raise InvalidInput(f"{path}: rows have different numbers of columns")
-    return np.array(rows)
+        cells = line.split(",")
+        for c, cell in enumerate(cells, start=1):
+            try:
+                float(cell)
+            except ValueError:
+                raise InvalidInput(f"{path}: line {n}, column {c} is not a number: {cell.strip()[:40]!r}") from None
+        if width is None:
+            width = len(cells)
+        elif len(cells) != width:
+            raise InvalidInput(f"{path}: line {n} has {len(cells)} columns, the lines before it {width}")
 
 
 def resample(traj: Trajectory, sample_dt: float = SAMPLE_DT) -> Trajectory:

@@ -26,6 +26,8 @@ import io
 import json
 import logging
 import os
+import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -102,8 +104,7 @@ class RunLock:
             if exc.errno not in (errno.EAGAIN, errno.EACCES):
                 f.close()
                 raise
-            f.seek(0)
-            holder = f.read().strip() or "unknown"
+            holder = _holder(f)
             f.close()
             raise InvalidInput(f"{self.path.parent} is in use by another viapoint process (PID {holder}); "
                                "wait for it or choose another --out") from None
@@ -119,6 +120,17 @@ class RunLock:
             fcntl.flock(self._file, fcntl.LOCK_UN)
             self._file.close()
             self._file = None
+
+
+def _holder(f) -> str:
+    """The PID in a lock file held by another process (which writes it just after locking)."""
+    for _ in range(50):
+        f.seek(0)
+        text = f.read().strip()
+        if text:
+            return text
+        time.sleep(0.01)
+    return "unknown"
 
 
 def remove_stale_temporaries(folder: Path) -> list[Path]:
@@ -173,12 +185,15 @@ def read_checkpoint(out: Path) -> tuple[dict, dict[str, np.ndarray]]:
     """(header, arrays) of ``out/checkpoint.npz``; raises InvalidInput if it is torn or not a checkpoint."""
     path = Path(out) / CHECKPOINT
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):
+            raise ValueError(f"it holds a single {type(loaded).__name__}, not an NPZ archive")
+        with loaded as npz:
             arrays = {k: npz[k] for k in npz.files}
         header = json.loads(str(arrays.pop("header")))
     except FileNotFoundError:
         raise
-    except (ValueError, OSError, KeyError, EOFError, json.JSONDecodeError) as exc:
+    except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
         raise InvalidInput(f"{path} is damaged or not a viapoint checkpoint ({type(exc).__name__}: {exc}); "
                            "delete it to restart the run from trial 0") from None
     if not isinstance(header, dict) or header.get("format") != CHECKPOINT_FORMAT:
@@ -208,42 +223,69 @@ def learn(
 
     ``resume`` continues a run from its checkpoint; the configuration must
     equal the stored one except for the trial budget, and the compiled model
-    and the teaching samples must be unchanged. ``stop_after`` ends this call
-    after that many trials, leaving a resumable run.
+    and the teaching samples must be unchanged. A folder that a killed run
+    left before its first checkpoint is restarted from trial 0.
+    ``stop_after`` ends this call after that many trials, leaving a resumable run.
     """
+    out = _folder(out, resume)
+    with RunLock(out):
+        return _learn(config, out, resume, progress, stop_after)
+
+
+def learn_and_finish(config: RunConfig, out: Path, resume: bool = False, progress: bool = True) -> tuple[Run, dict]:
+    """:func:`learn`, then :func:`finish_run`, under one lock: (run, summary).
+
+    No other process can change the folder between the last trial and the summary.
+    """
+    out = _folder(out, resume)
+    with RunLock(out):
+        run = _learn(config, out, resume, progress, None)
+        return run, finish_run(run, out)
+
+
+def _folder(out, resume: bool) -> Path:
+    """The run folder, created for a new run; for ``resume`` it must hold a run (checked before locking it,
+    so that a wrong --out is left as it was)."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InvalidInput(f"--out {out} is a file, not a folder")
+    if resume and not any((out / name).is_file() for name in (CHECKPOINT, CONFIG, LOCK)):
+        raise InvalidInput(f"--resume: no run to resume in {out} (no {CHECKPOINT})")
     out.mkdir(parents=True, exist_ok=True)
-    with RunLock(out):
-        remove_stale_temporaries(out)
-        run = build(config)
-        trials_path = out / TRIALS
-        has_checkpoint = (out / CHECKPOINT).is_file()
-        if resume:
-            if not has_checkpoint and not (out / CONFIG).is_file():
-                raise InvalidInput(f"--resume: no run to resume in {out} (no {CHECKPOINT})")
-            if has_checkpoint:
-                _restore(run, out)
-            else:
-                log.warning("%s has no checkpoint yet: restarting the run from trial 0", out)
-        elif has_checkpoint or (trials_path.is_file() and trials_path.stat().st_size > 0):
-            raise InvalidInput(f"{out} already holds a run; pass --resume to continue it or choose another --out")
-        if run.learner.trial == 0:
-            atomic_write_text(out / CONFIG, to_toml(config))
-            atomic_write_bytes(trials_path, b"")
-            _write_checkpoint(out, run)
-        _loop(run, out, progress, stop_after)
+    return out
+
+
+def _learn(config: RunConfig, out: Path, resume: bool, progress: bool, stop_after: int | None) -> Run:
+    """:func:`learn` with the lock held."""
+    remove_stale_temporaries(out)
+    trials_path = out / TRIALS
+    has_checkpoint = (out / CHECKPOINT).is_file()
+    if not resume and (has_checkpoint or (trials_path.is_file() and trials_path.stat().st_size > 0)):
+        raise InvalidInput(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+    if resume and (out / CONFIG).is_file():
+        _check_same_config(out, config)
+    run = build(config)
+    if resume and has_checkpoint:
+        _restore(run, out)
+    elif resume:  # a run killed before its first checkpoint: nothing to keep
+        log.warning("%s holds no checkpoint yet (its run was stopped before trial 1): restarting from trial 0", out)
+    if run.learner.trial == 0:
+        atomic_write_text(out / CONFIG, to_toml(config))
+        atomic_write_bytes(trials_path, b"")
+        _write_checkpoint(out, run)
+    _loop(run, out, progress, stop_after)
     return run
+
+
+def _check_same_config(out: Path, config: RunConfig) -> None:
+    changed = differences(run_config(out), config, skip=("trials",))
+    if changed:
+        raise InvalidInput(f"--resume: {out} was started with another configuration; differing fields: "
+                           + "; ".join(changed))
 
 
 def _restore(run: Run, out: Path) -> None:
     header, arrays = read_checkpoint(out)
-    stored = run_config(out)
-    changed = differences(stored, run.config, skip=("trials",))
-    if changed:
-        raise InvalidInput(f"--resume: {out} was started with another configuration; differing fields: "
-                           + "; ".join(changed))
     for key, now, what in (("model_fingerprint", run.arm.fingerprint(), "the compiled arm model"),
                            ("teaching_fingerprint", run.teaching.fingerprint(), "the teaching samples")):
         if header.get(key) != now:
@@ -251,8 +293,9 @@ def _restore(run: Run, out: Path) -> None:
                                f"({key} {str(header.get(key))[:12]} -> {now[:12]}); start a new run")
     try:
         run.learner.load_state(header["learner"], arrays)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InvalidInput(f"{out / CHECKPOINT} does not fit this run: {exc}") from None
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        raise InvalidInput(f"{out / CHECKPOINT} does not fit this run ({type(exc).__name__}: {exc}); "
+                           "delete it to restart the run from trial 0") from None
     n = run.learner.trial
     records = read_trials(out, limit=n)
     if len(records) != n:

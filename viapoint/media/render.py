@@ -36,6 +36,10 @@ MAX_INK_SEGMENTS = 400
 MIN_SIZE = 16
 #: Most frames one video may hold (about 11 minutes at 30 frames/s, 9 GB of 640x480 frames).
 MAX_FRAMES = 20_000
+#: Highest video frame rate [frames/s]: what displays and h264 players show.
+MAX_FPS = 240.0
+#: Most keyframes in one strip (a 32 x 640 px wide PNG at the default size).
+MAX_STRIP_FRAMES = 32
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -67,9 +71,16 @@ def parse_size(text: str) -> tuple[int, int]:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise InvalidInput(f"size must look like 640x480, got {text!r}") from None
-    if w <= 0 or h <= 0:
-        raise InvalidInput(f"size must be positive, got {text!r}")
+    if w < MIN_SIZE or h < MIN_SIZE:
+        raise InvalidInput(f"size {text!r} is too small; frames are at least {MIN_SIZE}x{MIN_SIZE}")
     return w, h
+
+
+def check_fps(fps: float) -> float:
+    """``fps`` if it is a finite frame rate in (0, MAX_FPS]; raises InvalidInput."""
+    if not (math.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise InvalidInput(f"fps must be a frame rate above 0 and at most {MAX_FPS:g} frames/s, got {fps!r}")
+    return fps
 
 
 def scene_arm() -> Arm:
@@ -179,8 +190,9 @@ class Writer:
 
 def check_frame_count(durations: list[float], fps: float, speed: float, hold: float) -> int:
     """The frames of clips of ``durations`` [s]; raises InvalidInput before any work if they exceed ``MAX_FRAMES``."""
-    if not (np.isfinite(fps) and fps > 0 and np.isfinite(speed) and speed > 0):
-        raise InvalidInput(f"fps and speed must be positive and finite, got {fps} and {speed}")
+    check_fps(fps)
+    if not (np.isfinite(speed) and speed > 0):
+        raise InvalidInput(f"speed must be positive and finite, got {speed}")
     total = sum(math.floor(d / speed * fps + 1e-9) + 1 + round(hold * fps) for d in durations)
     if total > MAX_FRAMES:
         raise InvalidInput(f"{total} frames at {fps} fps and speed {speed} exceed the limit of {MAX_FRAMES}; "
@@ -294,6 +306,14 @@ def trial_movement(env, record, caption_text: str | None = None) -> Movement:
         )
     return Movement(t=motion.t, q=motion.q, pen=motion.pen, teaching=T.pen, via=T.pen[motion.via],
                     caption=caption_text, pen_down=motion.pen_down, teaching_down=T.pen_down)
+
+
+def record_duration(env, record) -> float:
+    """Upper bound [s] of the replayed movement of ``record`` (from its via-point times, without simulating)."""
+    t = env.teaching.t
+    first = min(p[0] for p in record.primitives)
+    last = max(p[-1] for p in record.primitives)
+    return float(t[last] - t[first]) + env.arm.timestep
 
 
 def pick_trial(records: list, which: str):

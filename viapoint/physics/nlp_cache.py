@@ -1,55 +1,288 @@
-"""Compiled NLPs on disk: each distinct C source is compiled once and reused by every process."""
+"""Compiled NLPs on disk: each distinct C source is compiled once and reused by every process.
+
+The cache folder is ``$VIAPOINT_CACHE/jit``, else ``$XDG_CACHE_HOME/viapoint/jit``
+(``~/.cache/viapoint/jit``). It holds
+
+* ``nlp_<digest>.so``: a compiled library, named by the SHA-256 of its C
+  source and compiler flags;
+* ``nlp_<digest>.so.sha256``: the SHA-256 of that library's bytes, written
+  after the library was moved into place by an atomic rename;
+* ``build-*/``: a compile in progress (casadi writes its C code there).
+
+**Integrity.** A library is handed to casadi (which dlopens it) only after
+its bytes were read and matched against its checksum; a library that is
+truncated, altered, planted without a checksum, a link or owned by another
+user is compiled again and replaced. The checksum detects torn and stray
+files; it cannot stop someone who may write the folder, so a folder owned by
+another user, or writable by group or others, is refused (:class:`CacheError`).
+When the home cache cannot be created or written (a read-only home), the
+fallback is ``<temp>/viapoint-jit-<uid>``, which must be a real directory of
+this user with mode 0700; anything else there is refused, never reused.
+
+**Size.** After each compile the least recently used libraries are deleted
+until the folder holds at most ``CACHE_CAP_BYTES`` (128 MiB, about 100
+libraries of 0.8-1.2 MB; one default learn run uses about 16). Build folders
+older than ``STALE_BUILD_S`` are the leftovers of killed compiles and are
+removed. ``viapoint cache --info`` reports the folder, ``viapoint cache
+--clear`` empties it.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import logging
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
-from viapoint.errors import PlanningError
+from viapoint.errors import CacheError, PlanningError
+
+log = logging.getLogger("viapoint.nlp_cache")
 
 #: Compiler flags for the NLP's C code (measured: -O1 compiles in 2-3 s; -O3 is no faster).
 JIT_FLAGS = "-O1 -fPIC -shared"
+#: Most bytes the libraries of one cache folder may take; least recently used ones go first.
+CACHE_CAP_BYTES = 128 * 2**20
+#: A build folder older than this [s] belongs to a killed compile (a compile takes 2-3 s).
+STALE_BUILD_S = 600.0
+LIBRARY_GLOB = "nlp_*.so"
+CHECKSUM_SUFFIX = ".sha256"
+BUILD_PREFIX = "build-"
+#: Build folders of earlier versions (``tempfile.TemporaryDirectory``'s names).
+LEGACY_BUILD_PREFIX = "tmp"
 
 
+# -- the folder ---------------------------------------------------------------------
 def jit_cache_dir() -> Path:
-    """Where compiled NLPs are kept: $VIAPOINT_CACHE, else ~/.cache/viapoint/jit."""
-    root = os.environ.get("VIAPOINT_CACHE") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "viapoint"
+    """Where compiled NLPs are kept: $VIAPOINT_CACHE/jit, else $XDG_CACHE_HOME/viapoint/jit (~/.cache)."""
+    root = os.environ.get("VIAPOINT_CACHE") or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "viapoint"
     return Path(root) / "jit"
 
 
+def fallback_cache_dir() -> Path:
+    """The per-user cache under the system temp folder, used when the home cache is not writable."""
+    return Path(tempfile.gettempdir()) / f"viapoint-jit-{os.geteuid()}"
+
+
+def check_folder(path: Path, private: bool) -> Path:
+    """Raise CacheError unless ``path`` is a directory (not a link) of this user that others cannot write.
+
+    ``private``: also unreadable by others (mode 0700), as a folder in the shared temp folder must be.
+    """
+    try:
+        st = os.lstat(path)
+    except OSError as exc:
+        raise CacheError(f"NLP cache {path} is not usable: {exc.strerror}") from None
+    if not stat.S_ISDIR(st.st_mode):
+        raise CacheError(f"NLP cache {path} is not a directory (a link or a file); refusing to use it")
+    if st.st_uid != os.geteuid():
+        raise CacheError(f"NLP cache {path} belongs to user id {st.st_uid}, not to this user ({os.geteuid()}); "
+                         "refusing to load libraries from it")
+    mode = stat.S_IMODE(st.st_mode)
+    if mode & (0o077 if private else 0o022):
+        raise CacheError(f"NLP cache {path} has mode {mode:04o}; it must be {'0700' if private else 'writable by its owner only'}"
+                         f" (chmod {'700' if private else 'go-w'} {path}, or remove it)")
+    return path
+
+
+def _writable(path: Path) -> bool:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.mkdir(mode=0o700, exist_ok=True)  # whatever the umask: others never write here
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".probe-")
+        os.close(fd)
+        os.unlink(probe)
+        return True
+    except OSError:
+        return False
+
+
+def cache_folder() -> Path:
+    """The checked cache folder, created if needed (see the module docstring)."""
+    if os.environ.get("VIAPOINT_CACHE"):
+        path = jit_cache_dir()
+        if not _writable(path):
+            raise CacheError(f"VIAPOINT_CACHE: cannot create or write the NLP cache {path}")
+        return check_folder(path, private=False)
+    path = jit_cache_dir()
+    if _writable(path):
+        return check_folder(path, private=False)
+    fallback = fallback_cache_dir()
+    try:
+        fallback.mkdir(mode=0o700)
+    except FileExistsError:
+        pass  # checked below: reused only if it is this user's private folder
+    except OSError as exc:
+        raise CacheError(f"neither the NLP cache {path} nor the fallback {fallback} can be created: {exc.strerror}") from None
+    check_folder(fallback, private=True)
+    log.warning("NLP cache %s is not writable; using the private fallback %s", path, fallback)
+    return fallback
+
+
+# -- libraries --------------------------------------------------------------------
+def checksum_path(library: Path) -> Path:
+    return library.with_name(library.name + CHECKSUM_SUFFIX)
+
+
+def defect(library: Path) -> str | None:
+    """Why ``library`` must not be loaded, or None when it is a regular file of this user matching its checksum."""
+    try:
+        st = os.lstat(library)
+    except FileNotFoundError:
+        return "it does not exist"
+    if not stat.S_ISREG(st.st_mode):
+        return "it is not a regular file"
+    if st.st_uid != os.geteuid():
+        return f"it belongs to user id {st.st_uid}"
+    try:
+        expected = checksum_path(library).read_text().strip()
+    except (OSError, UnicodeDecodeError):
+        return "it has no readable checksum"
+    with open(library, "rb") as f:
+        actual = hashlib.sha256(f.read()).hexdigest()
+    return None if actual == expected else "its bytes do not match its checksum"
+
+
 def compiled_library(solver) -> str:
-    """Path of a shared library with ``solver``'s NLP functions, compiled once per distinct C source.
+    """Path of a verified shared library with ``solver``'s NLP functions, compiled once per distinct C source.
 
     casadi's code generator writes only into the working directory, so it
-    runs inside a private temporary folder of the cache.
+    runs inside a build folder of the cache.
     """
-    cache = jit_cache_dir()
+    cache = cache_folder()
+    remove_stale_builds(cache)
+    build = Path(tempfile.mkdtemp(prefix=BUILD_PREFIX, dir=cache))
     try:
-        cache.mkdir(parents=True, exist_ok=True)
-    except OSError:  # a read-only home: keep the cache for this machine's session only
-        cache = Path(tempfile.gettempdir()) / "viapoint-jit"
-        cache.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=cache) as tmp:
         cwd = os.getcwd()
-        os.chdir(tmp)
+        os.chdir(build)
         try:
             solver.generate_dependencies("nlp.c")
         finally:
             os.chdir(cwd)
-        source = Path(tmp, "nlp.c").read_bytes()
+        source = (build / "nlp.c").read_bytes()
         digest = hashlib.sha256(source + JIT_FLAGS.encode()).hexdigest()[:20]
         library = cache / f"nlp_{digest}.so"
-        if not library.is_file():
-            compiler = shutil.which("gcc") or shutil.which("cc")
-            built = Path(tmp, "nlp.so")
-            result = subprocess.run(
-                [compiler, *JIT_FLAGS.split(), Path(tmp, "nlp.c"), "-o", built], capture_output=True, text=True
-            )
-            if result.returncode != 0:
-                raise PlanningError(f"compiling the NLP failed: {result.stderr[-500:]}", status="compile_failed")
-            os.replace(built, library)  # atomic: a concurrent process sees all or nothing
+        why = defect(library)
+        if why is None:
+            os.utime(library)  # least recently used goes first
+            return str(library)
+        if library.exists() or library.is_symlink():
+            log.warning("not loading NLP library %s (%s): compiling it again", library, why)
+        _compile(build, library)
+    finally:
+        shutil.rmtree(build, ignore_errors=True)
+    evict(cache, CACHE_CAP_BYTES, keep=library)
     return str(library)
+
+
+def _compile(build: Path, library: Path) -> None:
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    if compiler is None:
+        raise PlanningError("no C compiler (gcc or cc) on PATH to compile the NLP", status="compile_failed")
+    built = build / "nlp.so"
+    # Relative names, so that the library's bytes do not depend on the build folder's random name.
+    result = subprocess.run([compiler, *JIT_FLAGS.split(), "nlp.c", "-o", "nlp.so"], cwd=build, capture_output=True,
+                            text=True)
+    if result.returncode != 0:
+        raise PlanningError(f"compiling the NLP failed: {result.stderr[-500:]}", status="compile_failed")
+    digest = hashlib.sha256(built.read_bytes()).hexdigest()
+    check = build / "nlp.so.sha256"
+    check.write_text(digest + "\n")
+    # Library first, checksum second, each by an atomic rename: a reader sees whole files only,
+    # and one that sees a new library beside an old checksum compiles again rather than loading it.
+    os.replace(built, library)
+    os.replace(check, checksum_path(library))
+
+
+# -- housekeeping -------------------------------------------------------------------
+def remove_stale_builds(cache: Path, older_than_s: float = STALE_BUILD_S) -> list[Path]:
+    """Delete build folders and temporary files older than ``older_than_s`` (left by killed compiles)."""
+    now, removed = time.time(), []
+    for p in Path(cache).iterdir():
+        try:
+            st = os.lstat(p)
+        except FileNotFoundError:
+            continue
+        if now - st.st_mtime < older_than_s:
+            continue
+        if stat.S_ISDIR(st.st_mode) and p.name.startswith((BUILD_PREFIX, LEGACY_BUILD_PREFIX)):
+            shutil.rmtree(p, ignore_errors=True)
+            removed.append(p)
+        elif stat.S_ISREG(st.st_mode) and p.name.startswith(".probe-"):
+            p.unlink(missing_ok=True)
+            removed.append(p)
+    return removed
+
+
+def _entries(cache: Path) -> list[tuple[Path, os.stat_result]]:
+    out = []
+    for p in Path(cache).glob(LIBRARY_GLOB):
+        try:
+            out.append((p, os.lstat(p)))
+        except FileNotFoundError:
+            continue
+    return out
+
+
+def evict(cache: Path, cap_bytes: int, keep: Path | None = None) -> list[Path]:
+    """Delete least recently used libraries (and their checksums) until the folder's libraries fit ``cap_bytes``."""
+    libraries = sorted(_entries(cache), key=lambda e: e[1].st_mtime)
+    for check in Path(cache).glob(LIBRARY_GLOB + CHECKSUM_SUFFIX):  # a checksum without its library
+        if not check.with_name(check.name[: -len(CHECKSUM_SUFFIX)]).exists():
+            check.unlink(missing_ok=True)
+    total = sum(st.st_size for _, st in libraries)
+    removed = []
+    for path, st in libraries:
+        if total <= cap_bytes:
+            break
+        if keep is not None and path == keep:
+            continue
+        path.unlink(missing_ok=True)
+        checksum_path(path).unlink(missing_ok=True)
+        total -= st.st_size
+        removed.append(path)
+    return removed
+
+
+@dataclasses.dataclass(frozen=True)
+class CacheInfo:
+    """What a cache folder holds."""
+
+    folder: Path
+    libraries: int
+    verified: int
+    bytes: int
+    cap_bytes: int
+    builds: int
+
+
+def info() -> CacheInfo:
+    """Counts and size of the cache folder's contents."""
+    cache = cache_folder()
+    libraries = _entries(cache)
+    builds = [p for p in cache.iterdir() if p.is_dir() and p.name.startswith((BUILD_PREFIX, LEGACY_BUILD_PREFIX))]
+    return CacheInfo(cache, len(libraries), sum(defect(p) is None for p, _ in libraries),
+                     sum(st.st_size for _, st in libraries), CACHE_CAP_BYTES, len(builds))
+
+
+def clear() -> tuple[Path, int, int]:
+    """Delete every library, checksum and stale build folder: (folder, files removed, bytes freed).
+
+    Build folders younger than ``STALE_BUILD_S`` belong to compiles running now and are left alone.
+    """
+    cache = cache_folder()
+    files, freed = 0, 0
+    for p in list(cache.glob(LIBRARY_GLOB)) + list(cache.glob(LIBRARY_GLOB + CHECKSUM_SUFFIX)):
+        try:
+            freed += os.lstat(p).st_size
+            p.unlink()
+            files += 1
+        except FileNotFoundError:
+            continue
+    files += len(remove_stale_builds(cache))
+    return cache, files, freed

@@ -35,6 +35,22 @@ DEFAULT_INTERVALS = 100
 MIN_INTERVALS = 8
 #: With free times a segment keeps at least this fraction of an equal share.
 MIN_SEGMENT_FRACTION = 0.2
+#: Shortest time per grid interval [s]. Measured: at 1e-5 s (a 1 ms point-to-point movement)
+#: IPOPT stops at its acceptable level with torques of 4e5 N m; 1e-4 s keeps a 5x margin over
+#: 2e-5 s, where solves still succeed, and admits the learner's shortest primitive (one 20 ms
+#: teaching step on 100 intervals, 2e-4 s per interval).
+MIN_INTERVAL_S = 1e-4
+#: A movement spans at least this many of the arm's simulation steps, so that its execution
+#: has an inner sample (inverse dynamics, the plan-execution comparison).
+MIN_STEPS = 2
+#: Largest joint torque [N m] a plan that IPOPT solved only to its "acceptable" level may hold.
+#: Human shoulder flexors, the strongest joint of the arm, reach about 90 N m at most (mean peak
+#: static torque of young men, 89.9 N m; "Dynamic shoulder flexion strength for use in
+#: occupational risk analysis and clinical assessment"), elbow flexors less. Handwriting plans
+#: stay far below (31 N m at most over the 1057 plans of the default seed-0 learn run).
+MAX_JOINT_TORQUE = 100.0
+#: IPOPT's status for a solve that met only its looser "acceptable" tolerances.
+ACCEPTABLE = "Solved_To_Acceptable_Level"
 
 
 class _Problem:
@@ -134,8 +150,12 @@ class Planner:
         self.jit = bool(jit)
         self.max_iter = int(max_iter)
 
+    def intervals_per_segment(self, segments: int) -> int:
+        """Grid intervals of each segment of a movement with ``segments`` segments."""
+        return max(MIN_INTERVALS, math.ceil(self.intervals / segments))
+
     def problem(self, segments: int, free_times: bool) -> _Problem:
-        n = max(MIN_INTERVALS, math.ceil(self.intervals / segments))
+        n = self.intervals_per_segment(segments)
         key = (segments, n, free_times)
         if key not in self._problems:
             self._problems[key] = _Problem(self.dyn, segments, n, free_times, self.jit, self.max_iter)
@@ -143,13 +163,15 @@ class Planner:
 
     # -- input checks ---------------------------------------------------
     def _check(self, points, times, duration, free_times):
-        points = np.asarray(points, dtype=float)
+        points = _numbers(points, "points")
         if points.ndim != 2 or points.shape[1] != 2 or len(points) < 2:
             raise InvalidInput(f"points must have shape (m, 2) with m >= 2, got {points.shape}")
         self.arm.check_reachable(points)
         m = len(points)
+        if duration is not None and (isinstance(duration, bool) or not isinstance(duration, (int, float, np.integer, np.floating))):
+            raise InvalidInput(f"duration must be a number of seconds, got {_short(duration)}")
         if times is not None:
-            times = np.asarray(times, dtype=float)
+            times = _numbers(times, "times")
             if times.shape != (m,):
                 raise InvalidInput(f"times must have shape ({m},) to match points, got {times.shape}")
             if not np.isfinite(times).all():
@@ -167,10 +189,32 @@ class Planner:
         else:
             if duration is None:
                 raise InvalidInput("give times=, or duration= for equally spaced pass times")
-            if not (isinstance(duration, (int, float, np.floating)) and math.isfinite(duration) and duration > 0):
+            if not (math.isfinite(duration) and duration > 0):
                 raise InvalidInput(f"duration must be a positive finite number of seconds, got {duration!r}")
             times = np.linspace(0.0, float(duration), m)
+        self._check_grid(times, duration)
         return points, times
+
+    def _check_grid(self, times: np.ndarray, duration) -> None:
+        """Raise InvalidInput, naming the shortest allowed time, for movements too short for the time grids."""
+        steps = np.diff(times)
+        if self.criterion in OPTIMAL_CONTROL:
+            segments = len(steps)
+            n = self.intervals_per_segment(segments)
+            least = n * MIN_INTERVAL_S
+            if duration is not None and steps.min() < least:
+                raise InvalidInput(f"duration {duration:.3g} s is too short for the planner's grid: {segments} "
+                                   f"segments of {n} intervals need at least {segments * least:.3g} s "
+                                   f"(MIN_INTERVAL_S = {MIN_INTERVAL_S} s per interval)")
+            if steps.min() < least:
+                i = int(np.argmin(steps))
+                raise InvalidInput(f"segment {i} (times[{i}]={times[i]:.6g} to times[{i + 1}]={times[i + 1]:.6g}) "
+                                   f"lasts {steps[i]:.3g} s, too short for the planner's grid: with {n} intervals it "
+                                   f"must last at least {least:.3g} s (MIN_INTERVAL_S = {MIN_INTERVAL_S} s per interval)")
+        shortest = MIN_STEPS * self.arm.timestep
+        if times[-1] < shortest:
+            raise InvalidInput(f"a movement of {times[-1]:.3g} s is too short: it must span at least {MIN_STEPS} "
+                               f"simulation steps of {self.arm.timestep} s, {shortest:.3g} s")
 
     # -- solving ----------------------------------------------------------
     def plan(self, points, times=None, duration=None, free_times: bool = False) -> Plan:
@@ -250,7 +294,9 @@ class Planner:
         X = w[: 6 * (N + 1)].reshape(6, N + 1, order="F").T
         if free:
             seg_T = w[-segments:]
-        return self._make_plan(X, seg_T, n, points, float(sol["f"]), info)
+        plan = self._make_plan(X, seg_T, n, points, float(sol["f"]), info)
+        check_solution(plan, f"{self.criterion} planning through {len(points)} points over {total:.3g} s")
+        return plan
 
     def _state_tau(self, plan: Plan) -> np.ndarray:
         """The solver's torque state: commanded torque less what the criterion's model leaves out."""
@@ -278,6 +324,31 @@ class Planner:
             criterion=self.criterion,
             solver=info,
         )
+
+
+def check_solution(plan: Plan, what: str) -> None:
+    """Raise PlanningError for a plan IPOPT solved only to its acceptable level with torques beyond
+    ``MAX_JOINT_TORQUE``: such a plan is a numerical artefact, not a movement."""
+    peak = float(np.abs(plan.tau).max())
+    if plan.solver.status == ACCEPTABLE and not peak <= MAX_JOINT_TORQUE:
+        raise PlanningError(f"{what} reached only IPOPT's acceptable level, with joint torques up to {peak:.3g} N m, "
+                            f"beyond the physiological bound of {MAX_JOINT_TORQUE:g} N m", status=ACCEPTABLE)
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _numbers(value, name: str) -> np.ndarray:
+    """``value`` as a float array; raises InvalidInput naming it unless it is a rectangular array of real numbers."""
+    try:
+        raw = np.asarray(value)
+    except ValueError:
+        raise InvalidInput(f"{name} must be a rectangular array of numbers, got the ragged {_short(value)}") from None
+    if raw.dtype.kind not in "iuf":
+        raise InvalidInput(f"{name} must hold real numbers, got {raw.dtype} values: {_short(value)}")
+    return raw.astype(float)
 
 
 def plan(arm: Arm, points, times=None, duration=None, free_times: bool = False, criterion: str = "ctc") -> Plan:
