@@ -202,17 +202,18 @@ class Planner:
             segments = len(steps)
             n = self.intervals_per_segment(segments)
             least = n * MIN_INTERVAL_S
-            if duration is not None and steps.min() < least:
+            short = steps < least * (1 - 1e-9)  # the named shortest itself is allowed
+            if duration is not None and short.any():
                 raise InvalidInput(f"duration {duration:.3g} s is too short for the planner's grid: {segments} "
                                    f"segments of {n} intervals need at least {segments * least:.3g} s "
                                    f"(MIN_INTERVAL_S = {MIN_INTERVAL_S} s per interval)")
-            if steps.min() < least:
-                i = int(np.argmin(steps))
+            if short.any():
+                i = int(np.flatnonzero(short)[0])
                 raise InvalidInput(f"segment {i} (times[{i}]={times[i]:.6g} to times[{i + 1}]={times[i + 1]:.6g}) "
                                    f"lasts {steps[i]:.3g} s, too short for the planner's grid: with {n} intervals it "
                                    f"must last at least {least:.3g} s (MIN_INTERVAL_S = {MIN_INTERVAL_S} s per interval)")
         shortest = MIN_STEPS * self.arm.timestep
-        if times[-1] < shortest:
+        if times[-1] < shortest * (1 - 1e-9):
             raise InvalidInput(f"a movement of {times[-1]:.3g} s is too short: it must span at least {MIN_STEPS} "
                                f"simulation steps of {self.arm.timestep} s, {shortest:.3g} s")
 

@@ -1,0 +1,251 @@
+"""Every class of bad input gets a viapoint.errors error naming the problem, or a correct result."""
+
+import dataclasses
+import tracemalloc
+import warnings
+
+import numpy as np
+import pytest
+
+import viapoint
+from helpers import min_jerk_strokes
+from viapoint.analysis.movement import analyze, shape_error
+from viapoint.cli import main
+from viapoint.data.trajectory import MAX_ABS_VALUE, load_recording
+from viapoint.errors import InvalidInput, PlanningError
+from viapoint.physics import planner as planner_module
+from viapoint.physics.planner import MAX_JOINT_TORQUE, Planner, check_solution
+
+FIVE = ((-0.06, -0.02), (-0.02, 0.03), (0.02, -0.01), (0.05, 0.025), (0.07, -0.02))
+
+
+# -- planner --------------------------------------------------------------------------
+def test_a_duration_too_short_for_the_grid_names_the_shortest_allowed(arm):
+    pts = arm.home_pen + np.array(FIVE)
+    with pytest.raises(InvalidInput, match=r"duration 0.001 s is too short for the planner's grid: 4 segments of 25 "
+                                           r"intervals need at least 0.01 s \(MIN_INTERVAL_S = 0.0001 s"):
+        viapoint.plan(arm, pts, duration=0.001)
+    with pytest.raises(InvalidInput, match=r"segment 1 \(times\[1\]=0.5 to times\[2\]=0.501\) lasts 0.001 s, too short "
+                                           r"for the planner's grid: with 25 intervals it must last at least 0.0025 s"):
+        viapoint.plan(arm, pts, times=[0.0, 0.5, 0.501, 1.0, 1.5])
+    with pytest.raises(InvalidInput, match=r"must span at least 2 simulation steps of 0.001 s, 0.002 s"):
+        viapoint.plan(arm, pts, duration=0.001, criterion="hand_jerk")
+    assert viapoint.plan(arm, pts, duration=0.01).solver.status == "Solve_Succeeded"  # the named shortest works
+
+
+def test_check_with_a_sub_millisecond_duration_exits_with_the_error(tmp_path, capsys):
+    for criterion in ("ctc", "tc", "hand_jerk", "angle_jerk"):
+        assert main(["check", "--duration", "0.001", "--criterion", criterion, "--out", str(tmp_path)]) == 2
+        assert "too short" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("points, message", [
+    ("0.1,0.4", r"points must hold real numbers, got <U7 values: '0.1,0.4'"),
+    ([[0.1, 0.4], [0.1]], r"points must be a rectangular array of numbers, got the ragged \[\[0.1, 0.4\], \[0.1\]\]"),
+    ([["a", "b"], ["c", "d"]], r"points must hold real numbers, got <U1 values"),
+    ([[0.1 + 1j, 0.4], [0.1, 0.4]], r"points must hold real numbers, got complex128 values"),
+])
+def test_points_that_are_not_a_numeric_array_are_invalid_input(arm, points, message):
+    with pytest.raises(InvalidInput, match=message):
+        viapoint.plan(arm, points, duration=1.0)
+
+
+@pytest.mark.parametrize("duration", [True, "1", [1.0]])
+def test_a_duration_that_is_not_a_number_is_invalid_input(arm, duration):
+    with pytest.raises(InvalidInput, match=r"duration must be a number of seconds, got " + repr(duration).replace("[", r"\[")):
+        viapoint.plan(arm, arm.home_pen + np.array(FIVE[:2]), duration=duration)
+
+
+def test_execute_without_a_plan_is_invalid_input(arm):
+    with pytest.raises(InvalidInput, match="execute needs a Plan, got NoneType"):
+        viapoint.execute(arm, None)
+
+
+def test_an_acceptable_only_plan_beyond_the_torque_bound_is_a_planning_error(arm):
+    # The input check rejects this 1 ms movement, so the solver is called directly, as before the check.
+    planner = Planner(arm)
+    pts = arm.home_pen + np.array([[-0.05, 0.0], [0.05, 0.0]])
+    with pytest.raises(PlanningError, match=r"reached only IPOPT's acceptable level, with joint torques up to "
+                                            r"3.7\de\+05 N m, beyond the physiological bound of 100 N m") as info:
+        planner._solve(pts, arm.inverse_kinematics(pts), np.array([0.001]), free=False)
+    assert info.value.status == "Solved_To_Acceptable_Level"
+
+
+def test_the_torque_bound_applies_to_acceptable_plans_only(arm):
+    good = viapoint.plan(arm, arm.home_pen + np.array(FIVE), duration=1.6)
+    assert np.abs(good.tau).max() < MAX_JOINT_TORQUE
+    acceptable = dataclasses.replace(good, solver=dataclasses.replace(good.solver, status=planner_module.ACCEPTABLE))
+    check_solution(acceptable, "a plan")  # within the bound: a success
+    big = dataclasses.replace(acceptable, tau=acceptable.tau * 1e3)
+    with pytest.raises(PlanningError, match="beyond the physiological bound"):
+        check_solution(big, "a plan")
+    check_solution(dataclasses.replace(big, solver=good.solver), "a plan")  # converged: the model's answer
+
+
+# -- recordings and analyze -------------------------------------------------------------
+def _recording(tmp_path, name="rec.csv", pen=None, t=None, encoding="utf-8"):
+    rec = min_jerk_strokes(np.array([[0.03, 0.01], [-0.01, 0.03], [0.02, -0.02]]), 0.5, 0.35)
+    t = rec.t if t is None else t
+    pen = rec.pen + [0.0, 0.4] if pen is None else pen
+    path = tmp_path / name
+    path.write_bytes(("t,x,y\n" + "".join(f"{float(a)!r},{float(x)!r},{float(y)!r}\n" for a, (x, y) in zip(t, pen))).encode(encoding))
+    return path
+
+
+def _analyze_error(path, capsys):
+    assert main(["analyze", str(path), "--out", str(path.parent / "out")]) == 2
+    return capsys.readouterr().err
+
+
+def test_binary_and_random_files_are_not_text(tmp_path, capsys):
+    rng = np.random.default_rng(0)
+    (tmp_path / "random.csv").write_bytes(rng.bytes(4096))
+    (tmp_path / "nul.csv").write_bytes(b"t,x,y\n0,\x00,1\n")
+    latin = "t,x,y\n0,0.1,0.4 café\n".encode("latin-1")  # no NUL, not UTF-8
+    (tmp_path / "latin.csv").write_bytes(latin)
+    assert "random.csv: not a text CSV file (it holds NUL bytes" in _analyze_error(tmp_path / "random.csv", capsys)
+    assert "nul.csv: not a text CSV file (it holds NUL bytes" in _analyze_error(tmp_path / "nul.csv", capsys)
+    assert f"latin.csv: not a text CSV file (byte {latin.index(0xE9)} is not utf-8)" in _analyze_error(tmp_path / "latin.csv", capsys)
+
+
+def test_utf16_and_utf8_bom_files_read_like_utf8(tmp_path):
+    plain = load_recording(_recording(tmp_path))
+    for encoding in ("utf-16", "utf-8-sig"):
+        other = load_recording(_recording(tmp_path, f"{encoding}.csv", encoding=encoding))
+        np.testing.assert_array_equal(other.t, plain.t)
+        np.testing.assert_array_equal(other.pen, plain.pen)
+
+
+def test_values_beyond_the_largest_magnitude_are_rejected_naming_the_line(tmp_path, capsys):
+    path = _recording(tmp_path)
+    lines = path.read_text().splitlines()
+    lines[5] = "0.016,1e300,0.4"
+    path.write_text("\n".join(lines) + "\n")
+    err = _analyze_error(path, capsys)
+    assert "line 6 holds [0.016, 1e+300, 0.4], beyond the largest magnitude 1e+06" in err
+    assert MAX_ABS_VALUE == 1e6
+
+
+def test_a_motionless_pen_has_no_speed_minima(tmp_path):
+    t = np.arange(0, 2, 0.004)
+    still = np.tile([0.1, 0.4], (len(t), 1))
+    noisy = still + np.random.default_rng(1).normal(0, 1e-4, still.shape)  # 0.1 mm of tablet noise
+    for name, pen in (("still.csv", still), ("noisy.csv", noisy)):
+        result, _, minima = analyze(load_recording(_recording(tmp_path, name, pen, t)))
+        assert result.minima == 0 and len(minima) == 0, name
+        assert result.peak_speed_m_s < 0.005
+    moving, _, _ = analyze(load_recording(_recording(tmp_path)))
+    assert moving.minima == 2  # three strokes: the pen still slows down twice
+
+
+def test_a_gap_in_the_time_stamps_is_rejected_naming_the_lines(tmp_path, capsys):
+    rec = min_jerk_strokes(np.array([[0.03, 0.01]]), 0.5, 0.35)
+    t = rec.t.copy()
+    t[100:] += 1000.0
+    err = _analyze_error(_recording(tmp_path, t=t, pen=rec.pen + [0, 0.4]), capsys)
+    assert "a gap of 1000 s in the time stamps between line 101 (t = 0.396) and line 102 (t = 1000.4)" in err
+    assert "over 10 times the median step 0.004 s" in err
+
+
+def test_a_non_numeric_cell_is_named_as_such_not_as_a_nan_gap(tmp_path, capsys):
+    path = _recording(tmp_path)
+    lines = path.read_text().splitlines()
+    lines[20] = "0.076,abc,0.4"
+    path.write_text("\n".join(lines) + "\n")
+    err = _analyze_error(path, capsys)
+    assert "line 21, column 2 is not a number: 'abc'" in err and "NaN" not in err
+
+
+@pytest.mark.parametrize("text, message", [
+    ("t,x,y\n0,0.1,0.4\n", "1 samples; a recording needs at least 2"),
+    ("", "the file is empty"),
+    ("\n  \n", "the file is empty"),
+    ("t,x,y\n", "no data rows after the header"),
+    ("t,x,y\n0,0.1,0.4\n0.004,0.1\n", "line 3 has 2 columns, the lines before it 3"),
+])
+def test_too_short_and_empty_recordings_are_rejected_without_warnings(tmp_path, capsys, text, message):
+    path = tmp_path / "short.csv"
+    path.write_text(text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert message in _analyze_error(path, capsys)
+
+
+def test_npy_recordings_that_are_empty_or_objects_are_rejected(tmp_path, capsys):
+    np.save(tmp_path / "empty.npy", np.zeros((0, 3)))
+    np.save(tmp_path / "objects.npy", np.array([[0, "a", None]], dtype=object), allow_pickle=True)
+    np.save(tmp_path / "text.npy", np.array([["0", "0.1", "0.4"]] * 3))
+    assert "empty.npy: 0 samples; a recording needs at least 2" in _analyze_error(tmp_path / "empty.npy", capsys)
+    assert "Object arrays cannot be loaded when allow_pickle=False" in _analyze_error(tmp_path / "objects.npy", capsys)
+    assert "text.npy: holds <U3 values, not numbers" in _analyze_error(tmp_path / "text.npy", capsys)
+
+
+def test_a_one_sample_trajectory_given_to_analyze_is_invalid_input():
+    with pytest.raises(InvalidInput, match="one: 1 samples; a recording needs at least 2"):
+        analyze(viapoint.Trajectory(t=np.zeros(1), pen=np.zeros((1, 2)), name="one"))
+
+
+def test_shape_error_is_exact_and_its_memory_bounded():
+    rng = np.random.default_rng(2)
+    teach = np.cumsum(rng.normal(0, 0.003, (400, 2)), axis=0)
+    teach[200:] += [0.2, 0.0]  # one segment 50x longer than the others
+    pen = rng.normal(0, 0.05, (3000, 2))
+    a, ab = teach[:-1], np.diff(teach, axis=0)
+    s = np.clip(((pen[:, None] - a) * ab).sum(2) / (ab**2).sum(1), 0, 1)
+    brute = np.linalg.norm(pen[:, None] - (a + s[..., None] * ab), axis=2).min(1)
+    np.testing.assert_allclose(shape_error(pen, teach), brute, rtol=0, atol=1e-15)
+    # 300 000 points against 3000 segments: the (n, K, 2) broadcast would take 14 GB.
+    th = np.linspace(0, 2 * np.pi, 300_000)
+    long_pen = np.c_[np.cos(th), np.sin(3 * th)] * 0.05
+    tracemalloc.start()
+    shape_error(long_pen, long_pen[::100])
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 150 * 2**20, peak
+
+
+# -- render ---------------------------------------------------------------------------
+@pytest.fixture()
+def no_work(monkeypatch):
+    """Fail the test if rendering or planning starts."""
+    def refuse(*a, **k):
+        raise AssertionError("work started before the input was checked")
+
+    monkeypatch.setattr("viapoint.physics.planner.Planner.plan", refuse)
+    monkeypatch.setattr("viapoint.media.render.Writer.__init__", refuse)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--fps", "1e9"], "fps must be a frame rate above 0 and at most 240 frames/s, got 1000000000.0"),
+    (["--fps", "100", "--speed", "1e-6"], "frames at 100.0 fps and speed 1e-06 exceed the limit of 20000"),
+    (["--size", "1x1"], "size '1x1' is too small; frames are at least 16x16"),
+    (["--size", "15x480"], "size '15x480' is too small"),
+    (["--strip-frames", "33", "--strip", "s.png"], "--strip-frames must be at most 32, got 33"),
+])
+def test_render_rejects_bad_settings_before_any_work(tmp_path, capsys, no_work, args, message):
+    assert main(["render", "--plan", "--out", str(tmp_path / "v.mp4"), *args]) == 2
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--fps", "inf"], "argument --fps: expected a positive finite float, got 'inf'"),
+    (["--fps", "nan"], "argument --fps: expected a positive finite float, got 'nan'"),
+    (["--strip-frames", "0"], "argument --strip-frames: expected a positive finite int, got '0'"),
+    (["--strip-frames", "-3"], "argument --strip-frames: expected a positive finite int, got '-3'"),
+])
+def test_render_arguments_out_of_range_are_argparse_errors(capsys, no_work, args, message):
+    with pytest.raises(SystemExit):
+        main(["render", "--plan", *args])
+    assert message in capsys.readouterr().err
+
+
+def test_learn_with_a_negative_seed_exits_with_the_error(tmp_path, capsys):
+    assert main(["learn", "--seed", "-1", "--trials", "1", "--out", str(tmp_path / "run"), "--quiet"]) == 2
+    assert "seed must be an integer >= 0, got -1" in capsys.readouterr().err
+
+
+def test_a_negative_point_is_a_point_not_an_option(tmp_path, capsys, arm):
+    x, y = arm.home_pen
+    assert main(["check", "--points", f"{x - 0.05:.3f},{y:.3f}", "-0.0,0.0", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "point 1 at [-0.0, 0.0] m" in err  # parsed as a point, then found unreachable
