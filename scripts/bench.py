@@ -4,14 +4,18 @@ Usage: python scripts/bench.py [--repeats 15] [--json renders/bench.json] [--see
 
 Sections: planning times (jit and not), simulation speed, each criterion
 through the same via-points, the learner against Wada & Kawato extraction,
-a whole default learn run, and rendering frames per second.
+a whole default learn run, rendering frames per second, and the peak memory
+and time of ``viapoint analyze`` on a generated 1.7 M-row recording.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -154,12 +158,60 @@ def bench_render(arm, teaching, indices) -> dict:
     }
 
 
+#: Rows of the generated recording: 50 MB of CSV, 6800 s at 250 Hz.
+ANALYZE_ROWS = 1_700_000
+
+
+def write_long_recording(path: Path, rows: int = ANALYZE_ROWS, seed: int = 0) -> Path:
+    """A t,x,y CSV of ``rows`` samples at 250 Hz: a looping pen path [m] with 0.05 mm of seeded noise."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(rows) / 250.0
+    phase = 2 * np.pi * t / 2.6
+    pen = np.c_[0.05 * np.sin(phase) + 0.02 * np.sin(3.1 * phase), 0.4 + 0.06 * np.sin(2 * phase)]
+    pen += rng.normal(0.0, 5e-5, pen.shape)
+    with open(path, "w") as f:
+        f.write("t,x,y\n")
+        np.savetxt(f, np.c_[t, pen], fmt="%.6f", delimiter=",")
+    return path
+
+
+def analyze_peak_memory(recording: Path, out: Path) -> dict:
+    """Wall time and peak resident memory of ``viapoint analyze RECORDING --teach a`` (figures included),
+    run in a child process so that the peak is that command's alone."""
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    cmd = [sys.executable, "-m", "viapoint.cli", "analyze", str(recording), "--teach", "a", "--out", str(out)]
+    with open(out.parent / "analyze.stderr", "w+") as err:  # a file: a full pipe would stall the child
+        start = time.perf_counter()
+        proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.DEVNULL, stderr=err)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - start
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode != 0:
+            err.seek(0)
+            raise RuntimeError(f"{' '.join(cmd)} failed: {err.read()[-500:]}")
+    return {"rows": sum(1 for _ in open(recording)) - 1, "file [MB]": recording.stat().st_size / 1e6,
+            "peak resident memory [MB]": usage.ru_maxrss / 1024, "wall [s]": wall}
+
+
+def bench_analyze(rows: int = ANALYZE_ROWS) -> dict:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        recording = write_long_recording(Path(tmp) / "long.csv", rows)
+        return analyze_peak_memory(recording, Path(tmp) / "out")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--json", default="renders/bench.json")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
+    parser.add_argument("--only", choices=["analyze"], default=None, help="run one section only (printed, no JSON)")
     args = parser.parse_args()
+    if args.only == "analyze":
+        _print({"analyze, 1.7 M-row recording": bench_analyze()})
+        return
     arm = viapoint.load_arm()
     teaching = viapoint.letter("a", arm)
     results = {"planning median [ms]": bench_planning(arm, args.repeats)}
@@ -172,12 +224,17 @@ def main() -> None:
     results["learner against extraction"], indices = bench_learning(arm, teaching, args.seeds)
     results["criteria through the extraction's 12 via-points"] = bench_criteria(arm, teaching, indices, args.repeats)
     results["rendering 640x480"] = bench_render(arm, teaching, indices)
+    results["analyze, 1.7 M-row recording"] = bench_analyze()
+    _print(results)
+    atomic_write_text(Path(args.json), json.dumps(results, indent=2))
+    print(f"\nwrote {args.json}")
+
+
+def _print(results: dict) -> None:
     for section, rows in results.items():
         print(f"\n{section}")
         for name, value in rows.items():
             print(f"  {name:72s} {value:10.2f}")
-    atomic_write_text(Path(args.json), json.dumps(results, indent=2))
-    print(f"\nwrote {args.json}")
 
 
 if __name__ == "__main__":

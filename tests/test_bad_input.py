@@ -249,3 +249,16 @@ def test_a_negative_point_is_a_point_not_an_option(tmp_path, capsys, arm):
     assert main(["check", "--points", f"{x - 0.05:.3f},{y:.3f}", "-0.0,0.0", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "point 1 at [-0.0, 0.0] m" in err  # parsed as a point, then found unreachable
+
+
+@pytest.mark.slow
+def test_analyze_of_a_1_7_million_row_recording_stays_under_1_gb(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("bench", Path(__file__).parents[1] / "scripts" / "bench.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    result = bench.analyze_peak_memory(bench.write_long_recording(tmp_path / "long.csv"), tmp_path / "out")
+    assert result["rows"] == 1_700_000
+    assert result["peak resident memory [MB]"] < 1024, result

@@ -84,5 +84,5 @@ def test_file_errors_name_the_problem(tmp_path, arm):
     data = np.c_[np.linspace(0, 1, 200), np.full(200, 0.0), np.full(200, 0.4)]
     data[17, 1] = np.nan
     np.savetxt(nan, data, delimiter=",")
-    with pytest.raises(InvalidInput, match="rows 17..17 .1 rows. hold NaN"):
+    with pytest.raises(InvalidInput, match="line 18 holds NaN or inf"):
         teaching_trajectory(str(nan), arm)

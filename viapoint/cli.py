@@ -249,7 +249,7 @@ def _cmd_extract(args) -> int:
 
 
 def _cmd_analyze(args) -> int:
-    from viapoint.analysis.movement import analyze
+    from viapoint.analysis.movement import MIN_MOVING_SPEED, analyze
     from viapoint.data.sources import is_recording
     from viapoint.data.trajectory import load_recording
     from viapoint.io import atomic_write_text
@@ -269,6 +269,8 @@ def _cmd_analyze(args) -> int:
         filtered.append((rec.t, pen))
         minima.append(mins)
         line = f"{result.name}: {result.duration_s:.2f} s, {result.minima} speed minima"
+        if result.peak_speed_m_s < MIN_MOVING_SPEED:
+            line += f" (the pen rests: peak speed {result.peak_speed_m_s * 1e3:.2f} mm/s)"
         if teaching is not None:
             line += (f", error {result.time_aligned_error_mm:.2f} mm time-aligned, "
                      f"{result.shape_error_mm:.2f} mm shape against {teaching.name}")

@@ -11,10 +11,12 @@ A run folder holds
 
 Run folders are data, never code: nothing here unpickles or imports what it
 reads. One process at a time writes a folder: an exclusive lock (``.lock``,
-holding the writer's PID) is held for the whole run, and a lock left by a
-killed process is taken over. A kill at any moment leaves a folder that
-``resume`` continues bit for bit, or restarts cleanly from trial 0 when no
-trial was checkpointed yet.
+holding the writer's PID) is held for the whole run (with
+:func:`learn_and_finish`, until its summary is written), and a lock left by
+a killed process is taken over. A kill at any moment leaves a folder that
+``resume`` continues bit for bit, or restarts cleanly from trial 0 when the
+run was killed before its first checkpoint; temporary files of interrupted
+writes are removed.
 """
 
 from __future__ import annotations
