@@ -52,7 +52,8 @@ def test_points_that_are_not_a_numeric_array_are_invalid_input(arm, points, mess
 
 @pytest.mark.parametrize("duration", [True, "1", [1.0]])
 def test_a_duration_that_is_not_a_number_is_invalid_input(arm, duration):
-    with pytest.raises(InvalidInput, match=r"duration must be a number of seconds, got " + repr(duration).replace("[", r"\[")):
+    message = r"duration must be a number of seconds, got " + repr(duration).replace("[", r"\[")
+    with pytest.raises(InvalidInput, match=message):
         viapoint.plan(arm, arm.home_pen + np.array(FIVE[:2]), duration=duration)
 
 
@@ -88,7 +89,8 @@ def _recording(tmp_path, name="rec.csv", pen=None, t=None, encoding="utf-8"):
     t = rec.t if t is None else t
     pen = rec.pen + [0.0, 0.4] if pen is None else pen
     path = tmp_path / name
-    path.write_bytes(("t,x,y\n" + "".join(f"{float(a)!r},{float(x)!r},{float(y)!r}\n" for a, (x, y) in zip(t, pen))).encode(encoding))
+    rows = "".join(f"{float(a)!r},{float(x)!r},{float(y)!r}\n" for a, (x, y) in zip(t, pen))
+    path.write_bytes(("t,x,y\n" + rows).encode(encoding))
     return path
 
 
@@ -105,7 +107,8 @@ def test_binary_and_random_files_are_not_text(tmp_path, capsys):
     (tmp_path / "latin.csv").write_bytes(latin)
     assert "random.csv: not a text CSV file (it holds NUL bytes" in _analyze_error(tmp_path / "random.csv", capsys)
     assert "nul.csv: not a text CSV file (it holds NUL bytes" in _analyze_error(tmp_path / "nul.csv", capsys)
-    assert f"latin.csv: not a text CSV file (byte {latin.index(0xE9)} is not utf-8)" in _analyze_error(tmp_path / "latin.csv", capsys)
+    err = _analyze_error(tmp_path / "latin.csv", capsys)
+    assert f"latin.csv: not a text CSV file (byte {latin.index(0xE9)} is not utf-8)" in err
 
 
 def test_utf16_and_utf8_bom_files_read_like_utf8(tmp_path):

@@ -106,7 +106,8 @@ def test_no_module_of_the_package_imports_pickle():
         for node in ast.walk(ast.parse(path.read_text())):
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
                 [node.module] if isinstance(node, ast.ImportFrom) else []
-            offenders += [f"{path.name}: {n}" for n in names if n and n.split(".")[0] in ("pickle", "dill", "cloudpickle")]
+            offenders += [f"{path.name}: {n}" for n in names
+                          if n and n.split(".")[0] in ("pickle", "dill", "cloudpickle")]
     assert offenders == []
 
 
@@ -115,7 +116,8 @@ def test_two_learn_processes_on_one_folder_one_fails_naming_the_other(reference,
     out = tmp_path / "run"
     procs = [_spawn(out), _spawn(out)]  # started together: their lock attempts overlap the other's run
     results = [(p, *p.communicate(timeout=300)) for p in procs]
-    assert sorted(p.returncode for p, _, _ in results) == [0, 2], [(p.returncode, e.decode()[-500:]) for p, _, e in results]
+    codes = sorted(p.returncode for p, _, _ in results)
+    assert codes == [0, 2], [(p.returncode, e.decode()[-500:]) for p, _, e in results]
     (winner, out_text, _), = [r for r in results if r[0].returncode == 0]
     (_, _, loser_err), = [r for r in results if r[0].returncode == 2]
     assert f"is in use by another viapoint process (PID {winner.pid})" in loser_err.decode()
@@ -208,6 +210,14 @@ def test_resume_of_a_folder_without_a_run_leaves_it_untouched(tmp_path):
 
 
 # -- damaged files -----------------------------------------------------------------------
+def _npy_bytes(array: np.ndarray) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, array)
+    return buf.getvalue()
+
+
 def _damage_header(out: Path, **changes) -> None:
     with np.load(out / "checkpoint.npz", allow_pickle=False) as npz:
         arrays = {k: npz[k] for k in npz.files}
@@ -220,7 +230,7 @@ def _damage_header(out: Path, **changes) -> None:
 @pytest.mark.parametrize("damage, message", [
     (lambda out: (out / "checkpoint.npz").write_bytes((out / "checkpoint.npz").read_bytes()[:300]),
      r"checkpoint.npz is damaged or not a viapoint checkpoint \(BadZipFile"),
-    (lambda out: np.save(out / "checkpoint.npz", np.zeros(3)) or (out / "checkpoint.npz.npy").rename(out / "checkpoint.npz"),
+    (lambda out: (out / "checkpoint.npz").write_bytes(_npy_bytes(np.zeros(3))),
      "it holds a single ndarray, not an NPZ archive"),
     (lambda out: _damage_header(out, stage=99), r"checkpoint.npz does not fit this run \(IndexError"),
     (lambda out: _damage_header(out, rng="seed"), r"checkpoint.npz does not fit this run"),

@@ -60,8 +60,9 @@ LEGACY_BUILD_PREFIX = "tmp"
 # -- the folder ---------------------------------------------------------------------
 def jit_cache_dir() -> Path:
     """Where compiled NLPs are kept: $VIAPOINT_CACHE/jit, else $XDG_CACHE_HOME/viapoint/jit (~/.cache)."""
-    root = os.environ.get("VIAPOINT_CACHE") or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "viapoint"
-    return Path(root) / "jit"
+    home = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "viapoint"
+    root = os.environ.get("VIAPOINT_CACHE") or home
+    return Path(root).absolute() / "jit"  # casadi loads the library by this path, whatever the working folder
 
 
 def fallback_cache_dir() -> Path:
@@ -85,8 +86,8 @@ def check_folder(path: Path, private: bool) -> Path:
                          "refusing to load libraries from it")
     mode = stat.S_IMODE(st.st_mode)
     if mode & (0o077 if private else 0o022):
-        raise CacheError(f"NLP cache {path} has mode {mode:04o}; it must be {'0700' if private else 'writable by its owner only'}"
-                         f" (chmod {'700' if private else 'go-w'} {path}, or remove it)")
+        need, fix = ("0700", "700") if private else ("writable by its owner only", "go-w")
+        raise CacheError(f"NLP cache {path} has mode {mode:04o}; it must be {need} (chmod {fix} {path}, or remove it)")
     return path
 
 
@@ -118,7 +119,8 @@ def cache_folder() -> Path:
     except FileExistsError:
         pass  # checked below: reused only if it is this user's private folder
     except OSError as exc:
-        raise CacheError(f"neither the NLP cache {path} nor the fallback {fallback} can be created: {exc.strerror}") from None
+        raise CacheError(f"neither the NLP cache {path} nor the fallback {fallback} can be created: "
+                         f"{exc.strerror}") from None
     check_folder(fallback, private=True)
     log.warning("NLP cache %s is not writable; using the private fallback %s", path, fallback)
     return fallback

@@ -168,7 +168,8 @@ class Planner:
             raise InvalidInput(f"points must have shape (m, 2) with m >= 2, got {points.shape}")
         self.arm.check_reachable(points)
         m = len(points)
-        if duration is not None and (isinstance(duration, bool) or not isinstance(duration, (int, float, np.integer, np.floating))):
+        numeric = (int, float, np.integer, np.floating)
+        if duration is not None and (isinstance(duration, bool) or not isinstance(duration, numeric)):
             raise InvalidInput(f"duration must be a number of seconds, got {_short(duration)}")
         if times is not None:
             times = _numbers(times, "times")
@@ -210,8 +211,9 @@ class Planner:
             if short.any():
                 i = int(np.flatnonzero(short)[0])
                 raise InvalidInput(f"segment {i} (times[{i}]={times[i]:.6g} to times[{i + 1}]={times[i + 1]:.6g}) "
-                                   f"lasts {steps[i]:.3g} s, too short for the planner's grid: with {n} intervals it "
-                                   f"must last at least {least:.3g} s (MIN_INTERVAL_S = {MIN_INTERVAL_S} s per interval)")
+                                   f"lasts {steps[i]:.3g} s, too short for the planner's grid: with {n} intervals "
+                                   f"it must last at least {least:.3g} s (MIN_INTERVAL_S = {MIN_INTERVAL_S} s "
+                                   "per interval)")
         shortest = MIN_STEPS * self.arm.timestep
         if times[-1] < shortest * (1 - 1e-9):
             raise InvalidInput(f"a movement of {times[-1]:.3g} s is too short: it must span at least {MIN_STEPS} "
