@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import re
 import sys
 from pathlib import Path
@@ -295,6 +296,23 @@ def _recording(source: str):
     return load_recording(source)
 
 
+def _cmd_suite(args) -> int:
+    from viapoint.experiments.config import load_config, override
+    from viapoint.experiments.presets import preset
+    from viapoint.experiments.suite import LASA, LETTERS, WORDS, run_suite
+
+    base = load_config(args.config) if args.config else preset(args.preset)
+    base = override(base, args.set or [])
+    sources = list(args.sources or [*LETTERS, *WORDS, *LASA])
+    rows = run_suite(sources, args.seeds, Path(args.out), base=base, jobs=args.jobs, progress=not args.quiet)
+    done = [r for r in rows if not r.get("error")]
+    ratios = [r["ratio_mean"] for r in done if "ratio_mean" in r]
+    print(f"{sum(bool(r['converged']) for r in done)} of {len(rows)} runs converged; learner / greedy mean error: "
+          f"median {np.median(ratios):.2f}, worst {max(ratios):.2f}" if ratios else "no run finished")
+    print(f"wrote {Path(args.out) / 'suite.md'} and suite.csv")
+    return 0
+
+
 def _cmd_cache(args) -> int:
     from viapoint.physics import nlp_cache
 
@@ -353,7 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="override a configuration field, e.g. --set agent.gamma=0.3 --set stages.2.threshold_mm=3")
     _teaching_options(learn, None)
     learn.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
-    learn.add_argument("--trials", type=int, default=None, help="trial budget (default 500)")
+    learn.add_argument("--trials", type=int, default=None, help="trial budget (default auto: max(600, 4 x teaching samples))")
     learn.add_argument("--criterion", choices=CRITERIA, default=None, help="planning criterion (default ctc)")
     learn.add_argument("--out", default=None, help="run folder (default runs/SOURCE-seedSEED)")
     learn.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
@@ -398,6 +416,17 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--points", type=_point, nargs="+", metavar="X,Y", help="with --plan: pen positions [m]")
     render.add_argument("--duration", type=_positive(float), default=1.6, help="with --plan: movement time [s]")
     render.set_defaults(func=_cmd_render)
+
+    suite = _subparser(sub, "suite", "learn letters, words and LASA shapes over seeds, each beside greedy extraction")
+    suite.add_argument("sources", nargs="*", help="teaching sources (default: a-z, five words, six LASA shapes)")
+    suite.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default 0 1 2)")
+    suite.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default all cores)")
+    suite.add_argument("--config", default=None, help="base TOML run configuration")
+    suite.add_argument("--preset", choices=sorted(PRESETS), default="default", help="base configuration")
+    suite.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a base configuration field")
+    suite.add_argument("--out", default="runs/suite", help="suite folder (default runs/suite)")
+    suite.add_argument("--quiet", action="store_true", help="no progress bar")
+    suite.set_defaults(func=_cmd_suite)
 
     cache = _subparser(sub, "cache", "report on (--info) or empty (--clear) the cache of compiled NLPs")
     what = cache.add_mutually_exclusive_group(required=True)

@@ -87,13 +87,20 @@ class RewardConfig:
             raise InvalidInput(f"reward.alpha and reward.tau_ref_s must be positive, got {self.alpha!r}, {self.tau_ref_s!r}")
 
 
+#: The "auto" trial budget: at least this many trials ...
+AUTO_MIN_TRIALS = 600
+#: ... or this many per teaching sample (measured: runs converged within about 2 trials per sample).
+AUTO_TRIALS_PER_SAMPLE = 4
+
+
 @dataclasses.dataclass(frozen=True)
 class RunConfig:
     """One learning run.
 
     Attributes:
         seed: seeds every random choice of the run (an integer >= 0).
-        trials: the trial budget.
+        trials: the trial budget, or "auto": ``max(AUTO_MIN_TRIALS, AUTO_TRIALS_PER_SAMPLE * K)`` for a
+            teaching trajectory of K samples (600 for the default 'a', K = 130).
         criterion: the planning criterion ("ctc", "tc", "hand_jerk", "angle_jerk").
         model: the MJCF arm file, or "default".
         window: trials over which a stage's threshold is checked.
@@ -102,7 +109,7 @@ class RunConfig:
     """
 
     seed: int = 0
-    trials: int = 500
+    trials: int | str = "auto"
     criterion: str = "ctc"
     model: str = "default"
     window: int = WINDOW
@@ -114,8 +121,9 @@ class RunConfig:
     def __post_init__(self):
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InvalidInput(f"seed must be an integer >= 0, got {self.seed!r}")
-        if isinstance(self.trials, bool) or not isinstance(self.trials, int) or self.trials < 1:
-            raise InvalidInput(f"trials must be a positive integer, got {self.trials!r}")
+        if self.trials != "auto" and (isinstance(self.trials, bool) or not isinstance(self.trials, int)
+                                      or self.trials < 1):
+            raise InvalidInput(f"trials must be a positive integer or \"auto\", got {self.trials!r}")
         if self.criterion not in CRITERIA:
             raise InvalidInput(f"unknown criterion {self.criterion!r}; choose one of {CRITERIA}")
         if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1:
@@ -124,6 +132,12 @@ class RunConfig:
             raise InvalidInput("stages must hold at least one stage")
         if self.stages[-1].cap != 1:
             raise InvalidInput(f"the last stage must allow exactly one primitive per stroke, got cap {self.stages[-1].cap}")
+
+    def budget(self, samples: int) -> int:
+        """The trial budget for a teaching trajectory of ``samples`` samples."""
+        if self.trials == "auto":
+            return max(AUTO_MIN_TRIALS, AUTO_TRIALS_PER_SAMPLE * int(samples))
+        return int(self.trials)
 
     @property
     def model_path(self) -> Path | None:

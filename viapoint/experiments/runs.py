@@ -307,7 +307,7 @@ def _restore(run: Run, out: Path) -> None:
 
 
 def _loop(run: Run, out: Path, progress: bool, stop_after: int | None) -> None:
-    learner, budget = run.learner, run.config.trials
+    learner, budget = run.learner, run.config.budget(run.teaching.K)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -345,7 +345,7 @@ def finish_run(run: Run, out: Path) -> dict:
     records = read_trials(out)
     if not records:
         raise InvalidInput(f"{out / TRIALS} holds no trials")
-    summary = run_summary(records, run.config, len(run.teaching.strokes))
+    summary = run_summary(records, run.config, len(run.teaching.strokes), run.teaching.K)
     write_figures(run.env, records, run.config, summary, out)
     write_final(run.env, records[-1], out)
     atomic_write_text(out / SUMMARY, json.dumps(summary, indent=2))

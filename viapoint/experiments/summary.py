@@ -19,7 +19,7 @@ def _by_stage(records: list[TrialRecord]) -> dict[int, list[TrialRecord]]:
     return out
 
 
-def run_summary(records: list[TrialRecord], config: RunConfig, strokes: int = 1) -> dict:
+def run_summary(records: list[TrialRecord], config: RunConfig, strokes: int = 1, samples: int = 130) -> dict:
     """Outcome of a run: converged or stopped at its budget, the final movement, the stage ends."""
     last, w = records[-1], config.window
     stages = _by_stage(records)
@@ -29,9 +29,11 @@ def run_summary(records: list[TrialRecord], config: RunConfig, strokes: int = 1)
         "source": config.teaching.source,
         "seed": config.seed,
         "trials": len(records),
-        "budget": config.trials,
+        "budget": config.budget(samples),
+        "strokes": strokes,
         "converged": done,
-        "stopped": "converged" if done else ("at its trial budget" if len(records) >= config.trials else "interrupted"),
+        "stopped": "converged" if done else ("at its trial budget" if len(records) >= config.budget(samples)
+                                             else "interrupted"),
         "final": {k: getattr(last, k) for k in ("trial", "stage", "n_primitives", "n_via", "mean_error_mm",
                                                   "max_error_mm", "speed_minima", "reached_end")},
         "stage_first_trial": {str(s): rs[0].trial for s, rs in stages.items()},

@@ -77,7 +77,7 @@ class AgentParams:
     window: int = 30
     initial_weight: float = 1.0
     prob_floor: float = 0.001
-    eta_preference: float = 1.0
+    eta_preference: float = 0.5
     baseline_rate: float = 0.1
     kind: str = "local_credit"
 

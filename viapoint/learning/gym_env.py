@@ -7,8 +7,9 @@ primitives of one stage of the curriculum, by default the paper's stage 1
 
 Observation (``MultiDiscrete``), for the point the agent chooses next:
     ``[k, l, slot]``: k the current teaching sample (where the pen is, 0..K-1),
-    l the index of the current primitive in the trial (0..cap * strokes - 1),
-    slot the via-point slot within it (0..slots - 1).
+    l the index of the current primitive in the trial (0..total cap - 1),
+    slot the via-point slot within it (0..slots - 1); a stage's slots and cap
+    are taken per stroke (see :meth:`viapoint.learning.stages.Stage.cap_for`).
 
 Action (``Discrete(W)``): ``a`` chooses sample ``k + 1 + a``, clipped to the
 end of the current pen-down stroke (so any action beyond it ends the stroke);
@@ -32,8 +33,9 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from viapoint.learning.agent import stroke_layout
 from viapoint.learning.stages import DEFAULT_STAGES, Stage
-from viapoint.learning.trial import REWARDS, TrialEnv
+from viapoint.learning.trial import POINT_REWARDS, REWARDS, TrialEnv
 
 ENV_ID = "viapoint/Letter-v0"
 
@@ -55,6 +57,8 @@ class LetterEnv(gymnasium.Env):
                  render_mode: str | None = None, env: TrialEnv | None = None, size=(640, 480)):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if stage.reward in POINT_REWARDS:
+            raise ValueError(f"the environment rewards primitives; stage reward {stage.reward!r} rewards via-points")
         if env is None:
             from viapoint.data.sources import teaching_trajectory
             from viapoint.physics.arm import load_arm
@@ -63,9 +67,9 @@ class LetterEnv(gymnasium.Env):
             env = TrialEnv(arm, teaching_trajectory(letter, arm))
         self.trials, self.stage, self.window = env, stage, int(window)
         self.render_mode, self._size, self._writer = render_mode, size, None
-        strokes = env.strokes
-        self._S = stage.cap * len(strokes)
-        self.observation_space = spaces.MultiDiscrete([env.K, self._S, stage.slots])
+        self._layout = stroke_layout(stage, env.strokes)  # (slots, cap) per stroke
+        self._S = sum(cap for _, cap in self._layout)
+        self.observation_space = spaces.MultiDiscrete([env.K, self._S, max(s for s, _ in self._layout)])
         self.action_space = spaces.Discrete(self.window)
         self._primitives: list[tuple[int, ...]] = []
         self._points: list[int] = []
@@ -93,13 +97,14 @@ class LetterEnv(gymnasium.Env):
         if not self.action_space.contains(action):
             raise ValueError(f"action {action!r} is not in {self.action_space}")
         stage, end = self.stage, self._stroke_end()
-        final = self._count_in_stroke() == stage.cap - 1
+        slots, cap = self._layout[self._stroke]
+        final = self._count_in_stroke() == cap - 1
         choice = min(self._points[-1] + 1 + int(action), end)
-        if final and len(self._points) == stage.slots and stage.force_end:
+        if final and len(self._points) == slots and stage.force_end:
             choice = end  # the cap's last primitive ends at the stroke's end
         self._points.append(choice)
         reward, terminated, truncated = 0.0, False, False
-        if choice == end or len(self._points) == stage.slots + 1:
+        if choice == end or len(self._points) == slots + 1:
             primitive = tuple(self._points)
             self._primitives.append(primitive)
             reward = self._reward(primitive)
