@@ -1,20 +1,21 @@
-"""The paper's results, reproduced by full default runs (checks a-e of the paper's findings).
+"""The paper's findings (checks a-e) on the default 'a', for the paper's agent and for the default learner.
 
-Seed 0 runs in the default suite; seeds 1-4 are `slow`.
+Seed 0 of each runs in the default suite; seeds 1-4 are `slow`.
 """
+
+import dataclasses
 
 import pytest
 
-from viapoint.experiments.config import RunConfig
 from viapoint.experiments.runs import learn, read_trials
 from viapoint.experiments.summary import paper_criteria
 from viapoint.experiments.presets import preset
 
 
-def _criteria(seed, tmp_path):
-    config = RunConfig(**{**preset("paper").__dict__, "seed": seed})
-    learn(config, tmp_path / f"seed{seed}", progress=False)
-    return paper_criteria(read_trials(tmp_path / f"seed{seed}"), config)
+def _criteria(seed, tmp_path, name="paper"):
+    config = dataclasses.replace(preset(name), seed=seed)
+    learn(config, tmp_path / f"{name}{seed}", progress=False)
+    return paper_criteria(read_trials(tmp_path / f"{name}{seed}"), config)
 
 
 def _assert_all(c):
@@ -29,8 +30,19 @@ def test_paper_preset_seed_0_reproduces_the_paper(tmp_path):
     _assert_all(_criteria(0, tmp_path))
 
 
+def test_default_learner_seed_0_keeps_the_papers_findings(tmp_path):
+    _assert_all(_criteria(0, tmp_path, "default"))
+
+
 @pytest.mark.slow
 def test_paper_preset_seeds_1_to_4_reproduce_the_paper_on_at_least_three(tmp_path):
     results = [_criteria(seed, tmp_path) for seed in (1, 2, 3, 4)]
+    holds = [all(c[k] for k in ("a_holds", "b_holds", "c_holds", "d_holds", "e_holds")) for c in results]
+    assert sum(holds) >= 3, results
+
+
+@pytest.mark.slow
+def test_default_learner_seeds_1_to_4_keep_the_papers_findings_on_at_least_three(tmp_path):
+    results = [_criteria(seed, tmp_path, "default") for seed in (1, 2, 3, 4)]
     holds = [all(c[k] for k in ("a_holds", "b_holds", "c_holds", "d_holds", "e_holds")) for c in results]
     assert sum(holds) >= 3, results

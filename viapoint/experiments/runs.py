@@ -37,7 +37,7 @@ import numpy as np
 from viapoint.data.sources import teaching_trajectory
 from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
-from viapoint.experiments.config import RunConfig, differences, from_toml, to_toml
+from viapoint.experiments.config import RunConfig, differences, load_config, to_toml
 from viapoint.io import atomic_write_bytes, atomic_write_text
 from viapoint.learning.agent import make_agent
 from viapoint.learning.learner import Learner
@@ -150,11 +150,7 @@ def run_config(out: Path) -> RunConfig:
     path = Path(out) / CONFIG
     if not path.is_file():
         raise InvalidInput(f"{out} holds no {CONFIG}: not a learn run folder")
-    try:
-        text = path.read_text()
-    except UnicodeDecodeError:
-        raise InvalidInput(f"{path} is not a text file") from None
-    return from_toml(text, str(path))
+    return load_config(path)
 
 
 def read_trials(out: Path, limit: int | None = None) -> list[TrialRecord]:

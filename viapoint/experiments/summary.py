@@ -51,7 +51,7 @@ def paper_criteria(records: list[TrialRecord], config: RunConfig, strokes: int =
     """The paper's findings (a)-(e), checked on a run, with their numbers.
 
     (a) the stage-1 error, averaged over ``window`` trials, falls at least 2x
-        within 100 trials and stage 1 is left;
+        within 100 trials, and stage 1 is left with its threshold met;
     (b) the run converges to one movement within ``PAPER_TRIALS_BOUND`` trials;
     (c) its final movement uses at most 12 via-points at most 4 mm mean error;
     (d) the via-points needed at the end of each stage fall from stage to stage;
@@ -62,7 +62,9 @@ def paper_criteria(records: list[TrialRecord], config: RunConfig, strokes: int =
     err = np.array([r.mean_error_mm for r in records])
     s1 = err[stage == 1][:100]
     rolling = np.convolve(s1, np.ones(w) / w, mode="valid") if len(s1) >= w else np.array([np.mean(s1)])
-    left_stage1 = bool((stage > 1).any())
+    # Stage 1 is left because its threshold was met, not because its trial limit ran out.
+    s1_all = err[stage == 1]
+    left_stage1 = bool((stage > 1).any() and len(s1_all) >= w and s1_all[-w:].mean() < config.stages[0].threshold_mm)
     last = records[-1]
     end_via = [float(np.mean([r.n_via for r in rs][-w:])) for _, rs in sorted(_by_stage(records).items())]
     first_minima = float(np.mean([r.speed_minima for r in records[:w]]))

@@ -57,10 +57,15 @@ class AgentParams:
             reach window (0.001: at 0.01 the floor's mass in a 30-point window
             made almost every stage-1 trial stray from the learned chain).
         eta_preference: step of the softmax actors of :class:`LocalCreditAgent`
-            per unit of normalized advantage (1.0: 'a', 'k', 'l' settled
-            within 300 trials; 0.5 had not settled at 300).
+            per unit of normalized advantage (0.7 with ``explore_fraction``
+            0.3: the final movement of 'a' settles in about 300 trials; 1.0
+            settles sooner on worse placements, 0.5 takes about 430).
         baseline_rate: rate of the running reward baseline (the critic) and
             of the running advantage scale of :class:`LocalCreditAgent`.
+        explore_fraction: chance that a slot of :class:`LocalCreditAgent`
+            samples its softmax in a trial; otherwise it plays its most
+            preferred point, so fewer neighbours move at once and each
+            local reward speaks more about its own slot's choice.
         kind: which agent: "paper" (:class:`PaperAgent`) or "local_credit"
             (:class:`LocalCreditAgent`).
     """
@@ -77,8 +82,9 @@ class AgentParams:
     window: int = 30
     initial_weight: float = 1.0
     prob_floor: float = 0.001
-    eta_preference: float = 0.5
+    eta_preference: float = 0.7
     baseline_rate: float = 0.1
+    explore_fraction: float = 0.3
     kind: str = "local_credit"
 
     def __post_init__(self):
@@ -169,8 +175,9 @@ class PaperAgent:
         self.net = ActorCritic(self.params, max(s for s, _ in self.layout), sum(c for _, c in self.layout), K)
 
     def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
-        stage, net = self.stage, self.net
+        stage = self.stage
         prims: list[tuple[int, ...]] = []
+        point = 0  # index of the chosen point in the trial, as point rewards count them
         for (first, last), (slots, cap) in zip(self.strokes, self.layout):
             k, count = int(first), 0
             while k < last and count < cap:
@@ -179,14 +186,20 @@ class PaperAgent:
                 for slot in range(slots):
                     if final and slot == slots - 1 and stage.force_end:
                         pts.append(int(last))
+                        point += 1
                         break
-                    pts.append(net.choose(slot, len(prims), pts[-1], rng, end=int(last)))
+                    pts.append(self._pick(slot, len(prims), pts[-1], int(last), rng, point))
+                    point += 1
                     if pts[-1] == last:
                         break
                 prims.append(tuple(pts))
                 count += 1
                 k = pts[-1]
         return prims
+
+    def _pick(self, slot: int, l: int, start: int, last: int, rng: np.random.Generator, point: int) -> int:
+        """Slot ``slot`` of primitive ``l`` chooses the point after ``start`` (the stroke ends at ``last``)."""
+        return self.net.choose(slot, l, start, rng, end=last)
 
     def update(self, primitives: list[tuple[int, ...]], rewards: tuple[float, ...]) -> list[float]:
         td = []
@@ -250,46 +263,35 @@ class LocalCreditAgent(PaperAgent):
         return pref
 
     def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
-        if not self.local:
-            return super().choose(rng)
-        stage = self.stage
-        prims: list[tuple[int, ...]] = []
         self._decisions = []
-        point = 0
-        for (first, last), (slots, cap) in zip(self.strokes, self.layout):
-            k, count = int(first), 0
-            while k < last and count < cap:
-                pts = [k]
-                final = count == cap - 1
-                for slot in range(slots):
-                    if final and slot == slots - 1 and stage.force_end:
-                        pts.append(int(last))
-                        point += 1
-                        break
-                    cand = self.net.candidates(pts[-1], int(last))
-                    h = self.preference[len(prims), slot, cand]
-                    pi = np.exp(h - h.max())
-                    pi /= pi.sum()
-                    choice = int(rng.choice(cand, p=pi))
-                    self._decisions.append((point, len(prims), slot, choice, cand))
-                    pts.append(choice)
-                    point += 1
-                    if choice == last:
-                        break
-                prims.append(tuple(pts))
-                count += 1
-                k = pts[-1]
-        return prims
+        return super().choose(rng)
+
+    def _pick(self, slot: int, l: int, start: int, last: int, rng: np.random.Generator, point: int) -> int:
+        if not self.local:
+            return super()._pick(slot, l, start, last, rng, point)
+        cand = self.net.candidates(start, last)
+        h = self.preference[l, slot, cand]
+        explore = self.params.explore_fraction >= 1 or rng.random() < self.params.explore_fraction
+        if explore:
+            pi = np.exp(h - h.max())
+            choice = int(rng.choice(cand, p=pi / pi.sum()))
+        else:
+            choice = int(cand[np.argmax(h)])
+        self._decisions.append((point, l, slot, choice, cand, explore))
+        return choice
 
     def update(self, primitives: list[tuple[int, ...]], rewards: tuple[float, ...]) -> list[float]:
         if not self.local:
             return super().update(primitives, rewards)
         p, td = self.params, [0.0] * len(rewards)
-        for point, l, slot, k, cand in self._decisions:
+        for point, l, slot, k, cand, explore in self._decisions:
             r = rewards[point]
             if not self.seen[l, slot]:
                 self.baseline[l, slot], self.seen[l, slot] = r, True
             delta = r - self.baseline[l, slot]
+            self.baseline[l, slot] += p.baseline_rate * delta
+            if not explore:
+                continue
             self.scale[0] += p.baseline_rate * (delta * delta - self.scale[0])
             advantage = delta / np.sqrt(self.scale[0]) if self.scale[0] > 0 else 0.0
             h = self.preference[l, slot, cand]
@@ -297,7 +299,6 @@ class LocalCreditAgent(PaperAgent):
             pi /= pi.sum()
             self.preference[l, slot, cand] -= p.eta_preference * advantage * pi
             self.preference[l, slot, k] += p.eta_preference * advantage
-            self.baseline[l, slot] += p.baseline_rate * delta
             td[point] = float(delta)
         return td
 

@@ -93,8 +93,8 @@ PAPER_STAGES: tuple[Stage, ...] = (
 #: ends only when the learned policy has settled.
 DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(slots=1, cap=30, threshold_mm=3.5, reward="eq5", per_samples=130, max_trials=150),
-    Stage(slots=5, cap=4, threshold_mm=4.0, reward="local_l4", per_samples=130, max_trials=150),
-    Stage(slots=10, cap=1, threshold_mm=4.0, reward="local_l4", per_samples=130, settle=True),
+    Stage(slots=5, cap=4, threshold_mm=4.0, reward="local_l8", per_samples=130, max_trials=150),
+    Stage(slots=10, cap=1, threshold_mm=4.0, reward="local_l8", per_samples=130, settle=True),
 )
 #: Trials over which the mean error is compared with a stage's threshold.
 WINDOW = 5

@@ -1,0 +1,45 @@
+"""The learner's outcome rules on short cases: one movement per stroke, placed at least about as
+well as greedy extraction with the same number of via-points, and no degradation within a stage.
+
+One short letter runs in the default suite; a two-stroke letter, a word and a LASA shape at
+seeds the learner was not tuned on are `slow`.
+"""
+
+import dataclasses
+
+import pytest
+
+from viapoint.analysis.extract import extract
+from viapoint.experiments.config import RunConfig, TeachingConfig
+from viapoint.experiments.runs import learn, read_trials
+from viapoint.experiments.suite import degradation
+
+
+def _outcome(source: str, seed: int, tmp_path):
+    config = RunConfig(seed=seed, teaching=dataclasses.replace(TeachingConfig(), source=source))
+    run = learn(config, tmp_path / "run", progress=False)
+    records = read_trials(tmp_path / "run")
+    final = records[-1]
+    interior = final.n_via - len(run.teaching.strokes)
+    greedy = extract(run.env, max_via=interior)
+    return run, records, final, greedy
+
+
+def _assert_rules(run, records, final, greedy):
+    assert run.learner.converged, final
+    assert final.n_primitives == len(run.teaching.strokes) and final.reached_end
+    assert len(records) <= run.config.budget(run.teaching.K)
+    assert greedy.counts[-1] == final.n_via - len(run.teaching.strokes)
+    assert final.mean_error_mm <= 1.25 * greedy.mean_error_mm[-1], (final.mean_error_mm, greedy.mean_error_mm[-1])
+    assert final.max_error_mm <= 1.5 * greedy.max_error_mm[-1], (final.max_error_mm, greedy.max_error_mm[-1])
+    assert degradation(records) <= 1.25
+
+
+def test_default_learner_writes_r_as_one_movement_as_well_as_greedy_extraction(tmp_path):
+    _assert_rules(*_outcome("r", 0, tmp_path))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("source, seed", [("x", 11), ("hello", 12), ("lasa:Sshape", 13)])
+def test_default_learner_on_cases_it_was_not_tuned_on(source, seed, tmp_path):
+    _assert_rules(*_outcome(source, seed, tmp_path))
