@@ -371,7 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="override a configuration field, e.g. --set agent.gamma=0.3 --set stages.2.threshold_mm=3")
     _teaching_options(learn, None)
     learn.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
-    learn.add_argument("--trials", type=int, default=None, help="trial budget (default auto: max(800, 5 x teaching samples))")
+    learn.add_argument("--trials", type=int, default=None, help="trial budget (default auto: max(1000, 6 x teaching samples))")
     learn.add_argument("--criterion", choices=CRITERIA, default=None, help="planning criterion (default ctc)")
     learn.add_argument("--out", default=None, help="run folder (default runs/SOURCE-seedSEED)")
     learn.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")

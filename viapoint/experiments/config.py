@@ -88,9 +88,9 @@ class RewardConfig:
 
 
 #: The "auto" trial budget: at least this many trials ...
-AUTO_MIN_TRIALS = 800
+AUTO_MIN_TRIALS = 1000
 #: ... or this many per teaching sample (measured: runs converged within about 3 trials per sample).
-AUTO_TRIALS_PER_SAMPLE = 5
+AUTO_TRIALS_PER_SAMPLE = 6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,7 +100,7 @@ class RunConfig:
     Attributes:
         seed: seeds every random choice of the run (an integer >= 0).
         trials: the trial budget, or "auto": ``max(AUTO_MIN_TRIALS, AUTO_TRIALS_PER_SAMPLE * K)`` for a
-            teaching trajectory of K samples (800 for the default 'a', K = 130).
+            teaching trajectory of K samples (1000 for the default 'a', K = 130).
         criterion: the planning criterion ("ctc", "tc", "hand_jerk", "angle_jerk").
         model: the MJCF arm file, or "default".
         window: trials over which a stage's threshold is checked.

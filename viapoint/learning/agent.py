@@ -66,6 +66,9 @@ class AgentParams:
             samples its softmax in a trial; otherwise it plays its most
             preferred point, so fewer neighbours move at once and each
             local reward speaks more about its own slot's choice.
+        stable_trials: once the chain of most preferred points of
+            :class:`LocalCreditAgent` has not changed for this many trials,
+            it stops exploring and plays that chain (its learned policy).
         kind: which agent: "paper" (:class:`PaperAgent`) or "local_credit"
             (:class:`LocalCreditAgent`).
     """
@@ -85,6 +88,7 @@ class AgentParams:
     eta_preference: float = 0.7
     baseline_rate: float = 0.1
     explore_fraction: float = 0.3
+    stable_trials: int = 50
     kind: str = "local_credit"
 
     def __post_init__(self):
@@ -100,8 +104,10 @@ class AgentParams:
                 raise InvalidInput(f"agent parameter {f.name} must be positive and finite, got {v!r}")
         if not 0 <= self.gamma <= 1:
             raise InvalidInput(f"gamma must lie in [0, 1], got {self.gamma}")
-        if not isinstance(self.window, (int, np.integer)) or self.window < 1:
-            raise InvalidInput(f"agent parameter window must be an integer >= 1, got {self.window!r}")
+        for name in ("window", "stable_trials"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v < 1:
+                raise InvalidInput(f"agent parameter {name} must be an integer >= 1, got {v!r}")
 
 
 #: The agents a configuration can name (their classes are defined below).
@@ -244,34 +250,64 @@ class LocalCreditAgent(PaperAgent):
             self.baseline = np.zeros((rows, slots))
             self.seen = np.zeros((rows, slots), dtype=bool)
             self.scale = np.zeros(1)
+            self.streak = np.zeros(1, dtype=int)  # trials the most preferred chain has not changed
+            self._mode = self._mode_chain()
         self._decisions: list[tuple[int, int, int, int, np.ndarray]] = []
+        self._greedy = False
 
     def _prior(self, K: int) -> np.ndarray:
-        """Initial softmax preferences: each slot's point near its share of the stroke if the
-        cap's primitives spread their slots evenly (a Gaussian of one spacing), so that the reach
-        window rarely cuts a choice short. It uses only the stroke's sample count, not its shape."""
+        """Initial softmax preferences: a Gaussian around each slot's nominal point, one spacing wide.
+
+        The nominal points follow the chain of points this agent chose in its
+        last trial (of the previous stage), subsampled evenly along the chain:
+        where that chain was dense, the new one starts dense. Without a
+        previous chain they spread evenly over the stroke. Either way the
+        reach window rarely cuts a choice short, and nothing but the agent's
+        own choices and the stroke's sample count is used.
+        """
         pref = np.zeros((self.net.S, self.net.slots, K))
         k = np.arange(K)
         row = 0
+        previous = getattr(self, "_last_primitives", None)
         for (first, last), (slots, cap) in zip(self.strokes, self.layout):
-            spacing = (last - first) / (slots * cap)
-            for l in range(cap):
-                for slot in range(slots):
-                    nominal = first + (l * slots + slot + 1) * spacing
-                    pref[row + l, slot] = -0.5 * ((k - nominal) / max(spacing, 1.0)) ** 2
+            n = slots * cap
+            chain = [] if previous is None else [q for p in previous if first <= p[0] < last for q in p[1:]]
+            even = first + np.arange(1, n + 1) * (last - first) / n
+            nominal = even
+            if chain and chain[-1] == last:
+                # The chain as a function of its own point index, read at n evenly spaced indices,
+                # blended half and half with the even spread.
+                points = np.concatenate([[first], chain])
+                follow = np.interp(np.arange(1, n + 1) * (len(points) - 1) / n, np.arange(len(points)), points)
+                nominal = 0.5 * (even + follow)
+            spacing = max((last - first) / n, 1.0)
+            for j, centre in enumerate(nominal):
+                pref[row + j // slots, j % slots] = -0.5 * ((k - centre) / spacing) ** 2
             row += cap
         return pref
 
     def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
         self._decisions = []
-        return super().choose(rng)
+        self._last_primitives = super().choose(rng)
+        return self._last_primitives
+
+    def _mode_chain(self) -> list[tuple[int, ...]]:
+        """The trial the policy would write without exploring: every slot at its most preferred point."""
+        self._greedy = True
+        try:
+            return PaperAgent.choose(self, None)
+        finally:
+            self._greedy = False
 
     def _pick(self, slot: int, l: int, start: int, last: int, rng: np.random.Generator, point: int) -> int:
         if not self.local:
             return super()._pick(slot, l, start, last, rng, point)
         cand = self.net.candidates(start, last)
         h = self.preference[l, slot, cand]
-        explore = self.params.explore_fraction >= 1 or rng.random() < self.params.explore_fraction
+        if self._greedy:
+            return int(cand[np.argmax(h)])
+        explore = self.streak[0] < self.params.stable_trials and (
+            self.params.explore_fraction >= 1 or rng.random() < self.params.explore_fraction)
         if explore:
             pi = np.exp(h - h.max())
             choice = int(rng.choice(cand, p=pi / pi.sum()))
@@ -300,20 +336,31 @@ class LocalCreditAgent(PaperAgent):
             self.preference[l, slot, cand] -= p.eta_preference * advantage * pi
             self.preference[l, slot, k] += p.eta_preference * advantage
             td[point] = float(delta)
+        mode = self._mode_chain()
+        self.streak[0] = self.streak[0] + 1 if mode == self._mode else 0
+        self._mode = mode
         return td
 
     def state(self) -> dict[str, np.ndarray]:
         out = super().state()
         if self.local:
             out.update(preference=self.preference.copy(), baseline=self.baseline.copy(), seen=self.seen.copy(),
-                       scale=self.scale.copy())
+                       scale=self.scale.copy(), streak=self.streak.copy(),
+                       mode=np.array([k for p in self._mode for k in (*p, -1)], dtype=int))
         return out
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
         super().load_state(state)
         if self.local:
-            for name in ("preference", "baseline", "seen", "scale"):
+            for name in ("preference", "baseline", "seen", "scale", "streak"):
                 getattr(self, name)[...] = state[name]
+            flat, self._mode, current = [int(k) for k in state["mode"]], [], []
+            for k in flat:  # primitives separated by -1
+                if k < 0:
+                    self._mode.append(tuple(current))
+                    current = []
+                else:
+                    current.append(k)
 
 
 def make_agent(params: AgentParams) -> TrialAgent:

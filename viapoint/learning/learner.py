@@ -12,7 +12,7 @@ from typing import Sequence
 import numpy as np
 
 from viapoint.learning.agent import TrialAgent
-from viapoint.learning.stages import WINDOW, Stage, check_stages, final_trial_passes, stage_met
+from viapoint.learning.stages import WINDOW, Stage, check_stages, final_trial_passes, settled_above, stage_met
 from viapoint.learning.trial import TrialEnv, TrialRecord, count_via
 
 
@@ -33,13 +33,15 @@ class Learner:
         self.trial = 0
         self.stage = 0
         self.stage_trials = 0
+        self.growths = 0  # times the current stage's slots grew
         self.stage_records: list[TrialRecord] = []  # this stage's trials (only their last ``window`` matter)
         self.converged = False
         self.agent.begin_stage(self.stages[0], env.strokes, env.K)
 
     @property
     def current(self) -> Stage:
-        return self.stages[self.stage]
+        """The current stage, with its slots grown as often as it settled above its threshold."""
+        return self.stages[self.stage].grown(self.growths)
 
     def step(self) -> TrialRecord:
         """Run one trial: choose, execute and score, learn, and move through the curriculum."""
@@ -66,10 +68,15 @@ class Learner:
         met = stage_met(self.stage_records, stage, self.window)
         if last:
             self.converged = met and final_trial_passes(record, stage, len(self.env.strokes))
-        elif met or (stage.max_trials and self.stage_trials >= stage.max_trials):
+        if not met and settled_above(self.stage_records, stage, self.window):
+            self.growths += 1
+        elif last or not (met or (stage.max_trials and self.stage_trials >= stage.max_trials)):
+            return
+        else:
             self.stage += 1
-            self.stage_records, self.stage_trials = [], 0
-            self.agent.begin_stage(self.current, self.env.strokes, self.env.K)
+            self.growths = 0
+        self.stage_records, self.stage_trials = [], 0
+        self.agent.begin_stage(self.current, self.env.strokes, self.env.K)
 
     def done(self, budget: int) -> bool:
         return self.converged or self.trial >= budget
@@ -77,7 +84,7 @@ class Learner:
     # -- checkpoint state -------------------------------------------------------------
     def state(self) -> tuple[dict, dict[str, np.ndarray]]:
         """(scalars, arrays) that restore this learner exactly: JSON-able values and named arrays."""
-        scalars = {"trial": self.trial, "stage": self.stage, "stage_trials": self.stage_trials,
+        scalars = {"trial": self.trial, "stage": self.stage, "stage_trials": self.stage_trials, "growths": self.growths,
                    "converged": self.converged, "rng": self.rng.bit_generator.state,
                    "stage_records": [r.to_json() for r in self.stage_records]}
         arrays = {}
@@ -86,7 +93,7 @@ class Learner:
 
     def load_state(self, scalars: dict, arrays: dict[str, np.ndarray]) -> None:
         self.trial, self.stage, self.converged = int(scalars["trial"]), int(scalars["stage"]), bool(scalars["converged"])
-        self.stage_trials = int(scalars["stage_trials"])
+        self.stage_trials, self.growths = int(scalars["stage_trials"]), int(scalars["growths"])
         self.stage_records = [TrialRecord.from_json(r) for r in scalars["stage_records"]]
         self.agent.begin_stage(self.current, self.env.strokes, self.env.K)
         self.agent.load_state({k[len("agent."):]: v for k, v in arrays.items() if k.startswith("agent.")})

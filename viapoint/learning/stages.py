@@ -32,13 +32,18 @@ class Stage:
         force_end: the last primitive the cap allows ends at the stroke's end.
         per_samples: 0: ``slots`` and ``cap`` are as given; N > 0: they are
             per N samples of a stroke and scale with its length, rounded up
-            (the paper's numbers are for its K = 130). A cap of 1, one
-            movement per stroke, is never scaled.
+            (the paper's numbers are for its K = 130): a longer stroke gets
+            more primitives, or, in a stage of one movement per stroke
+            (cap 1), more via-points in that movement.
         max_trials: leave the stage after this many trials even above its
             threshold (0: never); a safeguard for intermediate stages.
         settle: the stage is met only once its last ``window`` trials chose
             the same via-points, so the result is what the learned policy
             does, not a lucky draw.
+        grow: when a ``settle`` stage settles above its threshold, its slots
+            grow by this fraction (at least by one) and it starts again, as
+            the paper raises the via-points per primitive until one movement
+            reproduces the pattern; 0: never.
     """
 
     slots: int
@@ -50,6 +55,7 @@ class Stage:
     per_samples: int = 0
     max_trials: int = 0
     settle: bool = False
+    grow: float = 0.0
 
     def __post_init__(self):
         for name in ("slots", "cap"):
@@ -64,14 +70,27 @@ class Stage:
         for name in ("suppress", "force_end", "settle"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidInput(f"stage {name} must be true or false, got {getattr(self, name)!r}")
+        if isinstance(self.grow, bool) or not (isinstance(self.grow, (int, float)) and 0 <= self.grow <= 10):
+            raise InvalidInput(f"stage grow must be a number from 0 to 10, got {self.grow!r}")
+        if self.grow and not self.settle:
+            raise InvalidInput("stage grow needs settle = true: a stage grows when it settles above its threshold")
         for name in ("per_samples", "max_trials"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise InvalidInput(f"stage {name} must be an integer >= 0, got {v!r}")
 
+    def grown(self, times: int) -> "Stage":
+        """This stage after its slots grew ``times`` times."""
+        slots = self.slots
+        for _ in range(times):
+            slots = max(slots + 1, math.ceil(slots * (1 + self.grow)))
+        return dataclasses.replace(self, slots=slots)
+
     def slots_for(self, samples: int) -> int:
-        """Via-points per primitive on a stroke of ``samples`` samples."""
-        return self.slots if not self.per_samples else max(1, math.ceil(self.slots * samples / self.per_samples))
+        """Via-points per primitive on a stroke of ``samples`` samples (scaled only for one movement per stroke)."""
+        if not self.per_samples or self.cap != 1:
+            return self.slots
+        return max(1, math.ceil(self.slots * samples / self.per_samples))
 
     def cap_for(self, samples: int) -> int:
         """Primitives at most on a stroke of ``samples`` samples."""
@@ -90,11 +109,12 @@ PAPER_STAGES: tuple[Stage, ...] = (
 )
 #: The default curriculum: the paper's numbers per 130 samples of each stroke (its K), local
 #: credit after stage 1, a safeguard on the intermediate stages' length, and a last stage that
-#: ends only when the learned policy has settled.
+#: ends only when the learned policy has settled, and grows its via-points if it settled above
+#: its threshold.
 DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(slots=1, cap=30, threshold_mm=3.5, reward="eq5", per_samples=130, max_trials=150),
     Stage(slots=5, cap=4, threshold_mm=4.0, reward="local_l8", per_samples=130, max_trials=150),
-    Stage(slots=10, cap=1, threshold_mm=4.0, reward="local_l8", per_samples=130, settle=True),
+    Stage(slots=10, cap=1, threshold_mm=4.0, reward="local_l8", per_samples=130, settle=True, grow=0.5),
 )
 #: Trials over which the mean error is compared with a stage's threshold.
 WINDOW = 5
@@ -119,6 +139,12 @@ def settled(primitives: Sequence, stage: Stage, window: int = WINDOW) -> bool:
         return True
     recent = list(primitives)[-window:]
     return len(recent) == window and all(p == recent[0] for p in recent)
+
+
+def settled_above(records: Sequence[TrialRecord], stage: Stage, window: int = WINDOW) -> bool:
+    """A growing stage settled without meeting its threshold: time to grow."""
+    return bool(stage.grow) and settled([r.primitives for r in records], stage, window) and not window_passed(
+        [r.mean_error_mm for r in records], stage, window)
 
 
 def stage_met(records: Sequence[TrialRecord], stage: Stage, window: int = WINDOW) -> bool:
