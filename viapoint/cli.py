@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import re
 import sys
 from pathlib import Path
@@ -145,6 +146,40 @@ def _cmd_config(args) -> int:
     from viapoint.experiments.presets import preset
 
     sys.stdout.write(to_toml(preset(args.preset)))
+    return 0
+
+
+def _cmd_sweep(args) -> int:
+    import logging
+
+    from viapoint.experiments.sweep import load_spec, open_sweep, run_sweep
+
+    logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
+    spec = Path(args.spec)
+    text, runs = load_spec(spec)
+    out = Path(args.out) if args.out else (spec if spec.is_dir() else Path("sweeps") / spec.stem)
+    jobs = args.jobs or len(os.sched_getaffinity(0))
+    open_sweep(out, text, runs)
+    print(f"sweep of {len(runs)} runs into {out} on {args.backend}"
+          + (f" at {args.address}" if args.address else f" ({jobs} jobs)" if args.backend == "local" else ""))
+    table = run_sweep(runs, out, jobs=jobs, progress=not args.quiet, backend=args.backend, address=args.address)
+    counts = {s: sum(1 for r in table if r["status"] == s) for s in ("finished", "skipped", "failed")}
+    converged = sum(1 for r in table if r.get("converged") is True)
+    print(f"{len(table)} runs: {counts['finished']} ran now, {counts['skipped']} skipped (finished before), "
+          f"{counts['failed']} failed; {converged} converged")
+    for r in table:
+        if r["status"] == "failed":
+            print(f"  failed: {r['run']}: {r['error']} (see {out / 'runs' / r['run'] / 'error.txt'})")
+    print(f"wrote {out / 'results.csv'}; figures across seeds: viapoint report {out}")
+    return 1 if counts["failed"] else 0
+
+
+def _cmd_report(args) -> int:
+    from viapoint.experiments.report import write_report
+
+    files = write_report(Path(args.sweep_dir), Path(args.out) if args.out else None)
+    for path in files.values():
+        print(f"wrote {path}")
     return 0
 
 
@@ -302,6 +337,28 @@ def _teaching_options(p: argparse.ArgumentParser, default_letter: str | None) ->
                    help="pen-down writing time [s] (default: follows the path length, or the recording's clock)")
 
 
+def _add_sweep_commands(sub) -> None:
+    from viapoint.experiments.sweep import BACKENDS
+
+    sweep = _subparser(sub, "sweep", "run a sweep spec (base configuration x axes) on all cores or on Ray")
+    sweep.add_argument("spec", help="sweep spec TOML ([base], [axes] or [[runs]]), or a sweep folder to resume")
+    sweep.add_argument("--out", default=None, help="sweep folder (default sweeps/SPEC_NAME)")
+    sweep.add_argument("--jobs", type=_positive(int), default=None,
+                       help="local: worker processes; ray without --address: CPUs of the local instance "
+                            "(default all cores)")
+    sweep.add_argument("--backend", choices=BACKENDS, default="local",
+                       help="local process pool, or ray (pip install 'viapoint[ray]'; default local)")
+    sweep.add_argument("--address", default=None,
+                       help="with --backend ray: the cluster, e.g. HEAD_IP:6379 (default: a local Ray instance)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.set_defaults(func=_cmd_sweep)
+
+    report = _subparser(sub, "report", "figures and tables across the seeds of a sweep, beside the paper's numbers")
+    report.add_argument("sweep_dir", help="a sweep folder (written by viapoint sweep)")
+    report.add_argument("--out", default=None, help="output folder (default the sweep folder)")
+    report.set_defaults(func=_cmd_report)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from viapoint.experiments.presets import PRESETS
 
@@ -372,6 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--points", type=_point, nargs="+", metavar="X,Y", help="with --plan: pen positions [m]")
     render.add_argument("--duration", type=_positive(float), default=1.6, help="with --plan: movement time [s]")
     render.set_defaults(func=_cmd_render)
+    _add_sweep_commands(sub)
     return parser
 
 

@@ -145,16 +145,24 @@ def from_data(cls, data, where: str = ""):
     if not isinstance(data, dict):
         raise InvalidInput(f"{where or 'the configuration'} must be a table, got {_kind(data)}")
     hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
+    fields = dataclasses.fields(cls)
+    names = {f.name for f in fields}
     unknown = sorted(set(data) - names)
     if unknown:
         raise InvalidInput(f"unknown configuration key {_join(where, unknown[0])!r}; "
                            f"{where or 'the top level'} takes {sorted(names)}")
+    missing = [f.name for f in fields if f.name not in data and f.default is dataclasses.MISSING
+               and f.default_factory is dataclasses.MISSING]
+    if missing:
+        raise InvalidInput(f"{where or 'the configuration'} lacks the required key"
+                           f"{'s' if len(missing) > 1 else ''} {', '.join(_join(where, m) for m in missing)}")
     values = {k: _convert(hints[k], v, _join(where, k)) for k, v in data.items()}
     try:
         return cls(**values)
     except InvalidInput as exc:
-        raise InvalidInput(f"{where + ': ' if where else ''}{exc}") from None
+        # The classes' own checks name the field; prefix the table unless the message already does.
+        text = str(exc)
+        raise InvalidInput(text if not where or text.startswith(where) else f"{where}: {text}") from None
 
 
 def _join(where: str, key) -> str:
@@ -166,25 +174,46 @@ def _kind(v) -> str:
             dict: "a table"}.get(type(v), type(v).__name__)
 
 
+def _describe(tp) -> str:
+    """A type as a reader says it: "a list of 2 numbers", "a string"."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_describe(args[0]).removeprefix('a ').removeprefix('an ')}s"
+        return f"a list of {len(args)} {_describe(args[0]).removeprefix('a ').removeprefix('an ')}s"
+    if dataclasses.is_dataclass(tp):
+        return "a table"
+    return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(tp, str(tp))
+
+
+def _same_kind(tp, v) -> bool:
+    origin = typing.get_origin(tp)
+    return (origin is tuple and isinstance(v, (list, tuple))) or (dataclasses.is_dataclass(tp) and isinstance(v, dict))
+
+
 def _convert(tp, v, key: str):
     origin, args = typing.get_origin(tp), typing.get_args(tp)
     if origin in (typing.Union, types.UnionType):
+        errors = []
         for option in args:
             try:
                 return _convert(option, v, key)
-            except InvalidInput:
-                continue
-        raise InvalidInput(f"{key} has the wrong type: got {_kind(v)} {v!r}")
+            except InvalidInput as exc:
+                errors.append((option, exc))
+        for option, exc in errors:
+            if _same_kind(option, v):  # a list for a tuple option: its own error says which entry is wrong
+                raise exc
+        raise InvalidInput(f"{key} must be {' or '.join(_describe(o) for o in args)}, got {_kind(v)} {v!r}")
     if dataclasses.is_dataclass(tp):
         return from_data(tp, v, key)
     if origin is tuple:
         if not isinstance(v, (list, tuple)):
             raise InvalidInput(f"{key} must be a list, got {_kind(v)} {v!r}")
         if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(args[0], x, f"{key}[{i}]") for i, x in enumerate(v))
+            return tuple(_convert(args[0], x, f"{key}.{i}") for i, x in enumerate(v))
         if len(v) != len(args):
             raise InvalidInput(f"{key} must hold {len(args)} values, got {len(v)}")
-        return tuple(_convert(a, x, f"{key}[{i}]") for i, (a, x) in enumerate(zip(args, v)))
+        return tuple(_convert(a, x, f"{key}.{i}") for i, (a, x) in enumerate(zip(args, v)))
     if tp is bool:
         if not isinstance(v, bool):
             raise InvalidInput(f"{key} must be true or false, got {_kind(v)} {v!r}")
@@ -236,15 +265,24 @@ def override(config: RunConfig, assignments: list[str]) -> RunConfig:
 
     ``stages.2.threshold_mm=3`` indexes the stage list; ``teaching.source=b``.
     """
-    data = to_data(config)
+    values = {}
     for text in assignments:
         if "=" not in text:
             raise InvalidInput(f"an override is key=value, got {text!r}")
         key, raw = (s.strip() for s in text.split("=", 1))
         try:
-            value = tomllib.loads(f"v = {raw}")["v"]
+            values[key] = tomllib.loads(f"v = {raw}")["v"]
         except tomllib.TOMLDecodeError:
-            value = raw  # a bare word is a string
+            values[key] = raw  # a bare word is a string
+    return assign(config, values)
+
+
+def assign(config: RunConfig, values: dict) -> RunConfig:
+    """``config`` with fields set by key path (``{"agent.gamma": 0.3, "stages.0.cap": 20}``), then checked."""
+    data = to_data(config)
+    for key, value in values.items():
+        if not isinstance(key, str) or not key:
+            raise InvalidInput(f"a configuration key is a dotted name, got {key!r}")
         node, parts = data, key.split(".")
         for i, part in enumerate(parts[:-1]):
             node = _step(node, part, ".".join(parts[: i + 1]))
@@ -254,8 +292,33 @@ def override(config: RunConfig, assignments: list[str]) -> RunConfig:
         elif isinstance(node, dict) and last in node:
             node[last] = value
         else:
-            raise InvalidInput(f"unknown configuration key {key!r}")
+            _unknown(node, key)
     return from_data(RunConfig, data)
+
+
+def keys(config: RunConfig) -> list[str]:
+    """Every settable leaf key of a configuration, dotted (``stages.0.cap``, ``teaching.size_mm``)."""
+    out: list[str] = []
+
+    def walk(node, key):
+        if isinstance(node, dict):
+            for k, v in node.items():
+                walk(v, _join(key, k))
+        elif isinstance(node, list) and node and isinstance(node[0], dict):
+            for i, v in enumerate(node):
+                walk(v, _join(key, i))
+        else:
+            out.append(key)
+
+    walk(to_data(config), "")
+    return out
+
+
+def _unknown(node, key: str):
+    parent = key.rsplit(".", 1)[0] if "." in key else ""
+    takes = f"; {parent or 'the top level'} takes {sorted(node)}" if isinstance(node, dict) else \
+        f"; {parent} is a single value"
+    raise InvalidInput(f"unknown configuration key {key!r}{takes}")
 
 
 def _step(node, part: str, key: str):
@@ -263,7 +326,7 @@ def _step(node, part: str, key: str):
         return node[_index(node, part, key)]
     if isinstance(node, dict) and part in node:
         return node[part]
-    raise InvalidInput(f"unknown configuration key {key!r}")
+    _unknown(node, key)
 
 
 def _index(node: list, part: str, key: str) -> int:

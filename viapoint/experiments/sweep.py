@@ -1,8 +1,9 @@
-"""Sweeps: a base configuration and axes of fields, expanded to runs and run on all cores.
+"""Sweeps: a base configuration and axes of fields, expanded to runs and run on all cores or on Ray.
 
 A sweep spec is TOML::
 
-    [base]                       # any RunConfig fields (optional)
+    preset = "paper"             # optional: the base starts from this named configuration
+    [base]                       # any RunConfig fields (optional), over the preset
     trials = 300
 
     [axes]                       # the product of these ...
@@ -13,10 +14,20 @@ A sweep spec is TOML::
     "teaching.source" = "hello"
     seed = 0
 
-Each run gets a folder ``SWEEP/runs/NAME`` (NAME from its varied fields) and
-a row in ``SWEEP/results.csv``. A rerun skips finished runs (those with a
-``summary.json``) and resumes unfinished ones; a failed run is recorded with
-its error and does not stop the others.
+Keys are dotted field paths (``agent.gamma``, ``stages.0.threshold_mm``),
+quoted or written as TOML tables. Each run gets a folder ``SWEEP/runs/NAME``
+(NAME from its varied fields) and a row in ``SWEEP/results.csv``. The sweep
+folder keeps the spec (``sweep.toml``) and every run's resolved configuration
+(``sweep.json``); a rerun with another spec into it is refused. A rerun
+skips finished runs (those with a ``summary.json``) and resumes unfinished
+ones; a failed run is recorded with its error (``error.txt`` in its folder,
+the ``error`` column) and does not stop the others.
+
+Backends: ``local`` runs on a process pool of ``jobs`` workers; ``ray``
+submits one Ray task per run with one CPU each, to a cluster at an address
+or a local Ray instance. A Ray worker that sees the sweep folder (the same
+machine or a shared filesystem) writes the run there; one that does not runs
+it in a temporary folder and sends the run's files back to the driver.
 """
 
 from __future__ import annotations
@@ -26,18 +37,38 @@ import dataclasses
 import io
 import itertools
 import json
+import multiprocessing
+import os
 import re
+import secrets
+import sys
+import tempfile
 import time
 import tomllib
+import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import Callable
 
 from viapoint.errors import InvalidInput
-from viapoint.experiments.config import RunConfig, from_data, override, to_data, to_toml
-from viapoint.io import atomic_write_text
+from viapoint.experiments.config import RunConfig, assign, differences, from_data, to_data, to_toml
+from viapoint.io import atomic_write_bytes, atomic_write_text
 
 SPEC = "sweep.toml"
+RESOLVED = "sweep.json"
 RESULTS = "results.csv"
+ERROR = "error.txt"
+RUNS = "runs"
+#: Written by the driver; a Ray worker that can read it writes the run folder in place.
+TOKEN = ".sweep-token"
+BACKENDS = ("local", "ray")
+SPEC_KEYS = ("preset", "base", "axes", "runs")
+#: Format of sweep.json; another one is refused rather than misread.
+SWEEP_FORMAT = 1
+#: The outcome columns of results.csv, in order (per-stage columns follow, the error last).
+OUTCOMES = ("converged", "trials", "trials_to_one_movement", "stage1_end_trial", "stage1_end_primitives",
+            "final_via", "final_primitives", "final_mean_error_mm", "final_max_error_mm",
+            "speed_minima_first", "speed_minima_last", "wall_s")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -49,13 +80,6 @@ class SweepRun:
     config: RunConfig
 
 
-def _value_text(value) -> str:
-    """A field value as an override's right-hand side (TOML)."""
-    import tomli_w
-
-    return tomli_w.dumps({"v": value}).split("=", 1)[1].strip()
-
-
 def run_name(varied: dict) -> str:
     parts = []
     for key, value in varied.items():
@@ -65,83 +89,206 @@ def run_name(varied: dict) -> str:
     return re.sub(r"[^A-Za-z0-9_.=-]+", "_", "_".join(parts)) or "base"
 
 
+# -- the spec ---------------------------------------------------------------------
+def flatten(table: dict, where: str, prefix: str = "") -> dict:
+    """Nested TOML tables as dotted keys: ``{"agent": {"gamma": [..]}}`` -> ``{"agent.gamma": [..]}``."""
+    out = {}
+    for key, value in table.items():
+        dotted = f"{prefix}.{key}" if prefix else str(key)
+        if isinstance(value, dict):
+            if not value:
+                raise InvalidInput(f"{where}: {dotted!r} is an empty table")
+            out.update(flatten(value, where, dotted))
+        else:
+            out[dotted] = value
+    return out
+
+
+def base_config(spec: dict, where: str = "sweep spec") -> RunConfig:
+    """The spec's base configuration: its preset (or the defaults), then ``[base]``."""
+    from viapoint.experiments.presets import preset
+
+    name = spec.get("preset", "default")
+    if not isinstance(name, str):
+        raise InvalidInput(f"{where}: preset must be a name, got {name!r}")
+    try:
+        config = preset(name)
+    except InvalidInput as exc:
+        raise InvalidInput(f"{where}: {exc}") from None
+    base = spec.get("base", {})
+    if not isinstance(base, dict):
+        raise InvalidInput(f"{where}: [base] must be a table of fields, got {base!r}")
+    try:
+        return assign(config, flatten(base, where))
+    except InvalidInput as exc:
+        raise InvalidInput(f"{where} [base]: {exc}") from None
+
+
 def expand(spec: dict, where: str = "sweep spec") -> list[SweepRun]:
-    """The runs of a parsed sweep spec; errors name the bad key."""
-    unknown = set(spec) - {"base", "axes", "runs"}
+    """The runs of a parsed sweep spec; errors name the bad key and value."""
+    unknown = sorted(set(spec) - set(SPEC_KEYS))
     if unknown:
-        raise InvalidInput(f"{where}: unknown section {sorted(unknown)[0]!r}; a spec has [base], [axes] or [[runs]]")
-    base = from_data(RunConfig, spec.get("base", {}), "base")
+        raise InvalidInput(f"{where}: unknown key {unknown[0]!r}; a spec has preset, [base], [axes] or [[runs]]")
+    base = base_config(spec, where)
     axes, listed = spec.get("axes"), spec.get("runs")
     if axes is not None and listed is not None:
         raise InvalidInput(f"{where}: give [axes] or [[runs]], not both")
     if axes is not None:
         if not isinstance(axes, dict) or not axes:
             raise InvalidInput(f"{where}: [axes] must name at least one field")
+        axes = flatten(axes, where)
         for key, values in axes.items():
             if not isinstance(values, list) or not values:
-                raise InvalidInput(f"{where}: axis {key!r} must be a non-empty list of values")
+                raise InvalidInput(f"{where}: axis {key!r} must be a non-empty list of values, got {values!r}")
+            for value in values:  # each value alone first, so an error names its axis
+                _assign(base, {key: value}, f"{where}: axis {key!r} value {value!r}")
         combos = [dict(zip(axes, values)) for values in itertools.product(*axes.values())]
     elif listed is not None:
         if not isinstance(listed, list) or not listed or not all(isinstance(r, dict) and r for r in listed):
-            raise InvalidInput(f"{where}: [[runs]] must list tables of fields")
-        combos = [dict(r) for r in listed]
+            raise InvalidInput(f"{where}: [[runs]] must list non-empty tables of fields")
+        combos = [flatten(r, where) for r in listed]
     else:
         combos = [{}]
     runs, seen = [], {}
-    for combo in combos:
-        config = override(base, [f"{k}={_value_text(v)}" for k, v in combo.items()])
+    for i, combo in enumerate(combos):
+        config = _absolute_paths(_assign(base, combo, f"{where}: run {i + 1} {combo}"))
         key = to_toml(config)
         if key in seen:
-            raise InvalidInput(f"{where}: duplicate run {combo} (same configuration as {seen[key]})")
+            raise InvalidInput(f"{where}: duplicate run {combo}: the same configuration as {seen[key]}")
         seen[key] = combo
         runs.append(SweepRun(run_name(combo), combo, config))
     names = [r.name for r in runs]
     if len(set(names)) != len(names):
-        raise InvalidInput(f"{where}: two runs would share the folder name {next(n for n in names if names.count(n) > 1)!r}")
+        raise InvalidInput(f"{where}: two runs would share the folder name "
+                           f"{next(n for n in names if names.count(n) > 1)!r}")
     return runs
 
 
-def load_spec(path: Path) -> tuple[dict, list[SweepRun]]:
+def _assign(config: RunConfig, values: dict, where: str) -> RunConfig:
+    try:
+        return assign(config, values)
+    except InvalidInput as exc:
+        raise InvalidInput(f"{where}: {exc}") from None
+
+
+def _absolute_paths(config: RunConfig) -> RunConfig:
+    """Relative model and recording paths made absolute, so a worker anywhere finds them."""
+    from viapoint.data.sources import is_recording
+
+    changes = {}
+    if config.model != "default" and not Path(config.model).is_absolute():
+        changes["model"] = str(Path(config.model).resolve())
+    source = config.teaching.source
+    if is_recording(source) and not Path(source).is_absolute():
+        changes["teaching"] = dataclasses.replace(config.teaching, source=str(Path(source).resolve()))
+    return dataclasses.replace(config, **changes) if changes else config
+
+
+def parse_spec(text: str, where: str = "sweep spec") -> list[SweepRun]:
+    try:
+        spec = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidInput(f"{where} is not valid TOML: {exc}") from None
+    return expand(spec, where)
+
+
+def load_spec(path: str | Path) -> tuple[str, list[SweepRun]]:
+    """(text, runs) of a sweep spec file, or of the ``sweep.toml`` a sweep folder keeps."""
     path = Path(path)
+    if path.is_dir():
+        path = path / SPEC
     if not path.is_file():
         raise InvalidInput(f"sweep spec not found: {path}")
     try:
-        spec = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InvalidInput(f"{path} is not valid TOML: {exc}") from None
-    return spec, expand(spec, str(path))
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise InvalidInput(f"{path} is not a text file") from None
+    return text, parse_spec(text, str(path))
 
 
-# -- running --------------------------------------------------------------------
+def spec_data(runs: list[SweepRun]) -> list[dict]:
+    return [{"name": r.name, "varied": r.varied, "config": to_data(r.config)} for r in runs]
+
+
+def open_sweep(out: Path, text: str, runs: list[SweepRun]) -> None:
+    """Store the spec in ``out``, or check that ``out`` already holds this same sweep (naming a difference)."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InvalidInput(f"--out {out} is a file, not a folder")
+    stored = out / RESOLVED
+    if stored.is_file():
+        try:
+            old = json.loads(stored.read_text())
+            old_runs = {r["name"]: r for r in old["runs"]}
+        except (ValueError, KeyError, TypeError):
+            raise InvalidInput(f"{stored} is damaged; choose another --out") from None
+        if old.get("format") != SWEEP_FORMAT:
+            raise InvalidInput(f"{stored} has sweep format {old.get('format')}, this viapoint reads {SWEEP_FORMAT}")
+        changed = sweep_differences(old_runs, {r.name: r for r in runs})
+        if changed:
+            more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
+            raise InvalidInput(f"{out} holds a different sweep: " + "; ".join(changed[:3]) + more
+                               + f". Rerun it with its own spec ({out / SPEC}) or choose another --out")
+        return
+    if out.is_dir() and any(out.iterdir()):
+        raise InvalidInput(f"{out} is not empty and holds no sweep ({RESOLVED}); choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / SPEC, text)
+    atomic_write_text(stored, json.dumps({"format": SWEEP_FORMAT, "runs": spec_data(runs)}, indent=1))
+
+
+def sweep_differences(old: dict, new: dict) -> list[str]:
+    """Lines naming how two sweeps differ: runs only in one, fields that differ in a shared run."""
+    out = []
+    for name in (n for n in new if n in old):
+        out += [f"run {name}: {d}" for d in differences(old[name]["config"], to_data(new[name].config))]
+    out += [f"run {n} is not in the new spec" for n in old if n not in new]
+    out += [f"run {n} is new" for n in new if n not in old]
+    return out
+
+
+def stored_runs(out: Path) -> list[SweepRun]:
+    """The runs a sweep folder was started with (from ``sweep.json``)."""
+    path = Path(out) / RESOLVED
+    if not path.is_file():
+        raise InvalidInput(f"{out} holds no {RESOLVED}: not a sweep folder")
+    data = json.loads(path.read_text())
+    return [SweepRun(r["name"], r["varied"], from_data(RunConfig, r["config"])) for r in data["runs"]]
+
+
+# -- one run ----------------------------------------------------------------------
 def run_one(config_toml: str, folder: str) -> dict:
     """Run (or resume, or skip if finished) one run in ``folder``; returns its outcome row.
 
     Takes plain data so it can run in another process or on a Ray worker.
     """
     from viapoint.experiments.config import from_toml
-    from viapoint.experiments.runs import CHECKPOINT, SUMMARY, finish_run, learn
+    from viapoint.experiments.runs import CHECKPOINT, CONFIG, SUMMARY, finish_run, learn
 
     folder = Path(folder)
     summary_path = folder / SUMMARY
     if summary_path.is_file():
-        summary = json.loads(summary_path.read_text())
-        return outcome_row(summary, cached=True)
+        return outcome_row(json.loads(summary_path.read_text()))
     config = from_toml(config_toml)
     start = time.perf_counter()
-    run = learn(config, folder, resume=(folder / CHECKPOINT).is_file(), progress=False)
+    resume = (folder / CHECKPOINT).is_file() or (folder / CONFIG).is_file()
+    run = learn(config, folder, resume=resume, progress=False)
     summary = finish_run(run, folder)
     summary["wall_s"] = time.perf_counter() - start
     atomic_write_text(summary_path, json.dumps(summary, indent=2))
-    return outcome_row(summary, cached=False)
+    return outcome_row(summary)
 
 
-def outcome_row(summary: dict, cached: bool) -> dict:
+def outcome_row(summary: dict) -> dict:
+    """A run's outcomes as results.csv columns (see :data:`OUTCOMES`), from its summary."""
     final = summary["final"]
-    return {
+    first = {int(s): t for s, t in summary["stage_first_trial"].items()}
+    row = {
         "converged": summary["converged"],
         "trials": summary["trials"],
         "trials_to_one_movement": summary["trials"] if summary["converged"] else None,
-        "stage_first_trial": json.dumps(summary["stage_first_trial"]),
+        "stage1_end_trial": first[2] - 1 if 2 in first else None,
+        "stage1_end_primitives": summary["stage1_last"]["n_primitives"] if 2 in first else None,
         "final_via": final["n_via"],
         "final_primitives": final["n_primitives"],
         "final_mean_error_mm": final["mean_error_mm"],
@@ -149,40 +296,14 @@ def outcome_row(summary: dict, cached: bool) -> dict:
         "speed_minima_first": summary["first_minima"],
         "speed_minima_last": summary["last_minima"],
         "wall_s": summary.get("wall_s"),
-        "error": "",
     }
-
-
-def run_sweep(runs: list[SweepRun], out: Path, jobs: int = 1, progress: bool = True) -> list[dict]:
-    """Run every run of a sweep on a local process pool of ``jobs`` workers; write ``results.csv``."""
-    out = Path(out)
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    tasks = {r.name: (to_toml(r.config), str(out / "runs" / r.name)) for r in runs}
-    rows: dict[str, dict] = {}
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(runs), unit="run", dynamic_ncols=True)
-    try:
-        if jobs <= 1:
-            for name, task in tasks.items():
-                rows[name] = _guarded(run_one, *task)
-                if bar is not None:
-                    bar.update(1)
-        else:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                futures = {pool.submit(_guarded, run_one, *task): name for name, task in tasks.items()}
-                for future in as_completed(futures):
-                    rows[futures[future]] = future.result()
-                    if bar is not None:
-                        bar.update(1)
-    finally:
-        if bar is not None:
-            bar.close()
-    table = [{"run": r.name, **{k: _cell(v) for k, v in r.varied.items()}, **rows[r.name]} for r in runs]
-    write_results(table, out / RESULTS)
-    return table
+    for s in sorted(first):
+        # A stage ended when the next began, or, for the last stage reached, when the run converged.
+        ended = first[s + 1] - 1 if s + 1 in first else (summary["trials"] if summary["converged"] else None)
+        row[f"stage{s}_end_trial"] = ended
+        row[f"stage{s}_end_via"] = summary["stage_end_via"][str(s)] if ended is not None else None
+    row["error"] = ""
+    return row
 
 
 def _guarded(fn, *args) -> dict:
@@ -190,24 +311,219 @@ def _guarded(fn, *args) -> dict:
     try:
         return fn(*args)
     except Exception as exc:  # noqa: BLE001 - recorded in the results, the sweep goes on
-        return {"converged": None, "error": f"{type(exc).__name__}: {exc}"}
+        return _error_row(f"{type(exc).__name__}: {exc}", traceback.format_exc())
+
+
+def _error_row(error: str, trace: str = "") -> dict:
+    return {"converged": None, "error": error, "traceback": trace or error}
+
+
+def ray_task(config_toml: str, folder: str, token_path: str, token: str, files: dict) -> tuple[dict, dict | None, str]:
+    """One run on a Ray worker: (row, the run's files if they must travel back, this worker's viapoint).
+
+    In place when the worker reads the driver's token (it sees the sweep folder); otherwise in a
+    temporary folder seeded with ``files`` (what an unfinished run had), whose files go back.
+    """
+    import viapoint
+
+    try:
+        in_place = Path(token_path).read_text() == token
+    except OSError:
+        in_place = False
+    if in_place:
+        return _guarded(run_one, config_toml, folder), None, viapoint.__file__
+    with tempfile.TemporaryDirectory(prefix="viapoint-run-") as tmp:
+        for name, data in files.items():
+            atomic_write_bytes(Path(tmp) / name, data)
+        row = _guarded(run_one, config_toml, tmp)
+        back = {p.name: p.read_bytes() for p in sorted(Path(tmp).iterdir())
+                if p.is_file() and not p.name.startswith(".")}
+    return row, back, viapoint.__file__
+
+
+#: Files an unfinished run needs to resume elsewhere.
+RESUME_FILES = ("config.toml", "trials.jsonl", "checkpoint.npz")
+
+
+# -- the sweep --------------------------------------------------------------------
+def run_sweep(runs: list[SweepRun], out: Path, jobs: int = 1, progress: bool = True, backend: str = "local",
+              address: str | None = None) -> list[dict]:
+    """Run every run of a sweep; write ``results.csv``; return its rows (with a ``status`` each).
+
+    ``status`` is "finished" (ran now), "skipped" (finished before) or "failed".
+    """
+    from viapoint.experiments.runs import SUMMARY, RunLock, remove_stale_temporaries
+
+    if backend not in BACKENDS:
+        raise InvalidInput(f"unknown backend {backend!r}; choose one of {BACKENDS}")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise InvalidInput(f"jobs must be a positive integer, got {jobs!r}")
+    out = Path(out).resolve()
+    (out / RUNS).mkdir(parents=True, exist_ok=True)
+    rows: dict[str, dict] = {}
+    todo = []
+    for r in runs:
+        summary = out / RUNS / r.name / SUMMARY
+        if summary.is_file():
+            rows[r.name] = {**outcome_row(json.loads(summary.read_text())), "status": "skipped"}
+        else:
+            todo.append(r)
+    with RunLock(out):  # one driver per sweep folder
+        remove_stale_temporaries(out)
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(runs), initial=len(rows), unit="run", dynamic_ncols=True, desc="sweep")
+
+        def done(name: str, row: dict) -> None:
+            folder = out / RUNS / name
+            if row.get("error"):
+                folder.mkdir(parents=True, exist_ok=True)
+                atomic_write_text(folder / ERROR, row.pop("traceback", row["error"]))
+                row["status"] = "failed"
+            else:
+                (folder / ERROR).unlink(missing_ok=True)
+                row["status"] = "finished"
+            rows[name] = row
+            _write_table(runs, rows, out)  # a partial table survives an interrupted sweep
+            if bar is not None:
+                failed = sum(1 for r in rows.values() if r["status"] == "failed")
+                bar.set_postfix(failed=failed, last=name)
+                bar.update(1)
+
+        try:
+            if todo and backend == "ray":
+                _run_ray(todo, out, jobs, address, done)
+            elif todo:
+                _run_local(todo, out, jobs, done)
+        finally:
+            if bar is not None:
+                bar.close()
+    return _write_table(runs, rows, out)
+
+
+def _run_local(todo: list[SweepRun], out: Path, jobs: int, done: Callable[[str, dict], None]) -> None:
+    tasks = {r.name: (to_toml(r.config), str(out / RUNS / r.name)) for r in todo}
+    if jobs == 1:
+        for name, task in tasks.items():
+            done(name, _guarded(run_one, *task))
+        return
+    # fork: the workers start at once with everything imported (spawn would re-import per worker)
+    method = "fork" if sys.platform.startswith("linux") else "spawn"
+    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=multiprocessing.get_context(method)) as pool:
+        futures = {pool.submit(_guarded, run_one, *task): name for name, task in tasks.items()}
+        try:
+            for future in as_completed(futures):
+                try:
+                    row = future.result()
+                except Exception as exc:  # noqa: BLE001 - a worker that died takes only its runs
+                    row = _error_row(f"{type(exc).__name__}: {exc}")
+                done(futures[future], row)
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+
+
+def source_root() -> str | None:
+    """The folder holding this viapoint's package when it runs from a source tree (not site-packages)."""
+    import viapoint
+
+    root = Path(viapoint.__file__).resolve().parents[1]
+    return None if root.name in ("site-packages", "dist-packages") else str(root)
+
+
+def start_ray(address: str | None, jobs: int) -> bool:
+    """Connect to the Ray cluster at ``address``, or start a local instance of ``jobs`` CPUs.
+
+    Returns whether this call started (and so must shut down) Ray; an initialized Ray is used as it is.
+    """
+    try:
+        import ray
+    except ImportError:
+        raise InvalidInput("--backend ray needs Ray: pip install 'viapoint[ray]'") from None
+    if ray.is_initialized():
+        return False
+    options = {"include_dashboard": False, "logging_level": "WARNING", "log_to_driver": False}
+    try:
+        if address:
+            ray.init(address=address, **options)
+        else:
+            ray.init(address="local", num_cpus=jobs, **options)
+    except (ConnectionError, ValueError, RuntimeError) as exc:
+        raise InvalidInput(f"cannot reach a Ray cluster at {address!r}: {exc}") from None
+    return True
+
+
+def ray_runtime_env() -> dict:
+    """Workers import the driver's viapoint when it runs from a source tree (an installed one otherwise)."""
+    root = source_root()
+    if root is None:
+        return {}
+    path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
+    return {"env_vars": {"PYTHONPATH": path}}
+
+
+def _run_ray(todo: list[SweepRun], out: Path, jobs: int, address: str | None,
+             done: Callable[[str, dict], None]) -> None:
+    started = start_ray(address, jobs)
+    import ray
+
+    try:
+        token = secrets.token_hex(16)
+        atomic_write_text(out / TOKEN, token)
+        remote = ray.remote(num_cpus=1, max_retries=0)(ray_task).options(runtime_env=ray_runtime_env())
+        refs = {}
+        for r in todo:
+            folder = out / RUNS / r.name
+            files = {n: (folder / n).read_bytes() for n in RESUME_FILES if (folder / n).is_file()}
+            ref = remote.remote(to_toml(r.config), str(folder), str(out / TOKEN), token, files)
+            refs[ref] = r.name
+        try:
+            while refs:
+                ready, _ = ray.wait(list(refs), num_returns=1)
+                for ref in ready:
+                    name = refs.pop(ref)
+                    try:
+                        row, files, _ = ray.get(ref)
+                    except Exception as exc:  # noqa: BLE001 - a lost worker fails its run, not the sweep
+                        row, files = _error_row(f"{type(exc).__name__}: {exc}"), None
+                    for fname, data in (files or {}).items():
+                        atomic_write_bytes(out / RUNS / name / fname, data)
+                    done(name, row)
+        except BaseException:
+            for ref in refs:
+                ray.cancel(ref, force=True)
+            raise
+    finally:
+        (out / TOKEN).unlink(missing_ok=True)
+        if started:
+            ray.shutdown()
+
+
+# -- results.csv ------------------------------------------------------------------
+def _write_table(runs: list[SweepRun], rows: dict[str, dict], out: Path) -> list[dict]:
+    table = [{"run": r.name, **{k: _cell(v) for k, v in r.varied.items()}, **rows[r.name]}
+             for r in runs if r.name in rows]
+    write_results([{k: v for k, v in row.items() if k != "status"} for row in table], out / RESULTS,
+                  first=["run", *dict.fromkeys(k for r in runs for k in r.varied), *OUTCOMES])
+    return table
 
 
 def _cell(value):
     return value if isinstance(value, (str, int, float, bool)) else json.dumps(value)
 
 
-def write_results(table: list[dict], path: Path) -> None:
-    columns: list[str] = []
-    for row in table:
-        columns += [k for k in row if k not in columns]
+def write_results(table: list[dict], path: Path, first: list[str] | tuple[str, ...] = ()) -> None:
+    """Rows as CSV (atomic): the ``first`` columns in order, then the others as they appear, ``error`` last."""
+    seen = [k for row in table for k in row]
+    columns = [k for k in first if k in seen]
+    columns += [k for k in dict.fromkeys(seen) if k not in columns and k != "error"]
+    columns += ["error"] if "error" in seen else []
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=columns)
+    writer = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
     writer.writeheader()
     for row in table:
         writer.writerow({k: "" if row.get(k) is None else row.get(k) for k in columns})
     atomic_write_text(path, buf.getvalue())
-
-
-def spec_data(runs: list[SweepRun]) -> list[dict]:
-    return [{"name": r.name, "varied": r.varied, "config": to_data(r.config)} for r in runs]

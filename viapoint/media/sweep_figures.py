@@ -1,0 +1,111 @@
+"""Figures across the runs of a sweep: Figs. 7 and 10 as median and interquartile band, Fig. 11 as box plots.
+
+One panel per condition. Each title says how many runs the panel holds and
+how many converged; the paper's numbers are drawn as marks where it gives one.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from viapoint.io import pyplot, save_figure
+
+COLUMNS = 3
+
+
+def _panels(plt, n: int, size=(5.2, 3.6)):
+    cols = min(COLUMNS, n)
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(size[0] * cols, size[1] * rows), squeeze=False)
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    return fig, list(axes.flat[:n])
+
+
+def _band(ax, curve: dict, color: str, label: str):
+    """Median line and interquartile band of a block curve; a faint step of how many runs it holds."""
+    if not curve["trial"]:
+        ax.text(0.5, 0.5, "no finished runs", ha="center", va="center", transform=ax.transAxes)
+        return
+    t = np.array(curve["trial"])
+    ax.fill_between(t, curve["q25"], curve["q75"], color=color, alpha=0.25, lw=0, label="interquartile band")
+    ax.plot(t, curve["median"], "-o", color=color, lw=1.6, ms=2.5, label=label)  # a lone block still shows
+    twin = ax.twinx()
+    twin.step(t, curve["runs"], where="mid", color="0.55", lw=0.8, alpha=0.7)
+    twin.set_ylim(0, max(curve["runs"]) * 1.6 + 0.5)
+    twin.set_ylabel("runs in the band", fontsize=7, color="0.45")
+    twin.tick_params(labelsize=7, colors="0.45")
+
+
+def _count(g: dict) -> str:
+    text = f"{g['converged']} of {g['finished']} runs converged"
+    missing = g["runs"] - g["finished"]
+    return text + (f" ({missing} not finished)" if missing else "")
+
+
+def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str, Path]:
+    """``fig7_across_seeds.png``, ``fig10_across_seeds.png`` and ``fig11_across_seeds.png`` in ``out``."""
+    plt = pyplot()
+    out = Path(out)
+    files = {}
+    n = len(groups)
+
+    fig, axes = _panels(plt, n)
+    for ax, g in zip(axes, groups):
+        curve = g["fig7"]
+        _band(ax, curve, "C0", f"median of {g['finished']} runs (means of {curve['block']} trials)")
+        ax.axhline(g["threshold_mm"], color="C3", ls=":", lw=1, label=f"switch threshold {g['threshold_mm']} mm")
+        ax.axvline(paper["stage1_end_trial"], color="C2", ls="--", lw=1,
+                   label=f"paper: stage 1 ends near trial {paper['stage1_end_trial']}")
+        left = g["stage1_end_trial"]
+        tail = f"stage 1 left by {left['n']} of {g['finished']}" + (
+            f", median trial {left['median']:.0f}" if left["n"] else "")
+        ax.set(title=f"{g['label']}: {tail}", xlabel="trial", ylabel="mean position error [mm]")
+        ax.title.set_fontsize(9)
+    axes[0].legend(fontsize=7, loc="best")
+    fig.suptitle("Fig. 7 across seeds: position error in stage 1 (point-to-point)", fontsize=11)
+    fig.tight_layout()
+    files["fig7_across_seeds"] = save_figure(fig, out / "fig7_across_seeds.png")
+
+    fig, axes = _panels(plt, n)
+    for ax, g in zip(axes, groups):
+        curve = g["fig10"]
+        _band(ax, curve, "C0", f"median (means of {curve['block']} trials)")
+        ax.axvline(paper["trials_to_one_movement"], color="C2", ls="--", lw=1,
+                   label=f"paper: one movement after about {paper['trials_to_one_movement']} trials")
+        ends = g["stage1_end_trial"]
+        if ends["n"]:
+            ax.axvline(ends["median"], color="0.5", ls=":", lw=1, label="stage 1 end (median)")
+        t1 = g["trials_to_one_movement"]
+        tail = _count(g) + (f", median {t1['median']:.0f} trials" if t1["n"] else "")
+        ax.set(title=f"{g['label']}: {tail}", xlabel="trial", ylabel="mean position error [mm]")
+        ax.title.set_fontsize(9)
+    axes[0].legend(fontsize=7, loc="best")
+    fig.suptitle("Fig. 10 across seeds: position error over the whole run (the paper's falls)", fontsize=11)
+    fig.tight_layout()
+    files["fig10_across_seeds"] = save_figure(fig, out / "fig10_across_seeds.png")
+
+    fig, axes = _panels(plt, n, size=(5.2, 3.8))
+    for ax, g in zip(axes, groups):
+        data = [s["values"] for s in g["stage_end_via"]]
+        x = np.arange(1, len(data) + 1)
+        shown = [i for i, d in enumerate(data) if d]
+        if shown:
+            ax.boxplot([data[i] for i in shown], positions=x[shown], widths=0.5, showfliers=True)
+        for i in shown:
+            ax.text(x[i] + 0.3, np.median(data[i]), f"n={len(data[i])}", fontsize=7, va="center", color="0.4")
+        ax.plot([1], [paper["stage1_end_primitives"]], "x", color="C3", ms=9, mew=2,
+                label=f"paper: {paper['stage1_end_primitives']} (stage 1), {paper['final_via']} (one movement)")
+        ax.plot([len(data)], [paper["final_via"]], "x", color="C3", ms=9, mew=2)
+        ax.set_xticks(x, [s.replace(": ", "\n") for s in g["stage_labels"]], fontsize=7)
+        ax.set_xlim(0.4, len(data) + 0.8)
+        ax.set(title=f"{g['label']}: {_count(g)}", ylabel="via-points at the stage's end")
+        ax.title.set_fontsize(9)
+    axes[0].legend(fontsize=7, loc="best")
+    fig.suptitle("Fig. 11 across seeds: via-points for the whole letter at the end of each stage", fontsize=11)
+    fig.tight_layout()
+    files["fig11_across_seeds"] = save_figure(fig, out / "fig11_across_seeds.png")
+    return files
