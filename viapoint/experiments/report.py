@@ -222,7 +222,7 @@ def write_report(sweep: Path, out: Path | None = None) -> dict[str, Path]:
 def _iqr(s: dict, fmt: str = ".0f") -> str:
     if not s["n"]:
         return "-"
-    if s["n"] == 1:
+    if s["n"] == 1 or s["q25"] == s["q75"]:
         return format(s["median"], fmt)
     return f"{s['median']:{fmt}} [{s['q25']:{fmt}}-{s['q75']:{fmt}}]"
 

@@ -41,7 +41,6 @@ import multiprocessing
 import os
 import re
 import secrets
-import sys
 import tempfile
 import time
 import tomllib
@@ -409,9 +408,7 @@ def _run_local(todo: list[SweepRun], out: Path, jobs: int, done: Callable[[str, 
         for name, task in tasks.items():
             done(name, _guarded(run_one, *task))
         return
-    # fork: the workers start at once with everything imported (spawn would re-import per worker)
-    method = "fork" if sys.platform.startswith("linux") else "spawn"
-    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=multiprocessing.get_context(method)) as pool:
+    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=_pool_context()) as pool:
         futures = {pool.submit(_guarded, run_one, *task): name for name, task in tasks.items()}
         try:
             for future in as_completed(futures):
@@ -424,6 +421,19 @@ def _run_local(todo: list[SweepRun], out: Path, jobs: int, done: Callable[[str, 
             for f in futures:
                 f.cancel()
             raise
+
+
+def _pool_context():
+    """Workers forked from a clean server that has imported the learner once.
+
+    Not plain fork: a driver holding threads (Ray's, a progress bar's) must not be forked, and spawn
+    would import the learner again in every worker.
+    """
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["viapoint.experiments.runs", "viapoint.experiments.sweep"])
+    return ctx
 
 
 def source_root() -> str | None:
