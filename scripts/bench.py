@@ -4,7 +4,8 @@ Usage: python scripts/bench.py [--repeats 15] [--json renders/bench.json] [--see
 
 Sections: planning times (jit and not), simulation speed, each criterion
 through the same via-points, the learner against Wada & Kawato extraction,
-a whole default learn run, and rendering frames per second.
+a whole default learn run, rendering frames per second, and sweeps (the
+speed-up of 2 jobs over 1, Ray's overhead per run against the process pool).
 """
 
 from __future__ import annotations
@@ -154,6 +155,77 @@ def bench_render(arm, teaching, indices) -> dict:
     }
 
 
+def _busy(n: int) -> float:
+    start = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i * i
+    return time.perf_counter() - start
+
+
+def _cores_available(n: int = 20_000_000) -> float:
+    """How many of two cores two processes get: the same busy loop in two processes against one alone."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        alone = pool.submit(_busy, n).result()
+        both = [f.result() for f in [pool.submit(_busy, n) for _ in range(2)]]
+    return 2 * alone / max(both)
+
+
+def _sweep_wall(runs, out: Path, jobs: int, backend: str = "local") -> tuple[float, list[float]]:
+    """Wall time of one sweep, and each run's own wall time inside it [s]."""
+    from viapoint.experiments.sweep import run_sweep
+
+    start = time.perf_counter()
+    table = run_sweep(runs, out, jobs=jobs, progress=False, backend=backend)
+    wall = time.perf_counter() - start
+    failed = [r["error"] for r in table if r.get("error")]
+    if failed:
+        raise RuntimeError(f"bench sweep run failed: {failed[0]}")
+    return wall, [float(r["wall_s"]) for r in table]
+
+
+def bench_sweeps(trials: int = 10, letters=("a", "c", "o", "l"), seeds=(0, 1)) -> dict:
+    """A sweep of 8 runs on 1 and 2 local jobs (the speed-up), and on a local 2-CPU Ray instance (its overhead)."""
+    import tempfile
+
+    from viapoint.experiments.sweep import parse_spec
+
+    spec = f'[base]\ntrials = {trials}\n[axes]\n"teaching.source" = {json.dumps(list(letters))}\nseed = {list(seeds)}\n'
+    runs = parse_spec(spec, "bench sweep")
+    # Other load on the machine caps the speed-up; this says by how much.
+    rows = {"runs": len(runs), "trials per run": trials, "cores available to 2 processes (of 2)": _cores_available()}
+    with tempfile.TemporaryDirectory() as tmp:
+        one, one_runs = _sweep_wall(runs, Path(tmp) / "jobs1", 1)
+        two, two_runs = _sweep_wall(runs, Path(tmp) / "jobs2", 2)
+        rows.update({
+            "1 job: sweep wall [s]": one,
+            "2 jobs: sweep wall [s]": two,
+            "speed-up, 2 jobs over 1 (target >= 1.7 on 2 cores)": one / two,
+            "1 job: run wall [s] (median)": statistics.median(one_runs),
+            "2 jobs: run wall [s] (median)": statistics.median(two_runs),
+        })
+        try:
+            import ray
+        except ImportError:
+            return rows  # without the ray extra there is no Ray section
+        start = time.perf_counter()
+        ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="WARNING")
+        rows["ray: start-up of a local instance [s]"] = time.perf_counter() - start
+        try:
+            on_ray, ray_runs = _sweep_wall(runs, Path(tmp) / "ray", 2, backend="ray")
+        finally:
+            ray.shutdown()
+        rows.update({
+            "ray (2 CPUs): sweep wall [s], start-up excluded": on_ray,
+            "ray: run wall [s] (median)": statistics.median(ray_runs),
+            "ray over the 2-job pool: sweep wall ratio": on_ray / two,
+            "ray overhead per run against the 2-job pool [s]": (on_ray - two) / len(runs),
+        })
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=15)
@@ -172,6 +244,7 @@ def main() -> None:
     results["learner against extraction"], indices = bench_learning(arm, teaching, args.seeds)
     results["criteria through the extraction's 12 via-points"] = bench_criteria(arm, teaching, indices, args.repeats)
     results["rendering 640x480"] = bench_render(arm, teaching, indices)
+    results["sweeps: 8 runs, 1 and 2 jobs, process pool and Ray"] = bench_sweeps()
     for section, rows in results.items():
         print(f"\n{section}")
         for name, value in rows.items():

@@ -152,16 +152,18 @@ def _cmd_config(args) -> int:
 def _cmd_sweep(args) -> int:
     import logging
 
-    from viapoint.experiments.sweep import load_spec, open_sweep, run_sweep
+    from viapoint.experiments.sweep import check_backend, load_spec, open_sweep, run_sweep
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     spec = Path(args.spec)
     text, runs = load_spec(spec)
+    check_backend(args.backend, args.address)
     out = Path(args.out) if args.out else (spec if spec.is_dir() else Path("sweeps") / spec.stem)
     jobs = args.jobs or len(os.sched_getaffinity(0))
     open_sweep(out, text, runs)
-    print(f"sweep of {len(runs)} runs into {out} on {args.backend}"
-          + (f" at {args.address}" if args.address else f" ({jobs} jobs)" if args.backend == "local" else ""))
+    where = {"local": f"a local process pool of {jobs} workers",
+             "ray": f"the Ray cluster at {args.address}" if args.address else f"a local Ray instance of {jobs} CPUs"}
+    print(f"sweep of {len(runs)} runs into {out} on {where[args.backend]}")
     table = run_sweep(runs, out, jobs=jobs, progress=not args.quiet, backend=args.backend, address=args.address)
     counts = {s: sum(1 for r in table if r["status"] == s) for s in ("finished", "skipped", "failed")}
     converged = sum(1 for r in table if r.get("converged") is True)

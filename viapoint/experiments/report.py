@@ -222,9 +222,8 @@ def write_report(sweep: Path, out: Path | None = None) -> dict[str, Path]:
 def _iqr(s: dict, fmt: str = ".0f") -> str:
     if not s["n"]:
         return "-"
-    if s["n"] == 1 or s["q25"] == s["q75"]:
-        return format(s["median"], fmt)
-    return f"{s['median']:{fmt}} [{s['q25']:{fmt}}-{s['q75']:{fmt}}]"
+    med, lo, hi = (format(s[k], fmt) for k in ("median", "q25", "q75"))
+    return med if lo == hi else f"{med} [{lo}-{hi}]"
 
 
 def markdown(data: dict) -> str:

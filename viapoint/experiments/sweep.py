@@ -353,8 +353,7 @@ def run_sweep(runs: list[SweepRun], out: Path, jobs: int = 1, progress: bool = T
     """
     from viapoint.experiments.runs import SUMMARY, RunLock, remove_stale_temporaries
 
-    if backend not in BACKENDS:
-        raise InvalidInput(f"unknown backend {backend!r}; choose one of {BACKENDS}")
+    check_backend(backend)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise InvalidInput(f"jobs must be a positive integer, got {jobs!r}")
     out = Path(out).resolve()
@@ -449,10 +448,9 @@ def start_ray(address: str | None, jobs: int) -> bool:
 
     Returns whether this call started (and so must shut down) Ray; an initialized Ray is used as it is.
     """
-    try:
-        import ray
-    except ImportError:
-        raise InvalidInput("--backend ray needs Ray: pip install 'viapoint[ray]'") from None
+    check_backend("ray", address)
+    import ray
+
     if ray.is_initialized():
         return False
     options = {"include_dashboard": False, "logging_level": "WARNING", "log_to_driver": False}
@@ -464,6 +462,35 @@ def start_ray(address: str | None, jobs: int) -> bool:
     except (ConnectionError, ValueError, RuntimeError) as exc:
         raise InvalidInput(f"cannot reach a Ray cluster at {address!r}: {exc}") from None
     return True
+
+
+def check_backend(backend: str, address: str | None = None) -> None:
+    """Refuse, before any work, a backend that cannot run: unknown, Ray not installed, no cluster at ``address``."""
+    if backend not in BACKENDS:
+        raise InvalidInput(f"unknown backend {backend!r}; choose one of {BACKENDS}")
+    if address and backend != "ray":
+        raise InvalidInput("--address is for --backend ray")
+    if backend == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise InvalidInput("--backend ray needs Ray: pip install 'viapoint[ray]'") from None
+        if address:
+            _check_reachable(address)
+
+
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """A HOST:PORT that does not answer is an error now (Ray itself retries for minutes)."""
+    import socket
+
+    host, sep, port = address.rpartition(":")
+    if not sep or "://" in address or not port.isdigit():
+        return  # "auto", ray://... : left to Ray
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise InvalidInput(f"cannot reach a Ray cluster at {address!r} ({exc}); start one with "
+                           "`ray start --head` and pass the address it prints") from None
 
 
 def ray_runtime_env() -> dict:
