@@ -186,7 +186,7 @@ def _sweep_wall(runs, out: Path, jobs: int, backend: str = "local") -> tuple[flo
     return wall, [float(r["wall_s"]) for r in table]
 
 
-def bench_sweeps(trials: int = 10, letters=("a", "c", "o", "l"), seeds=(0, 1)) -> dict:
+def bench_sweeps(trials: int = 20, letters=("a", "c", "o", "l"), seeds=(0, 1)) -> dict:
     """A sweep of 8 runs on 1 and 2 local jobs (the speed-up), and on a local 2-CPU Ray instance (its overhead)."""
     import tempfile
 

@@ -159,7 +159,7 @@ def _cmd_sweep(args) -> int:
     text, runs = load_spec(spec)
     check_backend(args.backend, args.address)
     out = Path(args.out) if args.out else (spec if spec.is_dir() else Path("sweeps") / spec.stem)
-    jobs = args.jobs or len(os.sched_getaffinity(0))
+    jobs = args.jobs or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     open_sweep(out, text, runs)
     where = {"local": f"a local process pool of {jobs} workers",
              "ray": f"the Ray cluster at {args.address}" if args.address else f"a local Ray instance of {jobs} CPUs"}

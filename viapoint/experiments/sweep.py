@@ -349,7 +349,9 @@ def run_sweep(runs: list[SweepRun], out: Path, jobs: int = 1, progress: bool = T
               address: str | None = None) -> list[dict]:
     """Run every run of a sweep; write ``results.csv``; return its rows (with a ``status`` each).
 
-    ``status`` is "finished" (ran now), "skipped" (finished before) or "failed".
+    ``status`` is "finished" (ran now), "skipped" (finished before) or "failed". A run's ``wall_s``
+    is the time of the call that finished it. Local workers start as Python's forkserver does, so
+    a script that calls this needs the ``if __name__ == "__main__":`` guard.
     """
     from viapoint.experiments.runs import SUMMARY, RunLock, remove_stale_temporaries
 
@@ -431,7 +433,8 @@ def _pool_context():
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["viapoint.experiments.runs", "viapoint.experiments.sweep"])
+    ctx.set_forkserver_preload(["viapoint.experiments.runs", "viapoint.experiments.sweep", "viapoint.media.figures",
+                                "matplotlib.backends.backend_agg"])
     return ctx
 
 
