@@ -271,3 +271,16 @@ def test_run_sweep_refuses_a_bad_backend_or_job_count(tmp_path):
         run_sweep(parse_spec(SPEC), tmp_path, backend="slurm")
     with pytest.raises(InvalidInput, match="jobs must be a positive integer, got 0"):
         run_sweep(parse_spec(SPEC), tmp_path, jobs=0)
+
+
+def test_report_reads_a_folder_of_runs_without_a_spec(pool_sweep, tmp_path):
+    import shutil
+
+    from viapoint.experiments.report import conditions, load_runs
+
+    shutil.copytree(pool_sweep / "runs", tmp_path / "runs")  # e.g. the suite's folder: runs, no sweep.json
+    runs = load_runs(tmp_path)
+    assert [r["varied"] for r in runs][:2] == [{"seed": 0, "teaching.source": "a"}, {"seed": 1, "teaching.source": "a"}]
+    assert [(label, len(members)) for label, _, members in conditions(runs)] == [("source a", 2), ("source c", 2)]
+    with pytest.raises(InvalidInput, match="not a sweep folder"):
+        load_runs(tmp_path / "runs")

@@ -97,10 +97,12 @@ def conditions(runs: list[dict]) -> list[tuple[str, dict, list[dict]]]:
     keys = list(dict.fromkeys(k for r in runs for k in r["varied"] if k != "seed"))
     shorts = [k.split(".")[-1] for k in keys]
     names = [s if shorts.count(s) == 1 else k for s, k in zip(shorts, keys)]
+    sources = {r["config"].teaching.source for r in runs}
+    alone = f"source {next(iter(sources))}" if len(sources) == 1 else "all runs"  # no field but the seed varies
     groups: dict[str, tuple[dict, list]] = {}
     for r in runs:
         fields = {k: r["varied"].get(k) for k in keys}
-        label = ", ".join(f"{n} {_text(v)}" for n, v in zip(names, fields.values())) or "all runs"
+        label = ", ".join(f"{n} {_text(v)}" for n, v in zip(names, fields.values())) or alone
         groups.setdefault(label, (fields, []))[1].append(r)
     return [(label, fields, members) for label, (fields, members) in groups.items()]
 

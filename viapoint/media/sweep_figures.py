@@ -19,7 +19,9 @@ COLUMNS = 3
 def _panels(plt, n: int, size=(5.2, 3.6)):
     cols = min(COLUMNS, n)
     rows = math.ceil(n / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(size[0] * cols, size[1] * rows), squeeze=False)
+    # Constrained layout keeps the figure-wide legend outside the panels; one panel is widened for the title.
+    fig, axes = plt.subplots(rows, cols, figsize=(max(7.5, size[0] * cols), size[1] * rows + 0.9), squeeze=False,
+                             layout="constrained")
     for ax in axes.flat[n:]:
         ax.set_visible(False)
     return fig, list(axes.flat[:n])
@@ -40,6 +42,11 @@ def _band(ax, curve: dict, color: str, label: str):
     twin.tick_params(labelsize=7, colors="0.45")
 
 
+def _legend(fig, ax):
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(3, len(labels)), fontsize=7, frameon=False)
+
+
 def _count(g: dict) -> str:
     text = f"{g['converged']} of {g['finished']} runs converged"
     missing = g["runs"] - g["finished"]
@@ -56,7 +63,7 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
     fig, axes = _panels(plt, n)
     for ax, g in zip(axes, groups):
         curve = g["fig7"]
-        _band(ax, curve, "C0", f"median of {g['finished']} runs (means of {curve['block']} trials)")
+        _band(ax, curve, "C0", f"median over runs (means of {curve['block']} trials)")
         ax.axhline(g["threshold_mm"], color="C3", ls=":", lw=1, label=f"switch threshold {g['threshold_mm']} mm")
         ax.axvline(paper["stage1_end_trial"], color="C2", ls="--", lw=1,
                    label=f"paper: stage 1 ends near trial {paper['stage1_end_trial']}")
@@ -65,9 +72,8 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
             f", median trial {left['median']:.0f}" if left["n"] else "")
         ax.set(title=f"{g['label']}: {tail}", xlabel="trial", ylabel="mean position error [mm]")
         ax.title.set_fontsize(9)
-    axes[0].legend(fontsize=7, loc="best")
+    _legend(fig, axes[0])
     fig.suptitle("Fig. 7 across seeds: position error in stage 1 (point-to-point)", fontsize=11)
-    fig.tight_layout()
     files["fig7_across_seeds"] = save_figure(fig, out / "fig7_across_seeds.png")
 
     fig, axes = _panels(plt, n)
@@ -83,9 +89,8 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
         tail = _count(g) + (f", median {t1['median']:.0f} trials" if t1["n"] else "")
         ax.set(title=f"{g['label']}: {tail}", xlabel="trial", ylabel="mean position error [mm]")
         ax.title.set_fontsize(9)
-    axes[0].legend(fontsize=7, loc="best")
+    _legend(fig, axes[0])
     fig.suptitle("Fig. 10 across seeds: position error over the whole run (the paper's falls)", fontsize=11)
-    fig.tight_layout()
     files["fig10_across_seeds"] = save_figure(fig, out / "fig10_across_seeds.png")
 
     fig, axes = _panels(plt, n, size=(5.2, 3.8))
@@ -104,8 +109,7 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
         ax.set_xlim(0.4, len(data) + 0.8)
         ax.set(title=f"{g['label']}: {_count(g)}", ylabel="via-points at the stage's end")
         ax.title.set_fontsize(9)
-    axes[0].legend(fontsize=7, loc="best")
+    _legend(fig, axes[0])
     fig.suptitle("Fig. 11 across seeds: via-points for the whole letter at the end of each stage", fontsize=11)
-    fig.tight_layout()
     files["fig11_across_seeds"] = save_figure(fig, out / "fig11_across_seeds.png")
     return files
