@@ -164,7 +164,12 @@ def _cmd_sweep(args) -> int:
     where = {"local": f"a local process pool of {jobs} workers",
              "ray": f"the Ray cluster at {args.address}" if args.address else f"a local Ray instance of {jobs} CPUs"}
     print(f"sweep of {len(runs)} runs into {out} on {where[args.backend]}")
-    table = run_sweep(runs, out, jobs=jobs, progress=not args.quiet, backend=args.backend, address=args.address)
+    try:
+        table = run_sweep(runs, out, jobs=jobs, progress=not args.quiet, backend=args.backend, address=args.address)
+    except KeyboardInterrupt:
+        print(f"interrupted: finished runs are kept; rerun `viapoint sweep {out}` to complete the rest",
+              file=sys.stderr)
+        return 130
     counts = {s: sum(1 for r in table if r["status"] == s) for s in ("finished", "skipped", "failed")}
     converged = sum(1 for r in table if r.get("converged") is True)
     print(f"{len(table)} runs: {counts['finished']} ran now, {counts['skipped']} skipped (finished before), "
