@@ -279,10 +279,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--json", default="renders/bench.json")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
-    parser.add_argument("--only", choices=["analyze"], default=None, help="run one section only (printed, no JSON)")
+    parser.add_argument("--only", choices=["analyze", "sweeps"], default=None,
+                        help="run one section only (printed, no JSON)")
     args = parser.parse_args()
     if args.only == "analyze":
         _print({"analyze, 1.7 M-row recording": bench_analyze()})
+        return
+    if args.only == "sweeps":
+        _print({"sweeps: 8 runs, 1 and 2 jobs, process pool and Ray": bench_sweeps()})
         return
     arm = viapoint.load_arm()
     teaching = viapoint.letter("a", arm)
