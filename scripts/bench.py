@@ -221,8 +221,8 @@ def _cores_available(n: int = 20_000_000) -> float:
     return 2 * alone / max(both)
 
 
-def _sweep_wall(runs, out: Path, jobs: int, backend: str = "local") -> tuple[float, list[float]]:
-    """Wall time of one sweep, and each run's own wall time inside it [s]."""
+def _sweep_wall(runs, out: Path, jobs: int, backend: str = "local") -> tuple[float, list[float], float]:
+    """Wall time of one sweep, each run's own wall time inside it [s], and the cores it used (CPU s per wall s)."""
     from viapoint.experiments.sweep import run_sweep
 
     start = time.perf_counter()
@@ -231,7 +231,7 @@ def _sweep_wall(runs, out: Path, jobs: int, backend: str = "local") -> tuple[flo
     failed = [r["error"] for r in table if r.get("error")]
     if failed:
         raise RuntimeError(f"bench sweep run failed: {failed[0]}")
-    return wall, [float(r["wall_s"]) for r in table]
+    return wall, [float(r["wall_s"]) for r in table], sum(float(r["cpu_s"]) for r in table) / wall
 
 
 def bench_sweeps(trials: int = 20, letters=("a", "c", "o", "l"), seeds=(0, 1)) -> dict:
@@ -245,14 +245,16 @@ def bench_sweeps(trials: int = 20, letters=("a", "c", "o", "l"), seeds=(0, 1)) -
     # Other load on the machine caps the speed-up; this says by how much.
     rows = {"runs": len(runs), "trials per run": trials, "cores available to 2 processes (of 2)": _cores_available()}
     with tempfile.TemporaryDirectory() as tmp:
-        one, one_runs = _sweep_wall(runs, Path(tmp) / "jobs1", 1)
-        two, two_runs = _sweep_wall(runs, Path(tmp) / "jobs2", 2)
+        one, one_runs, one_cores = _sweep_wall(runs, Path(tmp) / "jobs1", 1)
+        two, two_runs, two_cores = _sweep_wall(runs, Path(tmp) / "jobs2", 2)
         rows.update({
             "1 job: sweep wall [s]": one,
             "2 jobs: sweep wall [s]": two,
             "speed-up, 2 jobs over 1 (target >= 1.7 on 2 cores)": one / two,
             "1 job: run wall [s] (median)": statistics.median(one_runs),
             "2 jobs: run wall [s] (median)": statistics.median(two_runs),
+            "1 job: cores used (the runs' CPU s per sweep wall s)": one_cores,
+            "2 jobs: cores used (the runs' CPU s per sweep wall s)": two_cores,
         })
         try:
             import ray
@@ -262,12 +264,13 @@ def bench_sweeps(trials: int = 20, letters=("a", "c", "o", "l"), seeds=(0, 1)) -
         ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="WARNING")
         rows["ray: start-up of a local instance [s]"] = time.perf_counter() - start
         try:
-            on_ray, ray_runs = _sweep_wall(runs, Path(tmp) / "ray", 2, backend="ray")
+            on_ray, ray_runs, ray_cores = _sweep_wall(runs, Path(tmp) / "ray", 2, backend="ray")
         finally:
             ray.shutdown()
         rows.update({
             "ray (2 CPUs): sweep wall [s], start-up excluded": on_ray,
             "ray: run wall [s] (median)": statistics.median(ray_runs),
+            "ray: cores used (the runs' CPU s per sweep wall s)": ray_cores,
             "ray over the 2-job pool: sweep wall ratio": on_ray / two,
             "ray overhead per run against the 2-job pool [s]": (on_ray - two) / len(runs),
         })

@@ -137,7 +137,8 @@ def test_pool_sweep_runs_equal_the_same_runs_started_alone_with_learn(pool_sweep
         assert r["converged"] == "True" and r["trials"] == "3" and r["trials_to_one_movement"] == "3"
         assert (r["stage1_end_trial"], r["stage2_end_trial"], r["stage3_end_trial"]) == ("1", "2", "3")
         assert r["final_primitives"] == "1" and 8 <= int(r["final_via"]) <= 10 and r["error"] == ""
-        assert float(r["final_mean_error_mm"]) < float(r["final_max_error_mm"]) and float(r["wall_s"]) > 0
+        assert float(r["final_mean_error_mm"]) < float(r["final_max_error_mm"])
+        assert 0 < float(r["cpu_s"]) and 0 < float(r["wall_s"])
         summary = json.loads((pool_sweep / "runs" / r["run"] / "summary.json").read_text())
         assert int(r["final_via"]) == summary["final"]["n_via"]
         assert float(r["final_mean_error_mm"]) == summary["final"]["mean_error_mm"]
@@ -163,7 +164,7 @@ def test_ray_sweep_gives_the_same_bytes_as_the_process_pool(ray_session, spec_fi
     assert main(["sweep", str(spec_file), "--out", str(out), "--backend", "ray", "--quiet"]) == 0
     assert "4 ran now" in capsys.readouterr().out
     assert _trials(out) == _trials(pool_sweep)
-    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in ("wall_s", "cpu_s")} for r in rows]  # noqa: E731
     assert strip(_results(out)) == strip(_results(pool_sweep))
     assert not (out / ".sweep-token").exists()
 

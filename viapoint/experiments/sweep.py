@@ -67,7 +67,7 @@ SWEEP_FORMAT = 1
 #: The outcome columns of results.csv, in order (per-stage columns follow, the error last).
 OUTCOMES = ("converged", "trials", "trials_to_one_movement", "stage1_end_trial", "stage1_end_primitives",
             "final_via", "final_primitives", "final_mean_error_mm", "final_max_error_mm",
-            "speed_minima_first", "speed_minima_last", "wall_s")
+            "speed_minima_first", "speed_minima_last", "wall_s", "cpu_s")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -269,11 +269,12 @@ def run_one(config_toml: str, folder: str) -> dict:
     if summary_path.is_file():
         return outcome_row(json.loads(summary_path.read_text()))
     config = from_toml(config_toml)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     resume = (folder / CHECKPOINT).is_file() or (folder / CONFIG).is_file()
     run = learn(config, folder, resume=resume, progress=False)
     summary = finish_run(run, folder)
     summary["wall_s"] = time.perf_counter() - start
+    summary["cpu_s"] = time.process_time() - cpu  # below wall_s when the run shares its core
     atomic_write_text(summary_path, json.dumps(summary, indent=2))
     return outcome_row(summary)
 
@@ -295,6 +296,7 @@ def outcome_row(summary: dict) -> dict:
         "speed_minima_first": summary["first_minima"],
         "speed_minima_last": summary["last_minima"],
         "wall_s": summary.get("wall_s"),
+        "cpu_s": summary.get("cpu_s"),
     }
     for s in sorted(first):
         # A stage ended when the next began, or, for the last stage reached, when the run converged.
@@ -350,7 +352,7 @@ def run_sweep(runs: list[SweepRun], out: Path, jobs: int = 1, progress: bool = T
     """Run every run of a sweep; write ``results.csv``; return its rows (with a ``status`` each).
 
     ``status`` is "finished" (ran now), "skipped" (finished before) or "failed". A run's ``wall_s``
-    is the time of the call that finished it. Local workers start as Python's forkserver does, so
+    and ``cpu_s`` are the wall and CPU time of the call that finished it. Local workers start as Python's forkserver does, so
     a script that calls this needs the ``if __name__ == "__main__":`` guard.
     """
     from viapoint.experiments.runs import SUMMARY, RunLock, remove_stale_temporaries
