@@ -71,7 +71,8 @@ def test_every_dataclass_field_has_a_key():
             if dataclasses.is_dataclass(tp):
                 out += fields(tp, f"{prefix}{f.name}.")
             elif f.name == "stages":
-                out += [f"stages.{i}.{g}" for i in range(3) for g in (x.name for x in dataclasses.fields(tp.__args__[0]))]
+                stage = typing.get_args(tp)[0]
+                out += [f"stages.{i}.{g.name}" for i in range(3) for g in dataclasses.fields(stage)]
             else:
                 out.append(prefix + f.name)
         return out
@@ -116,7 +117,8 @@ def test_learn_takes_a_file_then_set_then_flags(tmp_path):
     ("teaching.duration_s=true", r"teaching.duration_s must be a number or a string, got a boolean True"),
     ("teaching=3", r"teaching must be a table, got an integer"),
     ("agent.kind=foo", r"agent: unknown agent kind 'foo'"),
-    ("reward.alpha=-1", r"reward.alpha and reward.tau_ref_s must be positive"),
+    ("reward.alpha=-1", r"reward.alpha must be positive and finite, got -1.0"),
+    ("reward.tau_ref_s=nan", r"reward.tau_ref_s must be positive and finite, got nan"),
     ("stages.2.cap=2", r"the last stage must allow exactly one primitive per stroke"),
     ("seed", r"an override is key=value, got 'seed'"),
 ])

@@ -83,8 +83,10 @@ class RewardConfig:
     tau_ref_s: float = TAU_REF
 
     def __post_init__(self):
-        if not (np.isfinite(self.alpha) and self.alpha > 0 and np.isfinite(self.tau_ref_s) and self.tau_ref_s > 0):
-            raise InvalidInput(f"reward.alpha and reward.tau_ref_s must be positive, got {self.alpha!r}, {self.tau_ref_s!r}")
+        for name in ("alpha", "tau_ref_s"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise InvalidInput(f"reward.{name} must be positive and finite, got {v!r}")
 
 
 @dataclasses.dataclass(frozen=True)

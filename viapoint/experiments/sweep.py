@@ -352,8 +352,9 @@ def run_sweep(runs: list[SweepRun], out: Path, jobs: int = 1, progress: bool = T
     """Run every run of a sweep; write ``results.csv``; return its rows (with a ``status`` each).
 
     ``status`` is "finished" (ran now), "skipped" (finished before) or "failed". A run's ``wall_s``
-    and ``cpu_s`` are the wall and CPU time of the call that finished it. Local workers start as Python's forkserver does, so
-    a script that calls this needs the ``if __name__ == "__main__":`` guard.
+    and ``cpu_s`` are the wall and CPU time of the call that finished it. Local workers start as
+    Python's forkserver does, so a script that calls this needs the ``if __name__ == "__main__":``
+    guard.
     """
     from viapoint.experiments.runs import SUMMARY, RunLock, remove_stale_temporaries
 
