@@ -154,6 +154,8 @@ def _cmd_sweep(args) -> int:
     from viapoint.experiments.sweep import check_backend, load_spec, open_sweep, run_sweep
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
+    if args.model is not None:
+        raise InvalidInput("a sweep takes its arm model from the spec: model = \"PATH\" under [base] or as an axis")
     spec = Path(args.spec)
     text, runs = load_spec(spec)
     check_backend(args.backend, args.address)
