@@ -149,6 +149,7 @@ def test_pool_sweep_runs_equal_the_same_runs_started_alone_with_learn(pool_sweep
         assert main(["learn", "--config", str(pool_sweep / "runs" / name / "config.toml"), "--out", str(alone),
                      "--quiet"]) == 0
         assert (alone / "trials.jsonl").read_bytes() == trials[name], name
+        assert (alone / "config.toml").read_bytes() == (pool_sweep / "runs" / name / "config.toml").read_bytes()
     # The same run from flags rather than the stored configuration.
     flags = ["--set", "window=1"] + [a for s in range(3) for a in ("--set", f"stages.{s}.threshold_mm=1000")]
     assert main(["learn", "--letter", "c", "--seed", "1", "--trials", "3", *flags, "--out", str(tmp_path / "flags"),
