@@ -234,8 +234,12 @@ def _sweep_wall(runs, out: Path, jobs: int, backend: str = "local") -> tuple[flo
     return wall, [float(r["wall_s"]) for r in table], sum(float(r["cpu_s"]) for r in table) / wall
 
 
-def bench_sweeps(trials: int = 20, letters=("a", "c", "o", "l"), seeds=(0, 1)) -> dict:
-    """A sweep of 8 runs on 1 and 2 local jobs (the speed-up), and on a local 2-CPU Ray instance (its overhead)."""
+def bench_sweeps(trials: int = 50, letters=("a", "c", "o", "l"), seeds=(0, 1)) -> dict:
+    """A sweep of 8 runs on 1 and 2 local jobs (the speed-up), and on a local 2-CPU Ray instance (its overhead).
+
+    50 trials a run keep the pool's start-up (one import of the learner, about 2 s) small beside the
+    runs, as in a real sweep; the sweep walls include it.
+    """
     import tempfile
 
     from viapoint.experiments.sweep import parse_spec
