@@ -26,6 +26,8 @@ def _other(obj, name: str):
         return (100.0, 200.0)
     if name == "duration_s":
         return 2.5
+    if name == "trials":
+        return 7 if value == "auto" else "auto"
     if name == "stages":
         return tuple(_changed(s, last=(i == len(value) - 1)) for i, s in enumerate(value))
     if isinstance(value, bool):
@@ -105,7 +107,8 @@ def test_learn_takes_a_file_then_set_then_flags(tmp_path):
     ("seed.x=1", r"unknown configuration key 'seed.x'; seed is a single value"),
     ("agent.gamma=abc", r"agent.gamma must be a number, got a string 'abc'"),
     ("seed=1.5", r"seed must be an integer, got a number 1.5"),
-    ("trials=true", r"trials must be an integer, got a boolean True"),
+    ("trials=true", r"trials must be an integer or a string, got a boolean True"),
+    ("trials=0", r"trials must be a positive integer or \"auto\", got 0"),
     ("stages.5.cap=1", r"stages.5: index 5 is out of range \(the list has 3 entries\)"),
     ("stages.x.cap=1", r"stages.x: a list is indexed by a number, got 'x'"),
     ("stages.0.slots=0", r"stages.0: stage slots must be an integer >= 1, got 0"),
