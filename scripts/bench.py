@@ -4,8 +4,9 @@ Usage: python scripts/bench.py [--repeats 15] [--json renders/bench.json] [--see
 
 Sections: planning times (jit and not), simulation speed, each criterion
 through the same via-points, the learner against Wada & Kawato extraction,
-a whole default learn run, rendering frames per second, and the peak memory
-and time of ``viapoint analyze`` on a generated 1.7 M-row recording.
+a whole default learn run, rendering frames per second, the peak memory
+and time of ``viapoint analyze`` on a generated 1.7 M-row recording, and sweeps
+(the speed-up of 2 jobs over 1, Ray's overhead per run against the process pool).
 """
 
 from __future__ import annotations
@@ -202,15 +203,97 @@ def bench_analyze(rows: int = ANALYZE_ROWS) -> dict:
         return analyze_peak_memory(recording, Path(tmp) / "out")
 
 
+def _busy(n: int) -> float:
+    start = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i * i
+    return time.perf_counter() - start
+
+
+def _cores_available(n: int = 20_000_000) -> float:
+    """How many of two cores two processes get: the same busy loop in two processes against one alone."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        alone = pool.submit(_busy, n).result()
+        both = [f.result() for f in [pool.submit(_busy, n) for _ in range(2)]]
+    return 2 * alone / max(both)
+
+
+def _sweep_wall(runs, out: Path, jobs: int, backend: str = "local") -> tuple[float, list[float], float]:
+    """Wall time of one sweep, each run's own wall time inside it [s], and the cores it used (CPU s per wall s)."""
+    from viapoint.experiments.sweep import run_sweep
+
+    start = time.perf_counter()
+    table = run_sweep(runs, out, jobs=jobs, progress=False, backend=backend)
+    wall = time.perf_counter() - start
+    failed = [r["error"] for r in table if r.get("error")]
+    if failed:
+        raise RuntimeError(f"bench sweep run failed: {failed[0]}")
+    return wall, [float(r["wall_s"]) for r in table], sum(float(r["cpu_s"]) for r in table) / wall
+
+
+def bench_sweeps(trials: int = 50, letters=("a", "c", "o", "l"), seeds=(0, 1)) -> dict:
+    """A sweep of 8 runs on 1 and 2 local jobs (the speed-up), and on a local 2-CPU Ray instance (its overhead).
+
+    50 trials a run keep the pool's start-up (one import of the learner, about 2 s) small beside the
+    runs, as in a real sweep; the sweep walls include it.
+    """
+    import tempfile
+
+    from viapoint.experiments.sweep import parse_spec
+
+    spec = f'[base]\ntrials = {trials}\n[axes]\n"teaching.source" = {json.dumps(list(letters))}\nseed = {list(seeds)}\n'
+    runs = parse_spec(spec, "bench sweep")
+    # Other load on the machine caps the speed-up; this says by how much.
+    rows = {"runs": len(runs), "trials per run": trials, "cores available to 2 processes (of 2)": _cores_available()}
+    with tempfile.TemporaryDirectory() as tmp:
+        one, one_runs, one_cores = _sweep_wall(runs, Path(tmp) / "jobs1", 1)
+        two, two_runs, two_cores = _sweep_wall(runs, Path(tmp) / "jobs2", 2)
+        rows.update({
+            "1 job: sweep wall [s]": one,
+            "2 jobs: sweep wall [s]": two,
+            "speed-up, 2 jobs over 1 (target >= 1.7 on 2 cores)": one / two,
+            "1 job: run wall [s] (median)": statistics.median(one_runs),
+            "2 jobs: run wall [s] (median)": statistics.median(two_runs),
+            "1 job: cores used (the runs' CPU s per sweep wall s)": one_cores,
+            "2 jobs: cores used (the runs' CPU s per sweep wall s)": two_cores,
+        })
+        try:
+            import ray
+        except ImportError:
+            return rows  # without the ray extra there is no Ray section
+        start = time.perf_counter()
+        ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="WARNING")
+        rows["ray: start-up of a local instance [s]"] = time.perf_counter() - start
+        try:
+            on_ray, ray_runs, ray_cores = _sweep_wall(runs, Path(tmp) / "ray", 2, backend="ray")
+        finally:
+            ray.shutdown()
+        rows.update({
+            "ray (2 CPUs): sweep wall [s], start-up excluded": on_ray,
+            "ray: run wall [s] (median)": statistics.median(ray_runs),
+            "ray: cores used (the runs' CPU s per sweep wall s)": ray_cores,
+            "ray over the 2-job pool: sweep wall ratio": on_ray / two,
+            "ray overhead per run against the 2-job pool [s]": (on_ray - two) / len(runs),
+        })
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--json", default="renders/bench.json")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
-    parser.add_argument("--only", choices=["analyze"], default=None, help="run one section only (printed, no JSON)")
+    parser.add_argument("--only", choices=["analyze", "sweeps"], default=None,
+                        help="run one section only (printed, no JSON)")
     args = parser.parse_args()
     if args.only == "analyze":
         _print({"analyze, 1.7 M-row recording": bench_analyze()})
+        return
+    if args.only == "sweeps":
+        _print({"sweeps: 8 runs, 1 and 2 jobs, process pool and Ray": bench_sweeps()})
         return
     arm = viapoint.load_arm()
     teaching = viapoint.letter("a", arm)
@@ -225,6 +308,7 @@ def main() -> None:
     results["criteria through the extraction's 12 via-points"] = bench_criteria(arm, teaching, indices, args.repeats)
     results["rendering 640x480"] = bench_render(arm, teaching, indices)
     results["analyze, 1.7 M-row recording"] = bench_analyze()
+    results["sweeps: 8 runs, 1 and 2 jobs, process pool and Ray"] = bench_sweeps()
     _print(results)
     atomic_write_text(Path(args.json), json.dumps(results, indent=2))
     print(f"\nwrote {args.json}")
