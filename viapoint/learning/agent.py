@@ -66,9 +66,6 @@ class AgentParams:
             samples its softmax in a trial; otherwise it plays its most
             preferred point, so fewer neighbours move at once and each
             local reward speaks more about its own slot's choice.
-        stable_trials: once the chain of most preferred points of
-            :class:`LocalCreditAgent` has not changed for this many trials,
-            it stops exploring and plays that chain (its learned policy).
         kind: which agent: "paper" (:class:`PaperAgent`) or "local_credit"
             (:class:`LocalCreditAgent`).
     """
@@ -88,7 +85,6 @@ class AgentParams:
     eta_preference: float = 0.7
     baseline_rate: float = 0.1
     explore_fraction: float = 0.3
-    stable_trials: int = 50
     kind: str = "local_credit"
 
     def __post_init__(self):
@@ -104,10 +100,8 @@ class AgentParams:
                 raise InvalidInput(f"agent parameter {f.name} must be positive and finite, got {v!r}")
         if not 0 <= self.gamma <= 1:
             raise InvalidInput(f"gamma must lie in [0, 1], got {self.gamma}")
-        for name in ("window", "stable_trials"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, np.integer)) or v < 1:
-                raise InvalidInput(f"agent parameter {name} must be an integer >= 1, got {v!r}")
+        if not isinstance(self.window, (int, np.integer)) or self.window < 1:
+            raise InvalidInput(f"agent parameter window must be an integer >= 1, got {self.window!r}")
 
 
 #: The agents a configuration can name (their classes are defined below).
@@ -227,18 +221,28 @@ class PaperAgent:
 
 
 class LocalCreditAgent(PaperAgent):
-    """The paper's agent, with local credit in stages rewarded per via-point.
+    """The paper's agent, with local credit in the stages rewarded per via-point.
 
-    In a stage whose reward is a point reward (``"local"``) every choice of a
-    slot gets its own reward, from the error between its two neighbouring
-    points, instead of sharing one reward with all slots of its primitive.
-    Each (primitive l, slot) has a softmax actor over the candidate samples
-    k, learned by the policy gradient of a bandit with a baseline: with
-    advantage A = (r - b) / s (b a running mean of the slot's reward, the
-    critic; s a running scale of A over the stage),
-    ``h[k] += eta A (1[k chosen] - pi(k))``. The softmax sharpens until a
-    slot repeats its choice, which a ``settle`` stage waits for. Other stages
-    run the paper's actor-critic unchanged.
+    Stage 1 (one reward per primitive) runs the paper's actor-critic
+    unchanged. In a stage whose reward is a point reward (``"local_l8"`` by
+    default) every slot's choice gets its own reward, from the error between
+    its two neighbouring points (the part of the letter that moving it
+    changes), instead of one reward shared by all slots of a primitive:
+
+    * each (primitive l, slot) has a softmax actor over the candidate
+      samples k, starting from a Gaussian around an even spread of the
+      stroke's points (``_prior``);
+    * it learns by the policy gradient of a bandit with a baseline: with
+      advantage A = (r - b) / s (b the slot's running mean reward, its
+      critic; s the stage's running scale of r - b),
+      ``h[k] += eta A (1[k chosen] - pi(k))``;
+    * in each trial a slot explores (samples its softmax) with chance
+      ``explore_fraction`` and otherwise plays its most preferred point, so
+      that few neighbours move at once and a local reward speaks about its
+      own slot's choice; only exploring slots learn.
+
+    The softmaxes sharpen until the trials repeat, which a ``settle`` stage
+    waits for: the final movement is the learned policy, not a lucky draw.
     """
 
     def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int) -> None:
@@ -250,64 +254,33 @@ class LocalCreditAgent(PaperAgent):
             self.baseline = np.zeros((rows, slots))
             self.seen = np.zeros((rows, slots), dtype=bool)
             self.scale = np.zeros(1)
-            self.streak = np.zeros(1, dtype=int)  # trials the most preferred chain has not changed
-            self._mode = self._mode_chain()
         self._decisions: list[tuple[int, int, int, int, np.ndarray]] = []
-        self._greedy = False
 
     def _prior(self, K: int) -> np.ndarray:
-        """Initial softmax preferences: a Gaussian around each slot's nominal point, one spacing wide.
-
-        The nominal points follow the chain of points this agent chose in its
-        last trial (of the previous stage), subsampled evenly along the chain:
-        where that chain was dense, the new one starts dense. Without a
-        previous chain they spread evenly over the stroke. Either way the
-        reach window rarely cuts a choice short, and nothing but the agent's
-        own choices and the stroke's sample count is used.
-        """
+        """Initial softmax preferences: a Gaussian, one spacing wide, around each slot's share of its
+        stroke if the points spread evenly, so that the reach window rarely cuts a choice short. It
+        uses only the stroke's sample count, not its shape."""
         pref = np.zeros((self.net.S, self.net.slots, K))
         k = np.arange(K)
         row = 0
-        previous = getattr(self, "_last_primitives", None)
         for (first, last), (slots, cap) in zip(self.strokes, self.layout):
             n = slots * cap
-            chain = [] if previous is None else [q for p in previous if first <= p[0] < last for q in p[1:]]
-            even = first + np.arange(1, n + 1) * (last - first) / n
-            nominal = even
-            if chain and chain[-1] == last:
-                # The chain as a function of its own point index, read at n evenly spaced indices,
-                # blended half and half with the even spread.
-                points = np.concatenate([[first], chain])
-                follow = np.interp(np.arange(1, n + 1) * (len(points) - 1) / n, np.arange(len(points)), points)
-                nominal = 0.5 * (even + follow)
             spacing = max((last - first) / n, 1.0)
-            for j, centre in enumerate(nominal):
-                pref[row + j // slots, j % slots] = -0.5 * ((k - centre) / spacing) ** 2
+            for j in range(n):
+                pref[row + j // slots, j % slots] = -0.5 * ((k - (first + (j + 1) * (last - first) / n)) / spacing) ** 2
             row += cap
         return pref
 
     def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
         self._decisions = []
-        self._last_primitives = super().choose(rng)
-        return self._last_primitives
-
-    def _mode_chain(self) -> list[tuple[int, ...]]:
-        """The trial the policy would write without exploring: every slot at its most preferred point."""
-        self._greedy = True
-        try:
-            return PaperAgent.choose(self, None)
-        finally:
-            self._greedy = False
+        return super().choose(rng)
 
     def _pick(self, slot: int, l: int, start: int, last: int, rng: np.random.Generator, point: int) -> int:
         if not self.local:
             return super()._pick(slot, l, start, last, rng, point)
         cand = self.net.candidates(start, last)
         h = self.preference[l, slot, cand]
-        if self._greedy:
-            return int(cand[np.argmax(h)])
-        explore = self.streak[0] < self.params.stable_trials and (
-            self.params.explore_fraction >= 1 or rng.random() < self.params.explore_fraction)
+        explore = self.params.explore_fraction >= 1 or rng.random() < self.params.explore_fraction
         if explore:
             pi = np.exp(h - h.max())
             choice = int(rng.choice(cand, p=pi / pi.sum()))
@@ -336,31 +309,20 @@ class LocalCreditAgent(PaperAgent):
             self.preference[l, slot, cand] -= p.eta_preference * advantage * pi
             self.preference[l, slot, k] += p.eta_preference * advantage
             td[point] = float(delta)
-        mode = self._mode_chain()
-        self.streak[0] = self.streak[0] + 1 if mode == self._mode else 0
-        self._mode = mode
         return td
 
     def state(self) -> dict[str, np.ndarray]:
         out = super().state()
         if self.local:
             out.update(preference=self.preference.copy(), baseline=self.baseline.copy(), seen=self.seen.copy(),
-                       scale=self.scale.copy(), streak=self.streak.copy(),
-                       mode=np.array([k for p in self._mode for k in (*p, -1)], dtype=int))
+                       scale=self.scale.copy())
         return out
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
         super().load_state(state)
         if self.local:
-            for name in ("preference", "baseline", "seen", "scale", "streak"):
+            for name in ("preference", "baseline", "seen", "scale"):
                 getattr(self, name)[...] = state[name]
-            flat, self._mode, current = [int(k) for k in state["mode"]], [], []
-            for k in flat:  # primitives separated by -1
-                if k < 0:
-                    self._mode.append(tuple(current))
-                    current = []
-                else:
-                    current.append(k)
 
 
 def make_agent(params: AgentParams) -> TrialAgent:
