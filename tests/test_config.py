@@ -14,7 +14,7 @@ from viapoint.physics.arm import DEFAULT_MODEL
 
 #: Valid values of each string field; the first that differs from the current one is taken.
 OTHER_STRINGS = {"criterion": ("tc",), "model": (str(DEFAULT_MODEL),), "source": ("b",), "kind": ("paper",),
-                 "reward": ("local", "local_rms")}
+                 "reward": ("local", "local_rms", "local_l8")}
 
 
 def _other(obj, name: str):
@@ -28,6 +28,8 @@ def _other(obj, name: str):
         return 2.5
     if name == "trials":
         return 7 if value == "auto" else "auto"
+    if name == "grow":  # growing needs settle, which flips too
+        return 0.5 if value == 0 else 0.0
     if name == "stages":
         return tuple(_changed(s, last=(i == len(value) - 1)) for i, s in enumerate(value))
     if isinstance(value, bool):
