@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from viapoint.errors import InvalidInput
+from viapoint.io import read_text_file
 from viapoint.learning.agent import AgentParams
 from viapoint.learning.stages import DEFAULT_STAGES, WINDOW, Stage
 from viapoint.learning.trial import ALPHA, TAU_REF
@@ -266,14 +267,7 @@ def from_toml(text: str, where: str = "configuration") -> RunConfig:
 
 def load_config(path: str | Path) -> RunConfig:
     """Read a run configuration from a TOML file; missing keys take their defaults."""
-    path = Path(path)
-    if not path.is_file():
-        raise InvalidInput(f"configuration file not found: {path}")
-    try:
-        text = path.read_text()
-    except UnicodeDecodeError:
-        raise InvalidInput(f"{path} is not a text file") from None
-    return from_toml(text, str(path))
+    return from_toml(read_text_file(path, "configuration file"), str(path))
 
 
 def override(config: RunConfig, assignments: list[str]) -> RunConfig:

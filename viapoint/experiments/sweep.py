@@ -51,7 +51,7 @@ from typing import Callable
 
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, assign, differences, from_data, to_data, to_toml
-from viapoint.io import atomic_write_bytes, atomic_write_text
+from viapoint.io import atomic_write_bytes, atomic_write_text, read_text_file
 
 SPEC = "sweep.toml"
 RESOLVED = "sweep.json"
@@ -196,12 +196,7 @@ def load_spec(path: str | Path) -> tuple[str, list[SweepRun]]:
     path = Path(path)
     if path.is_dir():
         path = path / SPEC
-    if not path.is_file():
-        raise InvalidInput(f"sweep spec not found: {path}")
-    try:
-        text = path.read_text()
-    except UnicodeDecodeError:
-        raise InvalidInput(f"{path} is not a text file") from None
+    text = read_text_file(path, "sweep spec")
     return text, parse_spec(text, str(path))
 
 
