@@ -48,8 +48,19 @@ def test_point_to_point_cost_is_within_one_percent_of_a_four_times_finer_grid(ar
 
 
 def test_cost_equals_half_integral_of_squared_torque_rate(ten_via):
-    rate = np.diff(ten_via.tau, axis=0) / np.diff(ten_via.t)[:, None]
-    assert ten_via.cost == pytest.approx(0.5 * np.sum(rate**2 * np.diff(ten_via.t)[:, None]), rel=1e-9)
+    # The torque rate is linear between nodes: integrate its square exactly (Simpson is exact for quadratics).
+    r0, r1, h = ten_via.tau_rate[:-1], ten_via.tau_rate[1:], np.diff(ten_via.t)[:, None]
+    assert ten_via.cost == pytest.approx(0.5 * np.sum(h / 3 * (r0**2 + r0 * r1 + r1**2)), rel=1e-9)
+    np.testing.assert_allclose(ten_via.tau_at(ten_via.t), ten_via.tau, atol=1e-12)
+
+
+def test_baseline_cost_equals_half_integral_of_squared_torque_rate(arm, letter_points):
+    from viapoint.physics.planner import BASELINE
+
+    plan = Planner(arm, settings=BASELINE).plan(letter_points, duration=2.6)
+    assert plan.tau_rate is None and len(plan.t) == 101
+    rate = np.diff(plan.tau, axis=0) / np.diff(plan.t)[:, None]
+    assert plan.cost == pytest.approx(0.5 * np.sum(rate**2 * np.diff(plan.t)[:, None]), rel=1e-9)
 
 
 def test_free_pass_times_never_cost_more_than_equal_spacing(arm, letter_points):
@@ -96,8 +107,18 @@ def test_tc_criterion_hits_via_points_and_its_torque_is_consistent(arm, letter_p
 def test_problem_structure_is_built_once_and_reused(arm, letter_points):
     planner = Planner(arm)
     planner.plan(letter_points[:3], duration=1.0)
-    problem = planner.problem(2, False)
+    problem = planner.problem(2, 12, False)
     for shift in (0.0, 0.01, -0.01):
-        planner.plan(letter_points[:3] + shift, duration=0.8 + shift)
-    assert planner.problem(2, False) is problem
+        planner.plan(letter_points[:3] + shift, duration=0.9 + shift)
+    assert planner.problem(2, 12, False) is problem
     assert len(planner._problems) == 1
+
+
+def test_grid_follows_the_longest_segment(arm, letter_points):
+    planner = Planner(arm)
+    # 50 ms intervals, at least 8 per segment, rounded up to 8, 12, 16, 24, 32, ...
+    for duration, n in ((0.1, 8), (0.4, 8), (0.41, 12), (0.6, 12), (0.61, 16), (2.0, 48)):
+        assert len(planner.plan(letter_points[[0, 3]], duration=duration).t) - 1 == n, duration
+    plan = planner.plan(letter_points[:3], times=[0.0, 0.1, 1.0])
+    assert len(plan.t) - 1 == 2 * 24
+    assert Planner(arm, intervals=100).plan(letter_points[:3], duration=1.0).t.size == 101

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 
-from viapoint.interp import interp_columns
 from viapoint.physics.plans import Plan
 from viapoint.physics.simulate import Execution
 
@@ -38,17 +37,17 @@ def _max_rms(diff: np.ndarray) -> tuple[float, float]:
 def compare(plan: Plan, run: Execution) -> Comparison:
     """Compare ``run`` with ``plan`` on the simulation's grid.
 
-    The planned torque is linear between plan nodes, so it is interpolated
-    exactly; the executed pen is interpolated onto the plan's nodes, where the
+    The planned torque is interpolated as the plan defines it
+    (:meth:`~viapoint.physics.plans.Plan.tau_at`); the executed pen is interpolated onto the plan's nodes, where the
     planned pen is known exactly.
     """
     dt = run.t[1] - run.t[0]
-    applied = run.tau_applied - interp_columns(run.t[:-1] + dt / 2, plan.t, plan.tau)
+    applied = run.tau_applied - plan.tau_at(run.t[:-1] + dt / 2)
     pen = np.linalg.norm(run.pen_at(plan.t) - plan.pen, axis=1) * 1e3
     if run.tau_inverse is None:
         inv_max = inv_rms = float("nan")
     else:
-        inv_max, inv_rms = _max_rms(run.tau_inverse - interp_columns(run.t[1:-1], plan.t, plan.tau))
+        inv_max, inv_rms = _max_rms(run.tau_inverse - plan.tau_at(run.t[1:-1]))
     return Comparison(
         *_max_rms(applied), inv_max, inv_rms, float(pen.max()), float(np.sqrt(np.mean(pen**2)))
     )

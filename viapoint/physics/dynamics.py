@@ -29,6 +29,8 @@ class Dynamics:
 
     def __init__(self, arm: Arm, viscoelastic: bool = True):
         self.arm = arm
+        self.viscoelastic = bool(viscoelastic)
+        self._maps: dict[tuple[str, int], ca.Function] = {}
         q = ca.SX.sym("q", 2)
         qd = ca.SX.sym("qd", 2)
         qdd = ca.SX.sym("qdd", 2)
@@ -58,17 +60,22 @@ class Dynamics:
         (x1, y1), (x2, y2) = link_components(arm.lengths, q[0], q[0] + q[1], ca.cos, ca.sin)
         self.pen = ca.Function("pen", [q], [ca.vertcat(x1 + x2, y1 + y2)])
 
+    def _mapped(self, f: ca.Function, n: int) -> ca.Function:
+        """``f`` evaluated over n columns in one call (built once per size: building costs more than calling)."""
+        key = (f.name(), n)
+        mapped = self._maps.get(key)
+        if mapped is None:
+            mapped = self._maps[key] = f.map(n)
+        return mapped
+
     def torque_np(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Commanded torque (n, 2) along a motion given as (n, 2) arrays."""
-        n = len(q)
-        return np.asarray(self.torque.map(n)(q.T, qd.T, qdd.T)).T
+        return np.asarray(self._mapped(self.torque, len(q))(q.T, qd.T, qdd.T)).T
 
     def accel_np(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Forward dynamics (n, 2) for (n, 2) arrays."""
-        n = len(q)
-        return np.asarray(self.accel.map(n)(q.T, qd.T, tau.T)).T
+        return np.asarray(self._mapped(self.accel, len(q))(q.T, qd.T, tau.T)).T
 
     def passive_np(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Viscoelastic torque (n, 2) for (n, 2) arrays."""
-        n = len(q)
-        return np.asarray(self.passive.map(n)(q.T, qd.T)).T
+        return np.asarray(self._mapped(self.passive, len(q))(q.T, qd.T)).T

@@ -1,11 +1,22 @@
 """Trajectory generation through via-points by minimum commanded torque change.
 
-One optimal-control problem per (criterion, number of segments, free times):
-state ``x = (q, qd, tau)``, control ``u = d tau / dt`` held constant on each
-interval, RK4 multiple shooting, cost ``1/2 sum |u|^2 dt`` (eq. 4, exact for
-piecewise-constant ``u``). Via-points sit on segment boundaries of the grid.
-Each structure is built once and cached on a :class:`Planner`; a call only
-changes its parameters (points, segment durations) and bounds.
+One optimal-control problem per (criterion, number of segments, intervals per
+segment, free times): state ``x = (q, qd, tau)`` plus, by default, the torque
+rate ``u = d tau / dt``; RK4 multiple shooting; cost ``1/2 integral |u|^2 dt``
+(eq. 4), integrated exactly for the control's parametrization. Via-points sit
+on segment boundaries of the grid. Each structure is built once and cached on
+a :class:`Planner`; a call only changes its parameters (points, segment
+durations) and bounds.
+
+Two parametrizations of the torque rate (``PlannerSettings.control``):
+
+* ``"linear"`` (default): ``u`` is continuous and piecewise linear (a state,
+  its slope the control), so the torque is piecewise quadratic. The cost
+  error on a grid of ``n`` intervals falls like ``n^-4``: 8 intervals per
+  segment are within 0.05% of a 4x finer grid on random tasks.
+* ``"constant"`` (the baseline): ``u`` is piecewise constant (the control),
+  the torque piecewise linear; the cost error falls like ``n^-2`` (7.8% at
+  8 intervals per segment, 0.8% at 24).
 """
 
 from __future__ import annotations
@@ -18,9 +29,9 @@ import warnings
 
 import casadi as ca
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from viapoint.errors import InvalidInput, PlanningError
+from viapoint.interp import clamped_cubic
 from viapoint.physics.arm import Arm
 from viapoint.physics.dynamics import Dynamics
 from viapoint.physics.jerk import kinematic_plan
@@ -30,34 +41,124 @@ from viapoint.physics.plans import Plan, SolverInfo
 CRITERIA = ("ctc", "tc", "hand_jerk", "angle_jerk")
 #: Criteria solved as an optimal-control problem (the others are closed-form, see viapoint.physics.jerk).
 OPTIMAL_CONTROL = ("ctc", "tc")
-#: Default grid intervals per movement; each segment gets at least MIN_INTERVALS.
+#: Grid intervals of a whole movement in the baseline's fixed-count grid.
 DEFAULT_INTERVALS = 100
+#: Fewest intervals per segment in the baseline's fixed-count grid.
 MIN_INTERVALS = 8
 #: With free times a segment keeps at least this fraction of an equal share.
 MIN_SEGMENT_FRACTION = 0.2
+CONTROLS = ("linear", "constant")
+
+
+@dataclasses.dataclass(frozen=True)
+class PlannerSettings:
+    """How a movement is discretized and solved.
+
+    Attributes:
+        control: "linear" (torque rate continuous, piecewise linear) or
+            "constant" (torque rate piecewise constant); see the module docstring.
+        interval_s: longest grid interval [s]; a segment of T seconds gets
+            ``ceil(T / interval_s)`` intervals (at least ``min_intervals``),
+            rounded up to the next of 8, 12, 16, 24, 32, ... so that few
+            structures are compiled. None: ``intervals`` per movement.
+        intervals: intervals of a whole movement when ``interval_s`` is None
+            (each segment gets ``max(min_intervals, ceil(intervals / segments))``).
+        min_intervals: fewest intervals per segment.
+        substeps: RK4 steps per grid interval.
+        tol: IPOPT's ``tol`` and ``constr_viol_tol``. Measured on 200 primitives
+            of a learning run: 1e-6 against 1e-10 moves the cost by at most
+            1e-8 (relative) and the pen by 5e-9 m, and saves 20% of the iterations.
+        mumps_scaling: let MUMPS scale and permute the KKT matrix (IPOPT's
+            default). Off, small KKT systems factorize faster.
+        refine: multiply every segment's interval count (1; 4 gives the
+            4x finer reference grid of the accuracy checks).
+    """
+
+    control: str = "linear"
+    interval_s: float | None = 0.05
+    intervals: int = DEFAULT_INTERVALS
+    min_intervals: int = 8
+    substeps: int = 1
+    tol: float = 1e-6
+    mumps_scaling: bool = False
+    refine: int = 1
+
+    def __post_init__(self):
+        if self.control not in CONTROLS:
+            raise InvalidInput(f"control must be one of {CONTROLS}, got {self.control!r}")
+        if self.interval_s is not None and not (
+            isinstance(self.interval_s, (int, float)) and math.isfinite(self.interval_s) and self.interval_s > 0
+        ):
+            raise InvalidInput(f"interval_s must be a positive number of seconds or None, got {self.interval_s!r}")
+        for name in ("intervals", "min_intervals", "substeps", "refine"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise InvalidInput(f"{name} must be a positive integer, got {v!r}")
+        if not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol) and self.tol > 0):
+            raise InvalidInput(f"tol must be a positive number, got {self.tol!r}")
+
+    def segment_intervals(self, segments: int, longest_s: float) -> int:
+        """Intervals per segment for ``segments`` segments, the longest ``longest_s`` seconds."""
+        if self.interval_s is None:
+            n = max(self.min_intervals, math.ceil(self.intervals / segments))
+        else:
+            n = _size_at_least(max(self.min_intervals, math.ceil(longest_s / self.interval_s - 1e-9)))
+        return n * self.refine
+
+    def finer(self, factor: int) -> "PlannerSettings":
+        """The same settings on a grid ``factor`` times finer in every segment."""
+        return dataclasses.replace(self, refine=self.refine * factor)
+
+
+def _size_at_least(n: int) -> int:
+    """The smallest of 1, 2, 3, 4, 6, 8, 12, 16, 24, 32, ... (2^k and 3 * 2^k) that is >= n."""
+    size = 1
+    while True:
+        for candidate in (size, 3 * size // 2):
+            if candidate >= n:
+                return candidate
+        size *= 2
+
+
+#: Today's default before the speed work: 100 intervals per movement, piecewise-constant
+#: torque rate, tolerance 1e-10, IPOPT's MUMPS scaling; kept to measure against.
+BASELINE = PlannerSettings(control="constant", interval_s=None, intervals=DEFAULT_INTERVALS,
+                           min_intervals=MIN_INTERVALS, substeps=1, tol=1e-10, mumps_scaling=True)
+#: The default: piecewise-linear torque rate, intervals of at most 50 ms and at least 8 per
+#: segment, one RK4 step per interval, tolerance 1e-6, no MUMPS scaling (measured by
+#: scripts/bench.py against BASELINE; accuracy checked by tests/test_grid.py).
+DEFAULT = PlannerSettings()
 
 
 class _Problem:
     """One NLP structure: ``segments`` segments of ``n`` intervals each."""
 
-    def __init__(self, dyn: Dynamics, segments: int, n: int, free_times: bool, jit: bool, max_iter: int):
+    def __init__(self, dyn: Dynamics, segments: int, n: int, free_times: bool, settings: PlannerSettings,
+                 jit: bool, max_iter: int):
         self.segments, self.n, self.free_times = segments, n, free_times
+        self.linear = settings.control == "linear"
+        self.nx = nx = 8 if self.linear else 6
         N = segments * n
         self.N = N
-        x = ca.SX.sym("x", 6)
+        x = ca.SX.sym("x", nx)
         u = ca.SX.sym("u", 2)
         h = ca.SX.sym("h")
 
         def f(x, u):
+            if self.linear:  # x[6:8] is the torque rate, u its slope
+                return ca.vertcat(x[2:4], dyn.accel(x[0:2], x[2:4], x[4:6]), x[6:8], u)
             return ca.vertcat(x[2:4], dyn.accel(x[0:2], x[2:4], x[4:6]), u)
 
-        k1 = f(x, u)
-        k2 = f(x + h / 2 * k1, u)
-        k3 = f(x + h / 2 * k2, u)
-        k4 = f(x + h * k3, u)
-        step = ca.Function("rk4", [x, u, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+        xn, hs = x, (h if settings.substeps == 1 else h / settings.substeps)
+        for _ in range(settings.substeps):
+            k1 = f(xn, u)
+            k2 = f(xn + hs / 2 * k1, u)
+            k3 = f(xn + hs / 2 * k2, u)
+            k4 = f(xn + hs * k3, u)
+            xn = xn + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        step = ca.Function("rk4", [x, u, h], [xn])
 
-        X = ca.MX.sym("X", 6, N + 1)
+        X = ca.MX.sym("X", nx, N + 1)
         U = ca.MX.sym("U", 2, N)
         P = ca.MX.sym("P", 2, max(segments - 1, 0))
         if free_times:
@@ -78,20 +179,26 @@ class _Problem:
             g.append(pen(X[0:2, s * n]) - P[:, s - 1])
         if free_times:
             g.append(ca.sum1(T) - duration)
-        cost = 0.5 * ca.sum2(ca.sum1(U**2) * dt)
+        if self.linear:  # exact integral of |r0 + u t|^2 over each interval
+            r0 = X[6:8, :-1]
+            cost = 0.5 * ca.sum2((ca.sum1(r0**2) + dt * ca.sum1(r0 * U) + dt**2 / 3 * ca.sum1(U**2)) * dt)
+        else:
+            cost = 0.5 * ca.sum2(ca.sum1(U**2) * dt)
         nlp = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
         opts = {
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "print_time": False,
-            "ipopt.tol": 1e-10,
-            "ipopt.constr_viol_tol": 1e-10,
+            "ipopt.tol": settings.tol,
+            "ipopt.constr_viol_tol": settings.tol,
             "ipopt.max_iter": max_iter,
         }
+        if not settings.mumps_scaling:
+            opts.update({"ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0})
         if jit:  # about 2x faster per solve; the compiled code is cached on disk
             self.solver = ca.nlpsol("ctc", "ipopt", compiled_library(ca.nlpsol("ctc", "ipopt", nlp, opts)), opts)
         else:
-            self.solver = ca.nlpsol("ctc", "ipopt", nlp, {**opts, "expand": True})
+            self.solver = ca.nlpsol("ctc", "ipopt", nlp, opts)
 
 
 class Planner:
@@ -102,28 +209,35 @@ class Planner:
         criterion: "ctc" (minimum commanded torque change, the model's B and K),
             "tc" (minimum torque change, B = K = 0 in the criterion's torque),
             "hand_jerk" or "angle_jerk" (closed form, torques by inverse dynamics).
-        intervals: grid intervals of a whole movement; each segment gets
-            ``max(MIN_INTERVALS, ceil(intervals / segments))``.
+        intervals: a fixed count of grid intervals per movement instead of the
+            settings' grid (each segment gets ``max(min_intervals, ceil(intervals / segments))``).
         jit: compile each NLP with the system C compiler (default: when one
             is on PATH, else casadi's SX virtual machine, about 2x slower).
         max_iter: IPOPT's iteration limit; a solve that reaches it fails.
+        settings: grid, control parametrization and solver options
+            (:data:`DEFAULT`; :data:`BASELINE` is the earlier configuration).
     """
 
     def __init__(
         self,
         arm: Arm,
         criterion: str = "ctc",
-        intervals: int = DEFAULT_INTERVALS,
+        intervals: int | None = None,
         jit: bool | None = None,
         max_iter: int = 200,
+        settings: PlannerSettings = DEFAULT,
     ):
         if criterion not in CRITERIA:
             raise InvalidInput(f"unknown criterion {criterion!r}; choose one of {CRITERIA}")
-        if not isinstance(intervals, (int, np.integer)) or intervals < 1:
-            raise InvalidInput(f"intervals must be a positive integer, got {intervals!r}")
+        if not isinstance(settings, PlannerSettings):
+            raise InvalidInput(f"settings must be a PlannerSettings, got {type(settings).__name__}")
+        if intervals is not None:
+            if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or intervals < 1:
+                raise InvalidInput(f"intervals must be a positive integer, got {intervals!r}")
+            settings = dataclasses.replace(settings, interval_s=None, intervals=int(intervals))
         self.arm = arm
         self.criterion = criterion
-        self.intervals = int(intervals)
+        self.settings = settings
         self.dyn = Dynamics(arm, viscoelastic=criterion != "tc")
         self.full = Dynamics(arm) if criterion == "tc" else self.dyn
         self._problems: dict[tuple[int, int, bool], _Problem] = {}
@@ -134,11 +248,29 @@ class Planner:
         self.jit = bool(jit)
         self.max_iter = int(max_iter)
 
-    def problem(self, segments: int, free_times: bool) -> _Problem:
-        n = max(MIN_INTERVALS, math.ceil(self.intervals / segments))
+    @property
+    def intervals(self) -> int | None:
+        """The fixed interval count per movement, or None when the grid follows the durations."""
+        return self.settings.intervals if self.settings.interval_s is None else None
+
+    def segment_intervals(self, seg_T: np.ndarray, free_times: bool) -> int:
+        """Intervals per segment for segments of ``seg_T`` seconds.
+
+        With free times a segment may grow to the whole duration less the
+        other segments' minimum shares, so the grid is sized for that.
+        """
+        segments = len(seg_T)
+        longest = float(np.max(seg_T))
+        if free_times and segments > 1:
+            total = float(np.sum(seg_T))
+            longest = total - (segments - 1) * MIN_SEGMENT_FRACTION * total / segments
+        return self.settings.segment_intervals(segments, longest)
+
+    def problem(self, segments: int, n: int, free_times: bool) -> _Problem:
+        """The NLP of ``segments`` segments of ``n`` intervals each, built on first use."""
         key = (segments, n, free_times)
         if key not in self._problems:
-            self._problems[key] = _Problem(self.dyn, segments, n, free_times, self.jit, self.max_iter)
+            self._problems[key] = _Problem(self.dyn, segments, n, free_times, self.settings, self.jit, self.max_iter)
         return self._problems[key]
 
     # -- input checks ---------------------------------------------------
@@ -181,11 +313,14 @@ class Planner:
                 raise InvalidInput(f"free_times is available for {OPTIMAL_CONTROL}, not for {self.criterion!r}")
             return kinematic_plan(self.arm, points, times, self.criterion, self.dyn)
         q_pts = self.arm.inverse_kinematics(points)
-        fixed = self._solve(points, q_pts, np.diff(times), free=False)
-        if not free_times or len(points) == 2:
+        seg_T = np.diff(times)
+        free_times = free_times and len(points) > 2
+        n = self.segment_intervals(seg_T, free_times)
+        fixed, w_fixed = self._solve(points, q_pts, seg_T, n, free=False)
+        if not free_times:
             return fixed
         try:
-            free = self._solve(points, q_pts, np.diff(times), free=True, warm=fixed)
+            free, _ = self._solve(points, q_pts, seg_T, n, free=True, warm=w_fixed)
         except PlanningError as exc:
             return dataclasses.replace(
                 fixed, solver=dataclasses.replace(fixed.solver, status=f"kept fixed times; free search: {exc.status}")
@@ -197,31 +332,33 @@ class Planner:
             return dataclasses.replace(fixed, solver=dataclasses.replace(total, status="kept fixed times; free search ended worse"))
         return dataclasses.replace(free, solver=total)
 
-    def _guess(self, q_pts, seg_T, prob: _Problem):
+    def _guess(self, q_pts, seg_T, prob: _Problem) -> np.ndarray:
+        """Initial states and controls (X, U) from a clamped cubic spline through the via-points in joint space."""
         node_t = np.concatenate([[0.0], np.cumsum(np.repeat(seg_T / prob.n, prob.n))])
         knots = np.concatenate([[0.0], np.cumsum(seg_T)])
-        spline = CubicSpline(knots, q_pts, bc_type="clamped")
-        q, qd, qdd = spline(node_t), spline(node_t, 1), spline(node_t, 2)
+        q, qd, qdd = clamped_cubic(knots, q_pts, node_t)
         tau = self.dyn.torque_np(q, qd, qdd)
-        u = np.diff(tau, axis=0) / np.diff(node_t)[:, None]
-        return q, qd, tau, u
+        h = np.diff(node_t)[:, None]
+        if prob.linear:
+            rate = np.gradient(tau, node_t, axis=0)
+            return np.hstack([q, qd, tau, rate]).T, (np.diff(rate, axis=0) / h).T
+        return np.hstack([q, qd, tau]).T, (np.diff(tau, axis=0) / h).T
 
-    def _solve(self, points, q_pts, seg_T, free: bool, warm: Plan | None = None) -> Plan:
+    def _solve(self, points, q_pts, seg_T, n: int, free: bool, warm: np.ndarray | None = None):
+        """Solve one structure; returns the plan and the solver's variables (to warm-start from)."""
         segments = len(points) - 1
-        prob = self.problem(segments, free)
-        N, n = prob.N, prob.n
+        prob = self.problem(segments, n, free)
+        N, nx = prob.N, prob.nx
         if warm is not None:
-            X0 = np.hstack([warm.q, warm.qd, self._state_tau(warm)]).T
-            U0 = (np.diff(self._state_tau(warm), axis=0) / np.diff(warm.t)[:, None]).T
+            w0 = [warm[: nx * (N + 1) + 2 * N]]
         else:
-            q, qd, tau, u = self._guess(q_pts, seg_T, prob)
-            X0, U0 = np.hstack([q, qd, tau]).T, u.T
-        lbX = np.full((6, N + 1), -np.inf)
-        ubX = np.full((6, N + 1), np.inf)
+            X0, U0 = self._guess(q_pts, seg_T, prob)
+            w0 = [X0.ravel(order="F"), U0.ravel(order="F")]
+        lbX = np.full((nx, N + 1), -np.inf)
+        ubX = np.full((nx, N + 1), np.inf)
         for col, qb in ((0, q_pts[0]), (N, q_pts[-1])):
-            rest_tau = -np.asarray(self.dyn.passive(qb, np.zeros(2))).ravel()
-            lbX[:, col] = ubX[:, col] = np.concatenate([qb, np.zeros(2), rest_tau])
-        w0 = [X0.ravel(order="F"), U0.ravel(order="F")]
+            rest_tau = self._rest_torque(qb)
+            lbX[:6, col] = ubX[:6, col] = np.concatenate([qb, np.zeros(2), rest_tau])
         lbw = [lbX.ravel(order="F"), np.full(2 * N, -np.inf)]
         ubw = [ubX.ravel(order="F"), np.full(2 * N, np.inf)]
         via = points[1:-1].T.ravel(order="F")
@@ -247,22 +384,27 @@ class Planner:
                 status=info.status,
             )
         w = np.asarray(sol["x"]).ravel()
-        X = w[: 6 * (N + 1)].reshape(6, N + 1, order="F").T
+        X = w[: nx * (N + 1)].reshape(nx, N + 1, order="F").T
         if free:
             seg_T = w[-segments:]
-        return self._make_plan(X, seg_T, n, points, float(sol["f"]), info)
+        return self._make_plan(X, seg_T, n, points, float(sol["f"]), info), w
 
-    def _state_tau(self, plan: Plan) -> np.ndarray:
-        """The solver's torque state: commanded torque less what the criterion's model leaves out."""
-        if self.dyn is self.full:
-            return plan.tau
-        return plan.tau + self.full.passive_np(plan.q, plan.qd)
+    def _rest_torque(self, q: np.ndarray) -> np.ndarray:
+        """The criterion's torque that holds the arm still at ``q``: K (q - q_rest), or zero for "tc"."""
+        if not self.dyn.viscoelastic:
+            return np.zeros(2)
+        return self.arm.stiffness @ (q - self.arm.q_rest)
 
     def _make_plan(self, X, seg_T, n, points, cost, info) -> Plan:
         t = np.concatenate([[0.0], np.cumsum(np.repeat(seg_T / n, n))])
         q, qd, tau_state = X[:, 0:2], X[:, 2:4], X[:, 4:6]
         qdd = self.dyn.accel_np(q, qd, tau_state)
         tau = tau_state if self.dyn is self.full else tau_state - self.full.passive_np(q, qd)
+        tau_rate = None
+        if X.shape[1] == 8:
+            tau_rate = X[:, 6:8]
+            if self.dyn is not self.full:  # d/dt of -(-B qd - K (q - q_rest)) = B qdd + K qd
+                tau_rate = tau_rate + qdd @ self.arm.damping.T + qd @ self.arm.stiffness.T
         nodes = np.arange(len(points)) * n
         return Plan(
             t=t,
@@ -277,6 +419,7 @@ class Planner:
             cost=cost,
             criterion=self.criterion,
             solver=info,
+            tau_rate=tau_rate,
         )
 
 

@@ -6,6 +6,8 @@ import dataclasses
 
 import numpy as np
 
+from viapoint.interp import hermite, interp_columns
+
 
 @dataclasses.dataclass(frozen=True)
 class SolverInfo:
@@ -23,7 +25,9 @@ class Plan:
     Attributes:
         t: (n,) time [s], starting at 0.
         q, qd, qdd: (n, 2) joint angle [rad], velocity, acceleration.
-        tau: (n, 2) commanded torque [N m], linear between nodes (ctc).
+        tau: (n, 2) commanded torque [N m]: linear between nodes, or, where
+            ``tau_rate`` is given, the cubic Hermite interpolant of ``tau`` and
+            ``tau_rate`` (exact for "ctc", whose torque is then quadratic).
         pen: (n, 2) pen position [m].
         points: (m, 2) start, via-points and end [m].
         pass_times: (m,) times the pen passes ``points`` [s].
@@ -31,6 +35,7 @@ class Plan:
         cost: the criterion's objective, J of eq. (4) for "ctc" [N^2 m^2 s^-1].
         criterion: "ctc" or "tc".
         solver: :class:`SolverInfo`.
+        tau_rate: (n, 2) d tau / dt at the nodes [N m/s], or None.
     """
 
     t: np.ndarray
@@ -45,7 +50,15 @@ class Plan:
     cost: float
     criterion: str
     solver: SolverInfo
+    tau_rate: np.ndarray | None = None
 
     @property
     def duration(self) -> float:
         return float(self.t[-1])
+
+    def tau_at(self, times) -> np.ndarray:
+        """Commanded torque (len(times), 2) [N m] at ``times`` [s] inside the plan, as ``tau`` documents."""
+        times = np.asarray(times, dtype=float)
+        if self.tau_rate is None:
+            return interp_columns(times, self.t, self.tau)
+        return hermite(self.t, self.tau, self.tau_rate, times)

@@ -58,8 +58,9 @@ class Simulator:
 def execute(arm: Arm, plan: Plan, inverse: bool = True) -> Execution:
     """Simulate ``plan`` open-loop from its initial state.
 
-    The motors get the planned commanded torque, linearly interpolated at the
-    middle of each step (RK4 holds ctrl over the step). With ``inverse`` the
+    The motors get the planned commanded torque at the middle of each step
+    (RK4 holds ctrl over the step), interpolated as the plan defines it
+    (:meth:`~viapoint.physics.plans.Plan.tau_at`). With ``inverse`` the
     torque the executed motion needed is recovered by ``mj_inverse``.
 
     Raises:
@@ -79,7 +80,7 @@ def _execute(arm: Arm, data: mujoco.MjData, plan: Plan, inverse: bool) -> Execut
     dt = arm.timestep
     steps = max(1, int(round(plan.duration / dt)))
     mid = (np.arange(steps) + 0.5) * dt
-    ctrl = interp_columns(mid, plan.t, plan.tau)
+    ctrl = plan.tau_at(mid)
     peak = float(np.abs(ctrl).max())
     if peak > MAX_CTRL:  # MuJoCo would flag the value as unstable and write a warning log
         raise SimulationError(f"the simulation would diverge: commanded torque {peak:.3g} N m exceeds {MAX_CTRL:.0e} N m")
