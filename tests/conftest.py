@@ -1,7 +1,12 @@
+import os
+
 import numpy as np
 import pytest
 
 import viapoint
+
+# Tests compute every primitive; the on-disk store is tested on its own folders.
+os.environ.setdefault("VIAPOINT_PRIMITIVE_CACHE", "off")
 
 
 @pytest.fixture(scope="session")

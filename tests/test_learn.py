@@ -97,7 +97,7 @@ def test_a_failing_primitive_is_logged_and_the_run_goes_on(caplog, monkeypatch):
     from viapoint.errors import PlanningError
     from viapoint.experiments.runs import build
 
-    run = build(RunConfig(seed=0, trials=3))
+    run = build(RunConfig(seed=0, trials=3), workers=1)
     planner = run.env.planner
     real_plan = planner.plan
     calls = {"n": 0}

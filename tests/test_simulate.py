@@ -66,3 +66,24 @@ def test_divergent_simulation_raises_simulation_error(arm, ten_via_run):
     plan, _ = ten_via_run
     with pytest.raises(SimulationError, match="warned|diverge"):
         viapoint.execute(arm, dataclasses.replace(plan, tau=plan.tau * 1e300))
+
+
+def test_vectorized_inverse_dynamics_equals_mj_inverse(arm, ten_via_run):
+    from viapoint.physics.simulate import inverse_dynamics, mj_inverse_dynamics
+
+    _, run = ten_via_run
+    np.testing.assert_allclose(run.tau_inverse, mj_inverse_dynamics(arm, run.q, run.qd), atol=1e-10, rtol=0)
+    np.testing.assert_array_equal(run.tau_inverse, inverse_dynamics(arm, run.q, run.qd))
+    assert np.abs(run.tau_inverse).max() > 0.1  # a real check: the torques are not small
+
+
+def test_batched_parallel_execution_equals_one_at_a_time_bit_for_bit(arm, letter_points):
+    sim = viapoint.Simulator(arm)
+    plans = [viapoint.plan(arm, letter_points[a:b], duration=d)
+             for a, b, d in ((0, 2, 0.3), (2, 7, 1.1), (0, 11, 2.6), (5, 7, 0.42))]
+    alone = [sim.execute(p) for p in plans]
+    for threads in (1, 2, 3):
+        batch = sim.execute_many(plans, threads=threads)
+        for a, b in zip(alone, batch):
+            for name in ("t", "q", "qd", "pen", "tau_applied", "tau_inverse"):
+                assert np.array_equal(getattr(a, name), getattr(b, name)), (threads, name)

@@ -128,7 +128,7 @@ def _cmd_learn(args) -> int:
     name = Path(config.teaching.source).stem if config.teaching.source.endswith((".csv", ".npy")) \
         else config.teaching.source.replace(":", "-")
     out = Path(args.out or f"runs/{name}-seed{config.seed}")
-    run = learn(config, out, resume=args.resume, progress=not args.quiet)
+    run = learn(config, out, resume=args.resume, progress=not args.quiet, workers=args.workers)
     summary = finish_run(run, out)
     print(json.dumps(summary["final"]))
     if summary["converged"]:
@@ -332,6 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--out", default=None, help="run folder (default runs/SOURCE-seedSEED)")
     learn.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     learn.add_argument("--quiet", action="store_true", help="no progress bar")
+    learn.add_argument("--workers", type=_positive(int), default=None,
+                       help="processes planning each trial's new primitives (default: one per core; "
+                            "results do not depend on it)")
     learn.set_defaults(func=_cmd_learn)
 
     config = _subparser(sub, "config", "print a full run configuration as TOML (the defaults, or a preset)")

@@ -38,7 +38,8 @@ from viapoint.io import atomic_write_bytes, atomic_write_text
 from viapoint.learning.agent import PaperAgent
 from viapoint.learning.learner import Learner
 from viapoint.learning.stages import converged
-from viapoint.learning.trial import TrialEnv, TrialRecord
+from viapoint.learning.store import default_store_dir
+from viapoint.learning.trial import TrialEnv, TrialRecord, default_workers
 from viapoint.physics.arm import Arm, load_arm
 
 log = logging.getLogger("viapoint.runs")
@@ -63,22 +64,25 @@ class Run:
     learner: Learner
 
 
-def build(config: RunConfig) -> Run:
-    """Arm, teaching trajectory, trial environment and learner of ``config``."""
-    arm = load_arm(config.model_path)
-    t = config.teaching
-    teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
-    env = TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s)
+def build(config: RunConfig, workers: int | None = None) -> Run:
+    """Arm, teaching trajectory, trial environment and learner of ``config``.
+
+    ``workers`` processes compute each trial's new primitives (default: one
+    per core); the on-disk primitive store is used unless switched off (see
+    :func:`viapoint.learning.store.default_store_dir`). Neither changes a result.
+    """
+    env = replay_env(config, workers)
     learner = Learner(env, PaperAgent(config.agent), config.stages, config.seed, config.window)
-    return Run(config, arm, teaching, env, learner)
+    return Run(config, env.arm, env.teaching, env, learner)
 
 
-def replay_env(config: RunConfig) -> TrialEnv:
-    """The trial environment of a run, to replay its records (no learner)."""
+def replay_env(config: RunConfig, workers: int | None = 1) -> TrialEnv:
+    """The trial environment of a run, e.g. to replay its records."""
     arm = load_arm(config.model_path)
     t = config.teaching
     teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
-    return TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s)
+    return TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s,
+                    workers=default_workers() if workers is None else workers, store=default_store_dir())
 
 
 # -- the lock ---------------------------------------------------------------------
@@ -203,13 +207,15 @@ def learn(
     resume: bool = False,
     progress: bool = True,
     stop_after: int | None = None,
+    workers: int | None = None,
 ) -> Run:
     """Run (or resume) the learning run of ``config`` in folder ``out``.
 
     ``resume`` continues a run from its checkpoint; the configuration must
     equal the stored one except for the trial budget, and the compiled model
     and the teaching samples must be unchanged. ``stop_after`` ends this call
-    after that many trials, leaving a resumable run.
+    after that many trials, leaving a resumable run. ``workers``: see
+    :func:`build` (the run's files do not depend on it).
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -217,7 +223,7 @@ def learn(
     out.mkdir(parents=True, exist_ok=True)
     with RunLock(out):
         remove_stale_temporaries(out)
-        run = build(config)
+        run = build(config, workers)
         trials_path = out / TRIALS
         has_checkpoint = (out / CHECKPOINT).is_file()
         if resume:
@@ -233,7 +239,10 @@ def learn(
             atomic_write_text(out / CONFIG, to_toml(config))
             atomic_write_bytes(trials_path, b"")
             _write_checkpoint(out, run)
-        _loop(run, out, progress, stop_after)
+        try:
+            _loop(run, out, progress, stop_after)
+        finally:
+            run.env.close()
     return run
 
 

@@ -9,9 +9,12 @@ interval (time-aligned), from the *simulated* pen. Between pen-down strokes
 the arm makes a pen-up transit, planned and executed like any movement but
 neither scored nor inked.
 
-The environment owns the cache of executed primitives. Planning and
+The environment owns the cache of executed primitives: in memory, and on
+disk shared across runs (:mod:`viapoint.learning.store`). Planning and
 simulation are deterministic, so a cached primitive equals a recomputed one
-bit for bit. Nothing here chooses points: that is the agent's job.
+bit for bit, and a trial's new primitives can be computed by worker
+processes without changing a bit. Nothing here chooses points: that is the
+agent's job.
 """
 
 from __future__ import annotations
@@ -19,6 +22,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import multiprocessing
+import os
+import weakref
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -27,7 +34,7 @@ from viapoint.analysis.movement import speed_minima
 from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput, PlanningError, SimulationError
 from viapoint.physics.arm import Arm
-from viapoint.physics.planner import Planner
+from viapoint.physics.planner import DEFAULT, Planner, PlannerSettings
 from viapoint.physics.simulate import Simulator
 
 log = logging.getLogger("viapoint.trial")
@@ -204,6 +211,11 @@ class Motion:
 
 
 # -- the environment ------------------------------------------------------------
+def default_workers() -> int:
+    """Processes that compute a trial's new primitives: one per core (at most 8)."""
+    return max(1, min(8, os.cpu_count() or 1))
+
+
 class TrialEnv:
     """Executes and scores trials on one teaching trajectory.
 
@@ -213,15 +225,33 @@ class TrialEnv:
         criterion: the planner's criterion ("ctc" by default).
         alpha: eq. (5)'s alpha [1/(m s)].
         tau_ref: reference duration [s] of the duration-normalized reward.
+        workers: processes that plan and execute a trial's new primitives
+            (1: in this process). The results do not depend on it.
+        store: folder of the on-disk primitive store shared across runs
+            (:func:`viapoint.learning.store.default_store_dir`), or None.
+        settings: the planner's settings.
     """
 
     def __init__(self, arm: Arm, teaching: Trajectory, criterion: str = "ctc", alpha: float = ALPHA,
-                 tau_ref: float = TAU_REF):
+                 tau_ref: float = TAU_REF, workers: int = 1, store: Path | None = None,
+                 settings: PlannerSettings = DEFAULT):
+        if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+            raise InvalidInput(f"workers must be a positive integer, got {workers!r}")
         self.arm, self.teaching = arm, teaching
         self.alpha, self.tau_ref = float(alpha), float(tau_ref)
-        self.planner = Planner(arm, criterion)
+        self.planner = Planner(arm, criterion, settings=settings)
         self.simulator = Simulator(arm)
         self.cache: dict[tuple[int, ...], Primitive] = {}
+        self.workers = int(workers)
+        self._pool = None
+        self.store = None
+        if store is not None:
+            from viapoint.learning.store import PrimitiveStore
+
+            context = {"teaching": teaching.fingerprint(), "model": arm.fingerprint(), "criterion": criterion,
+                       "planner": dataclasses.asdict(self.planner.settings), "max_iter": self.planner.max_iter,
+                       "jit": self.planner.jit}
+            self.store = PrimitiveStore(store, context)
 
     @property
     def K(self) -> int:
@@ -232,28 +262,94 @@ class TrialEnv:
         """(s, 2) first and last sample of each pen-down stroke."""
         return self.teaching.strokes
 
-    def primitive(self, indices: tuple[int, ...]) -> Primitive:
-        """Plan and execute the movement through ``indices`` (cached)."""
+    def _checked(self, indices) -> tuple[int, ...]:
         indices = tuple(int(k) for k in indices)
-        hit = self.cache.get(indices)
+        K = self.teaching.K
+        if len(indices) < 2 or any(b <= a for a, b in zip(indices, indices[1:])) or indices[0] < 0 or indices[-1] >= K:
+            raise InvalidInput(f"a primitive is increasing sample indices in [0, {K - 1}], got {list(indices)}")
+        return indices
+
+    def primitive(self, indices: tuple[int, ...]) -> Primitive:
+        """Plan and execute the movement through ``indices`` (cached in memory and in the store)."""
+        hit = self.cache.get(tuple(int(k) for k in indices))
         if hit is not None:
             return hit
+        indices = self._checked(indices)
+        prim = self._stored(indices)
+        if prim is None:
+            prim = self._add(self._compute(indices))
+        return prim
+
+    def prefetch(self, primitives) -> None:
+        """Compute the primitives of ``primitives`` that are not cached yet, on the workers."""
+        todo = []
+        for p in primitives:
+            key = tuple(int(k) for k in p)
+            if key not in self.cache and key not in todo:
+                key = self._checked(key)
+                if self._stored(key) is None:
+                    todo.append(key)
+        if self.workers > 1 and len(todo) > 1:
+            results = self._workers().map(_compute_in_worker, todo, chunksize=1)
+        else:
+            results = [self._compute(k) for k in todo]
+        for prim in results:
+            self._add(prim)
+
+    def _stored(self, indices: tuple[int, ...]) -> Primitive | None:
+        """The primitive from the disk store (now also in memory), or None."""
+        if self.store is None:
+            return None
+        entry = self.store.load(indices)
+        if entry is None:
+            return None
+        t, q, pen, integral, cost, failed = entry
+        prim = self.cache[indices] = Primitive(indices, t, q, pen, integral, cost, failed)
+        return prim
+
+    def _add(self, prim: Primitive) -> Primitive:
+        """Cache a newly computed primitive in memory and in the store."""
+        if prim.failed:
+            # One bad primitive must not end a long run: it is logged and scored as the pen resting at its start.
+            log.warning("primitive %s failed: %s", list(prim.indices), prim.failed)
+        self.cache[prim.indices] = prim
+        if self.store is not None:
+            self.store.save(prim.indices, prim.t, prim.q, prim.pen, prim.integral, prim.cost, prim.failed)
+        return prim
+
+    def _compute(self, indices: tuple[int, ...]) -> Primitive:
         T, idx = self.teaching, list(indices)
-        if len(idx) < 2 or any(b <= a for a, b in zip(idx, idx[1:])) or idx[0] < 0 or idx[-1] >= T.K:
-            raise InvalidInput(f"a primitive is increasing sample indices in [0, {T.K - 1}], got {list(indices)}")
         try:
             plan = self.planner.plan(T.pen[idx], times=T.t[idx] - T.t[idx[0]])
             run = self.simulator.execute(plan, inverse=False)
-            prim = Primitive(indices, run.t, run.q, run.pen, self._integral(idx[0], run.t, run.pen), plan.cost)
+            return Primitive(indices, run.t, run.q, run.pen, self._integral(idx[0], run.t, run.pen), plan.cost)
         except (PlanningError, SimulationError) as exc:
-            # One bad primitive must not end a long run: log it, score the pen as resting at its start.
-            log.warning("primitive %s failed: %s", list(indices), exc)
             t = np.arange(0.0, T.t[idx[-1]] - T.t[idx[0]] + 1e-12, self.arm.timestep)
             pen = np.repeat(T.pen[idx[:1]], len(t), axis=0)
             q = np.repeat(self.arm.inverse_kinematics(T.pen[idx[:1]]), len(t), axis=0)
-            prim = Primitive(indices, t, q, pen, self._integral(idx[0], t, pen), float("nan"), failed=str(exc))
-        self.cache[indices] = prim
-        return prim
+            return Primitive(indices, t, q, pen, self._integral(idx[0], t, pen), float("nan"), failed=str(exc))
+
+    def _workers(self):
+        if self._pool is None:
+            global _WORKER_ENV
+            methods = multiprocessing.get_all_start_methods()
+            if "fork" in methods:  # the workers inherit this environment, compiled NLPs included
+                _WORKER_ENV = self
+                pool = multiprocessing.get_context("fork").Pool(self.workers)
+                _WORKER_ENV = None
+            else:
+                args = (self.arm.path, self.arm.fingerprint(), self.teaching, self.planner.criterion, self.alpha,
+                        self.tau_ref, self.planner.settings)
+                pool = multiprocessing.get_context("spawn").Pool(self.workers, _init_worker, args)
+            self._pool = pool
+            self._finalizer = weakref.finalize(self, pool.terminate)
+        return self._pool
+
+    def close(self) -> None:
+        """Stop the worker processes (a later trial starts them again)."""
+        if self._pool is not None:
+            self._finalizer()
+            self._pool = None
 
     def _integral(self, k_start: int, t: np.ndarray, pen: np.ndarray) -> float:
         """Integral of ||p(t) - p~(t)|| dt over a primitive [m s] (trapezoid on the simulation grid)."""
@@ -308,6 +404,8 @@ class TrialEnv:
         if not primitives:
             raise InvalidInput("a trial needs at least one primitive")
         T, shaping = self.teaching, REWARDS[reward]
+        last = primitives[-1][-1]
+        self.prefetch(list(primitives) + [p for p in self.transits() if p[1] <= last])
         results = [self.primitive(p) for p in primitives]
         motion = self.path(primitives)
         t_all, err = self.errors(motion)
@@ -340,6 +438,25 @@ class TrialEnv:
     def replay(self, record: TrialRecord) -> Motion:
         """The executed motion of a recorded trial (re-planned and re-executed: deterministic)."""
         return self.path([tuple(p) for p in record.primitives])
+
+
+# -- worker processes -------------------------------------------------------------
+_WORKER_ENV: TrialEnv | None = None
+
+
+def _init_worker(path, fingerprint, teaching, criterion, alpha, tau_ref, settings) -> None:
+    """A spawned worker's environment (where processes cannot be forked)."""
+    global _WORKER_ENV
+    from viapoint.physics.arm import load_arm
+
+    arm = load_arm(path)
+    if arm.fingerprint() != fingerprint:
+        raise InvalidInput(f"{path} changed since the run started: the workers would simulate another arm")
+    _WORKER_ENV = TrialEnv(arm, teaching, criterion, alpha, tau_ref, settings=settings)
+
+
+def _compute_in_worker(indices: tuple[int, ...]) -> Primitive:
+    return _WORKER_ENV._compute(indices)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:

@@ -53,3 +53,38 @@ def compiled_library(solver) -> str:
                 raise PlanningError(f"compiling the NLP failed: {result.stderr[-500:]}", status="compile_failed")
             os.replace(built, library)  # atomic: a concurrent process sees all or nothing
     return str(library)
+
+
+# -- an index from a structure's description to its library -----------------------------------
+# Generating an NLP's C code only to hash it costs about 0.1 s per structure, every process.
+# The index maps a digest of everything the code is generated from (the caller's key) to the
+# library compiled from that code, so later processes load it without generating anything.
+def _index_path(key: str) -> Path:
+    return jit_cache_dir() / "index" / f"{key}.txt"
+
+
+def indexed_library(key: str) -> str | None:
+    """The library remembered under ``key`` by :func:`remember_library`, if it is still in the cache."""
+    try:
+        name = _index_path(key).read_text().strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if not (name.startswith("nlp_") and name.endswith(".so") and "/" not in name):
+        return None  # a damaged index entry: rebuild
+    for cache in (jit_cache_dir(), Path(tempfile.gettempdir()) / "viapoint-jit"):
+        if (cache / name).is_file():
+            return str(cache / name)
+    return None
+
+
+def remember_library(key: str, library: str) -> None:
+    """Remember that ``key`` describes the code compiled into ``library`` (best effort)."""
+    path = _index_path(key)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            f.write(Path(library).name)
+        os.replace(tmp, path)
+    except OSError:
+        pass  # a read-only cache: the next process generates the code again

@@ -22,10 +22,13 @@ Two parametrizations of the torque rate (``PlannerSettings.control``):
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 import math
 import shutil
 import time
 import warnings
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -35,7 +38,7 @@ from viapoint.interp import clamped_cubic
 from viapoint.physics.arm import Arm
 from viapoint.physics.dynamics import Dynamics
 from viapoint.physics.jerk import kinematic_plan
-from viapoint.physics.nlp_cache import compiled_library
+from viapoint.physics.nlp_cache import compiled_library, indexed_library, remember_library
 from viapoint.physics.plans import Plan, SolverInfo
 
 CRITERIA = ("ctc", "tc", "hand_jerk", "angle_jerk")
@@ -137,9 +140,32 @@ class _Problem:
                  jit: bool, max_iter: int):
         self.segments, self.n, self.free_times = segments, n, free_times
         self.linear = settings.control == "linear"
-        self.nx = nx = 8 if self.linear else 6
-        N = segments * n
-        self.N = N
+        self.nx = 8 if self.linear else 6
+        self.N = segments * n
+        opts = {
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "print_time": False,
+            "ipopt.tol": settings.tol,
+            "ipopt.constr_viol_tol": settings.tol,
+            "ipopt.max_iter": max_iter,
+        }
+        if not settings.mumps_scaling:
+            opts.update({"ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0})
+        if not jit:
+            self.solver = ca.nlpsol("ctc", "ipopt", self._nlp(dyn, settings), opts)
+            return
+        # About 2x faster per solve; the compiled code is cached on disk, and an index keyed by
+        # what the code is generated from lets later processes skip generating it.
+        key = _structure_key(dyn, segments, n, free_times, settings)
+        library = indexed_library(key)
+        if library is None:
+            library = compiled_library(ca.nlpsol("ctc", "ipopt", self._nlp(dyn, settings), opts))
+            remember_library(key, library)
+        self.solver = ca.nlpsol("ctc", "ipopt", library, opts)
+
+    def _nlp(self, dyn: Dynamics, settings: PlannerSettings) -> dict:
+        segments, n, N, nx, free_times = self.segments, self.n, self.N, self.nx, self.free_times
         x = ca.SX.sym("x", nx)
         u = ca.SX.sym("u", 2)
         h = ca.SX.sym("h")
@@ -184,21 +210,26 @@ class _Problem:
             cost = 0.5 * ca.sum2((ca.sum1(r0**2) + dt * ca.sum1(r0 * U) + dt**2 / 3 * ca.sum1(U**2)) * dt)
         else:
             cost = 0.5 * ca.sum2(ca.sum1(U**2) * dt)
-        nlp = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
-        opts = {
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "print_time": False,
-            "ipopt.tol": settings.tol,
-            "ipopt.constr_viol_tol": settings.tol,
-            "ipopt.max_iter": max_iter,
-        }
-        if not settings.mumps_scaling:
-            opts.update({"ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0})
-        if jit:  # about 2x faster per solve; the compiled code is cached on disk
-            self.solver = ca.nlpsol("ctc", "ipopt", compiled_library(ca.nlpsol("ctc", "ipopt", nlp, opts)), opts)
-        else:
-            self.solver = ca.nlpsol("ctc", "ipopt", nlp, opts)
+        return {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
+
+
+@functools.cache
+def _code_digest() -> str:
+    """Digest of the sources and library version the NLP code is generated from."""
+    h = hashlib.sha256(ca.__version__.encode())
+    for module in ("planner", "dynamics", "arm"):
+        h.update((Path(__file__).parent / f"{module}.py").read_bytes())
+    return h.hexdigest()
+
+
+def _structure_key(dyn: Dynamics, segments: int, n: int, free_times: bool, settings: PlannerSettings) -> str:
+    """Digest of everything an NLP structure's generated code depends on."""
+    arm = dyn.arm
+    h = hashlib.sha256(_code_digest().encode())
+    for a in (arm.lengths, arm.masses, arm.com, arm.inertia, arm.armature, arm.damping, arm.stiffness, arm.q_rest):
+        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    h.update(repr((dyn.viscoelastic, segments, n, free_times, settings.control, settings.substeps)).encode())
+    return h.hexdigest()[:32]
 
 
 class Planner:

@@ -1,0 +1,90 @@
+"""The on-disk primitive store and the worker processes: cached and parallel results equal computed ones."""
+
+import numpy as np
+import pytest
+
+from viapoint.experiments.config import RunConfig
+from viapoint.experiments.runs import learn
+from viapoint.learning.trial import TrialEnv
+
+PRIMITIVES = [(0, 9), (9, 20), (20, 31, 40), (40, 47, 55, 60, 66, 75)]
+
+
+def _env(arm, tmp_path, **kw):
+    from viapoint.data.letters import letter
+
+    return TrialEnv(arm, letter("a", arm), store=tmp_path / "store", **kw)
+
+
+def _same(a, b):
+    assert a.indices == b.indices and a.failed == b.failed
+    for name in ("t", "q", "pen"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert np.array_equal(a.integral, b.integral) and np.array_equal(a.cost, b.cost)
+
+
+def test_stored_primitives_equal_recomputed_ones_bit_for_bit(arm, tmp_path):
+    first = _env(arm, tmp_path)
+    computed = [first.primitive(p) for p in PRIMITIVES]
+    assert first.store.stats.misses == len(PRIMITIVES) and first.store.stats.writes == len(PRIMITIVES)
+    second = _env(arm, tmp_path)
+    for p, c in zip(PRIMITIVES, computed):
+        _same(second.primitive(p), c)
+    assert second.store.stats.hits == len(PRIMITIVES)
+    files = sorted((tmp_path / "store").rglob("*.npz"))
+    assert len(files) == len(PRIMITIVES)
+    with np.load(files[0], allow_pickle=False) as npz:  # plain arrays, no pickled objects
+        assert {"t", "q", "pen", "indices", "checksum"} <= set(npz.files)
+
+
+def test_damaged_entries_are_ignored_and_recomputed(arm, tmp_path):
+    first = _env(arm, tmp_path)
+    computed = [first.primitive(p) for p in PRIMITIVES]
+    files = sorted((tmp_path / "store").rglob("*.npz"))
+    files[0].write_bytes(files[0].read_bytes()[:100])  # torn
+    raw = bytearray(files[1].read_bytes())
+    raw[len(raw) // 2] ^= 0xFF  # one flipped byte inside the arrays
+    files[1].write_bytes(bytes(raw))
+    files[2].write_bytes(b"not a zip file")
+    second = _env(arm, tmp_path)
+    for p, c in zip(PRIMITIVES, computed):
+        _same(second.primitive(p), c)
+    assert second.store.stats.damaged == 3 and second.store.stats.hits == 1
+    third = _env(arm, tmp_path)  # the damaged entries were rewritten
+    [third.primitive(p) for p in PRIMITIVES]
+    assert third.store.stats.hits == len(PRIMITIVES)
+
+
+def test_another_context_does_not_share_entries(arm, tmp_path):
+    from viapoint.physics.planner import BASELINE
+
+    _env(arm, tmp_path).primitive(PRIMITIVES[0])
+    other = _env(arm, tmp_path, settings=BASELINE)
+    other.primitive(PRIMITIVES[0])
+    assert other.store.stats.hits == 0 and other.store.stats.misses == 1
+
+
+def test_workers_compute_the_same_primitives(arm, tmp_path):
+    serial = _env(arm, tmp_path / "a")
+    parallel = _env(arm, tmp_path / "b", workers=2)
+    parallel.prefetch(PRIMITIVES)
+    try:
+        for p in PRIMITIVES:
+            _same(parallel.primitive(p), serial.primitive(p))
+    finally:
+        parallel.close()
+
+
+@pytest.mark.parametrize("workers", [2, 3])
+def test_trials_do_not_depend_on_workers_or_the_store(tmp_path, monkeypatch, workers):
+    config = RunConfig(seed=4, trials=12)
+    learn(config, tmp_path / "serial", progress=False, workers=1)
+    monkeypatch.setenv("VIAPOINT_PRIMITIVE_CACHE", str(tmp_path / "cache"))
+    for name in ("cold", "warm"):  # the store empty, then full
+        run = learn(config, tmp_path / name, progress=False, workers=workers)
+        stats = run.env.store.stats
+        if name == "cold":
+            assert stats.hits == 0 and stats.writes > 0
+        else:
+            assert stats.hits > 100 and stats.misses == 0 and stats.writes == 0
+        assert (tmp_path / name / "trials.jsonl").read_bytes() == (tmp_path / "serial" / "trials.jsonl").read_bytes()

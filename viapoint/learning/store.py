@@ -1,0 +1,158 @@
+"""Executed primitives on disk, shared by every run of the same teaching trajectory, arm and criterion.
+
+A primitive's plan and simulated result are a deterministic function of its
+teaching-sample indices once the teaching samples, the compiled arm model,
+the criterion, the planner settings and the code are fixed. The store keeps
+each one in its own ``.npz`` file named by a SHA-256 over all of these plus
+the indices, so seeds of one letter and the points of a sweep reuse each
+other's plans. Entries are data (read with ``allow_pickle=False``), written
+atomically (a temporary file and a rename), and checked on reading: a
+damaged entry is ignored, recomputed and rewritten. Nothing is fsynced: an
+entry torn by a power cut fails its checksum and is recomputed.
+
+Each entry is about 13 kB per 0.3 s of movement (times, joint angles and pen
+on the 1 ms simulation grid, in float64 so that cached equals recomputed
+bit for bit).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import json
+import os
+import zipfile
+from pathlib import Path
+
+import casadi
+import mujoco
+import numpy as np
+
+from viapoint.io import atomic_write_bytes
+
+#: Format of an entry; a different one is never read.
+FORMAT = 1
+#: Sources whose code decides a primitive's numbers: a change to any of them starts a new store.
+_SOURCES = ("interp.py", "physics/arm.py", "physics/dynamics.py", "physics/planner.py", "physics/plans.py",
+            "physics/simulate.py", "learning/trial.py")
+_ARRAYS = ("indices", "t", "q", "pen", "integral", "cost", "failed")
+
+
+def default_store_dir() -> Path | None:
+    """Where runs keep their primitives: ``$VIAPOINT_PRIMITIVE_CACHE`` if it names a folder, None if it is
+    ``off``, else ``$VIAPOINT_CACHE/primitives`` (default ``~/.cache/viapoint/primitives``)."""
+    chosen = os.environ.get("VIAPOINT_PRIMITIVE_CACHE", "").strip()
+    if chosen.lower() in ("off", "0", "no", "false"):
+        return None
+    if chosen and chosen.lower() not in ("on", "1", "yes", "true"):
+        return Path(chosen)
+    root = os.environ.get("VIAPOINT_CACHE") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "viapoint"
+    return Path(root) / "primitives"
+
+
+def code_digest() -> str:
+    """SHA-256 of the sources in ``_SOURCES`` and of the casadi, MuJoCo and numpy versions."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256(f"{casadi.__version__} {mujoco.__version__} {np.__version__}".encode())
+    for name in _SOURCES:
+        h.update((root / name).read_bytes())
+    return h.hexdigest()
+
+
+@dataclasses.dataclass
+class StoreStats:
+    """Lookups of one store: ``hits`` read back, ``misses`` absent, ``damaged`` unreadable (recomputed)."""
+
+    hits: int = 0
+    misses: int = 0
+    damaged: int = 0
+    writes: int = 0
+
+    @property
+    def hit_rate(self) -> float:
+        lookups = self.hits + self.misses + self.damaged
+        return self.hits / lookups if lookups else float("nan")
+
+
+class PrimitiveStore:
+    """The on-disk primitives of one context (teaching trajectory, arm, criterion, planner settings).
+
+    Args:
+        root: the store's folder (see :func:`default_store_dir`).
+        context: JSON-able description of everything but the indices that a
+            primitive depends on; its digest names the context's subfolder.
+    """
+
+    def __init__(self, root: Path, context: dict):
+        self.context = {"format": FORMAT, "code": code_digest(), **context}
+        text = json.dumps(self.context, sort_keys=True)
+        self.digest = hashlib.sha256(text.encode()).hexdigest()
+        self.folder = Path(root) / self.digest[:24]
+        self.stats = StoreStats()
+
+    def _path(self, indices: tuple[int, ...]) -> Path:
+        key = hashlib.sha256(f"{self.digest} {list(indices)}".encode()).hexdigest()[:32]
+        return self.folder / f"{key}.npz"
+
+    def load(self, indices: tuple[int, ...]):
+        """The stored (t, q, pen, integral, cost, failed) of ``indices``, or None."""
+        path = self._path(indices)
+        try:
+            with np.load(path, allow_pickle=False) as npz:
+                arrays = {k: npz[k] for k in npz.files}
+        except FileNotFoundError:
+            self.stats.misses += 1
+            return None
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile):
+            self.stats.damaged += 1
+            return None
+        entry = _check(arrays, indices)
+        if entry is None:
+            self.stats.damaged += 1
+            return None
+        self.stats.hits += 1
+        return entry
+
+    def save(self, indices: tuple[int, ...], t, q, pen, integral: float, cost: float, failed: str | None) -> None:
+        """Write one entry atomically (best effort: a full or read-only disk only loses the cache)."""
+        arrays = {
+            "indices": np.asarray(indices, dtype=np.int64), "t": np.asarray(t, dtype=float),
+            "q": np.asarray(q, dtype=float), "pen": np.asarray(pen, dtype=float),
+            "integral": np.asarray(integral, dtype=float), "cost": np.asarray(cost, dtype=float),
+            "failed": np.asarray("" if failed is None else failed),
+        }
+        buf = io.BytesIO()
+        np.savez(buf, checksum=np.asarray(_checksum(arrays)), **arrays)
+        try:
+            atomic_write_bytes(self._path(indices), buf.getvalue(), durable=False)
+            self.stats.writes += 1
+        except OSError:
+            pass
+
+
+def _checksum(arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for name in _ARRAYS:
+        a = arrays[name]
+        h.update(f"{name} {a.dtype.str} {a.shape}".encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def _check(arrays: dict[str, np.ndarray], indices: tuple[int, ...]):
+    """The entry's values if it is whole and belongs to ``indices``, else None."""
+    if set(arrays) != set(_ARRAYS) | {"checksum"}:
+        return None
+    a = arrays
+    if a["checksum"].shape != () or a["checksum"].dtype.kind != "U" or str(a["checksum"]) != _checksum(a):
+        return None
+    if a["indices"].dtype != np.int64 or tuple(int(k) for k in a["indices"]) != tuple(indices):
+        return None
+    t, q, pen = a["t"], a["q"], a["pen"]
+    if not (t.ndim == 1 and q.shape == (len(t), 2) and pen.shape == (len(t), 2) and len(t) >= 2):
+        return None
+    if any(x.dtype != np.float64 for x in (t, q, pen, a["integral"], a["cost"])) or a["failed"].dtype.kind != "U":
+        return None
+    failed = str(a["failed"]) or None
+    return t, q, pen, float(a["integral"]), float(a["cost"]), failed
