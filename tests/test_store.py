@@ -18,9 +18,10 @@ def _env(arm, tmp_path, **kw):
 
 def _same(a, b):
     assert a.indices == b.indices and a.failed == b.failed
+    assert np.array_equal(a.cost, b.cost, equal_nan=True)
     for name in ("t", "q", "pen"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
-    assert np.array_equal(a.integral, b.integral) and np.array_equal(a.cost, b.cost)
+    assert np.array_equal(a.integral, b.integral)
 
 
 def test_stored_primitives_equal_recomputed_ones_bit_for_bit(arm, tmp_path):
@@ -34,7 +35,7 @@ def test_stored_primitives_equal_recomputed_ones_bit_for_bit(arm, tmp_path):
     files = sorted((tmp_path / "store").rglob("*.npz"))
     assert len(files) == len(PRIMITIVES)
     with np.load(files[0], allow_pickle=False) as npz:  # plain arrays, no pickled objects
-        assert {"t", "q", "pen", "indices", "checksum"} <= set(npz.files)
+        assert set(npz.files) == {"meta", "values"} and npz["values"].dtype == np.float64
 
 
 def test_damaged_entries_are_ignored_and_recomputed(arm, tmp_path):
@@ -53,6 +54,21 @@ def test_damaged_entries_are_ignored_and_recomputed(arm, tmp_path):
     third = _env(arm, tmp_path)  # the damaged entries were rewritten
     [third.primitive(p) for p in PRIMITIVES]
     assert third.store.stats.hits == len(PRIMITIVES)
+
+
+def test_a_failed_primitive_is_stored_with_its_message(arm, tmp_path, monkeypatch):
+    from viapoint.errors import PlanningError
+
+    env = _env(arm, tmp_path)
+
+    def fail(*args, **kw):
+        raise PlanningError("synthetic failure \u2013 not converged", status="Maximum_Iterations_Exceeded")
+
+    monkeypatch.setattr(env.planner, "plan", fail)
+    failed = env.primitive(PRIMITIVES[1])
+    assert failed.failed.startswith("synthetic failure")
+    again = _env(arm, tmp_path).primitive(PRIMITIVES[1])
+    _same(again, failed)
 
 
 def test_another_context_does_not_share_entries(arm, tmp_path):

@@ -156,7 +156,7 @@ def _cmd_render(args) -> int:
                                        write_video)
 
     size = parse_size(args.size)
-    writer = Writer(size=size, camera=args.camera)  # checks camera and size before any work
+    writer = Writer(size=size, camera=args.camera, antialias=args.antialias)  # checks camera and size before any work
     if args.out:
         check_video_path(Path(args.out))
     if args.strip and args.strip_frames < 1:
@@ -197,13 +197,18 @@ def _cmd_render(args) -> int:
     if args.strip:
         strip_path = write_png(keyframe_strip(writer, movements[-1], count=args.strip_frames), Path(args.strip))
         print(f"wrote {strip_path}")
-    frames = []
-    for mv in movements:
-        frames += writer.frames(mv, fps=args.fps, speed=args.speed, hold=hold)
-    write_video(frames, out, fps=args.fps)
+    count = [0]
+
+    def frames():  # rendered while ffmpeg encodes the previous ones
+        for mv in movements:
+            for image in writer.iter_frames(mv, fps=args.fps, speed=args.speed, hold=hold):
+                count[0] += 1
+                yield image
+
+    write_video(frames(), out, fps=args.fps)
     seconds = time.perf_counter() - start
-    print(f"wrote {out}: {len(frames)} frames {size[0]}x{size[1]} at {args.fps} fps "
-          f"({len(frames) / seconds:.1f} frames/s end to end)")
+    print(f"wrote {out}: {count[0]} frames {size[0]}x{size[1]} at {args.fps} fps "
+          f"({count[0] / seconds:.1f} frames/s end to end)")
     return 0
 
 
@@ -369,6 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--speed", type=_positive(float), default=1.0,
                         help="simulated seconds per video second (default 1)")
     render.add_argument("--out", default=None, help="video path, .mp4 (h264) or .gif (default renders/NAME.mp4)")
+    render.add_argument("--antialias", action="store_true",
+                        help="multisampled frames: smoother lines, about 1.6x slower")
     render.add_argument("--strip", default=None, metavar="PNG", help="also write a keyframe strip of the last movement")
     render.add_argument("--strip-frames", type=int, default=6, help="keyframes in the strip (default 6)")
     render.add_argument("--plan", action="store_true", help="render a planned movement instead of a run")

@@ -4,7 +4,8 @@ A run folder holds
 
 * ``config.toml``: the resolved configuration (every field);
 * ``trials.jsonl``: one :class:`~viapoint.learning.trial.TrialRecord` per line;
-* ``checkpoint.npz``: the learner's state after the last written trial,
+* ``checkpoint.npz``: the learner's state after a recent trial (at most
+  ``CHECKPOINT_INTERVAL_S`` of work old, and after the last trial of a run),
   arrays only (read with ``allow_pickle=False``) plus a JSON header with the
   fingerprints of the compiled arm model and of the teaching samples;
 * after a run: ``summary.json``, ``final.npz`` and the figures.
@@ -26,6 +27,7 @@ import io
 import json
 import logging
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -51,6 +53,10 @@ SUMMARY = "summary.json"
 LOCK = ".lock"
 #: Format of checkpoint.npz; a different one is refused rather than misread.
 CHECKPOINT_FORMAT = 1
+#: Wall time [s] between checkpoints. A checkpoint costs an fsync and a rename (measured 4-9 ms
+#: here, 1.2 s of a 131-trial run when written after every trial); trials written after the
+#: last one are rerun identically on resume.
+CHECKPOINT_INTERVAL_S = 1.0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -278,14 +284,18 @@ def _loop(run: Run, out: Path, progress: bool, stop_after: int | None) -> None:
 
         bar = tqdm(total=budget, initial=min(learner.trial, budget), unit="trial", dynamic_ncols=True)
     count = 0
+    last_checkpoint = time.monotonic()
     try:
         with (out / TRIALS).open("a") as f:
             while not learner.done(budget) and (stop_after is None or count < stop_after):
                 record = learner.step()
                 f.write(record.to_json() + "\n")
                 f.flush()
-                _write_checkpoint(out, run)
                 count += 1
+                ending = learner.done(budget) or (stop_after is not None and count >= stop_after)
+                if ending or time.monotonic() - last_checkpoint >= CHECKPOINT_INTERVAL_S:
+                    _write_checkpoint(out, run)
+                    last_checkpoint = time.monotonic()
                 if bar is not None:
                     bar.update(1)
                     bar.set_postfix(stage=record.stage, err=f"{record.mean_error_mm:.2f}mm", via=record.n_via,

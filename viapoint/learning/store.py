@@ -36,7 +36,6 @@ FORMAT = 1
 #: Sources whose code decides a primitive's numbers: a change to any of them starts a new store.
 _SOURCES = ("interp.py", "physics/arm.py", "physics/dynamics.py", "physics/planner.py", "physics/plans.py",
             "physics/simulate.py", "learning/trial.py")
-_ARRAYS = ("indices", "t", "q", "pen", "integral", "cost", "failed")
 
 
 def default_store_dir() -> Path | None:
@@ -116,14 +115,16 @@ class PrimitiveStore:
 
     def save(self, indices: tuple[int, ...], t, q, pen, integral: float, cost: float, failed: str | None) -> None:
         """Write one entry atomically (best effort: a full or read-only disk only loses the cache)."""
-        arrays = {
-            "indices": np.asarray(indices, dtype=np.int64), "t": np.asarray(t, dtype=float),
-            "q": np.asarray(q, dtype=float), "pen": np.asarray(pen, dtype=float),
-            "integral": np.asarray(integral, dtype=float), "cost": np.asarray(cost, dtype=float),
-            "failed": np.asarray("" if failed is None else failed),
-        }
+        t, q, pen = (np.asarray(a, dtype=float) for a in (t, q, pen))
+        values = np.concatenate([[integral, cost], t, q.ravel(), pen.ravel()])
+        message = np.frombuffer(failed.encode(), dtype=np.uint8) if failed else np.zeros(0, dtype=np.uint8)
+        head = np.asarray([FORMAT, len(t), len(message), *indices], dtype=np.int64)
+        meta = np.concatenate([head, _checksum(head, values, message)])
+        arrays = {"meta": meta, "values": values}
+        if failed:
+            arrays["failed"] = message
         buf = io.BytesIO()
-        np.savez(buf, checksum=np.asarray(_checksum(arrays)), **arrays)
+        np.savez(buf, **arrays)
         try:
             atomic_write_bytes(self._path(indices), buf.getvalue(), durable=False)
             self.stats.writes += 1
@@ -131,28 +132,42 @@ class PrimitiveStore:
             pass
 
 
-def _checksum(arrays: dict[str, np.ndarray]) -> str:
+def _checksum(head: np.ndarray, values: np.ndarray, message: np.ndarray) -> np.ndarray:
+    """SHA-256 of an entry's contents as four int64 words."""
     h = hashlib.sha256()
-    for name in _ARRAYS:
-        a = arrays[name]
-        h.update(f"{name} {a.dtype.str} {a.shape}".encode())
+    for a in (head, values, message):
+        h.update(f"{a.dtype.str} {a.shape}".encode())
         h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()
+    return np.frombuffer(h.digest(), dtype=np.int64)
 
 
 def _check(arrays: dict[str, np.ndarray], indices: tuple[int, ...]):
-    """The entry's values if it is whole and belongs to ``indices``, else None."""
-    if set(arrays) != set(_ARRAYS) | {"checksum"}:
+    """The entry's (t, q, pen, integral, cost, failed) if it is whole and belongs to ``indices``, else None.
+
+    An entry holds two arrays (each array costs a header parse on reading):
+    ``meta`` (int64: format, samples n, bytes of the failure message, the
+    indices, then the checksum in four words) and ``values`` (float64:
+    integral, cost, t (n), q (n, 2), pen (n, 2)); a failed primitive's
+    message is a third, ``failed`` (UTF-8 bytes).
+    """
+    meta, values = arrays.get("meta"), arrays.get("values")
+    if meta is None or values is None or meta.dtype != np.int64 or values.dtype != np.float64 or meta.ndim != 1:
         return None
-    a = arrays
-    if a["checksum"].shape != () or a["checksum"].dtype.kind != "U" or str(a["checksum"]) != _checksum(a):
+    if len(meta) != 3 + len(indices) + 4 or meta[0] != FORMAT or tuple(int(k) for k in meta[3:-4]) != tuple(indices):
         return None
-    if a["indices"].dtype != np.int64 or tuple(int(k) for k in a["indices"]) != tuple(indices):
+    n, length = int(meta[1]), int(meta[2])
+    message = arrays.get("failed", np.zeros(0, dtype=np.uint8))
+    if set(arrays) != ({"meta", "values", "failed"} if length else {"meta", "values"}):
         return None
-    t, q, pen = a["t"], a["q"], a["pen"]
-    if not (t.ndim == 1 and q.shape == (len(t), 2) and pen.shape == (len(t), 2) and len(t) >= 2):
+    if message.dtype != np.uint8 or message.shape != (length,) or n < 2 or values.shape != (2 + 5 * n,):
         return None
-    if any(x.dtype != np.float64 for x in (t, q, pen, a["integral"], a["cost"])) or a["failed"].dtype.kind != "U":
+    if not np.array_equal(meta[-4:], _checksum(meta[:-4], values, message)):
         return None
-    failed = str(a["failed"]) or None
-    return t, q, pen, float(a["integral"]), float(a["cost"]), failed
+    try:
+        failed = message.tobytes().decode() or None
+    except UnicodeDecodeError:
+        return None
+    t = values[2:2 + n]
+    q = values[2 + n:2 + 3 * n].reshape(n, 2)
+    pen = values[2 + 3 * n:].reshape(n, 2)
+    return t, q, pen, float(values[0]), float(values[1]), failed

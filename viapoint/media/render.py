@@ -31,7 +31,14 @@ VIA_RGBA = np.array([0.85, 0.1, 0.1, 1.0], dtype=np.float32)
 INK_Z = 0.0
 #: Opacity of the arm's geoms, so the ink under the forearm stays visible.
 ARM_ALPHA = 0.45
-MAX_INK_SEGMENTS = 400
+#: Most line geoms of the ink (thinned evenly): 200 segments of a 0.4 m letter are 2 mm each, about
+#: 6 pixels at 640x480, and cost a third of the 400 used before (each geom is two Python calls).
+MAX_INK_SEGMENTS = 200
+#: Multisamples of the antialiased frames (MuJoCo's default); without, llvmpipe renders a
+#: 640x480 frame in 28 ms instead of 46 ms (measured by scripts/bench.py).
+ANTIALIAS_SAMPLES = 4
+_EYE = np.eye(3).ravel()
+_ZERO = np.zeros(3)
 #: Smallest frame side [pixels] worth rendering.
 MIN_SIZE = 16
 #: Most frames one video may hold (about 11 minutes at 30 frames/s, 9 GB of 640x480 frames).
@@ -81,11 +88,14 @@ class Writer:
     """Renders frames of :class:`Movement`s with one offscreen renderer.
 
     The writer draws on its own copy of the arm's model (it makes the arm
-    translucent), so the arm it was given is left as it was.
+    translucent), so the arm it was given is left as it was. ``antialias``
+    renders with ``ANTIALIAS_SAMPLES`` multisamples (smoother lines, 1.6x
+    slower in software rendering).
     Raises InvalidInput for an unknown camera or a size over the offscreen buffer.
     """
 
-    def __init__(self, arm: Arm | None = None, size: tuple[int, int] = (640, 480), camera: str = "top"):
+    def __init__(self, arm: Arm | None = None, size: tuple[int, int] = (640, 480), camera: str = "top",
+                 antialias: bool = False):
         import copy
 
         arm = arm if arm is not None else scene_arm()
@@ -104,6 +114,7 @@ class Writer:
         self.data = mujoco.MjData(model)
         arm_geoms = [i for i in range(model.ngeom) if model.geom_bodyid[i] != 0]
         model.geom_rgba[arm_geoms, 3] = ARM_ALPHA
+        model.vis.quality.offsamples = ANTIALIAS_SAMPLES if antialias else 0
         self.renderer = mujoco.Renderer(model, height=h, width=w, max_geom=model.ngeom + 2 * MAX_INK_SEGMENTS + 200)
         self._z = None
 
@@ -118,7 +129,7 @@ class Writer:
             if scene.ngeom >= scene.maxgeom:
                 return
             g = scene.geoms[scene.ngeom]
-            mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba)
+            mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, _ZERO, _ZERO, _EYE, rgba)
             mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, a, b)
             scene.ngeom += 1
 
@@ -129,7 +140,7 @@ class Writer:
                 return
             g = scene.geoms[scene.ngeom]
             mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius),
-                                np.array([p[0], p[1], self._z]), np.eye(3).ravel(), rgba)
+                                np.array([p[0], p[1], self._z]), _EYE, rgba)
             scene.ngeom += 1
 
     def frame(self, movement: Movement, t: float) -> np.ndarray:
@@ -166,15 +177,25 @@ class Writer:
 
         ``hold`` seconds of video show the finished movement at the end.
         """
+        return list(self.iter_frames(movement, fps, speed, hold))
+
+    def iter_frames(self, movement: Movement, fps: float = 30.0, speed: float = 1.0, hold: float = 0.5):
+        """The frames of :meth:`frames`, one at a time (to encode while rendering)."""
         if not (hold >= 0):
             raise InvalidInput(f"hold must be non-negative, got {hold}")
         duration = float(movement.t[-1] - movement.t[0])
         check_frame_count([duration], fps, speed, hold)
         n = int(np.floor(duration / speed * fps + 1e-9)) + 1
         times = movement.t[0] + np.arange(n) * speed / fps
-        out = [self.frame(movement, t) for t in times]
-        out += [out[-1]] * int(round(hold * fps))
-        return out
+        return self._iter(movement, times, int(round(hold * fps)))
+
+    def _iter(self, movement: Movement, times: np.ndarray, held: int):
+        image = None
+        for t in times:
+            image = self.frame(movement, t)
+            yield image
+        for _ in range(held):
+            yield image
 
 
 def check_frame_count(durations: list[float], fps: float, speed: float, hold: float) -> int:
@@ -241,8 +262,13 @@ def check_video_path(path: Path) -> Path:
     return check_writable(path)
 
 
-def write_video(frames: list[np.ndarray], path: Path, fps: float = 30.0) -> Path:
-    """Encode ``frames`` as h264 mp4 (or GIF by suffix) through mediapy, atomically."""
+def write_video(frames, path: Path, fps: float = 30.0) -> Path:
+    """Encode ``frames`` (any iterable of equal (h, w, 3) uint8 images) as h264 mp4, or GIF by suffix, atomically.
+
+    Frames are piped to ffmpeg as they come, so a generator of frames is
+    rendered while the previous ones are encoded (ffmpeg runs in its own
+    process).
+    """
     import mediapy
 
     path = check_video_path(path)
@@ -251,11 +277,18 @@ def write_video(frames: list[np.ndarray], path: Path, fps: float = 30.0) -> Path
         import imageio_ffmpeg
 
         mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    frames = iter(frames)
+    first = next(frames, None)
+    if first is None:
+        raise InvalidInput(f"no frames to write to {path}")
     partial = path.with_name(f".{path.stem}.partial{path.suffix}")
     try:
-        mediapy.write_video(partial, frames, fps=fps, codec=codec)
+        with mediapy.VideoWriter(partial, shape=first.shape[:2], fps=fps, codec=codec) as video:
+            video.add_image(first)
+            for image in frames:
+                video.add_image(image)
         os.replace(partial, path)
-    except (RuntimeError, OSError) as exc:
+    except (RuntimeError, OSError, BrokenPipeError) as exc:
         raise RenderError(f"encoding {path} failed: {exc}") from None
     finally:
         if partial.exists():
