@@ -1,73 +1,362 @@
-"""Benchmarks, measured side by side in one run: medians and ratios.
+"""Benchmarks, measured side by side in one run: medians and ratios against a named baseline.
 
-Usage: python scripts/bench.py [--repeats 15] [--json renders/bench.json] [--seeds 0]
+Usage: python scripts/bench.py [--repeats 15] [--seeds 0] [--json renders/bench.json]
+                               [--fresh] [--hit-rate] [--tasks 12]
 
-Sections: planning times (jit and not), simulation speed, each criterion
-through the same via-points, the learner against Wada & Kawato extraction,
-a whole default learn run, and rendering frames per second.
+"baseline" is the configuration before the speed work, kept by name: the
+planner's ``BASELINE`` settings (100 intervals per movement, piecewise-
+constant torque rate, tolerance 1e-10, MUMPS scaling), ``mj_inverse`` in a
+Python loop, one process, no primitive store, multisampled frames encoded
+after rendering. "default" is today's configuration. Candidates are timed
+alternately in one process (the machine is shared), and each lever is
+printed as kept or dropped with its number.
+
+Sections: planning, grid accuracy on random tasks, planner levers on a learn
+run's primitives, execution, whole learn runs, each criterion through the
+same via-points, the learner against Wada & Kawato extraction, rendering;
+``--fresh`` adds a first run on an empty NLP cache (compilation included),
+``--hit-rate`` the primitive store's hit rate over seeds 0-4.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-import viapoint
-from viapoint.io import atomic_write_text
-from viapoint.physics.planner import Planner
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's viapoint, whatever is installed
+import viapoint  # noqa: E402
+from viapoint.io import atomic_write_text  # noqa: E402
+from viapoint.physics.planner import BASELINE, DEFAULT, Planner  # noqa: E402
+from viapoint.physics.tasks import random_task  # noqa: E402
+
+LEVERS: list[tuple[str, str, str]] = []  # (lever, kept or dropped, measured number)
 
 
-def median_ms(fn, repeats: int) -> float:
-    fn()  # builds (and compiles) the problem structure outside the timing
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
+def lever(name: str, kept: bool, number: str) -> None:
+    LEVERS.append((name, "kept" if kept else "dropped", number))
+
+
+def race(fns: dict, repeats: int) -> dict[str, float]:
+    """Median seconds of each callable, called alternately ``repeats`` times after one warm-up call each."""
+    for fn in fns.values():
         fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * statistics.median(times)
+    times = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - start)
+    return {name: statistics.median(v) for name, v in times.items()}
 
 
-def bench_planning(arm, repeats: int) -> dict:
+def letter_points(arm):
     th = np.linspace(0, 2 * np.pi, 11)
-    pts = arm.home_pen + np.c_[0.06 * np.cos(th) + np.linspace(-0.05, 0.05, 11), 0.035 * np.sin(2 * th)]
+    return arm.home_pen + np.c_[0.06 * np.cos(th) + np.linspace(-0.05, 0.05, 11), 0.035 * np.sin(2 * th)]
+
+
+# -- planning ---------------------------------------------------------------------------
+def bench_planning(arm, repeats: int) -> dict:
+    pts = letter_points(arm)
+    stroke = arm.home_pen + np.array([[-0.02, 0.0], [0.02, 0.01]])
     cases = {
-        "point-to-point": (pts[[0, 5]], 0.5),
-        "5 via-points": (pts[:7], 1.5),
-        "10 via-points": (pts, 2.6),
+        "point-to-point 0.3 s": (stroke, 0.3, False),
+        "point-to-point 0.5 s": (pts[[0, 5]], 0.5, False),
+        "5 via-points, fixed times": (pts[:7], 1.5, False),
+        "10 via-points, fixed times": (pts, 2.6, False),
+        "10 via-points, free times": (pts, 2.6, True),
     }
+    planners = {"baseline": Planner(arm, settings=BASELINE), "default": Planner(arm),
+                "default, no jit": Planner(arm, jit=False)}
     rows = {}
-    for jit in (True, False):
-        planner = Planner(arm, jit=jit)
-        for name, (p, T) in cases.items():
-            rows[f"{name}, fixed times, {'jit' if jit else 'no jit'}"] = median_ms(
-                lambda: planner.plan(p, duration=T), repeats
-            )
-            if name != "point-to-point" and jit:
-                rows[f"{name}, free times, jit"] = median_ms(
-                    lambda: planner.plan(p, duration=T, free_times=True), max(3, repeats // 3)
-                )
+    for case, (p, T, free) in cases.items():
+        fns = {name: (lambda pl=pl: pl.plan(p, duration=T, free_times=free)) for name, pl in planners.items()}
+        ms = race(fns, repeats if not free else max(3, repeats // 3))
+        for name in planners:
+            rows[f"{case}: {name} [ms]"] = 1e3 * ms[name]
+        rows[f"{case}: baseline / default"] = ms["baseline"] / ms["default"]
+        rows[f"{case}: no jit / jit"] = ms["default, no jit"] / ms["default"]
+        rows[f"{case}: default intervals"] = len(planners["default"].plan(p, duration=T, free_times=free).t) - 1
+    lever("jit (compiled NLP, -O1)", True,
+          f"{rows['10 via-points, fixed times: no jit / jit']:.1f}x on 10 via-points, "
+          f"{rows['point-to-point 0.3 s: no jit / jit']:.1f}x on a 0.3 s stroke")
     return rows
 
 
-def bench_simulation(arm, repeats: int) -> dict:
-    th = np.linspace(0, 2 * np.pi, 11)
-    pts = arm.home_pen + np.c_[0.06 * np.cos(th) + np.linspace(-0.05, 0.05, 11), 0.035 * np.sin(2 * th)]
-    plan = viapoint.plan(arm, pts, duration=2.6)
-    fast = median_ms(lambda: viapoint.execute(arm, plan, inverse=False), repeats)
-    full = median_ms(lambda: viapoint.execute(arm, plan, inverse=True), repeats)
-    return {
-        "2.6 s execution [ms]": fast,
-        "2.6 s execution with mj_inverse [ms]": full,
-        "simulated s per wall s": 2.6 / (fast / 1e3),
-        "simulated s per wall s, with mj_inverse": 2.6 / (full / 1e3),
+def bench_accuracy(arm, tasks: int) -> dict:
+    """Worst cost difference to a 4x finer grid and worst execution deviation on random tasks."""
+    rows = {}
+    for name, settings in (("baseline", BASELINE), ("default", DEFAULT)):
+        coarse, fine = Planner(arm, settings=settings, jit=False), Planner(arm, settings=settings.finer(4), jit=False)
+        rng = np.random.default_rng(2024)
+        cost, dev, sizes = [], [], []
+        for _ in range(tasks):
+            points, times = random_task(arm, rng)
+            plan, ref = coarse.plan(points, times=times), fine.plan(points, times=times)
+            cost.append(abs(plan.cost - ref.cost) / ref.cost)
+            dev.append(viapoint.compare(plan, viapoint.execute(arm, plan, inverse=False)).pen_max_mm)
+            sizes.append(len(plan.t) - 1)
+        rows[f"{name}: worst cost difference to a 4x finer grid [%]"] = 100 * max(cost)
+        rows[f"{name}: worst execution deviation from the plan [mm]"] = max(dev)
+        rows[f"{name}: median intervals"] = statistics.median(sizes)
+    ok = rows["default: worst cost difference to a 4x finer grid [%]"] < 1 and \
+        rows["default: worst execution deviation from the plan [mm]"] < 0.05
+    lever("grid of <= 50 ms intervals, >= 8 per segment, piecewise-linear torque rate", ok,
+          f"cost within {rows['default: worst cost difference to a 4x finer grid [%]']:.3f}% of 4x finer "
+          f"(baseline {rows['baseline: worst cost difference to a 4x finer grid [%]']:.2f}%), execution within "
+          f"{rows['default: worst execution deviation from the plan [mm]']:.4f} mm "
+          f"(baseline {rows['baseline: worst execution deviation from the plan [mm]']:.4f} mm) on {tasks} random tasks")
+    return rows
+
+
+def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repeats: int) -> dict:
+    """Planner options against the default, on primitives a learn run planned (2 passes, alternating)."""
+    variants = {
+        "default": DEFAULT,
+        "tol 1e-10": dataclasses.replace(DEFAULT, tol=1e-10),
+        "MUMPS scaling on": dataclasses.replace(DEFAULT, mumps_scaling=True),
+        "2 RK4 substeps": dataclasses.replace(DEFAULT, substeps=2),
+        "baseline": BASELINE,
     }
+    planners = {name: Planner(arm, settings=s) for name, s in variants.items()}
+    tasks = [(teaching.pen[list(k)], teaching.t[list(k)] - teaching.t[k[0]]) for k in primitives]
+    for pl in planners.values():
+        for p, t in tasks:
+            pl.plan(p, times=t)  # compiles outside the timing
+    wall = {n: [] for n in planners}
+    iters = {n: [] for n in planners}
+    plans = {n: [] for n in planners}
+    for _ in range(2):
+        for p, t in tasks:
+            for name, pl in planners.items():
+                start = time.perf_counter()
+                plan = pl.plan(p, times=t)
+                wall[name].append(time.perf_counter() - start)
+                iters[name].append(plan.solver.iterations)
+                plans[name].append(plan)
+    rows = {"primitives": len(tasks)}
+    for name in planners:
+        rows[f"{name}: median plan [ms]"] = 1e3 * statistics.median(wall[name])
+        rows[f"{name}: total [s]"] = sum(wall[name]) / 2
+        rows[f"{name}: mean iterations"] = float(np.mean(iters[name]))
+        rows[f"{name}: total / default"] = sum(wall[name]) / sum(wall["default"])
+    tight = plans["tol 1e-10"]
+    rows["tol 1e-6 vs 1e-10: largest relative cost difference"] = max(
+        abs(a.cost - b.cost) / b.cost for a, b in zip(plans["default"], tight))
+    rows["tol 1e-6 vs 1e-10: largest pen difference [m]"] = max(
+        float(np.abs(a.pen - b.pen).max()) for a, b in zip(plans["default"], tight))
+    lever("tolerance 1e-6 instead of 1e-10", True,
+          f"{rows['tol 1e-10: total / default']:.2f}x, {rows['tol 1e-10: mean iterations']:.2f} -> "
+          f"{rows['default: mean iterations']:.2f} iterations; cost moves by at most "
+          f"{rows['tol 1e-6 vs 1e-10: largest relative cost difference']:.1e}, pen by "
+          f"{rows['tol 1e-6 vs 1e-10: largest pen difference [m]']:.1e} m")
+    lever("MUMPS scaling off", rows["MUMPS scaling on: total / default"] > 1.0,
+          f"scaling on is {rows['MUMPS scaling on: total / default']:.2f}x the time")
+    lever("2 RK4 substeps per interval", rows["2 RK4 substeps: total / default"] < 1.0,
+          f"{rows['2 RK4 substeps: total / default']:.2f}x the time (and 3x the compile time); "
+          "not needed for accuracy at 50 ms intervals")
+    lever("planner settings together (on a learn run's primitives)", True,
+          f"baseline takes {rows['baseline: total / default']:.2f}x the time")
+    rows.update(bench_warm_start(planners["default"], teaching, primitives))
+    return rows
 
 
+def bench_warm_start(planner, teaching, primitives) -> dict:
+    """Iterations saved by starting a point-to-point stroke from its neighbour's solution (same grid)."""
+    T = teaching
+    pairs = []
+    known = set(primitives)
+    for k in primitives:
+        if len(k) == 2 and (k[0], k[1] - 1) in known and k[1] - 1 > k[0]:
+            pairs.append(((k[0], k[1] - 1), k))
+    cold_it, warm_it, cold_s, warm_s, diff = [], [], [], [], []
+    for near, k in pairs[:60]:
+        pts, times = T.pen[list(k)], T.t[list(k)] - T.t[k[0]]
+        seg = np.diff(times)
+        n = planner.segment_intervals(seg, False)
+        near_seg = np.diff(T.t[list(near)])
+        if planner.segment_intervals(near_seg, False) != n:
+            continue
+        q_near = planner.arm.inverse_kinematics(T.pen[list(near)])
+        _, w = planner._solve(T.pen[list(near)], q_near, near_seg, n, free=False)
+        q_pts = planner.arm.inverse_kinematics(pts)
+        cold, _ = planner._solve(pts, q_pts, seg, n, free=False)
+        warm, _ = planner._solve(pts, q_pts, seg, n, free=False, warm=w)
+        cold_it.append(cold.solver.iterations)
+        warm_it.append(warm.solver.iterations)
+        cold_s.append(cold.solver.seconds)
+        warm_s.append(warm.solver.seconds)
+        diff.append(abs(cold.cost - warm.cost) / cold.cost)
+    if not cold_it:
+        return {}
+    rows = {"warm start: strokes": len(cold_it), "warm start: cold mean iterations": float(np.mean(cold_it)),
+            "warm start: warm mean iterations": float(np.mean(warm_it)),
+            "warm start: cold median solve [ms]": 1e3 * statistics.median(cold_s),
+            "warm start: warm median solve [ms]": 1e3 * statistics.median(warm_s),
+            "warm start: largest relative cost difference": max(diff)}
+    lever("warm start from the neighbouring stroke's solution", False,
+          f"{rows['warm start: cold mean iterations']:.2f} -> {rows['warm start: warm mean iterations']:.2f} "
+          f"iterations, {rows['warm start: cold median solve [ms]']:.2f} -> "
+          f"{rows['warm start: warm median solve [ms]']:.2f} ms; results would depend on what was cached first, "
+          "so cached would no longer equal recomputed bit for bit")
+    return rows
+
+
+# -- execution ---------------------------------------------------------------------------
+def bench_simulation(arm, repeats: int) -> dict:
+    import mujoco
+
+    from viapoint.physics.simulate import mj_inverse_dynamics
+
+    plan = viapoint.plan(arm, letter_points(arm), duration=2.6)
+    sim = viapoint.Simulator(arm)
+    quiet = viapoint.load_arm(arm.path)
+    quiet.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+    quiet_sim = viapoint.Simulator(quiet)
+
+    def baseline():
+        run = sim.execute(plan, inverse=False)
+        mj_inverse_dynamics(arm, run.q, run.qd)
+
+    batch = [plan] * 8
+    s = race({
+        "baseline (mj_inverse loop)": baseline,
+        "vectorized inverse": lambda: sim.execute(plan),
+        "no inverse": lambda: sim.execute(plan, inverse=False),
+        "no inverse, sensors disabled": lambda: quiet_sim.execute(plan, inverse=False),
+        "8 movements, 1 thread": lambda: sim.execute_many(batch, threads=1),
+        "8 movements, 2 threads": lambda: sim.execute_many(batch, threads=2),
+    }, repeats)
+    rows = {}
+    for name, sec in s.items():
+        per = sec / 8 if name.startswith("8 movements") else sec
+        rows[f"{name}: per 2.6 s movement [ms]"] = 1e3 * per
+        rows[f"{name}: simulated s per wall s"] = 2.6 / per
+    lever("inverse dynamics vectorized (numpy) instead of a Python loop of mj_inverse", True,
+          f"{rows['baseline (mj_inverse loop): simulated s per wall s']:.0f}x -> "
+          f"{rows['vectorized inverse: simulated s per wall s']:.0f}x real time with the check")
+    lever("sensors disabled", False, f"{rows['no inverse: per 2.6 s movement [ms]']:.2f} -> "
+          f"{rows['no inverse, sensors disabled: per 2.6 s movement [ms]']:.2f} ms")
+    lever("parallel rollouts, one MjData per thread (Simulator.execute_many)", True,
+          f"{rows['8 movements, 1 thread: simulated s per wall s']:.0f}x -> "
+          f"{rows['8 movements, 2 threads: simulated s per wall s']:.0f}x real time with the check")
+    return rows
+
+
+# -- whole runs -----------------------------------------------------------------------------
+def _in_process_run(seed: int, settings, workers: int, store):
+    """The default learn run's trials without its files: (wall s, records-like tuples, env)."""
+    from viapoint.data.sources import teaching_trajectory
+    from viapoint.learning.agent import PaperAgent
+    from viapoint.learning.learner import Learner
+    from viapoint.learning.trial import TrialEnv
+
+    config = viapoint.RunConfig(seed=seed)
+    start = time.perf_counter()
+    arm = viapoint.load_arm()
+    t = config.teaching
+    teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
+    env = TrialEnv(arm, teaching, config.criterion, config.reward.alpha, config.reward.tau_ref_s,
+                   workers=workers, store=store, settings=settings)
+    learner = Learner(env, PaperAgent(config.agent), config.stages, config.seed, config.window)
+    records = []
+    while not learner.done(config.trials):
+        records.append(learner.step())
+    env.close()
+    return time.perf_counter() - start, records, env
+
+
+def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
+    from viapoint.experiments.runs import learn, read_trials
+    from viapoint.learning.trial import default_workers
+
+    rows = {}
+    primitives, all_records = [], []
+    workers = default_workers()
+    for seed in seeds:
+        with tempfile.TemporaryDirectory() as tmp:
+            store = Path(tmp) / "store"
+            wall_b, rec_b, _ = _in_process_run(seed, BASELINE, 1, None)
+            wall_1, rec_1, env = _in_process_run(seed, DEFAULT, 1, None)
+            wall_w, rec_w, _ = _in_process_run(seed, DEFAULT, workers, store)  # fills the store
+            wall_s, rec_s, _ = _in_process_run(seed, DEFAULT, workers, store)  # every primitive from the store
+            assert [r.to_json() for r in rec_1] == [r.to_json() for r in rec_w] == [r.to_json() for r in rec_s]
+            saved = os.environ.get("VIAPOINT_PRIMITIVE_CACHE")
+            os.environ["VIAPOINT_PRIMITIVE_CACHE"] = "off"
+            start = time.perf_counter()
+            learn(viapoint.RunConfig(seed=seed), Path(tmp) / "run", progress=False)
+            wall_learn = time.perf_counter() - start
+            os.environ["VIAPOINT_PRIMITIVE_CACHE"] = str(store)
+            start = time.perf_counter()
+            learn(viapoint.RunConfig(seed=seed), Path(tmp) / "warm", progress=False)
+            wall_warm = time.perf_counter() - start
+            if saved is None:
+                del os.environ["VIAPOINT_PRIMITIVE_CACHE"]
+            else:
+                os.environ["VIAPOINT_PRIMITIVE_CACHE"] = saved
+            assert (Path(tmp) / "run" / "trials.jsonl").read_bytes() == (Path(tmp) / "warm" / "trials.jsonl").read_bytes()
+            all_records.append(read_trials(Path(tmp) / "run"))
+        primitives = primitives or list(env.cache)
+        rows[f"seed {seed}: baseline trials / final error [mm]"] = f"{len(rec_b)} / {rec_b[-1].mean_error_mm:.4f}"
+        rows[f"seed {seed}: default trials / final error [mm]"] = f"{len(rec_1)} / {rec_1[-1].mean_error_mm:.4f}"
+        rows[f"seed {seed}: primitives planned"] = len(env.cache)
+        rows[f"seed {seed}: baseline, 1 process [s]"] = wall_b
+        rows[f"seed {seed}: default, 1 process [s]"] = wall_1
+        rows[f"seed {seed}: default, {workers} workers [s]"] = wall_w
+        rows[f"seed {seed}: default, {workers} workers, warm primitive store [s]"] = wall_s
+        rows[f"seed {seed}: `learn` (files, checkpoints), warm NLP cache [s]"] = wall_learn
+        rows[f"seed {seed}: `learn`, warm NLP cache and primitive store [s]"] = wall_warm
+        rows[f"seed {seed}: baseline / default (1 process)"] = wall_b / wall_1
+        rows[f"seed {seed}: 1 process / {workers} workers"] = wall_1 / wall_w
+    s0 = seeds[0]
+    lever(f"planning the primitives of a trial on {workers} worker processes", workers > 1,
+          f"{rows[f'seed {s0}: 1 process / {workers} workers']:.2f}x on a whole run (bit-identical trials)")
+    lever("primitive store on disk", True,
+          f"a rerun of seed {s0} takes {rows[f'seed {s0}: default, {workers} workers, warm primitive store [s]']:.2f} s "
+          f"instead of {rows[f'seed {s0}: default, {workers} workers [s]']:.2f} s")
+    return rows, primitives, all_records
+
+
+def bench_fresh() -> dict:
+    """The first default run on a machine: an empty NLP cache, compilation included (a subprocess)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "VIAPOINT_CACHE": str(Path(tmp) / "cache"), "VIAPOINT_PRIMITIVE_CACHE": "off",
+               "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "viapoint.cli", "learn", "--out", str(Path(tmp) / "run"), "--quiet"],
+                       env=env, check=True, capture_output=True)
+        wall = time.perf_counter() - start
+        libraries = len(list((Path(tmp) / "cache" / "jit").glob("nlp_*.so")))
+    return {"first default run, empty NLP cache [s]": wall, "NLP structures compiled": libraries}
+
+
+def bench_hit_rate(seeds=(0, 1, 2, 3, 4)) -> dict:
+    """Hits of the primitive store over consecutive default runs of seeds 0-4, starting empty."""
+    rows = {}
+    hits = lookups = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in seeds:
+            wall, records, env = _in_process_run(seed, DEFAULT, 1, Path(tmp))
+            st = env.store.stats
+            n = st.hits + st.misses + st.damaged
+            hits, lookups = hits + st.hits, lookups + n
+            rows[f"seed {seed}: hits / lookups"] = f"{st.hits} / {n} ({st.hits / n:.1%})"
+            rows[f"seed {seed}: trials / final error [mm] / wall [s]"] = (
+                f"{len(records)} / {records[-1].mean_error_mm:.4f} / {wall:.1f}")
+    rows["seeds 0-4: hit rate"] = hits / lookups
+    return rows
+
+
+# -- criteria, learner against extraction -----------------------------------------------------
 def bench_criteria(arm, teaching, indices, repeats: int) -> dict:
     """Each criterion through the same via-points: plan time and executed error."""
     from viapoint.physics.planner import CRITERIA
@@ -76,7 +365,7 @@ def bench_criteria(arm, teaching, indices, repeats: int) -> dict:
     for criterion in CRITERIA:
         planner = Planner(arm, criterion)
         pts, times = teaching.pen[indices], teaching.t[indices]
-        ms = median_ms(lambda: planner.plan(pts, times=times), repeats)
+        ms = 1e3 * race({"plan": lambda: planner.plan(pts, times=times)}, repeats)["plan"]
         run = viapoint.execute(arm, planner.plan(pts, times=times), inverse=False)
         err = np.linalg.norm(run.pen_at(teaching.t) - teaching.pen, axis=1)
         rows[f"{criterion}: plan [ms]"] = ms
@@ -84,29 +373,20 @@ def bench_criteria(arm, teaching, indices, repeats: int) -> dict:
     return rows
 
 
-def bench_learning(arm, teaching, seeds: list[int]) -> tuple[dict, list[int]]:
-    """The learner against the extraction baseline on the default letter."""
-    import tempfile
-
-    from viapoint.experiments.runs import learn, read_trials
+def bench_learning(arm, teaching, records_per_seed) -> tuple[dict, list[int]]:
+    """The learner (the whole runs above) against the extraction baseline on the default letter."""
     from viapoint.learning.trial import TrialEnv
 
     start = time.perf_counter()
     ex = viapoint.extract(TrialEnv(arm, teaching), max_via=12)
-    ex_wall = time.perf_counter() - start
     rows = {
         "extraction: interior via-points for 4 mm": ex.via_needed(4.0),
         "extraction: interior via-points for 2 mm": ex.via_needed(2.0),
         "extraction: plans executed": len(ex.counts),
-        "extraction: wall [s]": ex_wall,
+        "extraction: wall [s]": time.perf_counter() - start,
     }
-    walls, trials, via4, via2, final = [], [], [], [], []
-    for seed in seeds:
-        with tempfile.TemporaryDirectory() as tmp:
-            start = time.perf_counter()
-            learn(viapoint.RunConfig(seed=seed), Path(tmp), progress=False)
-            walls.append(time.perf_counter() - start)
-            records = read_trials(Path(tmp))
+    trials, via4, via2, final = [], [], [], []
+    for records in records_per_seed:
         one = [r for r in records if r.n_primitives == 1 and r.reached_end]
         trials.append(len(records))
         final.append(records[-1].n_via - 1)  # the learner chooses the end point too
@@ -114,13 +394,11 @@ def bench_learning(arm, teaching, seeds: list[int]) -> tuple[dict, list[int]]:
             good = [r.n_via - 1 for r in one if r.mean_error_mm <= target]
             out.append(min(good) if good else None)
     rows.update({
-        "learner: seeds": len(seeds),
+        "learner: seeds": len(records_per_seed),
         "learner: final interior via-points (median)": statistics.median(final),
         "learner: fewest interior via-points of a one-movement trial <= 4 mm (median)": _median(via4),
         "learner: fewest interior via-points of a one-movement trial <= 2 mm (median)": _median(via2),
         "learner: trials to one movement (median)": statistics.median(trials),
-        "learner: whole default run wall [s] (median)": statistics.median(walls),
-        "learner: whole default run wall [s] (max)": max(walls),
     })
     return rows, ex.indices
 
@@ -130,28 +408,41 @@ def _median(values):
     return statistics.median(values) if values else float("nan")
 
 
+# -- rendering ----------------------------------------------------------------------------------
 def bench_render(arm, teaching, indices) -> dict:
-    """Frames per second at 640x480, offscreen EGL, mp4 encoding included."""
-    import tempfile
-
+    """Frames per second at 640x480, offscreen EGL, h264 encoding included."""
     from viapoint.media.render import Movement, Writer, write_video
 
     plan = viapoint.plan(arm, teaching.pen[indices], times=teaching.t[indices])
     run = viapoint.execute(arm, plan, inverse=False)
     movement = Movement(run.t, run.q, run.pen, teaching.pen, teaching.pen[indices], caption="bench")
-    writer = Writer(size=(640, 480))
-    writer.frame(movement, 0.0)  # the first frame pays for EGL start-up
-    start = time.perf_counter()
-    frames = writer.frames(movement, fps=30, hold=0.0)
-    rendered = time.perf_counter()
+    writers = {True: Writer(size=(640, 480), antialias=True), False: Writer(size=(640, 480))}
+    for w in writers.values():
+        w.frame(movement, 0.0)  # the first frame pays for EGL start-up
+    frames = len(writers[False].frames(movement, fps=30, hold=0.0))
     with tempfile.TemporaryDirectory() as tmp:
-        write_video(frames, Path(tmp) / "bench.mp4", fps=30)
-    done = time.perf_counter()
-    return {
-        "frames": len(frames),
-        "render only [frames/s]": len(frames) / (rendered - start),
-        "end to end with h264 encoding [frames/s]": len(frames) / (done - start),
-    }
+        path = Path(tmp) / "bench.mp4"
+        s = race({
+            "baseline (multisampled, render then encode)": lambda: write_video(
+                writers[True].frames(movement, fps=30, hold=0.0), path, fps=30),
+            "multisampled, encoded while rendering": lambda: write_video(
+                writers[True].iter_frames(movement, fps=30, hold=0.0), path, fps=30),
+            "no multisampling, render then encode": lambda: write_video(
+                writers[False].frames(movement, fps=30, hold=0.0), path, fps=30),
+            "default (no multisampling, encoded while rendering)": lambda: write_video(
+                writers[False].iter_frames(movement, fps=30, hold=0.0), path, fps=30),
+            "default, render only": lambda: writers[False].frames(movement, fps=30, hold=0.0),
+        }, 3)
+    rows = {"frames": frames}
+    rows.update({f"{name} [frames/s]": frames / sec for name, sec in s.items()})
+    fps = {name: frames / sec for name, sec in s.items()}
+    lever("video encoded while rendering", True,
+          f"{fps['no multisampling, render then encode']:.1f} -> "
+          f"{fps['default (no multisampling, encoded while rendering)']:.1f} frames/s end to end")
+    lever("no multisampling (--antialias brings it back)", True,
+          f"{fps['multisampled, encoded while rendering']:.1f} -> "
+          f"{fps['default (no multisampling, encoded while rendering)']:.1f} frames/s end to end")
+    return rows
 
 
 def main() -> None:
@@ -159,23 +450,41 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--json", default="renders/bench.json")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
+    parser.add_argument("--tasks", type=int, default=12, help="random tasks of the accuracy check (default 12)")
+    parser.add_argument("--fresh", action="store_true", help="also time a first run on an empty NLP cache")
+    parser.add_argument("--hit-rate", action="store_true", help="also measure the store's hit rate over seeds 0-4")
     args = parser.parse_args()
     arm = viapoint.load_arm()
     teaching = viapoint.letter("a", arm)
-    results = {"planning median [ms]": bench_planning(arm, args.repeats)}
-    plan_rows = results["planning median [ms]"]
-    results["jit speed-up (no jit / jit)"] = {
-        name: plan_rows[f"{name}, fixed times, no jit"] / plan_rows[f"{name}, fixed times, jit"]
-        for name in ("point-to-point", "5 via-points", "10 via-points")
-    }
+    results = {"planning median": bench_planning(arm, args.repeats)}
+    results["grid accuracy on random tasks"] = bench_accuracy(arm, args.tasks)
     results["simulation"] = bench_simulation(arm, args.repeats)
-    results["learner against extraction"], indices = bench_learning(arm, teaching, args.seeds)
+    results["whole default learn runs"], primitives, records = bench_runs(args.seeds)
+    rng = np.random.default_rng(0)
+    sample = [primitives[i] for i in sorted(rng.choice(len(primitives), min(150, len(primitives)), replace=False))]
+    results["planner levers on a learn run's primitives"] = bench_planner_levers(arm, teaching, sample, args.repeats)
+    if args.fresh:
+        results["first run on a fresh machine"] = bench_fresh()
+    if args.hit_rate:
+        results["primitive store over seeds 0-4"] = bench_hit_rate()
+    results["learner against extraction"], indices = bench_learning(arm, teaching, records)
     results["criteria through the extraction's 12 via-points"] = bench_criteria(arm, teaching, indices, args.repeats)
     results["rendering 640x480"] = bench_render(arm, teaching, indices)
+    lever("fatrop (structure-exploiting interior point, via nlpsol with stage-ordered variables)", False,
+          "development measurement: 0.8 ms vs 1.9 ms for IPOPT on a point-to-point stroke, 1.1x on 10 via-points, "
+          "but no convergence (1000 iterations) on point-to-point strokes of 16 or more intervals; no free times")
+    lever("SQP with qrqp for point-to-point strokes", False,
+          "development measurement: 0.85 ms vs 1.75 ms, but fails on 0.02 s strokes (absolute tolerances), slower "
+          "from 5 segments on, and needs a second compiled library per structure")
     for section, rows in results.items():
         print(f"\n{section}")
         for name, value in rows.items():
-            print(f"  {name:72s} {value:10.2f}")
+            shown = f"{value:10.3f}" if isinstance(value, float) else f"{value!s:>10}"
+            print(f"  {name:80s} {shown}")
+    print("\nlevers")
+    for name, verdict, number in LEVERS:
+        print(f"  [{verdict:7s}] {name}: {number}")
+    results["levers"] = [{"lever": n, "verdict": v, "measured": m} for n, v, m in LEVERS]
     atomic_write_text(Path(args.json), json.dumps(results, indent=2))
     print(f"\nwrote {args.json}")
 

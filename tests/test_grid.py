@@ -1,9 +1,7 @@
 """The planner's grid against a 4x finer one, and its plans against their MuJoCo execution.
 
-Random tasks: 0-10 via-points over 0.3-4 s, written like handwriting (a
-random walk at a mean pen speed of 0.05-0.25 m/s inside the 130 x 80 mm
-writing area, each segment timed in proportion to its length, at least
-20 ms, on the millisecond grid).
+Random tasks (:func:`viapoint.physics.tasks.random_task`): 0-10 via-points
+over 0.3-4 s, written like handwriting.
 """
 
 import numpy as np
@@ -11,27 +9,11 @@ import pytest
 
 import viapoint
 from viapoint.physics.planner import DEFAULT, Planner
+from viapoint.physics.tasks import random_task
 
 #: Largest relative cost difference to the 4x finer grid, and largest pen deviation of the execution [mm].
 COST_TOLERANCE = 0.01
 EXECUTION_TOLERANCE_MM = 0.05
-
-
-def random_task(arm, rng):
-    """(points (m, 2) [m], pass times (m,) [s]) of one random handwriting-like movement."""
-    m = int(rng.integers(0, 11))
-    duration = float(rng.uniform(0.3, 4.0))
-    speed = float(rng.uniform(0.05, 0.25))
-    lengths = speed * duration * rng.dirichlet(np.full(m + 1, 2.0))
-    lo, hi = arm.home_pen - [0.065, 0.04], arm.home_pen + [0.065, 0.04]
-    points = [arm.home_pen + rng.uniform(-0.02, 0.02, 2)]
-    for length in lengths:
-        angle = rng.uniform(0, 2 * np.pi)
-        points.append(np.clip(points[-1] + length * np.array([np.cos(angle), np.sin(angle)]), lo, hi))
-    points = np.array(points)
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1) + 1e-3
-    gaps = 0.02 + (duration - 0.02 * (m + 1)) * seg / seg.sum()
-    return points, np.round(np.r_[0.0, np.cumsum(gaps)], 3)
 
 
 @pytest.fixture(scope="module")
@@ -40,10 +22,10 @@ def planners(arm):
     return Planner(arm, jit=False), Planner(arm, jit=False, settings=DEFAULT.finer(4))
 
 
-def _check(arm, planners, points, times):
+def _check(arm, planners, points, times, free_times=False):
     coarse, fine = planners
-    plan = coarse.plan(points, times=times)
-    reference = fine.plan(points, times=times)
+    plan = coarse.plan(points, times=times, free_times=free_times)
+    reference = fine.plan(points, times=times, free_times=free_times)
     assert len(reference.t) - 1 == 4 * (len(plan.t) - 1)
     assert abs(plan.cost - reference.cost) / reference.cost < COST_TOLERANCE
     run = viapoint.execute(arm, plan, inverse=False)
@@ -68,3 +50,10 @@ def test_point_to_point_is_accurate_at_every_grid_size(arm, planners, duration):
     length = min(0.15 * duration, 0.12)
     points = arm.home_pen + np.array([-0.5, 0.5])[:, None] * length * direction
     _check(arm, planners, points, np.array([0.0, duration]))
+
+
+def test_free_pass_times_are_accurate_on_the_grid(arm, planners, letter_points):
+    rng = np.random.default_rng(5)
+    for points, times in [(letter_points, np.linspace(0, 2.6, 11)), random_task(arm, rng, via=(3, 6))]:
+        plan = _check(arm, planners, points, times, free_times=True)
+        assert "kept fixed" not in plan.solver.status  # the free search itself was checked

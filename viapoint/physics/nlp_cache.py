@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 from viapoint.errors import PlanningError
@@ -88,3 +89,86 @@ def remember_library(key: str, library: str) -> None:
         os.replace(tmp, path)
     except OSError:
         pass  # a read-only cache: the next process generates the code again
+
+
+# -- compiling in the background ---------------------------------------------------------------
+#: A lock on a structure being compiled older than this [s] was left by a killed process.
+STALE_LOCK_S = 600.0
+#: Lowest scheduling priority for background compiles: they use what the run leaves idle.
+COMPILE_NICENESS = 19
+
+
+class Compilation:
+    """``solver``'s NLP compiled by :func:`compiled_library` in a forked, low-priority child process.
+
+    The child generates the code, compiles it into the cache and records it
+    in the index under ``key``; it finishes even if this process ends first.
+    One child per ``key`` at a time across processes (a lock file in the index).
+    """
+
+    def __init__(self, solver, key: str):
+        self.solver, self.key = solver, key
+        self._pid, self._owner = None, os.getpid()
+        self._lock = _index_path(key).with_suffix(".lock")
+        self.failed = False
+
+    def start(self) -> None:
+        """Fork the compiling child unless the library is indexed or another process compiles it."""
+        if self._pid is not None or indexed_library(self.key) is not None:
+            return
+        try:
+            self._lock.parent.mkdir(parents=True, exist_ok=True)
+            if time.time() - self._lock.stat().st_mtime > STALE_LOCK_S:
+                self._lock.unlink(missing_ok=True)
+        except FileNotFoundError:
+            pass
+        except OSError:
+            self.failed = True  # no writable cache: stay on the virtual machine
+            return
+        try:
+            fd = os.open(self._lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            return  # another process compiles it; library() sees the result
+        except OSError:
+            self.failed = True
+            return
+        os.close(fd)
+        pid = os.fork()
+        if pid == 0:  # the child: nothing of the parent's Python state is used beyond this call
+            code = 1
+            try:
+                os.nice(COMPILE_NICENESS)
+                remember_library(self.key, compiled_library(self.solver))
+                code = 0
+            finally:
+                try:
+                    self._lock.unlink()
+                finally:
+                    os._exit(code)
+        self._pid = pid
+
+    def running(self) -> bool:
+        """Whether this process's compiling child is still running."""
+        if self._pid is None or os.getpid() != self._owner:
+            return False
+        pid, status = os.waitpid(self._pid, os.WNOHANG)
+        if pid == 0:
+            return True
+        self.failed = self.failed or status != 0
+        self._pid = None
+        return False
+
+    def library(self) -> str | None:
+        """The compiled library's path, once it is in the index."""
+        self.running()
+        return indexed_library(self.key)
+
+    def wait(self) -> str | None:
+        """Block until the library exists or no process compiles it any more; the library, if any."""
+        if self._pid is not None and os.getpid() == self._owner:
+            _, status = os.waitpid(self._pid, 0)
+            self.failed = self.failed or status != 0
+            self._pid = None
+        while self._lock.exists() and indexed_library(self.key) is None:
+            time.sleep(0.05)
+        return indexed_library(self.key)

@@ -38,7 +38,7 @@ from viapoint.interp import clamped_cubic
 from viapoint.physics.arm import Arm
 from viapoint.physics.dynamics import Dynamics
 from viapoint.physics.jerk import kinematic_plan
-from viapoint.physics.nlp_cache import compiled_library, indexed_library, remember_library
+from viapoint.physics.nlp_cache import Compilation, indexed_library
 from viapoint.physics.plans import Plan, SolverInfo
 
 CRITERIA = ("ctc", "tc", "hand_jerk", "angle_jerk")
@@ -51,6 +51,10 @@ MIN_INTERVALS = 8
 #: With free times a segment keeps at least this fraction of an equal share.
 MIN_SEGMENT_FRACTION = 0.2
 CONTROLS = ("linear", "constant")
+#: With free times the grid is sized for segments this many times longer than the longest given
+#: one (sized for the longest possible segment, 10 via-points over 2.6 s took 480 intervals and 4.5x
+#: the time; tests/test_grid.py checks the accuracy of free-time plans).
+FREE_GROWTH = 2.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -152,17 +156,39 @@ class _Problem:
         }
         if not settings.mumps_scaling:
             opts.update({"ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0})
+        self._opts, self._key, self._compilation = opts, None, None
         if not jit:
             self.solver = ca.nlpsol("ctc", "ipopt", self._nlp(dyn, settings), opts)
             return
-        # About 2x faster per solve; the compiled code is cached on disk, and an index keyed by
-        # what the code is generated from lets later processes skip generating it.
-        key = _structure_key(dyn, segments, n, free_times, settings)
-        library = indexed_library(key)
+        # Compiled, about 2x faster per solve. The code is cached on disk, and an index keyed by
+        # what it is generated from lets later processes load it without generating it. A new
+        # structure is solved by casadi's virtual machine (bit for bit the same results) while
+        # it compiles in the background.
+        self._key = _structure_key(dyn, segments, n, free_times, settings)
+        library = indexed_library(self._key)
+        if library is not None:
+            self.solver = ca.nlpsol("ctc", "ipopt", library, opts)
+            return
+        self.solver = ca.nlpsol("ctc", "ipopt", self._nlp(dyn, settings), opts)
+        self._compilation = Compilation(self.solver, self._key)
+        self.solves = 0
+        _QUEUE.append(self)
+
+    def swap_in(self) -> bool:
+        """Use the compiled library once it exists; True while it is still pending."""
+        if self._compilation is None:
+            return False
+        library = self._compilation.library()
         if library is None:
-            library = compiled_library(ca.nlpsol("ctc", "ipopt", self._nlp(dyn, settings), opts))
-            remember_library(key, library)
-        self.solver = ca.nlpsol("ctc", "ipopt", library, opts)
+            if self._compilation.failed:
+                warnings.warn(f"compiling an NLP failed; planning without jit for {self.segments} segments",
+                              stacklevel=3)
+                self._compilation = None
+                return False
+            return True
+        self.solver = ca.nlpsol("ctc", "ipopt", library, self._opts)
+        self._compilation = None
+        return False
 
     def _nlp(self, dyn: Dynamics, settings: PlannerSettings) -> dict:
         segments, n, N, nx, free_times = self.segments, self.n, self.N, self.nx, self.free_times
@@ -211,6 +237,39 @@ class _Problem:
         else:
             cost = 0.5 * ca.sum2(ca.sum1(U**2) * dt)
         return {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
+
+
+#: Structures of this process waiting for their compiled library, oldest first.
+_QUEUE: list[_Problem] = []
+
+
+#: Solves of a new structure before it is compiled: structures a run needs only once or twice
+#: (half of the 13-18 of a default run) cost less on the virtual machine than their compile.
+COMPILE_AFTER = 3
+
+
+def _advance_compilations() -> None:
+    """Swap in finished libraries; keep one compiling child running per process."""
+    _QUEUE[:] = [p for p in _QUEUE if p.swap_in()]
+    if any(p._compilation.running() for p in _QUEUE):
+        return
+    for p in sorted(_QUEUE, key=lambda p: -p.solves):  # the most used first
+        if p.solves >= COMPILE_AFTER and p._compilation._pid is None:
+            p._compilation.start()
+            if p._compilation.running():
+                return
+
+
+def finish_compiling() -> None:
+    """Compile every structure this process built and use the libraries (benchmarks call it)."""
+    for p in _QUEUE:
+        p.solves = max(p.solves, COMPILE_AFTER)
+    while _QUEUE:
+        _advance_compilations()
+        for p in _QUEUE:
+            if p._compilation is not None:
+                p._compilation.wait()
+        _advance_compilations()
 
 
 @functools.cache
@@ -287,14 +346,15 @@ class Planner:
     def segment_intervals(self, seg_T: np.ndarray, free_times: bool) -> int:
         """Intervals per segment for segments of ``seg_T`` seconds.
 
-        With free times a segment may grow to the whole duration less the
-        other segments' minimum shares, so the grid is sized for that.
+        With free times a segment may grow (up to the whole duration less the
+        other segments' minimum shares); the grid is sized for segments of
+        up to ``FREE_GROWTH`` times the longest given one.
         """
         segments = len(seg_T)
         longest = float(np.max(seg_T))
         if free_times and segments > 1:
             total = float(np.sum(seg_T))
-            longest = total - (segments - 1) * MIN_SEGMENT_FRACTION * total / segments
+            longest = min(FREE_GROWTH * longest, total - (segments - 1) * MIN_SEGMENT_FRACTION * total / segments)
         return self.settings.segment_intervals(segments, longest)
 
     def problem(self, segments: int, n: int, free_times: bool) -> _Problem:
@@ -379,6 +439,10 @@ class Planner:
         """Solve one structure; returns the plan and the solver's variables (to warm-start from)."""
         segments = len(points) - 1
         prob = self.problem(segments, n, free)
+        if _QUEUE:
+            if prob._compilation is not None:
+                prob.solves += 1
+            _advance_compilations()
         N, nx = prob.N, prob.nx
         if warm is not None:
             w0 = [warm[: nx * (N + 1) + 2 * N]]
