@@ -36,7 +36,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's viapoint, whatever is installed
 import viapoint  # noqa: E402
 from viapoint.io import atomic_write_text  # noqa: E402
-from viapoint.physics.planner import BASELINE, DEFAULT, Planner  # noqa: E402
+from viapoint.physics.planner import BASELINE, DEFAULT, Planner, finish_compiling  # noqa: E402
 from viapoint.physics.tasks import random_task  # noqa: E402
 
 LEVERS: list[tuple[str, str, str]] = []  # (lever, kept or dropped, measured number)
@@ -77,6 +77,10 @@ def bench_planning(arm, repeats: int) -> dict:
     }
     planners = {"baseline": Planner(arm, settings=BASELINE), "default": Planner(arm),
                 "default, no jit": Planner(arm, jit=False)}
+    for p, T, free in cases.values():
+        for pl in planners.values():
+            pl.plan(p, duration=T, free_times=free)
+    finish_compiling()  # time compiled NLPs, as a warm cache has them
     rows = {}
     for case, (p, T, free) in cases.items():
         fns = {name: (lambda pl=pl: pl.plan(p, duration=T, free_times=free)) for name, pl in planners.items()}
@@ -124,6 +128,7 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
         "default": DEFAULT,
         "tol 1e-10": dataclasses.replace(DEFAULT, tol=1e-10),
         "MUMPS scaling on": dataclasses.replace(DEFAULT, mumps_scaling=True),
+        "least-squares multipliers": dataclasses.replace(DEFAULT, multiplier_estimate=True),
         "2 RK4 substeps": dataclasses.replace(DEFAULT, substeps=2),
         "baseline": BASELINE,
     }
@@ -131,7 +136,8 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
     tasks = [(teaching.pen[list(k)], teaching.t[list(k)] - teaching.t[k[0]]) for k in primitives]
     for pl in planners.values():
         for p, t in tasks:
-            pl.plan(p, times=t)  # compiles outside the timing
+            pl.plan(p, times=t)
+    finish_compiling()  # compiles outside the timing
     wall = {n: [] for n in planners}
     iters = {n: [] for n in planners}
     plans = {n: [] for n in planners}
@@ -161,6 +167,10 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
           f"{rows['tol 1e-6 vs 1e-10: largest pen difference [m]']:.1e} m")
     lever("MUMPS scaling off", rows["MUMPS scaling on: total / default"] > 1.0,
           f"scaling on is {rows['MUMPS scaling on: total / default']:.2f}x the time")
+    lever("zero initial multipliers instead of IPOPT's least-squares estimate",
+          rows["least-squares multipliers: total / default"] > 1.0,
+          f"the estimate takes {rows['least-squares multipliers: total / default']:.2f}x the time, "
+          f"{rows['least-squares multipliers: mean iterations']:.2f} vs {rows['default: mean iterations']:.2f} iterations")
     lever("2 RK4 substeps per interval", rows["2 RK4 substeps: total / default"] < 1.0,
           f"{rows['2 RK4 substeps: total / default']:.2f}x the time (and 3x the compile time); "
           "not needed for accuracy at 50 ms intervals")
@@ -282,6 +292,10 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
     rows = {}
     primitives, all_records = [], []
     workers = default_workers()
+    for seed in seeds:  # warm the NLP cache: every structure these runs need is compiled first
+        _in_process_run(seed, BASELINE, 1, None)
+        _in_process_run(seed, DEFAULT, 1, None)
+    finish_compiling()
     for seed in seeds:
         with tempfile.TemporaryDirectory() as tmp:
             store = Path(tmp) / "store"
@@ -365,6 +379,8 @@ def bench_criteria(arm, teaching, indices, repeats: int) -> dict:
     for criterion in CRITERIA:
         planner = Planner(arm, criterion)
         pts, times = teaching.pen[indices], teaching.t[indices]
+        planner.plan(pts, times=times)
+        finish_compiling()
         ms = 1e3 * race({"plan": lambda: planner.plan(pts, times=times)}, repeats)["plan"]
         run = viapoint.execute(arm, planner.plan(pts, times=times), inverse=False)
         err = np.linalg.norm(run.pen_at(teaching.t) - teaching.pen, axis=1)

@@ -77,6 +77,10 @@ class PlannerSettings:
             1e-8 (relative) and the pen by 5e-9 m, and saves 20% of the iterations.
         mumps_scaling: let MUMPS scale and permute the KKT matrix (IPOPT's
             default). Off, small KKT systems factorize faster.
+        multiplier_estimate: start from IPOPT's least-squares estimate of the
+            constraint multipliers (its default). Off, they start at zero, which
+            saves a linear solve per plan: 7-14% of a solve, the same iterations
+            and costs to 1e-15 (measured by scripts/bench.py).
         refine: multiply every segment's interval count (1; 4 gives the
             4x finer reference grid of the accuracy checks).
     """
@@ -88,6 +92,7 @@ class PlannerSettings:
     substeps: int = 1
     tol: float = 1e-6
     mumps_scaling: bool = False
+    multiplier_estimate: bool = False
     refine: int = 1
 
     def __post_init__(self):
@@ -130,9 +135,11 @@ def _size_at_least(n: int) -> int:
 #: Today's default before the speed work: 100 intervals per movement, piecewise-constant
 #: torque rate, tolerance 1e-10, IPOPT's MUMPS scaling; kept to measure against.
 BASELINE = PlannerSettings(control="constant", interval_s=None, intervals=DEFAULT_INTERVALS,
-                           min_intervals=MIN_INTERVALS, substeps=1, tol=1e-10, mumps_scaling=True)
+                           min_intervals=MIN_INTERVALS, substeps=1, tol=1e-10, mumps_scaling=True,
+                           multiplier_estimate=True)
 #: The default: piecewise-linear torque rate, intervals of at most 50 ms and at least 8 per
-#: segment, one RK4 step per interval, tolerance 1e-6, no MUMPS scaling (measured by
+#: segment, one RK4 step per interval, tolerance 1e-6, no MUMPS scaling, zero initial
+#: multipliers (measured by
 #: scripts/bench.py against BASELINE; accuracy checked by tests/test_grid.py).
 DEFAULT = PlannerSettings()
 
@@ -156,6 +163,8 @@ class _Problem:
         }
         if not settings.mumps_scaling:
             opts.update({"ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0})
+        if not settings.multiplier_estimate:
+            opts["ipopt.constr_mult_init_max"] = 0.0
         self._opts, self._key, self._compilation = opts, None, None
         if not jit:
             self.solver = ca.nlpsol("ctc", "ipopt", self._nlp(dyn, settings), opts)
