@@ -46,15 +46,22 @@ def lever(name: str, kept: bool, number: str) -> None:
     LEVERS.append((name, "kept" if kept else "dropped", number))
 
 
+def rotations(names: list[str], rounds: int):
+    """The order of each round: every candidate goes first equally often (the first pays for cold caches)."""
+    for r in range(rounds):
+        k = r % len(names)
+        yield names[k:] + names[:k]
+
+
 def race(fns: dict, repeats: int) -> dict[str, float]:
     """Median seconds of each callable, called alternately ``repeats`` times after one warm-up call each."""
     for fn in fns.values():
         fn()
     times = {name: [] for name in fns}
-    for _ in range(repeats):
-        for name, fn in fns.items():
+    for order in rotations(list(fns), repeats):
+        for name in order:
             start = time.perf_counter()
-            fn()
+            fns[name]()
             times[name].append(time.perf_counter() - start)
     return {name: statistics.median(v) for name, v in times.items()}
 
@@ -122,10 +129,17 @@ def bench_accuracy(arm, tasks: int) -> dict:
     return rows
 
 
-def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repeats: int) -> dict:
-    """Planner options against the default, on primitives a learn run planned (2 passes, alternating)."""
+def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repeats: int,
+                         every: list[tuple[int, ...]] | None = None) -> dict:
+    """Planner options against the default, on primitives a learn run planned (4 passes, alternating).
+
+    Solver seconds are summed (plan() wall time adds the same Python work to
+    every variant); "default, again" is the default a second time, so its
+    ratio shows the noise of the measurement.
+    """
     variants = {
         "default": DEFAULT,
+        "default, again": DEFAULT,
         "tol 1e-10": dataclasses.replace(DEFAULT, tol=1e-10),
         "MUMPS scaling on": dataclasses.replace(DEFAULT, mumps_scaling=True),
         "least-squares multipliers": dataclasses.replace(DEFAULT, multiplier_estimate=True),
@@ -141,18 +155,19 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
     wall = {n: [] for n in planners}
     iters = {n: [] for n in planners}
     plans = {n: [] for n in planners}
-    for _ in range(2):
+    passes = 4
+    orders = rotations(list(planners), passes * len(tasks))
+    for _ in range(passes):
         for p, t in tasks:
-            for name, pl in planners.items():
-                start = time.perf_counter()
-                plan = pl.plan(p, times=t)
-                wall[name].append(time.perf_counter() - start)
+            for name in next(orders):
+                plan = planners[name].plan(p, times=t)
+                wall[name].append(plan.solver.seconds)
                 iters[name].append(plan.solver.iterations)
                 plans[name].append(plan)
     rows = {"primitives": len(tasks)}
     for name in planners:
-        rows[f"{name}: median plan [ms]"] = 1e3 * statistics.median(wall[name])
-        rows[f"{name}: total [s]"] = sum(wall[name]) / 2
+        rows[f"{name}: median solve [ms]"] = 1e3 * statistics.median(wall[name])
+        rows[f"{name}: solver total per pass [s]"] = sum(wall[name]) / passes
         rows[f"{name}: mean iterations"] = float(np.mean(iters[name]))
         rows[f"{name}: total / default"] = sum(wall[name]) / sum(wall["default"])
     tight = plans["tol 1e-10"]
@@ -175,8 +190,9 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
           f"{rows['2 RK4 substeps: total / default']:.2f}x the time (and 3x the compile time); "
           "not needed for accuracy at 50 ms intervals")
     lever("planner settings together (on a learn run's primitives)", True,
-          f"baseline takes {rows['baseline: total / default']:.2f}x the time")
-    rows.update(bench_warm_start(planners["default"], teaching, primitives))
+          f"baseline takes {rows['baseline: total / default']:.2f}x the solver time "
+          f"(noise: the default against itself {rows['default, again: total / default']:.3f}x)")
+    rows.update(bench_warm_start(planners["default"], teaching, every or primitives))
     return rows
 
 
@@ -189,7 +205,7 @@ def bench_warm_start(planner, teaching, primitives) -> dict:
         if len(k) == 2 and (k[0], k[1] - 1) in known and k[1] - 1 > k[0]:
             pairs.append(((k[0], k[1] - 1), k))
     cold_it, warm_it, cold_s, warm_s, diff = [], [], [], [], []
-    for near, k in pairs[:60]:
+    for near, k in pairs[:80]:
         pts, times = T.pen[list(k)], T.t[list(k)] - T.t[k[0]]
         seg = np.diff(times)
         n = planner.segment_intervals(seg, False)
@@ -478,7 +494,8 @@ def main() -> None:
     results["whole default learn runs"], primitives, records = bench_runs(args.seeds)
     rng = np.random.default_rng(0)
     sample = [primitives[i] for i in sorted(rng.choice(len(primitives), min(150, len(primitives)), replace=False))]
-    results["planner levers on a learn run's primitives"] = bench_planner_levers(arm, teaching, sample, args.repeats)
+    results["planner levers on a learn run's primitives"] = bench_planner_levers(arm, teaching, sample, args.repeats,
+                                                                                 primitives)
     if args.fresh:
         results["first run on a fresh machine"] = bench_fresh()
     if args.hit_rate:
