@@ -142,3 +142,17 @@ def test_a_new_structure_is_solved_at_once_and_compiled_in_the_background_bit_fo
     assert first.cost == compiled.cost
     later = Planner(arm)  # another planner (or process) loads the library through the index
     assert later.problem(2, 8, False)._compilation is None
+
+
+def test_bad_planner_settings_raise_invalid_input_naming_the_value():
+    from viapoint.errors import InvalidInput
+    from viapoint.physics.planner import PlannerSettings
+
+    with pytest.raises(InvalidInput, match="control must be one of .* got 'cubic'"):
+        PlannerSettings(control="cubic")
+    with pytest.raises(InvalidInput, match="interval_s must be a positive number of seconds or None, got -0.1"):
+        PlannerSettings(interval_s=-0.1)
+    with pytest.raises(InvalidInput, match="substeps must be a positive integer, got 0"):
+        PlannerSettings(substeps=0)
+    with pytest.raises(InvalidInput, match="tol must be a positive number, got nan"):
+        PlannerSettings(tol=float("nan"))
