@@ -175,20 +175,27 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
         abs(a.cost - b.cost) / b.cost for a, b in zip(plans["default"], tight))
     rows["tol 1e-6 vs 1e-10: largest pen difference [m]"] = max(
         float(np.abs(a.pen - b.pen).max()) for a, b in zip(plans["default"], tight))
-    lever("tolerance 1e-6 instead of 1e-10", True,
-          f"{rows['tol 1e-10: total / default']:.2f}x, {rows['tol 1e-10: mean iterations']:.2f} -> "
-          f"{rows['default: mean iterations']:.2f} iterations; cost moves by at most "
-          f"{rows['tol 1e-6 vs 1e-10: largest relative cost difference']:.1e}, pen by "
+    noise = abs(rows["default, again: total / default"] - 1)
+
+    def verdict(name: str) -> tuple[bool, str]:
+        """Kept unless the option is clearly slower; a ratio inside the self-comparison's spread is marked."""
+        r = rows[f"{name}: total / default"]
+        note = f" (inside this run's noise of {noise:.0%})" if abs(r - 1) <= noise else ""
+        return r >= 1 - noise, f"without it {r:.2f}x the solver time{note}"
+
+    kept, text = verdict("tol 1e-10")
+    lever("tolerance 1e-6 instead of 1e-10", kept,
+          f"{text}; {rows['tol 1e-10: mean iterations']:.2f} -> {rows['default: mean iterations']:.2f} iterations; "
+          f"cost moves by at most {rows['tol 1e-6 vs 1e-10: largest relative cost difference']:.1e}, pen by "
           f"{rows['tol 1e-6 vs 1e-10: largest pen difference [m]']:.1e} m")
-    lever("MUMPS scaling off", rows["MUMPS scaling on: total / default"] > 1.0,
-          f"scaling on is {rows['MUMPS scaling on: total / default']:.2f}x the time")
-    lever("zero initial multipliers instead of IPOPT's least-squares estimate",
-          rows["least-squares multipliers: total / default"] > 1.0,
-          f"the estimate takes {rows['least-squares multipliers: total / default']:.2f}x the time, "
-          f"{rows['least-squares multipliers: mean iterations']:.2f} vs {rows['default: mean iterations']:.2f} iterations")
-    lever("2 RK4 substeps per interval", rows["2 RK4 substeps: total / default"] < 1.0,
-          f"{rows['2 RK4 substeps: total / default']:.2f}x the time (and 3x the compile time); "
-          "not needed for accuracy at 50 ms intervals")
+    lever("MUMPS scaling off", *verdict("MUMPS scaling on"))
+    kept, text = verdict("least-squares multipliers")
+    lever("zero initial multipliers instead of IPOPT's least-squares estimate (one linear solve less)", kept,
+          f"{text}; {rows['least-squares multipliers: mean iterations']:.2f} vs "
+          f"{rows['default: mean iterations']:.2f} iterations")
+    r = rows["2 RK4 substeps: total / default"]
+    lever("2 RK4 substeps per interval", False,
+          f"{r:.2f}x the solver time and 3x the compile time; not needed for accuracy at 50 ms intervals")
     lever("planner settings together (on a learn run's primitives)", True,
           f"baseline takes {rows['baseline: total / default']:.2f}x the solver time "
           f"(noise: the default against itself {rows['default, again: total / default']:.3f}x)")
