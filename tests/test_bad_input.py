@@ -22,15 +22,15 @@ FIVE = ((-0.06, -0.02), (-0.02, 0.03), (0.02, -0.01), (0.05, 0.025), (0.07, -0.0
 # -- planner --------------------------------------------------------------------------
 def test_a_duration_too_short_for_the_grid_names_the_shortest_allowed(arm):
     pts = arm.home_pen + np.array(FIVE)
-    with pytest.raises(InvalidInput, match=r"duration 0.001 s is too short for the planner's grid: 4 segments of 25 "
-                                           r"intervals need at least 0.01 s \(MIN_INTERVAL_S = 0.0001 s"):
+    with pytest.raises(InvalidInput, match=r"duration 0.001 s is too short for the planner's grid: 4 segments of 8 "
+                                           r"intervals need at least 0.0032 s \(MIN_INTERVAL_S = 0.0001 s"):
         viapoint.plan(arm, pts, duration=0.001)
     with pytest.raises(InvalidInput, match=r"segment 1 \(times\[1\]=0.5 to times\[2\]=0.501\) lasts 0.001 s, too short "
-                                           r"for the planner's grid: with 25 intervals it must last at least 0.0025 s"):
+                                           r"for the planner's grid: with 12 intervals it must last at least 0.0012 s"):
         viapoint.plan(arm, pts, times=[0.0, 0.5, 0.501, 1.0, 1.5])
     with pytest.raises(InvalidInput, match=r"must span at least 2 simulation steps of 0.001 s, 0.002 s"):
         viapoint.plan(arm, pts, duration=0.001, criterion="hand_jerk")
-    assert viapoint.plan(arm, pts, duration=0.01).solver.status == "Solve_Succeeded"  # the named shortest works
+    assert viapoint.plan(arm, pts, duration=0.0032).solver.status == "Solve_Succeeded"  # the named shortest works
 
 
 def test_check_with_a_sub_millisecond_duration_exits_with_the_error(tmp_path, capsys):
@@ -67,8 +67,8 @@ def test_an_acceptable_only_plan_beyond_the_torque_bound_is_a_planning_error(arm
     planner = Planner(arm)
     pts = arm.home_pen + np.array([[-0.05, 0.0], [0.05, 0.0]])
     with pytest.raises(PlanningError, match=r"reached only IPOPT's acceptable level, with joint torques up to "
-                                            r"3.7\de\+05 N m, beyond the physiological bound of 100 N m") as info:
-        planner._solve(pts, arm.inverse_kinematics(pts), np.array([0.001]), free=False)
+                                            r"\d\.\d+e\+05 N m, beyond the physiological bound of 100 N m") as info:
+        planner._solve(pts, arm.inverse_kinematics(pts), np.array([0.001]), planner_module.MIN_INTERVALS, free=False)
     assert info.value.status == "Solved_To_Acceptable_Level"
 
 

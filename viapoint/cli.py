@@ -129,7 +129,7 @@ def _cmd_learn(args) -> int:
     name = Path(config.teaching.source).stem if config.teaching.source.endswith((".csv", ".npy")) \
         else config.teaching.source.replace(":", "-")
     out = Path(args.out or f"runs/{name}-seed{config.seed}")
-    _, summary = learn_and_finish(config, out, resume=args.resume, progress=not args.quiet)
+    _, summary = learn_and_finish(config, out, resume=args.resume, progress=not args.quiet, workers=args.workers)
     print(json.dumps(summary["final"]))
     if summary["converged"]:
         print(f"converged: one movement per stroke after {summary['trials']} trials")
@@ -213,7 +213,7 @@ def _cmd_render(args) -> int:
         from viapoint.physics.simulate import execute
 
         check_frame_count([args.duration], args.fps, args.speed, 0.5)
-        writer = Writer(size=size, camera=args.camera)
+        writer = Writer(size=size, camera=args.camera, antialias=args.antialias)
         arm = _arm(args)
         points = np.array(args.points, dtype=float) if args.points else arm.home_pen + np.array(DEFAULT_CHECK_OFFSETS)
         pl = Planner(arm).plan(points, duration=args.duration)
@@ -234,7 +234,7 @@ def _cmd_render(args) -> int:
         picks = montage_records(records) if args.montage else [(None, pick_trial(records, args.trial))]
         check_frame_count([record_duration(env, r) for _, r in picks], args.fps, args.speed,
                           0.8 if len(picks) > 1 else 0.5)
-        writer = Writer(size=size, camera=args.camera)
+        writer = Writer(size=size, camera=args.camera, antialias=args.antialias)
         if args.montage:
             movements = [trial_movement(env, r, f"{label}\ntrial {r.trial}: {r.n_via} via-points, "
                                                  f"{r.mean_error_mm:.2f} mm") for label, r in picks]
@@ -249,13 +249,18 @@ def _cmd_render(args) -> int:
     if args.strip:
         strip_path = write_png(keyframe_strip(writer, movements[-1], count=args.strip_frames), Path(args.strip))
         print(f"wrote {strip_path}")
-    frames = []
-    for mv in movements:
-        frames += writer.frames(mv, fps=args.fps, speed=args.speed, hold=hold)
-    write_video(frames, out, fps=args.fps)
+    count = [0]
+
+    def frames():  # rendered while ffmpeg encodes the previous ones
+        for mv in movements:
+            for image in writer.iter_frames(mv, fps=args.fps, speed=args.speed, hold=hold):
+                count[0] += 1
+                yield image
+
+    write_video(frames(), out, fps=args.fps)
     seconds = time.perf_counter() - start
-    print(f"wrote {out}: {len(frames)} frames {size[0]}x{size[1]} at {args.fps} fps "
-          f"({len(frames) / seconds:.1f} frames/s end to end)")
+    print(f"wrote {out}: {count[0]} frames {size[0]}x{size[1]} at {args.fps} fps "
+          f"({count[0] / seconds:.1f} frames/s end to end)")
     return 0
 
 
@@ -441,6 +446,9 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--out", default=None, help="run folder (default runs/SOURCE-seedSEED)")
     learn.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     learn.add_argument("--quiet", action="store_true", help="no progress bar")
+    learn.add_argument("--workers", type=_positive(int), default=None,
+                       help="processes planning each trial's new primitives (default: one per core; "
+                            "results do not depend on it)")
     learn.set_defaults(func=_cmd_learn)
 
     config = _subparser(sub, "config", "print a full run configuration as TOML (the defaults, or a preset)")
@@ -475,6 +483,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--speed", type=_positive(float), default=1.0,
                         help="simulated seconds per video second (default 1)")
     render.add_argument("--out", default=None, help="video path, .mp4 (h264) or .gif (default renders/NAME.mp4)")
+    render.add_argument("--antialias", action="store_true",
+                        help="multisampled frames: smoother lines, about 1.6x slower")
     render.add_argument("--strip", default=None, metavar="PNG", help="also write a keyframe strip of the last movement")
     render.add_argument("--strip-frames", type=_positive(int), default=6, help="keyframes in the strip (default 6)")
     render.add_argument("--plan", action="store_true", help="render a planned movement instead of a run")

@@ -4,7 +4,8 @@ A run folder holds
 
 * ``config.toml``: the resolved configuration (every field);
 * ``trials.jsonl``: one :class:`~viapoint.learning.trial.TrialRecord` per line;
-* ``checkpoint.npz``: the learner's state after the last written trial,
+* ``checkpoint.npz``: the learner's state after a recent trial (at most
+  ``CHECKPOINT_INTERVAL_S`` of work old, and after the last trial of a run),
   arrays only (read with ``allow_pickle=False``) plus a JSON header with the
   fingerprints of the compiled arm model and of the teaching samples;
 * after a run: ``summary.json``, ``final.npz`` and the figures.
@@ -42,7 +43,8 @@ from viapoint.io import atomic_write_bytes, atomic_write_text
 from viapoint.learning.agent import make_agent
 from viapoint.learning.learner import Learner
 from viapoint.learning.stages import converged
-from viapoint.learning.trial import TrialEnv, TrialRecord
+from viapoint.learning.store import default_store_dir
+from viapoint.learning.trial import TrialEnv, TrialRecord, default_workers
 from viapoint.physics.arm import Arm, load_arm
 
 log = logging.getLogger("viapoint.runs")
@@ -54,6 +56,10 @@ SUMMARY = "summary.json"
 LOCK = ".lock"
 #: Format of checkpoint.npz; a different one is refused rather than misread.
 CHECKPOINT_FORMAT = 1
+#: Wall time [s] between checkpoints. A checkpoint costs an fsync and a rename (measured 4-9 ms
+#: here, 1.2 s of a 131-trial run when written after every trial); trials written after the
+#: last one are rerun identically on resume.
+CHECKPOINT_INTERVAL_S = 1.0
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -67,22 +73,25 @@ class Run:
     learner: Learner
 
 
-def build(config: RunConfig) -> Run:
-    """Arm, teaching trajectory, trial environment and learner of ``config``."""
-    arm = load_arm(config.model_path)
-    t = config.teaching
-    teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
-    env = TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s)
+def build(config: RunConfig, workers: int | None = None) -> Run:
+    """Arm, teaching trajectory, trial environment and learner of ``config``.
+
+    ``workers`` processes compute each trial's new primitives (default: one
+    per core); the on-disk primitive store is used unless switched off (see
+    :func:`viapoint.learning.store.default_store_dir`). Neither changes a result.
+    """
+    env = replay_env(config, workers)
     learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window)
-    return Run(config, arm, teaching, env, learner)
+    return Run(config, env.arm, env.teaching, env, learner)
 
 
-def replay_env(config: RunConfig) -> TrialEnv:
-    """The trial environment of a run, to replay its records (no learner)."""
+def replay_env(config: RunConfig, workers: int | None = 1) -> TrialEnv:
+    """The trial environment of a run, e.g. to replay its records."""
     arm = load_arm(config.model_path)
     t = config.teaching
     teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
-    return TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s)
+    return TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s,
+                    workers=default_workers() if workers is None else workers, store=default_store_dir())
 
 
 # -- the lock ---------------------------------------------------------------------
@@ -216,6 +225,7 @@ def learn(
     resume: bool = False,
     progress: bool = True,
     stop_after: int | None = None,
+    workers: int | None = None,
 ) -> Run:
     """Run (or resume) the learning run of ``config`` in folder ``out``.
 
@@ -224,20 +234,22 @@ def learn(
     and the teaching samples must be unchanged. A folder that a killed run
     left before its first checkpoint is restarted from trial 0.
     ``stop_after`` ends this call after that many trials, leaving a resumable run.
+    ``workers``: see :func:`build` (the run's files do not depend on it).
     """
     out = _folder(out, resume)
     with RunLock(out):
-        return _learn(config, out, resume, progress, stop_after)
+        return _learn(config, out, resume, progress, stop_after, workers)
 
 
-def learn_and_finish(config: RunConfig, out: Path, resume: bool = False, progress: bool = True) -> tuple[Run, dict]:
+def learn_and_finish(config: RunConfig, out: Path, resume: bool = False, progress: bool = True,
+                     workers: int | None = None) -> tuple[Run, dict]:
     """:func:`learn`, then :func:`finish_run`, under one lock: (run, summary).
 
     No other process can change the folder between the last trial and the summary.
     """
     out = _folder(out, resume)
     with RunLock(out):
-        run = _learn(config, out, resume, progress, None)
+        run = _learn(config, out, resume, progress, None, workers)
         return run, finish_run(run, out)
 
 
@@ -253,7 +265,8 @@ def _folder(out, resume: bool) -> Path:
     return out
 
 
-def _learn(config: RunConfig, out: Path, resume: bool, progress: bool, stop_after: int | None) -> Run:
+def _learn(config: RunConfig, out: Path, resume: bool, progress: bool, stop_after: int | None,
+           workers: int | None = None) -> Run:
     """:func:`learn` with the lock held."""
     remove_stale_temporaries(out)
     trials_path = out / TRIALS
@@ -262,7 +275,7 @@ def _learn(config: RunConfig, out: Path, resume: bool, progress: bool, stop_afte
         raise InvalidInput(f"{out} already holds a run; pass --resume to continue it or choose another --out")
     if resume and (out / CONFIG).is_file():
         _check_same_config(out, config)
-    run = build(config)
+    run = build(config, workers)
     if resume and has_checkpoint:
         _restore(run, out)
     elif resume:  # a run killed before its first checkpoint: nothing to keep
@@ -271,7 +284,10 @@ def _learn(config: RunConfig, out: Path, resume: bool, progress: bool, stop_afte
         atomic_write_text(out / CONFIG, to_toml(config))
         atomic_write_bytes(trials_path, b"")
         _write_checkpoint(out, run)
-    _loop(run, out, progress, stop_after)
+    try:
+        _loop(run, out, progress, stop_after)
+    finally:
+        run.env.close()
     return run
 
 
@@ -310,14 +326,18 @@ def _loop(run: Run, out: Path, progress: bool, stop_after: int | None) -> None:
 
         bar = tqdm(total=budget, initial=min(learner.trial, budget), unit="trial", dynamic_ncols=True)
     count = 0
+    last_checkpoint = time.monotonic()
     try:
         with (out / TRIALS).open("a") as f:
             while not learner.done(budget) and (stop_after is None or count < stop_after):
                 record = learner.step()
                 f.write(record.to_json() + "\n")
                 f.flush()
-                _write_checkpoint(out, run)
                 count += 1
+                ending = learner.done(budget) or (stop_after is not None and count >= stop_after)
+                if ending or time.monotonic() - last_checkpoint >= CHECKPOINT_INTERVAL_S:
+                    _write_checkpoint(out, run)
+                    last_checkpoint = time.monotonic()
                 if bar is not None:
                     bar.update(1)
                     bar.set_postfix(stage=record.stage, err=f"{record.mean_error_mm:.2f}mm", via=record.n_via,
