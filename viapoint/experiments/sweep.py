@@ -266,7 +266,8 @@ def run_one(config_toml: str, folder: str) -> dict:
     config = from_toml(config_toml)
     start, cpu = time.perf_counter(), time.process_time()
     resume = (folder / CHECKPOINT).is_file() or (folder / CONFIG).is_file()
-    run = learn(config, folder, resume=resume, progress=False)
+    # One process per run: the sweep's pool already fills the cores.
+    run = learn(config, folder, resume=resume, progress=False, workers=1)
     summary = finish_run(run, folder)
     summary["wall_s"] = time.perf_counter() - start
     summary["cpu_s"] = time.process_time() - cpu  # below wall_s when the run shares its core
