@@ -94,6 +94,15 @@ def _recording(tmp_path, name="rec.csv", pen=None, t=None, encoding="utf-8"):
     return path
 
 
+def _recording_with_line(tmp_path, index: int, line: str):
+    """The default recording with its line ``index`` (0 is the header) replaced by ``line``."""
+    path = _recording(tmp_path)
+    lines = path.read_text().splitlines()
+    lines[index] = line
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
 def _analyze_error(path, capsys):
     assert main(["analyze", str(path), "--out", str(path.parent / "out")]) == 2
     return capsys.readouterr().err
@@ -120,11 +129,7 @@ def test_utf16_and_utf8_bom_files_read_like_utf8(tmp_path):
 
 
 def test_values_beyond_the_largest_magnitude_are_rejected_naming_the_line(tmp_path, capsys):
-    path = _recording(tmp_path)
-    lines = path.read_text().splitlines()
-    lines[5] = "0.016,1e300,0.4"
-    path.write_text("\n".join(lines) + "\n")
-    err = _analyze_error(path, capsys)
+    err = _analyze_error(_recording_with_line(tmp_path, 5, "0.016,1e300,0.4"), capsys)
     assert "line 6 holds [0.016, 1e+300, 0.4], beyond the largest magnitude 1e+06" in err
     assert MAX_ABS_VALUE == 1e6
 
@@ -151,11 +156,7 @@ def test_a_gap_in_the_time_stamps_is_rejected_naming_the_lines(tmp_path, capsys)
 
 
 def test_a_non_numeric_cell_is_named_as_such_not_as_a_nan_gap(tmp_path, capsys):
-    path = _recording(tmp_path)
-    lines = path.read_text().splitlines()
-    lines[20] = "0.076,abc,0.4"
-    path.write_text("\n".join(lines) + "\n")
-    err = _analyze_error(path, capsys)
+    err = _analyze_error(_recording_with_line(tmp_path, 20, "0.076,abc,0.4"), capsys)
     assert "line 21, column 2 is not a number: 'abc'" in err and "NaN" not in err
 
 
