@@ -30,6 +30,16 @@ def test_paper_preset_seed_0_reproduces_the_paper(tmp_path):
     _assert_all(_criteria(0, tmp_path))
 
 
+def test_paper_preset_on_the_baseline_planner_repeats_the_first_versions_run(tmp_path):
+    # The first version's seed-0 run: one movement at trial 131, 3.2499604739791135 mm. The baseline
+    # planner's initial guess is now a numpy spline instead of scipy's, which moves the last digits.
+    config = dataclasses.replace(preset("paper"), planner="baseline")
+    run = learn(config, tmp_path / "baseline", progress=False, workers=1)
+    records = read_trials(tmp_path / "baseline")
+    assert run.learner.converged and len(records) == 131
+    assert records[-1].mean_error_mm == pytest.approx(3.2499604739791135, rel=1e-12)
+
+
 def test_default_learner_seed_0_keeps_the_papers_findings(tmp_path):
     _assert_all(_criteria(0, tmp_path, "default"))
 

@@ -26,7 +26,7 @@ from viapoint.io import read_text_file
 from viapoint.learning.agent import AgentParams
 from viapoint.learning.stages import DEFAULT_STAGES, WINDOW, Stage
 from viapoint.learning.trial import ALPHA, TAU_REF
-from viapoint.physics.planner import CRITERIA
+from viapoint.physics.planner import BASELINE, CRITERIA, DEFAULT, PlannerSettings
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,6 +90,10 @@ class RewardConfig:
                 raise InvalidInput(f"reward.{name} must be positive and finite, got {v!r}")
 
 
+#: Planner settings by name: the default grid, or the earlier fixed 100-interval grid (which
+#: reproduces runs made before the default changed, bit for bit).
+PLANNER_SETTINGS = {"default": DEFAULT, "baseline": BASELINE}
+
 #: The "auto" trial budget: at least this many trials ...
 AUTO_MIN_TRIALS = 1000
 #: ... or this many per teaching sample (measured: runs converged within about 3 trials per sample).
@@ -105,6 +109,7 @@ class RunConfig:
         trials: the trial budget, or "auto": ``max(AUTO_MIN_TRIALS, AUTO_TRIALS_PER_SAMPLE * K)`` for a
             teaching trajectory of K samples (1000 for the default 'a', K = 130).
         criterion: the planning criterion ("ctc", "tc", "hand_jerk", "angle_jerk").
+        planner: the planner's grid and solver settings by name, a key of ``PLANNER_SETTINGS``.
         model: the MJCF arm file, or "default".
         window: trials over which a stage's threshold is checked.
         teaching, reward, agent: see their classes.
@@ -114,6 +119,7 @@ class RunConfig:
     seed: int = 0
     trials: int | str = "auto"
     criterion: str = "ctc"
+    planner: str = "default"
     model: str = "default"
     window: int = WINDOW
     teaching: TeachingConfig = TeachingConfig()
@@ -129,6 +135,8 @@ class RunConfig:
             raise InvalidInput(f"trials must be a positive integer or \"auto\", got {self.trials!r}")
         if self.criterion not in CRITERIA:
             raise InvalidInput(f"unknown criterion {self.criterion!r}; choose one of {CRITERIA}")
+        if self.planner not in PLANNER_SETTINGS:
+            raise InvalidInput(f"unknown planner {self.planner!r}; choose one of {sorted(PLANNER_SETTINGS)}")
         if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1:
             raise InvalidInput(f"window must be a positive integer, got {self.window!r}")
         if not self.stages:
@@ -141,6 +149,10 @@ class RunConfig:
         if self.trials == "auto":
             return max(AUTO_MIN_TRIALS, AUTO_TRIALS_PER_SAMPLE * int(samples))
         return int(self.trials)
+
+    @property
+    def planner_settings(self) -> PlannerSettings:
+        return PLANNER_SETTINGS[self.planner]
 
     @property
     def model_path(self) -> Path | None:

@@ -91,7 +91,8 @@ def replay_env(config: RunConfig, workers: int | None = 1) -> TrialEnv:
     t = config.teaching
     teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
     return TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s,
-                    workers=default_workers() if workers is None else workers, store=default_store_dir())
+                    workers=default_workers() if workers is None else workers, store=default_store_dir(),
+                    settings=config.planner_settings)
 
 
 # -- the lock ---------------------------------------------------------------------
