@@ -153,6 +153,12 @@ class TrialRecord:
     cost: float
     failed: tuple[tuple[int, ...], ...]
 
+    @property
+    def counts(self) -> str:
+        """"1 primitive, 10 via-points": the trial's size as a caption says it."""
+        plural = "" if self.n_primitives == 1 else "s"
+        return f"{self.n_primitives} primitive{plural}, {self.n_via} via-points"
+
     def to_json(self) -> str:
         d = dataclasses.asdict(self)
         for key in ("primitives", "failed"):

@@ -40,7 +40,7 @@ def _draw(ax, env: TrialEnv, record: TrialRecord, title: str):
     via = motion.via
     ax.plot(T.pen[via, 0] * 1e3, T.pen[via, 1] * 1e3, "o", mfc="none", color="C3", label="via-points")
     ax.set(
-        title=f"{title}\ntrial {record.trial}: {record.n_primitives} primitives, {record.n_via} via-points, "
+        title=f"{title}\ntrial {record.trial}: {record.counts}, "
         f"{record.mean_error_mm:.2f} mm",
         xlabel="x [mm]",
         ylabel="y [mm]",
@@ -95,9 +95,10 @@ def write_figures(env: TrialEnv, records: list[TrialRecord], config, summary: di
     fig, ax = plt.subplots(figsize=(7, 4))
     x, m = block_means(err, w)
     ax.plot(x, m, "C0-o", ms=3)
-    for s in sorted(first_of)[1:]:
+    for row, s in enumerate(sorted(first_of)[1:]):
         ax.axvline(first_of[s].trial - 0.5, color="0.5", ls="--")
-        ax.text(first_of[s].trial, m.max(), f" {first_of[s].slots} via/prim", fontsize=8, va="top")
+        # Each label on its own line: a stage can last only a few trials.
+        ax.text(first_of[s].trial, m.max(), "\n" * row + f" {first_of[s].slots} via/prim", fontsize=8, va="top")
     ax.set(title=f"Fig. 10: position error over the whole run (means of {w} trials)\n{outcome_line(summary)}",
            xlabel="trial", ylabel="mean position error [mm]")
     ax.title.set_fontsize(10)

@@ -335,7 +335,7 @@ def trial_movement(env, record, caption_text: str | None = None) -> Movement:
     if caption_text is None:
         caption_text = (
             f"trial {record.trial}  stage {record.stage} ({record.slots} via/primitive)\n"
-            f"{record.n_primitives} primitives, {record.n_via} via-points, error {record.mean_error_mm:.2f} mm"
+            f"{record.counts}, error {record.mean_error_mm:.2f} mm"
         )
     return Movement(t=motion.t, q=motion.q, pen=motion.pen, teaching=T.pen, via=T.pen[motion.via],
                     caption=caption_text, pen_down=motion.pen_down, teaching_down=T.pen_down)
