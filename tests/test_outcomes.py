@@ -35,8 +35,8 @@ def _assert_rules(run, records, final, greedy):
     assert degradation(records) <= 1.25
 
 
-def test_default_learner_writes_r_as_one_movement_as_well_as_greedy_extraction(tmp_path):
-    _assert_rules(*_outcome("r", 0, tmp_path))
+def test_default_learner_writes_c_as_one_movement_as_well_as_greedy_extraction(tmp_path):
+    _assert_rules(*_outcome("c", 0, tmp_path))
 
 
 @pytest.mark.slow
