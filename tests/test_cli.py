@@ -64,6 +64,13 @@ def test_analyze_writes_figures_and_numbers_for_a_series_of_trials(tmp_path, cap
         assert (tmp_path / "out" / name).stat().st_size > 5_000
 
 
+def test_analyze_compares_lasa_demonstrations_in_their_own_coordinates(tmp_path):
+    assert main(["analyze", "lasa:Sshape:0", "--teach", "lasa:Sshape:1", "--out", str(tmp_path)]) == 0
+    (trial,) = json.loads((tmp_path / "analysis.json").read_text())["trials"]
+    # Two people's drawings of one shape lie millimetres apart; placed on the arm, one would be 0.3 m away.
+    assert trial["minima"] == 3 and 0.5 < trial["shape_error_mm"] < 5
+
+
 def test_analyze_reports_a_bad_recording_clearly(tmp_path, capsys):
     bad = tmp_path / "bad.csv"
     bad.write_text("t,x,y\n0,0,0.4\n0,0,0.4\n")

@@ -300,14 +300,13 @@ def _cmd_extract(args) -> int:
 def _cmd_analyze(args) -> int:
     from viapoint.analysis.movement import MIN_MOVING_SPEED, analyze
     from viapoint.data.sources import is_recording
-    from viapoint.data.trajectory import load_recording
     from viapoint.io import atomic_write_text
     from viapoint.media.figures import write_analysis_figures
 
     teaching = None
     if args.teach is not None:
-        if is_recording(args.teach):
-            teaching = load_recording(args.teach)
+        if is_recording(args.teach) or args.teach.startswith("lasa:"):
+            teaching = _recording(args.teach)  # in its own coordinates, like the recordings it is compared with
         else:
             teaching = _teaching(args.teach, _arm(args), args.size)
     results, filtered, minima = [], [], []
