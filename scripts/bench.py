@@ -24,6 +24,7 @@ over seeds 0-4, ``--only analyze|sweeps`` runs one section.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import os
@@ -330,19 +331,14 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
             wall_w, rec_w, _ = _in_process_run(seed, DEFAULT, workers, store)  # fills the store
             wall_s, rec_s, _ = _in_process_run(seed, DEFAULT, workers, store)  # every primitive from the store
             assert [r.to_json() for r in rec_1] == [r.to_json() for r in rec_w] == [r.to_json() for r in rec_s]
-            saved = os.environ.get("VIAPOINT_PRIMITIVE_CACHE")
-            os.environ["VIAPOINT_PRIMITIVE_CACHE"] = "off"
-            start = time.perf_counter()
-            learn(viapoint.RunConfig(seed=seed), Path(tmp) / "run", progress=False)
-            wall_learn = time.perf_counter() - start
-            os.environ["VIAPOINT_PRIMITIVE_CACHE"] = str(store)
-            start = time.perf_counter()
-            learn(viapoint.RunConfig(seed=seed), Path(tmp) / "warm", progress=False)
-            wall_warm = time.perf_counter() - start
-            if saved is None:
-                del os.environ["VIAPOINT_PRIMITIVE_CACHE"]
-            else:
-                os.environ["VIAPOINT_PRIMITIVE_CACHE"] = saved
+            with _primitive_store("off"):
+                start = time.perf_counter()
+                learn(viapoint.RunConfig(seed=seed), Path(tmp) / "run", progress=False)
+                wall_learn = time.perf_counter() - start
+            with _primitive_store(str(store)):
+                start = time.perf_counter()
+                learn(viapoint.RunConfig(seed=seed), Path(tmp) / "warm", progress=False)
+                wall_warm = time.perf_counter() - start
             assert (Path(tmp) / "run" / "trials.jsonl").read_bytes() == (Path(tmp) / "warm" / "trials.jsonl").read_bytes()
             all_records.append(read_trials(Path(tmp) / "run"))
         primitives = primitives or list(env.cache)
@@ -549,6 +545,21 @@ def _cores_available(n: int = 20_000_000) -> float:
     return 2 * alone / max(both)
 
 
+@contextlib.contextmanager
+def _primitive_store(value: str):
+    """``VIAPOINT_PRIMITIVE_CACHE`` set to ``value`` (a folder, or "off") for the block, for this process and
+    the processes it starts."""
+    saved = os.environ.get("VIAPOINT_PRIMITIVE_CACHE")
+    os.environ["VIAPOINT_PRIMITIVE_CACHE"] = value
+    try:
+        yield
+    finally:
+        if saved is None:
+            del os.environ["VIAPOINT_PRIMITIVE_CACHE"]
+        else:
+            os.environ["VIAPOINT_PRIMITIVE_CACHE"] = saved
+
+
 def _sweep_wall(runs, out: Path, jobs: int, backend: str = "local") -> tuple[float, list[float], float]:
     """Wall time of one sweep, each run's own wall time inside it [s], and the cores it used (CPU s per wall s)."""
     from viapoint.experiments.sweep import run_sweep
@@ -576,7 +587,8 @@ def bench_sweeps(trials: int = 50, letters=("a", "c", "o", "l"), seeds=(0, 1)) -
     runs = parse_spec(spec, "bench sweep")
     # Other load on the machine caps the speed-up; this says by how much.
     rows = {"runs": len(runs), "trials per run": trials, "cores available to 2 processes (of 2)": _cores_available()}
-    with tempfile.TemporaryDirectory() as tmp:
+    # Every run computes its primitives: a store filled by the first sweep would make the second one free.
+    with tempfile.TemporaryDirectory() as tmp, _primitive_store("off"):
         one, one_runs, one_cores = _sweep_wall(runs, Path(tmp) / "jobs1", 1)
         two, two_runs, two_cores = _sweep_wall(runs, Path(tmp) / "jobs2", 2)
         rows.update({
