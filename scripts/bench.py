@@ -293,7 +293,7 @@ def bench_simulation(arm, repeats: int) -> dict:
 def _in_process_run(seed: int, settings, workers: int, store):
     """The default learn run's trials without its files: (wall s, records-like tuples, env)."""
     from viapoint.data.sources import teaching_trajectory
-    from viapoint.learning.agent import PaperAgent
+    from viapoint.learning.agent import make_agent
     from viapoint.learning.learner import Learner
     from viapoint.learning.trial import TrialEnv
 
@@ -304,9 +304,9 @@ def _in_process_run(seed: int, settings, workers: int, store):
     teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
     env = TrialEnv(arm, teaching, config.criterion, config.reward.alpha, config.reward.tau_ref_s,
                    workers=workers, store=store, settings=settings)
-    learner = Learner(env, PaperAgent(config.agent), config.stages, config.seed, config.window)
+    learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window)
     records = []
-    while not learner.done(config.trials):
+    while not learner.done(config.budget(env.K)):
         records.append(learner.step())
     env.close()
     return time.perf_counter() - start, records, env
