@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from viapoint.cli import main
+from viapoint.cli import build_parser, main
 
 
 def test_help_lists_the_commands():
@@ -85,3 +85,17 @@ def test_learn_resume_from_the_command_line_continues_the_run(tmp_path):
     assert main(["learn", "--trials", "5", "--out", str(out), "--quiet", "--resume"]) == 0  # a larger budget
     assert len((out / "trials.jsonl").read_text().splitlines()) == 5
     assert main(["learn", "--trials", "5", "--seed", "1", "--out", str(out), "--quiet", "--resume"]) == 2
+
+
+def test_config_prints_the_preset_with_overrides(capsys):
+    assert main(["config", "--preset", "paper", "--set", "seed=3", "--set", "planner=baseline"]) == 0
+    text = capsys.readouterr().out
+    assert "seed = 3\n" in text and 'planner = "baseline"\n' in text and 'kind = "paper"' in text
+
+
+def test_learn_takes_a_trial_budget_or_auto():
+    parser = build_parser()
+    assert parser.parse_args(["learn", "--trials", "auto"]).trials == "auto"
+    assert parser.parse_args(["learn", "--trials", "40"]).trials == 40
+    with pytest.raises(SystemExit):
+        parser.parse_args(["learn", "--trials", "0"])

@@ -32,6 +32,16 @@ def _point(text: str) -> tuple[float, float]:
     return x, y
 
 
+def _trial_budget(text: str):
+    """``--trials``: a positive integer, or "auto"."""
+    if text == "auto":
+        return text
+    try:
+        return _positive(int)(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer or auto, got {text!r}") from None
+
+
 def _positive(kind):
     def parse(text: str):
         try:
@@ -141,10 +151,10 @@ def _cmd_learn(args) -> int:
 
 
 def _cmd_config(args) -> int:
-    from viapoint.experiments.config import to_toml
+    from viapoint.experiments.config import override, to_toml
     from viapoint.experiments.presets import preset
 
-    sys.stdout.write(to_toml(preset(args.preset)))
+    sys.stdout.write(to_toml(override(preset(args.preset), args.set or [])))
     return 0
 
 
@@ -440,7 +450,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="override a configuration field, e.g. --set agent.gamma=0.3 --set stages.2.threshold_mm=3")
     _teaching_options(learn, None)
     learn.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
-    learn.add_argument("--trials", type=int, default=None, help="trial budget (default auto: max(1000, 6 x teaching samples))")
+    learn.add_argument("--trials", type=_trial_budget, default=None,
+                       help="trial budget, a number or auto (default auto: max(1000, 6 x teaching samples))")
     learn.add_argument("--criterion", choices=CRITERIA, default=None, help="planning criterion (default ctc)")
     learn.add_argument("--out", default=None, help="run folder (default runs/SOURCE-seedSEED)")
     learn.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
@@ -452,6 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     config = _subparser(sub, "config", "print a full run configuration as TOML (the defaults, or a preset)")
     config.add_argument("--preset", choices=sorted(PRESETS), default="default", help="which configuration")
+    config.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a configuration field")
     config.set_defaults(func=_cmd_config)
 
     extract = _subparser(sub, "extract", "Wada & Kawato greedy via-point extraction (the baseline)")
