@@ -99,3 +99,8 @@ def test_learn_takes_a_trial_budget_or_auto():
     assert parser.parse_args(["learn", "--trials", "40"]).trials == 40
     with pytest.raises(SystemExit):
         parser.parse_args(["learn", "--trials", "0"])
+
+
+def test_suite_refuses_a_config_file_beside_a_preset(capsys):
+    assert main(["suite", "a", "--config", "base.toml", "--preset", "paper"]) == 2
+    assert "give --config or --preset, not both" in capsys.readouterr().err

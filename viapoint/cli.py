@@ -68,15 +68,22 @@ def _size_mm(text: str):
 
 
 # -- configuration from the command line ----------------------------------------------
-def _run_config(args):
-    """The RunConfig of ``learn``'s arguments: preset or file, then --set, then the named flags."""
-    from viapoint.experiments.config import RunConfig, load_config, override
+def _base_config(args):
+    """The RunConfig of --config or --preset, then --set (for learn, config and suite)."""
+    from viapoint.experiments.config import load_config, override
     from viapoint.experiments.presets import preset
 
-    config = load_config(args.config) if args.config else preset(args.preset)
-    if args.config and args.preset != "default":
+    path = getattr(args, "config", None)
+    if path and args.preset != "default":
         raise InvalidInput("give --config or --preset, not both")
-    config = override(config, args.set or [])
+    return override(load_config(path) if path else preset(args.preset), args.set or [])
+
+
+def _run_config(args):
+    """The RunConfig of ``learn``'s arguments: preset or file, then --set, then the named flags."""
+    from viapoint.experiments.config import RunConfig
+
+    config = _base_config(args)
     teaching = config.teaching
     if args.letter is not None:
         teaching = dataclasses.replace(teaching, source=args.letter)
@@ -151,10 +158,9 @@ def _cmd_learn(args) -> int:
 
 
 def _cmd_config(args) -> int:
-    from viapoint.experiments.config import override, to_toml
-    from viapoint.experiments.presets import preset
+    from viapoint.experiments.config import to_toml
 
-    sys.stdout.write(to_toml(override(preset(args.preset), args.set or [])))
+    sys.stdout.write(to_toml(_base_config(args)))
     return 0
 
 
@@ -354,12 +360,9 @@ def _recording(source: str):
 
 
 def _cmd_suite(args) -> int:
-    from viapoint.experiments.config import load_config, override
-    from viapoint.experiments.presets import preset
     from viapoint.experiments.suite import LASA, LETTERS, WORDS, run_suite
 
-    base = load_config(args.config) if args.config else preset(args.preset)
-    base = override(base, args.set or [])
+    base = _base_config(args)
     sources = list(args.sources or [*LETTERS, *WORDS, *LASA])
     rows = run_suite(sources, args.seeds, Path(args.out), base=base, jobs=args.jobs, progress=not args.quiet)
     done = [r for r in rows if not r.get("error")]

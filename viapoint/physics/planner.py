@@ -46,7 +46,7 @@ CRITERIA = ("ctc", "tc", "hand_jerk", "angle_jerk")
 OPTIMAL_CONTROL = ("ctc", "tc")
 #: Grid intervals of a whole movement in the baseline's fixed-count grid.
 DEFAULT_INTERVALS = 100
-#: Fewest intervals per segment in the baseline's fixed-count grid.
+#: Fewest intervals per segment (the default grid and the baseline's fixed-count grid).
 MIN_INTERVALS = 8
 #: With free times a segment keeps at least this fraction of an equal share.
 MIN_SEGMENT_FRACTION = 0.2
@@ -104,7 +104,7 @@ class PlannerSettings:
     control: str = "linear"
     interval_s: float | None = 0.05
     intervals: int = DEFAULT_INTERVALS
-    min_intervals: int = 8
+    min_intervals: int = MIN_INTERVALS
     substeps: int = 1
     tol: float = 1e-6
     mumps_scaling: bool = False
