@@ -41,6 +41,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's 
 import viapoint  # noqa: E402
 from viapoint.io import atomic_write_text  # noqa: E402
 from viapoint.physics.planner import BASELINE, DEFAULT, Planner, finish_compiling  # noqa: E402
+
+IPOPT = dataclasses.replace(DEFAULT, solver="ipopt")  # the default grid on IPOPT, as before Newton's method
 from viapoint.physics.tasks import random_task  # noqa: E402
 
 LEVERS: list[tuple[str, str, str]] = []  # (lever, kept or dropped, measured number)
@@ -87,7 +89,7 @@ def bench_planning(arm, repeats: int) -> dict:
         "10 via-points, free times": (pts, 2.6, True),
     }
     planners = {"baseline": Planner(arm, settings=BASELINE), "default": Planner(arm),
-                "default, no jit": Planner(arm, jit=False)}
+                "default, no jit": Planner(arm, jit=False), "default on IPOPT": Planner(arm, settings=IPOPT)}
     for p, T, free in cases.values():
         for pl in planners.values():
             pl.plan(p, duration=T, free_times=free)
@@ -100,10 +102,14 @@ def bench_planning(arm, repeats: int) -> dict:
             rows[f"{case}: {name} [ms]"] = 1e3 * ms[name]
         rows[f"{case}: baseline / default"] = ms["baseline"] / ms["default"]
         rows[f"{case}: no jit / jit"] = ms["default, no jit"] / ms["default"]
+        rows[f"{case}: IPOPT / Newton"] = ms["default on IPOPT"] / ms["default"]
         rows[f"{case}: default intervals"] = len(planners["default"].plan(p, duration=T, free_times=free).t) - 1
     lever("jit (compiled NLP, -O1)", True,
           f"{rows['10 via-points, fixed times: no jit / jit']:.1f}x on 10 via-points, "
           f"{rows['point-to-point 0.3 s: no jit / jit']:.1f}x on a 0.3 s stroke")
+    lever("Newton's method on the KKT equations instead of IPOPT (fixed times)", True,
+          f"IPOPT takes {rows['point-to-point 0.3 s: IPOPT / Newton']:.2f}x the plan time on a 0.3 s stroke, "
+          f"{rows['10 via-points, fixed times: IPOPT / Newton']:.2f}x on 10 via-points")
     return rows
 
 
@@ -144,9 +150,10 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
     variants = {
         "default": DEFAULT,
         "default, again": DEFAULT,
-        "tol 1e-10": dataclasses.replace(DEFAULT, tol=1e-10),
-        "MUMPS scaling on": dataclasses.replace(DEFAULT, mumps_scaling=True),
-        "least-squares multipliers": dataclasses.replace(DEFAULT, multiplier_estimate=True),
+        "IPOPT": IPOPT,
+        "IPOPT tol 1e-10": dataclasses.replace(IPOPT, tol=1e-10),
+        "IPOPT, MUMPS scaling on": dataclasses.replace(IPOPT, mumps_scaling=True),
+        "IPOPT, least-squares multipliers": dataclasses.replace(IPOPT, multiplier_estimate=True),
         "2 RK4 substeps": dataclasses.replace(DEFAULT, substeps=2),
         "baseline": BASELINE,
     }
@@ -174,32 +181,45 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
         rows[f"{name}: solver total per pass [s]"] = sum(wall[name]) / passes
         rows[f"{name}: mean iterations"] = float(np.mean(iters[name]))
         rows[f"{name}: total / default"] = sum(wall[name]) / sum(wall["default"])
-    tight = plans["tol 1e-10"]
-    rows["tol 1e-6 vs 1e-10: largest relative cost difference"] = max(
-        abs(a.cost - b.cost) / b.cost for a, b in zip(plans["default"], tight))
-    rows["tol 1e-6 vs 1e-10: largest pen difference [m]"] = max(
-        float(np.abs(a.pen - b.pen).max()) for a, b in zip(plans["default"], tight))
+        rows[f"{name}: total / IPOPT"] = sum(wall[name]) / sum(wall["IPOPT"])
+
+    def largest_differences(a: str, b: str) -> tuple[float, float]:
+        """Largest relative cost difference and pen difference [m] between two variants' plans."""
+        return (max(abs(x.cost - y.cost) / y.cost for x, y in zip(plans[a], plans[b])),
+                max(float(np.abs(x.pen - y.pen).max()) for x, y in zip(plans[a], plans[b])))
+
+    tight = "IPOPT tol 1e-10"
+    (rows["IPOPT tol 1e-6 vs 1e-10: largest relative cost difference"],
+     rows["IPOPT tol 1e-6 vs 1e-10: largest pen difference [m]"]) = largest_differences("IPOPT", tight)
+    (rows["Newton vs IPOPT tol 1e-10: largest relative cost difference"],
+     rows["Newton vs IPOPT tol 1e-10: largest pen difference [m]"]) = largest_differences("default", tight)
     noise = abs(rows["default, again: total / default"] - 1)
 
-    def verdict(name: str) -> tuple[bool, str]:
+    def verdict(name: str, against: str = "default") -> tuple[bool, str]:
         """Kept unless the option is clearly slower; a ratio inside the self-comparison's spread is marked."""
-        r = rows[f"{name}: total / default"]
+        r = rows[f"{name}: total / {against}"]
         note = f" (inside this run's noise of {noise:.0%})" if abs(r - 1) <= noise else ""
         return r >= 1 - noise, f"without it {r:.2f}x the solver time{note}"
 
-    kept, text = verdict("tol 1e-10")
-    lever("tolerance 1e-6 instead of 1e-10", kept,
-          f"{text}; {rows['tol 1e-10: mean iterations']:.2f} -> {rows['default: mean iterations']:.2f} iterations; "
-          f"cost moves by at most {rows['tol 1e-6 vs 1e-10: largest relative cost difference']:.1e}, pen by "
-          f"{rows['tol 1e-6 vs 1e-10: largest pen difference [m]']:.1e} m")
-    lever("MUMPS scaling off", *verdict("MUMPS scaling on"))
-    kept, text = verdict("least-squares multipliers")
-    lever("zero initial multipliers instead of IPOPT's least-squares estimate (one linear solve less)", kept,
-          f"{text}; {rows['least-squares multipliers: mean iterations']:.2f} vs "
-          f"{rows['default: mean iterations']:.2f} iterations")
+    kept, text = verdict("IPOPT")
+    lever("Newton's method on the KKT equations instead of IPOPT, on a learn run's primitives", kept,
+          f"IPOPT takes {rows['IPOPT: total / default']:.2f}x the solver time; {rows['IPOPT: mean iterations']:.2f} "
+          f"against {rows['default: mean iterations']:.2f} iterations; against IPOPT at tol 1e-10 the cost "
+          f"differs by at most {rows['Newton vs IPOPT tol 1e-10: largest relative cost difference']:.1e}, the pen "
+          f"by {rows['Newton vs IPOPT tol 1e-10: largest pen difference [m]']:.1e} m")
+    kept, text = verdict(tight, "IPOPT")
+    lever("IPOPT (free times): tolerance 1e-6 instead of 1e-10", kept,
+          f"{text}; {rows[tight + ': mean iterations']:.2f} -> {rows['IPOPT: mean iterations']:.2f} iterations; "
+          f"cost moves by at most {rows['IPOPT tol 1e-6 vs 1e-10: largest relative cost difference']:.1e}, pen by "
+          f"{rows['IPOPT tol 1e-6 vs 1e-10: largest pen difference [m]']:.1e} m")
+    lever("IPOPT: MUMPS scaling off", *verdict("IPOPT, MUMPS scaling on", "IPOPT"))
+    kept, text = verdict("IPOPT, least-squares multipliers", "IPOPT")
+    lever("IPOPT: zero initial multipliers instead of its least-squares estimate (one linear solve less)", kept,
+          f"{text}; {rows['IPOPT, least-squares multipliers: mean iterations']:.2f} vs "
+          f"{rows['IPOPT: mean iterations']:.2f} iterations")
     r = rows["2 RK4 substeps: total / default"]
     lever("2 RK4 substeps per interval", False,
-          f"{r:.2f}x the solver time and 3x the compile time; not needed for accuracy at 50 ms intervals")
+          f"{r:.2f}x the solver time; not needed for accuracy at 50 ms intervals")
     lever("planner settings together (on a learn run's primitives)", True,
           f"baseline takes {rows['baseline: total / default']:.2f}x the solver time "
           f"(noise: the default against itself {rows['default, again: total / default']:.3f}x)")
@@ -320,14 +340,15 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
     primitives, all_records = [], []
     workers = default_workers()
     for seed in seeds:  # warm the NLP cache: every structure these runs need is compiled first
-        _in_process_run(seed, BASELINE, 1, None)
-        _in_process_run(seed, DEFAULT, 1, None)
+        for settings in (BASELINE, DEFAULT, IPOPT):
+            _in_process_run(seed, settings, 1, None)
     finish_compiling()
     for seed in seeds:
         with tempfile.TemporaryDirectory() as tmp:
             store = Path(tmp) / "store"
             wall_b, rec_b, _ = _in_process_run(seed, BASELINE, 1, None)
             wall_1, rec_1, env = _in_process_run(seed, DEFAULT, 1, None)
+            wall_i, rec_i, _ = _in_process_run(seed, IPOPT, 1, None)
             wall_w, rec_w, _ = _in_process_run(seed, DEFAULT, workers, store)  # fills the store
             wall_s, rec_s, _ = _in_process_run(seed, DEFAULT, workers, store)  # every primitive from the store
             assert [r.to_json() for r in rec_1] == [r.to_json() for r in rec_w] == [r.to_json() for r in rec_s]
@@ -352,6 +373,10 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
         rows[f"seed {seed}: `learn` (files, checkpoints), warm NLP cache [s]"] = wall_learn
         rows[f"seed {seed}: `learn`, warm NLP cache and primitive store [s]"] = wall_warm
         rows[f"seed {seed}: baseline / default (1 process)"] = wall_b / wall_1
+        rows[f"seed {seed}: default on IPOPT, 1 process [s]"] = wall_i
+        rows[f"seed {seed}: IPOPT / Newton (1 process)"] = wall_i / wall_1
+        rows[f"seed {seed}: IPOPT and Newton choose the same trials"] = (
+            [r.primitives for r in rec_i] == [r.primitives for r in rec_1])
         rows[f"seed {seed}: 1 process / {workers} workers"] = wall_1 / wall_w
     s0 = seeds[0]
     lever(f"planning the primitives of a trial on {workers} worker processes", workers > 1,

@@ -14,7 +14,7 @@ from viapoint.cli import main
 from viapoint.data.trajectory import MAX_ABS_VALUE, load_recording
 from viapoint.errors import InvalidInput, PlanningError
 from viapoint.physics import planner as planner_module
-from viapoint.physics.planner import MAX_JOINT_TORQUE, Planner, check_solution
+from viapoint.physics.planner import MAX_JOINT_TORQUE, SOLVED, Planner, check_solution
 
 FIVE = ((-0.06, -0.02), (-0.02, 0.03), (0.02, -0.01), (0.05, 0.025), (0.07, -0.02))
 
@@ -30,7 +30,7 @@ def test_a_duration_too_short_for_the_grid_names_the_shortest_allowed(arm):
         viapoint.plan(arm, pts, times=[0.0, 0.5, 0.501, 1.0, 1.5])
     with pytest.raises(InvalidInput, match=r"must span at least 2 simulation steps of 0.001 s, 0.002 s"):
         viapoint.plan(arm, pts, duration=0.001, criterion="hand_jerk")
-    assert viapoint.plan(arm, pts, duration=0.0032).solver.status == "Solve_Succeeded"  # the named shortest works
+    assert viapoint.plan(arm, pts, duration=0.0032).solver.status in SOLVED  # the named shortest works
 
 
 def test_check_with_a_sub_millisecond_duration_exits_with_the_error(tmp_path, capsys):

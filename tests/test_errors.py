@@ -66,7 +66,10 @@ def test_unknown_criterion_is_rejected(arm, pts):
         viapoint.plan(arm, pts, duration=1.0, criterion="jerk")
 
 
-def test_solver_failure_raises_planning_error_with_status(arm, pts):
+def test_solver_failure_raises_planning_error_with_status(arm, pts, monkeypatch):
+    from viapoint.physics import planner as planner_module
+
+    monkeypatch.setattr(planner_module, "NEWTON_MAX_ITER", 1)  # Newton gives up, then IPOPT does
     planner = Planner(arm, max_iter=1)
     with pytest.raises(PlanningError, match="Maximum_Iterations_Exceeded") as info:
         planner.plan(pts, duration=1.0)

@@ -124,24 +124,32 @@ def test_grid_follows_the_longest_segment(arm, letter_points):
     assert Planner(arm, intervals=100).plan(letter_points[:3], duration=1.0).t.size == 101
 
 
-def test_a_new_structure_is_solved_at_once_and_compiled_in_the_background_bit_for_bit(arm, tmp_path, monkeypatch):
+@pytest.mark.parametrize("solver", ["newton", "ipopt"])
+def test_new_code_is_solved_at_once_and_compiled_in_the_background_bit_for_bit(arm, tmp_path, monkeypatch, solver):
+    import dataclasses
+
     from viapoint.physics import planner as planner_module
 
     monkeypatch.setenv("VIAPOINT_CACHE", str(tmp_path))
     monkeypatch.setattr(planner_module, "_QUEUE", [])
+    settings = dataclasses.replace(planner_module.DEFAULT, solver=solver)
     pts = arm.home_pen + np.array([[-0.03, 0.0], [0.0, 0.02], [0.03, 0.0]])
-    planner = Planner(arm)
+
+    def compiled_code(planner):  # Newton's functions serve every structure; IPOPT compiles each
+        return planner._newton() if solver == "newton" else planner.problem(2, 8, False)
+
+    planner = Planner(arm, settings=settings)
     first = planner.plan(pts, duration=0.5)
-    problem = planner.problem(2, 8, False)
-    assert problem._compilation is not None  # solved by casadi's virtual machine meanwhile
+    assert compiled_code(planner)._compilation is not None  # solved by casadi's virtual machine meanwhile
     planner_module.finish_compiling()
-    assert problem._compilation is None and list((tmp_path / "jit").glob("nlp_*.so"))
+    assert compiled_code(planner)._compilation is None and list((tmp_path / "jit").glob("nlp_*.so"))
     compiled = planner.plan(pts, duration=0.5)
     for name in ("q", "qd", "tau", "tau_rate"):
         assert np.array_equal(getattr(first, name), getattr(compiled, name)), name
     assert first.cost == compiled.cost
-    later = Planner(arm)  # another planner (or process) loads the library through the index
-    assert later.problem(2, 8, False)._compilation is None
+    later = Planner(arm, settings=settings)  # another planner (or process) loads the library through the index
+    later.plan(pts, duration=0.5)
+    assert compiled_code(later)._compilation is None
 
 
 def test_bad_planner_settings_raise_invalid_input_naming_the_value():

@@ -17,6 +17,17 @@ Two parametrizations of the torque rate (``PlannerSettings.control``):
 * ``"constant"`` (the baseline): ``u`` is piecewise constant (the control),
   the torque piecewise linear; the cost error falls like ``n^-2`` (7.8% at
   8 intervals per segment, 0.8% at 24).
+
+Two solvers (``PlannerSettings.solver``). With fixed pass times the problem
+has equality constraints only (dynamics, via-points, the rest states at both
+ends), so its optimum solves the KKT equations ``grad L = 0, g = 0``:
+
+* ``"newton"`` (default): Newton's method on those equations with the exact
+  Hessian of the Lagrangian, from the spline guess and zero multipliers
+  (casadi's QR factorization of the sparse KKT matrix). A problem it does
+  not solve within ``NEWTON_MAX_ITER`` iterations goes to IPOPT, and free
+  pass times (bounded below) always do.
+* ``"ipopt"`` (the baseline): IPOPT/MUMPS for every problem.
 """
 
 from __future__ import annotations
@@ -38,6 +49,7 @@ from viapoint.interp import clamped_cubic
 from viapoint.physics.arm import Arm
 from viapoint.physics.dynamics import Dynamics
 from viapoint.physics.jerk import kinematic_plan
+from viapoint.physics.kkt import KKTSystem, interval_function, rk4_step, via_function
 from viapoint.physics.nlp_cache import Compilation, indexed_library
 from viapoint.physics.plans import Plan, SolverInfo
 
@@ -67,6 +79,18 @@ MAX_JOINT_TORQUE = 100.0
 #: IPOPT's status for a solve that met only its looser "acceptable" tolerances.
 ACCEPTABLE = "Solved_To_Acceptable_Level"
 CONTROLS = ("linear", "constant")
+SOLVERS = ("newton", "ipopt")
+#: Newton's iterations before a fixed-time problem goes to IPOPT (it takes 2-4 on handwriting).
+NEWTON_MAX_ITER = 12
+#: Newton stops when every KKT residual (stationarity, then the constraints in rad, rad/s, N m,
+#: N m/s and m) is below this times the largest entry of the iterate (at least 1): rounding
+#: grows with it (a 20 ms stroke has multipliers of 1e8 and residuals that stall near 1e-8).
+#: Quadratic convergence takes residuals of 1e-6 below 1e-12 in one more step.
+NEWTON_TOL = 1e-12
+#: The status of a plan Newton's method solved.
+NEWTON_CONVERGED = "Newton_Converged"
+#: Statuses of a solved plan, one per solver.
+SOLVED = (NEWTON_CONVERGED, "Solve_Succeeded")
 #: With free times the grid is sized for segments this many times longer than the longest given
 #: one (sized for the longest possible segment, 10 via-points over 2.6 s took 480 intervals and 4.5x
 #: the time; tests/test_grid.py checks the accuracy of free-time plans).
@@ -99,6 +123,9 @@ class PlannerSettings:
             and costs to 1e-15 (measured by scripts/bench.py).
         refine: multiply every segment's interval count (1; 4 gives the
             4x finer reference grid of the accuracy checks).
+        solver: "newton" (Newton's method on the KKT equations of fixed-time
+            problems, IPOPT for free times and as the fallback) or "ipopt"
+            (every problem); see the module docstring.
     """
 
     control: str = "linear"
@@ -110,10 +137,13 @@ class PlannerSettings:
     mumps_scaling: bool = False
     multiplier_estimate: bool = False
     refine: int = 1
+    solver: str = "newton"
 
     def __post_init__(self):
         if self.control not in CONTROLS:
             raise InvalidInput(f"control must be one of {CONTROLS}, got {self.control!r}")
+        if self.solver not in SOLVERS:
+            raise InvalidInput(f"solver must be one of {SOLVERS}, got {self.solver!r}")
         if self.interval_s is not None and not (
             isinstance(self.interval_s, (int, float)) and math.isfinite(self.interval_s) and self.interval_s > 0
         ):
@@ -149,19 +179,23 @@ def _size_at_least(n: int) -> int:
 
 
 #: Today's default before the speed work: 100 intervals per movement, piecewise-constant
-#: torque rate, tolerance 1e-10, IPOPT's MUMPS scaling; kept to measure against.
+#: torque rate, IPOPT with tolerance 1e-10 and MUMPS scaling; kept to measure against.
 BASELINE = PlannerSettings(control="constant", interval_s=None, intervals=DEFAULT_INTERVALS,
                            min_intervals=MIN_INTERVALS, substeps=1, tol=1e-10, mumps_scaling=True,
-                           multiplier_estimate=True)
+                           multiplier_estimate=True, solver="ipopt")
 #: The default: piecewise-linear torque rate, intervals of at most 50 ms and at least 8 per
-#: segment, one RK4 step per interval, tolerance 1e-6, no MUMPS scaling, zero initial
-#: multipliers (measured by
+#: segment, one RK4 step per interval, Newton's method on fixed-time problems, IPOPT (tolerance
+#: 1e-6, no MUMPS scaling, zero initial multipliers) on free times (measured by
 #: scripts/bench.py against BASELINE; accuracy checked by tests/test_grid.py).
 DEFAULT = PlannerSettings()
 
 
 class _Problem:
-    """One NLP structure: ``segments`` segments of ``n`` intervals each."""
+    """One NLP structure: ``segments`` segments of ``n`` intervals each.
+
+    With ``newton`` it is solved by Newton's method on its KKT equations (``system``),
+    ``solver`` (IPOPT, built on first use) being the fallback; else by ``solver``.
+    """
 
     def __init__(self, dyn: Dynamics, segments: int, n: int, free_times: bool, settings: PlannerSettings,
                  jit: bool, max_iter: int):
@@ -169,6 +203,8 @@ class _Problem:
         self.linear = settings.control == "linear"
         self.nx = 8 if self.linear else 6
         self.N = segments * n
+        self.newton = settings.solver == "newton" and not free_times
+        self._dyn, self._settings = dyn, settings
         opts = {
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
@@ -181,9 +217,15 @@ class _Problem:
             opts.update({"ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0})
         if not settings.multiplier_estimate:
             opts["ipopt.constr_mult_init_max"] = 0.0
-        self._opts, self._key, self._compilation = opts, None, None
+        self._opts, self._key, self._compilation, self._solver = opts, None, None, None
+        if self.newton:  # no code of its own: the planner's _NewtonFunctions, mapped over its grid
+            # (q, qd, tau) at both ends are fixed by the rest states.
+            fixed = np.concatenate([np.arange(6), self.N * self.nx + np.arange(6)])
+            self.system = KKTSystem(segments, n, self.nx, fixed)
+            self.fixed = fixed
+            return
         if not jit:
-            self.solver = ca.nlpsol("ctc", "ipopt", self._nlp(dyn, settings), opts)
+            self._load(None)
             return
         # Compiled, about 2x faster per solve. The code is cached on disk, and an index keyed by
         # what it is generated from lets later processes load it without generating it. A new
@@ -192,12 +234,23 @@ class _Problem:
         self._key = _structure_key(dyn, segments, n, free_times, settings)
         library = indexed_library(self._key)
         if library is not None:
-            self.solver = ca.nlpsol("ctc", "ipopt", library, opts)
+            self._load(library)
             return
-        self.solver = ca.nlpsol("ctc", "ipopt", self._nlp(dyn, settings), opts)
-        self._compilation = Compilation(self.solver, self._key)
+        self._load(None)
+        self._compilation = Compilation(self._solver, self._key)
         self.solves = 0
         _QUEUE.append(self)
+
+    def _load(self, library: str | None) -> None:
+        """IPOPT on the compiled ``library``, or on casadi's virtual machine (None)."""
+        self._solver = ca.nlpsol("ctc", "ipopt", library or self._nlp(self._dyn, self._settings), self._opts)
+
+    @property
+    def solver(self):
+        """IPOPT on this structure (for a Newton structure the fallback, on the virtual machine)."""
+        if self._solver is None:
+            self._solver = ca.nlpsol("ctc", "ipopt", self._nlp(self._dyn, self._settings), self._opts)
+        return self._solver
 
     def swap_in(self) -> bool:
         """Use the compiled library once it exists; True while it is still pending."""
@@ -211,29 +264,13 @@ class _Problem:
                 self._compilation = None
                 return False
             return True
-        self.solver = ca.nlpsol("ctc", "ipopt", library, self._opts)
+        self._load(library)
         self._compilation = None
         return False
 
     def _nlp(self, dyn: Dynamics, settings: PlannerSettings) -> dict:
         segments, n, N, nx, free_times = self.segments, self.n, self.N, self.nx, self.free_times
-        x = ca.SX.sym("x", nx)
-        u = ca.SX.sym("u", 2)
-        h = ca.SX.sym("h")
-
-        def f(x, u):
-            if self.linear:  # x[6:8] is the torque rate, u its slope
-                return ca.vertcat(x[2:4], dyn.accel(x[0:2], x[2:4], x[4:6]), x[6:8], u)
-            return ca.vertcat(x[2:4], dyn.accel(x[0:2], x[2:4], x[4:6]), u)
-
-        xn, hs = x, (h if settings.substeps == 1 else h / settings.substeps)
-        for _ in range(settings.substeps):
-            k1 = f(xn, u)
-            k2 = f(xn + hs / 2 * k1, u)
-            k3 = f(xn + hs / 2 * k2, u)
-            k4 = f(xn + hs * k3, u)
-            xn = xn + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        step = ca.Function("rk4", [x, u, h], [xn])
+        step = rk4_step(dyn, self.linear, settings.substeps)
 
         X = ca.MX.sym("X", nx, N + 1)
         U = ca.MX.sym("U", 2, N)
@@ -262,6 +299,63 @@ class _Problem:
         else:
             cost = 0.5 * ca.sum2(ca.sum1(U**2) * dt)
         return {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
+
+
+class _NewtonFunctions:
+    """The interval and via-point functions of Newton's method for one arm, criterion and control
+    parametrization (every grid size shares them), compiled like an NLP structure."""
+
+    def __init__(self, dyn: Dynamics, settings: PlannerSettings, jit: bool):
+        self.linear = settings.control == "linear"
+        self._dyn, self._substeps = dyn, settings.substeps
+        self._compilation, self._mapped = None, {}
+        if not jit:
+            self._load(None)
+            return
+        key = _structure_key(dyn, 0, 0, False, settings)
+        library = indexed_library(key)
+        self._load(library)
+        if library is None:
+            self._compilation = Compilation(self, key)
+            self.solves = 0
+            _QUEUE.append(self)
+
+    def _load(self, library: str | None) -> None:
+        if library is None:
+            self.interval = interval_function(self._dyn, self.linear, self._substeps)
+            self.via = via_function(self._dyn)
+        else:
+            self.interval, self.via = ca.external("interval", library), ca.external("via", library)
+        self._mapped = {}
+
+    def mapped(self, intervals: int, vias: int) -> tuple[ca.Function, ca.Function | None]:
+        """The interval function mapped over ``intervals``, the via function over ``vias`` (or None)."""
+        key = (intervals, vias)
+        if key not in self._mapped:
+            self._mapped[key] = (self.interval.map(intervals), self.via.map(vias) if vias else None)
+        return self._mapped[key]
+
+    def generate_dependencies(self, name: str) -> None:
+        """Write both functions' C code to ``name`` (what :class:`Compilation` compiles)."""
+        code = ca.CodeGenerator(name)
+        code.add(interval_function(self._dyn, self.linear, self._substeps))
+        code.add(via_function(self._dyn))
+        code.generate()
+
+    def swap_in(self) -> bool:
+        """Use the compiled library once it exists; True while it is still pending."""
+        if self._compilation is None:
+            return False
+        library = self._compilation.library()
+        if library is None:
+            if self._compilation.failed:
+                warnings.warn("compiling Newton's functions failed; planning without jit", stacklevel=3)
+                self._compilation = None
+                return False
+            return True
+        self._load(library)
+        self._compilation = None
+        return False
 
 
 #: Structures of this process waiting for their compiled library, oldest first.
@@ -301,7 +395,7 @@ def finish_compiling() -> None:
 def _code_digest() -> str:
     """Digest of the sources and library version the NLP code is generated from."""
     h = hashlib.sha256(ca.__version__.encode())
-    for module in ("planner", "dynamics", "arm"):
+    for module in ("planner", "kkt", "dynamics", "arm"):
         h.update((Path(__file__).parent / f"{module}.py").read_bytes())
     return h.hexdigest()
 
@@ -312,7 +406,8 @@ def _structure_key(dyn: Dynamics, segments: int, n: int, free_times: bool, setti
     h = hashlib.sha256(_code_digest().encode())
     for a in (arm.lengths, arm.masses, arm.com, arm.inertia, arm.armature, arm.damping, arm.stiffness, arm.q_rest):
         h.update(np.ascontiguousarray(a, dtype=float).tobytes())
-    h.update(repr((dyn.viscoelastic, segments, n, free_times, settings.control, settings.substeps)).encode())
+    newton = settings.solver == "newton" and not free_times
+    h.update(repr((dyn.viscoelastic, segments, n, free_times, settings.control, settings.substeps, newton)).encode())
     return h.hexdigest()[:32]
 
 
@@ -329,8 +424,11 @@ class Planner:
         jit: compile each NLP with the system C compiler (default: when one
             is on PATH, else casadi's SX virtual machine, about 2x slower).
         max_iter: IPOPT's iteration limit; a solve that reaches it fails.
+            (Newton's is ``NEWTON_MAX_ITER``, after which IPOPT takes over.)
         settings: grid, control parametrization and solver options
             (:data:`DEFAULT`; :data:`BASELINE` is the earlier configuration).
+
+    A planner solves in work arrays of its own: use one per thread.
     """
 
     def __init__(
@@ -362,6 +460,15 @@ class Planner:
                 warnings.warn("no C compiler on PATH: planning without jit, about 2x slower", stacklevel=2)
         self.jit = bool(jit)
         self.max_iter = int(max_iter)
+        #: Fixed-time problems Newton's method left to IPOPT.
+        self.newton_fallbacks = 0
+        self._newton_functions = None
+
+    def _newton(self) -> _NewtonFunctions:
+        """Newton's interval and via-point functions, built (or loaded) on first use."""
+        if self._newton_functions is None:
+            self._newton_functions = _NewtonFunctions(self.dyn, self.settings, self.jit)
+        return self._newton_functions
 
     @property
     def intervals(self) -> int | None:
@@ -492,8 +599,9 @@ class Planner:
         segments = len(points) - 1
         prob = self.problem(segments, n, free)
         if _QUEUE:
-            if prob._compilation is not None:
-                prob.solves += 1
+            compiling = self._newton() if prob.newton else prob
+            if compiling._compilation is not None:
+                compiling.solves += 1
             _advance_compilations()
         N, nx = prob.N, prob.nx
         if warm is not None:
@@ -518,23 +626,34 @@ class Planner:
         else:
             p = np.concatenate([via, seg_T])
         start = time.perf_counter()
-        sol = prob.solver(
-            x0=np.concatenate(w0), p=p, lbx=np.concatenate(lbw), ubx=np.concatenate(ubw), lbg=0.0, ubg=0.0
-        )
-        seconds = time.perf_counter() - start
-        stats = prob.solver.stats()
-        info = SolverInfo(str(stats["return_status"]), int(stats["iter_count"]), seconds)
-        if not stats["success"]:
-            raise PlanningError(
-                f"{self.criterion} planning through {len(points)} points over {total:.3f} s failed: {info.status} "
-                f"after {info.iterations} iterations",
-                status=info.status,
-            )
-        w = np.asarray(sol["x"]).ravel()
+        w0, lbw, ubw = np.concatenate(w0), np.concatenate(lbw), np.concatenate(ubw)
+        solved = None
+        if prob.newton:
+            functions = self._newton()
+            interval, via = functions.mapped(N, segments - 1)
+            h = np.repeat(seg_T / n, n)
+            solved = prob.system.solve(interval, via, w0, lbw[prob.fixed], h, points[1:-1], NEWTON_TOL,
+                                       NEWTON_MAX_ITER)
+            if solved is None:
+                self.newton_fallbacks += 1
+        if solved is not None:
+            w, cost, iterations = solved
+            info = SolverInfo(NEWTON_CONVERGED, iterations, time.perf_counter() - start)
+        else:
+            sol = prob.solver(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=0.0, ubg=0.0)
+            stats = prob.solver.stats()
+            info = SolverInfo(str(stats["return_status"]), int(stats["iter_count"]), time.perf_counter() - start)
+            if not stats["success"]:
+                raise PlanningError(
+                    f"{self.criterion} planning through {len(points)} points over {total:.3f} s failed: "
+                    f"{info.status} after {info.iterations} iterations",
+                    status=info.status,
+                )
+            w, cost = np.asarray(sol["x"]).ravel(), float(sol["f"])
         X = w[: nx * (N + 1)].reshape(nx, N + 1, order="F").T
         if free:
             seg_T = w[-segments:]
-        plan = self._make_plan(X, seg_T, n, points, float(sol["f"]), info)
+        plan = self._make_plan(X, seg_T, n, points, cost, info)
         check_solution(plan, f"{self.criterion} planning through {len(points)} points over {total:.3g} s")
         return plan, w
 
