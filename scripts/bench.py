@@ -41,11 +41,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's 
 import viapoint  # noqa: E402
 from viapoint.io import atomic_write_text  # noqa: E402
 from viapoint.physics.planner import BASELINE, DEFAULT, Planner, finish_compiling  # noqa: E402
-
-IPOPT = dataclasses.replace(DEFAULT, solver="ipopt")  # the default grid on IPOPT, as before Newton's method
 from viapoint.physics.tasks import random_task  # noqa: E402
 
 LEVERS: list[tuple[str, str, str]] = []  # (lever, kept or dropped, measured number)
+IPOPT = dataclasses.replace(DEFAULT, solver="ipopt")  # the default grid on IPOPT, as before Newton's method
 
 
 def lever(name: str, kept: bool, number: str) -> None:
@@ -86,7 +85,7 @@ def bench_planning(arm, repeats: int) -> dict:
         "point-to-point 0.5 s": (pts[[0, 5]], 0.5, False),
         "5 via-points, fixed times": (pts[:7], 1.5, False),
         "10 via-points, fixed times": (pts, 2.6, False),
-        "10 via-points, free times": (pts, 2.6, True),
+        "10 via-points, free times (fixed-time start, then IPOPT)": (pts, 2.6, True),
     }
     planners = {"baseline": Planner(arm, settings=BASELINE), "default": Planner(arm),
                 "default, no jit": Planner(arm, jit=False), "default on IPOPT": Planner(arm, settings=IPOPT)}
@@ -208,7 +207,7 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
           f"differs by at most {rows['Newton vs IPOPT tol 1e-10: largest relative cost difference']:.1e}, the pen "
           f"by {rows['Newton vs IPOPT tol 1e-10: largest pen difference [m]']:.1e} m")
     kept, text = verdict(tight, "IPOPT")
-    lever("IPOPT (free times): tolerance 1e-6 instead of 1e-10", kept,
+    lever("IPOPT (on fixed-time primitives; it now solves free times): tolerance 1e-6 instead of 1e-10", kept,
           f"{text}; {rows[tight + ': mean iterations']:.2f} -> {rows['IPOPT: mean iterations']:.2f} iterations; "
           f"cost moves by at most {rows['IPOPT tol 1e-6 vs 1e-10: largest relative cost difference']:.1e}, pen by "
           f"{rows['IPOPT tol 1e-6 vs 1e-10: largest pen difference [m]']:.1e} m")
@@ -366,6 +365,7 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
         rows[f"seed {seed}: baseline trials / final error [mm]"] = f"{len(rec_b)} / {rec_b[-1].mean_error_mm:.4f}"
         rows[f"seed {seed}: default trials / final error [mm]"] = f"{len(rec_1)} / {rec_1[-1].mean_error_mm:.4f}"
         rows[f"seed {seed}: primitives planned"] = len(env.cache)
+        rows[f"seed {seed}: plans Newton's method left to IPOPT"] = env.planner.newton_fallbacks
         rows[f"seed {seed}: baseline, 1 process [s]"] = wall_b
         rows[f"seed {seed}: default, 1 process [s]"] = wall_1
         rows[f"seed {seed}: default, {workers} workers [s]"] = wall_w
@@ -685,6 +685,11 @@ def main() -> None:
     lever("fatrop (structure-exploiting interior point, via nlpsol with stage-ordered variables)", False,
           "development measurement: 0.8 ms vs 1.9 ms for IPOPT on a point-to-point stroke, 1.1x on 10 via-points, "
           "but no convergence (1000 iterations) on point-to-point strokes of 16 or more intervals; no free times")
+    lever("the KKT system as one expanded function per grid size", False,
+          "development measurement: the generated code of 80 intervals did not compile in 4 minutes and 5 GB; an MX "
+          "version without expansion compiled in 18 s and solved 10 via-points in 22 ms (IPOPT 9 ms)")
+    lever("LAPACK's banded LU on the stage-ordered KKT system (bandwidth 19) instead of casadi's QR", False,
+          "development measurement: 0.88 ms against 0.77-0.9 ms per step on 80 intervals, more call overhead on strokes")
     lever("SQP with qrqp for point-to-point strokes", False,
           "development measurement: 0.85 ms vs 1.75 ms, but fails on 0.02 s strokes (absolute tolerances), slower "
           "from 5 segments on, and needs a second compiled library per structure")

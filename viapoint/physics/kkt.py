@@ -69,7 +69,9 @@ def interval_function(dyn: Dynamics, linear: bool, substeps: int) -> ca.Function
     c = interval_cost(x, u, h, linear)
     v = ca.vertcat(x, u)
     hess, grad = ca.hessian(c - ca.dot(lam, F), v)
-    return ca.Function("interval", [x, u, h, lam], [F, c, ca.densify(ca.jacobian(F, v)), grad, ca.densify(hess)])
+    # Dense outputs: the buffers that receive them are sized for every entry.
+    return ca.Function("interval", [x, u, h, lam],
+                       [ca.densify(F), c, ca.densify(ca.jacobian(F, v)), ca.densify(grad), ca.densify(hess)])
 
 
 def via_function(dyn: Dynamics) -> ca.Function:
@@ -77,7 +79,8 @@ def via_function(dyn: Dynamics) -> ca.Function:
     q, mu = ca.SX.sym("q", 2), ca.SX.sym("mu", 2)
     pen = dyn.pen(q)
     hess, grad = ca.hessian(ca.dot(mu, pen), q)
-    return ca.Function("via", [q, mu], [pen, ca.densify(ca.jacobian(pen, q)), grad, ca.densify(hess)])
+    return ca.Function("via", [q, mu], [ca.densify(pen), ca.densify(ca.jacobian(pen, q)), ca.densify(grad),
+                                        ca.densify(hess)])
 
 
 class KKTSystem:
@@ -105,7 +108,8 @@ class KKTSystem:
         q_via = self.via_nodes[:, None] * nx + np.arange(2)  # (V, 2) entries of w
         via_row = nw + nx * N + np.arange(V)[:, None] * 2 + np.arange(2)  # (V, 2)
         self.var, self.q_via, self.via_row = var.ravel(), q_via.ravel(), via_row.ravel()
-        self.q_via_y = (self.via_nodes[:, None] * nx + np.arange(2)).ravel()
+        self.constraint_rows = np.zeros(nw + self.ng, dtype=bool)
+        self.constraint_rows[nw:] = True
         # One output array for every function result; a map's (m, p*N) output is column-major,
         # so entry (k, b, a) of its (N, p, m) view is block k's (a, b).
         sizes = {"F": nx * N, "c": N, "JF": nx * nv * N, "grad": nv * N, "hess": nv * nv * N,
@@ -183,13 +187,15 @@ class KKTSystem:
             calls.append(self._buffer(via, [self.q, y[nw + nx * N:]], [out[at[k]] for k in ("pen", "Jp", "vgrad", "vhess")]))
         self._bound = (interval, via, calls, self._buffer(self.linear_solve, [self.values, self.rhs], [self.step]))
 
-    def _evaluate(self, P: np.ndarray) -> float:
-        """Residual (into ``r``) and every block (into ``out``) at the iterate; returns the cost."""
+    def _evaluate(self, P: np.ndarray) -> float | None:
+        """Residual (into ``r``) and every block (into ``out``) at the iterate; the cost, None if a call failed."""
         nx, N, nw, y, out, at, r = self.nx, self.N, self.nw, self.y, self.out, self.at, self.r
         if self.V:
-            np.take(y, self.q_via_y, out=self.q)
-        for _, call in self._bound[2]:
+            np.take(y, self.q_via, out=self.q)
+        for buffer, call in self._bound[2]:
             call()
+            if buffer.ret() != 0:  # casadi leaves the outputs as they were
+                return None
         r[:] = 0.0
         r[self.var] = out[at["grad"]]
         r[nx: nx * (N + 1)] += y[nw: nw + nx * N]  # d/dx_{k+1} of lam_k' x_{k+1}
@@ -205,26 +211,39 @@ class KKTSystem:
         ``interval`` and ``via`` mapped over the N intervals and V via-points, ``h`` (N,) the interval
         lengths [s], ``P`` (V, 2) the via-points [m].
 
-        Returns (w, cost, iterations), or None when no iterate within
-        ``max_iter`` has every residual below ``tol`` times its largest entry
-        (at least 1), or a residual is not finite.
+        Returns (w, cost, iterations); w and cost are None when no iterate
+        within ``max_iter`` meets the test below, a residual is not finite or
+        a call fails. Stationarity rows must be below ``tol`` times the
+        iterate's largest entry (multipliers included), constraint rows below
+        ``tol`` times the largest variable (each at least 1): rounding grows
+        with those magnitudes. A KKT point is not checked to be a minimum.
         """
         self._bind(interval, via)
-        y = self.y
+        y, keep = self.y, self.keep
         y[: self.nw] = w0
         y[self.nw:] = 0.0
         y[self.fixed] = fixed_values
         self.h[:] = h
-        self._evaluate(P)
+        self.step[:] = 0.0
+        constraint = self.constraint_rows[keep]
+        if self._evaluate(P) is None:
+            return None, None, 0
         for iteration in range(1, max_iter + 1):
             self.values[:] = np.bincount(self.mapping, weights=self.out[self.source] * self.sign, minlength=self.nnz)
-            np.take(self.r, self.keep, out=self.rhs)
-            self._bound[3][1]()
-            y[self.keep] -= self.step
+            np.take(self.r, keep, out=self.rhs)
+            buffer, call = self._bound[3]
+            call()
+            if buffer.ret() != 0:  # a singular KKT matrix
+                return None, None, iteration
+            y[keep] -= self.step
             cost = self._evaluate(P)
-            worst = float(np.max(np.abs(self.r[self.keep])))
-            if not math.isfinite(worst):
-                return None
-            if worst <= tol * max(1.0, float(np.max(np.abs(y)))):  # rounding grows with the iterate
+            if cost is None:
+                return None, None, iteration
+            r = np.abs(self.r[keep])
+            stationarity, feasibility = float(np.max(r[~constraint])), float(np.max(r[constraint]))
+            if not (math.isfinite(stationarity) and math.isfinite(feasibility)):
+                return None, None, iteration
+            if (stationarity <= tol * max(1.0, float(np.max(np.abs(y))))
+                    and feasibility <= tol * max(1.0, float(np.max(np.abs(y[: self.nw]))))):
                 return y[: self.nw].copy(), cost, iteration
-        return None
+        return None, None, max_iter

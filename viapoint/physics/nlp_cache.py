@@ -44,8 +44,10 @@ from viapoint.errors import CacheError, PlanningError
 
 log = logging.getLogger("viapoint.nlp_cache")
 
-#: Compiler flags for the NLP's C code (measured: -O1 compiles in 2-3 s; -O3 is no faster).
-JIT_FLAGS = "-O1 -fPIC -shared"
+#: Compiler flags for the NLP's C code (measured: -O1 compiles in 2-3 s; -O3 is no faster). No fused
+#: multiply-adds, so that compiled code gives casadi's virtual machine's results bit for bit on
+#: every target.
+JIT_FLAGS = "-O1 -ffp-contract=off -fPIC -shared"
 #: Most bytes the libraries of one cache folder may take; least recently used ones go first.
 CACHE_CAP_BYTES = 128 * 2**20
 #: A build folder older than this [s] belongs to a killed compile (a compile takes 2-3 s).
@@ -151,7 +153,9 @@ def defect(library: Path) -> str | None:
 
 
 def compiled_library(solver) -> str:
-    """Path of a verified shared library with ``solver``'s NLP functions, compiled once per distinct C source.
+    """Path of a verified shared library of ``solver``'s functions, compiled once per distinct C source.
+
+    ``solver``: an nlpsol, or anything whose ``generate_dependencies(name)`` writes C code to ``name``.
 
     casadi's code generator writes only into the working directory, so it
     runs inside a build folder of the cache.

@@ -231,7 +231,7 @@ class _Problem:
         # what it is generated from lets later processes load it without generating it. A new
         # structure is solved by casadi's virtual machine (bit for bit the same results) while
         # it compiles in the background.
-        self._key = _structure_key(dyn, segments, n, free_times, settings)
+        self._key = _structure_key(dyn, settings, "ipopt", segments, n, free_times)
         library = indexed_library(self._key)
         if library is not None:
             self._load(library)
@@ -249,7 +249,7 @@ class _Problem:
     def solver(self):
         """IPOPT on this structure (for a Newton structure the fallback, on the virtual machine)."""
         if self._solver is None:
-            self._solver = ca.nlpsol("ctc", "ipopt", self._nlp(self._dyn, self._settings), self._opts)
+            self._load(None)
         return self._solver
 
     def swap_in(self) -> bool:
@@ -312,7 +312,7 @@ class _NewtonFunctions:
         if not jit:
             self._load(None)
             return
-        key = _structure_key(dyn, 0, 0, False, settings)
+        key = _structure_key(dyn, settings, "newton")
         library = indexed_library(key)
         self._load(library)
         if library is None:
@@ -358,8 +358,9 @@ class _NewtonFunctions:
         return False
 
 
-#: Structures of this process waiting for their compiled library, oldest first.
-_QUEUE: list[_Problem] = []
+#: Code of this process waiting for its compiled library (IPOPT structures and Newton's
+#: functions), oldest first.
+_QUEUE: list["_Problem | _NewtonFunctions"] = []
 
 
 #: Solves of a new structure before it is compiled: structures a run needs only once or twice
@@ -400,14 +401,14 @@ def _code_digest() -> str:
     return h.hexdigest()
 
 
-def _structure_key(dyn: Dynamics, segments: int, n: int, free_times: bool, settings: PlannerSettings) -> str:
-    """Digest of everything an NLP structure's generated code depends on."""
+def _structure_key(dyn: Dynamics, settings: PlannerSettings, *code) -> str:
+    """Digest of everything generated code depends on: the arm, the criterion's dynamics, the control
+    parametrization and ``code`` (("ipopt", segments, n, free_times) or ("newton",))."""
     arm = dyn.arm
     h = hashlib.sha256(_code_digest().encode())
     for a in (arm.lengths, arm.masses, arm.com, arm.inertia, arm.armature, arm.damping, arm.stiffness, arm.q_rest):
         h.update(np.ascontiguousarray(a, dtype=float).tobytes())
-    newton = settings.solver == "newton" and not free_times
-    h.update(repr((dyn.viscoelastic, segments, n, free_times, settings.control, settings.substeps, newton)).encode())
+    h.update(repr((dyn.viscoelastic, settings.control, settings.substeps, *code)).encode())
     return h.hexdigest()[:32]
 
 
@@ -460,7 +461,7 @@ class Planner:
                 warnings.warn("no C compiler on PATH: planning without jit, about 2x slower", stacklevel=2)
         self.jit = bool(jit)
         self.max_iter = int(max_iter)
-        #: Fixed-time problems Newton's method left to IPOPT.
+        #: Fixed-time problems Newton's method left to IPOPT (in this process; worker processes keep their own).
         self.newton_fallbacks = 0
         self._newton_functions = None
 
@@ -598,8 +599,8 @@ class Planner:
         """Solve one structure; returns the plan and the solver's variables (to warm-start from)."""
         segments = len(points) - 1
         prob = self.problem(segments, n, free)
+        compiling = self._newton() if prob.newton else prob  # built first, so this solve counts
         if _QUEUE:
-            compiling = self._newton() if prob.newton else prob
             if compiling._compilation is not None:
                 compiling.solves += 1
             _advance_compilations()
@@ -627,26 +628,27 @@ class Planner:
             p = np.concatenate([via, seg_T])
         start = time.perf_counter()
         w0, lbw, ubw = np.concatenate(w0), np.concatenate(lbw), np.concatenate(ubw)
-        solved = None
+        w, newton_iterations = None, 0
         if prob.newton:
-            functions = self._newton()
-            interval, via = functions.mapped(N, segments - 1)
+            interval_map, via_map = compiling.mapped(N, segments - 1)
             h = np.repeat(seg_T / n, n)
-            solved = prob.system.solve(interval, via, w0, lbw[prob.fixed], h, points[1:-1], NEWTON_TOL,
-                                       NEWTON_MAX_ITER)
-            if solved is None:
+            w, cost, newton_iterations = prob.system.solve(interval_map, via_map, w0, lbw[prob.fixed], h,
+                                                           points[1:-1], NEWTON_TOL, NEWTON_MAX_ITER)
+            if w is None:
                 self.newton_fallbacks += 1
-        if solved is not None:
-            w, cost, iterations = solved
-            info = SolverInfo(NEWTON_CONVERGED, iterations, time.perf_counter() - start)
-        else:
-            sol = prob.solver(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=0.0, ubg=0.0)
-            stats = prob.solver.stats()
-            info = SolverInfo(str(stats["return_status"]), int(stats["iter_count"]), time.perf_counter() - start)
+        if w is not None:
+            info = SolverInfo(NEWTON_CONVERGED, newton_iterations, time.perf_counter() - start)
+        else:  # IPOPT; after Newton's method, its iterations and time count too
+            solver = prob.solver
+            sol = solver(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=0.0, ubg=0.0)
+            stats = solver.stats()
+            info = SolverInfo(str(stats["return_status"]), newton_iterations + int(stats["iter_count"]),
+                              time.perf_counter() - start)
             if not stats["success"]:
+                after = f" (after {newton_iterations} of Newton's method)" if prob.newton else ""
                 raise PlanningError(
                     f"{self.criterion} planning through {len(points)} points over {total:.3f} s failed: "
-                    f"{info.status} after {info.iterations} iterations",
+                    f"{info.status} after {info.iterations} iterations{after}",
                     status=info.status,
                 )
             w, cost = np.asarray(sol["x"]).ravel(), float(sol["f"])
