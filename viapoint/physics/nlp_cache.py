@@ -20,8 +20,9 @@ fallback is ``<temp>/viapoint-jit-<uid>``, which must be a real directory of
 this user with mode 0700; anything else there is refused, never reused.
 
 **Size.** After each compile the least recently used libraries are deleted
-until the folder holds at most ``CACHE_CAP_BYTES`` (128 MiB, about 100
-libraries of 0.8-1.2 MB; one default learn run uses about 16). Build folders
+until the folder holds at most ``CACHE_CAP_BYTES`` (128 MiB: about 100 IPOPT
+structures of 0.8-1.2 MB; a default learn run needs one library of 90 kB,
+Newton's functions). Build folders
 older than ``STALE_BUILD_S`` are the leftovers of killed compiles and are
 removed. ``viapoint cache --info`` reports the folder, ``viapoint cache
 --clear`` empties it.

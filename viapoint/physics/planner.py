@@ -364,7 +364,8 @@ _QUEUE: list["_Problem | _NewtonFunctions"] = []
 
 
 #: Solves of a new structure before it is compiled: structures a run needs only once or twice
-#: (half of the 13-18 of a default run) cost less on the virtual machine than their compile.
+#: (half of the 13-18 IPOPT structures a default run needed before Newton's method) cost less on the
+#: virtual machine than their compile.
 COMPILE_AFTER = 3
 
 
