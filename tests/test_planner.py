@@ -164,3 +164,23 @@ def test_bad_planner_settings_raise_invalid_input_naming_the_value():
         PlannerSettings(substeps=0)
     with pytest.raises(InvalidInput, match="tol must be a positive number, got nan"):
         PlannerSettings(tol=float("nan"))
+
+
+def test_a_failed_compile_warns_and_keeps_planning_on_the_virtual_machine(arm, tmp_path, monkeypatch):
+    from viapoint.physics import nlp_cache
+    from viapoint.physics import planner as planner_module
+
+    monkeypatch.setenv("VIAPOINT_CACHE", str(tmp_path))
+    monkeypatch.setattr(planner_module, "_QUEUE", [])
+
+    def broken(solver):
+        raise viapoint.errors.PlanningError("no compiler", status="compile_failed")
+
+    monkeypatch.setattr(nlp_cache, "compiled_library", broken)  # the forked child inherits it
+    pts = arm.home_pen + np.array([[-0.03, 0.0], [0.03, 0.01]])
+    planner = Planner(arm)
+    before = planner.plan(pts, duration=0.4)
+    with pytest.warns(UserWarning, match="compiling Newton's functions failed; planning without jit"):
+        planner_module.finish_compiling()
+    assert planner._newton()._compilation is None and not list((tmp_path / "jit").glob("nlp_*.so"))
+    assert planner.plan(pts, duration=0.4).cost == before.cost

@@ -190,7 +190,32 @@ BASELINE = PlannerSettings(control="constant", interval_s=None, intervals=DEFAUL
 DEFAULT = PlannerSettings()
 
 
-class _Problem:
+class _CompiledCode:
+    """Code that runs on casadi's virtual machine until its compiled library (``_compilation``) is ready."""
+
+    _compilation = None
+    what = "code"
+
+    def _load(self, library: str | None) -> None:
+        raise NotImplementedError
+
+    def swap_in(self) -> bool:
+        """Use the compiled library once it exists; True while it is still pending."""
+        if self._compilation is None:
+            return False
+        library = self._compilation.library()
+        if library is None:
+            if self._compilation.failed:
+                warnings.warn(f"compiling {self.what} failed; planning without jit", stacklevel=3)
+                self._compilation = None
+                return False
+            return True
+        self._load(library)
+        self._compilation = None
+        return False
+
+
+class _Problem(_CompiledCode):
     """One NLP structure: ``segments`` segments of ``n`` intervals each.
 
     With ``newton`` it is solved by Newton's method on its KKT equations (``system``),
@@ -252,21 +277,9 @@ class _Problem:
             self._load(None)
         return self._solver
 
-    def swap_in(self) -> bool:
-        """Use the compiled library once it exists; True while it is still pending."""
-        if self._compilation is None:
-            return False
-        library = self._compilation.library()
-        if library is None:
-            if self._compilation.failed:
-                warnings.warn(f"compiling an NLP failed; planning without jit for {self.segments} segments",
-                              stacklevel=3)
-                self._compilation = None
-                return False
-            return True
-        self._load(library)
-        self._compilation = None
-        return False
+    @property
+    def what(self) -> str:
+        return f"the NLP of {self.segments} segments"
 
     def _nlp(self, dyn: Dynamics, settings: PlannerSettings) -> dict:
         segments, n, N, nx, free_times = self.segments, self.n, self.N, self.nx, self.free_times
@@ -301,7 +314,7 @@ class _Problem:
         return {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
 
 
-class _NewtonFunctions:
+class _NewtonFunctions(_CompiledCode):
     """The interval and via-point functions of Newton's method for one arm, criterion and control
     parametrization (every grid size shares them), compiled like an NLP structure."""
 
@@ -309,6 +322,7 @@ class _NewtonFunctions:
         self.linear = settings.control == "linear"
         self._dyn, self._substeps = dyn, settings.substeps
         self._compilation, self._mapped = None, {}
+        self.what = "Newton's functions"
         if not jit:
             self._load(None)
             return
@@ -342,25 +356,11 @@ class _NewtonFunctions:
         code.add(via_function(self._dyn))
         code.generate()
 
-    def swap_in(self) -> bool:
-        """Use the compiled library once it exists; True while it is still pending."""
-        if self._compilation is None:
-            return False
-        library = self._compilation.library()
-        if library is None:
-            if self._compilation.failed:
-                warnings.warn("compiling Newton's functions failed; planning without jit", stacklevel=3)
-                self._compilation = None
-                return False
-            return True
-        self._load(library)
-        self._compilation = None
-        return False
 
 
 #: Code of this process waiting for its compiled library (IPOPT structures and Newton's
 #: functions), oldest first.
-_QUEUE: list["_Problem | _NewtonFunctions"] = []
+_QUEUE: list[_CompiledCode] = []
 
 
 #: Solves of a new structure before it is compiled: structures a run needs only once or twice
