@@ -5,9 +5,11 @@ Usage: python scripts/bench.py [--repeats 15] [--seeds 0] [--json renders/bench.
 
 "baseline" is the configuration before the speed work, kept by name: the
 planner's ``BASELINE`` settings (100 intervals per movement, piecewise-
-constant torque rate, tolerance 1e-10, MUMPS scaling), ``mj_inverse`` in a
-Python loop, one process, no primitive store, multisampled frames encoded
-after rendering. "default" is today's configuration. Candidates are timed
+constant torque rate, IPOPT at tolerance 1e-10 with MUMPS scaling),
+``mj_inverse`` in a Python loop, one process, no primitive store,
+multisampled frames encoded after rendering. "default" is today's
+configuration (Newton's method on fixed-time plans); "IPOPT" is the default
+grid solved by IPOPT, as before Newton's method. Candidates are timed
 alternately in one process (the machine is shared), and each lever is
 printed as kept or dropped with its number.
 
