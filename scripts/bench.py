@@ -20,7 +20,7 @@ the peak memory and time of ``viapoint analyze`` on a generated 1.7 M-row
 recording, and sweeps (the speed-up of 2 jobs over 1, Ray's overhead per run
 against the process pool); ``--fresh`` adds a first run on an empty NLP
 cache (compilation included), ``--hit-rate`` the primitive store's hit rate
-over seeds 0-4, ``--only analyze|sweeps`` runs one section.
+over seeds 0-4, ``--only analyze|sweeps|render`` runs one section.
 """
 
 from __future__ import annotations
@@ -489,13 +489,15 @@ def bench_render(arm, teaching, indices) -> dict:
         path = Path(tmp) / "bench.mp4"
         s = race({
             "baseline (multisampled, render then encode)": lambda: write_video(
-                writers[True].frames(movement, fps=30, hold=0.0), path, fps=30),
+                writers[True].frames(movement, fps=30, hold=0.0), path, fps=30, preset="medium"),
             "multisampled, encoded while rendering": lambda: write_video(
                 writers[True].iter_frames(movement, fps=30, hold=0.0), path, fps=30),
             "no multisampling, render then encode": lambda: write_video(
                 writers[False].frames(movement, fps=30, hold=0.0), path, fps=30),
             "default (no multisampling, encoded while rendering)": lambda: write_video(
                 writers[False].iter_frames(movement, fps=30, hold=0.0), path, fps=30),
+            "the same with x264's default preset (medium)": lambda: write_video(
+                writers[False].iter_frames(movement, fps=30, hold=0.0), path, fps=30, preset="medium"),
             "default, render only": lambda: writers[False].frames(movement, fps=30, hold=0.0),
         }, 3)
     rows = {"frames": frames}
@@ -503,6 +505,10 @@ def bench_render(arm, teaching, indices) -> dict:
     fps = {name: frames / sec for name, sec in s.items()}
     lever("video encoded while rendering", True,
           f"{fps['no multisampling, render then encode']:.1f} -> "
+          f"{fps['default (no multisampling, encoded while rendering)']:.1f} frames/s end to end")
+    medium = fps["the same with x264's default preset (medium)"]
+    lever("x264 preset veryfast instead of ffmpeg's medium", True,
+          f"{medium:.1f} -> "
           f"{fps['default (no multisampling, encoded while rendering)']:.1f} frames/s end to end")
     lever("no multisampling (--antialias brings it back)", True,
           f"{fps['multisampled, encoded while rendering']:.1f} -> "
@@ -653,7 +659,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--json", default="renders/bench.json")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
-    parser.add_argument("--only", choices=["analyze", "sweeps"], default=None,
+    parser.add_argument("--only", choices=["analyze", "sweeps", "render"], default=None,
                         help="run one section only (printed, no JSON)")
     parser.add_argument("--tasks", type=int, default=12, help="random tasks of the accuracy check (default 12)")
     parser.add_argument("--fresh", action="store_true", help="also time a first run on an empty NLP cache")
@@ -664,6 +670,13 @@ def main() -> None:
         return
     if args.only == "sweeps":
         _print({"sweeps: 8 runs, 1 and 2 jobs, process pool and Ray": bench_sweeps()})
+        return
+    if args.only == "render":  # through 12 evenly spaced samples of 'a' instead of the extraction's
+        arm = viapoint.load_arm()
+        teaching = viapoint.letter("a", arm)
+        _print({"rendering 640x480": bench_render(arm, teaching, np.linspace(0, len(teaching.t) - 1, 12).astype(int))})
+        for name, verdict, number in LEVERS:
+            print(f"  [{verdict:7s}] {name}: {number}")
         return
     arm = viapoint.load_arm()
     teaching = viapoint.letter("a", arm)

@@ -61,6 +61,20 @@ def test_mp4_decodes_back_with_the_right_frame_count(writer, movement, tmp_path)
     assert np.abs(back[-1].astype(int) - frames[-1].astype(int)).mean() < 8  # lossy h264, same picture
 
 
+def test_veryfast_and_medium_presets_give_the_same_picture_and_an_unknown_preset_is_invalid_input(writer, movement,
+                                                                                               tmp_path):
+    from viapoint.errors import InvalidInput
+
+    frames = writer.frames(movement, fps=15, hold=0.0)
+    fast = read_video_frames(write_video(frames, tmp_path / "fast.mp4", fps=15))
+    medium = read_video_frames(write_video(frames, tmp_path / "medium.mp4", fps=15, preset="medium"))
+    assert len(fast) == len(medium) == len(frames)
+    assert np.abs(fast[-1].astype(int) - medium[-1].astype(int)).mean() < 4
+    with pytest.raises(InvalidInput, match="preset must be one of .* got 'quick'"):
+        write_video(frames, tmp_path / "bad.mp4", preset="quick")
+    assert not (tmp_path / "bad.mp4").exists()
+
+
 def test_keyframe_strip_and_gif(writer, movement, tmp_path):
     strip = keyframe_strip(writer, movement, count=4)
     assert strip.shape == (240, 4 * 320, 3)

@@ -264,6 +264,10 @@ def check_writable(path: Path) -> Path:
 
 
 VIDEO_CODECS = {".mp4": "h264", ".gif": "gif"}
+#: x264's speed preset for .mp4 (ffmpeg's default is "medium"). Measured at 640x480 on 2 cores,
+#: encoding while rendering: 53.5 against 49.7 frames/s end to end, and a smaller file.
+H264_PRESET = "veryfast"
+X264_PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow")
 
 
 def check_video_path(path: Path) -> Path:
@@ -274,17 +278,19 @@ def check_video_path(path: Path) -> Path:
     return check_writable(path)
 
 
-def write_video(frames, path: Path, fps: float = 30.0) -> Path:
+def write_video(frames, path: Path, fps: float = 30.0, preset: str = H264_PRESET) -> Path:
     """Encode ``frames`` (any iterable of equal (h, w, 3) uint8 images) as h264 mp4, or GIF by suffix, atomically.
 
     Frames are piped to ffmpeg as they come, so a generator of frames is
     rendered while the previous ones are encoded (ffmpeg runs in its own
-    process).
+    process). ``preset``: x264's speed preset for mp4.
     """
     import mediapy
 
     path = check_video_path(path)
     codec = VIDEO_CODECS[path.suffix.lower()]
+    if codec == "h264" and preset not in X264_PRESETS:
+        raise InvalidInput(f"preset must be one of {X264_PRESETS}, got {preset!r}")
     if shutil.which("ffmpeg") is None:
         import imageio_ffmpeg
 
@@ -295,7 +301,8 @@ def write_video(frames, path: Path, fps: float = 30.0) -> Path:
         raise InvalidInput(f"no frames to write to {path}")
     partial = path.with_name(f".{path.stem}.partial{path.suffix}")
     try:
-        with mediapy.VideoWriter(partial, shape=first.shape[:2], fps=fps, codec=codec) as video:
+        args = ["-preset", preset] if codec == "h264" else []
+        with mediapy.VideoWriter(partial, shape=first.shape[:2], fps=fps, codec=codec, ffmpeg_args=args) as video:
             video.add_image(first)
             for image in frames:
                 video.add_image(image)
