@@ -704,7 +704,8 @@ def main() -> None:
           "development measurement: the generated code of 80 intervals did not compile in 4 minutes and 5 GB; an MX "
           "version without expansion compiled in 18 s and solved 10 via-points in 22 ms (IPOPT 9 ms)")
     lever("LAPACK's banded LU on the stage-ordered KKT system (bandwidth 19) instead of casadi's QR", False,
-          "development measurement: 0.88 ms against 0.77-0.9 ms per step on 80 intervals, more call overhead on strokes")
+          "development measurement: 0.88 ms against 0.77-0.9 ms per step on 80 intervals, "
+          "more call overhead on strokes")
     lever("SQP with qrqp for point-to-point strokes", False,
           "development measurement: 0.85 ms vs 1.75 ms, but fails on 0.02 s strokes (absolute tolerances), slower "
           "from 5 segments on, and needs a second compiled library per structure")

@@ -184,7 +184,8 @@ class KKTSystem:
         calls = [self._buffer(interval, [y[: nx * N], y[nx * (N + 1): nw], self.h, y[nw: nw + nx * N]],
                               [out[at[k]] for k in ("F", "c", "JF", "grad", "hess")])]
         if via is not None:
-            calls.append(self._buffer(via, [self.q, y[nw + nx * N:]], [out[at[k]] for k in ("pen", "Jp", "vgrad", "vhess")]))
+            calls.append(self._buffer(via, [self.q, y[nw + nx * N:]],
+                                      [out[at[k]] for k in ("pen", "Jp", "vgrad", "vhess")]))
         self._bound = (interval, via, calls, self._buffer(self.linear_solve, [self.values, self.rhs], [self.step]))
 
     def _evaluate(self, P: np.ndarray) -> float | None:
