@@ -1,7 +1,11 @@
 """The on-disk primitive store and the worker processes: cached and parallel results equal computed ones."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+
+import viapoint
 
 from viapoint.experiments.config import RunConfig
 from viapoint.experiments.runs import learn
@@ -104,3 +108,14 @@ def test_trials_do_not_depend_on_workers_or_the_store(tmp_path, monkeypatch, wor
         else:
             assert stats.hits > 100 and stats.misses == 0 and stats.writes == 0
         assert (tmp_path / name / "trials.jsonl").read_bytes() == (tmp_path / "serial" / "trials.jsonl").read_bytes()
+
+
+def test_the_store_digest_covers_every_module_the_planner_and_simulator_import():
+    from viapoint.learning import store
+
+    found = set(store.sources())
+    # Newton's KKT assembly and the closed-form criteria decide primitives as much as the planner does.
+    assert {"physics/planner.py", "physics/kkt.py", "physics/jerk.py", "physics/dynamics.py", "physics/arm.py",
+            "physics/plans.py", "physics/simulate.py", "interp.py", "learning/trial.py"} <= found
+    package = Path(viapoint.__file__).parent
+    assert all((package / name).is_file() for name in found)

@@ -17,7 +17,9 @@ bit for bit).
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import functools
 import hashlib
 import io
 import json
@@ -33,9 +35,9 @@ from viapoint.io import atomic_write_bytes
 
 #: Format of an entry; a different one is never read.
 FORMAT = 1
-#: Sources whose code decides a primitive's numbers: a change to any of them starts a new store.
-_SOURCES = ("interp.py", "physics/arm.py", "physics/dynamics.py", "physics/planner.py", "physics/plans.py",
-            "physics/simulate.py", "learning/trial.py")
+#: Modules that compute a primitive (paths in the package). They and every viapoint module they
+#: import, found from their import statements, decide its numbers: a change to any starts a new store.
+_ROOTS = ("physics/planner.py", "physics/simulate.py", "learning/trial.py")
 
 
 def default_store_dir() -> Path | None:
@@ -50,11 +52,35 @@ def default_store_dir() -> Path | None:
     return Path(root) / "primitives"
 
 
+@functools.cache
+def sources() -> tuple[str, ...]:
+    """``_ROOTS`` and the viapoint modules they import, directly or not (paths in the package, sorted)."""
+    package = Path(__file__).resolve().parents[1]
+    found, todo = set(), list(_ROOTS)
+    while todo:
+        name = todo.pop()
+        if name in found:
+            continue
+        found.add(name)
+        for node in ast.walk(ast.parse((package / name).read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                modules = [node.module]
+            elif isinstance(node, ast.Import):
+                modules = [a.name for a in node.names]
+            else:
+                continue
+            for module in modules:
+                if module.startswith("viapoint."):
+                    path = Path(*module.split(".")[1:])
+                    todo += [str(p) for p in (path.with_suffix(".py"), path / "__init__.py") if (package / p).is_file()]
+    return tuple(sorted(found))
+
+
 def code_digest() -> str:
-    """SHA-256 of the sources in ``_SOURCES`` and of the casadi, MuJoCo and numpy versions."""
+    """SHA-256 of the :func:`sources` and of the casadi, MuJoCo and numpy versions."""
     root = Path(__file__).resolve().parents[1]
     h = hashlib.sha256(f"{casadi.__version__} {mujoco.__version__} {np.__version__}".encode())
-    for name in _SOURCES:
+    for name in sources():
         h.update((root / name).read_bytes())
     return h.hexdigest()
 
