@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 import viapoint
-
 from viapoint.experiments.config import RunConfig
 from viapoint.experiments.runs import learn
 from viapoint.learning.trial import TrialEnv

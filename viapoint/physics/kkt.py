@@ -93,7 +93,7 @@ class KKTSystem:
     """
 
     def __init__(self, segments: int, n: int, nx: int, fixed: np.ndarray):
-        self.segments, self.n, self.nx, self.fixed = segments, n, nx, np.asarray(fixed)
+        self.nx, self.fixed = nx, np.asarray(fixed)
         N = self.N = segments * n
         V = self.V = segments - 1
         nv = nx + 2
@@ -108,8 +108,6 @@ class KKTSystem:
         q_via = self.via_nodes[:, None] * nx + np.arange(2)  # (V, 2) entries of w
         via_row = nw + nx * N + np.arange(V)[:, None] * 2 + np.arange(2)  # (V, 2)
         self.var, self.q_via, self.via_row = var.ravel(), q_via.ravel(), via_row.ravel()
-        self.constraint_rows = np.zeros(nw + self.ng, dtype=bool)
-        self.constraint_rows[nw:] = True
         # One output array for every function result; a map's (m, p*N) output is column-major,
         # so entry (k, b, a) of its (N, p, m) view is block k's (a, b).
         sizes = {"F": nx * N, "c": N, "JF": nx * nv * N, "grad": nv * N, "hess": nv * nv * N,
@@ -144,6 +142,7 @@ class KKTSystem:
         keep = np.ones(nw + self.ng, dtype=bool)
         keep[self.fixed] = False
         self.keep = np.flatnonzero(keep)
+        self.constraint = self.keep >= nw  # rows of the reduced system that are constraints
         reduced = np.full(nw + self.ng, -1, dtype=np.int64)
         reduced[self.keep] = np.arange(len(self.keep))
         kept = (reduced[rows] >= 0) & (reduced[cols] >= 0)
@@ -226,7 +225,7 @@ class KKTSystem:
         y[self.fixed] = fixed_values
         self.h[:] = h
         self.step[:] = 0.0
-        constraint = self.constraint_rows[keep]
+        constraint = self.constraint
         if self._evaluate(P) is None:
             return None, None, 0
         for iteration in range(1, max_iter + 1):

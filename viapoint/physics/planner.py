@@ -199,6 +199,16 @@ class _CompiledCode:
     def _load(self, library: str | None) -> None:
         raise NotImplementedError
 
+    def _load_or_compile(self, key: str, code) -> None:
+        """Load the library indexed under ``key``; else build for the virtual machine and queue ``code()``
+        (what :class:`Compilation` generates C from) for compiling."""
+        library = indexed_library(key)
+        self._load(library)
+        if library is None:
+            self._compilation = Compilation(code(), key)
+            self.solves = 0
+            _QUEUE.append(self)
+
     def swap_in(self) -> bool:
         """Use the compiled library once it exists; True while it is still pending."""
         if self._compilation is None:
@@ -242,12 +252,11 @@ class _Problem(_CompiledCode):
             opts.update({"ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0})
         if not settings.multiplier_estimate:
             opts["ipopt.constr_mult_init_max"] = 0.0
-        self._opts, self._key, self._compilation, self._solver = opts, None, None, None
+        self._opts, self._compilation, self._solver = opts, None, None
         if self.newton:  # no code of its own: the planner's _NewtonFunctions, mapped over its grid
             # (q, qd, tau) at both ends are fixed by the rest states.
             fixed = np.concatenate([np.arange(6), self.N * self.nx + np.arange(6)])
             self.system = KKTSystem(segments, n, self.nx, fixed)
-            self.fixed = fixed
             return
         if not jit:
             self._load(None)
@@ -256,15 +265,7 @@ class _Problem(_CompiledCode):
         # what it is generated from lets later processes load it without generating it. A new
         # structure is solved by casadi's virtual machine (bit for bit the same results) while
         # it compiles in the background.
-        self._key = _structure_key(dyn, settings, "ipopt", segments, n, free_times)
-        library = indexed_library(self._key)
-        if library is not None:
-            self._load(library)
-            return
-        self._load(None)
-        self._compilation = Compilation(self._solver, self._key)
-        self.solves = 0
-        _QUEUE.append(self)
+        self._load_or_compile(_structure_key(dyn, settings, "ipopt", segments, n, free_times), lambda: self._solver)
 
     def _load(self, library: str | None) -> None:
         """IPOPT on the compiled ``library``, or on casadi's virtual machine (None)."""
@@ -318,21 +319,16 @@ class _NewtonFunctions(_CompiledCode):
     """The interval and via-point functions of Newton's method for one arm, criterion and control
     parametrization (every grid size shares them), compiled like an NLP structure."""
 
+    what = "Newton's functions"
+
     def __init__(self, dyn: Dynamics, settings: PlannerSettings, jit: bool):
         self.linear = settings.control == "linear"
         self._dyn, self._substeps = dyn, settings.substeps
         self._compilation, self._mapped = None, {}
-        self.what = "Newton's functions"
         if not jit:
             self._load(None)
             return
-        key = _structure_key(dyn, settings, "newton")
-        library = indexed_library(key)
-        self._load(library)
-        if library is None:
-            self._compilation = Compilation(self, key)
-            self.solves = 0
-            _QUEUE.append(self)
+        self._load_or_compile(_structure_key(dyn, settings, "newton"), lambda: self)
 
     def _load(self, library: str | None) -> None:
         if library is None:
@@ -352,8 +348,8 @@ class _NewtonFunctions(_CompiledCode):
     def generate_dependencies(self, name: str) -> None:
         """Write both functions' C code to ``name`` (what :class:`Compilation` compiles)."""
         code = ca.CodeGenerator(name)
-        code.add(interval_function(self._dyn, self.linear, self._substeps))
-        code.add(via_function(self._dyn))
+        code.add(self.interval)  # the virtual machine's functions: only those are compiled
+        code.add(self.via)
         code.generate()
 
 
@@ -633,7 +629,7 @@ class Planner:
         if prob.newton:
             interval_map, via_map = compiling.mapped(N, segments - 1)
             h = np.repeat(seg_T / n, n)
-            w, cost, newton_iterations = prob.system.solve(interval_map, via_map, w0, lbw[prob.fixed], h,
+            w, cost, newton_iterations = prob.system.solve(interval_map, via_map, w0, lbw[prob.system.fixed], h,
                                                            points[1:-1], NEWTON_TOL, NEWTON_MAX_ITER)
             if w is None:
                 self.newton_fallbacks += 1
