@@ -33,22 +33,20 @@ def clamped_cubic(knots: np.ndarray, values: np.ndarray, x: np.ndarray) -> tuple
         A[i[:-1], i[1:]] = h[:-2]
         rhs = 3 * (h[1:, None] * delta[:-1] + h[:-1, None] * delta[1:])
         slopes[1:-1] = np.linalg.solve(A, rhs)
-    k = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, m - 2)
-    hk = h[k][:, None]
+    return hermite(knots, values, slopes, x, derivatives=True)
+
+
+def hermite(knots: np.ndarray, values: np.ndarray, slopes: np.ndarray, x: np.ndarray, derivatives: bool = False):
+    """The cubic Hermite interpolant (n, d) of ``values`` and ``slopes`` (m, d) at ``knots`` (m,), at ``x`` (n,);
+    with ``derivatives`` also its first and second derivative (each (n, d))."""
+    k = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, len(knots) - 2)
+    hk = (knots[k + 1] - knots[k])[:, None]
     s = (x - knots[k])[:, None] / hk
     y0, y1, m0, m1 = values[k], values[k + 1], slopes[k] * hk, slopes[k + 1] * hk
     s2, s3 = s * s, s * s * s
     y = (2 * s3 - 3 * s2 + 1) * y0 + (s3 - 2 * s2 + s) * m0 + (3 * s2 - 2 * s3) * y1 + (s3 - s2) * m1
+    if not derivatives:
+        return y
     dy = ((6 * s2 - 6 * s) * y0 + (3 * s2 - 4 * s + 1) * m0 + (6 * s - 6 * s2) * y1 + (3 * s2 - 2 * s) * m1) / hk
     ddy = ((12 * s - 6) * y0 + (6 * s - 4) * m0 + (6 - 12 * s) * y1 + (6 * s - 2) * m1) / hk**2
     return y, dy, ddy
-
-
-def hermite(knots: np.ndarray, values: np.ndarray, slopes: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """The cubic Hermite interpolant (n, d) of ``values`` and ``slopes`` (m, d) at ``knots`` (m,), at ``x`` (n,)."""
-    k = np.clip(np.searchsorted(knots, x, side="right") - 1, 0, len(knots) - 2)
-    hk = (knots[k + 1] - knots[k])[:, None]
-    s = (x - knots[k])[:, None] / hk
-    s2, s3 = s * s, s * s * s
-    return ((2 * s3 - 3 * s2 + 1) * values[k] + (s3 - 2 * s2 + s) * (slopes[k] * hk)
-            + (3 * s2 - 2 * s3) * values[k + 1] + (s3 - s2) * (slopes[k + 1] * hk))
