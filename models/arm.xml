@@ -6,8 +6,10 @@
      B_ii - B_12. See models/README.md for the parameter table. -->
 <mujoco model="arm">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
-  <option timestep="0.001" integrator="RK4" gravity="0 0 0">
-    <flag contact="disable"/>
+  <option timestep="0.002" integrator="RK4" gravity="0 0 0">
+    <!-- The arm has no contacts, limits or equality constraints: skipping the
+         constraint stage changes no number and saves a tenth of a step. -->
+    <flag contact="disable" constraint="disable"/>
   </option>
 
   <default>

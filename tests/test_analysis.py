@@ -8,6 +8,7 @@ from helpers import min_jerk_strokes
 from viapoint.analysis.movement import (
     analyze,
     normalized_profile,
+    prominent_peaks,
     shape_error,
     speed_minima,
     time_aligned_error,
@@ -17,6 +18,21 @@ from viapoint.data.trajectory import Trajectory, load_recording
 from viapoint.errors import InvalidInput
 
 DISPLACEMENTS = np.array([[0.03, 0.01], [-0.01, 0.03], [-0.03, -0.01], [0.02, -0.03], [0.03, 0.02]])
+
+
+def test_prominent_peaks_are_scipys_find_peaks_with_prominence():
+    from scipy.signal import find_peaks
+
+    rng = np.random.default_rng(7)
+    for trial in range(300):
+        n = int(rng.integers(1, 400))
+        x = np.cumsum(rng.normal(size=n))
+        if trial % 3 == 0:
+            x = np.round(x)  # flat peaks and flat valleys
+        threshold = float(rng.choice([0.0, 0.5, 2.0, 5.0]))
+        expected, _ = find_peaks(x, prominence=threshold)
+        np.testing.assert_array_equal(prominent_peaks(x, threshold), expected, err_msg=f"trial {trial}")
+    assert prominent_peaks(np.array([0.0, 1.0, 1.0, 1.0, 0.0]), 1.0).tolist() == [2]  # middle of a flat peak
 
 
 def test_filter_minus_3_db_point_sits_at_the_cut_off():

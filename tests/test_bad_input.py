@@ -28,9 +28,11 @@ def test_a_duration_too_short_for_the_grid_names_the_shortest_allowed(arm):
     with pytest.raises(InvalidInput, match=r"segment 1 \(times\[1\]=0.5 to times\[2\]=0.501\) lasts 0.001 s, too short "
                                            r"for the planner's grid: with 12 intervals it must last at least 0.0012 s"):
         viapoint.plan(arm, pts, times=[0.0, 0.5, 0.501, 1.0, 1.5])
-    with pytest.raises(InvalidInput, match=r"must span at least 2 simulation steps of 0.001 s, 0.002 s"):
+    with pytest.raises(InvalidInput, match=r"must span at least 2 simulation steps of 0.002 s, 0.004 s"):
         viapoint.plan(arm, pts, duration=0.001, criterion="hand_jerk")
-    assert viapoint.plan(arm, pts, duration=0.0032).solver.status in SOLVED  # the named shortest works
+    with pytest.raises(InvalidInput, match=r"must span at least 2 simulation steps of 0.002 s, 0.004 s"):
+        viapoint.plan(arm, pts, duration=0.0032)  # long enough for the grid, not for the simulation
+    assert viapoint.plan(arm, pts, duration=0.004).solver.status in SOLVED  # the named shortest works
 
 
 def test_check_with_a_sub_millisecond_duration_exits_with_the_error(tmp_path, capsys):

@@ -54,12 +54,13 @@ def test_one_second_of_quasi_random_torques_raises_no_warning(arm):
     assert np.isfinite(data.qpos).all() and np.abs(data.qvel).max() > 0.1
 
 
-def test_options_are_rk4_at_one_millisecond_without_gravity_or_contact(arm):
+def test_options_are_rk4_at_two_milliseconds_without_gravity_contact_or_constraints(arm):
     opt = arm.model.opt
     assert opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
-    assert opt.timestep == 0.001
+    assert opt.timestep == 0.002
     assert np.all(opt.gravity == 0)
     assert opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
+    assert opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
 
 
 def test_arm_reads_model_md_defaults_out_of_the_mjcf(arm):

@@ -33,7 +33,14 @@ def test_paper_preset_seed_0_reproduces_the_paper(tmp_path):
 def test_paper_preset_on_the_baseline_planner_repeats_the_first_versions_run(tmp_path):
     # The first version's seed-0 run: one movement at trial 131, 3.2499604739791135 mm. The baseline
     # planner's initial guess is now a numpy spline instead of scipy's, which moves the last digits.
-    config = dataclasses.replace(preset("paper"), planner="baseline")
+    # The first version simulated at 1 ms with the constraint stage on (no constraint exists, so the
+    # flag changes no number).
+    from viapoint.physics.arm import MODELS_DIR
+
+    first_model = tmp_path / "arm.xml"
+    first_model.write_text((MODELS_DIR / "arm.xml").read_text().replace('timestep="0.002"', 'timestep="0.001"')
+                           .replace(' constraint="disable"', ""))
+    config = dataclasses.replace(preset("paper"), planner="baseline", model=str(first_model))
     run = learn(config, tmp_path / "baseline", progress=False, workers=1)
     records = read_trials(tmp_path / "baseline")
     assert run.learner.converged and len(records) == 131

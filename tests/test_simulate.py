@@ -32,6 +32,19 @@ def test_inverse_dynamics_of_the_executed_motion_recovers_the_planned_torque(ten
     assert cmp.tau_inverse_max < 1e-2
 
 
+def test_the_model_time_step_is_converged_to_a_micrometre(arm, ten_via_run):
+    import mujoco
+
+    plan, run = ten_via_run
+    fine_model = mujoco.MjModel.from_xml_path(str(arm.path))
+    fine_model.opt.timestep = arm.timestep / 16
+    fine = viapoint.execute(viapoint.physics.arm.arm_from_model(fine_model, arm.path), plan)
+    samples = np.arange(0.0, 2.6 + 1e-9, 0.02)  # the teaching samples the rewards read
+    gap = np.abs(run.pen_at(samples) - fine.pen_at(samples)).max()
+    assert gap < 1e-6  # RK4 with the torque held over each step converges as dt^2: about 0.3 um
+    assert gap > 0  # the finer step is a different computation
+
+
 def test_execution_is_deterministic(arm, ten_via_run):
     plan, run = ten_via_run
     again = viapoint.execute(arm, plan)

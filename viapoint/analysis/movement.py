@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.signal import butter, filtfilt, find_peaks
 
 from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
@@ -41,6 +40,8 @@ def zero_phase_lowpass(x: np.ndarray, fs: float, cutoff: float = CUTOFF_HZ, orde
     ----------
     x : (n, ...) samples at rate ``fs`` [Hz].
     """
+    from scipy.signal import butter, filtfilt  # scipy.signal takes about a second to import
+
     x = np.asarray(x, dtype=float)
     if not (fs > 0 and 0 < cutoff < fs / 2):
         raise InvalidInput(f"cut-off {cutoff} Hz must lie between 0 and the Nyquist frequency {fs / 2} Hz")
@@ -72,9 +73,38 @@ def speed_minima(t: np.ndarray, pen: np.ndarray, prominence: float = MIN_PROMINE
     speed = tangential_speed(t, pen)
     if not speed.max() >= MIN_MOVING_SPEED:
         return np.zeros(0, dtype=int)
-    peaks, _ = find_peaks(-speed, prominence=prominence * speed.max())
+    peaks = prominent_peaks(-speed, prominence * speed.max())
     moving = np.flatnonzero(speed > MOVING_FRACTION * speed.max())
     return peaks[(peaks > moving[0]) & (peaks < moving[-1])]
+
+
+def prominent_peaks(x: np.ndarray, min_prominence: float) -> np.ndarray:
+    """Indices of the local maxima of ``x`` (n,) whose prominence is at least ``min_prominence``.
+
+    The same peaks as ``scipy.signal.find_peaks(x, prominence=min_prominence)``
+    (a flat peak is its middle sample; the end samples are never peaks), in
+    numpy, because importing scipy.signal costs about a second per process.
+    """
+    x = np.asarray(x, dtype=float)
+    n = len(x)
+    rising = np.flatnonzero(x[:-2] < x[1:-1]) + 1 if n >= 3 else np.zeros(0, dtype=int)
+    peaks = []
+    for i in rising:
+        ahead = i + 1
+        while ahead < n - 1 and x[ahead] == x[i]:
+            ahead += 1
+        if x[ahead] < x[i]:
+            peaks.append((i + ahead - 1) // 2)
+    kept = []
+    for peak in peaks:
+        # A peak's base on each side: the lowest sample before x first rises above the peak.
+        higher = np.flatnonzero(x[:peak] > x[peak])
+        left = x[(higher[-1] + 1 if len(higher) else 0):peak + 1].min()
+        higher = np.flatnonzero(x[peak + 1:] > x[peak])
+        right = x[peak:(peak + 1 + higher[0] if len(higher) else n)].min()
+        if x[peak] - max(left, right) >= min_prominence:
+            kept.append(peak)
+    return np.asarray(kept, dtype=int)
 
 
 def time_aligned_error(t: np.ndarray, pen: np.ndarray, teach_t: np.ndarray, teach_pen: np.ndarray) -> np.ndarray:

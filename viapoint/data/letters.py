@@ -13,7 +13,6 @@ longer texts get more samples.
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import splev, splprep
 
 from viapoint.data.trajectory import BOX, SAMPLE_DT, Trajectory, fit_scale
 from viapoint.errors import InvalidInput
@@ -80,6 +79,8 @@ def _smooth(poly: np.ndarray) -> np.ndarray:
     k = min(3, len(poly) - 1)
     if k < 1:
         return np.repeat(poly[:1], DENSE_POINTS, axis=0)
+    from scipy.interpolate import splev, splprep  # scipy.interpolate adds 0.4 s to every import of viapoint
+
     tck, _ = splprep(poly.T, s=SMOOTHING * len(poly) if k == 3 else 0.0, k=k)
     return np.array(splev(np.linspace(0, 1, DENSE_POINTS), tck)).T
 

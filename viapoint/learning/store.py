@@ -10,8 +10,8 @@ atomically (a temporary file and a rename), and checked on reading: a
 damaged entry is ignored, recomputed and rewritten. Nothing is fsynced: an
 entry torn by a power cut fails its checksum and is recomputed.
 
-Each entry is about 13 kB per 0.3 s of movement (times, joint angles and pen
-on the 1 ms simulation grid, in float64 so that cached equals recomputed
+Each entry is about 7 kB per 0.3 s of movement (times, joint angles and pen
+at every 2 ms simulation step, in float64 so that cached equals recomputed
 bit for bit).
 """
 

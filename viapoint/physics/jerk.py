@@ -13,7 +13,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.interpolate import make_interp_spline
 
 from viapoint.errors import Unreachable
 from viapoint.physics.arm import Arm
@@ -25,6 +24,8 @@ KINEMATIC_CRITERIA = ("hand_jerk", "angle_jerk")
 
 def min_jerk_spline(times: np.ndarray, values: np.ndarray):
     """The minimum-jerk interpolant of ``values`` (m, d) at ``times`` (m,), at rest at both ends."""
+    from scipy.interpolate import make_interp_spline  # scipy.interpolate adds 0.4 s to every import of viapoint
+
     rest = [(1, np.zeros(values.shape[1])), (2, np.zeros(values.shape[1]))]
     return make_interp_spline(times, values, k=5, bc_type=(rest, rest))
 
