@@ -5,9 +5,9 @@ Usage: python scripts/bench.py [--repeats 15] [--seeds 0] [--json renders/bench.
 
 "baseline" is the configuration before the speed work, kept by name: the
 planner's ``BASELINE`` settings (100 intervals per movement, piecewise-
-constant torque rate, IPOPT at tolerance 1e-10 with MUMPS scaling),
-``mj_inverse`` in a Python loop, one process, no primitive store,
-multisampled frames encoded after rendering. "default" is today's
+constant torque rate, IPOPT at tolerance 1e-10 with MUMPS scaling), MuJoCo
+at 1 ms with its constraint stage on, ``mj_inverse`` in a Python loop, one
+process, no primitive store, multisampled frames encoded after rendering. "default" is today's
 configuration (Newton's method on fixed-time plans); "IPOPT" is the default
 grid solved by IPOPT, as before Newton's method. Candidates are timed
 alternately in one process (the machine is shared), and each lever is
@@ -47,6 +47,19 @@ from viapoint.physics.tasks import random_task  # noqa: E402
 
 LEVERS: list[tuple[str, str, str]] = []  # (lever, kept or dropped, measured number)
 IPOPT = dataclasses.replace(DEFAULT, solver="ipopt")  # the default grid on IPOPT, as before Newton's method
+FIRST_TIMESTEP = 0.001  # [s] the first version's MuJoCo step
+
+
+def first_version_arm():
+    """The packaged arm as the first version simulated it: 1 ms steps, the constraint stage on."""
+    import mujoco
+
+    from viapoint.physics.arm import arm_from_model
+
+    arm = viapoint.load_arm()
+    arm.model.opt.timestep = FIRST_TIMESTEP
+    arm.model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    return arm_from_model(arm.model, arm.path)
 
 
 def lever(name: str, kept: bool, number: str) -> None:
@@ -117,7 +130,7 @@ def bench_planning(arm, repeats: int) -> dict:
 def bench_accuracy(arm, tasks: int) -> dict:
     """Worst cost difference to a 4x finer grid and worst execution deviation on random tasks."""
     rows = {}
-    for name, settings in (("baseline", BASELINE), ("default", DEFAULT)):
+    for name, settings, sim_arm in (("baseline", BASELINE, first_version_arm()), ("default", DEFAULT, arm)):
         coarse, fine = Planner(arm, settings=settings, jit=False), Planner(arm, settings=settings.finer(4), jit=False)
         rng = np.random.default_rng(2024)
         cost, dev, sizes = [], [], []
@@ -125,7 +138,7 @@ def bench_accuracy(arm, tasks: int) -> dict:
             points, times = random_task(arm, rng)
             plan, ref = coarse.plan(points, times=times), fine.plan(points, times=times)
             cost.append(abs(plan.cost - ref.cost) / ref.cost)
-            dev.append(viapoint.compare(plan, viapoint.execute(arm, plan, inverse=False)).pen_max_mm)
+            dev.append(viapoint.compare(plan, viapoint.execute(sim_arm, plan, inverse=False)).pen_max_mm)
             sizes.append(len(plan.t) - 1)
         rows[f"{name}: worst cost difference to a 4x finer grid [%]"] = 100 * max(cost)
         rows[f"{name}: worst execution deviation from the plan [mm]"] = max(dev)
@@ -277,17 +290,20 @@ def bench_simulation(arm, repeats: int) -> dict:
 
     plan = viapoint.plan(arm, letter_points(arm), duration=2.6)
     sim = viapoint.Simulator(arm)
+    first = first_version_arm()
+    first_sim = viapoint.Simulator(first)
     quiet = viapoint.load_arm(arm.path)
     quiet.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
     quiet_sim = viapoint.Simulator(quiet)
 
     def baseline():
-        run = sim.execute(plan, inverse=False)
-        mj_inverse_dynamics(arm, run.q, run.qd)
+        run = first_sim.execute(plan, inverse=False)
+        mj_inverse_dynamics(first, run.q, run.qd)
 
     batch = [plan] * 8
     s = race({
-        "baseline (mj_inverse loop)": baseline,
+        "baseline (1 ms, mj_inverse loop)": baseline,
+        "1 ms, vectorized inverse": lambda: first_sim.execute(plan),
         "vectorized inverse": lambda: sim.execute(plan),
         "no inverse": lambda: sim.execute(plan, inverse=False),
         "no inverse, sensors disabled": lambda: quiet_sim.execute(plan, inverse=False),
@@ -299,9 +315,19 @@ def bench_simulation(arm, repeats: int) -> dict:
         per = sec / 8 if name.startswith("8 movements") else sec
         rows[f"{name}: per 2.6 s movement [ms]"] = 1e3 * per
         rows[f"{name}: simulated s per wall s"] = 2.6 / per
+    samples = np.arange(0.0, 2.6 + 1e-9, 0.02)
+    gap = {name: 1e6 * np.abs(viapoint.execute(a, plan).pen_at(samples) - finest.pen_at(samples)).max()
+           for finest in [viapoint.execute(_with_timestep(arm, arm.timestep / 16), plan)]
+           for name, a in (("1 ms", first), ("default", arm))}
+    rows["1 ms: pen against a 16x finer step [um]"] = gap["1 ms"]
+    rows["default: pen against a 16x finer step [um]"] = gap["default"]
     lever("inverse dynamics vectorized (numpy) instead of a Python loop of mj_inverse", True,
-          f"{rows['baseline (mj_inverse loop): simulated s per wall s']:.0f}x -> "
-          f"{rows['vectorized inverse: simulated s per wall s']:.0f}x real time with the check")
+          f"{rows['baseline (1 ms, mj_inverse loop): simulated s per wall s']:.0f}x -> "
+          f"{rows['1 ms, vectorized inverse: simulated s per wall s']:.0f}x real time with the check")
+    lever(f"MuJoCo step {arm.timestep * 1e3:g} ms instead of 1 ms, constraint stage off", True,
+          f"{rows['1 ms, vectorized inverse: simulated s per wall s']:.0f}x -> "
+          f"{rows['vectorized inverse: simulated s per wall s']:.0f}x real time with the check; the pen at the "
+          f"20 ms samples {gap['default']:.2f} um from a 16x finer step (1 ms: {gap['1 ms']:.2f} um)")
     lever("sensors disabled", False, f"{rows['no inverse: per 2.6 s movement [ms]']:.2f} -> "
           f"{rows['no inverse, sensors disabled: per 2.6 s movement [ms]']:.2f} ms")
     lever("parallel rollouts, one MjData per thread (Simulator.execute_many)", True,
@@ -310,9 +336,19 @@ def bench_simulation(arm, repeats: int) -> dict:
     return rows
 
 
+def _with_timestep(arm, timestep: float):
+    from viapoint.physics.arm import arm_from_model
+
+    model = viapoint.load_arm(arm.path).model
+    model.opt.timestep = timestep
+    return arm_from_model(model, arm.path)
+
+
 # -- whole runs -----------------------------------------------------------------------------
-def _in_process_run(seed: int, settings, workers: int, store):
-    """The default learn run's trials without its files: (wall s, records-like tuples, env)."""
+def _in_process_run(seed: int, settings, workers: int, store, first_model: bool = False):
+    """The default learn run's trials without its files: (wall s, records-like tuples, env).
+
+    ``first_model`` simulates at the first version's 1 ms step."""
     from viapoint.data.sources import teaching_trajectory
     from viapoint.learning.agent import make_agent
     from viapoint.learning.learner import Learner
@@ -320,7 +356,7 @@ def _in_process_run(seed: int, settings, workers: int, store):
 
     config = viapoint.RunConfig(seed=seed)
     start = time.perf_counter()
-    arm = viapoint.load_arm()
+    arm = first_version_arm() if first_model else viapoint.load_arm()
     t = config.teaching
     teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
     env = TrialEnv(arm, teaching, config.criterion, config.reward.alpha, config.reward.tau_ref_s,
@@ -347,7 +383,8 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
     for seed in seeds:
         with tempfile.TemporaryDirectory() as tmp:
             store = Path(tmp) / "store"
-            wall_b, rec_b, _ = _in_process_run(seed, BASELINE, 1, None)
+            wall_b, rec_b, _ = _in_process_run(seed, BASELINE, 1, None, first_model=True)
+            wall_m, rec_m, _ = _in_process_run(seed, DEFAULT, 1, None, first_model=True)
             wall_1, rec_1, env = _in_process_run(seed, DEFAULT, 1, None)
             wall_i, rec_i, _ = _in_process_run(seed, IPOPT, 1, None)
             wall_w, rec_w, _ = _in_process_run(seed, DEFAULT, workers, store)  # fills the store
@@ -368,8 +405,11 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
         rows[f"seed {seed}: default trials / final error [mm]"] = f"{len(rec_1)} / {rec_1[-1].mean_error_mm:.4f}"
         rows[f"seed {seed}: primitives planned"] = len(env.cache)
         rows[f"seed {seed}: plans Newton's method left to IPOPT"] = env.planner.newton_fallbacks
+        rows[f"seed {seed}: default at 1 ms trials / final error [mm]"] = f"{len(rec_m)} / {rec_m[-1].mean_error_mm:.4f}"
         rows[f"seed {seed}: baseline, 1 process [s]"] = wall_b
+        rows[f"seed {seed}: default at 1 ms, 1 process [s]"] = wall_m
         rows[f"seed {seed}: default, 1 process [s]"] = wall_1
+        rows[f"seed {seed}: 1 ms / 2 ms step (1 process)"] = wall_m / wall_1
         rows[f"seed {seed}: default, {workers} workers [s]"] = wall_w
         rows[f"seed {seed}: default, {workers} workers, warm primitive store [s]"] = wall_s
         rows[f"seed {seed}: `learn` (files, checkpoints), warm NLP cache [s]"] = wall_learn
