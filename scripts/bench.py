@@ -20,7 +20,7 @@ the peak memory and time of ``viapoint analyze`` on a generated 1.7 M-row
 recording, and sweeps (the speed-up of 2 jobs over 1, Ray's overhead per run
 against the process pool); ``--fresh`` adds a first run on an empty NLP
 cache (compilation included), ``--hit-rate`` the primitive store's hit rate
-over seeds 0-4, ``--only analyze|sweeps|render`` runs one section.
+over seeds 0-4, ``--only analyze|sweeps|render|simulation`` runs one section.
 """
 
 from __future__ import annotations
@@ -48,6 +48,7 @@ from viapoint.physics.tasks import random_task  # noqa: E402
 LEVERS: list[tuple[str, str, str]] = []  # (lever, kept or dropped, measured number)
 IPOPT = dataclasses.replace(DEFAULT, solver="ipopt")  # the default grid on IPOPT, as before Newton's method
 FIRST_TIMESTEP = 0.001  # [s] the first version's MuJoCo step
+REFERENCE_TIMESTEP = 0.000125  # [s] a step fine enough to count as exact (RK4 error falls as dt^2)
 
 
 def first_version_arm():
@@ -316,18 +317,19 @@ def bench_simulation(arm, repeats: int) -> dict:
         rows[f"{name}: per 2.6 s movement [ms]"] = 1e3 * per
         rows[f"{name}: simulated s per wall s"] = 2.6 / per
     samples = np.arange(0.0, 2.6 + 1e-9, 0.02)
-    gap = {name: 1e6 * np.abs(viapoint.execute(a, plan).pen_at(samples) - finest.pen_at(samples)).max()
-           for finest in [viapoint.execute(_with_timestep(arm, arm.timestep / 16), plan)]
+    reference = viapoint.execute(_with_timestep(arm, REFERENCE_TIMESTEP), plan)
+    gap = {name: 1e6 * np.abs(viapoint.execute(a, plan).pen_at(samples) - reference.pen_at(samples)).max()
            for name, a in (("1 ms", first), ("default", arm))}
-    rows["1 ms: pen against a 16x finer step [um]"] = gap["1 ms"]
-    rows["default: pen against a 16x finer step [um]"] = gap["default"]
+    rows[f"1 ms: pen against a {REFERENCE_TIMESTEP * 1e3:g} ms step [um]"] = gap["1 ms"]
+    rows[f"default: pen against a {REFERENCE_TIMESTEP * 1e3:g} ms step [um]"] = gap["default"]
     lever("inverse dynamics vectorized (numpy) instead of a Python loop of mj_inverse", True,
           f"{rows['baseline (1 ms, mj_inverse loop): simulated s per wall s']:.0f}x -> "
           f"{rows['1 ms, vectorized inverse: simulated s per wall s']:.0f}x real time with the check")
     lever(f"MuJoCo step {arm.timestep * 1e3:g} ms instead of 1 ms, constraint stage off", True,
           f"{rows['1 ms, vectorized inverse: simulated s per wall s']:.0f}x -> "
           f"{rows['vectorized inverse: simulated s per wall s']:.0f}x real time with the check; the pen at the "
-          f"20 ms samples {gap['default']:.2f} um from a 16x finer step (1 ms: {gap['1 ms']:.2f} um)")
+          f"20 ms samples {gap['default']:.2f} um from a {REFERENCE_TIMESTEP * 1e3:g} ms step "
+          f"(1 ms: {gap['1 ms']:.2f} um)")
     lever("sensors disabled", False, f"{rows['no inverse: per 2.6 s movement [ms]']:.2f} -> "
           f"{rows['no inverse, sensors disabled: per 2.6 s movement [ms]']:.2f} ms")
     lever("parallel rollouts, one MjData per thread (Simulator.execute_many)", True,
@@ -379,6 +381,8 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
     for seed in seeds:  # warm the NLP cache: every structure these runs need is compiled first
         for settings in (BASELINE, DEFAULT, IPOPT):
             _in_process_run(seed, settings, 1, None)
+        for settings in (BASELINE, DEFAULT):  # the 1 ms runs take other paths, perhaps other structures
+            _in_process_run(seed, settings, 1, None, first_model=True)
     finish_compiling()
     for seed in seeds:
         with tempfile.TemporaryDirectory() as tmp:
@@ -387,9 +391,11 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
             wall_m, rec_m, _ = _in_process_run(seed, DEFAULT, 1, None, first_model=True)
             wall_1, rec_1, env = _in_process_run(seed, DEFAULT, 1, None)
             wall_i, rec_i, _ = _in_process_run(seed, IPOPT, 1, None)
-            wall_w, rec_w, _ = _in_process_run(seed, DEFAULT, workers, store)  # fills the store
+            wall_w, rec_w, _ = _in_process_run(seed, DEFAULT, workers, None)
+            wall_f, rec_f, _ = _in_process_run(seed, DEFAULT, workers, store)  # fills the store
             wall_s, rec_s, _ = _in_process_run(seed, DEFAULT, workers, store)  # every primitive from the store
-            assert [r.to_json() for r in rec_1] == [r.to_json() for r in rec_w] == [r.to_json() for r in rec_s]
+            assert [r.to_json() for r in rec_1] == [r.to_json() for r in rec_w] == [r.to_json() for r in rec_f] \
+                == [r.to_json() for r in rec_s]
             with _primitive_store("off"):
                 start = time.perf_counter()
                 learn(viapoint.RunConfig(seed=seed), Path(tmp) / "run", progress=False)
@@ -411,6 +417,7 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
         rows[f"seed {seed}: default, 1 process [s]"] = wall_1
         rows[f"seed {seed}: 1 ms / 2 ms step (1 process)"] = wall_m / wall_1
         rows[f"seed {seed}: default, {workers} workers [s]"] = wall_w
+        rows[f"seed {seed}: default, {workers} workers, filling an empty primitive store [s]"] = wall_f
         rows[f"seed {seed}: default, {workers} workers, warm primitive store [s]"] = wall_s
         rows[f"seed {seed}: `learn` (files, checkpoints), warm NLP cache [s]"] = wall_learn
         rows[f"seed {seed}: `learn`, warm NLP cache and primitive store [s]"] = wall_warm
@@ -425,7 +432,8 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
           f"{rows[f'seed {s0}: 1 process / {workers} workers']:.2f}x on a whole run (bit-identical trials)")
     lever("primitive store on disk", True,
           f"a rerun of seed {s0} takes {rows[f'seed {s0}: default, {workers} workers, warm primitive store [s]']:.2f} s "
-          f"instead of {rows[f'seed {s0}: default, {workers} workers [s]']:.2f} s")
+          f"instead of {rows[f'seed {s0}: default, {workers} workers [s]']:.2f} s; filling it costs the first run "
+          f"{rows[f'seed {s0}: default, {workers} workers, filling an empty primitive store [s]']:.2f} s")
     return rows, primitives, all_records
 
 
@@ -699,7 +707,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--json", default="renders/bench.json")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
-    parser.add_argument("--only", choices=["analyze", "sweeps", "render"], default=None,
+    parser.add_argument("--only", choices=["analyze", "sweeps", "render", "simulation"], default=None,
                         help="run one section only (printed, no JSON)")
     parser.add_argument("--tasks", type=int, default=12, help="random tasks of the accuracy check (default 12)")
     parser.add_argument("--fresh", action="store_true", help="also time a first run on an empty NLP cache")
@@ -710,6 +718,11 @@ def main() -> None:
         return
     if args.only == "sweeps":
         _print({"sweeps: 8 runs, 1 and 2 jobs, process pool and Ray": bench_sweeps()})
+        return
+    if args.only == "simulation":
+        _print({"simulation": bench_simulation(viapoint.load_arm(), args.repeats)})
+        for name, verdict, number in LEVERS:
+            print(f"  [{verdict:7s}] {name}: {number}")
         return
     if args.only == "render":  # through 12 evenly spaced samples of 'a' instead of the extraction's
         arm = viapoint.load_arm()

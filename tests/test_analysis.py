@@ -6,6 +6,7 @@ import pytest
 from helpers import min_jerk_strokes
 
 from viapoint.analysis.movement import (
+    NUMPY_PEAKS_MAX,
     analyze,
     normalized_profile,
     prominent_peaks,
@@ -29,10 +30,14 @@ def test_prominent_peaks_are_scipys_find_peaks_with_prominence():
         x = np.cumsum(rng.normal(size=n))
         if trial % 3 == 0:
             x = np.round(x)  # flat peaks and flat valleys
+        if trial % 5 == 0 and n > 2:
+            x[rng.integers(0, n, 2)] = [np.nan, np.inf]  # NaN ends a peak's base, as in scipy
         threshold = float(rng.choice([0.0, 0.5, 2.0, 5.0]))
         expected, _ = find_peaks(x, prominence=threshold)
         np.testing.assert_array_equal(prominent_peaks(x, threshold), expected, err_msg=f"trial {trial}")
     assert prominent_peaks(np.array([0.0, 1.0, 1.0, 1.0, 0.0]), 1.0).tolist() == [2]  # middle of a flat peak
+    long = np.cumsum(rng.normal(size=NUMPY_PEAKS_MAX + 1))  # a recording's length: scipy's search
+    np.testing.assert_array_equal(prominent_peaks(long, 3.0), find_peaks(long, prominence=3.0)[0])
 
 
 def test_filter_minus_3_db_point_sits_at_the_cut_off():

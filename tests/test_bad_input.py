@@ -64,6 +64,15 @@ def test_execute_without_a_plan_is_invalid_input(arm):
         viapoint.execute(arm, None)
 
 
+def test_a_sample_spacing_off_the_simulation_steps_is_invalid_input(arm):
+    from viapoint.data.sources import teaching_trajectory
+    from viapoint.learning.trial import TrialEnv
+
+    with pytest.raises(InvalidInput, match=r"a: sample spacing 0.015 s is not a multiple of the simulation step 0.002 s"):
+        TrialEnv(arm, teaching_trajectory("a", arm, sample_dt=0.015))
+    assert TrialEnv(arm, teaching_trajectory("a", arm, sample_dt=0.016)).K > 0
+
+
 def test_an_acceptable_only_plan_beyond_the_torque_bound_is_a_planning_error(arm):
     # The input check rejects this 1 ms movement, so the solver is called directly, as before the check.
     planner = Planner(arm)

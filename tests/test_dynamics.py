@@ -60,3 +60,16 @@ def test_forward_dynamics_inverts_commanded_torque(arm, states):
     for q, qd, qdd in zip(*states):
         tau = dyn.torque(q, qd, qdd)
         np.testing.assert_allclose(np.array(dyn.accel(q, qd, tau)).ravel(), qdd, atol=1e-9)
+
+
+@pytest.mark.parametrize("viscoelastic", [True, False])
+def test_row_wise_numpy_calls_equal_casadis_own_evaluation_bit_for_bit(arm, viscoelastic):
+    dyn = Dynamics(arm, viscoelastic=viscoelastic)
+    rng = np.random.default_rng(3)
+    for n in (1, 9, 81):
+        q, qd, u = rng.normal(size=(3, n, 2))
+        for name, args in (("torque", (q, qd, u)), ("accel", (q, qd, u)), ("passive", (q, qd))):
+            direct = np.asarray(getattr(dyn, name).map(n)(*(a.T for a in args))).T
+            np.testing.assert_array_equal(getattr(dyn, f"{name}_np")(*args), direct, err_msg=f"{name}, n={n}")
+    strided = np.asfortranarray(q)  # any memory layout is read as rows
+    np.testing.assert_array_equal(dyn.passive_np(strided, qd), dyn.passive_np(q, qd))

@@ -35,11 +35,13 @@ def test_paper_preset_on_the_baseline_planner_repeats_the_first_versions_run(tmp
     # planner's initial guess is now a numpy spline instead of scipy's, which moves the last digits.
     # The first version simulated at 1 ms with the constraint stage on (no constraint exists, so the
     # flag changes no number).
-    from viapoint.physics.arm import MODELS_DIR
+    from viapoint.physics.arm import MODELS_DIR, load_arm
 
     first_model = tmp_path / "arm.xml"
     first_model.write_text((MODELS_DIR / "arm.xml").read_text().replace('timestep="0.002"', 'timestep="0.001"')
                            .replace(' constraint="disable"', ""))
+    assert load_arm(first_model).timestep == 0.001 and load_arm(first_model).model.opt.disableflags != \
+        load_arm().model.opt.disableflags
     config = dataclasses.replace(preset("paper"), planner="baseline", model=str(first_model))
     run = learn(config, tmp_path / "baseline", progress=False, workers=1)
     records = read_trials(tmp_path / "baseline")

@@ -18,6 +18,8 @@ from viapoint.physics.planner import CRITERIA
 
 #: The default `check` movement, relative to the writing area's centre [m].
 DEFAULT_CHECK_OFFSETS = ((-0.06, -0.02), (-0.02, 0.03), (0.02, -0.01), (0.05, 0.025), (0.07, -0.02))
+#: Spacing [s] of the executed path that `extract` writes to its JSON.
+EXECUTED_PATH_DT = 0.01
 #: A point argument "x,y": argparse must not read "-0.05,0.4" as an option.
 _POINT = re.compile(r"^-\d+$|^-\d*\.\d+$|^-?[0-9.eE+-]+,-?[0-9.eE+-]+$")
 
@@ -294,6 +296,7 @@ def _cmd_extract(args) -> int:
         print(f"{n:10d} {m:10.3f} {x:10.3f}")
     print(f"primitives: {[list(p) for p in ex.primitives]}")
     out = Path(args.out)
+    stride = max(1, round(EXECUTED_PATH_DT / arm.timestep))
     data = {
         "teaching": teaching.name,
         "criterion": args.criterion,
@@ -304,8 +307,8 @@ def _cmd_extract(args) -> int:
         "primitives": [list(p) for p in ex.primitives],
         "history": [[list(p) for p in step] for step in ex.history],
         "via_needed": {"4mm": ex.via_needed(4.0), "2mm": ex.via_needed(2.0)},
-        "executed_t": ex.motion.t[::10].tolist(),
-        "executed_pen": ex.motion.pen[::10].tolist(),
+        "executed_t": ex.motion.t[::stride].tolist(),
+        "executed_pen": ex.motion.pen[::stride].tolist(),
     }
     atomic_write_text(out / "extraction.json", json.dumps(data))
     png = write_extraction_figure(ex, teaching, out)

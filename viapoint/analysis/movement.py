@@ -25,6 +25,8 @@ MOVING_FRACTION = 0.1
 #: Below this peak speed [m/s] the pen is at rest: the speed is noise and has no minima to count
 #: (handwriting moves at 50-300 mm/s; a resting pen's tablet noise, low-passed, is about 1 mm/s).
 MIN_MOVING_SPEED = 0.005
+#: Longest signal :func:`prominent_peaks` searches in numpy (longer ones go to scipy.signal).
+NUMPY_PEAKS_MAX = 20_000
 #: Points of one chunk of :func:`shape_error` (bounds its working memory to a few tens of MB).
 SHAPE_ERROR_CHUNK = 65_536
 
@@ -82,11 +84,19 @@ def prominent_peaks(x: np.ndarray, min_prominence: float) -> np.ndarray:
     """Indices of the local maxima of ``x`` (n,) whose prominence is at least ``min_prominence``.
 
     The same peaks as ``scipy.signal.find_peaks(x, prominence=min_prominence)``
-    (a flat peak is its middle sample; the end samples are never peaks), in
-    numpy, because importing scipy.signal costs about a second per process.
+    (a flat peak is its middle sample; the end samples are never peaks). Up to
+    ``NUMPY_PEAKS_MAX`` samples (a simulated movement) in numpy, because
+    importing scipy.signal costs about a second per process; longer signals
+    (recordings) go to scipy, since the search below is quadratic in the worst case.
     """
     x = np.asarray(x, dtype=float)
+    if x.ndim != 1:
+        raise InvalidInput(f"peaks are found in a 1-D signal, got shape {x.shape}")
     n = len(x)
+    if n > NUMPY_PEAKS_MAX:
+        from scipy.signal import find_peaks
+
+        return find_peaks(x, prominence=min_prominence)[0]
     rising = np.flatnonzero(x[:-2] < x[1:-1]) + 1 if n >= 3 else np.zeros(0, dtype=int)
     peaks = []
     for i in rising:
@@ -98,9 +108,9 @@ def prominent_peaks(x: np.ndarray, min_prominence: float) -> np.ndarray:
     kept = []
     for peak in peaks:
         # A peak's base on each side: the lowest sample before x first rises above the peak.
-        higher = np.flatnonzero(x[:peak] > x[peak])
+        higher = np.flatnonzero(~(x[:peak] <= x[peak]))  # written so that NaN stops the search, as in scipy
         left = x[(higher[-1] + 1 if len(higher) else 0):peak + 1].min()
-        higher = np.flatnonzero(x[peak + 1:] > x[peak])
+        higher = np.flatnonzero(~(x[peak + 1:] <= x[peak]))
         right = x[peak:(peak + 1 + higher[0] if len(higher) else n)].min()
         if x[peak] - max(left, right) >= min_prominence:
             kept.append(peak)

@@ -22,7 +22,7 @@ def random_task(arm: Arm, rng: np.random.Generator, via: tuple[int, int] = (0, 1
     uniform in ``duration`` [s]: a random walk from near the home position at
     a mean pen speed uniform in ``SPEEDS``, kept inside the writing area, each
     segment timed in proportion to its length (at least ``MIN_SEGMENT_S``),
-    on the millisecond grid.
+    pass times on the arm's simulation steps.
     """
     m = int(rng.integers(via[0], via[1] + 1))
     total = float(rng.uniform(*duration))
@@ -36,4 +36,4 @@ def random_task(arm: Arm, rng: np.random.Generator, via: tuple[int, int] = (0, 1
     points = np.array(points)
     seg = np.linalg.norm(np.diff(points, axis=0), axis=1) + 1e-3
     gaps = MIN_SEGMENT_S + (total - MIN_SEGMENT_S * (m + 1)) * seg / seg.sum()
-    return points, np.round(np.r_[0.0, np.cumsum(gaps)], 3)
+    return points, np.round(np.r_[0.0, np.cumsum(gaps)] / arm.timestep) * arm.timestep
