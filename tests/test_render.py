@@ -83,6 +83,24 @@ def test_keyframe_strip_and_gif(writer, movement, tmp_path):
     assert gif.stat().st_size > 1000
 
 
+def test_a_caption_is_an_opaque_box_of_dark_text_that_leaves_the_rest_of_the_frame_alone():
+    from viapoint.media.render import caption
+
+    rng = np.random.default_rng(0)
+    first, second = rng.integers(0, 256, (2, 480, 640, 3), dtype=np.uint8)
+    a, b = caption(first, "trial 12\nstage 2"), caption(second, "trial 12\nstage 2")
+    changed = np.any(a != first, axis=2) | np.any(b != second, axis=2)
+    rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
+    box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+    assert rows[0] < 10 and cols[0] < 10 and rows[-1] < 80 and 20 < cols[-1] < 200  # top left
+    np.testing.assert_array_equal(a[box], b[box])  # opaque: the same pixels over any frame
+    assert (a[box] == 255).all(axis=2).mean() > 0.5 and (a[box] < 60).all(axis=2).any()  # white box, dark text
+    outside = np.ones(changed.shape, dtype=bool)
+    outside[box] = False
+    np.testing.assert_array_equal(a[outside], first[outside])
+    assert caption(first, "trial 13").tobytes() != a.tobytes()  # another text, another box
+
+
 def test_unknown_camera_is_rejected():
     with pytest.raises(InvalidInput, match="unknown camera 'side'"):
         Writer(camera="side")

@@ -10,6 +10,7 @@ chose a backend.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import shutil
@@ -134,15 +135,15 @@ class Writer:
 
     def _add_lines(self, pts: np.ndarray, rgba: np.ndarray, width: float) -> None:
         scene = self.renderer.scene
-        z = np.full((len(pts), 1), self._z)
-        p3 = np.hstack([pts, z])
-        for a, b in zip(p3[:-1], p3[1:]):
-            if scene.ngeom >= scene.maxgeom:
-                return
-            g = scene.geoms[scene.ngeom]
-            mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, _ZERO, _ZERO, _EYE, rgba)
-            mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, a, b)
-            scene.ngeom += 1
+        p3 = np.hstack([pts, np.full((len(pts), 1), self._z)])
+        first = scene.ngeom
+        count = max(0, min(len(p3) - 1, scene.maxgeom - first))
+        line, geoms = mujoco.mjtGeom.mjGEOM_LINE, scene.geoms
+        for i in range(count):  # a few hundred segments a frame: keep the loop body to the two calls
+            g = geoms[first + i]
+            mujoco.mjv_initGeom(g, line, _ZERO, _ZERO, _EYE, rgba)
+            mujoco.mjv_connector(g, line, width, p3[i], p3[i + 1])
+        scene.ngeom = first + count
 
     def _add_spheres(self, pts: np.ndarray, rgba: np.ndarray, radius: float) -> None:
         scene = self.renderer.scene
@@ -231,19 +232,31 @@ def _down_parts(pen: np.ndarray, down: np.ndarray | None) -> list[np.ndarray]:
 
 def caption(image: np.ndarray, text: str) -> np.ndarray:
     """``image`` with ``text`` in a light box at its top left."""
+    (x0, y0), patch = _caption_patch(text, image.shape)
+    out = image.copy()
+    out[y0:y0 + patch.shape[0], x0:x0 + patch.shape[1]] = patch[: out.shape[0] - y0, : out.shape[1] - x0]
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def _caption_patch(text: str, shape: tuple[int, ...]) -> tuple[tuple[int, int], np.ndarray]:
+    """The opaque box of a caption, drawn once per text and frame size (drawing it costs 2 ms a frame)."""
     from PIL import Image, ImageDraw, ImageFont
 
-    img = Image.fromarray(image)
+    img = Image.new("RGB", (shape[1], shape[0]))
     draw = ImageDraw.Draw(img)
-    size = max(12, image.shape[0] // 28)
+    size = max(12, shape[0] // 28)
     try:
         font = ImageFont.load_default(size=size)
     except TypeError:
         font = ImageFont.load_default()
     box = draw.multiline_textbbox((8, 6), text, font=font)
-    draw.rectangle((box[0] - 4, box[1] - 3, box[2] + 4, box[3] + 3), fill=(255, 255, 255))
+    x0, y0, x1, y1 = max(box[0] - 4, 0), max(box[1] - 3, 0), box[2] + 4, box[3] + 3
+    draw.rectangle((x0, y0, x1, y1), fill=(255, 255, 255))
     draw.multiline_text((8, 6), text, fill=(20, 20, 20), font=font)
-    return np.asarray(img)
+    patch = np.asarray(img)[y0:y1 + 1, x0:x1 + 1].copy()
+    patch.flags.writeable = False
+    return (x0, y0), patch
 
 
 def check_writable(path: Path) -> Path:
