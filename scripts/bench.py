@@ -759,6 +759,10 @@ def main() -> None:
     lever("LAPACK's banded LU on the stage-ordered KKT system (bandwidth 19) instead of casadi's QR", False,
           "development measurement: 0.88 ms against 0.77-0.9 ms per step on 80 intervals, "
           "more call overhead on strokes")
+    lever("executing a trial's new primitives together on 2 threads (Simulator.execute_many, in one process)", False,
+          "development measurement: 0.86x on the default seed-0 run (medians of 4, alternating: 6.9 s against "
+          "5.9 s, the same trials); its batches are about 3 short primitives, and MuJoCo's thread pool, even a "
+          "persistent one, costs more than the second thread saves (1.6 ms against 1.4 ms for three 0.16 s strokes)")
     lever("SQP with qrqp for point-to-point strokes", False,
           "development measurement: 0.85 ms vs 1.75 ms, but fails on 0.02 s strokes (absolute tolerances), slower "
           "from 5 segments on, and needs a second compiled library per structure")
