@@ -373,11 +373,9 @@ def _in_process_run(seed: int, settings, workers: int, store, first_model: bool 
 
 def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
     from viapoint.experiments.runs import learn, read_trials
-    from viapoint.learning.trial import default_workers
-
     rows = {}
     primitives, all_records = [], []
-    workers = default_workers()
+    workers = max(2, min(8, os.cpu_count() or 1))  # the candidate: one worker process per core
     for seed in seeds:  # warm the NLP cache: every structure these runs need is compiled first
         for settings in (BASELINE, DEFAULT, IPOPT):
             _in_process_run(seed, settings, 1, None)
@@ -428,8 +426,9 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
             [r.primitives for r in rec_i] == [r.primitives for r in rec_1])
         rows[f"seed {seed}: 1 process / {workers} workers"] = wall_1 / wall_w
     s0 = seeds[0]
-    lever(f"planning the primitives of a trial on {workers} worker processes", workers > 1,
-          f"{rows[f'seed {s0}: 1 process / {workers} workers']:.2f}x on a whole run (bit-identical trials)")
+    gain = rows[f'seed {s0}: 1 process / {workers} workers']
+    lever(f"planning the primitives of a trial on {workers} worker processes by default (`learn --workers` "
+          "stays)", gain > 1.05, f"{gain:.2f}x on a whole run (bit-identical trials)")
     lever("primitive store on disk", True,
           f"a rerun of seed {s0} takes {rows[f'seed {s0}: default, {workers} workers, warm primitive store [s]']:.2f} s "
           f"instead of {rows[f'seed {s0}: default, {workers} workers [s]']:.2f} s; filling it costs the first run "

@@ -463,8 +463,9 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     learn.add_argument("--quiet", action="store_true", help="no progress bar")
     learn.add_argument("--workers", type=_positive(int), default=None,
-                       help="processes planning each trial's new primitives (default: one per core; "
-                            "results do not depend on it)")
+                       help="processes planning each trial's new primitives (default 1, this process: "
+                            "primitives take milliseconds, less than a round trip to a worker; results do not "
+                            "depend on it)")
     learn.set_defaults(func=_cmd_learn)
 
     config = _subparser(sub, "config", "print a full run configuration as TOML (the defaults, or a preset)")

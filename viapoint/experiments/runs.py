@@ -76,8 +76,8 @@ class Run:
 def build(config: RunConfig, workers: int | None = None) -> Run:
     """Arm, teaching trajectory, trial environment and learner of ``config``.
 
-    ``workers`` processes compute each trial's new primitives (default: one
-    per core); the on-disk primitive store is used unless switched off (see
+    ``workers`` processes compute each trial's new primitives (default 1:
+    :func:`~viapoint.learning.trial.default_workers`); the on-disk primitive store is used unless switched off (see
     :func:`viapoint.learning.store.default_store_dir`). Neither changes a result.
     """
     env = replay_env(config, workers)

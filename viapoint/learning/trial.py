@@ -231,8 +231,14 @@ class Motion:
 
 # -- the environment ------------------------------------------------------------
 def default_workers() -> int:
-    """Processes that compute a trial's new primitives: one per core (at most 8)."""
-    return max(1, min(8, os.cpu_count() or 1))
+    """Processes that compute a trial's new primitives by default: 1, this process.
+
+    A primitive now plans and executes in a few milliseconds, less than it
+    costs to send it to a worker process and back: on the default run two
+    workers took 0.72-0.92x the speed of one process (``scripts/bench.py``).
+    ``workers=N`` remains for slow primitives (e.g. a long recording).
+    """
+    return 1
 
 
 class TrialEnv:
