@@ -235,7 +235,7 @@ def default_workers() -> int:
 
     A primitive now plans and executes in a few milliseconds, less than it
     costs to send it to a worker process and back: on the default run two
-    workers took 0.72-0.92x the speed of one process (``scripts/bench.py``).
+    workers ran at 0.85-0.92x the speed of one process (``scripts/bench.py``).
     ``workers=N`` remains for slow primitives (e.g. a long recording).
     """
     return 1
