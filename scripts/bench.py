@@ -762,6 +762,10 @@ def main() -> None:
           "development measurement: 0.86x on the default seed-0 run (medians of 4, alternating: 6.9 s against "
           "5.9 s, the same trials); its batches are about 3 short primitives, and MuJoCo's thread pool, even a "
           "persistent one, costs more than the second thread saves (1.6 ms against 1.4 ms for three 0.16 s strokes)")
+    lever("casadi's other sparse solvers for the KKT step instead of QR", False,
+          "development measurement: csparse (LU) 550 ms against 5.4 ms for QR on 10 via-points (its ordering fills "
+          "the matrix in), 2.6-3.1 ms against 0.8-1.0 ms on a stroke; ldl meets zero pivots on the indefinite "
+          "KKT matrix, and every plan fell back to IPOPT")
     lever("SQP with qrqp for point-to-point strokes", False,
           "development measurement: 0.85 ms vs 1.75 ms, but fails on 0.02 s strokes (absolute tolerances), slower "
           "from 5 segments on, and needs a second compiled library per structure")
