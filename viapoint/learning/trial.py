@@ -72,12 +72,13 @@ REWARDS: dict[str, Callable[[float, float, float, float], float]] = {
     "local_rms": duration_normalized_reward,
     "local_l4": duration_normalized_reward,
     "local_l8": duration_normalized_reward,
+    "local_l16": duration_normalized_reward,
     "to_go": duration_normalized_reward,
 }
 #: Shapings that reward each chosen point rather than each primitive.
-POINT_REWARDS = frozenset({"local", "local_rms", "local_l4", "local_l8", "to_go"})
+POINT_REWARDS = frozenset({"local", "local_rms", "local_l4", "local_l8", "local_l16", "to_go"})
 #: The power mean of the error a point reward takes over its window (1: the mean).
-POINT_POWER = {"local_rms": 2, "local_l4": 4, "local_l8": 8}
+POINT_POWER = {"local_rms": 2, "local_l4": 4, "local_l8": 8, "local_l16": 16}
 
 
 # -- value types --------------------------------------------------------------
