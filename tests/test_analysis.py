@@ -36,8 +36,9 @@ def test_prominent_peaks_are_scipys_find_peaks_with_prominence():
         expected, _ = find_peaks(x, prominence=threshold)
         np.testing.assert_array_equal(prominent_peaks(x, threshold), expected, err_msg=f"trial {trial}")
     assert prominent_peaks(np.array([0.0, 1.0, 1.0, 1.0, 0.0]), 1.0).tolist() == [2]  # middle of a flat peak
-    long = np.cumsum(rng.normal(size=NUMPY_PEAKS_MAX + 1))  # a recording's length: scipy's search
-    np.testing.assert_array_equal(prominent_peaks(long, 3.0), find_peaks(long, prominence=3.0)[0])
+    for n in (NUMPY_PEAKS_MAX, NUMPY_PEAKS_MAX + 1):  # the longest numpy search, then scipy's
+        long = np.cumsum(rng.normal(size=n))
+        np.testing.assert_array_equal(prominent_peaks(long, 3.0), find_peaks(long, prominence=3.0)[0])
 
 
 def test_filter_minus_3_db_point_sits_at_the_cut_off():

@@ -73,3 +73,14 @@ def test_row_wise_numpy_calls_equal_casadis_own_evaluation_bit_for_bit(arm, visc
             np.testing.assert_array_equal(getattr(dyn, f"{name}_np")(*args), direct, err_msg=f"{name}, n={n}")
     strided = np.asfortranarray(q)  # any memory layout is read as rows
     np.testing.assert_array_equal(dyn.passive_np(strided, qd), dyn.passive_np(q, qd))
+
+
+def test_row_wise_calls_reject_arrays_that_are_not_n_by_2_of_one_length(arm):
+    from viapoint.errors import InvalidInput
+
+    dyn = Dynamics(arm)
+    q = np.zeros((5, 2))
+    with pytest.raises(InvalidInput, match=r"torque takes \(n, 2\) arrays of equal length, got \[\(5, 3\)"):
+        dyn.torque_np(np.zeros((5, 3)), q, q)
+    with pytest.raises(InvalidInput, match="equal length"):
+        dyn.passive_np(q, np.zeros((6, 2)))

@@ -99,6 +99,25 @@ def test_a_caption_is_an_opaque_box_of_dark_text_that_leaves_the_rest_of_the_fra
     outside[box] = False
     np.testing.assert_array_equal(a[outside], first[outside])
     assert caption(first, "trial 13").tobytes() != a.tobytes()  # another text, another box
+    with pytest.raises(InvalidInput, match=r"\(h, w, 3\) RGB frame, got shape \(480, 640, 4\)"):
+        caption(np.zeros((480, 640, 4), dtype=np.uint8), "rgba")
+
+
+@pytest.mark.parametrize("shape", [(480, 640, 3), (40, 50, 3)])
+def test_a_pasted_caption_equals_drawing_it_on_the_frame(shape):
+    from PIL import Image, ImageDraw, ImageFont
+
+    from viapoint.media.render import caption
+
+    text = "trial 338 of 338: stage 3\n1 movement, 10 via-points"
+    frame = np.random.default_rng(1).integers(0, 256, shape, dtype=np.uint8)
+    img = Image.fromarray(frame)
+    draw = ImageDraw.Draw(img)
+    font = ImageFont.load_default(size=max(12, shape[0] // 28))
+    box = draw.multiline_textbbox((8, 6), text, font=font)
+    draw.rectangle((box[0] - 4, box[1] - 3, box[2] + 4, box[3] + 3), fill=(255, 255, 255))
+    draw.multiline_text((8, 6), text, fill=(20, 20, 20), font=font)
+    np.testing.assert_array_equal(caption(frame, text), np.asarray(img))
 
 
 def test_unknown_camera_is_rejected():

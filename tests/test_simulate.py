@@ -49,7 +49,7 @@ def test_the_model_time_step_is_converged_to_a_micrometre(arm, ten_via_run):
     assert gap > 0  # the finer step is a different computation
 
 
-def test_a_one_sample_stroke_executes_within_a_tenth_of_a_millimetre_of_a_fine_step(arm):
+def test_a_one_sample_stroke_executes_within_0_15_mm_of_a_fine_step(arm):
     # The shortest primitive a trial can choose, 20 ms from rest to rest: its torque changes fastest
     # within one step, so holding it over the step costs most here (about 0.1 mm; 27 um at 1 ms).
     teaching = viapoint.letter("a", arm)

@@ -23,7 +23,6 @@ import dataclasses
 import json
 import logging
 import multiprocessing
-import os
 import weakref
 from pathlib import Path
 from typing import Callable

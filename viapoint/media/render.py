@@ -231,7 +231,9 @@ def _down_parts(pen: np.ndarray, down: np.ndarray | None) -> list[np.ndarray]:
 
 
 def caption(image: np.ndarray, text: str) -> np.ndarray:
-    """``image`` with ``text`` in a light box at its top left."""
+    """``image`` (h, w, 3) with ``text`` in a light box at its top left."""
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise InvalidInput(f"a caption is drawn on an (h, w, 3) RGB frame, got shape {image.shape}")
     (x0, y0), patch = _caption_patch(text, image.shape)
     out = image.copy()
     out[y0:y0 + patch.shape[0], x0:x0 + patch.shape[1]] = patch[: out.shape[0] - y0, : out.shape[1] - x0]

@@ -12,6 +12,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from viapoint.errors import InvalidInput
 from viapoint.physics.arm import Arm, link_components
 
 
@@ -73,6 +74,8 @@ class Dynamics:
         (n, 2) array is the column-major (2, n) matrix the mapped function takes, so nothing is copied
         into casadi matrices (5x faster on 81 rows, the same numbers)."""
         args = [np.ascontiguousarray(a, dtype=float) for a in arrays]
+        if any(a.shape != (len(args[0]), 2) for a in args):  # casadi's buffers check only the size
+            raise InvalidInput(f"{f.name()} takes (n, 2) arrays of equal length, got {[a.shape for a in args]}")
         out = np.empty((len(args[0]), 2))
         buffer, call = self._mapped(f, len(out)).buffer()
         for i, a in enumerate(args):
