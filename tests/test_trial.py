@@ -71,6 +71,20 @@ def test_local_point_rewards_score_each_via_point_between_its_neighbours(arm):
         assert r == pytest.approx(np.exp(-800 * 0.1 * mean), rel=1e-3)
 
 
+@pytest.mark.parametrize("power", [1, 8, 16])
+def test_a_quiet_window_beside_large_errors_keeps_its_power_mean(arm, power):
+    env = TrialEnv(arm, viapoint.letter("a", arm))
+    T = env.teaching
+    t = np.arange(0.0, T.t[-1] + 1e-9, arm.timestep)
+    err = np.where(t < T.t[60], 0.03, 1e-4)  # 30 mm, then 0.1 mm from sample 60 on
+    windows = env._point_windows([(0, 40, 80, 129)], t, err, 0.0, 0.0, power=power)
+    quiet, duration = windows[-1]  # between points 80 and 129
+    assert duration == pytest.approx(T.t[129] - T.t[80])
+    assert quiet / duration == pytest.approx(1e-4, rel=1e-9)
+    loud = windows[0][0] / windows[0][1]  # 0 to 80: mostly 30 mm
+    assert 0.02 < loud < 0.031
+
+
 def test_replay_gives_the_recorded_motion_and_bad_primitives_are_rejected(arm):
     env = TrialEnv(arm, viapoint.letter("a", arm))
     prims = [(0, 40), (40, 90, 129)]

@@ -483,13 +483,16 @@ class TrialEnv:
         """
         T = self.teaching
         e = err**power
-        cumulative = np.concatenate([[0.0], np.cumsum(0.5 * (e[1:] + e[:-1]) * np.diff(t_all))])
         out = []
         for first, last in T.strokes:
             chain = [int(first)] + [k for p in primitives if first <= p[0] < last for k in p[1:]]
             for i in range(1, len(chain)):
                 a, b = T.t[chain[i - 1]], T.t[chain[-1] if to_go else chain[min(i + 1, len(chain) - 1)]]
-                value = float(np.interp(b, t_all, cumulative) - np.interp(a, t_all, cumulative))
+                # Each window on its own: a difference of one running integral of err**p would lose a
+                # quiet window beside large errors to rounding.
+                inside = slice(np.searchsorted(t_all, a, "right"), np.searchsorted(t_all, b, "left"))
+                value = float(np.trapezoid(np.r_[np.interp(a, t_all, e), e[inside], np.interp(b, t_all, e)],
+                                           np.r_[a, t_all[inside], b]))
                 if power != 1:  # as an integral of the power mean, so the shaping sees exp(-alpha tau_ref mean_p)
                     value = float((max(value, 0.0) / (b - a)) ** (1.0 / power)) * (b - a)
                 out.append([value, b - a])
