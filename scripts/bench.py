@@ -55,12 +55,7 @@ def first_version_arm():
     """The packaged arm as the first version simulated it: 1 ms steps, the constraint stage on."""
     import mujoco
 
-    from viapoint.physics.arm import arm_from_model
-
-    arm = viapoint.load_arm()
-    arm.model.opt.timestep = FIRST_TIMESTEP
-    arm.model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
-    return arm_from_model(arm.model, arm.path)
+    return _with_timestep(viapoint.load_arm(), FIRST_TIMESTEP, enable=mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
 
 
 def lever(name: str, kept: bool, number: str) -> None:
@@ -338,11 +333,13 @@ def bench_simulation(arm, repeats: int) -> dict:
     return rows
 
 
-def _with_timestep(arm, timestep: float):
+def _with_timestep(arm, timestep: float, enable: int = 0):
+    """A fresh copy of ``arm`` stepping at ``timestep`` [s], with the disabled stages in ``enable`` on again."""
     from viapoint.physics.arm import arm_from_model
 
     model = viapoint.load_arm(arm.path).model
     model.opt.timestep = timestep
+    model.opt.disableflags &= ~int(enable)
     return arm_from_model(model, arm.path)
 
 

@@ -262,12 +262,12 @@ class TrialEnv:
                  settings: PlannerSettings = DEFAULT):
         if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
             raise InvalidInput(f"workers must be a positive integer, got {workers!r}")
-        spacing = np.diff(teaching.t) / arm.timestep
-        if len(spacing) and np.abs(spacing - np.round(spacing)).max() > 1e-6:
+        spacing = np.diff(teaching.t)
+        off_steps = np.abs(spacing / arm.timestep - np.round(spacing / arm.timestep))
+        if len(off_steps) and off_steps.max() > 1e-6:
             # A primitive between samples would end between simulation steps, off the next one's start.
-            worst = float(np.diff(teaching.t)[np.argmax(np.abs(spacing - np.round(spacing)))])
-            raise InvalidInput(f"{teaching.name}: sample spacing {worst:.6g} s is not a multiple of the "
-                               f"simulation step {arm.timestep:g} s")
+            raise InvalidInput(f"{teaching.name}: sample spacing {spacing[off_steps.argmax()]:.6g} s is not a "
+                               f"multiple of the simulation step {arm.timestep:g} s")
         self.arm, self.teaching = arm, teaching
         self.alpha, self.tau_ref = float(alpha), float(tau_ref)
         self.planner = Planner(arm, criterion, settings=settings)
