@@ -10,6 +10,7 @@ from viapoint.cli import build_parser, main
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, from_toml, keys, load_config, override, to_data, to_toml
 from viapoint.experiments.presets import PRESETS
+from viapoint.learning.stages import DEFAULT_STAGES, Stage
 from viapoint.physics.arm import DEFAULT_MODEL
 
 #: Valid values of each string field; the first that differs from the current one is taken.
@@ -42,10 +43,21 @@ def _other(obj, name: str):
 
 
 def _changed(obj, last: bool = False):
-    """``obj`` with every field changed (a last stage keeps its one primitive per stroke)."""
+    """``obj`` with every field changed, as far as the stage rules allow.
+
+    A last stage keeps its one primitive per stroke. A polish stage needs a
+    whole-letter reward, settle and no growth, so a polish stage becomes a
+    plain one, a stage that does not grow becomes a polish stage (its grow
+    stays 0), and a growing stage stops growing (its polish stays 0).
+    """
     values = {f.name: _other(obj, f.name) for f in dataclasses.fields(obj)}
     if last:
         values["cap"] = 1
+    if isinstance(obj, Stage):
+        if obj.polish:
+            values.update(polish=0.0, reward="local", settle=False, grow=0.0)
+        elif not obj.grow:
+            values.update(polish=8.0, reward="whole", settle=True, grow=0.0)
     return type(obj)(**values)
 
 
@@ -59,7 +71,8 @@ def test_every_field_is_reachable_from_toml_and_from_set():
     default = RunConfig()
     every = _changed(default)
     a, b = to_data(default), to_data(every)
-    assert [k for k in keys(default) if _get(a, k) == _get(b, k)] == ["stages.2.cap"]  # the last stage keeps cap 1
+    assert [k for k in keys(default) if _get(a, k) == _get(b, k)] == [
+        "stages.0.grow", "stages.1.grow", "stages.2.polish", "stages.3.cap", "stages.3.grow"]
     assert from_toml(to_toml(every)) == every
     # The same configuration from the defaults and one --set per key.
     sets = [f"{k}={tomli_w.dumps({'v': _get(b, k)}).split('=', 1)[1].strip()}" for k in keys(default)]
@@ -76,7 +89,8 @@ def test_every_dataclass_field_has_a_key():
                 out += fields(tp, f"{prefix}{f.name}.")
             elif f.name == "stages":
                 stage = typing.get_args(tp)[0]
-                out += [f"stages.{i}.{g.name}" for i in range(3) for g in dataclasses.fields(stage)]
+                out += [f"stages.{i}.{g.name}" for i in range(len(DEFAULT_STAGES))
+                    for g in dataclasses.fields(stage)]
             else:
                 out.append(prefix + f.name)
         return out
@@ -111,7 +125,7 @@ def test_learn_takes_a_file_then_set_then_flags(tmp_path):
     ("seed=1.5", r"seed must be an integer, got a number 1.5"),
     ("trials=true", r"trials must be an integer or a string, got a boolean True"),
     ("trials=0", r"trials must be a positive integer or \"auto\", got 0"),
-    ("stages.5.cap=1", r"stages.5: index 5 is out of range \(the list has 3 entries\)"),
+    ("stages.5.cap=1", r"stages.5: index 5 is out of range \(the list has 4 entries\)"),
     ("stages.x.cap=1", r"stages.x: a list is indexed by a number, got 'x'"),
     ("stages.0.slots=0", r"stages.0: stage slots must be an integer >= 1, got 0"),
     ("stages.0.suppress=1", r"stages.0.suppress must be true or false, got an integer 1"),
@@ -124,7 +138,7 @@ def test_learn_takes_a_file_then_set_then_flags(tmp_path):
     ("agent.kind=foo", r"agent: unknown agent kind 'foo'"),
     ("reward.alpha=-1", r"reward.alpha must be positive and finite, got -1.0"),
     ("reward.tau_ref_s=nan", r"reward.tau_ref_s must be positive and finite, got nan"),
-    ("stages.2.cap=2", r"the last stage must allow exactly one primitive per stroke"),
+    ("stages.3.cap=2", r"the last stage must allow exactly one primitive per stroke"),
     ("seed", r"an override is key=value, got 'seed'"),
 ])
 def test_bad_overrides_are_errors_that_name_the_key(assignment, message):

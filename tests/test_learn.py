@@ -55,15 +55,21 @@ def test_resumed_run_equals_uninterrupted_run_bit_for_bit(tmp_path):
 
 
 def test_curriculum_moves_through_every_stage_to_one_primitive(tmp_path):
-    # Thresholds so loose that every stage is left after its 5-trial window.
-    loose = tuple(Stage(s.slots, s.cap, 1e3, s.reward) for s in RunConfig().stages)
-    run = learn(RunConfig(seed=0, trials=40, stages=loose), tmp_path / "run", progress=False)
+    # Thresholds so loose that every stage but the polish is left after its 5-trial window.
+    loose = tuple(Stage(s.slots, s.cap, 1e3, s.reward, settle=bool(s.polish), polish=s.polish)
+                  for s in RunConfig().stages)
+    run = learn(RunConfig(seed=0, trials=300, stages=loose), tmp_path / "run", progress=False)
     records = read_trials(tmp_path / "run")
     stages = [r.stage for r in records]
-    assert stages[:5] == [1] * 5 and stages[5:10] == [2] * 5 and set(stages[10:]) == {3}
+    assert stages[:5] == [1] * 5 and stages[5:10] == [2] * 5 and stages[10:15] == [3] * 5 and set(stages[15:]) == {4}
     assert all(r.n_primitives == 1 for r in records[10:])
     assert all(len(p) - 1 <= 5 for r in records[5:10] for p in r.primitives)
     assert run.learner.converged and records[-1].reached_end and records[-1].n_via <= 10
+    # The polish moves the last stage-3 movement's points, adds none, and ends no worse on its reward.
+    start, polish = records[14], records[15:]
+    assert polish[0].primitives == start.primitives and {r.n_via for r in polish} == {start.n_via}
+    assert len({r.primitives for r in polish}) > 10 and polish[-1].rewards[0] >= polish[0].rewards[0]
+    assert polish[-1].mean_error_mm + 0.2 * polish[-1].max_error_mm < start.mean_error_mm + 0.2 * start.max_error_mm
 
 
 def test_existing_run_is_not_overwritten_and_resume_needs_a_run(tmp_path):

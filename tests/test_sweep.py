@@ -19,15 +19,17 @@ from viapoint.experiments.presets import preset
 from viapoint.experiments.sweep import load_spec, open_sweep, parse_spec, ray_runtime_env, ray_task, run_sweep
 
 ROOT = Path(viapoint.__file__).resolve().parents[1]
-#: 2 letters x 2 seeds, 3 trials; stages so loose that each is left after one trial, so every run
-#: passes all three stages and converges at trial 3.
+#: 2 letters x 2 seeds, 4 trials; stages so loose that each is met after one trial (a window of one
+#: trial also settles the polish stage at its first), so every run passes all four stages and
+#: converges at trial 4.
 SPEC = """
 [base]
-trials = 3
+trials = 4
 window = 1
 "stages.0.threshold_mm" = 1000.0
 "stages.1.threshold_mm" = 1000.0
 "stages.2.threshold_mm" = 1000.0
+"stages.3.threshold_mm" = 1000.0
 
 [axes]
 teaching.source = ["a", "c"]
@@ -74,8 +76,8 @@ def test_spec_expands_to_the_product_with_names_and_full_configurations():
     assert [r.name for r in runs] == NAMES
     assert runs[1].varied == {"teaching.source": "a", "seed": 1}
     assert runs[2].config.teaching.source == "c" and runs[2].config.seed == 0
-    assert all(r.config.trials == 3 and r.config.window == 1 for r in runs)
-    assert [s.threshold_mm for s in runs[0].config.stages] == [1000.0] * 3
+    assert all(r.config.trials == 4 and r.config.window == 1 for r in runs)
+    assert [s.threshold_mm for s in runs[0].config.stages] == [1000.0] * 4
     listed = parse_spec('preset = "paper"\n[[runs]]\nteaching.source = "hello"\n[[runs]]\nseed = 2\n'
                         '"agent.gamma" = 0.3\n')
     assert [r.name for r in listed] == ["source-hello", "seed-2_gamma-0.3"]
@@ -113,8 +115,8 @@ def test_a_sweep_folder_refuses_a_different_spec_and_names_the_difference(tmp_pa
     open_sweep(tmp_path / "s", SPEC, runs)
     assert (tmp_path / "s" / "sweep.toml").read_text() == SPEC
     open_sweep(tmp_path / "s", SPEC + "\n# a comment changes nothing\n", runs)  # the same sweep
-    other = SPEC.replace("trials = 3", "trials = 4")
-    with pytest.raises(InvalidInput, match=r"holds a different sweep: run source-a_seed-0: trials: 3 -> 4"):
+    other = SPEC.replace("trials = 4", "trials = 5")
+    with pytest.raises(InvalidInput, match=r"holds a different sweep: run source-a_seed-0: trials: 4 -> 5"):
         open_sweep(tmp_path / "s", other, parse_spec(other))
     fewer = SPEC.replace('["a", "c"]', '["a"]')
     with pytest.raises(InvalidInput, match=r"run source-c_seed-0 is not in the new spec"):
@@ -125,7 +127,7 @@ def test_a_sweep_folder_refuses_a_different_spec_and_names_the_difference(tmp_pa
         open_sweep(tmp_path / "busy", SPEC, runs)
     (tmp_path / "other.toml").write_text(other)
     assert main(["sweep", str(tmp_path / "other.toml"), "--out", str(tmp_path / "s"), "--quiet"]) == 2
-    assert "trials: 3 -> 4" in capsys.readouterr().err
+    assert "trials: 4 -> 5" in capsys.readouterr().err
 
 
 # -- running ----------------------------------------------------------------------------
@@ -134,7 +136,7 @@ def test_pool_sweep_runs_equal_the_same_runs_started_alone_with_learn(pool_sweep
     assert [r["run"] for r in rows] == NAMES
     assert [r["teaching.source"] for r in rows] == ["a", "a", "c", "c"] and [r["seed"] for r in rows] == list("0101")
     for r in rows:
-        assert r["converged"] == "True" and r["trials"] == "3" and r["trials_to_one_movement"] == "3"
+        assert r["converged"] == "True" and r["trials"] == "4" and r["trials_to_one_movement"] == "4"
         assert (r["stage1_end_trial"], r["stage2_end_trial"], r["stage3_end_trial"]) == ("1", "2", "3")
         assert r["final_primitives"] == "1" and 8 <= int(r["final_via"]) <= 10 and r["error"] == ""
         assert float(r["final_mean_error_mm"]) < float(r["final_max_error_mm"])
@@ -143,7 +145,7 @@ def test_pool_sweep_runs_equal_the_same_runs_started_alone_with_learn(pool_sweep
         assert int(r["final_via"]) == summary["final"]["n_via"]
         assert float(r["final_mean_error_mm"]) == summary["final"]["mean_error_mm"]
     trials = _trials(pool_sweep)
-    assert len(set(trials.values())) == 4 and all(t.count(b"\n") == 3 for t in trials.values())
+    assert len(set(trials.values())) == 4 and all(t.count(b"\n") == 4 for t in trials.values())
     for name in NAMES:
         alone = tmp_path / name
         assert main(["learn", "--config", str(pool_sweep / "runs" / name / "config.toml"), "--out", str(alone),
@@ -151,8 +153,8 @@ def test_pool_sweep_runs_equal_the_same_runs_started_alone_with_learn(pool_sweep
         assert (alone / "trials.jsonl").read_bytes() == trials[name], name
         assert (alone / "config.toml").read_bytes() == (pool_sweep / "runs" / name / "config.toml").read_bytes()
     # The same run from flags rather than the stored configuration.
-    flags = ["--set", "window=1"] + [a for s in range(3) for a in ("--set", f"stages.{s}.threshold_mm=1000")]
-    assert main(["learn", "--letter", "c", "--seed", "1", "--trials", "3", *flags, "--out", str(tmp_path / "flags"),
+    flags = ["--set", "window=1"] + [a for s in range(4) for a in ("--set", f"stages.{s}.threshold_mm=1000")]
+    assert main(["learn", "--letter", "c", "--seed", "1", "--trials", "4", *flags, "--out", str(tmp_path / "flags"),
                  "--quiet"]) == 0
     assert (tmp_path / "flags" / "trials.jsonl").read_bytes() == trials["source-c_seed-1"]
     capsys.readouterr()
@@ -243,11 +245,11 @@ def test_report_gives_figures_tables_and_numbers_across_seeds(pool_sweep, tmp_pa
     rows = {r["run"]: r for r in _results(pool_sweep)}
     for g, letter in zip(data["conditions"], "ac"):
         mine = [rows[f"source-{letter}_seed-{s}"] for s in (0, 1)]
-        assert g["runs"] == 2 and g["converged"] == 2 and g["trials_to_one_movement"]["median"] == 3
+        assert g["runs"] == 2 and g["converged"] == 2 and g["trials_to_one_movement"]["median"] == 4
         via = sorted(int(r["final_via"]) for r in mine)
         assert sorted(g["final_via"]["values"]) == via and g["final_via"]["median"] == sum(via) / 2
-        assert [s["n"] for s in g["stage_end_via"]] == [2, 2, 2]
-        assert g["fig10"]["trial"] == [1.0, 2.0, 3.0] and g["fig10"]["runs"] == [2, 2, 2]
+        assert [s["n"] for s in g["stage_end_via"]] == [2, 2, 2, 2]
+        assert g["fig10"]["trial"] == [1.0, 2.0, 3.0, 4.0] and g["fig10"]["runs"] == [2, 2, 2, 2]
         assert g["fig7"]["trial"] == [1.0]  # one stage-1 trial per run
         errors = [float(r["final_mean_error_mm"]) for r in mine]
         assert g["fig10"]["median"][-1] == pytest.approx(sum(errors) / 2)
@@ -255,7 +257,7 @@ def test_report_gives_figures_tables_and_numbers_across_seeds(pool_sweep, tmp_pa
     assert data["paper"]["stage1_end_trial"] == 87 and data["paper"]["final_via"] == 10
     md = (out / "report.md").read_text()
     assert "4 runs in 2 conditions: 4 finished, 4 of them converged" in md
-    assert "| source a | 2 | 2 of 2 | 3 |" in md and "| paper ('a', one run) | 1 | yes | about 300 | 87, 22 |" in md
+    assert "| source a | 2 | 2 of 2 | 4 |" in md and "| paper ('a', one run) | 1 | yes | about 300 | 87, 22 |" in md
     # The same sweep gives the same report, byte for byte.
     assert main(["report", str(pool_sweep), "--out", str(tmp_path / "again")]) == 0
     assert (tmp_path / "again" / "report.json").read_bytes() == (out / "report.json").read_bytes()

@@ -52,9 +52,11 @@ def paper_criteria(records: list[TrialRecord], config: RunConfig, strokes: int =
 
     (a) the stage-1 error, averaged over ``window`` trials, falls at least 2x
         within 100 trials, and stage 1 is left with its threshold met;
-    (b) the run converges to one movement within ``PAPER_TRIALS_BOUND`` trials;
+    (b) the run converges to one movement within ``PAPER_TRIALS_BOUND`` trials (with a polish
+        stage, which starts from one movement that has settled, the trials before it);
     (c) its final movement uses at most 12 via-points at most 4 mm mean error;
-    (d) the via-points needed at the end of each stage fall from stage to stage;
+    (d) the via-points needed at the end of each stage fall from stage to stage (a polish
+        stage moves points without changing their count, so it is left out);
     (e) the last trials have fewer speed minima than the first.
     """
     w = config.window
@@ -66,20 +68,23 @@ def paper_criteria(records: list[TrialRecord], config: RunConfig, strokes: int =
     s1_all = err[stage == 1]
     left_stage1 = bool((stage > 1).any() and len(s1_all) >= w and s1_all[-w:].mean() < config.stages[0].threshold_mm)
     last = records[-1]
-    end_via = [float(np.mean([r.n_via for r in rs][-w:])) for _, rs in sorted(_by_stage(records).items())]
+    end_via = [float(np.mean([r.n_via for r in rs][-w:])) for s, rs in sorted(_by_stage(records).items())
+               if not config.stages[s - 1].polish]
     first_minima = float(np.mean([r.speed_minima for r in records[:w]]))
     last_minima = float(np.mean([r.speed_minima for r in records[-w:]]))
     done = converged(records, config.stages, w, strokes)
+    unpolished = [r for r in records if not config.stages[r.stage - 1].polish]
+    one_movement_trial = int((unpolished or records)[-1].trial)
     return {
         "a_stage1_error_fall": float(rolling[0] / rolling.min()),
         "a_holds": bool(rolling[0] / rolling.min() >= 2.0 and left_stage1),
-        "b_trials_to_one_movement": int(last.trial) if done else None,
-        "b_holds": bool(done and last.trial <= PAPER_TRIALS_BOUND),
+        "b_trials_to_one_movement": one_movement_trial if done else None,
+        "b_holds": bool(done and one_movement_trial <= PAPER_TRIALS_BOUND),
         "c_final_via": int(last.n_via),
         "c_final_error_mm": float(last.mean_error_mm),
         "c_holds": bool(done and last.n_via <= 12 * strokes and last.mean_error_mm <= 4.0),
         "d_stage_end_via": end_via,
-        "d_holds": bool(len(end_via) == len(config.stages) and all(b < a for a, b in zip(end_via, end_via[1:]))),
+        "d_holds": bool(len(end_via) == sum(not s.polish for s in config.stages) and all(b < a for a, b in zip(end_via, end_via[1:]))),
         "e_minima_first_last": [first_minima, last_minima],
         "e_holds": bool(last_minima < first_minima),
     }

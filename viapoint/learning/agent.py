@@ -17,6 +17,7 @@ import numpy as np
 
 from viapoint.errors import InvalidInput
 from viapoint.learning.rbf import GridRBF1D, GridRBF2D
+from viapoint.learning.search import LocalSearch, search_limit
 from viapoint.learning.stages import Stage
 from viapoint.learning.trial import POINT_REWARDS
 
@@ -173,8 +174,18 @@ class PaperAgent:
         self.stage, self.strokes = stage, np.asarray(strokes)
         self.layout = stroke_layout(stage, self.strokes)
         self.net = ActorCritic(self.params, max(s for s, _ in self.layout), sum(c for _, c in self.layout), K)
+        # A polish stage searches from the last movement of the stage before (restored on resume).
+        start = getattr(self, "last_choice", None) or [tuple(int(k) for k in s) for s in self.strokes]
+        self.search = LocalSearch(start, search_limit(start, stage.polish)) if stage.polish else None
 
     def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
+        if self.search is not None:
+            self.last_choice = self.search.choose()
+            return self.last_choice
+        self.last_choice = self._choose(rng)
+        return self.last_choice
+
+    def _choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
         stage = self.stage
         prims: list[tuple[int, ...]] = []
         point = 0  # index of the chosen point in the trial, as point rewards count them
@@ -202,6 +213,8 @@ class PaperAgent:
         return self.net.choose(slot, l, start, rng, end=last)
 
     def update(self, primitives: list[tuple[int, ...]], rewards: tuple[float, ...]) -> list[float]:
+        if self.search is not None:
+            return [self.search.update(primitives, rewards[0])]
         td = []
         for i, (p, r) in enumerate(zip(primitives, rewards)):
             v_next = self.net.value(i + 1) if i + 1 < len(primitives) else 0.0
@@ -209,9 +222,14 @@ class PaperAgent:
         return td
 
     def state(self) -> dict[str, np.ndarray]:
-        return {"actors": np.stack([a.weights for a in self.net.actors]), "critic": self.net.critic.weights.copy()}
+        out = {"actors": np.stack([a.weights for a in self.net.actors]), "critic": self.net.critic.weights.copy()}
+        if self.search is not None:
+            out.update({f"search.{k}": v for k, v in self.search.state().items()})
+        return out
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
+        if self.search is not None:
+            self.search.load_state({k[len("search."):]: v for k, v in state.items() if k.startswith("search.")})
         actors = np.asarray(state["actors"], dtype=float)
         if actors.shape != (len(self.net.actors), *self.net.actors[0].weights.shape):
             raise InvalidInput(f"agent state: actor weights of shape {actors.shape} do not fit this stage")

@@ -15,7 +15,7 @@ from typing import Sequence
 import numpy as np
 
 from viapoint.errors import InvalidInput
-from viapoint.learning.trial import REWARDS, TrialRecord
+from viapoint.learning.trial import REWARDS, WHOLE_REWARDS, TrialRecord
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,6 +44,14 @@ class Stage:
             grow by this fraction (at least by one) and it starts again, as
             the paper raises the via-points per primitive until one movement
             reproduces the pattern; 0: never.
+        polish: 0: the agent learns as usual; N > 0: the stage searches
+            locally from the previous stage's final movement
+            (:class:`~viapoint.learning.search.LocalSearch`): one via-point
+            moved by a few samples per trial, kept if the trial's reward
+            (a whole-letter reward) beat the best so far, until a sweep over
+            every point keeps nothing or N trials per moved via-point are
+            spent; then it plays its best movement. It moves points and never
+            adds any.
     """
 
     slots: int
@@ -56,6 +64,7 @@ class Stage:
     max_trials: int = 0
     settle: bool = False
     grow: float = 0.0
+    polish: float = 0.0
 
     def __post_init__(self):
         for name in ("slots", "cap"):
@@ -74,6 +83,13 @@ class Stage:
             raise InvalidInput(f"stage grow must be a number from 0 to 10, got {self.grow!r}")
         if self.grow and not self.settle:
             raise InvalidInput("stage grow needs settle = true: a stage grows when it settles above its threshold")
+        if isinstance(self.polish, bool) or not (isinstance(self.polish, (int, float)) and 0 <= self.polish <= 1000):
+            raise InvalidInput(f"stage polish must be a number of trials per via-point from 0 to 1000, got {self.polish!r}")
+        if self.polish and self.reward not in WHOLE_REWARDS:
+            raise InvalidInput(f"a polish stage compares whole trials: its reward must be one of {sorted(WHOLE_REWARDS)}, "
+                               f"got {self.reward!r}")
+        if self.polish and (not self.settle or self.grow):
+            raise InvalidInput("a polish stage needs settle = true and grow = 0: it ends by replaying its best movement")
         for name in ("per_samples", "max_trials"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
@@ -108,13 +124,14 @@ PAPER_STAGES: tuple[Stage, ...] = (
     Stage(slots=10, cap=1, threshold_mm=4.0),
 )
 #: The default curriculum: the paper's numbers per 130 samples of each stroke (its K), local
-#: credit after stage 1, a safeguard on the intermediate stages' length, and a last stage that
-#: ends only when the learned policy has settled, and grows its via-points if it settled above
-#: its threshold.
+#: credit after stage 1, a safeguard on the intermediate stages' length, a one-movement stage
+#: that ends only when the learned policy has settled, and grows its via-points if it settled
+#: above its threshold, then a local search that moves the settled movement's via-points.
 DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(slots=1, cap=30, threshold_mm=3.5, reward="eq5", per_samples=130, max_trials=150),
     Stage(slots=5, cap=4, threshold_mm=4.0, reward="local_l8", per_samples=130, max_trials=150),
     Stage(slots=10, cap=1, threshold_mm=4.0, reward="local_l8", per_samples=130, settle=True, grow=0.5),
+    Stage(slots=10, cap=1, threshold_mm=4.0, reward="whole", per_samples=130, settle=True, polish=12),
 )
 #: Trials over which the mean error is compared with a stage's threshold.
 WINDOW = 5

@@ -73,11 +73,18 @@ REWARDS: dict[str, Callable[[float, float, float, float], float]] = {
     "local_l8": duration_normalized_reward,
     "local_l16": duration_normalized_reward,
     "to_go": duration_normalized_reward,
+    "whole": duration_normalized_reward,
 }
 #: Shapings that reward each chosen point rather than each primitive.
 POINT_REWARDS = frozenset({"local", "local_rms", "local_l4", "local_l8", "local_l16", "to_go"})
 #: The power mean of the error a point reward takes over its window (1: the mean).
 POINT_POWER = {"local_rms": 2, "local_l4": 4, "local_l8": 8, "local_l16": 16}
+#: Shapings that give one reward per trial, for the whole letter: "whole" scores the mean plus
+#: ``WHOLE_MAX_WEIGHT`` times the maximum of the pen-down error, so that a search on it keeps both low.
+WHOLE_REWARDS = frozenset({"whole"})
+#: Weight of the maximum error in the "whole" reward: the maximum of a handwriting movement is
+#: typically 4-8x its mean, so 0.2 gives it about as much say as the mean.
+WHOLE_MAX_WEIGHT = 0.2
 
 
 # -- value types --------------------------------------------------------------
@@ -110,7 +117,8 @@ class Evaluation:
     """What a trial's primitives earned.
 
     Attributes:
-        rewards: one per scored primitive, or one per chosen point for a point reward.
+        rewards: one per scored primitive, one per chosen point for a point reward, or one
+            for the whole letter (:data:`WHOLE_REWARDS`).
         reached_end: the last primitive ends at the teaching trajectory's last sample.
         mean_error_mm, max_error_mm: time-aligned pen error over the pen-down
             part of the letter, on the simulation grid [mm].
@@ -451,12 +459,16 @@ class TrialEnv:
             rest_integral = float(np.trapezoid(np.r_[before, err[rest]], np.r_[last_t, t_all[rest]]))
             rest_duration = T.t[-1] - last_t
         rewards = []
-        if reward in POINT_REWARDS:
+        if reward in WHOLE_REWARDS:  # the error over the whole letter as one integral over the letter's duration
+            duration = float(T.t[-1] - T.t[0])
+            rewards.append(shaping(float(np.mean(err) + WHOLE_MAX_WEIGHT * np.max(err)) * duration, duration,
+                                   self.alpha, self.tau_ref))
+        elif reward in POINT_REWARDS:
             for integral, duration in self._point_windows(primitives, t_all, err, rest_integral, rest_duration,
                                                           to_go=reward == "to_go", power=POINT_POWER.get(reward, 1)):
                 rewards.append(shaping(integral, duration, self.alpha, self.tau_ref))
         for i, (p, res) in enumerate(zip(primitives, results)):
-            if reward in POINT_REWARDS:
+            if reward in POINT_REWARDS or reward in WHOLE_REWARDS:
                 break
             integral, duration = res.integral, T.t[p[-1]] - T.t[p[0]]
             if rest_duration and i == len(primitives) - 1:

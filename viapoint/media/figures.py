@@ -49,6 +49,11 @@ def _draw(ax, env: TrialEnv, record: TrialRecord, title: str):
     ax.set_aspect("equal")
 
 
+def _stage_label(stage, first: TrialRecord) -> str:
+    """A stage as its tick says it: its via-points per primitive, or that it polishes."""
+    return "polish" if stage.polish else f"{first.slots} via/prim"
+
+
 def outcome_line(summary: dict) -> str:
     """How the run ended, for figure titles: converged at trial N, or stopped without converging."""
     if summary["converged"]:
@@ -98,7 +103,8 @@ def write_figures(env: TrialEnv, records: list[TrialRecord], config, summary: di
     for row, s in enumerate(sorted(first_of)[1:]):
         ax.axvline(first_of[s].trial - 0.5, color="0.5", ls="--")
         # Each label on its own line: a stage can last only a few trials.
-        ax.text(first_of[s].trial, m.max(), "\n" * row + f" {first_of[s].slots} via/prim", fontsize=8, va="top")
+        ax.text(first_of[s].trial, m.max(), "\n" * row + f" {_stage_label(config.stages[s - 1], first_of[s])}",
+                fontsize=8, va="top")
     ax.set(title=f"Fig. 10: position error over the whole run (means of {w} trials)\n{outcome_line(summary)}",
            xlabel="trial", ylabel="mean position error [mm]")
     ax.title.set_fontsize(10)
@@ -113,7 +119,7 @@ def write_figures(env: TrialEnv, records: list[TrialRecord], config, summary: di
     ax.bar(x + 0.2, mean, 0.4, color="C0", alpha=0.35, label="stage mean")
     for i, v in enumerate(needed):
         ax.text(i - 0.2, v, f"{v:.1f}", ha="center", va="bottom", fontsize=8)
-    ax.set_xticks(x, [f"{first_of[s].slots} via/prim" for s in stages])
+    ax.set_xticks(x, [_stage_label(config.stages[s - 1], first_of[s]) for s in stages])
     ax.set(title="Fig. 11: via-points for the whole letter, per stage", ylabel="via-points per trial")
     ax.legend(fontsize=8)
     files["fig11_via_per_stage"] = save_figure(fig, out / "fig11_via_per_stage.png")

@@ -1,0 +1,120 @@
+"""Local search on a movement's via-points, one trial per probe: the polish stage.
+
+An actor-critic that has settled sits at a local optimum of its own rewards
+(per-point rewards over short windows), which is not the whole letter's
+error. The search starts from that movement and moves one via-point at a
+time by ``step`` samples, earlier then later. A trial whose whole-letter
+reward beats the best so far is kept. When a sweep over every point keeps
+nothing, the step shrinks; after the last step, or when the trial limit is
+spent, the search plays its best movement from then on.
+
+It is deterministic: no random draws, and the same rewards give the same
+probes. Every probe is a trial, scored from the simulated pen like any other.
+The ends of every primitive stay where they are, and no point is added.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from viapoint.errors import InvalidInput
+
+#: Sample steps of the sweeps, largest first.
+STEPS = (2, 1)
+
+
+class LocalSearch:
+    """Coordinate search over the interior via-points of ``start``.
+
+    Args:
+        start: the primitives to start from (tuples of increasing sample indices).
+        limit: trials the search may take, its first (which measures ``start``) included.
+    """
+
+    def __init__(self, start: list[tuple[int, ...]], limit: int):
+        self.best = [tuple(int(k) for k in p) for p in start]
+        self.limit = int(limit)
+        self.best_reward = -np.inf
+        self.trials = 0
+        self.step_index = 0
+        self.cursor = 0  # index into the sweep's (point, direction) probes
+        self.improved = False  # this sweep kept a probe
+        self.done = False
+        self._probe: list[tuple[int, ...]] | None = None
+
+    # (primitive, position) of every movable point, in writing order
+    def _points(self) -> list[tuple[int, int]]:
+        return [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p) - 1)]
+
+    def _move(self, probe: int) -> list[tuple[int, ...]] | None:
+        """The ``probe``-th move of the sweep applied to the best movement, None if it breaks the order."""
+        i, j = self._points()[probe // 2]
+        p = list(self.best[i])
+        p[j] += STEPS[self.step_index] * (1 if probe % 2 else -1)
+        if not p[j - 1] < p[j] < p[j + 1]:
+            return None
+        return [tuple(p) if n == i else q for n, q in enumerate(self.best)]
+
+    def choose(self) -> list[tuple[int, ...]]:
+        """The next trial: the start (first), the next probe of the sweep, or the best once done."""
+        self._probe = None
+        if self.trials == 0 or self.done:
+            return list(self.best)
+        while True:
+            if self.cursor >= 2 * len(self._points()):  # the sweep is over
+                self.cursor = 0
+                if not self.improved:
+                    self.step_index += 1
+                    if self.step_index == len(STEPS):
+                        self.done = True
+                        return list(self.best)
+                self.improved = False
+            probe = self._move(self.cursor)
+            if probe is not None:
+                self._probe = probe
+                return probe
+            self.cursor += 1
+
+    def update(self, primitives: list[tuple[int, ...]], reward: float) -> float:
+        """Keep ``primitives`` if it was the probe and beat the best; returns reward - best before."""
+        primitives = [tuple(int(k) for k in p) for p in primitives]
+        gain = float(reward - self.best_reward) if self.trials else 0.0
+        if self.trials == 0:
+            self.best_reward = float(reward)
+        elif self._probe is not None and primitives == self._probe:
+            if reward > self.best_reward:
+                self.best, self.best_reward, self.improved = primitives, float(reward), True
+                self.cursor += 2 - self.cursor % 2  # on to the next point
+            else:
+                self.cursor += 1
+        self._probe = None
+        self.trials += 1
+        if self.trials >= self.limit:
+            self.done = True
+        return gain
+
+    # -- checkpoint state -------------------------------------------------------------
+    def state(self) -> dict[str, np.ndarray]:
+        lengths = np.array([len(p) for p in self.best], dtype=np.int64)
+        return {"best": np.concatenate([np.asarray(p, dtype=np.int64) for p in self.best]), "lengths": lengths,
+                "counters": np.array([self.limit, self.trials, self.step_index, self.cursor, self.improved,
+                                      self.done], dtype=np.int64),
+                "best_reward": np.array([self.best_reward])}
+
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        flat, lengths = np.asarray(state["best"], dtype=np.int64), np.asarray(state["lengths"], dtype=np.int64)
+        if lengths.ndim != 1 or flat.ndim != 1 or int(lengths.sum()) != len(flat) or (lengths < 2).any():
+            raise InvalidInput(f"search state: {len(flat)} points do not split into primitives of lengths {lengths.tolist()}")
+        edges = np.concatenate([[0], np.cumsum(lengths)])
+        self.best = [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
+        limit, trials, step_index, cursor, improved, done = (int(v) for v in state["counters"])
+        self.limit, self.trials, self.step_index, self.cursor = limit, trials, step_index, cursor
+        self.improved, self.done = bool(improved), bool(done)
+        self.best_reward = float(np.asarray(state["best_reward"])[0])
+        self._probe = None
+
+
+def search_limit(start: list[tuple[int, ...]], per_point: float) -> int:
+    """Trials of a search from ``start`` at ``per_point`` trials per movable via-point (at least one)."""
+    points = sum(max(len(p) - 2, 0) for p in start)
+    return max(1, int(np.ceil(per_point * points)))
