@@ -54,6 +54,17 @@ def test_resumed_run_equals_uninterrupted_run_bit_for_bit(tmp_path):
     assert (tmp_path / "split" / "trials.jsonl").read_bytes() == (tmp_path / "whole" / "trials.jsonl").read_bytes()
 
 
+def test_a_run_resumed_inside_the_polish_stage_equals_the_uninterrupted_run(tmp_path):
+    loose = tuple(Stage(s.slots, s.cap, 1e3, s.reward, settle=bool(s.polish), polish=s.polish)
+                  for s in RunConfig().stages)
+    config = RunConfig(seed=3, trials=40, stages=loose)
+    learn(config, tmp_path / "whole", progress=False)
+    learn(config, tmp_path / "split", progress=False, stop_after=24)  # 9 trials into the search
+    assert read_trials(tmp_path / "split")[-1].stage == 4
+    learn(config, tmp_path / "split", progress=False, resume=True)
+    assert (tmp_path / "split" / "trials.jsonl").read_bytes() == (tmp_path / "whole" / "trials.jsonl").read_bytes()
+
+
 def test_curriculum_moves_through_every_stage_to_one_primitive(tmp_path):
     # Thresholds so loose that every stage but the polish is left after its 5-trial window.
     loose = tuple(Stage(s.slots, s.cap, 1e3, s.reward, settle=bool(s.polish), polish=s.polish)

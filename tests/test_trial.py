@@ -71,6 +71,17 @@ def test_local_point_rewards_score_each_via_point_between_its_neighbours(arm):
         assert r == pytest.approx(np.exp(-800 * 0.1 * mean), rel=1e-3)
 
 
+def test_the_whole_reward_scores_the_mean_and_a_fifth_of_the_maximum_over_the_pen_down_letter(dotted):
+    T = dotted.teaching
+    prims = [(int(a), int(a + b) // 2, int(b)) for a, b in T.strokes]
+    ev = dotted.evaluate(prims, "whole")
+    _, err = dotted.errors(dotted.path(prims))
+    assert len(ev.rewards) == 1  # one for the letter, its two strokes together
+    expected = np.exp(-dotted.alpha * dotted.tau_ref * (err.mean() + 0.2 * err.max()))
+    assert ev.rewards[0] == pytest.approx(expected, rel=1e-12)
+    assert ev.mean_error_mm == pytest.approx(err.mean() * 1e3, rel=1e-12)
+
+
 @pytest.mark.parametrize("power", [1, 8, 16])
 def test_a_quiet_window_beside_large_errors_keeps_its_power_mean(arm, power):
     env = TrialEnv(arm, viapoint.letter("a", arm))

@@ -1,0 +1,97 @@
+"""The polish stage's local search: probes one point at a time, keeps only what beats the best."""
+
+import numpy as np
+import pytest
+
+from viapoint.errors import InvalidInput
+from viapoint.learning.search import STEPS, LocalSearch, search_limit
+from viapoint.learning.stages import Stage
+
+START = [(0, 10, 20, 30, 40)]
+TARGET = (0, 13, 18, 33, 40)
+
+
+def _reward(prims) -> float:
+    """A reward that peaks at TARGET: minus the distance of the via-points from it."""
+    return -float(np.abs(np.subtract(prims[0], TARGET)).sum())
+
+
+def _run(search: LocalSearch, trials: int) -> list:
+    chosen = []
+    for _ in range(trials):
+        prims = search.choose()
+        chosen.append(prims)
+        search.update(prims, _reward(prims))
+    return chosen
+
+
+def test_search_reaches_the_optimum_of_a_separable_reward_and_then_replays_it():
+    search = LocalSearch(START, limit=200)
+    chosen = _run(search, 60)
+    assert chosen[0] == START  # the first trial measures the start
+    assert search.done and search.best == [TARGET] and chosen[-1] == [TARGET] == chosen[-2]
+    rewards = [_reward(p) for p in chosen]
+    best_so_far = np.maximum.accumulate(rewards)
+    assert search.best_reward == best_so_far[-1] == 0.0
+
+
+def test_probes_keep_the_ends_and_the_order_and_move_one_point_by_one_step():
+    search = LocalSearch(START, limit=200)
+    best = list(START)
+    for prims in _run(search, 60)[1:]:
+        (p,), (b,) = prims, best
+        assert p[0] == 0 and p[-1] == 40 and all(x < y for x, y in zip(p, p[1:]))
+        moved = [abs(x - y) for x, y in zip(p, b) if x != y]
+        assert moved in ([], [STEPS[0]], [STEPS[1]])
+        if _reward(prims) > _reward(best):
+            best = prims
+
+
+def test_a_probe_that_does_not_beat_the_best_is_dropped():
+    search = LocalSearch(START, limit=200)
+    first = search.choose()
+    search.update(first, 0.0)  # the start holds the highest reward there is
+    for _ in range(30):
+        prims = search.choose()
+        search.update(prims, -1.0)
+    assert search.best == START and search.done and search.choose() == START
+
+
+def test_search_stops_at_its_limit_and_plays_its_best():
+    search = LocalSearch(START, limit=5)
+    chosen = _run(search, 8)
+    assert search.done and search.trials == 8
+    assert chosen[5:] == [search.best] * 3 and _reward(search.best) == max(_reward(p) for p in chosen[:5])
+
+
+def test_a_restored_search_continues_exactly_as_the_original():
+    whole = _run(LocalSearch(START, limit=200), 40)
+    first = LocalSearch(START, limit=200)
+    part = _run(first, 17)
+    resumed = LocalSearch([(0, 40)], limit=1)  # what begin_stage builds before the checkpoint is loaded
+    resumed.load_state({k: v.copy() for k, v in first.state().items()})
+    assert part + _run(resumed, 23) == whole
+
+
+def test_a_search_state_whose_points_do_not_split_into_primitives_is_an_error():
+    state = LocalSearch(START, limit=9).state()
+    state["lengths"] = np.array([3, 3])
+    with pytest.raises(InvalidInput, match="do not split into primitives"):
+        LocalSearch(START, limit=9).load_state(state)
+
+
+def test_the_limit_counts_trials_per_movable_via_point():
+    assert search_limit([(0, 5, 9, 20), (25, 30, 40)], 12) == 36
+    assert search_limit([(0, 20)], 12) == 1
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"reward": "local_l8", "settle": True, "polish": 12}, "its reward must be one of"),
+    ({"reward": "whole", "settle": False, "polish": 12}, "needs settle = true and grow = 0"),
+    ({"reward": "whole", "settle": True, "grow": 0.5, "polish": 12}, "needs settle = true and grow = 0"),
+    ({"reward": "whole", "settle": True, "polish": -1}, "stage polish must be a number"),
+    ({"reward": "whole", "settle": True, "polish": True}, "stage polish must be a number"),
+])
+def test_a_polish_stage_that_cannot_search_is_an_error(kwargs, message):
+    with pytest.raises(InvalidInput, match=message):
+        Stage(slots=10, cap=1, threshold_mm=4.0, **kwargs)
