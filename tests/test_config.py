@@ -32,7 +32,7 @@ def _other(obj, name: str):
     if name == "grow":  # growing needs settle, which flips too
         return 0.5 if value == 0 else 0.0
     if name == "stages":
-        return tuple(_changed(s, last=(i == len(value) - 1)) for i, s in enumerate(value))
+        return tuple(_changed(s, last=(i == len(value) - 1), first=(i == 0)) for i, s in enumerate(value))
     if isinstance(value, bool):
         return not value
     if isinstance(value, int):
@@ -42,13 +42,14 @@ def _other(obj, name: str):
     return next(v for v in OTHER_STRINGS[name] if v != value)
 
 
-def _changed(obj, last: bool = False):
+def _changed(obj, last: bool = False, first: bool = False):
     """``obj`` with every field changed, as far as the stage rules allow.
 
     A last stage keeps its one primitive per stroke. A polish stage needs a
     whole-letter reward, settle and no growth, so a polish stage becomes a
-    plain one, a stage that does not grow becomes a polish stage (its grow
-    stays 0), and a growing stage stops growing (its polish stays 0).
+    plain one, a later stage that does not grow becomes a polish stage (its
+    grow stays 0), and the first stage (which cannot polish) and a growing
+    stage keep polish 0.
     """
     values = {f.name: _other(obj, f.name) for f in dataclasses.fields(obj)}
     if last:
@@ -56,7 +57,7 @@ def _changed(obj, last: bool = False):
     if isinstance(obj, Stage):
         if obj.polish:
             values.update(polish=0.0, reward="local", settle=False, grow=0.0)
-        elif not obj.grow:
+        elif not obj.grow and not first:
             values.update(polish=8.0, reward="whole", settle=True, grow=0.0)
     return type(obj)(**values)
 
@@ -72,7 +73,7 @@ def test_every_field_is_reachable_from_toml_and_from_set():
     every = _changed(default)
     a, b = to_data(default), to_data(every)
     assert [k for k in keys(default) if _get(a, k) == _get(b, k)] == [
-        "stages.0.grow", "stages.1.grow", "stages.2.polish", "stages.3.cap", "stages.3.grow"]
+        "stages.0.polish", "stages.1.grow", "stages.2.polish", "stages.3.cap", "stages.3.grow"]
     assert from_toml(to_toml(every)) == every
     # The same configuration from the defaults and one --set per key.
     sets = [f"{k}={tomli_w.dumps({'v': _get(b, k)}).split('=', 1)[1].strip()}" for k in keys(default)]

@@ -54,22 +54,35 @@ def test_resumed_run_equals_uninterrupted_run_bit_for_bit(tmp_path):
     assert (tmp_path / "split" / "trials.jsonl").read_bytes() == (tmp_path / "whole" / "trials.jsonl").read_bytes()
 
 
-def test_a_run_resumed_inside_the_polish_stage_equals_the_uninterrupted_run(tmp_path):
-    loose = tuple(Stage(s.slots, s.cap, 1e3, s.reward, settle=bool(s.polish), polish=s.polish)
-                  for s in RunConfig().stages)
-    config = RunConfig(seed=3, trials=40, stages=loose)
+def _loose(polish_threshold_mm: float = 1e3) -> tuple[Stage, ...]:
+    """The default stages with thresholds so loose that each is met after its 5-trial window."""
+    return tuple(Stage(s.slots, s.cap, polish_threshold_mm if s.polish else 1e3, s.reward, settle=bool(s.polish),
+                       polish=s.polish) for s in RunConfig().stages)
+
+
+@pytest.mark.parametrize("stop", [15, 24])  # at the stage boundary, and 9 trials into the search
+def test_a_run_resumed_inside_the_polish_stage_equals_the_uninterrupted_run(tmp_path, stop):
+    config = RunConfig(seed=3, trials=40, stages=_loose())
     learn(config, tmp_path / "whole", progress=False)
-    learn(config, tmp_path / "split", progress=False, stop_after=24)  # 9 trials into the search
-    assert read_trials(tmp_path / "split")[-1].stage == 4
+    learn(config, tmp_path / "split", progress=False, stop_after=stop)
+    assert read_trials(tmp_path / "split")[-1].stage == (3 if stop == 15 else 4)
     learn(config, tmp_path / "split", progress=False, resume=True)
     assert (tmp_path / "split" / "trials.jsonl").read_bytes() == (tmp_path / "whole" / "trials.jsonl").read_bytes()
 
 
+def test_the_polish_keeps_no_movement_above_its_threshold(tmp_path):
+    learn(RunConfig(seed=0, trials=45, stages=_loose(polish_threshold_mm=0.01)), tmp_path / "run", progress=False)
+    records = read_trials(tmp_path / "run")
+    start, polish = records[14], records[15:]
+    assert [r.stage for r in polish] == [4] * 30 and all(r.mean_error_mm > 0.01 for r in polish)
+    assert all(r.rewards == (0.0,) for r in polish)  # every trial is above the threshold: none earns a reward
+    for r in polish[1:]:  # so every probe is one move away from the start: nothing was kept
+        (p,), (q,) = r.primitives, start.primitives
+        assert len(p) == len(q) and sum(a != b for a, b in zip(p, q)) == 1
+
+
 def test_curriculum_moves_through_every_stage_to_one_primitive(tmp_path):
-    # Thresholds so loose that every stage but the polish is left after its 5-trial window.
-    loose = tuple(Stage(s.slots, s.cap, 1e3, s.reward, settle=bool(s.polish), polish=s.polish)
-                  for s in RunConfig().stages)
-    run = learn(RunConfig(seed=0, trials=300, stages=loose), tmp_path / "run", progress=False)
+    run = learn(RunConfig(seed=0, trials=300, stages=_loose()), tmp_path / "run", progress=False)
     records = read_trials(tmp_path / "run")
     stages = [r.stage for r in records]
     assert stages[:5] == [1] * 5 and stages[5:10] == [2] * 5 and stages[10:15] == [3] * 5 and set(stages[15:]) == {4}
@@ -79,7 +92,7 @@ def test_curriculum_moves_through_every_stage_to_one_primitive(tmp_path):
     # The polish moves the last stage-3 movement's points, adds none, and ends no worse on its reward.
     start, polish = records[14], records[15:]
     assert polish[0].primitives == start.primitives and {r.n_via for r in polish} == {start.n_via}
-    assert len({r.primitives for r in polish}) > 10 and polish[-1].rewards[0] >= polish[0].rewards[0]
+    assert len({r.primitives for r in polish}) > 10 and polish[-1].primitives == polish[-5].primitives
     assert polish[-1].mean_error_mm + 0.2 * polish[-1].max_error_mm < start.mean_error_mm + 0.2 * start.max_error_mm
 
 

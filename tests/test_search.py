@@ -42,7 +42,10 @@ def test_probes_keep_the_ends_and_the_order_and_move_one_point_by_one_step():
         (p,), (b,) = prims, best
         assert p[0] == 0 and p[-1] == 40 and all(x < y for x, y in zip(p, p[1:]))
         moved = [abs(x - y) for x, y in zip(p, b) if x != y]
-        assert moved in ([], [STEPS[0]], [STEPS[1]])
+        if prims == best:  # only once the search is over
+            assert search.done
+        else:
+            assert moved in ([STEPS[0]], [STEPS[1]])
         if _reward(prims) > _reward(best):
             best = prims
 
@@ -73,10 +76,34 @@ def test_a_restored_search_continues_exactly_as_the_original():
     assert part + _run(resumed, 23) == whole
 
 
-def test_a_search_state_whose_points_do_not_split_into_primitives_is_an_error():
+def test_a_movement_without_via_points_is_replayed_once_measured():
+    search = LocalSearch([(0, 20), (30, 40)], limit=5)
+    assert _run_any(search, 4) == [[(0, 20), (30, 40)]] * 4 and search.done
+
+
+def _run_any(search, trials):
+    chosen = []
+    for _ in range(trials):
+        chosen.append(search.choose())
+        search.update(chosen[-1], -1.0)
+    return chosen
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"lengths": np.array([3, 3])}, "do not split into primitives"),
+    ({"counters": np.array([9, 1, 5, 0, 0, 0])}, "out of range"),
+    ({"counters": np.array([9, 1, 0, -1, 0, 0])}, "out of range"),
+    ({"counters": np.array([9, 1, 0, 99, 0, 0])}, "out of range"),
+    ({"best_reward": None}, r"missing \['best_reward'\]"),
+])
+def test_a_bad_search_state_is_an_error_that_names_it(change, message):
     state = LocalSearch(START, limit=9).state()
-    state["lengths"] = np.array([3, 3])
-    with pytest.raises(InvalidInput, match="do not split into primitives"):
+    for key, value in change.items():
+        if value is None:
+            del state[key]
+        else:
+            state[key] = value
+    with pytest.raises(InvalidInput, match=message):
         LocalSearch(START, limit=9).load_state(state)
 
 
@@ -91,7 +118,15 @@ def test_the_limit_counts_trials_per_movable_via_point():
     ({"reward": "whole", "settle": True, "grow": 0.5, "polish": 12}, "needs settle = true and grow = 0"),
     ({"reward": "whole", "settle": True, "polish": -1}, "stage polish must be a number"),
     ({"reward": "whole", "settle": True, "polish": True}, "stage polish must be a number"),
+    ({"reward": "whole", "settle": True}, "only a polish stage compares"),
 ])
 def test_a_polish_stage_that_cannot_search_is_an_error(kwargs, message):
     with pytest.raises(InvalidInput, match=message):
         Stage(slots=10, cap=1, threshold_mm=4.0, **kwargs)
+
+
+def test_the_first_stage_cannot_polish():
+    from viapoint.learning.stages import check_stages
+
+    with pytest.raises(InvalidInput, match="the first stage cannot polish"):
+        check_stages([Stage(slots=10, cap=1, threshold_mm=4.0, reward="whole", settle=True, polish=12)])

@@ -136,7 +136,7 @@ def test_pool_sweep_runs_equal_the_same_runs_started_alone_with_learn(pool_sweep
     assert [r["run"] for r in rows] == NAMES
     assert [r["teaching.source"] for r in rows] == ["a", "a", "c", "c"] and [r["seed"] for r in rows] == list("0101")
     for r in rows:
-        assert r["converged"] == "True" and r["trials"] == "4" and r["trials_to_one_movement"] == "4"
+        assert r["converged"] == "True" and r["trials"] == "4" and r["trials_to_one_movement"] == "3"
         assert (r["stage1_end_trial"], r["stage2_end_trial"], r["stage3_end_trial"]) == ("1", "2", "3")
         assert r["final_primitives"] == "1" and 8 <= int(r["final_via"]) <= 10 and r["error"] == ""
         assert float(r["final_mean_error_mm"]) < float(r["final_max_error_mm"])
@@ -245,7 +245,7 @@ def test_report_gives_figures_tables_and_numbers_across_seeds(pool_sweep, tmp_pa
     rows = {r["run"]: r for r in _results(pool_sweep)}
     for g, letter in zip(data["conditions"], "ac"):
         mine = [rows[f"source-{letter}_seed-{s}"] for s in (0, 1)]
-        assert g["runs"] == 2 and g["converged"] == 2 and g["trials_to_one_movement"]["median"] == 4
+        assert g["runs"] == 2 and g["converged"] == 2 and g["trials_to_one_movement"]["median"] == 3
         via = sorted(int(r["final_via"]) for r in mine)
         assert sorted(g["final_via"]["values"]) == via and g["final_via"]["median"] == sum(via) / 2
         assert [s["n"] for s in g["stage_end_via"]] == [2, 2, 2, 2]
@@ -257,7 +257,7 @@ def test_report_gives_figures_tables_and_numbers_across_seeds(pool_sweep, tmp_pa
     assert data["paper"]["stage1_end_trial"] == 87 and data["paper"]["final_via"] == 10
     md = (out / "report.md").read_text()
     assert "4 runs in 2 conditions: 4 finished, 4 of them converged" in md
-    assert "| source a | 2 | 2 of 2 | 4 |" in md and "| paper ('a', one run) | 1 | yes | about 300 | 87, 22 |" in md
+    assert "| source a | 2 | 2 of 2 | 3 |" in md and "| paper ('a', one run) | 1 | yes | about 300 | 87, 22 |" in md
     # The same sweep gives the same report, byte for byte.
     assert main(["report", str(pool_sweep), "--out", str(tmp_path / "again")]) == 0
     assert (tmp_path / "again" / "report.json").read_bytes() == (out / "report.json").read_bytes()

@@ -177,7 +177,8 @@ def condition_numbers(label: str, fields: dict, members: list[dict]) -> dict:
 
 
 def _stage_labels(config: RunConfig) -> list[str]:
-    return [f"stage {i + 1}: {s.slots} via/prim" + (f"/{s.per_samples} samples" if s.per_samples else "")
+    return [f"stage {i + 1}: polish" if s.polish else
+            f"stage {i + 1}: {s.slots} via/prim" + (f"/{s.per_samples} samples" if s.per_samples else "")
             for i, s in enumerate(config.stages)]
 
 

@@ -282,7 +282,7 @@ def outcome_row(summary: dict) -> dict:
     row = {
         "converged": summary["converged"],
         "trials": summary["trials"],
-        "trials_to_one_movement": summary["trials"] if summary["converged"] else None,
+        "trials_to_one_movement": summary["criteria"]["b_trials_to_one_movement"],
         "stage1_end_trial": first[2] - 1 if 2 in first else None,
         "stage1_end_primitives": summary["stage1_last"]["n_primitives"] if 2 in first else None,
         "final_via": final["n_via"],

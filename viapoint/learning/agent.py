@@ -169,13 +169,15 @@ class PaperAgent:
         self.params = params
         self.stage: Stage | None = None
         self.net: ActorCritic | None = None
+        self.last_choice: list[tuple[int, ...]] | None = None  # a polish stage starts from it
+        self.search: LocalSearch | None = None
 
     def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int) -> None:
         self.stage, self.strokes = stage, np.asarray(strokes)
         self.layout = stroke_layout(stage, self.strokes)
         self.net = ActorCritic(self.params, max(s for s, _ in self.layout), sum(c for _, c in self.layout), K)
         # A polish stage searches from the last movement of the stage before (restored on resume).
-        start = getattr(self, "last_choice", None) or [tuple(int(k) for k in s) for s in self.strokes]
+        start = self.last_choice or [tuple(int(k) for k in s) for s in self.strokes]
         self.search = LocalSearch(start, search_limit(start, stage.polish)) if stage.polish else None
 
     def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:

@@ -48,12 +48,17 @@ class Learner:
         stage = self.current
         prims = self.agent.choose(self.rng)
         ev = self.env.evaluate(prims, stage.reward)
-        td = self.agent.update(prims, ev.rewards)
+        rewards, slots = ev.rewards, stage.slots
+        if stage.polish:
+            slots = max(len(p) - 1 for p in prims)  # the points come from the movement it polishes
+            if ev.mean_error_mm >= stage.threshold_mm:  # never keep a movement that would not converge
+                rewards = (0.0,) * len(rewards)
+        td = self.agent.update(prims, rewards)
         self.trial += 1
         record = TrialRecord(
-            trial=self.trial, stage=self.stage + 1, slots=stage.slots,
+            trial=self.trial, stage=self.stage + 1, slots=slots,
             primitives=tuple(tuple(int(k) for k in p) for p in prims), n_primitives=len(prims),
-            n_via=count_via(prims), reached_end=ev.reached_end, rewards=ev.rewards, td_errors=tuple(td),
+            n_via=count_via(prims), reached_end=ev.reached_end, rewards=rewards, td_errors=tuple(td),
             mean_error_mm=ev.mean_error_mm, max_error_mm=ev.max_error_mm, speed_minima=ev.speed_minima,
             cost=ev.cost, failed=ev.failed,
         )

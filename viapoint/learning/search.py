@@ -58,6 +58,8 @@ class LocalSearch:
     def choose(self) -> list[tuple[int, ...]]:
         """The next trial: the start (first), the next probe of the sweep, or the best once done."""
         self._probe = None
+        if self.trials and not self._points():  # nothing to move
+            self.done = True
         if self.trials == 0 or self.done:
             return list(self.best)
         while True:
@@ -102,12 +104,19 @@ class LocalSearch:
                 "best_reward": np.array([self.best_reward])}
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
+        missing = {"best", "lengths", "counters", "best_reward"} - set(state)
+        if missing:
+            raise InvalidInput(f"search state: missing {sorted(missing)}")
         flat, lengths = np.asarray(state["best"], dtype=np.int64), np.asarray(state["lengths"], dtype=np.int64)
         if lengths.ndim != 1 or flat.ndim != 1 or int(lengths.sum()) != len(flat) or (lengths < 2).any():
             raise InvalidInput(f"search state: {len(flat)} points do not split into primitives of lengths {lengths.tolist()}")
         edges = np.concatenate([[0], np.cumsum(lengths)])
         self.best = [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
-        limit, trials, step_index, cursor, improved, done = (int(v) for v in state["counters"])
+        counters = np.asarray(state["counters"], dtype=np.int64)
+        if counters.shape != (6,) or (counters < 0).any() or counters[2] > len(STEPS) \
+                or counters[3] > 2 * sum(max(n - 2, 0) for n in lengths.tolist()):
+            raise InvalidInput(f"search state: counters {counters.tolist()} are out of range")
+        limit, trials, step_index, cursor, improved, done = (int(v) for v in counters)
         self.limit, self.trials, self.step_index, self.cursor = limit, trials, step_index, cursor
         self.improved, self.done = bool(improved), bool(done)
         self.best_reward = float(np.asarray(state["best_reward"])[0])

@@ -48,10 +48,14 @@ class Stage:
             locally from the previous stage's final movement
             (:class:`~viapoint.learning.search.LocalSearch`): one via-point
             moved by a few samples per trial, kept if the trial's reward
-            (a whole-letter reward) beat the best so far, until a sweep over
-            every point keeps nothing or N trials per moved via-point are
-            spent; then it plays its best movement. It moves points and never
-            adds any.
+            (a whole-letter reward) beat the best so far; the step shrinks
+            after a sweep over every point that keeps nothing, and the search
+            ends after such a sweep at its smallest step or after N trials per
+            movable via-point; then it plays its best movement. A trial above
+            the threshold earns no reward, so the search never keeps a
+            movement that would not converge. It moves points and never adds
+            any. It needs a ``window`` of 2 or more: with 1, the start is
+            already settled and the stage is met at its first trial.
     """
 
     slots: int
@@ -88,6 +92,9 @@ class Stage:
         if self.polish and self.reward not in WHOLE_REWARDS:
             raise InvalidInput(f"a polish stage compares whole trials: its reward must be one of {sorted(WHOLE_REWARDS)}, "
                                f"got {self.reward!r}")
+        if self.reward in WHOLE_REWARDS and not self.polish:
+            raise InvalidInput(f"reward {self.reward!r} scores a whole trial, which only a polish stage compares "
+                               f"(set polish > 0 or choose a per-primitive or per-point reward)")
         if self.polish and (not self.settle or self.grow):
             raise InvalidInput("a polish stage needs settle = true and grow = 0: it ends by replaying its best movement")
         for name in ("per_samples", "max_trials"):
@@ -141,6 +148,8 @@ def check_stages(stages: Sequence[Stage]) -> tuple[Stage, ...]:
     stages = tuple(stages)
     if not stages or not all(isinstance(s, Stage) for s in stages):
         raise InvalidInput("stages must be a non-empty list of Stage")
+    if stages[0].polish:
+        raise InvalidInput("the first stage cannot polish: a polish stage moves the points of the stage before it")
     return stages
 
 

@@ -94,7 +94,8 @@ def write_figures(env: TrialEnv, records: list[TrialRecord], config, summary: di
     if later:
         fig, axes = plt.subplots(1, len(later), figsize=(5.5 * len(later), 4.2), squeeze=False)
         for ax, s in zip(axes[0], later):
-            _draw(ax, env, last_of[s], f"Fig. 9: {last_of[s].slots} via-points per primitive")
+            polish = " (polished)" if config.stages[s - 1].polish else ""
+            _draw(ax, env, last_of[s], f"Fig. 9: {last_of[s].slots} via-points per primitive{polish}")
         files["fig9_multi_via_paths"] = save_figure(fig, out / "fig9_multi_via_paths.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
