@@ -118,3 +118,56 @@ def test_the_store_digest_covers_every_module_the_planner_and_simulator_import()
             "physics/plans.py", "physics/simulate.py", "interp.py", "learning/trial.py"} <= found
     package = Path(viapoint.__file__).parent
     assert all((package / name).is_file() for name in found)
+
+
+def _context(root: Path, name: str, entries: int, age_s: float) -> Path:
+    import os
+    import time
+
+    folder = root / name
+    folder.mkdir(parents=True)
+    for i in range(entries):
+        (folder / f"{i}.npz").write_bytes(b"x" * 1000)
+    stamp = time.time() - age_s
+    os.utime(folder, (stamp, stamp))
+    return folder
+
+
+def test_the_least_recently_used_contexts_are_evicted_beyond_the_cap(tmp_path):
+    from viapoint.learning import store
+
+    old, mid, new = (_context(tmp_path, n, 3, age) for n, age in (("old", 300), ("mid", 200), ("new", 100)))
+    assert [u[0] for u in store.usage(tmp_path)] == [old, mid, new]
+    assert store.evict(tmp_path, 6500, keep=old) == [mid]  # 9 kB over a 6.5 kB cap; the kept one stays
+    assert old.is_dir() and not mid.exists() and new.is_dir()
+    assert store.evict(tmp_path, 6500) == []  # it fits now
+
+
+def test_opening_a_store_measures_it_at_most_once_an_hour(arm, tmp_path, monkeypatch):
+    from viapoint.learning import store
+
+    root = tmp_path / "store"
+    stale = _context(root, "stale", 2, 1e6)
+    monkeypatch.setattr(store, "STORE_CAP_BYTES", 1000)
+    env = _env(arm, tmp_path)  # the first open measures it: the stale context goes
+    assert not stale.exists() and (root / store.STAMP).is_file()
+    env.primitive(PRIMITIVES[0])
+    stale = _context(root, "stale", 2, 1e6)
+    _env(arm, tmp_path)  # within the hour: not measured again
+    assert stale.is_dir()
+    assert env.store.folder.is_dir()  # the open run's own context is never evicted
+
+
+def test_cache_info_and_clear_cover_the_primitive_store(arm, tmp_path, monkeypatch, capsys):
+    from viapoint.cli import main
+
+    monkeypatch.setenv("VIAPOINT_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("VIAPOINT_PRIMITIVE_CACHE", str(tmp_path / "store"))
+    env = _env(arm, tmp_path)
+    for p in PRIMITIVES:
+        env.primitive(p)
+    assert main(["cache", "--info"]) == 0
+    assert f"primitives  {tmp_path / 'store'}: 1 contexts, {len(PRIMITIVES)} primitives" in capsys.readouterr().out
+    assert main(["cache", "--clear"]) == 0
+    assert f"removed 1 contexts, {len(PRIMITIVES)} primitives" in capsys.readouterr().out
+    assert not env.store.folder.exists()

@@ -377,11 +377,18 @@ def _cmd_suite(args) -> int:
 
 
 def _cmd_cache(args) -> int:
+    from viapoint.learning import store
     from viapoint.physics import nlp_cache
 
+    root = store.default_store_dir()
     if args.clear:
         folder, files, freed = nlp_cache.clear()
         print(f"cleared {folder}: removed {files} files, {freed / 2**20:.1f} MiB")
+        if root is not None and root.is_dir():
+            contexts = store.usage(root)
+            store.evict(root, 0)
+            print(f"cleared {root}: removed {len(contexts)} contexts, {sum(u[2] for u in contexts)} primitives, "
+                  f"{sum(u[3] for u in contexts) / 2**20:.1f} MiB")
         return 0
     i = nlp_cache.info()
     print(f"folder      {i.folder}")
@@ -389,6 +396,13 @@ def _cmd_cache(args) -> int:
     print(f"size        {i.bytes / 2**20:.1f} MiB of a {i.cap_bytes / 2**20:.0f} MiB cap "
           "(least recently used libraries are evicted beyond it)")
     print(f"builds      {i.builds} build folders (in progress, or left by killed compiles)")
+    if root is None:
+        print("primitives  off (VIAPOINT_PRIMITIVE_CACHE=off)")
+    else:
+        contexts = store.usage(root) if root.is_dir() else []
+        print(f"primitives  {root}: {len(contexts)} contexts, {sum(u[2] for u in contexts)} primitives, "
+              f"{sum(u[3] for u in contexts) / 2**20:.1f} MiB of a {store.STORE_CAP_BYTES / 2**20:.0f} MiB cap "
+              "(least recently used contexts are evicted beyond it)")
     return 0
 
 
@@ -521,10 +535,11 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("--quiet", action="store_true", help="no progress bar")
     suite.set_defaults(func=_cmd_suite)
 
-    cache = _subparser(sub, "cache", "report on (--info) or empty (--clear) the cache of compiled NLPs")
+    cache = _subparser(sub, "cache", "report on (--info) or empty (--clear) the caches of compiled NLPs and of "
+                                     "executed primitives")
     what = cache.add_mutually_exclusive_group(required=True)
-    what.add_argument("--info", action="store_true", help="folder, libraries, size and cap")
-    what.add_argument("--clear", action="store_true", help="delete every compiled library")
+    what.add_argument("--info", action="store_true", help="folders, libraries, primitives, sizes and caps")
+    what.add_argument("--clear", action="store_true", help="delete every compiled library and stored primitive")
     cache.set_defaults(func=_cmd_cache)
     _add_sweep_commands(sub)
     return parser

@@ -12,7 +12,10 @@ entry torn by a power cut fails its checksum and is recomputed.
 
 Each entry is about 7 kB per 0.3 s of movement (times, joint angles and pen
 at every 2 ms simulation step, in float64 so that cached equals recomputed
-bit for bit).
+bit for bit); the default suite's 37 sources fill about 3.5 GB. The store
+is bounded by ``STORE_CAP_BYTES``: at most once every ``EVICT_EVERY_S`` a
+run measures it and deletes whole contexts, least recently used first, until
+it fits. A run whose context is deleted under it only recomputes.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ import hashlib
 import io
 import json
 import os
+import shutil
+import time
 import zipfile
 from pathlib import Path
 
@@ -35,6 +40,12 @@ from viapoint.io import atomic_write_bytes
 
 #: Format of an entry; a different one is never read.
 FORMAT = 1
+#: The store's bound [bytes]: least recently used contexts are deleted beyond it (4 GiB).
+STORE_CAP_BYTES = 4 * 2**30
+#: How often a run measures the store against its bound [s] (a scan of 16 GB takes about 2.5 s).
+EVICT_EVERY_S = 3600.0
+#: The file whose time says when the store was last measured.
+STAMP = ".evicted"
 #: Modules that compute a primitive (paths in the package). They and every viapoint module they
 #: import, found from their import statements, decide its numbers: a change to any starts a new store.
 _ROOTS = ("physics/planner.py", "physics/simulate.py", "learning/trial.py")
@@ -115,6 +126,13 @@ class PrimitiveStore:
         self.digest = hashlib.sha256(text.encode()).hexdigest()
         self.folder = Path(root) / self.digest[:24]
         self.stats = StoreStats()
+        try:  # a context's folder time is its last use, for eviction
+            if self.folder.is_dir():
+                os.utime(self.folder)
+            if _due(Path(root)):
+                evict(Path(root), STORE_CAP_BYTES, keep=self.folder)
+        except OSError:  # best effort, like every write to the store
+            pass
 
     def _path(self, indices: tuple[int, ...]) -> Path:
         key = hashlib.sha256(f"{self.digest} {list(indices)}".encode()).hexdigest()[:32]
@@ -197,3 +215,42 @@ def _check(arrays: dict[str, np.ndarray], indices: tuple[int, ...]):
     q = values[2 + n:2 + 3 * n].reshape(n, 2)
     pen = values[2 + 3 * n:].reshape(n, 2)
     return t, q, pen, float(values[0]), float(values[1]), failed
+
+
+def _due(root: Path) -> bool:
+    """Whether the store was last measured ``EVICT_EVERY_S`` or more ago (and mark it measured now)."""
+    stamp = root / STAMP
+    try:
+        if time.time() - stamp.stat().st_mtime < EVICT_EVERY_S:
+            return False
+    except FileNotFoundError:
+        if not root.is_dir():
+            return False
+    stamp.touch()
+    return True
+
+
+def usage(root: Path) -> list[tuple[Path, float, int, int]]:
+    """(folder, last use, entries, bytes) of every context in the store at ``root``, least recently used first."""
+    out = []
+    for d in os.scandir(root):
+        if d.is_dir(follow_symlinks=False):
+            sizes = [f.stat(follow_symlinks=False).st_size for f in os.scandir(d.path)]
+            out.append((Path(d.path), d.stat(follow_symlinks=False).st_mtime, len(sizes), sum(sizes)))
+    return sorted(out, key=lambda u: u[1])
+
+
+def evict(root: Path, cap_bytes: int, keep: Path | None = None) -> list[Path]:
+    """Delete least recently used contexts (but ``keep``) until the store at ``root`` fits ``cap_bytes``."""
+    contexts = usage(root)
+    total = sum(u[3] for u in contexts)
+    removed = []
+    for folder, _, _, size in contexts:
+        if total <= cap_bytes:
+            break
+        if keep is not None and folder == Path(keep):
+            continue
+        shutil.rmtree(folder, ignore_errors=True)
+        total -= size
+        removed.append(folder)
+    return removed
