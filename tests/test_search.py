@@ -21,7 +21,7 @@ def _run(search: LocalSearch, trials: int) -> list:
     for _ in range(trials):
         prims = search.choose()
         chosen.append(prims)
-        search.update(prims, _reward(prims))
+        search.update(prims, (_reward(prims),))
     return chosen
 
 
@@ -53,10 +53,10 @@ def test_probes_keep_the_ends_and_the_order_and_move_one_point_by_one_step():
 def test_a_probe_that_does_not_beat_the_best_is_dropped():
     search = LocalSearch(START, limit=200)
     first = search.choose()
-    search.update(first, 0.0)  # the start holds the highest reward there is
+    search.update(first, (0.0,))  # the start holds the highest reward there is
     for _ in range(30):
         prims = search.choose()
-        search.update(prims, -1.0)
+        search.update(prims, (-1.0,))
     assert search.best == START and search.done and search.choose() == START
 
 
@@ -85,15 +85,15 @@ def _run_any(search, trials):
     chosen = []
     for _ in range(trials):
         chosen.append(search.choose())
-        search.update(chosen[-1], -1.0)
+        search.update(chosen[-1], (-1.0,))
     return chosen
 
 
 @pytest.mark.parametrize("change, message", [
     ({"lengths": np.array([3, 3])}, "do not split into primitives"),
-    ({"counters": np.array([9, 1, 5, 0, 0, 0])}, "out of range"),
-    ({"counters": np.array([9, 1, 0, -1, 0, 0])}, "out of range"),
-    ({"counters": np.array([9, 1, 0, 99, 0, 0])}, "out of range"),
+    ({"counters": np.array([9, 1, 5, 0, 0, 0, 0, 0, 0])}, "out of range"),
+    ({"counters": np.array([9, 1, 0, -1, 0, 0, 0, 0, 0])}, "out of range"),
+    ({"counters": np.array([9, 1, 0, 99, 0, 0, 0, 0, 0])}, "out of range"),
     ({"best_reward": None}, r"missing \['best_reward'\]"),
 ])
 def test_a_bad_search_state_is_an_error_that_names_it(change, message):

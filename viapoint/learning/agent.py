@@ -216,7 +216,7 @@ class PaperAgent:
 
     def update(self, primitives: list[tuple[int, ...]], rewards: tuple[float, ...]) -> list[float]:
         if self.search is not None:
-            return [self.search.update(primitives, rewards[0])]
+            return [self.search.update(primitives, rewards)] + [0.0] * (len(rewards) - 1)
         td = []
         for i, (p, r) in enumerate(zip(primitives, rewards)):
             v_next = self.net.value(i + 1) if i + 1 < len(primitives) else 0.0

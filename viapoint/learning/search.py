@@ -2,11 +2,16 @@
 
 An actor-critic that has settled sits at a local optimum of its own rewards
 (per-point rewards over short windows), which is not the whole letter's
-error. The search starts from that movement and moves one via-point at a
-time by ``step`` samples, earlier then later. A trial whose whole-letter
-reward beats the best so far is kept. When a sweep over every point keeps
-nothing, the step shrinks; after the last step, or when the trial limit is
-spent, the search plays its best movement from then on.
+error. The search starts from that movement. First it relocates points:
+it takes a point out where its window's reward is highest (the error there
+is smallest) and puts one in where a window's reward is lowest, trying the
+``RELOCATE_TRIES`` worst windows against the ``RELOCATE_TRIES`` calmest
+points. Then it moves one via-point at a time by ``step`` samples, earlier
+then later. A trial whose whole-letter reward beats the best so far is
+kept. A relocation round that keeps nothing ends the relocations; when a
+sweep over every point keeps nothing, the step shrinks; after the last
+step, or when the trial limit is spent, the search plays its best movement
+from then on.
 
 It is deterministic: no random draws, and the same rewards give the same
 probes. Every probe is a trial, scored from the simulated pen like any other.
@@ -21,6 +26,8 @@ from viapoint.errors import InvalidInput
 
 #: Sample steps of the sweeps, largest first.
 STEPS = (2, 1)
+#: Worst windows and calmest points a relocation round pairs (so at most this squared probes a round).
+RELOCATE_TRIES = 5
 
 
 class LocalSearch:
@@ -40,6 +47,10 @@ class LocalSearch:
         self.cursor = 0  # index into the sweep's (point, direction) probes
         self.improved = False  # this sweep kept a probe
         self.done = False
+        self.best_windows = np.zeros(0)  # the best movement's per-point rewards, in writing order
+        self.relocating = True
+        self.rounds = 0  # relocations kept
+        self.pair = 0  # index into this round's (worst window, calmest point) pairs
         self._probe: list[tuple[int, ...]] | None = None
 
     # (primitive, position) of every movable point, in writing order
@@ -55,13 +66,46 @@ class LocalSearch:
             return None
         return [tuple(p) if n == i else q for n, q in enumerate(self.best)]
 
+    def _relocation(self, pair: int) -> list[tuple[int, ...]] | None:
+        """The ``pair``-th relocation of this round, None if it is not a valid movement."""
+        flat = [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p))]  # the windows' points
+        w = self.best_windows
+        interior = [n for n, (i, j) in enumerate(flat) if j < len(self.best[i]) - 1]
+        worst = sorted(range(len(flat)), key=lambda n: (w[n], n))[:RELOCATE_TRIES]
+        calm = sorted(interior, key=lambda n: (-w[n], n))[:RELOCATE_TRIES]
+        (ia, ja), (ib, jb) = flat[worst[pair // len(calm)]], flat[calm[pair % len(calm)]]
+        qa = self.best[ia]
+        left, right = qa[ja] - qa[ja - 1], (qa[ja + 1] - qa[ja] if ja + 1 < len(qa) else 0)
+        new = (qa[ja - 1] + qa[ja]) // 2 if left >= right else (qa[ja] + qa[ja + 1]) // 2  # the longer side's middle
+        out = [list(p) for p in self.best]
+        del out[ib][jb]
+        if new in out[ia]:
+            return None
+        out[ia] = sorted(out[ia] + [new])
+        return [tuple(p) for p in out]
+
+    def _relocations(self) -> int:
+        interior = sum(max(len(p) - 2, 0) for p in self.best)
+        if len(self.best_windows) != sum(len(p) - 1 for p in self.best) or not interior:
+            return 0  # no per-point rewards to place by
+        return min(RELOCATE_TRIES, len(self.best_windows)) * min(RELOCATE_TRIES, interior)
+
     def choose(self) -> list[tuple[int, ...]]:
-        """The next trial: the start (first), the next probe of the sweep, or the best once done."""
+        """The next trial: the start (first), the next relocation or sweep probe, or the best once done."""
         self._probe = None
         if self.trials and not self._points():  # nothing to move
             self.done = True
         if self.trials == 0 or self.done:
             return list(self.best)
+        while self.relocating:
+            if self.rounds >= len(self._points()) // 2 or self.pair >= self._relocations():
+                self.relocating = False
+                break
+            probe = self._relocation(self.pair)
+            if probe is not None:
+                self._probe = probe
+                return probe
+            self.pair += 1
         while True:
             if self.cursor >= 2 * len(self._points()):  # the sweep is over
                 self.cursor = 0
@@ -77,15 +121,27 @@ class LocalSearch:
                 return probe
             self.cursor += 1
 
-    def update(self, primitives: list[tuple[int, ...]], reward: float) -> float:
-        """Keep ``primitives`` if it was the probe and beat the best; returns reward - best before."""
+    def update(self, primitives: list[tuple[int, ...]], rewards) -> float:
+        """Keep ``primitives`` if it was the probe and beat the best; returns reward - best before.
+
+        ``rewards``: the whole trial's reward, then (optionally) one per chosen
+        point in writing order, which place the relocations.
+        """
         primitives = [tuple(int(k) for k in p) for p in primitives]
+        reward, windows = float(rewards[0]), np.asarray(rewards[1:], dtype=float)
         gain = float(reward - self.best_reward) if self.trials else 0.0
         if self.trials == 0:
-            self.best_reward = float(reward)
+            self.best_reward, self.best_windows = reward, windows
+        elif self._probe is not None and primitives == self._probe and self.relocating:
+            if reward > self.best_reward:
+                self.best, self.best_reward, self.best_windows = primitives, reward, windows
+                self.rounds, self.pair = self.rounds + 1, 0
+            else:
+                self.pair += 1
         elif self._probe is not None and primitives == self._probe:
             if reward > self.best_reward:
-                self.best, self.best_reward, self.improved = primitives, float(reward), True
+                self.best, self.best_reward, self.improved = primitives, reward, True
+                self.best_windows = windows
                 self.cursor += 2 - self.cursor % 2  # on to the next point
             else:
                 self.cursor += 1
@@ -100,11 +156,11 @@ class LocalSearch:
         lengths = np.array([len(p) for p in self.best], dtype=np.int64)
         return {"best": np.concatenate([np.asarray(p, dtype=np.int64) for p in self.best]), "lengths": lengths,
                 "counters": np.array([self.limit, self.trials, self.step_index, self.cursor, self.improved,
-                                      self.done], dtype=np.int64),
-                "best_reward": np.array([self.best_reward])}
+                                      self.done, self.relocating, self.rounds, self.pair], dtype=np.int64),
+                "best_reward": np.array([self.best_reward]), "best_windows": self.best_windows.copy()}
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
-        missing = {"best", "lengths", "counters", "best_reward"} - set(state)
+        missing = {"best", "lengths", "counters", "best_reward", "best_windows"} - set(state)
         if missing:
             raise InvalidInput(f"search state: missing {sorted(missing)}")
         flat, lengths = np.asarray(state["best"], dtype=np.int64), np.asarray(state["lengths"], dtype=np.int64)
@@ -113,10 +169,12 @@ class LocalSearch:
         edges = np.concatenate([[0], np.cumsum(lengths)])
         self.best = [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
         counters = np.asarray(state["counters"], dtype=np.int64)
-        if counters.shape != (6,) or (counters < 0).any() or counters[2] > len(STEPS) \
-                or counters[3] > 2 * sum(max(n - 2, 0) for n in lengths.tolist()):
+        if counters.shape != (9,) or (counters < 0).any() or counters[2] > len(STEPS) \
+                or counters[3] > 2 * sum(max(n - 2, 0) for n in lengths.tolist()) or counters[8] > RELOCATE_TRIES**2:
             raise InvalidInput(f"search state: counters {counters.tolist()} are out of range")
-        limit, trials, step_index, cursor, improved, done = (int(v) for v in counters)
+        limit, trials, step_index, cursor, improved, done, relocating, rounds, pair = (int(v) for v in counters)
+        self.relocating, self.rounds, self.pair = bool(relocating), rounds, pair
+        self.best_windows = np.asarray(state["best_windows"], dtype=float).copy()
         self.limit, self.trials, self.step_index, self.cursor = limit, trials, step_index, cursor
         self.improved, self.done = bool(improved), bool(done)
         self.best_reward = float(np.asarray(state["best_reward"])[0])

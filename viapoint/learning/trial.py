@@ -85,6 +85,9 @@ WHOLE_REWARDS = frozenset({"whole"})
 #: Weight of the maximum error in the "whole" reward: the maximum of a handwriting movement is
 #: typically 4-8x its mean, so 0.2 gives it about as much say as the mean.
 WHOLE_MAX_WEIGHT = 0.2
+#: After the whole trial's reward, "whole" gives each chosen point's window reward at this power
+#: mean (as "local_l8"), which tells a search where the error is.
+WHOLE_WINDOW_POWER = 8
 
 
 # -- value types --------------------------------------------------------------
@@ -463,6 +466,10 @@ class TrialEnv:
             duration = float(T.t[-1] - T.t[0])
             rewards.append(shaping(float(np.mean(err) + WHOLE_MAX_WEIGHT * np.max(err)) * duration, duration,
                                    self.alpha, self.tau_ref))
+            # then each chosen point's window reward, as "local_l8" gives it: where the error is
+            for integral, duration in self._point_windows(primitives, t_all, err, rest_integral, rest_duration,
+                                                          power=WHOLE_WINDOW_POWER):
+                rewards.append(shaping(integral, duration, self.alpha, self.tau_ref))
         elif reward in POINT_REWARDS:
             for integral, duration in self._point_windows(primitives, t_all, err, rest_integral, rest_duration,
                                                           to_go=reward == "to_go", power=POINT_POWER.get(reward, 1)):
