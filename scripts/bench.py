@@ -550,7 +550,8 @@ def bench_render(arm, teaching, indices) -> dict:
     rows = {"frames": frames}
     rows.update({f"{name} [frames/s]": frames / sec for name, sec in s.items()})
     fps = {name: frames / sec for name, sec in s.items()}
-    lever("video encoded while rendering", True,
+    # Kept whatever this run's medians of 3 say: the frames are never all held in memory.
+    lever("video encoded while rendering (no frame list held in memory)", True,
           f"{fps['no multisampling, render then encode']:.1f} -> "
           f"{fps['default (no multisampling, encoded while rendering)']:.1f} frames/s end to end")
     medium = fps["the same with x264's default preset (medium)"]

@@ -75,10 +75,10 @@ def test_the_polish_keeps_no_movement_above_its_threshold(tmp_path):
     records = read_trials(tmp_path / "run")
     start, polish = records[14], records[15:]
     assert [r.stage for r in polish] == [4] * 30 and all(r.mean_error_mm > 0.01 for r in polish)
-    assert all(r.rewards == (0.0,) for r in polish)  # every trial is above the threshold: none earns a reward
-    for r in polish[1:]:  # so every probe is one move away from the start: nothing was kept
+    assert all(set(r.rewards) == {0.0} for r in polish)  # every trial is above the threshold: none earns a reward
+    for r in polish[1:]:  # so every probe moves one point of the start (or relocates it): nothing was kept
         (p,), (q,) = r.primitives, start.primitives
-        assert len(p) == len(q) and sum(a != b for a, b in zip(p, q)) == 1
+        assert len(p) == len(q) and len(set(p) ^ set(q)) == 2
 
 
 def test_curriculum_moves_through_every_stage_to_one_primitive(tmp_path):

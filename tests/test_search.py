@@ -130,3 +130,18 @@ def test_the_first_stage_cannot_polish():
 
     with pytest.raises(InvalidInput, match="the first stage cannot polish"):
         check_stages([Stage(slots=10, cap=1, threshold_mm=4.0, reward="whole", settle=True, polish=12)])
+
+
+def test_a_relocation_moves_the_calmest_point_into_the_worst_window_first():
+    search = LocalSearch(START, limit=50)
+    search.update(search.choose(), (0.5, 0.9, 0.99, 0.5, 0.8))  # point 20's window is calmest, 30's worst
+    probe = search.choose()
+    assert probe == [(0, 10, 25, 30, 40)]  # 20 out, one in at the middle of the longer side of 30
+    search.update(probe, (0.7, 0.9, 0.9, 0.9, 0.9))
+    assert search.best == probe and search.rounds == 1 and search.pair == 0
+
+
+def test_without_point_rewards_the_search_only_sweeps():
+    search = LocalSearch(START, limit=50)
+    search.update(search.choose(), (0.5,))
+    assert search.choose() == [(0, 8, 20, 30, 40)]  # the first sweep probe: 10 two samples earlier

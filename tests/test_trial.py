@@ -76,7 +76,8 @@ def test_the_whole_reward_scores_the_mean_and_a_fifth_of_the_maximum_over_the_pe
     prims = [(int(a), int(a + b) // 2, int(b)) for a, b in T.strokes]
     ev = dotted.evaluate(prims, "whole")
     _, err = dotted.errors(dotted.path(prims))
-    assert len(ev.rewards) == 1  # one for the letter, its two strokes together
+    # one for the letter, its two strokes together, then each chosen point's window as "local_l8" gives it
+    assert ev.rewards[1:] == dotted.evaluate(prims, "local_l8").rewards and len(ev.rewards) == 1 + 4
     expected = np.exp(-dotted.alpha * dotted.tau_ref * (err.mean() + 0.2 * err.max()))
     assert ev.rewards[0] == pytest.approx(expected, rel=1e-12)
     assert ev.mean_error_mm == pytest.approx(err.mean() * 1e3, rel=1e-12)

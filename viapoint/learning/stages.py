@@ -46,9 +46,11 @@ class Stage:
             reproduces the pattern; 0: never.
         polish: 0: the agent learns as usual; N > 0: the stage searches
             locally from the previous stage's final movement
-            (:class:`~viapoint.learning.search.LocalSearch`): one via-point
-            moved by a few samples per trial, kept if the trial's reward
-            (a whole-letter reward) beat the best so far; the step shrinks
+            (:class:`~viapoint.learning.search.LocalSearch`): first points
+            relocated, out of the calmest windows and into the worst (by the
+            per-point rewards that follow the whole-letter reward), then one
+            via-point moved by a few samples per trial; a trial is kept if its
+            whole-letter reward beat the best so far; the step shrinks
             after a sweep over every point that keeps nothing, and the search
             ends after such a sweep at its smallest step or after N trials per
             movable via-point; then it plays its best movement. A trial above

@@ -79,8 +79,9 @@ REWARDS: dict[str, Callable[[float, float, float, float], float]] = {
 POINT_REWARDS = frozenset({"local", "local_rms", "local_l4", "local_l8", "local_l16", "to_go"})
 #: The power mean of the error a point reward takes over its window (1: the mean).
 POINT_POWER = {"local_rms": 2, "local_l4": 4, "local_l8": 8, "local_l16": 16}
-#: Shapings that give one reward per trial, for the whole letter: "whole" scores the mean plus
-#: ``WHOLE_MAX_WEIGHT`` times the maximum of the pen-down error, so that a search on it keeps both low.
+#: Shapings that reward the whole letter first: "whole" scores the mean plus ``WHOLE_MAX_WEIGHT``
+#: times the maximum of the pen-down error, so that a search on it keeps both low, and then gives
+#: each chosen point's window reward, so that the search knows where the error is.
 WHOLE_REWARDS = frozenset({"whole"})
 #: Weight of the maximum error in the "whole" reward: the maximum of a handwriting movement is
 #: typically 4-8x its mean, so 0.2 gives it about as much say as the mean.
@@ -120,8 +121,8 @@ class Evaluation:
     """What a trial's primitives earned.
 
     Attributes:
-        rewards: one per scored primitive, one per chosen point for a point reward, or one
-            for the whole letter (:data:`WHOLE_REWARDS`).
+        rewards: one per scored primitive, one per chosen point for a point reward, or, for
+            a whole reward (:data:`WHOLE_REWARDS`), one for the letter and then one per chosen point.
         reached_end: the last primitive ends at the teaching trajectory's last sample.
         mean_error_mm, max_error_mm: time-aligned pen error over the pen-down
             part of the letter, on the simulation grid [mm].
