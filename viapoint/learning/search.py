@@ -15,7 +15,8 @@ from then on.
 
 It is deterministic: no random draws, and the same rewards give the same
 probes. Every probe is a trial, scored from the simulated pen like any other.
-The ends of every primitive stay where they are, and no point is added.
+The number of points never changes (a relocation takes one out and puts
+one in), and the ends of every primitive stay where they are.
 """
 
 from __future__ import annotations

@@ -55,8 +55,8 @@ class Stage:
             ends after such a sweep at its smallest step or after N trials per
             movable via-point; then it plays its best movement. A trial above
             the threshold earns no reward, so the search never keeps a
-            movement that would not converge. It moves points and never adds
-            any. It needs a ``window`` of 2 or more: with 1, the start is
+            movement that would not converge. It moves points and never changes
+            their number. It needs a ``window`` of 2 or more: with 1, the start is
             already settled and the stage is met at its first trial.
     """
 
