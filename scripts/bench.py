@@ -494,12 +494,13 @@ def bench_learning(arm, teaching, records_per_seed) -> tuple[dict, list[int]]:
         "extraction: plans executed": len(ex.counts),
         "extraction: wall [s]": time.perf_counter() - start,
     }
+    from viapoint.experiments.summary import paper_criteria
+
     trials, settled, via4, via2, final = [], [], [], [], []
-    polishing = {i + 1 for i, s in enumerate(viapoint.RunConfig().stages) if s.polish}
     for records in records_per_seed:
         one = [r for r in records if r.n_primitives == 1 and r.reached_end]
         trials.append(len(records))
-        settled.append(max(r.trial for r in records if r.stage not in polishing))
+        settled.append(paper_criteria(records, viapoint.RunConfig())["b_trials_to_one_movement"])
         final.append(records[-1].n_via - 1)  # the learner chooses the end point too
         for target, out in ((4.0, via4), (2.0, via2)):
             good = [r.n_via - 1 for r in one if r.mean_error_mm <= target]
@@ -509,7 +510,7 @@ def bench_learning(arm, teaching, records_per_seed) -> tuple[dict, list[int]]:
         "learner: final interior via-points (median)": statistics.median(final),
         "learner: fewest interior via-points of a one-movement trial <= 4 mm (median)": _median(via4),
         "learner: fewest interior via-points of a one-movement trial <= 2 mm (median)": _median(via2),
-        "learner: trials to the settled one movement, before the polish (median)": statistics.median(settled),
+        "learner: trials to the settled one movement, before the polish (median)": _median(settled),
         "learner: trials in all (median)": statistics.median(trials),
     })
     return rows, ex.indices

@@ -133,19 +133,15 @@ class LocalSearch:
         gain = float(reward - self.best_reward) if self.trials else 0.0
         if self.trials == 0:
             self.best_reward, self.best_windows = reward, windows
-        elif self._probe is not None and primitives == self._probe and self.relocating:
-            if reward > self.best_reward:
-                self.best, self.best_reward, self.best_windows = primitives, reward, windows
-                self.rounds, self.pair = self.rounds + 1, 0
-            else:
-                self.pair += 1
         elif self._probe is not None and primitives == self._probe:
-            if reward > self.best_reward:
-                self.best, self.best_reward, self.improved = primitives, reward, True
-                self.best_windows = windows
-                self.cursor += 2 - self.cursor % 2  # on to the next point
+            kept = reward > self.best_reward
+            if kept:
+                self.best, self.best_reward, self.best_windows = primitives, reward, windows
+            if self.relocating:
+                self.rounds, self.pair = (self.rounds + 1, 0) if kept else (self.rounds, self.pair + 1)
             else:
-                self.cursor += 1
+                self.improved = self.improved or kept
+                self.cursor += 2 - self.cursor % 2 if kept else 1  # a kept move goes on to the next point
         self._probe = None
         self.trials += 1
         if self.trials >= self.limit:

@@ -77,8 +77,9 @@ REWARDS: dict[str, Callable[[float, float, float, float], float]] = {
 }
 #: Shapings that reward each chosen point rather than each primitive.
 POINT_REWARDS = frozenset({"local", "local_rms", "local_l4", "local_l8", "local_l16", "to_go"})
-#: The power mean of the error a point reward takes over its window (1: the mean).
-POINT_POWER = {"local_rms": 2, "local_l4": 4, "local_l8": 8, "local_l16": 16}
+#: The power mean of the error a point reward takes over its window (1: the mean); "whole" gives
+#: its point rewards as "local_l8" does.
+POINT_POWER = {"local_rms": 2, "local_l4": 4, "local_l8": 8, "local_l16": 16, "whole": 8}
 #: Shapings that reward the whole letter first: "whole" scores the mean plus ``WHOLE_MAX_WEIGHT``
 #: times the maximum of the pen-down error, so that a search on it keeps both low, and then gives
 #: each chosen point's window reward, so that the search knows where the error is.
@@ -86,9 +87,6 @@ WHOLE_REWARDS = frozenset({"whole"})
 #: Weight of the maximum error in the "whole" reward: the maximum of a handwriting movement is
 #: typically 4-8x its mean, so 0.2 gives it about as much say as the mean.
 WHOLE_MAX_WEIGHT = 0.2
-#: After the whole trial's reward, "whole" gives each chosen point's window reward at this power
-#: mean (as "local_l8"), which tells a search where the error is.
-WHOLE_WINDOW_POWER = 8
 
 
 # -- value types --------------------------------------------------------------
@@ -247,7 +245,7 @@ def default_workers() -> int:
 
     A primitive now plans and executes in a few milliseconds, less than it
     costs to send it to a worker process and back: on the default run two
-    workers ran at 0.85-0.92x the speed of one process (``scripts/bench.py``).
+    workers ran at 0.64-0.92x the speed of one process (``scripts/bench.py``).
     ``workers=N`` remains for slow primitives (e.g. a long recording).
     """
     return 1
@@ -467,11 +465,7 @@ class TrialEnv:
             duration = float(T.t[-1] - T.t[0])
             rewards.append(shaping(float(np.mean(err) + WHOLE_MAX_WEIGHT * np.max(err)) * duration, duration,
                                    self.alpha, self.tau_ref))
-            # then each chosen point's window reward, as "local_l8" gives it: where the error is
-            for integral, duration in self._point_windows(primitives, t_all, err, rest_integral, rest_duration,
-                                                          power=WHOLE_WINDOW_POWER):
-                rewards.append(shaping(integral, duration, self.alpha, self.tau_ref))
-        elif reward in POINT_REWARDS:
+        if reward in POINT_REWARDS or reward in WHOLE_REWARDS:  # a whole reward's point rewards say where the error is
             for integral, duration in self._point_windows(primitives, t_all, err, rest_integral, rest_duration,
                                                           to_go=reward == "to_go", power=POINT_POWER.get(reward, 1)):
                 rewards.append(shaping(integral, duration, self.alpha, self.tau_ref))
