@@ -360,7 +360,8 @@ def _in_process_run(seed: int, settings, workers: int, store, first_model: bool 
     teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
     env = TrialEnv(arm, teaching, config.criterion, config.reward.alpha, config.reward.tau_ref_s,
                    workers=workers, store=store, settings=settings)
-    learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window)
+    learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window,
+                      config.budget(env.K))
     records = []
     while not learner.done(config.budget(env.K)):
         records.append(learner.step())

@@ -8,7 +8,7 @@ import pytest
 from viapoint.cli import main
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig
-from viapoint.experiments.runs import learn, read_trials
+from viapoint.experiments.runs import is_converged, learn, read_trials
 from viapoint.learning.stages import Stage
 
 
@@ -76,9 +76,20 @@ def test_the_polish_keeps_no_movement_above_its_threshold(tmp_path):
     start, polish = records[14], records[15:]
     assert [r.stage for r in polish] == [4] * 30 and all(r.mean_error_mm > 0.01 for r in polish)
     assert all(set(r.rewards) == {0.0} for r in polish)  # every trial is above the threshold: none earns a reward
-    for r in polish[1:]:  # so every probe moves one point of the start (or relocates it): nothing was kept
+    # The search stops 5 trials (a window) before the budget of 45 and replays its best: the start.
+    for r in polish[1:-5]:  # so every probe moves one point of the start (or relocates it): nothing was kept
         (p,), (q,) = r.primitives, start.primitives
         assert len(p) == len(q) and len(set(p) ^ set(q)) == 2
+    assert all(r.primitives == start.primitives for r in polish[-5:])
+
+
+def test_a_polish_stage_stops_searching_in_time_to_converge_within_the_budget(tmp_path):
+    # Stages 1-3 take 15 trials; a search of 16 trials per via-point would outlast a budget of 30.
+    run = learn(RunConfig(seed=0, trials=30, stages=_loose()), tmp_path / "run", progress=False)
+    records = read_trials(tmp_path / "run")
+    assert records[15].stage == 4 and len(records) <= 30
+    assert run.learner.converged and is_converged(records, run.config, 1)
+    assert len({r.primitives for r in records[-5:]}) == 1
 
 
 def test_curriculum_moves_through_every_stage_to_one_primitive(tmp_path):

@@ -145,3 +145,20 @@ def test_without_point_rewards_the_search_only_sweeps():
     search = LocalSearch(START, limit=50)
     search.update(search.choose(), (0.5,))
     assert search.choose() == [(0, 8, 20, 30, 40)]  # the first sweep probe: 10 two samples earlier
+
+
+def test_a_relocation_round_never_probes_the_same_movement_twice():
+    start = [(0, 10, 20, 40, 50, 60, 70, 80, 90)]
+    search = LocalSearch(start, limit=200)
+    # The two worst windows, 20's and 40's, share their longer side: both would put a point in at 30.
+    search.update(search.choose(), (0.0, 0.9, 0.1, 0.1, 0.3, 0.4, 0.5, 0.98, 0.99))
+    probes = []
+    while search.relocating:
+        probe = search.choose()
+        if not search.relocating:
+            break
+        probes.append(probe)
+        search.update(probe, (-1.0,) + (0.5,) * 8)  # nothing is kept: one round
+    assert len(probes) == len(set(map(tuple, probes))) == 25  # 5 distinct insertions x 5 calmest points
+    inserted = {k for (p,) in probes for k in set(p) - set(start[0])}
+    assert inserted == {30, 45, 55, 65, 5}  # 30 once, and the next worst windows instead

@@ -81,7 +81,8 @@ def build(config: RunConfig, workers: int | None = None) -> Run:
     :func:`viapoint.learning.store.default_store_dir`). Neither changes a result.
     """
     env = replay_env(config, workers)
-    learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window)
+    learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window,
+                      config.budget(env.K))
     return Run(config, env.arm, env.teaching, env, learner)
 
 

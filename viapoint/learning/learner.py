@@ -25,10 +25,16 @@ class Learner:
         stages: the curriculum; each stage starts the agent afresh.
         seed: seeds the one ``numpy.random.Generator`` of all choices.
         window: trials over which a stage's threshold is checked.
+        budget: the run's trial budget, or None. A polish stage's search then
+            stops early enough to replay its best movement for ``window``
+            trials before the budget ends, so that polishing never costs a
+            run its convergence.
     """
 
-    def __init__(self, env: TrialEnv, agent: TrialAgent, stages: Sequence[Stage], seed: int, window: int = WINDOW):
+    def __init__(self, env: TrialEnv, agent: TrialAgent, stages: Sequence[Stage], seed: int, window: int = WINDOW,
+                 budget: int | None = None):
         self.env, self.agent, self.stages, self.window = env, agent, check_stages(stages), int(window)
+        self.budget = None if budget is None else int(budget)
         self.rng = np.random.default_rng(seed)
         self.trial = 0
         self.stage = 0
@@ -82,6 +88,9 @@ class Learner:
             self.growths = 0
         self.stage_records, self.stage_trials = [], 0
         self.agent.begin_stage(self.current, self.env.strokes, self.env.K)
+        search = getattr(self.agent, "search", None)
+        if search is not None and self.budget is not None:
+            search.limit = max(1, min(search.limit, self.budget - self.trial - self.window))
 
     def done(self, budget: int) -> bool:
         return self.converged or self.trial >= budget

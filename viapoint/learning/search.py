@@ -67,29 +67,42 @@ class LocalSearch:
             return None
         return [tuple(p) if n == i else q for n, q in enumerate(self.best)]
 
-    def _relocation(self, pair: int) -> list[tuple[int, ...]] | None:
-        """The ``pair``-th relocation of this round, None if it is not a valid movement."""
+    def _relocation_moves(self) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+        """This round's insertions (primitive, new sample) and removals (primitive, position).
+
+        Insertions go in at the middle of the longer side of the worst windows,
+        the first ``RELOCATE_TRIES`` distinct ones (neighbouring windows share
+        a side); removals take the calmest points.
+        """
         flat = [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p))]  # the windows' points
         w = self.best_windows
+        if len(w) != len(flat):
+            return [], []  # no per-point rewards to place by
         interior = [n for n, (i, j) in enumerate(flat) if j < len(self.best[i]) - 1]
-        worst = sorted(range(len(flat)), key=lambda n: (w[n], n))[:RELOCATE_TRIES]
-        calm = sorted(interior, key=lambda n: (-w[n], n))[:RELOCATE_TRIES]
-        (ia, ja), (ib, jb) = flat[worst[pair // len(calm)]], flat[calm[pair % len(calm)]]
-        qa = self.best[ia]
-        left, right = qa[ja] - qa[ja - 1], (qa[ja + 1] - qa[ja] if ja + 1 < len(qa) else 0)
-        new = (qa[ja - 1] + qa[ja]) // 2 if left >= right else (qa[ja] + qa[ja + 1]) // 2  # the longer side's middle
+        calm = [flat[n] for n in sorted(interior, key=lambda n: (-w[n], n))[:RELOCATE_TRIES]]
+        inserts: list[tuple[int, int]] = []
+        for n in sorted(range(len(flat)), key=lambda n: (w[n], n)):
+            (ia, ja), qa = flat[n], self.best[flat[n][0]]
+            left, right = qa[ja] - qa[ja - 1], (qa[ja + 1] - qa[ja] if ja + 1 < len(qa) else 0)
+            new = (qa[ja - 1] + qa[ja]) // 2 if left >= right else (qa[ja] + qa[ja + 1]) // 2  # the longer side's middle
+            if new not in qa and (ia, new) not in inserts:
+                inserts.append((ia, new))
+            if len(inserts) == RELOCATE_TRIES:
+                break
+        return inserts, calm
+
+    def _relocation(self, pair: int) -> list[tuple[int, ...]]:
+        """The ``pair``-th relocation of this round."""
+        inserts, calm = self._relocation_moves()
+        (ia, new), (ib, jb) = inserts[pair // len(calm)], calm[pair % len(calm)]
         out = [list(p) for p in self.best]
         del out[ib][jb]
-        if new in out[ia]:
-            return None
         out[ia] = sorted(out[ia] + [new])
         return [tuple(p) for p in out]
 
     def _relocations(self) -> int:
-        interior = sum(max(len(p) - 2, 0) for p in self.best)
-        if len(self.best_windows) != sum(len(p) - 1 for p in self.best) or not interior:
-            return 0  # no per-point rewards to place by
-        return min(RELOCATE_TRIES, len(self.best_windows)) * min(RELOCATE_TRIES, interior)
+        inserts, calm = self._relocation_moves()
+        return len(inserts) * len(calm)
 
     def choose(self) -> list[tuple[int, ...]]:
         """The next trial: the start (first), the next relocation or sweep probe, or the best once done."""
@@ -98,15 +111,11 @@ class LocalSearch:
             self.done = True
         if self.trials == 0 or self.done:
             return list(self.best)
-        while self.relocating:
-            if self.rounds >= len(self._points()) // 2 or self.pair >= self._relocations():
-                self.relocating = False
-                break
-            probe = self._relocation(self.pair)
-            if probe is not None:
-                self._probe = probe
-                return probe
-            self.pair += 1
+        if self.relocating and (self.rounds >= len(self._points()) // 2 or self.pair >= self._relocations()):
+            self.relocating = False
+        if self.relocating:
+            self._probe = self._relocation(self.pair)
+            return self._probe
         while True:
             if self.cursor >= 2 * len(self._points()):  # the sweep is over
                 self.cursor = 0

@@ -140,7 +140,7 @@ DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(slots=1, cap=30, threshold_mm=3.5, reward="eq5", per_samples=130, max_trials=150),
     Stage(slots=5, cap=4, threshold_mm=4.0, reward="local_l8", per_samples=130, max_trials=150),
     Stage(slots=10, cap=1, threshold_mm=4.0, reward="local_l8", per_samples=130, settle=True, grow=0.5),
-    Stage(slots=10, cap=1, threshold_mm=4.0, reward="whole", per_samples=130, settle=True, polish=12),
+    Stage(slots=10, cap=1, threshold_mm=4.0, reward="whole", per_samples=130, settle=True, polish=16),
 )
 #: Trials over which the mean error is compared with a stage's threshold.
 WINDOW = 5
