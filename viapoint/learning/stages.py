@@ -52,8 +52,9 @@ class Stage:
             via-point moved by a few samples per trial; a trial is kept if its
             whole-letter reward beat the best so far; the step shrinks
             after a sweep over every point that keeps nothing, and the search
-            ends after such a sweep at its smallest step or after N trials per
-            movable via-point; then it plays its best movement. A trial above
+            ends after such a sweep at its smallest step, after N trials per
+            movable via-point, or a ``window`` before the run's budget (the
+            learner's ``budget``); then it plays its best movement. A trial above
             the threshold earns no reward, so the search never keeps a
             movement that would not converge. It moves points and never changes
             their number. It needs a ``window`` of 2 or more: with 1, the start is
