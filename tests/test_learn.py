@@ -1,5 +1,6 @@
 """The trial loop end to end: files, determinism, resume, curriculum, errors."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -90,6 +91,16 @@ def test_a_polish_stage_stops_searching_in_time_to_converge_within_the_budget(tm
     assert records[15].stage == 4 and len(records) <= 30
     assert run.learner.converged and is_converged(records, run.config, 1)
     assert len({r.primitives for r in records[-5:]}) == 1
+
+
+@pytest.mark.parametrize("first, then", [(60, 30), (30, 60)])
+def test_a_run_resumed_with_another_budget_inside_the_polish_equals_a_run_on_that_budget(tmp_path, first, then):
+    whole = RunConfig(seed=0, trials=then, stages=_loose())
+    learn(whole, tmp_path / "whole", progress=False)
+    learn(dataclasses.replace(whole, trials=first), tmp_path / "split", progress=False, stop_after=20)
+    assert read_trials(tmp_path / "split")[-1].stage == 4  # 5 trials into the search
+    learn(whole, tmp_path / "split", progress=False, resume=True)
+    assert (tmp_path / "split" / "trials.jsonl").read_bytes() == (tmp_path / "whole" / "trials.jsonl").read_bytes()
 
 
 def test_curriculum_moves_through_every_stage_to_one_primitive(tmp_path):

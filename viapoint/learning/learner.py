@@ -12,6 +12,7 @@ from typing import Sequence
 import numpy as np
 
 from viapoint.learning.agent import TrialAgent
+from viapoint.learning.search import search_limit
 from viapoint.learning.stages import WINDOW, Stage, check_stages, final_trial_passes, settled_above, stage_met
 from viapoint.learning.trial import TrialEnv, TrialRecord, count_via
 
@@ -27,8 +28,9 @@ class Learner:
         window: trials over which a stage's threshold is checked.
         budget: the run's trial budget, or None. A polish stage's search then
             stops early enough to replay its best movement for ``window``
-            trials before the budget ends, so that polishing never costs a
-            run its convergence.
+            trials before the budget ends, so that the search itself does not
+            run the run out of trials. On resume the cap follows the budget
+            given now; a search that has already ended stays ended.
     """
 
     def __init__(self, env: TrialEnv, agent: TrialAgent, stages: Sequence[Stage], seed: int, window: int = WINDOW,
@@ -88,9 +90,19 @@ class Learner:
             self.growths = 0
         self.stage_records, self.stage_trials = [], 0
         self.agent.begin_stage(self.current, self.env.strokes, self.env.K)
+        self._cap_search()
+
+    def _cap_search(self) -> None:
+        """Cap a polish search's trials so that its best movement can settle before the budget."""
         search = getattr(self.agent, "search", None)
-        if search is not None and self.budget is not None:
-            search.limit = max(1, min(search.limit, self.budget - self.trial - self.window))
+        if search is None or self.budget is None:
+            return
+        first = self.trial - self.stage_trials  # trials before this stage
+        # Relocations and moves keep the number of points, so the best movement gives the start's limit.
+        own = search_limit(search.best, self.current.polish)
+        search.limit = max(1, min(own, self.budget - first - self.window))
+        if search.trials >= search.limit:
+            search.done = True
 
     def done(self, budget: int) -> bool:
         return self.converged or self.trial >= budget
@@ -111,4 +123,5 @@ class Learner:
         self.stage_records = [TrialRecord.from_json(r) for r in scalars["stage_records"]]
         self.agent.begin_stage(self.current, self.env.strokes, self.env.K)
         self.agent.load_state({k[len("agent."):]: v for k, v in arrays.items() if k.startswith("agent.")})
+        self._cap_search()  # the budget may differ from the checkpointed run's
         self.rng.bit_generator.state = scalars["rng"]

@@ -5,9 +5,9 @@ An actor-critic that has settled sits at a local optimum of its own rewards
 error. The search starts from that movement. First it relocates points:
 it takes a point out where its window's reward is highest (the error there
 is smallest) and puts one in where a window's reward is lowest, trying the
-insertions of the ``RELOCATE_TRIES`` worst windows (distinct ones: two
-neighbouring windows can share the side a point would go in) against the
-``RELOCATE_TRIES`` calmest points. Then it moves one via-point at a time by ``step`` samples, earlier
+first ``RELOCATE_TRIES`` distinct insertions, walking down from the worst
+window (two neighbouring windows can share the side a point would go in),
+against the ``RELOCATE_TRIES`` calmest points. Then it moves one via-point at a time by ``step`` samples, earlier
 then later. A trial whose whole-letter reward beats the best so far is
 kept. A relocation round that keeps nothing ends the relocations; when a
 sweep over every point keeps nothing, the step shrinks; after the last
