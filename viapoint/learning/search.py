@@ -7,8 +7,8 @@ it takes a point out where its window's reward is highest (the error there
 is smallest) and puts one in where a window's reward is lowest, trying the
 first ``RELOCATE_TRIES`` distinct insertions, walking down from the worst
 window (two neighbouring windows can share the side a point would go in),
-against the ``RELOCATE_TRIES`` calmest points. Then it moves one via-point at a time by ``step`` samples, earlier
-then later. A trial whose whole-letter reward beats the best so far is
+against the ``RELOCATE_TRIES`` calmest points. Then it moves one via-point
+at a time by ``step`` samples, earlier then later. A trial whose whole-letter reward beats the best so far is
 kept. A relocation round that keeps nothing ends the relocations; when a
 sweep over every point keeps nothing, the step shrinks; after the last
 step, or when the trial limit is spent, the search plays its best movement
@@ -52,7 +52,7 @@ class LocalSearch:
         self.best_windows = np.zeros(0)  # the best movement's per-point rewards, in writing order
         self.relocating = True
         self.rounds = 0  # relocations kept
-        self.pair = 0  # index into this round's (worst window, calmest point) pairs
+        self.pair = 0  # index into this round's (insertion, calmest point) pairs
         self._probe: list[tuple[int, ...]] | None = None
 
     # (primitive, position) of every movable point, in writing order
@@ -92,18 +92,16 @@ class LocalSearch:
                 break
         return inserts, calm
 
-    def _relocation(self, pair: int) -> list[tuple[int, ...]]:
-        """The ``pair``-th relocation of this round."""
+    def _relocation(self, pair: int) -> list[tuple[int, ...]] | None:
+        """The ``pair``-th relocation of this round, None once the round's pairs are spent."""
         inserts, calm = self._relocation_moves()
+        if pair >= len(inserts) * len(calm):
+            return None
         (ia, new), (ib, jb) = inserts[pair // len(calm)], calm[pair % len(calm)]
         out = [list(p) for p in self.best]
         del out[ib][jb]
         out[ia] = sorted(out[ia] + [new])
         return [tuple(p) for p in out]
-
-    def _relocations(self) -> int:
-        inserts, calm = self._relocation_moves()
-        return len(inserts) * len(calm)
 
     def choose(self) -> list[tuple[int, ...]]:
         """The next trial: the start (first), the next relocation or sweep probe, or the best once done."""
@@ -112,11 +110,11 @@ class LocalSearch:
             self.done = True
         if self.trials == 0 or self.done:
             return list(self.best)
-        if self.relocating and (self.rounds >= len(self._points()) // 2 or self.pair >= self._relocations()):
-            self.relocating = False
-        if self.relocating:
+        if self.relocating and self.rounds < len(self._points()) // 2:
             self._probe = self._relocation(self.pair)
-            return self._probe
+            if self._probe is not None:
+                return self._probe
+        self.relocating = False
         while True:
             if self.cursor >= 2 * len(self._points()):  # the sweep is over
                 self.cursor = 0
