@@ -76,6 +76,25 @@ def test_a_restored_search_continues_exactly_as_the_original():
     assert part + _run(resumed, 23) == whole
 
 
+def test_a_search_restored_inside_a_two_point_round_continues_exactly():
+    start = [(0, 10, 20, 30, 40, 50, 60)]
+
+    def run(search, trials):  # window rewards that place relocations; nothing beats the start
+        chosen = []
+        for _ in range(trials):
+            chosen.append(search.choose())
+            search.update(chosen[-1], (0.0 if search.trials else 1.0, 0.9, 0.99, 0.5, 0.8, 0.95, 0.85))
+        return chosen
+
+    whole = run(LocalSearch(start, limit=200), 40)
+    first = LocalSearch(start, limit=200)
+    part = run(first, 28)
+    assert first.arity == 2 and first.pair == 2
+    resumed = LocalSearch([(0, 60)], limit=1)
+    resumed.load_state({k: v.copy() for k, v in first.state().items()})
+    assert part + run(resumed, 12) == whole
+
+
 def test_a_movement_without_via_points_is_replayed_once_measured():
     search = LocalSearch([(0, 20), (30, 40)], limit=5)
     assert _run_any(search, 4) == [[(0, 20), (30, 40)]] * 4 and search.done
@@ -94,6 +113,7 @@ def _run_any(search, trials):
     ({"counters": np.array([9, 1, 5, 0, 0, 0, 0, 0, 0])}, "out of range"),
     ({"counters": np.array([9, 1, 0, -1, 0, 0, 0, 0, 0])}, "out of range"),
     ({"counters": np.array([9, 1, 0, 99, 0, 0, 0, 0, 0])}, "out of range"),
+    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 0])}, "out of range"),  # a round moving no points
     ({"best_reward": None}, r"missing \['best_reward'\]"),
 ])
 def test_a_bad_search_state_is_an_error_that_names_it(change, message):
@@ -159,6 +179,26 @@ def test_a_relocation_round_never_probes_the_same_movement_twice():
             break
         probes.append(probe)
         search.update(probe, (-1.0,) + (0.5,) * 8)  # nothing is kept: one round
-    assert len(probes) == len(set(map(tuple, probes))) == 25  # 5 distinct insertions x 5 calmest points
-    inserted = {k for (p,) in probes for k in set(p) - set(start[0])}
+    single, double = probes[:25], probes[25:]
+    assert len(single) == len(set(map(tuple, single))) == 25  # 5 distinct insertions x 5 calmest points
+    inserted = {k for (p,) in single for k in set(p) - set(start[0])}
     assert inserted == {30, 45, 55, 65, 5}  # 30 once, and the next worst windows instead
+    assert len(double) == len(set(map(tuple, double))) == 9  # then 3 x 3 pairs of each, two points at a time
+    assert all(len(set(p) - set(start[0])) == len(set(start[0]) - set(p)) == 2 for (p,) in double)
+
+
+def test_when_moving_one_point_keeps_nothing_two_move_together_and_a_kept_pair_restarts_single_moves():
+    start = [(0, 10, 20, 30, 40, 50, 60)]
+    search = LocalSearch(start, limit=200)
+    windows = (0.9, 0.99, 0.5, 0.8, 0.95, 0.85)  # calmest 20, 50, 10; worst windows 30's, 40's, 60's
+    search.update(search.choose(), (1.0,) + windows)
+    for _ in range(25):  # 5 insertions x 5 calmest points, one at a time: nothing is kept
+        probe = search.choose()
+        assert search.arity == 1 and len(set(probe[0]) - set(start[0])) == 1
+        search.update(probe, (0.0,) + windows)
+    probe = search.choose()
+    assert search.arity == 2 and probe == [(0, 10, 25, 30, 35, 40, 60)]  # 20 and 50 out, in at 25 and 35
+    search.update(probe, (2.0,) + windows)
+    assert search.best == probe and search.rounds == 1 and search.pair == 0
+    probe = search.choose()  # the next round moves one point again
+    assert search.arity == 1 and len(set(probe[0]) - set(search.best[0])) == 1

@@ -7,20 +7,26 @@ it takes a point out where its window's reward is highest (the error there
 is smallest) and puts one in where a window's reward is lowest, trying the
 first ``RELOCATE_TRIES`` distinct insertions, walking down from the worst
 window (two neighbouring windows can share the side a point would go in),
-against the ``RELOCATE_TRIES`` calmest points. Then it moves one via-point
-at a time by ``step`` samples, earlier then later. A trial whose whole-letter reward beats the best so far is
-kept. A relocation round that keeps nothing ends the relocations; when a
-sweep over every point keeps nothing, the step shrinks; after the last
-step, or when the trial limit is spent, the search plays its best movement
-from then on.
+against the ``RELOCATE_TRIES`` calmest points. When moving one point keeps
+nothing, a round moves two together (the pairs among the first
+``PAIR_TRIES`` insertions and calmest points): where the error needs more
+points than its neighbours, one more point alone can make it worse. Then
+it moves one via-point at a time by ``step`` samples, earlier then later.
+A trial whose whole-letter reward beats the best so far is kept. A kept
+relocation starts a new round of single moves; a two-point round that
+keeps nothing ends the relocations. When a sweep over every point keeps
+nothing, the step shrinks; after the last step, or when the trial limit is
+spent, the search plays its best movement from then on.
 
 It is deterministic: no random draws, and the same rewards give the same
 probes. Every probe is a trial, scored from the simulated pen like any other.
-The number of points never changes (a relocation takes one out and puts
-one in), and the ends of every primitive stay where they are.
+The number of points never changes (a relocation takes as many out as it
+puts in), and the ends of every primitive stay where they are.
 """
 
 from __future__ import annotations
+
+import itertools
 
 import numpy as np
 
@@ -30,6 +36,10 @@ from viapoint.errors import InvalidInput
 STEPS = (2, 1)
 #: Distinct insertions and calmest points a relocation round pairs (so at most this squared probes a round).
 RELOCATE_TRIES = 5
+#: Points a relocation moves at once: one, then (when moving one keeps nothing) two together.
+RELOCATE_ARITY = 2
+#: Insertions and calmest points that two-point relocations choose their pairs among.
+PAIR_TRIES = 3
 
 
 class LocalSearch:
@@ -52,7 +62,8 @@ class LocalSearch:
         self.best_windows = np.zeros(0)  # the best movement's per-point rewards, in writing order
         self.relocating = True
         self.rounds = 0  # relocations kept
-        self.pair = 0  # index into this round's (insertion, calmest point) pairs
+        self.pair = 0  # index into this round's (insertions, calmest points) pairs
+        self.arity = 1  # points this round's relocations move at once
         self._probe: list[tuple[int, ...]] | None = None
 
     # (primitive, position) of every movable point, in writing order
@@ -95,12 +106,17 @@ class LocalSearch:
     def _relocation(self, pair: int) -> list[tuple[int, ...]] | None:
         """The ``pair``-th relocation of this round, None once the round's pairs are spent."""
         inserts, calm = self._relocation_moves()
+        if self.arity > 1:
+            inserts, calm = (list(itertools.combinations(m[:PAIR_TRIES], self.arity)) for m in (inserts, calm))
+        else:
+            inserts, calm = [(m,) for m in inserts], [(m,) for m in calm]
         if pair >= len(inserts) * len(calm):
             return None
-        (ia, new), (ib, jb) = inserts[pair // len(calm)], calm[pair % len(calm)]
         out = [list(p) for p in self.best]
-        del out[ib][jb]
-        out[ia] = sorted(out[ia] + [new])
+        for ib, jb in sorted(calm[pair % len(calm)], reverse=True):  # the later first: positions stay valid
+            del out[ib][jb]
+        for ia, new in inserts[pair // len(calm)]:
+            out[ia] = sorted(out[ia] + [new])
         return [tuple(p) for p in out]
 
     def choose(self) -> list[tuple[int, ...]]:
@@ -110,10 +126,11 @@ class LocalSearch:
             self.done = True
         if self.trials == 0 or self.done:
             return list(self.best)
-        if self.relocating and self.rounds < len(self._points()) // 2:
+        while self.relocating and self.rounds < len(self._points()) // 2 and self.arity <= RELOCATE_ARITY:
             self._probe = self._relocation(self.pair)
             if self._probe is not None:
                 return self._probe
+            self.arity, self.pair = self.arity + 1, 0  # moving this many kept nothing: move one more at once
         self.relocating = False
         while True:
             if self.cursor >= 2 * len(self._points()):  # the sweep is over
@@ -146,7 +163,8 @@ class LocalSearch:
             if kept:
                 self.best, self.best_reward, self.best_windows = primitives, reward, windows
             if self.relocating:
-                self.rounds, self.pair = (self.rounds + 1, 0) if kept else (self.rounds, self.pair + 1)
+                self.rounds, self.pair, self.arity = (self.rounds + 1, 0, 1) if kept else \
+                    (self.rounds, self.pair + 1, self.arity)
             else:
                 self.improved = self.improved or kept
                 self.cursor += 2 - self.cursor % 2 if kept else 1  # a kept move goes on to the next point
@@ -161,7 +179,8 @@ class LocalSearch:
         lengths = np.array([len(p) for p in self.best], dtype=np.int64)
         return {"best": np.concatenate([np.asarray(p, dtype=np.int64) for p in self.best]), "lengths": lengths,
                 "counters": np.array([self.limit, self.trials, self.step_index, self.cursor, self.improved,
-                                      self.done, self.relocating, self.rounds, self.pair], dtype=np.int64),
+                                      self.done, self.relocating, self.rounds, self.pair, self.arity],
+                                     dtype=np.int64),
                 "best_reward": np.array([self.best_reward]), "best_windows": self.best_windows.copy()}
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
@@ -174,11 +193,14 @@ class LocalSearch:
         edges = np.concatenate([[0], np.cumsum(lengths)])
         self.best = [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
         counters = np.asarray(state["counters"], dtype=np.int64)
-        if counters.shape != (9,) or (counters < 0).any() or counters[2] > len(STEPS) \
-                or counters[3] > 2 * sum(max(n - 2, 0) for n in lengths.tolist()) or counters[8] > RELOCATE_TRIES**2:
+        if counters.shape == (9,):  # written before two-point relocations: its round moved one point
+            counters = np.append(counters, 1)
+        if counters.shape != (10,) or (counters < 0).any() or counters[2] > len(STEPS) \
+                or counters[3] > 2 * sum(max(n - 2, 0) for n in lengths.tolist()) or counters[8] > RELOCATE_TRIES**2 \
+                or not 1 <= counters[9] <= RELOCATE_ARITY + 1:
             raise InvalidInput(f"search state: counters {counters.tolist()} are out of range")
-        limit, trials, step_index, cursor, improved, done, relocating, rounds, pair = (int(v) for v in counters)
-        self.relocating, self.rounds, self.pair = bool(relocating), rounds, pair
+        limit, trials, step_index, cursor, improved, done, relocating, rounds, pair, arity = (int(v) for v in counters)
+        self.relocating, self.rounds, self.pair, self.arity = bool(relocating), rounds, pair, arity
         self.best_windows = np.asarray(state["best_windows"], dtype=float).copy()
         self.limit, self.trials, self.step_index, self.cursor = limit, trials, step_index, cursor
         self.improved, self.done = bool(improved), bool(done)

@@ -48,7 +48,8 @@ class Stage:
             locally from the previous stage's final movement
             (:class:`~viapoint.learning.search.LocalSearch`): first points
             relocated, out of the calmest windows and into the worst (by the
-            per-point rewards that follow the whole-letter reward), then one
+            per-point rewards that follow the whole-letter reward), one at
+            a time and then two together, then one
             via-point moved by a few samples per trial; a trial is kept if its
             whole-letter reward beat the best so far; the step shrinks
             after a sweep over every point that keeps nothing, and the search
