@@ -95,6 +95,16 @@ def test_a_search_restored_inside_a_two_point_round_continues_exactly():
     assert part + run(resumed, 12) == whole
 
 
+def test_a_search_state_written_before_two_point_relocations_resumes_in_a_single_point_round():
+    search = LocalSearch(START, limit=50)
+    search.update(search.choose(), (0.5, 0.9, 0.99, 0.5, 0.8))
+    state = search.state()
+    state["counters"] = state["counters"][:9]  # the layout without the points-moved counter
+    resumed = LocalSearch([(0, 40)], limit=1)
+    resumed.load_state(state)
+    assert resumed.arity == 1 and resumed.choose() == search.choose()
+
+
 def test_a_movement_without_via_points_is_replayed_once_measured():
     search = LocalSearch([(0, 20), (30, 40)], limit=5)
     assert _run_any(search, 4) == [[(0, 20), (30, 40)]] * 4 and search.done
