@@ -76,6 +76,18 @@ def test_a_restored_search_continues_exactly_as_the_original():
     assert part + _run(resumed, 23) == whole
 
 
+def test_a_two_point_relocation_takes_points_out_of_one_primitive_and_puts_them_into_another():
+    start = [(0, 10, 20, 30), (30, 40, 50, 60)]
+    search = LocalSearch(start, limit=200)
+    windows = (0.99, 0.98, 0.5, 0.1, 0.2, 0.97)  # calmest 10, 20 (first primitive); worst 40's, 50's windows
+    search.update(search.choose(), (1.0,) + windows)
+    while search.arity == 1:
+        probe = search.choose()
+        if search.arity == 1:
+            search.update(probe, (0.0,) + windows)
+    assert probe == [(0, 30), (30, 35, 40, 45, 50, 60)]  # 10 and 20 out; in at 35 (40's side) and 45 (50's)
+
+
 def test_a_search_restored_inside_a_two_point_round_continues_exactly():
     start = [(0, 10, 20, 30, 40, 50, 60)]
 
@@ -101,8 +113,13 @@ def test_a_search_state_written_before_two_point_relocations_resumes_in_a_single
     state = search.state()
     state["counters"] = state["counters"][:9]  # the layout without the points-moved counter
     resumed = LocalSearch([(0, 40)], limit=1)
+    resumed.arity = 2
     resumed.load_state(state)
     assert resumed.arity == 1 and resumed.choose() == search.choose()
+    ended = search.state()
+    ended["counters"][9] = 3  # relocations over: a legal state
+    resumed.load_state(ended)
+    assert resumed.arity == 3
 
 
 def test_a_movement_without_via_points_is_replayed_once_measured():
@@ -124,6 +141,7 @@ def _run_any(search, trials):
     ({"counters": np.array([9, 1, 0, -1, 0, 0, 0, 0, 0])}, "out of range"),
     ({"counters": np.array([9, 1, 0, 99, 0, 0, 0, 0, 0])}, "out of range"),
     ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 0])}, "out of range"),  # a round moving no points
+    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 4])}, "out of range"),  # beyond relocations' end
     ({"best_reward": None}, r"missing \['best_reward'\]"),
 ])
 def test_a_bad_search_state_is_an_error_that_names_it(change, message):

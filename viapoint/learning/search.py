@@ -13,8 +13,9 @@ nothing, a round moves two together (the pairs among the first
 points than its neighbours, one more point alone can make it worse. Then
 it moves one via-point at a time by ``step`` samples, earlier then later.
 A trial whose whole-letter reward beats the best so far is kept. A kept
-relocation starts a new round of single moves; a two-point round that
-keeps nothing ends the relocations. When a sweep over every point keeps
+relocation (of one point or two) starts a new round of single-point
+relocations. Relocations end when a two-point round keeps nothing, or
+after as many kept relocations as half the number of points. When a sweep over every point keeps
 nothing, the step shrinks; after the last step, or when the trial limit is
 spent, the search plays its best movement from then on.
 
@@ -27,6 +28,7 @@ puts in), and the ends of every primitive stay where they are.
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 
@@ -63,7 +65,7 @@ class LocalSearch:
         self.relocating = True
         self.rounds = 0  # relocations kept
         self.pair = 0  # index into this round's (insertions, calmest points) pairs
-        self.arity = 1  # points this round's relocations move at once
+        self.arity = 1  # points this round's relocations move at once (RELOCATE_ARITY + 1 once they ended)
         self._probe: list[tuple[int, ...]] | None = None
 
     # (primitive, position) of every movable point, in writing order
@@ -192,13 +194,14 @@ class LocalSearch:
             raise InvalidInput(f"search state: {len(flat)} points do not split into primitives of lengths {lengths.tolist()}")
         edges = np.concatenate([[0], np.cumsum(lengths)])
         self.best = [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
-        counters = np.asarray(state["counters"], dtype=np.int64)
-        if counters.shape == (9,):  # written before two-point relocations: its round moved one point
-            counters = np.append(counters, 1)
+        written = np.asarray(state["counters"], dtype=np.int64)
+        # A state written before two-point relocations has no arity: its round moved one point.
+        counters = np.append(written, 1) if written.shape == (9,) else written
+        pairs = max([RELOCATE_TRIES**2] + [math.comb(PAIR_TRIES, a)**2 for a in range(2, RELOCATE_ARITY + 1)])
         if counters.shape != (10,) or (counters < 0).any() or counters[2] > len(STEPS) \
-                or counters[3] > 2 * sum(max(n - 2, 0) for n in lengths.tolist()) or counters[8] > RELOCATE_TRIES**2 \
+                or counters[3] > 2 * sum(max(n - 2, 0) for n in lengths.tolist()) or counters[8] > pairs \
                 or not 1 <= counters[9] <= RELOCATE_ARITY + 1:
-            raise InvalidInput(f"search state: counters {counters.tolist()} are out of range")
+            raise InvalidInput(f"search state: counters {written.tolist()} are out of range")
         limit, trials, step_index, cursor, improved, done, relocating, rounds, pair, arity = (int(v) for v in counters)
         self.relocating, self.rounds, self.pair, self.arity = bool(relocating), rounds, pair, arity
         self.best_windows = np.asarray(state["best_windows"], dtype=float).copy()

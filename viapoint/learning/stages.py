@@ -49,7 +49,7 @@ class Stage:
             (:class:`~viapoint.learning.search.LocalSearch`): first points
             relocated, out of the calmest windows and into the worst (by the
             per-point rewards that follow the whole-letter reward), one at
-            a time and then two together, then one
+            a time, or two together once moving one keeps nothing, then one
             via-point moved by a few samples per trial; a trial is kept if its
             whole-letter reward beat the best so far; the step shrinks
             after a sweep over every point that keeps nothing, and the search
