@@ -138,3 +138,17 @@ def test_a_lasa_shape_loads_with_its_own_timing(arm):
 def test_bad_lasa_sources_are_rejected(arm, source, message):
     with pytest.raises(InvalidInput, match=message):
         teaching_trajectory(source, arm)
+
+
+def test_stage_thresholds_warn_only_where_they_are_large_beside_the_letter(arm):
+    import string
+
+    from viapoint.experiments.config import RunConfig
+    from viapoint.experiments.presets import preset
+    from viapoint.experiments.runs import threshold_warning
+
+    for config in (RunConfig(), preset("paper")):
+        for ch in string.ascii_lowercase:  # the default box: every letter is learned, no warning
+            assert threshold_warning(config, letter(ch, arm)) is None, ch
+    message = threshold_warning(RunConfig(), letter("a", arm, size=(0.01, 0.01)))
+    assert message is not None and "41% of the 9.7 mm" in message and "stages.N.threshold_mm" in message

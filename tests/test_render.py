@@ -161,3 +161,19 @@ def test_render_cli_rejects_a_bad_video_path_before_rendering(tmp_path, capsys):
     assert main(["render", "--plan", "--out", str(tmp_path / "clip.avi")]) == 2
     assert "must end in .mp4 or .gif" in capsys.readouterr().err
     assert not list(tmp_path.iterdir())
+
+
+def test_a_caption_names_the_polish_stage_instead_of_its_unused_slots():
+    from types import SimpleNamespace
+
+    from viapoint.experiments.config import RunConfig
+    from viapoint.media.render import montage_records, stage_text
+
+    stages = RunConfig().stages
+    polish = SimpleNamespace(stage=len(stages), slots=9, trial=3)
+    learned = SimpleNamespace(stage=2, slots=5, trial=2)
+    assert stage_text(polish, stages) == "polish" and stage_text(learned, stages) == "5 via/primitive"
+    first = SimpleNamespace(stage=1, slots=1, trial=1)
+    labels = [label for label, _ in montage_records([first, learned, polish, polish], stages)]
+    assert labels == ["first trial", "end of stage 1 (point-to-point)", "end of stage 2 (5 via/primitive)",
+                      "final movement"]

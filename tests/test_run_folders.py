@@ -209,6 +209,17 @@ def test_resume_of_a_folder_without_a_run_leaves_it_untouched(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
 
 
+def test_a_run_that_fails_before_it_starts_leaves_no_folder_behind(tmp_path):
+    bad = dataclasses.replace(CONFIG, teaching=dataclasses.replace(CONFIG.teaching, source="\u00e4"))
+    with pytest.raises(InvalidInput, match="glyph"):
+        learn(bad, tmp_path / "new", progress=False)
+    assert not (tmp_path / "new").exists()
+    (tmp_path / "mine").mkdir()  # a folder that was there before is left, lock file aside
+    with pytest.raises(InvalidInput, match="glyph"):
+        learn(bad, tmp_path / "mine", progress=False)
+    assert (tmp_path / "mine").is_dir()
+
+
 # -- damaged files -----------------------------------------------------------------------
 def _npy_bytes(array: np.ndarray) -> bytes:
     import io

@@ -249,7 +249,7 @@ def _cmd_render(args) -> int:
         if not records:
             raise InvalidInput(f"{run_dir} holds no trials yet")
         env = replay_env(config)
-        picks = montage_records(records) if args.montage else [(None, pick_trial(records, args.trial))]
+        picks = montage_records(records, config.stages) if args.montage else [(None, pick_trial(records, args.trial))]
         check_frame_count([record_duration(env, r) for _, r in picks], args.fps, args.speed,
                           0.8 if len(picks) > 1 else 0.5)
         writer = Writer(size=size, camera=args.camera, antialias=args.antialias)
@@ -259,7 +259,7 @@ def _cmd_render(args) -> int:
             name = f"{run_dir.name}-montage"
         else:
             record = picks[0][1]
-            movements = [trial_movement(env, record)]
+            movements = [trial_movement(env, record, stages=config.stages)]
             name = f"{run_dir.name}-trial{record.trial}"
     hold = 0.8 if len(movements) > 1 else 0.5
     check_frame_count([m.t[-1] - m.t[0] for m in movements], args.fps, args.speed, hold)

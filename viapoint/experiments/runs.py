@@ -73,6 +73,26 @@ class Run:
     learner: Learner
 
 
+#: A stage threshold above this fraction of the trajectory's extent can be met before anything is learned.
+THRESHOLD_WARN_FRACTION = 0.05
+
+
+def threshold_warning(config: RunConfig, teaching: Trajectory) -> str | None:
+    """Why ``config``'s stage thresholds (absolute, in mm) are too large for ``teaching``, or None.
+
+    The defaults suit the default 130 x 250 mm box (4 mm is 3% of a 130 mm wide letter); a small
+    ``--size`` shrinks the letter but not the thresholds.
+    """
+    pen = teaching.pen[teaching.pen_down]
+    extent_mm = float(np.ptp(pen, axis=0).max()) * 1e3
+    largest = max(stage.threshold_mm for stage in config.stages)
+    if largest <= THRESHOLD_WARN_FRACTION * extent_mm:
+        return None
+    return (f"the stage thresholds (up to {largest:g} mm) are {100 * largest / extent_mm:.0f}% of the "
+            f"{extent_mm:.1f} mm the trajectory spans, so stages can be met before anything is learned; the "
+            f"thresholds are absolute: scale them with --set stages.N.threshold_mm=...")
+
+
 def build(config: RunConfig, workers: int | None = None) -> Run:
     """Arm, teaching trajectory, trial environment and learner of ``config``.
 
@@ -81,6 +101,9 @@ def build(config: RunConfig, workers: int | None = None) -> Run:
     :func:`viapoint.learning.store.default_store_dir`). Neither changes a result.
     """
     env = replay_env(config, workers)
+    warning = threshold_warning(config, env.teaching)
+    if warning:
+        log.warning(warning)
     learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window,
                       config.budget(env.K))
     return Run(config, env.arm, env.teaching, env, learner)
@@ -238,9 +261,14 @@ def learn(
     ``stop_after`` ends this call after that many trials, leaving a resumable run.
     ``workers``: see :func:`build` (the run's files do not depend on it).
     """
+    created = not Path(out).exists()
     out = _folder(out, resume)
-    with RunLock(out):
-        return _learn(config, out, resume, progress, stop_after, workers)
+    try:
+        with RunLock(out):
+            return _learn(config, out, resume, progress, stop_after, workers)
+    except BaseException:
+        _remove_if_unused(out, created)
+        raise
 
 
 def learn_and_finish(config: RunConfig, out: Path, resume: bool = False, progress: bool = True,
@@ -249,10 +277,25 @@ def learn_and_finish(config: RunConfig, out: Path, resume: bool = False, progres
 
     No other process can change the folder between the last trial and the summary.
     """
+    created = not Path(out).exists()
     out = _folder(out, resume)
-    with RunLock(out):
-        run = _learn(config, out, resume, progress, None, workers)
-        return run, finish_run(run, out)
+    try:
+        with RunLock(out):
+            run = _learn(config, out, resume, progress, None, workers)
+            return run, finish_run(run, out)
+    except BaseException:
+        _remove_if_unused(out, created)
+        raise
+
+
+def _remove_if_unused(out: Path, created: bool) -> None:
+    """Remove a folder this call created if the run failed before writing anything but its lock."""
+    try:
+        if created and out.is_dir() and {p.name for p in out.iterdir()} <= {LOCK}:
+            (out / LOCK).unlink(missing_ok=True)
+            out.rmdir()
+    except OSError:  # another process began using it: leave it
+        pass
 
 
 def _folder(out, resume: bool) -> Path:

@@ -350,13 +350,21 @@ def write_png(image: np.ndarray, path: Path) -> Path:
     return path
 
 
-def trial_movement(env, record, caption_text: str | None = None) -> Movement:
+def stage_text(record, stages=None) -> str:
+    """A record's stage as a caption says it: its via-points per primitive, or that it polishes
+    (``stages``: the run's stages; without them every stage reads as its slots)."""
+    if stages is not None and stages[record.stage - 1].polish:
+        return "polish"
+    return f"{record.slots} via/primitive"
+
+
+def trial_movement(env, record, caption_text: str | None = None, stages=None) -> Movement:
     """The :class:`Movement` of a recorded learn trial, replayed on its trial environment (deterministic)."""
     motion = env.replay(record)
     T = env.teaching
     if caption_text is None:
         caption_text = (
-            f"trial {record.trial}  stage {record.stage} ({record.slots} via/primitive)\n"
+            f"trial {record.trial}  stage {record.stage} ({stage_text(record, stages)})\n"
             f"{record.counts}, error {record.mean_error_mm:.2f} mm"
         )
     return Movement(t=motion.t, q=motion.q, pen=motion.pen, teaching=T.pen, via=T.pen[motion.via],
@@ -387,13 +395,12 @@ def pick_trial(records: list, which: str):
     raise InvalidInput(f"trial {n} is not in this run (trials {records[0].trial}..{records[-1].trial})")
 
 
-def montage_records(records: list) -> list[tuple[str, object]]:
+def montage_records(records: list, stages=None) -> list[tuple[str, object]]:
     """The story of Figs. 8-9: first trial, end of stage 1, end of each later stage, final."""
     picks = [("first trial", records[0])]
-    stages = sorted({r.stage for r in records})
-    for s in stages:
+    for s in sorted({r.stage for r in records}):
         last = [r for r in records if r.stage == s][-1]
-        label = "end of stage 1 (point-to-point)" if s == 1 else f"end of stage {s} ({last.slots} via/primitive)"
+        label = "end of stage 1 (point-to-point)" if s == 1 else f"end of stage {s} ({stage_text(last, stages)})"
         if last is records[-1]:
             label = "final movement"
         picks.append((label, last))
