@@ -211,8 +211,11 @@ def test_a_relocation_round_never_probes_the_same_movement_twice():
     assert len(single) == len(set(map(tuple, single))) == 25  # 5 distinct insertions x 5 calmest points
     inserted = {k for (p,) in single for k in set(p) - set(start[0])}
     assert inserted == {30, 45, 55, 65, 5}  # 30 once, and the next worst windows instead
-    assert len(double) == len(set(map(tuple, double))) == 9  # then 3 x 3 pairs of each, two points at a time
+    # Then two points at a time: 3 pairs of those insertions and 2 splits of a worst window's
+    # longer side into thirds (20's and 40's shared side once: 26 and 33; then 50's: 43 and 46), x 3 calm pairs.
+    assert len(double) == len(set(map(tuple, double))) == 15
     assert all(len(set(p) - set(start[0])) == len(set(start[0]) - set(p)) == 2 for (p,) in double)
+    assert [sorted(set(p) - set(start[0])) for (p,) in double[9::3]] == [[26, 33], [43, 46]]
 
 
 def test_when_moving_one_point_keeps_nothing_two_move_together_and_a_kept_pair_restarts_single_moves():

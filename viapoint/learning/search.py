@@ -2,22 +2,24 @@
 
 An actor-critic that has settled sits at a local optimum of its own rewards
 (per-point rewards over short windows), which is not the whole letter's
-error. The search starts from that movement. First it relocates points:
-it takes a point out where its window's reward is highest (the error there
-is smallest) and puts one in where a window's reward is lowest, trying the
+error. The search starts from that movement. First it relocates points: it
+takes a point out where its window's reward is highest (the error there is
+smallest) and puts one in where a window's reward is lowest, trying the
 first ``RELOCATE_TRIES`` distinct insertions, walking down from the worst
 window (two neighbouring windows can share the side a point would go in),
 against the ``RELOCATE_TRIES`` calmest points. When moving one point keeps
-nothing, a round moves two together (the pairs among the first
-``PAIR_TRIES`` insertions and calmest points): where the error needs more
-points than its neighbours, one more point alone can make it worse. Then
-it moves one via-point at a time by ``step`` samples, earlier then later.
-A trial whose whole-letter reward beats the best so far is kept. A kept
-relocation (of one point or two) starts a new round of single-point
-relocations. Relocations end when a two-point round keeps nothing, or
-after as many kept relocations as half the number of points. When a sweep over every point keeps
-nothing, the step shrinks; after the last step, or when the trial limit is
-spent, the search plays its best movement from then on.
+nothing, a round moves two together: the pairs among the first
+``PAIR_TRIES`` insertions, and two points at the thirds of one of the first
+``SPLIT_TRIES`` worst windows' longer sides, against the pairs among the
+``PAIR_TRIES`` calmest points. Where the error needs more points than its
+neighbours, one more point alone can make it worse. Then it moves one
+via-point at a time by ``step`` samples, earlier then later. A trial whose
+whole-letter reward beats the best so far is kept. A kept relocation (of one
+point or two) starts a new round of single-point relocations. Relocations
+end when a two-point round keeps nothing, or after as many kept relocations
+as half the number of points. When a sweep over every point keeps nothing,
+the step shrinks; after the last step, or when the trial limit is spent, the
+search plays its best movement from then on.
 
 It is deterministic: no random draws, and the same rewards give the same
 probes. Every probe is a trial, scored from the simulated pen like any other.
@@ -42,6 +44,8 @@ RELOCATE_TRIES = 5
 RELOCATE_ARITY = 2
 #: Insertions and calmest points that two-point relocations choose their pairs among.
 PAIR_TRIES = 3
+#: Worst windows whose longer side a two-point relocation also fills with two points, at its thirds.
+SPLIT_TRIES = 2
 
 
 class LocalSearch:
@@ -81,35 +85,42 @@ class LocalSearch:
             return None
         return [tuple(p) if n == i else q for n, q in enumerate(self.best)]
 
-    def _relocation_moves(self) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
-        """This round's insertions (primitive, new sample) and removals (primitive, position).
+    def _relocation_moves(self):
+        """This round's insertions (primitive, new sample), removals (primitive, position) and splits.
 
         Insertions go in at the middle of the longer side of the worst windows,
         the first ``RELOCATE_TRIES`` distinct ones (neighbouring windows share
-        a side); removals take the calmest points.
+        a side); a split puts two points at the thirds of such a side, the
+        first ``SPLIT_TRIES`` distinct ones; removals take the calmest points.
         """
         flat = [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p))]  # the windows' points
         w = self.best_windows
         if len(w) != len(flat):
-            return [], []  # no per-point rewards to place by
+            return [], [], []  # no per-point rewards to place by
         interior = [n for n, (i, j) in enumerate(flat) if j < len(self.best[i]) - 1]
         calm = [flat[n] for n in sorted(interior, key=lambda n: (-w[n], n))[:RELOCATE_TRIES]]
         inserts: list[tuple[int, int]] = []
+        splits: list[tuple[tuple[int, int], tuple[int, int]]] = []
         for n in sorted(range(len(flat)), key=lambda n: (w[n], n)):
             (ia, ja), qa = flat[n], self.best[flat[n][0]]
             left, right = qa[ja] - qa[ja - 1], (qa[ja + 1] - qa[ja] if ja + 1 < len(qa) else 0)
-            new = (qa[ja - 1] + qa[ja]) // 2 if left >= right else (qa[ja] + qa[ja + 1]) // 2  # the longer side's middle
-            if new not in qa and (ia, new) not in inserts:
+            lo, hi = (qa[ja - 1], qa[ja]) if left >= right else (qa[ja], qa[ja + 1])  # the longer side
+            new = (lo + hi) // 2
+            if new not in qa and (ia, new) not in inserts and len(inserts) < RELOCATE_TRIES:
                 inserts.append((ia, new))
-            if len(inserts) == RELOCATE_TRIES:
+            thirds = ((ia, lo + (hi - lo) // 3), (ia, lo + 2 * (hi - lo) // 3))
+            if lo < thirds[0][1] < thirds[1][1] < hi and thirds not in splits and len(splits) < SPLIT_TRIES:
+                splits.append(thirds)
+            if len(inserts) == RELOCATE_TRIES and len(splits) == SPLIT_TRIES:
                 break
-        return inserts, calm
+        return inserts, calm, splits
 
     def _relocation(self, pair: int) -> list[tuple[int, ...]] | None:
         """The ``pair``-th relocation of this round, None once the round's pairs are spent."""
-        inserts, calm = self._relocation_moves()
+        inserts, calm, splits = self._relocation_moves()
         if self.arity > 1:
             inserts, calm = (list(itertools.combinations(m[:PAIR_TRIES], self.arity)) for m in (inserts, calm))
+            inserts += splits if self.arity == 2 else []
         else:
             inserts, calm = [(m,) for m in inserts], [(m,) for m in calm]
         if pair >= len(inserts) * len(calm):
@@ -197,7 +208,8 @@ class LocalSearch:
         written = np.asarray(state["counters"], dtype=np.int64)
         # A state written before two-point relocations has no arity: its round moved one point.
         counters = np.append(written, 1) if written.shape == (9,) else written
-        pairs = max([RELOCATE_TRIES**2] + [math.comb(PAIR_TRIES, a)**2 for a in range(2, RELOCATE_ARITY + 1)])
+        pairs = max([RELOCATE_TRIES**2] + [(math.comb(PAIR_TRIES, a) + SPLIT_TRIES) * math.comb(PAIR_TRIES, a)
+                                           for a in range(2, RELOCATE_ARITY + 1)])
         if counters.shape != (10,) or (counters < 0).any() or counters[2] > len(STEPS) \
                 or counters[3] > 2 * sum(max(n - 2, 0) for n in lengths.tolist()) or counters[8] > pairs \
                 or not 1 <= counters[9] <= RELOCATE_ARITY + 1:
