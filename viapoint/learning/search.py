@@ -9,17 +9,18 @@ first ``RELOCATE_TRIES`` distinct insertions, walking down from the worst
 window (two neighbouring windows can share the side a point would go in),
 against the ``RELOCATE_TRIES`` calmest points. When moving one point keeps
 nothing, a round moves two together: the pairs among the first
-``PAIR_TRIES`` insertions, and two points at the thirds of one of the first
-``SPLIT_TRIES`` worst windows' longer sides, against the pairs among the
-``PAIR_TRIES`` calmest points. Where the error needs more points than its
-neighbours, one more point alone can make it worse. Then it moves one
-via-point at a time by ``step`` samples, earlier then later. A trial whose
-whole-letter reward beats the best so far is kept. A kept relocation (of one
-point or two) starts a new round of single-point relocations. Relocations
-end when a two-point round keeps nothing, or after as many kept relocations
-as half the number of points. When a sweep over every point keeps nothing,
-the step shrinks; after the last step, or when the trial limit is spent, the
-search plays its best movement from then on.
+``PAIR_TRIES`` insertions, and two points at the thirds of a worst window's
+longer side (the first ``SPLIT_TRIES`` distinct such splits, walking down
+from the worst window), against the pairs among the ``PAIR_TRIES`` calmest
+points. Where the error needs more points than its neighbours, one more
+point alone can make it worse. Then it moves one via-point at a time by
+``step`` samples, earlier then later. A trial whose whole-letter reward
+beats the best so far is kept. A kept relocation (of one point or two)
+starts a new round of single-point relocations. Relocations end when a
+two-point round keeps nothing, or after as many kept relocations as half the
+number of points. When a sweep over every point keeps nothing, the step
+shrinks; after the last step, or when the trial limit is spent, the search
+plays its best movement from then on.
 
 It is deterministic: no random draws, and the same rewards give the same
 probes. Every probe is a trial, scored from the simulated pen like any other.
@@ -44,7 +45,8 @@ RELOCATE_TRIES = 5
 RELOCATE_ARITY = 2
 #: Insertions and calmest points that two-point relocations choose their pairs among.
 PAIR_TRIES = 3
-#: Worst windows whose longer side a two-point relocation also fills with two points, at its thirds.
+#: Splits a two-point round also tries: two points at the thirds of a worst window's longer side, the first
+#: this many distinct ones walking down from the worst window (a side under 3 samples has no thirds).
 SPLIT_TRIES = 2
 
 
@@ -85,13 +87,15 @@ class LocalSearch:
             return None
         return [tuple(p) if n == i else q for n, q in enumerate(self.best)]
 
-    def _relocation_moves(self):
+    def _relocation_moves(self) -> tuple[list[tuple[int, int]], list[tuple[int, int]],
+                                         list[tuple[tuple[int, int], tuple[int, int]]]]:
         """This round's insertions (primitive, new sample), removals (primitive, position) and splits.
 
         Insertions go in at the middle of the longer side of the worst windows,
         the first ``RELOCATE_TRIES`` distinct ones (neighbouring windows share
         a side); a split puts two points at the thirds of such a side, the
-        first ``SPLIT_TRIES`` distinct ones; removals take the calmest points.
+        first ``SPLIT_TRIES`` distinct ones (a side under 3 samples has none);
+        removals take the calmest points.
         """
         flat = [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p))]  # the windows' points
         w = self.best_windows
@@ -208,8 +212,8 @@ class LocalSearch:
         written = np.asarray(state["counters"], dtype=np.int64)
         # A state written before two-point relocations has no arity: its round moved one point.
         counters = np.append(written, 1) if written.shape == (9,) else written
-        pairs = max([RELOCATE_TRIES**2] + [(math.comb(PAIR_TRIES, a) + SPLIT_TRIES) * math.comb(PAIR_TRIES, a)
-                                           for a in range(2, RELOCATE_ARITY + 1)])
+        two = math.comb(PAIR_TRIES, 2)
+        pairs = max(RELOCATE_TRIES**2, (two + SPLIT_TRIES) * two)  # a single-point round's, a two-point round's
         if counters.shape != (10,) or (counters < 0).any() or counters[2] > len(STEPS) \
                 or counters[3] > 2 * sum(max(n - 2, 0) for n in lengths.tolist()) or counters[8] > pairs \
                 or not 1 <= counters[9] <= RELOCATE_ARITY + 1:
