@@ -22,6 +22,7 @@ writes are removed.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import errno
 import fcntl
@@ -261,14 +262,8 @@ def learn(
     ``stop_after`` ends this call after that many trials, leaving a resumable run.
     ``workers``: see :func:`build` (the run's files do not depend on it).
     """
-    created = not Path(out).exists()
-    out = _folder(out, resume)
-    try:
-        with RunLock(out):
-            return _learn(config, out, resume, progress, stop_after, workers)
-    except BaseException:
-        _remove_if_unused(out, created)
-        raise
+    with _locked_folder(out, resume) as out:
+        return _learn(config, out, resume, progress, stop_after, workers)
 
 
 def learn_and_finish(config: RunConfig, out: Path, resume: bool = False, progress: bool = True,
@@ -277,25 +272,28 @@ def learn_and_finish(config: RunConfig, out: Path, resume: bool = False, progres
 
     No other process can change the folder between the last trial and the summary.
     """
+    with _locked_folder(out, resume) as out:
+        run = _learn(config, out, resume, progress, None, workers)
+        return run, finish_run(run, out)
+
+
+@contextlib.contextmanager
+def _locked_folder(out, resume: bool):
+    """The run folder (:func:`_folder`) with its lock held; a folder created here is removed again
+    if the run fails before writing anything but its lock."""
     created = not Path(out).exists()
     out = _folder(out, resume)
     try:
         with RunLock(out):
-            run = _learn(config, out, resume, progress, None, workers)
-            return run, finish_run(run, out)
+            yield out
     except BaseException:
-        _remove_if_unused(out, created)
+        try:
+            if created and out.is_dir() and {p.name for p in out.iterdir()} <= {LOCK}:
+                (out / LOCK).unlink(missing_ok=True)
+                out.rmdir()
+        except OSError:  # another process began using it: leave it
+            pass
         raise
-
-
-def _remove_if_unused(out: Path, created: bool) -> None:
-    """Remove a folder this call created if the run failed before writing anything but its lock."""
-    try:
-        if created and out.is_dir() and {p.name for p in out.iterdir()} <= {LOCK}:
-            (out / LOCK).unlink(missing_ok=True)
-            out.rmdir()
-    except OSError:  # another process began using it: leave it
-        pass
 
 
 def _folder(out, resume: bool) -> Path:

@@ -218,7 +218,8 @@ class LocalSearch:
                 or counters[3] > 2 * sum(max(n - 2, 0) for n in lengths.tolist()) or counters[8] > pairs \
                 or not 1 <= counters[9] <= RELOCATE_ARITY + 1:
             raise InvalidInput(f"search state: counters {written.tolist()} are out of range")
-        limit, trials, step_index, cursor, improved, done, relocating, rounds, pair, arity = (int(v) for v in counters)
+        (limit, trials, step_index, cursor, improved, done, relocating, rounds, pair,
+         arity) = (int(v) for v in counters)
         self.relocating, self.rounds, self.pair, self.arity = bool(relocating), rounds, pair, arity
         self.best_windows = np.asarray(state["best_windows"], dtype=float).copy()
         self.limit, self.trials, self.step_index, self.cursor = limit, trials, step_index, cursor
