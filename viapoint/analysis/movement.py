@@ -97,14 +97,7 @@ def prominent_peaks(x: np.ndarray, min_prominence: float) -> np.ndarray:
         from scipy.signal import find_peaks
 
         return find_peaks(x, prominence=min_prominence)[0]
-    rising = np.flatnonzero(x[:-2] < x[1:-1]) + 1 if n >= 3 else np.zeros(0, dtype=int)
-    peaks = []
-    for i in rising:
-        ahead = i + 1
-        while ahead < n - 1 and x[ahead] == x[i]:
-            ahead += 1
-        if x[ahead] < x[i]:
-            peaks.append((i + ahead - 1) // 2)
+    peaks = _local_maxima(x)
     kept = []
     for peak in peaks:
         # A peak's base on each side: the lowest sample before x first rises above the peak.
@@ -115,6 +108,22 @@ def prominent_peaks(x: np.ndarray, min_prominence: float) -> np.ndarray:
         if x[peak] - max(left, right) >= min_prominence:
             kept.append(peak)
     return np.asarray(kept, dtype=int)
+
+
+def _local_maxima(x: np.ndarray) -> np.ndarray:
+    """Indices of the samples of ``x`` (n,) higher than both neighbours, a flat top counted once at its middle.
+
+    Runs of equal samples are compared with the runs beside them; a run at
+    either end is never a maximum, and NaN, equal to nothing, is a run of its own.
+    """
+    n = len(x)
+    if n < 3:
+        return np.zeros(0, dtype=int)
+    first = np.flatnonzero(np.concatenate(([True], ~(x[1:] == x[:-1]))))  # where each run of equal samples begins
+    last = np.append(first[1:] - 1, n - 1)
+    value = x[first]
+    inner = np.flatnonzero((value[1:-1] > value[:-2]) & (value[1:-1] > value[2:])) + 1
+    return (first[inner] + last[inner]) // 2
 
 
 def time_aligned_error(t: np.ndarray, pen: np.ndarray, teach_t: np.ndarray, teach_pen: np.ndarray) -> np.ndarray:

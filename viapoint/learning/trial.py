@@ -500,13 +500,15 @@ class TrialEnv:
         out = []
         for first, last in T.strokes:
             chain = [int(first)] + [k for p in primitives if first <= p[0] < last for k in p[1:]]
-            for i in range(1, len(chain)):
-                a, b = T.t[chain[i - 1]], T.t[chain[-1] if to_go else chain[min(i + 1, len(chain) - 1)]]
+            ends = [chain[-1] if to_go else chain[min(i + 1, len(chain) - 1)] for i in range(1, len(chain))]
+            starts, ends = T.t[chain[:-1]], T.t[ends]
+            e_start, e_end = np.interp(starts, t_all, e), np.interp(ends, t_all, e)
+            lo, hi = np.searchsorted(t_all, starts, "right"), np.searchsorted(t_all, ends, "left")
+            for a, b, ea, eb, i, j in zip(starts.tolist(), ends.tolist(), e_start.tolist(), e_end.tolist(),
+                                          lo.tolist(), hi.tolist()):
                 # Each window on its own: a difference of one running integral of err**p would lose a
                 # quiet window beside large errors to rounding.
-                inside = slice(np.searchsorted(t_all, a, "right"), np.searchsorted(t_all, b, "left"))
-                value = float(np.trapezoid(np.r_[np.interp(a, t_all, e), e[inside], np.interp(b, t_all, e)],
-                                           np.r_[a, t_all[inside], b]))
+                value = float(np.trapezoid(np.concatenate(([ea], e[i:j], [eb])), np.concatenate(([a], t_all[i:j], [b]))))
                 if power != 1:  # as an integral of the power mean, so the shaping sees exp(-alpha tau_ref mean_p)
                     value = float((max(value, 0.0) / (b - a)) ** (1.0 / power)) * (b - a)
                 out.append([value, b - a])
