@@ -160,6 +160,7 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
     variants = {
         "default": DEFAULT,
         "default, again": DEFAULT,
+        "Newton tol 1e-12": dataclasses.replace(DEFAULT, newton_tol=1e-12),
         "IPOPT": IPOPT,
         "IPOPT tol 1e-10": dataclasses.replace(IPOPT, tol=1e-10),
         "IPOPT, MUMPS scaling on": dataclasses.replace(IPOPT, mumps_scaling=True),
@@ -203,6 +204,8 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
      rows["IPOPT tol 1e-6 vs 1e-10: largest pen difference [m]"]) = largest_differences("IPOPT", tight)
     (rows["Newton vs IPOPT tol 1e-10: largest relative cost difference"],
      rows["Newton vs IPOPT tol 1e-10: largest pen difference [m]"]) = largest_differences("default", tight)
+    (rows["Newton tol 1e-8 vs 1e-12: largest relative cost difference"],
+     rows["Newton tol 1e-8 vs 1e-12: largest pen difference [m]"]) = largest_differences("default", "Newton tol 1e-12")
     noise = abs(rows["default, again: total / default"] - 1)
 
     def verdict(name: str, against: str = "default") -> tuple[bool, str]:
@@ -217,6 +220,11 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
           f"against {rows['default: mean iterations']:.2f} iterations; against IPOPT at tol 1e-10 the cost "
           f"differs by at most {rows['Newton vs IPOPT tol 1e-10: largest relative cost difference']:.1e}, the pen "
           f"by {rows['Newton vs IPOPT tol 1e-10: largest pen difference [m]']:.1e} m")
+    kept, text = verdict("Newton tol 1e-12")
+    lever("Newton's tolerance 1e-8 instead of 1e-12", kept,
+          f"{text}; {rows['Newton tol 1e-12: mean iterations']:.2f} -> {rows['default: mean iterations']:.2f} "
+          f"iterations; cost moves by at most {rows['Newton tol 1e-8 vs 1e-12: largest relative cost difference']:.1e}, "
+          f"pen by {rows['Newton tol 1e-8 vs 1e-12: largest pen difference [m]']:.1e} m")
     kept, text = verdict(tight, "IPOPT")
     lever("IPOPT (on fixed-time primitives; it now solves free times): tolerance 1e-6 instead of 1e-10", kept,
           f"{text}; {rows[tight + ': mean iterations']:.2f} -> {rows['IPOPT: mean iterations']:.2f} iterations; "

@@ -164,6 +164,8 @@ def test_bad_planner_settings_raise_invalid_input_naming_the_value():
         PlannerSettings(substeps=0)
     with pytest.raises(InvalidInput, match="tol must be a positive number, got nan"):
         PlannerSettings(tol=float("nan"))
+    with pytest.raises(InvalidInput, match="newton_tol must be a positive number, got 0"):
+        PlannerSettings(newton_tol=0)
 
 
 def test_a_failed_compile_warns_and_keeps_planning_on_the_virtual_machine(arm, tmp_path, monkeypatch):

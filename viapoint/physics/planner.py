@@ -85,8 +85,10 @@ NEWTON_MAX_ITER = 12
 #: Newton stops when every KKT residual (stationarity, then the constraints in rad, rad/s, N m,
 #: N m/s and m) is below this times the largest entry of the iterate (at least 1): rounding
 #: grows with it (a 20 ms stroke has multipliers of 1e8 and residuals that stall near 1e-8).
-#: Quadratic convergence takes residuals of 1e-6 below 1e-12 in one more step.
-NEWTON_TOL = 1e-12
+#: On a learn run's primitives the second step leaves residuals of 7e-10 (median; at most
+#: 9e-8), so 1e-8 ends 85% of plans one factorization earlier than 1e-12 would; the pen then
+#: moves by at most 6 nm and the cost by 2.5e-8 of itself, and the learner chooses the same trials.
+NEWTON_TOL = 1e-8
 #: The status of a plan Newton's method solved.
 NEWTON_CONVERGED = "Newton_Converged"
 #: Statuses of a solved plan, one per solver.
@@ -126,6 +128,7 @@ class PlannerSettings:
         solver: "newton" (Newton's method on the KKT equations of fixed-time
             problems, IPOPT for free times and as the fallback) or "ipopt"
             (every problem); see the module docstring.
+        newton_tol: Newton's stopping tolerance, relative (see ``NEWTON_TOL``).
     """
 
     control: str = "linear"
@@ -138,6 +141,7 @@ class PlannerSettings:
     multiplier_estimate: bool = False
     refine: int = 1
     solver: str = "newton"
+    newton_tol: float = NEWTON_TOL
 
     def __post_init__(self):
         if self.control not in CONTROLS:
@@ -152,8 +156,10 @@ class PlannerSettings:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise InvalidInput(f"{name} must be a positive integer, got {v!r}")
-        if not (isinstance(self.tol, (int, float)) and math.isfinite(self.tol) and self.tol > 0):
-            raise InvalidInput(f"tol must be a positive number, got {self.tol!r}")
+        for name in ("tol", "newton_tol"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InvalidInput(f"{name} must be a positive number, got {v!r}")
 
     def segment_intervals(self, segments: int, longest_s: float) -> int:
         """Intervals per segment for ``segments`` segments, the longest ``longest_s`` seconds."""
@@ -630,7 +636,7 @@ class Planner:
             interval_map, via_map = compiling.mapped(N, segments - 1)
             h = np.repeat(seg_T / n, n)
             w, cost, newton_iterations = prob.system.solve(interval_map, via_map, w0, lbw[prob.system.fixed], h,
-                                                           points[1:-1], NEWTON_TOL, NEWTON_MAX_ITER)
+                                                           points[1:-1], self.settings.newton_tol, NEWTON_MAX_ITER)
             if w is None:
                 self.newton_fallbacks += 1
         if w is not None:
