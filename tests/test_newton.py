@@ -33,6 +33,16 @@ def test_newton_reaches_ipopts_optimum_on_random_tasks(arm, planners):
     assert newton.newton_fallbacks == 0
 
 
+def test_a_tighter_newton_tolerance_takes_more_steps_to_ipopts_optimum(arm, letter_points):
+    tight = Planner(arm, jit=False, settings=dataclasses.replace(DEFAULT, newton_tol=1e-12))
+    ipopt = Planner(arm, jit=False, settings=dataclasses.replace(IPOPT, tol=1e-10))
+    default = Planner(arm, jit=False)
+    a, b, ref = default.plan(letter_points, duration=2.6), tight.plan(letter_points, duration=2.6), \
+        ipopt.plan(letter_points, duration=2.6)
+    assert b.solver.iterations > a.solver.iterations
+    assert abs(b.cost - ref.cost) <= 1e-11 * ref.cost < abs(a.cost - ref.cost)
+
+
 def test_the_shortest_stroke_converges_without_ipopt(arm, planners):
     newton, ipopt = planners
     points = arm.home_pen + np.array([[0.0, 0.0], [0.002, 0.001]])

@@ -102,14 +102,15 @@ def test_point_windows_integrate_the_error_between_each_points_neighbours_stroke
     (a0, a1), (b0, b1) = (tuple(int(k) for k in s) for s in T.strokes)
     prims = [(a0, a0 + 7, a1), (b0, b1)]
     t = np.linspace(0.0, T.t[-1], 3001)
-    err = 1e-3 * (1.5 + np.sin(7.0 * t))  # smooth, so a dense trapezoid is the reference
+    err = np.random.default_rng(5).uniform(0.0, 2e-3, len(t))  # rough: a sample lost or doubled shows
     windows = dotted._point_windows(prims, t, err, 0.0, 0.0)
     bounds = [(a0, a1), (a0 + 7, a1), (b0, b1)]  # each point's neighbours within its stroke
     assert len(windows) == 3
     for (integral, duration), (lo, hi) in zip(windows, bounds):
-        fine = np.linspace(T.t[lo], T.t[hi], 20001)
-        assert duration == pytest.approx(T.t[hi] - T.t[lo], rel=1e-12)
-        assert integral == pytest.approx(np.trapezoid(np.interp(fine, t, err), fine), rel=1e-6)
+        a, b = T.t[lo], T.t[hi]
+        x = np.union1d(t[(t > a) & (t < b)], [a, b])  # the error is linear between its samples
+        assert duration == pytest.approx(b - a, rel=1e-12)
+        assert integral == pytest.approx(np.trapezoid(np.interp(x, t, err), x), rel=1e-12)
 
 
 def test_replay_gives_the_recorded_motion_and_bad_primitives_are_rejected(arm):

@@ -86,8 +86,9 @@ NEWTON_MAX_ITER = 12
 #: N m/s and m) is below this times the largest entry of the iterate (at least 1): rounding
 #: grows with it (a 20 ms stroke has multipliers of 1e8 and residuals that stall near 1e-8).
 #: On a learn run's primitives the second step leaves residuals of 7e-10 (median; at most
-#: 9e-8), so 1e-8 ends 85% of plans one factorization earlier than 1e-12 would; the pen then
-#: moves by at most 6 nm and the cost by 2.5e-8 of itself, and the learner chooses the same trials.
+#: 9e-8), so 1e-8 ends most plans one factorization earlier than 1e-12 would (2.97 -> 2.13
+#: iterations); the pen then moves by at most 11 nm and the cost by 3.6e-8 of itself
+#: (scripts/bench.py), and the learner chooses the same trials.
 NEWTON_TOL = 1e-8
 #: The status of a plan Newton's method solved.
 NEWTON_CONVERGED = "Newton_Converged"
