@@ -223,7 +223,8 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
     kept, text = verdict("Newton tol 1e-12")
     lever("Newton's tolerance 1e-8 instead of 1e-12", kept,
           f"{text}; {rows['Newton tol 1e-12: mean iterations']:.2f} -> {rows['default: mean iterations']:.2f} "
-          f"iterations; cost moves by at most {rows['Newton tol 1e-8 vs 1e-12: largest relative cost difference']:.1e}, "
+          f"iterations; cost moves by at most "
+          f"{rows['Newton tol 1e-8 vs 1e-12: largest relative cost difference']:.1e}, "
           f"pen by {rows['Newton tol 1e-8 vs 1e-12: largest pen difference [m]']:.1e} m")
     kept, text = verdict(tight, "IPOPT")
     lever("IPOPT (on fixed-time primitives; it now solves free times): tolerance 1e-6 instead of 1e-10", kept,

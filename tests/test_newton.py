@@ -29,7 +29,7 @@ def test_newton_reaches_ipopts_optimum_on_random_tasks(arm, planners):
         # (62 nm at worst on 30 such tasks), far inside the grid's own 15 um.
         assert abs(a.cost - b.cost) <= 1e-7 * b.cost
         np.testing.assert_allclose(a.pen, b.pen, atol=1e-7, rtol=0)
-        np.testing.assert_allclose(a.tau, b.tau, atol=1e-5, rtol=0)
+        np.testing.assert_allclose(a.tau, b.tau, atol=1e-6, rtol=0)
     assert newton.newton_fallbacks == 0
 
 
@@ -48,7 +48,7 @@ def test_the_shortest_stroke_converges_without_ipopt(arm, planners):
     points = arm.home_pen + np.array([[0.0, 0.0], [0.002, 0.001]])
     a, b = newton.plan(points, duration=0.02), ipopt.plan(points, duration=0.02)  # one teaching step
     assert a.solver.status == NEWTON_CONVERGED and a.solver.iterations <= planner_module.NEWTON_MAX_ITER
-    assert abs(a.cost - b.cost) <= 1e-7 * b.cost
+    assert abs(a.cost - b.cost) <= 1e-8 * b.cost
 
 
 def test_a_problem_newton_does_not_solve_goes_to_ipopt(arm, letter_points, monkeypatch):

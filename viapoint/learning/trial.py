@@ -508,7 +508,8 @@ class TrialEnv:
                                           lo.tolist(), hi.tolist()):
                 # Each window on its own: a difference of one running integral of err**p would lose a
                 # quiet window beside large errors to rounding.
-                value = float(np.trapezoid(np.concatenate(([ea], e[i:j], [eb])), np.concatenate(([a], t_all[i:j], [b]))))
+                value = float(np.trapezoid(np.concatenate(([ea], e[i:j], [eb])),
+                                           np.concatenate(([a], t_all[i:j], [b]))))
                 if power != 1:  # as an integral of the power mean, so the shaping sees exp(-alpha tau_ref mean_p)
                     value = float((max(value, 0.0) / (b - a)) ** (1.0 / power)) * (b - a)
                 out.append([value, b - a])
