@@ -58,12 +58,12 @@ def _positive(kind):
 
 
 def _size_mm(text: str):
-    if text == "native":
+    if text in ("native", "auto"):
         return text
     try:
         w, h = (float(v) for v in text.lower().split("x"))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"size is WIDTHxHEIGHT in mm (e.g. 130x250) or native, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"size is WIDTHxHEIGHT in mm (e.g. 130x250), auto or native, got {text!r}") from None
     if not (math.isfinite(w) and math.isfinite(h) and w > 0 and h > 0):
         raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
     return (w, h)
@@ -108,10 +108,11 @@ def _arm(args):
     return load_arm(args.model)
 
 
-def _teaching(source: str, arm, size=(130.0, 250.0), duration=None):
+def _teaching(source: str, arm, size="auto", duration=None):
     from viapoint.data.sources import teaching_trajectory
 
-    size_m = None if size == "native" else (size[0] * 1e-3, size[1] * 1e-3)
+    size_m = {"native": None, "auto": "auto"}.get(size) if isinstance(size, str) else (size[0] * 1e-3,
+                                                                                        size[1] * 1e-3)
     return teaching_trajectory(source, arm, size=size_m, duration=duration)
 
 
@@ -155,7 +156,7 @@ def _cmd_learn(args) -> int:
     else:
         print(f"NOT converged: stopped {summary['stopped']} after {summary['trials']} trials "
               f"(stage {summary['final']['stage']} of {len(config.stages)}); continue with --resume --trials N")
-    print(f"wrote {out}/config.toml, trials.jsonl, summary.json, final.npz and figures fig7-fig12")
+    print(f"wrote {out}/config.toml, trials.jsonl, summary.json, final.npz and figures fig7-fig12 and final_ink.png")
     return 0
 
 
@@ -417,8 +418,10 @@ def _teaching_options(p: argparse.ArgumentParser, default_letter: str | None) ->
     p.add_argument("--letter", default=default_letter,
                    help="Hershey 'scripts' letters or word, a t,x,y CSV/NPY file, or lasa:SHAPE[:DEMO]"
                         + (f" (default {default_letter})" if default_letter else " (default from the configuration: a)"))
-    p.add_argument("--size", type=_size_mm, default=None if default_letter is None else (130.0, 250.0),
-                   metavar="WxH", help="box the trajectory is scaled into, in mm, or native (default 130x250)")
+    p.add_argument("--size", type=_size_mm, default=None if default_letter is None else "auto",
+                   metavar="WxH", help="box the trajectory is scaled into, in mm; auto (default): text at the "
+                                       "default 'a''s letter size, smaller only where it would leave the "
+                                       "workspace, recordings into 130x250; native: a recording's own coordinates")
     p.add_argument("--duration", type=_positive(float), default=None,
                    help="pen-down writing time [s] (default: follows the path length, or the recording's clock)")
 
@@ -499,8 +502,8 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument("files", nargs="+", help="CSV/NPY files of t,x,y in seconds and metres, or lasa:SHAPE:DEMO")
     analyze.add_argument("--teach", default=None,
                          help="compare with this letter, CSV/NPY trajectory or lasa:SHAPE:DEMO (default: no comparison)")
-    analyze.add_argument("--size", type=_size_mm, default=(130.0, 250.0), metavar="WxH",
-                         help="with a letter for --teach: its box in mm (default 130x250)")
+    analyze.add_argument("--size", type=_size_mm, default="auto", metavar="WxH",
+                         help="with --teach: its box in mm, or auto (default, as for learn)")
     analyze.add_argument("--cutoff", type=_positive(float), default=10.0, help="low-pass cut-off [Hz] (default 10)")
     analyze.add_argument("--out", default="renders/analysis", help="output folder (default renders/analysis)")
     analyze.set_defaults(func=_cmd_analyze)

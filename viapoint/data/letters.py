@@ -2,9 +2,14 @@
 
 Each pen-down stroke of the glyphs is smoothed by a cubic smoothing spline and
 timed along its path by the two-thirds power law (speed proportional to
-curvature^(-1/3)). The whole text is scaled uniformly into a box and centred
-on the arm's writing centre (the pen at ``home``). Strokes are joined by
-straight pen-up transits. Unless a duration is given, the pen-down time
+curvature^(-1/3)). By default every text is written at one letter size, the
+default 'a''s (130 mm wide, 76 mm tall: the paper's teaching pattern), so a
+word is as wide as its letters need; a text that would leave the arm's
+workspace at that size is written smaller, down to :data:`MIN_LETTER_HEIGHT`,
+and refused below it. A given box instead scales the text uniformly into it.
+The text is centred on the arm's writing centre (the pen at ``home``).
+Strokes are joined by straight pen-up transits; a space is a pen lift over
+the font's word gap. Unless a duration is given, the pen-down time
 follows the path length at :data:`PEN_SPEED`, the mean speed of the default
 'a', and samples are :data:`~viapoint.data.trajectory.SAMPLE_DT` apart, so
 longer texts get more samples.
@@ -12,10 +17,12 @@ longer texts get more samples.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from viapoint.data.trajectory import BOX, SAMPLE_DT, Trajectory, fit_scale
-from viapoint.errors import InvalidInput
+from viapoint.errors import InvalidInput, Unreachable
 from viapoint.interp import interp_columns
 
 FONT = "scripts"
@@ -33,6 +40,11 @@ SMOOTHING = 0.15
 JOIN_GAP = 4.0
 #: Shortest pen-up transit [s] between strokes.
 MIN_TRANSIT = 0.2
+#: Smallest letter height [m] a text is shrunk to so that it fits the workspace: a third of the default
+#: 'a''s 76 mm, where a letter still spans about 40 samples of 20 ms at the default pen speed.
+MIN_LETTER_HEIGHT = 0.025
+#: The size word of the default placement: every text at the default 'a''s letter size.
+AUTO = "auto"
 
 
 def glyph_strokes(text: str) -> list[np.ndarray]:
@@ -48,8 +60,10 @@ def glyph_strokes(text: str) -> list[np.ndarray]:
     font = HersheyFonts()
     font.load_default_font(FONT)
     for ch in text:
-        if ch not in font.all_glyphs or not list(font.strokes_for_text(ch)):
+        if ch not in font.all_glyphs or not (ch == " " or list(font.strokes_for_text(ch))):
             raise InvalidInput(f"the Hershey {FONT!r} font has no glyph for {ch!r}")
+    if not text.strip(" "):
+        raise InvalidInput(f"letter text {text!r} has no writable glyph, only spaces")
     strokes: list[np.ndarray] = []
     for s in font.strokes_for_text(text):
         s = np.array(list(s), dtype=float)
@@ -85,6 +99,29 @@ def _smooth(poly: np.ndarray) -> np.ndarray:
     return np.array(splev(np.linspace(0, 1, DENSE_POINTS), tck)).T
 
 
+@functools.cache
+def _font_letter_height() -> float:
+    """Height [font units] of the font's 'a', the letter height every text's size is measured by."""
+    a = _smooth(glyph_strokes("a")[0])
+    return float(np.ptp(a[:, 1]))
+
+
+def default_scale() -> float:
+    """Metres per font unit of the default placement: the 'a' fitted into :data:`BOX`."""
+    a = _smooth(glyph_strokes("a")[0])
+    return fit_scale(np.ptp(a, axis=0), BOX)
+
+
+def _workspace_scale(offsets: np.ndarray, centre: np.ndarray, outer: float) -> float:
+    """The largest scale s at which every ``centre + s * offsets`` (n, 2) lies within radius ``outer``."""
+    b = offsets @ centre
+    a = np.einsum("ij,ij->i", offsets, offsets)
+    c = float(centre @ centre) - outer**2  # < 0: the centre itself is inside
+    with np.errstate(divide="ignore", invalid="ignore"):
+        roots = np.where(a > 0, (-b + np.sqrt(np.maximum(b * b - a * c, 0.0))) / a, np.inf)
+    return float(roots.min())
+
+
 def _power_law_clock(curve: np.ndarray) -> np.ndarray:
     """Cumulative time (n,) along a dense curve (n, 2) [m] at speed kappa^(-1/3), in the law's own units."""
     d1 = np.gradient(curve, axis=0)
@@ -106,7 +143,7 @@ def _samples(duration: float, sample_dt: float) -> int:
 def letter(
     text: str = "a",
     arm=None,
-    size: tuple[float, float] = BOX,
+    size: tuple[float, float] | str = AUTO,
     duration: float | None = None,
     sample_dt: float = SAMPLE_DT,
     centre: np.ndarray | None = None,
@@ -117,14 +154,17 @@ def letter(
         text: letters of the ``scripts`` font ("a" by default); pen lifts
             become pen-up transits between strokes.
         arm: gives the centre (its home pen position) and the reach check.
-        size: (width, height) [m] of the box the text is scaled into, aspect kept.
+        size: (width, height) [m] of the box the text is scaled into, aspect
+            kept, or "auto": the default 'a''s letter size, smaller only
+            where the text would leave the arm's workspace (see the module).
         duration: pen-down writing time [s]; default path length / ``PEN_SPEED``.
         sample_dt: time between samples [s].
         centre: (2,) centre of the bounding box [m]; default the arm's home pen.
 
     Raises:
         InvalidInput: unknown glyph, empty text, bad size or duration.
-        Unreachable: a sample falls outside the arm's workspace at this size.
+        Unreachable: a sample falls outside the arm's workspace at this size,
+            or an "auto" text fits it only below :data:`MIN_LETTER_HEIGHT`.
     """
     if not (isinstance(sample_dt, (int, float)) and np.isfinite(sample_dt) and sample_dt > 0):
         raise InvalidInput(f"sample_dt must be a positive number of seconds, got {sample_dt!r}")
@@ -133,10 +173,16 @@ def letter(
         raise InvalidInput(f"duration must be a positive number of seconds, got {duration!r}")
     dense = [_smooth(p) for p in glyph_strokes(text)]
     lo, hi = np.vstack(dense).min(axis=0), np.vstack(dense).max(axis=0)
-    scale = fit_scale(hi - lo, size)
     if centre is None:
         centre = arm.home_pen if arm is not None else np.zeros(2)
-    dense = [(d - 0.5 * (lo + hi)) * scale + np.asarray(centre, dtype=float) for d in dense]
+    centre = np.asarray(centre, dtype=float)
+    if isinstance(size, str):
+        if size != AUTO:
+            raise InvalidInput(f"size must be (width, height) in metres or {AUTO!r}, got {size!r}")
+        scale = _auto_scale(text, np.vstack(dense) - 0.5 * (lo + hi), centre, arm)
+    else:
+        scale = fit_scale(hi - lo, size)
+    dense = [(d - 0.5 * (lo + hi)) * scale + centre for d in dense]
     if duration is None:
         duration = sum(float(np.linalg.norm(np.diff(d, axis=0), axis=1).sum()) for d in dense) / PEN_SPEED
     # Each stroke gets the share of the pen-down time that one power law gives it.
@@ -159,8 +205,26 @@ def letter(
         strokes.append([start, start + K - 1])
         times.append(offset + tk - tk[0])
         pens.append(pen)
-    traj = Trajectory(t=np.concatenate(times), pen=np.vstack(pens), name=text, strokes=np.array(strokes))
+    traj = Trajectory(t=np.concatenate(times), pen=np.vstack(pens), name=text, strokes=np.array(strokes),
+                      font_letter_height=_font_letter_height() * scale)
     return check_reachable(traj, arm)
+
+
+def _auto_scale(text: str, offsets: np.ndarray, centre: np.ndarray, arm) -> float:
+    """The default placement's scale: the default 'a''s, or the largest that keeps ``text`` in the workspace."""
+    scale = default_scale()
+    if arm is None:
+        return scale
+    fits = _workspace_scale(offsets, centre, arm.reach[1]) * (1 - 1e-9)  # strictly inside after rounding
+    if fits >= scale:
+        return scale
+    height, smallest = _font_letter_height() * fits, MIN_LETTER_HEIGHT
+    if height < smallest:
+        raise Unreachable(
+            f"{text!r} fits the arm's workspace (reach {arm.reach[1]:.3f} m) only with letters {height * 1e3:.1f} mm "
+            f"tall, below the smallest letter height of {smallest * 1e3:.0f} mm: learn it in shorter pieces, "
+            f"or give a box with --size WxH")
+    return fits
 
 
 def _transit(a: np.ndarray, b: np.ndarray, sample_dt: float) -> np.ndarray:

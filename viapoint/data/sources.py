@@ -6,9 +6,12 @@ A source is a string:
 * ``"path/to/file.csv"`` or ``.npy``: a recording of ``t,x,y`` or ``x,y`` [s, m];
 * ``"lasa:Sshape"`` or ``"lasa:Sshape:3"``: a LASA demonstration (0 to 6, default 0).
 
-Every source is scaled uniformly into the same box, centred on the arm's
-writing centre and sampled every ``sample_dt``; recordings and LASA shapes
-keep their own timing unless a duration is given.
+By default ("auto") text is written at the default 'a''s letter size
+(:mod:`viapoint.data.letters`) and recordings are scaled uniformly into
+:data:`~viapoint.data.trajectory.BOX`; a given box scales any source into it.
+Every source is centred on the arm's writing centre and sampled every
+``sample_dt``; recordings and LASA shapes keep their own timing unless a
+duration is given.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from viapoint.data import lasa
-from viapoint.data.letters import check_reachable, letter
+from viapoint.data.letters import AUTO, check_reachable, letter
 from viapoint.data.trajectory import BOX, SAMPLE_DT, Trajectory, load_recording, place, resample
 from viapoint.errors import InvalidInput
 
@@ -33,7 +36,7 @@ def is_recording(source: str) -> bool:
 def teaching_trajectory(
     source: str,
     arm,
-    size: tuple[float, float] | None = BOX,
+    size: tuple[float, float] | str | None = AUTO,
     duration: float | None = None,
     sample_dt: float = SAMPLE_DT,
 ) -> Trajectory:
@@ -42,7 +45,8 @@ def teaching_trajectory(
     Args:
         source: see the module docstring.
         arm: its home pen position is the centre; every sample is reach-checked.
-        size: (width, height) box [m]; ``None`` keeps a recording's own coordinates.
+        size: (width, height) box [m]; "auto" (see the module); ``None`` keeps
+            a recording's own coordinates.
         duration: pen-down time [s]; default: letters follow their path
             length, recordings and LASA shapes keep their own clock.
         sample_dt: time between teaching samples [s].
@@ -63,7 +67,7 @@ def teaching_trajectory(
         raw = dataclasses.replace(raw, t=(raw.t - raw.t[0]) * duration / raw.duration)
     traj = resample(raw, sample_dt)
     if size is not None:
-        traj = place(traj, arm.home_pen, size)
+        traj = place(traj, arm.home_pen, BOX if size == AUTO else size)
     return check_reachable(traj, arm)
 
 

@@ -35,12 +35,15 @@ class Trajectory:
         strokes: (s, 2) first and last sample index of each pen-down stroke,
             in order; the samples between two strokes are a pen-up transit.
             One stroke over all samples when the pen never lifts.
+        font_letter_height: for text, the height of the font's 'a' at the
+            text's scale [m]; None for recordings (see :attr:`letter_height`).
     """
 
     t: np.ndarray
     pen: np.ndarray
     name: str
     strokes: np.ndarray = None  # type: ignore[assignment]
+    font_letter_height: float | None = None
 
     def __post_init__(self):
         if self.strokes is None:
@@ -81,6 +84,21 @@ class Trajectory:
         for a in (self.t, self.pen, self.strokes):
             h.update(np.ascontiguousarray(a, dtype=float).tobytes())
         return h.hexdigest()
+
+    @property
+    def letter_size(self) -> float:
+        """The legibility rule's yardstick [m]: the smaller side of the pen-down samples' bounding box.
+
+        For a word this is its height with ascenders, descenders and dots.
+        """
+        down = self.pen[self.pen_down]
+        return float((down.max(axis=0) - down.min(axis=0)).min())
+
+    @property
+    def letter_height(self) -> float:
+        """The height of one letter as written [m], the scale of the learner's stage thresholds:
+        the font's 'a' at the text's scale for text, :attr:`letter_size` for recordings."""
+        return self.letter_size if self.font_letter_height is None else float(self.font_letter_height)
 
     def path_length(self) -> float:
         """Pen-down path length [m]."""

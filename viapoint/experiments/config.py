@@ -7,8 +7,10 @@ standard library's ``tomllib``, and ``key.path=value`` overrides change any
 field. Unknown keys and wrong types are errors that name the key.
 
 Fields that TOML cannot leave empty use a word: ``duration_s = "auto"``
-(follow the path length), ``size_mm = "native"`` (keep a recording's own
-coordinates), ``model = "default"`` (the packaged ``models/arm.xml``).
+(follow the path length), ``size_mm = "auto"`` (text at the default 'a''s
+letter size, recordings in the 130 x 250 mm box) or ``"native"`` (keep a
+recording's own coordinates), ``model = "default"`` (the packaged
+``models/arm.xml``).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import numpy as np
 from viapoint.errors import InvalidInput
 from viapoint.io import read_text_file
 from viapoint.learning.agent import AgentParams
-from viapoint.learning.stages import DEFAULT_STAGES, WINDOW, Stage
+from viapoint.learning.stages import DEFAULT_STAGES, WINDOW, Legibility, Stage
 from viapoint.learning.trial import ALPHA, TAU_REF
 from viapoint.physics.planner import BASELINE, CRITERIA, DEFAULT, PlannerSettings
 
@@ -35,14 +37,17 @@ class TeachingConfig:
 
     Attributes:
         source: a letter or word, a ``.csv``/``.npy`` recording, or ``lasa:SHAPE[:DEMO]``.
-        size_mm: (width, height) of the box it is scaled into [mm], or "native".
+        size_mm: (width, height) of the box it is scaled into [mm]; "auto": text
+            at the default 'a''s letter size (smaller only where it would leave
+            the workspace), recordings into 130 x 250 mm; "native": a recording's
+            own coordinates.
         duration_s: pen-down writing time [s], or "auto" (letters follow their
             path length, recordings keep their clock).
         sample_dt_s: time between teaching samples [s].
     """
 
     source: str = "a"
-    size_mm: tuple[float, float] | str = (130.0, 250.0)
+    size_mm: tuple[float, float] | str = "auto"
     duration_s: float | str = "auto"
     sample_dt_s: float = 0.02
 
@@ -50,8 +55,9 @@ class TeachingConfig:
         if not self.source:
             raise InvalidInput("teaching.source must not be empty")
         if isinstance(self.size_mm, str):
-            if self.size_mm != "native":
-                raise InvalidInput(f"teaching.size_mm must be [width, height] or \"native\", got {self.size_mm!r}")
+            if self.size_mm not in ("auto", "native"):
+                raise InvalidInput(f"teaching.size_mm must be [width, height], \"auto\" or \"native\", "
+                                   f"got {self.size_mm!r}")
         elif len(self.size_mm) != 2 or not all(np.isfinite(v) and v > 0 for v in self.size_mm):
             raise InvalidInput(f"teaching.size_mm must be two positive numbers [mm], got {list(self.size_mm)}")
         if isinstance(self.duration_s, str):
@@ -63,8 +69,11 @@ class TeachingConfig:
             raise InvalidInput(f"teaching.sample_dt_s must be positive, got {self.sample_dt_s!r}")
 
     @property
-    def size_m(self) -> tuple[float, float] | None:
-        return None if isinstance(self.size_mm, str) else (self.size_mm[0] * 1e-3, self.size_mm[1] * 1e-3)
+    def size_m(self) -> tuple[float, float] | str | None:
+        """The size as :func:`~viapoint.data.sources.teaching_trajectory` takes it: metres, "auto" or None."""
+        if isinstance(self.size_mm, str):
+            return None if self.size_mm == "native" else self.size_mm
+        return (self.size_mm[0] * 1e-3, self.size_mm[1] * 1e-3)
 
     @property
     def duration(self) -> float | None:
@@ -112,7 +121,7 @@ class RunConfig:
         planner: the planner's grid and solver settings by name, a key of ``PLANNER_SETTINGS``.
         model: the MJCF arm file, or "default".
         window: trials over which a stage's threshold is checked.
-        teaching, reward, agent: see their classes.
+        teaching, reward, agent, legibility: see their classes.
         stages: the curriculum, first stage first.
     """
 
@@ -125,6 +134,7 @@ class RunConfig:
     teaching: TeachingConfig = TeachingConfig()
     reward: RewardConfig = RewardConfig()
     agent: AgentParams = AgentParams()
+    legibility: Legibility = Legibility()
     stages: tuple[Stage, ...] = DEFAULT_STAGES
 
     def __post_init__(self):

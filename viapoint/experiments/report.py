@@ -158,7 +158,7 @@ def condition_numbers(label: str, fields: dict, members: list[dict]) -> dict:
         "failed": {r["name"]: r["error"] for r in members if r["status"] == "failed"},
         "stages": stages,
         "stage_labels": _stage_labels(members[0]["config"]),
-        "threshold_mm": members[0]["config"].stages[0].threshold_mm,
+        "threshold_mm": done[0]["summary"]["stage_thresholds_mm"][0] if done else None,
         "trials_to_one_movement": spread(r["trials_to_one_movement"] for r in rows),
         "trials": spread(r["trials"] for r in rows),
         "stage1_end_trial": spread(r["stage1_end_trial"] for r in rows),

@@ -43,7 +43,7 @@ from viapoint.experiments.config import RunConfig, differences, load_config, to_
 from viapoint.io import atomic_write_bytes, atomic_write_text
 from viapoint.learning.agent import make_agent
 from viapoint.learning.learner import Learner
-from viapoint.learning.stages import converged
+from viapoint.learning.stages import Yardstick, converged
 from viapoint.learning.store import default_store_dir
 from viapoint.learning.trial import TrialEnv, TrialRecord, default_workers
 from viapoint.physics.arm import Arm, load_arm
@@ -74,26 +74,6 @@ class Run:
     learner: Learner
 
 
-#: A stage threshold above this fraction of the trajectory's extent can be met before anything is learned.
-THRESHOLD_WARN_FRACTION = 0.05
-
-
-def threshold_warning(config: RunConfig, teaching: Trajectory) -> str | None:
-    """Why ``config``'s stage thresholds (absolute, in mm) are too large for ``teaching``, or None.
-
-    The defaults suit the default 130 x 250 mm box (4 mm is 3% of a 130 mm wide letter); a small
-    ``--size`` shrinks the letter but not the thresholds.
-    """
-    pen = teaching.pen[teaching.pen_down]
-    extent_mm = float(np.ptp(pen, axis=0).max()) * 1e3
-    largest = max(stage.threshold_mm for stage in config.stages)
-    if largest <= THRESHOLD_WARN_FRACTION * extent_mm:
-        return None
-    return (f"the stage thresholds (up to {largest:g} mm) are {100 * largest / extent_mm:.0f}% of the "
-            f"{extent_mm:.1f} mm the trajectory spans, so stages can be met before anything is learned; the "
-            f"thresholds are absolute: scale them with --set stages.N.threshold_mm=...")
-
-
 def build(config: RunConfig, workers: int | None = None) -> Run:
     """Arm, teaching trajectory, trial environment and learner of ``config``.
 
@@ -102,11 +82,8 @@ def build(config: RunConfig, workers: int | None = None) -> Run:
     :func:`viapoint.learning.store.default_store_dir`). Neither changes a result.
     """
     env = replay_env(config, workers)
-    warning = threshold_warning(config, env.teaching)
-    if warning:
-        log.warning(warning)
     learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window,
-                      config.budget(env.K))
+                      config.budget(env.K), config.legibility)
     return Run(config, env.arm, env.teaching, env, learner)
 
 
@@ -390,22 +367,24 @@ def _loop(run: Run, out: Path, progress: bool, stop_after: int | None) -> None:
             bar.close()
 
 
-def is_converged(records: list[TrialRecord], config: RunConfig, strokes: int) -> bool:
-    """Whether the run of ``records`` converged (see :func:`viapoint.learning.stages.converged`)."""
-    return converged(records, config.stages, config.window, strokes)
+def is_converged(records: list[TrialRecord], config: RunConfig, teaching: Trajectory) -> bool:
+    """Whether the run of ``records`` on ``teaching`` converged (see :func:`viapoint.learning.stages.converged`)."""
+    return converged(records, config.stages, Yardstick.of(teaching, config.legibility), config.window,
+                     len(teaching.strokes))
 
 
 def finish_run(run: Run, out: Path) -> dict:
     """Write figures, ``final.npz`` and ``summary.json`` of a finished (or stopped) run; return the summary."""
     from viapoint.experiments.summary import run_summary
-    from viapoint.media.figures import write_figures, write_final
+    from viapoint.media.figures import write_figures, write_final, write_final_ink
 
     out = Path(out)
     records = read_trials(out)
     if not records:
         raise InvalidInput(f"{out / TRIALS} holds no trials")
-    summary = run_summary(records, run.config, len(run.teaching.strokes), run.teaching.K)
+    summary = run_summary(records, run.config, run.teaching)
     write_figures(run.env, records, run.config, summary, out)
+    write_final_ink(run.env, records[-1], summary, out)
     write_final(run.env, records[-1], out)
     atomic_write_text(out / SUMMARY, json.dumps(summary, indent=2))
     return summary

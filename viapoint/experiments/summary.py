@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from viapoint.data.trajectory import Trajectory
 from viapoint.experiments.config import RunConfig
-from viapoint.learning.stages import converged
+from viapoint.learning.stages import Yardstick, converged
 from viapoint.learning.trial import TrialRecord
 
 #: The paper reaches the one-movement letter in about 300 trials (Fig. 10); (b) allows up to this many.
 PAPER_TRIALS_BOUND = 500
+#: (c)'s error bound as a fraction of the letter height: 4 mm on the default 'a' (its 76 mm).
+C_ERROR_FRACTION = 4.0 / 76.0
 
 
 def _by_stage(records: list[TrialRecord]) -> dict[int, list[TrialRecord]]:
@@ -19,11 +22,14 @@ def _by_stage(records: list[TrialRecord]) -> dict[int, list[TrialRecord]]:
     return out
 
 
-def run_summary(records: list[TrialRecord], config: RunConfig, strokes: int = 1, samples: int = 130) -> dict:
-    """Outcome of a run: converged or stopped at its budget, the final movement, the stage ends."""
+def run_summary(records: list[TrialRecord], config: RunConfig, teaching: Trajectory) -> dict:
+    """Outcome of a run on ``teaching``: converged or stopped at its budget, the final movement and its
+    legibility, the stage ends."""
     last, w = records[-1], config.window
+    strokes, samples = len(teaching.strokes), teaching.K
+    yardstick = Yardstick.of(teaching, config.legibility)
     stages = _by_stage(records)
-    done = converged(records, config.stages, w, strokes)
+    done = converged(records, config.stages, yardstick, w, strokes)
     stage1 = stages.get(1, [last])[-1]
     return {
         "source": config.teaching.source,
@@ -36,6 +42,15 @@ def run_summary(records: list[TrialRecord], config: RunConfig, strokes: int = 1,
                                              else "interrupted"),
         "final": {k: getattr(last, k) for k in ("trial", "stage", "n_primitives", "n_via", "mean_error_mm",
                                                   "max_error_mm", "speed_minima", "reached_end")},
+        "legibility": {
+            "letter_size_mm": yardstick.letter_size_mm, "letter_height_mm": yardstick.letter_height_mm,
+            "mean_error_pct": yardstick.percent(last.mean_error_mm),
+            "max_error_pct": yardstick.percent(last.max_error_mm),
+            "mean_limit_pct": config.legibility.mean_pct, "max_limit_pct": config.legibility.max_pct,
+            "legible": yardstick.legible(last),
+            "first_legible_trial": next((r.trial for r in records if yardstick.legible(r)), None),
+        },
+        "stage_thresholds_mm": [yardstick.threshold_mm(s) for s in config.stages],
         "stage_first_trial": {str(s): rs[0].trial for s, rs in stages.items()},
         "stage_mean_via": {str(s): float(np.mean([r.n_via for r in rs])) for s, rs in stages.items()},
         "stage_end_via": {str(s): float(np.mean([r.n_via for r in rs][-w:])) for s, rs in stages.items()},
@@ -43,18 +58,19 @@ def run_summary(records: list[TrialRecord], config: RunConfig, strokes: int = 1,
                         "mean_error_mm": stage1.mean_error_mm},
         "first_minima": records[0].speed_minima,
         "last_minima": last.speed_minima,
-        "criteria": paper_criteria(records, config, strokes),
+        "criteria": paper_criteria(records, config, yardstick, strokes),
     }
 
 
-def paper_criteria(records: list[TrialRecord], config: RunConfig, strokes: int = 1) -> dict:
+def paper_criteria(records: list[TrialRecord], config: RunConfig, yardstick: Yardstick, strokes: int = 1) -> dict:
     """The paper's findings (a)-(e), checked on a run, with their numbers.
 
     (a) the stage-1 error, averaged over ``window`` trials, falls at least 2x
         within 100 trials, and stage 1 is left with its threshold met;
     (b) the run converges to one movement within ``PAPER_TRIALS_BOUND`` trials (with a polish
         stage, which starts from one movement that has settled, the trials before it);
-    (c) its final movement uses at most 12 via-points at most 4 mm mean error;
+    (c) its final movement uses at most 12 via-points at most 4 mm mean error (the paper's numbers
+        for its 'a', per stroke and scaled to the letter height);
     (d) the via-points needed at the end of each stage fall from stage to stage (a polish
         stage moves points without changing their count, so it is left out);
     (e) the last trials have fewer speed minima than the first.
@@ -66,13 +82,14 @@ def paper_criteria(records: list[TrialRecord], config: RunConfig, strokes: int =
     rolling = np.convolve(s1, np.ones(w) / w, mode="valid") if len(s1) >= w else np.array([np.mean(s1)])
     # Stage 1 is left because its threshold was met, not because its trial limit ran out.
     s1_all = err[stage == 1]
-    left_stage1 = bool((stage > 1).any() and len(s1_all) >= w and s1_all[-w:].mean() < config.stages[0].threshold_mm)
+    left_stage1 = bool((stage > 1).any() and len(s1_all) >= w
+                       and s1_all[-w:].mean() < yardstick.threshold_mm(config.stages[0]))
     last = records[-1]
     end_via = [float(np.mean([r.n_via for r in rs][-w:])) for s, rs in sorted(_by_stage(records).items())
                if not config.stages[s - 1].polish]
     first_minima = float(np.mean([r.speed_minima for r in records[:w]]))
     last_minima = float(np.mean([r.speed_minima for r in records[-w:]]))
-    done = converged(records, config.stages, w, strokes)
+    done = converged(records, config.stages, yardstick, w, strokes)
     unpolished = [r for r in records if not config.stages[r.stage - 1].polish]
     one_movement_trial = int((unpolished or records)[-1].trial)
     return {
@@ -82,7 +99,8 @@ def paper_criteria(records: list[TrialRecord], config: RunConfig, strokes: int =
         "b_holds": bool(done and one_movement_trial <= PAPER_TRIALS_BOUND),
         "c_final_via": int(last.n_via),
         "c_final_error_mm": float(last.mean_error_mm),
-        "c_holds": bool(done and last.n_via <= 12 * strokes and last.mean_error_mm <= 4.0),
+        "c_holds": bool(done and last.n_via <= 12 * strokes
+                        and last.mean_error_mm <= C_ERROR_FRACTION * yardstick.letter_height_mm),
         "d_stage_end_via": end_via,
         "d_holds": bool(len(end_via) == sum(not s.polish for s in config.stages) and all(b < a for a, b in zip(end_via, end_via[1:]))),
         "e_minima_first_last": [first_minima, last_minima],

@@ -67,7 +67,7 @@ SWEEP_FORMAT = 1
 #: The outcome columns of results.csv, in order (per-stage columns follow, the error last).
 OUTCOMES = ("converged", "trials", "trials_to_one_movement", "stage1_end_trial", "stage1_end_primitives",
             "final_via", "final_primitives", "final_mean_error_mm", "final_max_error_mm",
-            "speed_minima_first", "speed_minima_last", "wall_s", "cpu_s")
+            "final_mean_error_pct", "final_max_error_pct", "legible", "speed_minima_first", "speed_minima_last", "wall_s", "cpu_s")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -289,6 +289,9 @@ def outcome_row(summary: dict) -> dict:
         "final_primitives": final["n_primitives"],
         "final_mean_error_mm": final["mean_error_mm"],
         "final_max_error_mm": final["max_error_mm"],
+        "final_mean_error_pct": summary["legibility"]["mean_error_pct"],
+        "final_max_error_pct": summary["legibility"]["max_error_pct"],
+        "legible": summary["legibility"]["legible"],
         "speed_minima_first": summary["first_minima"],
         "speed_minima_last": summary["last_minima"],
         "wall_s": summary.get("wall_s"),

@@ -13,7 +13,8 @@ import numpy as np
 
 from viapoint.learning.agent import TrialAgent
 from viapoint.learning.search import search_limit
-from viapoint.learning.stages import WINDOW, Stage, check_stages, final_trial_passes, settled_above, stage_met
+from viapoint.learning.stages import (WINDOW, Legibility, Stage, Yardstick, check_stages, final_trial_passes,
+                                      settled_above, stage_met)
 from viapoint.learning.trial import TrialEnv, TrialRecord, count_via
 
 
@@ -26,6 +27,8 @@ class Learner:
         stages: the curriculum; each stage starts the agent afresh.
         seed: seeds the one ``numpy.random.Generator`` of all choices.
         window: trials over which a stage's threshold is checked.
+        legibility: the legibility rule; the thresholds and the rule are judged on the
+            teaching trajectory's letter height and size (:class:`~viapoint.learning.stages.Yardstick`).
         budget: the run's trial budget, or None. A polish stage's search then
             stops early enough to replay its best movement for ``window``
             trials before the budget ends, so that the search itself does not
@@ -34,8 +37,9 @@ class Learner:
     """
 
     def __init__(self, env: TrialEnv, agent: TrialAgent, stages: Sequence[Stage], seed: int, window: int = WINDOW,
-                 budget: int | None = None):
+                 budget: int | None = None, legibility: Legibility = Legibility()):
         self.env, self.agent, self.stages, self.window = env, agent, check_stages(stages), int(window)
+        self.yardstick = Yardstick.of(env.teaching, legibility)
         self.budget = None if budget is None else int(budget)
         self.rng = np.random.default_rng(seed)
         self.trial = 0
@@ -59,7 +63,8 @@ class Learner:
         rewards, slots = ev.rewards, stage.slots
         if stage.polish:
             slots = max(len(p) - 1 for p in prims)  # the points come from the movement it polishes
-            if ev.mean_error_mm >= stage.threshold_mm:  # never keep a movement that would not converge
+            # Never keep a movement that would not converge.
+            if ev.mean_error_mm >= self.yardstick.threshold_mm(stage) or not self.yardstick.acceptable(ev):
                 rewards = (0.0,) * len(rewards)
         td = self.agent.update(prims, rewards)
         self.trial += 1
@@ -78,10 +83,10 @@ class Learner:
         self.stage_records = self.stage_records[-(self.window - 1):] + [record] if self.window > 1 else [record]
         self.stage_trials += 1
         last = self.stage == len(self.stages) - 1
-        met = stage_met(self.stage_records, stage, self.window)
+        met = stage_met(self.stage_records, stage, self.yardstick, self.window)
         if last:
-            self.converged = met and final_trial_passes(record, stage, len(self.env.strokes))
-        if not met and settled_above(self.stage_records, stage, self.window):
+            self.converged = met and final_trial_passes(record, stage, self.yardstick, len(self.env.strokes))
+        if not met and settled_above(self.stage_records, stage, self.yardstick, self.window):
             self.growths += 1
         elif last or not (met or (stage.max_trials and self.stage_trials >= stage.max_trials)):
             return

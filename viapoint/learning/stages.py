@@ -4,6 +4,13 @@ Stage 1 chains point-to-point primitives (the paper's section 3.1); later
 stages let a primitive pass several via-points, until one primitive per
 pen-down stroke writes the letter. A stage is left when the mean error of
 its last ``window`` trials falls below its threshold.
+
+Errors are judged against the size of what is written (:class:`Yardstick`):
+a stage's threshold is a percentage of the teaching trajectory's letter
+height, and a movement is *legible* when its mean and maximum errors are
+within fixed percentages of its letter size (the smaller side of the
+pen-down teaching box). A stage that waits for its movement to settle also
+waits for it to be legible, and grows its via-points until it is.
 """
 
 from __future__ import annotations
@@ -25,8 +32,10 @@ class Stage:
     Attributes:
         slots: via-points per primitive (the last one is the primitive's end).
         cap: primitives per pen-down stroke at most (the paper's S).
-        threshold_mm: leave the stage when the mean error of the last
-            ``window`` trials is below this [mm].
+        threshold_pct: leave the stage when the mean error of the last
+            ``window`` trials is below this percentage of the letter height
+            (:attr:`Yardstick.letter_height_mm`; 4.6% and 5.25% are 3.5 mm
+            and 4.0 mm on the default 'a', the thresholds set for it).
         reward: the reward shaping, a name in :data:`viapoint.learning.trial.REWARDS`.
         suppress: apply eq. (12) (make points far beyond a rewarded choice less likely).
         force_end: the last primitive the cap allows ends at the stroke's end.
@@ -39,11 +48,12 @@ class Stage:
             threshold (0: never); a safeguard for intermediate stages.
         settle: the stage is met only once its last ``window`` trials chose
             the same via-points, so the result is what the learned policy
-            does, not a lucky draw.
-        grow: when a ``settle`` stage settles above its threshold, its slots
-            grow by this fraction (at least by one) and it starts again, as
-            the paper raises the via-points per primitive until one movement
-            reproduces the pattern; 0: never.
+            does, not a lucky draw, and (where the yardstick requires it) that
+            movement is legible.
+        grow: when a ``settle`` stage settles above its threshold or
+            illegible, its slots grow by this fraction (at least by one) and
+            it starts again, as the paper raises the via-points per primitive
+            until one movement reproduces the pattern; 0: never.
         polish: 0: the agent learns as usual; N > 0: the stage searches
             locally from the previous stage's final movement
             (:class:`~viapoint.learning.search.LocalSearch`): first points
@@ -57,14 +67,15 @@ class Stage:
             movable via-point, or a ``window`` before the run's budget (the
             learner's ``budget``); then it plays its best movement. A trial above
             the threshold earns no reward, so the search never keeps a
-            movement that would not converge. It moves points and never changes
+            movement that would not converge (nor an illegible one, where the
+            yardstick requires legibility). It moves points and never changes
             their number. It needs a ``window`` of 2 or more: with 1, the start is
             already settled and the stage is met at its first trial.
     """
 
     slots: int
     cap: int
-    threshold_mm: float
+    threshold_pct: float
     reward: str = "duration_normalized"
     suppress: bool = True
     force_end: bool = True
@@ -79,9 +90,10 @@ class Stage:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise InvalidInput(f"stage {name} must be an integer >= 1, got {v!r}")
-        if isinstance(self.threshold_mm, bool) or not (isinstance(self.threshold_mm, (int, float))
-                                                      and np.isfinite(self.threshold_mm) and self.threshold_mm > 0):
-            raise InvalidInput(f"stage threshold_mm must be a positive number, got {self.threshold_mm!r}")
+        if isinstance(self.threshold_pct, bool) or not (isinstance(self.threshold_pct, (int, float))
+                                                       and np.isfinite(self.threshold_pct)
+                                                       and 0 < self.threshold_pct <= 100):
+            raise InvalidInput(f"stage threshold_pct must be a percentage in (0, 100], got {self.threshold_pct!r}")
         if self.reward not in REWARDS:
             raise InvalidInput(f"unknown stage reward {self.reward!r}; choose one of {sorted(REWARDS)}")
         for name in ("suppress", "force_end", "settle"):
@@ -126,23 +138,88 @@ class Stage:
         return max(1, math.ceil(self.cap * samples / self.per_samples))
 
 
+@dataclasses.dataclass(frozen=True)
+class Legibility:
+    """The legibility rule: a movement reads as its teaching trajectory when its errors are small
+    beside the letter size.
+
+    Attributes:
+        mean_pct: the mean error may be at most this percentage of the letter size.
+        max_pct: the largest error may be at most this percentage of the letter size.
+        required: a run converges only on a legible movement, and its settling
+            stages grow until their movement is legible (the paper-literal preset
+            does not require it; it still reports it).
+    """
+
+    mean_pct: float = 2.5
+    max_pct: float = 12.0
+    required: bool = True
+
+    def __post_init__(self):
+        for name in ("mean_pct", "max_pct"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and np.isfinite(v) and 0 < v <= 100):
+                raise InvalidInput(f"legibility.{name} must be a percentage in (0, 100], got {v!r}")
+        if not isinstance(self.required, bool):
+            raise InvalidInput(f"legibility.required must be true or false, got {self.required!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Yardstick:
+    """How a run's errors are judged, in millimetres of its teaching trajectory.
+
+    Attributes:
+        letter_height_mm: the scale of the stage thresholds
+            (:attr:`~viapoint.data.trajectory.Trajectory.letter_height`).
+        letter_size_mm: the legibility rule's yardstick
+            (:attr:`~viapoint.data.trajectory.Trajectory.letter_size`).
+        rule: the legibility rule.
+    """
+
+    letter_height_mm: float
+    letter_size_mm: float
+    rule: Legibility = Legibility()
+
+    @classmethod
+    def of(cls, teaching, rule: Legibility = Legibility()) -> "Yardstick":
+        """The yardstick of a teaching :class:`~viapoint.data.trajectory.Trajectory`."""
+        return cls(teaching.letter_height * 1e3, teaching.letter_size * 1e3, rule)
+
+    def threshold_mm(self, stage: Stage) -> float:
+        """``stage``'s threshold [mm] on this trajectory."""
+        return stage.threshold_pct / 100.0 * self.letter_height_mm
+
+    def percent(self, error_mm: float) -> float:
+        """An error [mm] as a percentage of the letter size."""
+        return 100.0 * float(error_mm) / self.letter_size_mm
+
+    def legible(self, record: TrialRecord) -> bool:
+        """The trial's mean and maximum errors are within the rule's percentages of the letter size."""
+        return (self.percent(record.mean_error_mm) <= self.rule.mean_pct
+                and self.percent(record.max_error_mm) <= self.rule.max_pct)
+
+    def acceptable(self, record: TrialRecord) -> bool:
+        """Legible, where the rule requires it."""
+        return not self.rule.required or self.legible(record)
+
+
 #: The paper's curriculum as the first version read it: 30 x 1, 4 x 5, then 1 x 10 via-points
 #: (at most 30, 20, 10 per trial); stage 1 is the literal eq. (5), later stages use the
 #: duration-normalized reward.
 PAPER_STAGES: tuple[Stage, ...] = (
-    Stage(slots=1, cap=30, threshold_mm=3.5, reward="eq5"),
-    Stage(slots=5, cap=4, threshold_mm=4.0),
-    Stage(slots=10, cap=1, threshold_mm=4.0),
+    Stage(slots=1, cap=30, threshold_pct=4.6, reward="eq5"),
+    Stage(slots=5, cap=4, threshold_pct=5.25),
+    Stage(slots=10, cap=1, threshold_pct=5.25),
 )
 #: The default curriculum: the paper's numbers per 130 samples of each stroke (its K), local
 #: credit after stage 1, a safeguard on the intermediate stages' length, a one-movement stage
 #: that ends only when the learned policy has settled, and grows its via-points if it settled
 #: above its threshold, then a local search that moves the settled movement's via-points.
 DEFAULT_STAGES: tuple[Stage, ...] = (
-    Stage(slots=1, cap=30, threshold_mm=3.5, reward="eq5", per_samples=130, max_trials=150),
-    Stage(slots=5, cap=4, threshold_mm=4.0, reward="local_l8", per_samples=130, max_trials=150),
-    Stage(slots=10, cap=1, threshold_mm=4.0, reward="local_l8", per_samples=130, settle=True, grow=0.5),
-    Stage(slots=10, cap=1, threshold_mm=4.0, reward="whole", per_samples=130, settle=True, polish=16),
+    Stage(slots=1, cap=30, threshold_pct=4.6, reward="eq5", per_samples=130, max_trials=150),
+    Stage(slots=5, cap=4, threshold_pct=5.25, reward="local_l8", per_samples=130, max_trials=150),
+    Stage(slots=10, cap=1, threshold_pct=5.25, reward="local_l8", per_samples=130, settle=True, grow=0.5),
+    Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", per_samples=130, settle=True, polish=16),
 )
 #: Trials over which the mean error is compared with a stage's threshold.
 WINDOW = 5
@@ -157,10 +234,10 @@ def check_stages(stages: Sequence[Stage]) -> tuple[Stage, ...]:
     return stages
 
 
-def window_passed(errors_mm: Sequence[float], stage: Stage, window: int = WINDOW) -> bool:
-    """The mean of the last ``window`` errors [mm] is below the stage's threshold."""
+def window_passed(errors_mm: Sequence[float], threshold_mm: float, window: int = WINDOW) -> bool:
+    """The mean of the last ``window`` errors [mm] is below ``threshold_mm``."""
     recent = list(errors_mm)[-window:]
-    return len(recent) == window and float(np.mean(recent)) < stage.threshold_mm
+    return len(recent) == window and float(np.mean(recent)) < threshold_mm
 
 
 def settled(primitives: Sequence, stage: Stage, window: int = WINDOW) -> bool:
@@ -171,16 +248,18 @@ def settled(primitives: Sequence, stage: Stage, window: int = WINDOW) -> bool:
     return len(recent) == window and all(p == recent[0] for p in recent)
 
 
-def settled_above(records: Sequence[TrialRecord], stage: Stage, window: int = WINDOW) -> bool:
-    """A growing stage settled without meeting its threshold: time to grow."""
-    return bool(stage.grow) and settled([r.primitives for r in records], stage, window) and not window_passed(
-        [r.mean_error_mm for r in records], stage, window)
+def stage_met(records: Sequence[TrialRecord], stage: Stage, yardstick: Yardstick, window: int = WINDOW) -> bool:
+    """The stage's threshold holds over the last ``window`` of ``records`` (all of one stage); a ``settle``
+    stage has also settled, on a movement the yardstick accepts."""
+    return (window_passed([r.mean_error_mm for r in records], yardstick.threshold_mm(stage), window)
+            and settled([r.primitives for r in records], stage, window)
+            and (not stage.settle or yardstick.acceptable(records[-1])))
 
 
-def stage_met(records: Sequence[TrialRecord], stage: Stage, window: int = WINDOW) -> bool:
-    """The stage's threshold holds over the last ``window`` of ``records`` (all of one stage), settled if asked."""
-    return (window_passed([r.mean_error_mm for r in records], stage, window)
-            and settled([r.primitives for r in records], stage, window))
+def settled_above(records: Sequence[TrialRecord], stage: Stage, yardstick: Yardstick, window: int = WINDOW) -> bool:
+    """A growing stage settled without meeting its threshold or legibility: time to grow."""
+    return bool(stage.grow) and settled([r.primitives for r in records], stage, window) and not stage_met(
+        records, stage, yardstick, window)
 
 
 def one_movement(record: TrialRecord, strokes: int = 1) -> bool:
@@ -188,19 +267,23 @@ def one_movement(record: TrialRecord, strokes: int = 1) -> bool:
     return record.n_primitives == strokes and record.reached_end
 
 
-def final_trial_passes(record: TrialRecord, final: Stage, strokes: int = 1) -> bool:
-    """In the last stage, once its window passed: the trial is one movement per stroke under the threshold."""
-    return one_movement(record, strokes) and record.mean_error_mm < final.threshold_mm
+def final_trial_passes(record: TrialRecord, final: Stage, yardstick: Yardstick, strokes: int = 1) -> bool:
+    """In the last stage, once its window passed: the trial is one movement per stroke under the threshold,
+    and legible where the yardstick requires it."""
+    return (one_movement(record, strokes) and record.mean_error_mm < yardstick.threshold_mm(final)
+            and yardstick.acceptable(record))
 
 
-def converged(records: Sequence[TrialRecord], stages: Sequence[Stage], window: int = WINDOW, strokes: int = 1) -> bool:
+def converged(records: Sequence[TrialRecord], stages: Sequence[Stage], yardstick: Yardstick, window: int = WINDOW,
+              strokes: int = 1) -> bool:
     """A run converged when, in its last stage, the mean error of the last ``window`` trials is
     below the stage's threshold and the last trial wrote the letter as one movement per pen-down
-    stroke, under that threshold itself.
+    stroke, under that threshold itself and legible (where the yardstick requires it).
 
     This is the one definition: the learner stops on it, and summaries and figures report it.
     """
     if not records or records[-1].stage != len(stages):
         return False
     last_stage = [r for r in records if r.stage == len(stages)]
-    return stage_met(last_stage, stages[-1], window) and final_trial_passes(records[-1], stages[-1], strokes)
+    return stage_met(last_stage, stages[-1], yardstick, window) and final_trial_passes(
+        records[-1], stages[-1], yardstick, strokes)

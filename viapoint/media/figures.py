@@ -49,6 +49,33 @@ def _draw(ax, env: TrialEnv, record: TrialRecord, title: str):
     ax.set_aspect("equal")
 
 
+def write_final_ink(env: TrialEnv, record: TrialRecord, summary: dict, out: Path) -> Path:
+    """The final movement's ink over the teaching trajectory, with its via-points, both errors in mm and
+    as a share of the letter size, and whether it is legible: ``final_ink.png`` in ``out``."""
+    plt = pyplot()
+    T = env.teaching
+    width, height = np.ptp(T.pen[T.pen_down], axis=0)
+    aspect = float(np.clip(width / max(height, 1e-9), 0.6, 8.0))
+    fig, ax = plt.subplots(figsize=(min(4.0 * aspect, 16.0) + 1.0, 4.6))
+    motion = env.replay(record)
+    _pen_down_lines(ax, T.pen, T.pen_down, "-", color="0.75", lw=4.0, label="teaching", solid_capstyle="round")
+    _pen_down_lines(ax, motion.pen, motion.pen_down, "C0-", lw=1.4, label="executed ink")
+    via = motion.via
+    ax.plot(T.pen[via, 0] * 1e3, T.pen[via, 1] * 1e3, "o", ms=4, mfc="none", color="C3", label="via-points")
+    leg = summary["legibility"]
+    verdict = "legible" if leg["legible"] else "NOT legible"
+    ax.set(title=f"{T.name!r}: final movement, trial {record.trial}, {record.n_via} via-points "
+                 f"({record.n_primitives} primitives)\nmean error {record.mean_error_mm:.2f} mm "
+                 f"({leg['mean_error_pct']:.1f}%), max {record.max_error_mm:.2f} mm ({leg['max_error_pct']:.1f}%) "
+                 f"of the {leg['letter_size_mm']:.0f} mm letter size: {verdict} "
+                 f"(limits {leg['mean_limit_pct']:g}% / {leg['max_limit_pct']:g}%)",
+           xlabel="x [mm]", ylabel="y [mm]")
+    ax.title.set_fontsize(9)
+    ax.set_aspect("equal")
+    ax.legend(fontsize=7, loc="best")
+    return save_figure(fig, Path(out) / "final_ink.png")
+
+
 def _stage_label(stage, first: TrialRecord) -> str:
     """A stage as its tick says it: its via-points per primitive, or that it polishes."""
     return "polish" if stage.polish else f"{first.slots} via/prim"
@@ -78,8 +105,8 @@ def write_figures(env: TrialEnv, records: list[TrialRecord], config, summary: di
     ax.plot(trial[s1], err[s1], ".", color="0.7", label="trial")
     x, m = block_means(err[s1], w)
     ax.plot(x, m, "C0-o", ms=3, label=f"mean of {w} trials")
-    thr = config.stages[0].threshold_mm
-    ax.axhline(thr, color="C3", ls=":", label=f"switch threshold {thr} mm")
+    thr = summary["stage_thresholds_mm"][0]
+    ax.axhline(thr, color="C3", ls=":", label=f"switch threshold {thr:.2f} mm")
     ax.set(title="Fig. 7: position error, stage 1 (point-to-point)", xlabel="trial", ylabel="mean position error [mm]")
     ax.legend(fontsize=8)
     files["fig7_stage1_error"] = save_figure(fig, out / "fig7_stage1_error.png")

@@ -64,7 +64,9 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
     for ax, g in zip(axes, groups):
         curve = g["fig7"]
         _band(ax, curve, "C0", f"median over runs (means of {curve['block']} trials)")
-        ax.axhline(g["threshold_mm"], color="C3", ls=":", lw=1, label=f"switch threshold {g['threshold_mm']} mm")
+        if g["threshold_mm"] is not None:
+            ax.axhline(g["threshold_mm"], color="C3", ls=":", lw=1,
+                       label=f"switch threshold {g['threshold_mm']:.2f} mm")
         ax.axvline(paper["stage1_end_trial"], color="C2", ls="--", lw=1,
                    label=f"paper: stage 1 ends near trial {paper['stage1_end_trial']}")
         left = g["stage1_end_trial"]
