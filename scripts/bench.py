@@ -505,12 +505,13 @@ def bench_learning(arm, teaching, records_per_seed) -> tuple[dict, list[int]]:
         "extraction: wall [s]": time.perf_counter() - start,
     }
     from viapoint.experiments.summary import paper_criteria
+    from viapoint.learning.stages import Yardstick
 
     trials, settled, via4, via2, final = [], [], [], [], []
     for records in records_per_seed:
         one = [r for r in records if r.n_primitives == 1 and r.reached_end]
         trials.append(len(records))
-        settled.append(paper_criteria(records, viapoint.RunConfig())["b_trials_to_one_movement"])
+        settled.append(paper_criteria(records, viapoint.RunConfig(), Yardstick.of(teaching))["b_trials_to_one_movement"])
         final.append(records[-1].n_via - 1)  # the learner chooses the end point too
         for target, out in ((4.0, via4), (2.0, via2)):
             good = [r.n_via - 1 for r in one if r.mean_error_mm <= target]

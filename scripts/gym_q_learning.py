@@ -47,7 +47,7 @@ def q_learning(env: gymnasium.Env, trials: int, seed: int, alpha: float = 0.5, g
 
 def paper_agent(trials_env: viapoint.TrialEnv, stage: viapoint.Stage, trials: int, seed: int) -> list[float]:
     """Errors [mm] of the paper's actor-critic on the same single stage (it never leaves it)."""
-    stay = dataclasses.replace(stage, threshold_mm=1e-9)
+    stay = dataclasses.replace(stage, threshold_pct=1e-9)
     learner = viapoint.Learner(trials_env, viapoint.PaperAgent(), [stay], seed=seed)
     return [learner.step().mean_error_mm for _ in range(trials)]
 

@@ -111,10 +111,10 @@ def test_learn_takes_a_file_then_set_then_flags(tmp_path):
     path = tmp_path / "run.toml"
     path.write_text('seed = 4\ntrials = 9\n[agent]\ngamma = 0.5\n[teaching]\nsource = "o"\n')
     args = build_parser().parse_args(["learn", "--config", str(path), "--set", "agent.gamma=0.25",
-                                      "--set", "stages.0.threshold_mm=3", "--seed", "7"])
+                                      "--set", "stages.0.threshold_pct=3", "--seed", "7"])
     config = _run_config(args)
     assert (config.seed, config.trials, config.agent.gamma) == (7, 9, 0.25)
-    assert config.teaching.source == "o" and config.stages[0].threshold_mm == 3.0
+    assert config.teaching.source == "o" and config.stages[0].threshold_pct == 3.0
     assert config.stages[1:] == RunConfig().stages[1:]
 
 
@@ -130,10 +130,10 @@ def test_learn_takes_a_file_then_set_then_flags(tmp_path):
     ("stages.x.cap=1", r"stages.x: a list is indexed by a number, got 'x'"),
     ("stages.0.slots=0", r"stages.0: stage slots must be an integer >= 1, got 0"),
     ("stages.0.suppress=1", r"stages.0.suppress must be true or false, got an integer 1"),
-    ("stages.0={slots=1}", r"stages.0 lacks the required keys stages.0.cap, stages.0.threshold_mm"),
+    ("stages.0={slots=1}", r"stages.0 lacks the required keys stages.0.cap, stages.0.threshold_pct"),
     ("teaching.size_mm=[1]", r"teaching.size_mm must hold 2 values, got 1"),
-    ("teaching.size_mm.0=abc", r"teaching.size_mm.0 must be a number, got a string 'abc'"),
-    ("teaching.size_mm=big", r"teaching.size_mm must be \[width, height\] or \"native\", got 'big'"),
+    ("teaching.size_mm.0=abc", r"unknown configuration key 'teaching.size_mm.0'; teaching.size_mm is a single value"),
+    ("teaching.size_mm=big", r"teaching.size_mm must be \[width, height\], \"auto\" or \"native\", got 'big'"),
     ("teaching.duration_s=true", r"teaching.duration_s must be a number or a string, got a boolean True"),
     ("teaching=3", r"teaching must be a table, got an integer"),
     ("agent.kind=foo", r"agent: unknown agent kind 'foo'"),
@@ -149,7 +149,7 @@ def test_bad_overrides_are_errors_that_name_the_key(assignment, message):
 
 @pytest.mark.parametrize("text, message", [
     ("[agent]\nfoo = 1", r"unknown configuration key 'agent.foo'"),
-    ("[[stages]]\nslots = 1\ncap = 1\nthreshold_mm = 1\nbad = 2", r"unknown configuration key 'stages.0.bad'"),
+    ("[[stages]]\nslots = 1\ncap = 1\nthreshold_pct = 1\nbad = 2", r"unknown configuration key 'stages.0.bad'"),
     ("seed = 'x'", r"seed must be an integer, got a string 'x'"),
     ("stages = 3", r"stages must be a list, got an integer 3"),
     ("seed = 1\nseed = 2", r"is not valid TOML"),

@@ -10,7 +10,7 @@ from viapoint.cli import main
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig
 from viapoint.experiments.runs import is_converged, learn, read_trials
-from viapoint.learning.stages import Stage
+from viapoint.learning.stages import Legibility, Stage
 
 
 def test_short_learn_run_writes_trials_checkpoint_final_and_figures(tmp_path, capsys):
@@ -55,15 +55,19 @@ def test_resumed_run_equals_uninterrupted_run_bit_for_bit(tmp_path):
     assert (tmp_path / "split" / "trials.jsonl").read_bytes() == (tmp_path / "whole" / "trials.jsonl").read_bytes()
 
 
-def _loose(polish_threshold_mm: float = 1e3) -> tuple[Stage, ...]:
+def _loose(polish_threshold_pct: float = 100.0) -> tuple[Stage, ...]:
     """The default stages with thresholds so loose that each is met after its 5-trial window."""
-    return tuple(Stage(s.slots, s.cap, polish_threshold_mm if s.polish else 1e3, s.reward, settle=bool(s.polish),
+    return tuple(Stage(s.slots, s.cap, polish_threshold_pct if s.polish else 100.0, s.reward, settle=bool(s.polish),
                        polish=s.polish) for s in RunConfig().stages)
+
+
+#: A rule every movement meets, so that the loose stages are met after their windows.
+ANY = Legibility(mean_pct=100.0, max_pct=100.0)
 
 
 @pytest.mark.parametrize("stop", [15, 24])  # at the stage boundary, and 9 trials into the search
 def test_a_run_resumed_inside_the_polish_stage_equals_the_uninterrupted_run(tmp_path, stop):
-    config = RunConfig(seed=3, trials=40, stages=_loose())
+    config = RunConfig(seed=3, trials=40, stages=_loose(), legibility=ANY)
     learn(config, tmp_path / "whole", progress=False)
     learn(config, tmp_path / "split", progress=False, stop_after=stop)
     assert read_trials(tmp_path / "split")[-1].stage == (3 if stop == 15 else 4)
@@ -72,7 +76,8 @@ def test_a_run_resumed_inside_the_polish_stage_equals_the_uninterrupted_run(tmp_
 
 
 def test_the_polish_keeps_no_movement_above_its_threshold(tmp_path):
-    learn(RunConfig(seed=0, trials=45, stages=_loose(polish_threshold_mm=0.01)), tmp_path / "run", progress=False)
+    learn(RunConfig(seed=0, trials=45, stages=_loose(polish_threshold_pct=0.01), legibility=ANY), tmp_path / "run",
+          progress=False)
     records = read_trials(tmp_path / "run")
     start, polish = records[14], records[15:]
     assert [r.stage for r in polish] == [4] * 30 and all(r.mean_error_mm > 0.01 for r in polish)
@@ -86,16 +91,16 @@ def test_the_polish_keeps_no_movement_above_its_threshold(tmp_path):
 
 def test_a_polish_stage_stops_searching_in_time_to_converge_within_the_budget(tmp_path):
     # Stages 1-3 take 15 trials; a search of 16 trials per via-point would outlast a budget of 30.
-    run = learn(RunConfig(seed=0, trials=30, stages=_loose()), tmp_path / "run", progress=False)
+    run = learn(RunConfig(seed=0, trials=30, stages=_loose(), legibility=ANY), tmp_path / "run", progress=False)
     records = read_trials(tmp_path / "run")
     assert records[15].stage == 4 and len(records) <= 30
-    assert run.learner.converged and is_converged(records, run.config, 1)
+    assert run.learner.converged and is_converged(records, run.config, run.teaching)
     assert len({r.primitives for r in records[-5:]}) == 1
 
 
 @pytest.mark.parametrize("first, then", [(60, 30), (30, 60)])
 def test_a_run_resumed_with_another_budget_inside_the_polish_equals_a_run_on_that_budget(tmp_path, first, then):
-    whole = RunConfig(seed=0, trials=then, stages=_loose())
+    whole = RunConfig(seed=0, trials=then, stages=_loose(), legibility=ANY)
     learn(whole, tmp_path / "whole", progress=False)
     learn(dataclasses.replace(whole, trials=first), tmp_path / "split", progress=False, stop_after=20)
     assert read_trials(tmp_path / "split")[-1].stage == 4  # 5 trials into the search
@@ -104,7 +109,7 @@ def test_a_run_resumed_with_another_budget_inside_the_polish_equals_a_run_on_tha
 
 
 def test_curriculum_moves_through_every_stage_to_one_primitive(tmp_path):
-    run = learn(RunConfig(seed=0, trials=300, stages=_loose()), tmp_path / "run", progress=False)
+    run = learn(RunConfig(seed=0, trials=300, stages=_loose(), legibility=ANY), tmp_path / "run", progress=False)
     records = read_trials(tmp_path / "run")
     stages = [r.stage for r in records]
     assert stages[:5] == [1] * 5 and stages[5:10] == [2] * 5 and stages[10:15] == [3] * 5 and set(stages[15:]) == {4}

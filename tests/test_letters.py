@@ -30,17 +30,56 @@ def test_power_law_slows_the_pen_where_the_path_bends(arm):
     assert np.corrcoef(np.log(kappa[inner]), np.log(v[inner]))[0, 1] < -0.5
 
 
-def test_tall_letter_fits_the_box_by_its_height_and_takes_longer(arm):
-    a, tall = letter("a", arm), letter("l", arm)
-    assert np.ptp(tall.pen[:, 1]) == pytest.approx(0.25, abs=1e-3)
-    assert np.ptp(tall.pen[:, 0]) < 0.13
+def test_the_default_a_is_the_papers_130_mm_letter_and_every_letter_shares_its_size(arm):
+    a, tall, flat = letter("a", arm), letter("l", arm), letter("m", arm)
+    assert np.ptp(a.pen[:, 0]) == pytest.approx(0.13, abs=1e-5) and a.K == 130
+    assert a.letter_height == pytest.approx(np.ptp(a.pen[:, 1]), rel=2e-3)  # 76 mm: the 'a' sets the size
+    for other in (tall, flat):
+        assert other.letter_height == pytest.approx(a.letter_height, rel=1e-12)
+    # Written at one size, an 'l' is taller than the 'a' and an 'm' wider (it is no longer squeezed to 130 mm).
+    assert 0.16 < np.ptp(tall.pen[:, 1]) < 0.17 and 0.20 < np.ptp(flat.pen[:, 0]) < 0.21
     # The duration follows the path length at the default 'a''s mean speed.
     assert tall.duration / a.duration == pytest.approx(tall.path_length() / a.path_length(), rel=0.03)
+
+
+def test_a_word_is_as_wide_as_its_letters_need(arm):
+    a, word = letter("a", arm), letter("hello", arm)
+    assert word.letter_height == pytest.approx(a.letter_height, rel=1e-12)
+    width, height = np.ptp(word.pen[word.pen_down], axis=0)
+    assert 0.44 < width < 0.45 and word.letter_size == pytest.approx(height)  # its height is the smaller side
+
+
+def test_a_text_too_wide_for_the_workspace_gets_smaller_letters_that_just_fit(arm):
+    word = letter("minimum", arm)
+    assert word.letter_height < letter("a", arm).letter_height
+    r = np.linalg.norm(word.pen, axis=1)
+    assert arm.reach[1] - 2e-5 < r.max() <= arm.reach[1]  # as large as the workspace allows (the samples lie
+    # on the 2600-point spline the fit is computed on, within 10 um)
+
+
+def test_spaces_are_pen_lifts_with_a_word_gap(arm):
+    two, one = letter("hi hi", arm), letter("hi", arm)
+    assert len(two.strokes) == 2 * len(one.strokes)
+    gap = two.pen[two.strokes[len(one.strokes)][0]][0] - two.pen[two.strokes[len(one.strokes) - 1][1]][0]
+    assert gap > 0.5 * two.letter_height  # a word gap, not a letter's joining stroke
+    with pytest.raises(InvalidInput, match="no writable glyph"):
+        letter("   ", arm)
+
+
+def test_a_text_that_fits_only_below_the_smallest_letter_height_is_refused_naming_the_limit(arm):
+    with pytest.raises(Unreachable, match=r"'the quick brown fox jumps over' fits the arm's workspace \(reach "
+                                          r"0.590 m\) only with letters [0-9.]+ mm tall, below the smallest letter "
+                                          r"height of 25 mm"):
+        letter("the quick brown fox jumps over", arm)
+    assert letter("the quick brown fox", arm).letter_height >= 0.025  # a shorter phrase fits
 
 
 def test_a_size_changes_the_box(arm):
     T = letter("a", arm, size=(0.1, 0.25))
     assert np.ptp(T.pen[:, 0]) == pytest.approx(0.1, abs=5e-4)
+    assert T.letter_height == pytest.approx(letter("a", arm).letter_height * 0.1 / 0.13, rel=1e-9)
+    word = letter("hello", arm, size=(0.13, 0.25))  # a box still squeezes a word into it
+    assert np.ptp(word.pen[:, 0]) == pytest.approx(0.13, abs=5e-4)
 
 
 def test_letter_the_font_lacks_is_rejected(arm):
@@ -88,14 +127,15 @@ def test_file_errors_name_the_problem(tmp_path, arm):
         teaching_trajectory(str(nan), arm)
 
 
-def test_every_letter_of_the_alphabet_loads_fits_the_box_and_is_reachable(arm):
+def test_every_letter_of_the_alphabet_loads_at_the_default_size_and_is_reachable(arm):
     import string
 
+    height = letter("a", arm).letter_height
     for ch in string.ascii_lowercase:
         T = letter(ch, arm)  # raises Unreachable if any sample leaves the workspace
         extent = np.ptp(T.pen[T.pen_down], axis=0)
-        assert extent[0] <= 0.13 + 1e-6 and extent[1] <= 0.25 + 1e-6, ch
-        assert max(extent[0] / 0.13, extent[1] / 0.25) == pytest.approx(1.0, abs=2e-3), ch
+        assert T.letter_height == pytest.approx(height, rel=1e-12), ch  # no letter is shrunk
+        assert 0.4 * height < T.letter_size <= extent.min() + 1e-12, ch
         np.testing.assert_allclose(np.diff(T.t), 0.02, atol=1e-9)
         r = np.linalg.norm(T.pen, axis=1)
         assert r.min() > arm.reach[0] + 0.05 and r.max() < arm.reach[1] - 0.02, ch
@@ -140,15 +180,12 @@ def test_bad_lasa_sources_are_rejected(arm, source, message):
         teaching_trajectory(source, arm)
 
 
-def test_stage_thresholds_warn_only_where_they_are_large_beside_the_letter(arm):
-    import string
-
+def test_stage_thresholds_scale_with_the_letter_height_and_keep_the_default_as_set(arm):
     from viapoint.experiments.config import RunConfig
-    from viapoint.experiments.presets import preset
-    from viapoint.experiments.runs import threshold_warning
+    from viapoint.learning.stages import Yardstick
 
-    for config in (RunConfig(), preset("paper")):
-        for ch in string.ascii_lowercase:  # the default box: every letter is learned, no warning
-            assert threshold_warning(config, letter(ch, arm)) is None, ch
-    message = threshold_warning(RunConfig(), letter("a", arm, size=(0.01, 0.01)))
-    assert message is not None and "41% of the 9.7 mm" in message and "stages.N.threshold_mm" in message
+    stages = RunConfig().stages
+    a = Yardstick.of(letter("a", arm))
+    assert [round(a.threshold_mm(s), 2) for s in stages] == [3.5, 4.0, 4.0, 4.0]  # set for the default 'a'
+    small = Yardstick.of(letter("a", arm, size=(0.013, 0.025)))  # a tenth of the size: a tenth of the thresholds
+    assert small.threshold_mm(stages[0]) == pytest.approx(a.threshold_mm(stages[0]) / 10, rel=1e-9)

@@ -10,12 +10,13 @@ import pytest
 from viapoint.experiments.runs import learn, read_trials
 from viapoint.experiments.summary import paper_criteria
 from viapoint.experiments.presets import preset
+from viapoint.learning.stages import Yardstick
 
 
 def _criteria(seed, tmp_path, name="paper"):
     config = dataclasses.replace(preset(name), seed=seed)
-    learn(config, tmp_path / f"{name}{seed}", progress=False)
-    return paper_criteria(read_trials(tmp_path / f"{name}{seed}"), config)
+    run = learn(config, tmp_path / f"{name}{seed}", progress=False)
+    return paper_criteria(read_trials(tmp_path / f"{name}{seed}"), config, Yardstick.of(run.teaching, config.legibility))
 
 
 def _assert_all(c):

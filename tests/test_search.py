@@ -107,19 +107,33 @@ def test_a_search_restored_inside_a_two_point_round_continues_exactly():
     assert part + run(resumed, 12) == whole
 
 
-def test_a_search_state_written_before_two_point_relocations_resumes_in_a_single_point_round():
+def test_a_search_state_in_any_other_layout_is_refused():
     search = LocalSearch(START, limit=50)
     search.update(search.choose(), (0.5, 0.9, 0.99, 0.5, 0.8))
     state = search.state()
-    state["counters"] = state["counters"][:9]  # the layout without the points-moved counter
+    state["counters"] = state["counters"][:10]  # a layout without the pruning counters
+    with pytest.raises(InvalidInput, match="out of range"):
+        LocalSearch([(0, 40)], limit=1).load_state(state)
+
+
+def test_pruning_takes_out_the_calmest_point_while_trials_earn_a_reward_then_relocates():
+    search = LocalSearch(START, limit=50, prune=True)
+    windows = (0.9, 0.99, 0.5, 0.8)  # point 20's window is the calmest, then 10's, then 40's
+    search.update(search.choose(), (0.5, *windows))
+    probe = search.choose()
+    assert probe == [(0, 10, 30, 40)]  # 20 out
+    search.update(probe, (0.4, 0.9, 0.5, 0.8))  # a worse reward, but a reward: one point fewer is enough
+    assert search.best == [(0, 10, 30, 40)]
+    refused = [search.choose()]
+    search.update(refused[-1], (0.0, 0.5, 0.8))  # above the threshold: no reward, not kept
+    refused.append(search.choose())
+    search.update(refused[-1], (0.0, 0.9, 0.8))
+    assert refused == [[(0, 30, 40)], [(0, 10, 40)]] and search.best == [(0, 10, 30, 40)]  # 10 is calmer than 30
+    # A round of PRUNE_TRIES refusals (here every point of the movement) ends the pruning.
+    assert not search.pruning or search.choose() not in refused
     resumed = LocalSearch([(0, 40)], limit=1)
-    resumed.arity = 2
-    resumed.load_state(state)
-    assert resumed.arity == 1 and resumed.choose() == search.choose()
-    ended = search.state()
-    ended["counters"][9] = 3  # relocations over: a legal state
-    resumed.load_state(ended)
-    assert resumed.arity == 3
+    resumed.load_state({k: v.copy() for k, v in search.state().items()})
+    assert resumed.choose() == search.choose() and resumed.best == search.best
 
 
 def test_a_movement_without_via_points_is_replayed_once_measured():
@@ -137,11 +151,13 @@ def _run_any(search, trials):
 
 @pytest.mark.parametrize("change, message", [
     ({"lengths": np.array([3, 3])}, "do not split into primitives"),
-    ({"counters": np.array([9, 1, 5, 0, 0, 0, 0, 0, 0])}, "out of range"),
-    ({"counters": np.array([9, 1, 0, -1, 0, 0, 0, 0, 0])}, "out of range"),
-    ({"counters": np.array([9, 1, 0, 99, 0, 0, 0, 0, 0])}, "out of range"),
-    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 0])}, "out of range"),  # a round moving no points
-    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 4])}, "out of range"),  # beyond relocations' end
+    ({"counters": np.array([9, 1, 5, 0, 0, 0, 0, 0, 0, 1, 0, 0])}, "out of range"),
+    ({"counters": np.array([9, 1, 0, -1, 0, 0, 0, 0, 0, 1, 0, 0])}, "out of range"),
+    ({"counters": np.array([9, 1, 0, 99, 0, 0, 0, 0, 0, 1, 0, 0])}, "out of range"),
+    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0])}, "out of range"),  # a round moving no points
+    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 4, 0, 0])}, "out of range"),  # beyond relocations' end
+    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 1, 2, 0])}, "out of range"),  # pruning is a flag
+    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 1, 1, 4])}, "out of range"),  # beyond a round's picks
     ({"best_reward": None}, r"missing \['best_reward'\]"),
 ])
 def test_a_bad_search_state_is_an_error_that_names_it(change, message):
@@ -170,14 +186,14 @@ def test_the_limit_counts_trials_per_movable_via_point():
 ])
 def test_a_polish_stage_that_cannot_search_is_an_error(kwargs, message):
     with pytest.raises(InvalidInput, match=message):
-        Stage(slots=10, cap=1, threshold_mm=4.0, **kwargs)
+        Stage(slots=10, cap=1, threshold_pct=5.25, **kwargs)
 
 
 def test_the_first_stage_cannot_polish():
     from viapoint.learning.stages import check_stages
 
     with pytest.raises(InvalidInput, match="the first stage cannot polish"):
-        check_stages([Stage(slots=10, cap=1, threshold_mm=4.0, reward="whole", settle=True, polish=12)])
+        check_stages([Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", settle=True, polish=12)])
 
 
 def test_a_relocation_moves_the_calmest_point_into_the_worst_window_first():

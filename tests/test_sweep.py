@@ -26,10 +26,11 @@ SPEC = """
 [base]
 trials = 4
 window = 1
-"stages.0.threshold_mm" = 1000.0
-"stages.1.threshold_mm" = 1000.0
-"stages.2.threshold_mm" = 1000.0
-"stages.3.threshold_mm" = 1000.0
+"stages.0.threshold_pct" = 100.0
+"stages.1.threshold_pct" = 100.0
+"stages.2.threshold_pct" = 100.0
+"stages.3.threshold_pct" = 100.0
+"legibility.required" = false
 
 [axes]
 teaching.source = ["a", "c"]
@@ -77,7 +78,7 @@ def test_spec_expands_to_the_product_with_names_and_full_configurations():
     assert runs[1].varied == {"teaching.source": "a", "seed": 1}
     assert runs[2].config.teaching.source == "c" and runs[2].config.seed == 0
     assert all(r.config.trials == 4 and r.config.window == 1 for r in runs)
-    assert [s.threshold_mm for s in runs[0].config.stages] == [1000.0] * 4
+    assert [s.threshold_pct for s in runs[0].config.stages] == [100.0] * 4
     listed = parse_spec('preset = "paper"\n[[runs]]\nteaching.source = "hello"\n[[runs]]\nseed = 2\n'
                         '"agent.gamma" = 0.3\n')
     assert [r.name for r in listed] == ["source-hello", "seed-2_gamma-0.3"]
@@ -138,7 +139,7 @@ def test_pool_sweep_runs_equal_the_same_runs_started_alone_with_learn(pool_sweep
     for r in rows:
         assert r["converged"] == "True" and r["trials"] == "4" and r["trials_to_one_movement"] == "3"
         assert (r["stage1_end_trial"], r["stage2_end_trial"], r["stage3_end_trial"]) == ("1", "2", "3")
-        assert r["final_primitives"] == "1" and 8 <= int(r["final_via"]) <= 10 and r["error"] == ""
+        assert r["final_primitives"] == "1" and 5 <= int(r["final_via"]) <= 10 and r["error"] == ""
         assert float(r["final_mean_error_mm"]) < float(r["final_max_error_mm"])
         assert 0 < float(r["cpu_s"]) and 0 < float(r["wall_s"])
         summary = json.loads((pool_sweep / "runs" / r["run"] / "summary.json").read_text())
@@ -153,7 +154,8 @@ def test_pool_sweep_runs_equal_the_same_runs_started_alone_with_learn(pool_sweep
         assert (alone / "trials.jsonl").read_bytes() == trials[name], name
         assert (alone / "config.toml").read_bytes() == (pool_sweep / "runs" / name / "config.toml").read_bytes()
     # The same run from flags rather than the stored configuration.
-    flags = ["--set", "window=1"] + [a for s in range(4) for a in ("--set", f"stages.{s}.threshold_mm=1000")]
+    flags = ["--set", "window=1", "--set", "legibility.required=false"] + [
+        a for s in range(4) for a in ("--set", f"stages.{s}.threshold_pct=100")]
     assert main(["learn", "--letter", "c", "--seed", "1", "--trials", "4", *flags, "--out", str(tmp_path / "flags"),
                  "--quiet"]) == 0
     assert (tmp_path / "flags" / "trials.jsonl").read_bytes() == trials["source-c_seed-1"]

@@ -2,7 +2,12 @@
 
 An actor-critic that has settled sits at a local optimum of its own rewards
 (per-point rewards over short windows), which is not the whole letter's
-error. The search starts from that movement. First it relocates points: it
+error, with as many points as its stage gave it. The search starts from
+that movement. With ``prune``, it first takes points out, the calmest first
+(its window's reward highest), trying the ``PRUNE_TRIES`` calmest: a
+removal is kept when the trial still earns a reward (the learner gives none
+to a movement above the stage's threshold or illegible), and pruning ends
+when none of them is kept. Then it relocates points: it
 takes a point out where its window's reward is highest (the error there is
 smallest) and puts one in where a window's reward is lowest, trying the
 first ``RELOCATE_TRIES`` distinct insertions, walking down from the worst
@@ -24,8 +29,8 @@ plays its best movement from then on.
 
 It is deterministic: no random draws, and the same rewards give the same
 probes. Every probe is a trial, scored from the simulated pen like any other.
-The number of points never changes (a relocation takes as many out as it
-puts in), and the ends of every primitive stay where they are.
+After pruning the number of points never changes (a relocation takes as
+many out as it puts in), and the ends of every primitive stay where they are.
 """
 
 from __future__ import annotations
@@ -37,6 +42,8 @@ import numpy as np
 
 from viapoint.errors import InvalidInput
 
+#: Calmest points a pruning round tries to take out, one trial each.
+PRUNE_TRIES = 3
 #: Sample steps of the sweeps, largest first.
 STEPS = (2, 1)
 #: Distinct insertions and calmest points a relocation round pairs (so at most this squared probes a round).
@@ -56,9 +63,10 @@ class LocalSearch:
     Args:
         start: the primitives to start from (tuples of increasing sample indices).
         limit: trials the search may take, its first (which measures ``start``) included.
+        prune: take points out first while the trials still earn a reward.
     """
 
-    def __init__(self, start: list[tuple[int, ...]], limit: int):
+    def __init__(self, start: list[tuple[int, ...]], limit: int, prune: bool = False):
         self.best = [tuple(int(k) for k in p) for p in start]
         self.limit = int(limit)
         self.best_reward = -np.inf
@@ -68,6 +76,8 @@ class LocalSearch:
         self.improved = False  # this sweep kept a probe
         self.done = False
         self.best_windows = np.zeros(0)  # the best movement's per-point rewards, in writing order
+        self.pruning = bool(prune)
+        self.prune_pick = 0  # index into this pruning round's calmest points
         self.relocating = True
         self.rounds = 0  # relocations kept
         self.pair = 0  # index into this round's (insertions, calmest points) pairs
@@ -87,6 +97,23 @@ class LocalSearch:
             return None
         return [tuple(p) if n == i else q for n, q in enumerate(self.best)]
 
+    def _calm(self, count: int) -> list[tuple[int, int]]:
+        """The ``count`` calmest movable points (primitive, position): the highest per-point rewards first."""
+        flat = [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p))]  # the windows' points
+        w = self.best_windows
+        if len(w) != len(flat):
+            return []  # no per-point rewards to place by
+        interior = [n for n, (i, j) in enumerate(flat) if j < len(self.best[i]) - 1]
+        return [flat[n] for n in sorted(interior, key=lambda n: (-w[n], n))[:count]]
+
+    def _pruned(self, pick: int) -> list[tuple[int, ...]] | None:
+        """The best movement without its ``pick``-th calmest point, None once the round's points are spent."""
+        calm = self._calm(PRUNE_TRIES)
+        if pick >= len(calm):
+            return None
+        i, j = calm[pick]
+        return [p[:j] + p[j + 1:] if n == i else p for n, p in enumerate(self.best)]
+
     def _relocation_moves(self) -> tuple[list[tuple[int, int]], list[tuple[int, int]],
                                          list[tuple[tuple[int, int], tuple[int, int]]]]:
         """This round's insertions (primitive, new sample), removals (primitive, position) and splits.
@@ -101,8 +128,7 @@ class LocalSearch:
         w = self.best_windows
         if len(w) != len(flat):
             return [], [], []  # no per-point rewards to place by
-        interior = [n for n, (i, j) in enumerate(flat) if j < len(self.best[i]) - 1]
-        calm = [flat[n] for n in sorted(interior, key=lambda n: (-w[n], n))[:RELOCATE_TRIES]]
+        calm = self._calm(RELOCATE_TRIES)
         inserts: list[tuple[int, int]] = []
         splits: list[tuple[tuple[int, int], tuple[int, int]]] = []
         for n in sorted(range(len(flat)), key=lambda n: (w[n], n)):
@@ -143,6 +169,14 @@ class LocalSearch:
             self.done = True
         if self.trials == 0 or self.done:
             return list(self.best)
+        if self.pruning:
+            self._probe = self._pruned(self.prune_pick)
+            if self._probe is not None:
+                return self._probe
+            self.pruning = False  # no calm point could go: the count is what the criteria need
+            if not self._points():
+                self.done = True
+                return list(self.best)
         while self.relocating and self.rounds < len(self._points()) // 2 and self.arity <= RELOCATE_ARITY:
             self._probe = self._relocation(self.pair)
             if self._probe is not None:
@@ -175,6 +209,12 @@ class LocalSearch:
         gain = float(reward - self.best_reward) if self.trials else 0.0
         if self.trials == 0:
             self.best_reward, self.best_windows = reward, windows
+        elif self._probe is not None and primitives == self._probe and self.pruning:
+            if reward > 0.0:  # a trial the learner still rewards: one point fewer is enough
+                self.best, self.best_reward, self.best_windows = primitives, reward, windows
+                self.prune_pick = 0
+            else:
+                self.prune_pick += 1
         elif self._probe is not None and primitives == self._probe:
             kept = reward > self.best_reward
             if kept:
@@ -196,7 +236,8 @@ class LocalSearch:
         lengths = np.array([len(p) for p in self.best], dtype=np.int64)
         return {"best": np.concatenate([np.asarray(p, dtype=np.int64) for p in self.best]), "lengths": lengths,
                 "counters": np.array([self.limit, self.trials, self.step_index, self.cursor, self.improved,
-                                      self.done, self.relocating, self.rounds, self.pair, self.arity],
+                                      self.done, self.relocating, self.rounds, self.pair, self.arity,
+                                      self.pruning, self.prune_pick],
                                      dtype=np.int64),
                 "best_reward": np.array([self.best_reward]), "best_windows": self.best_windows.copy()}
 
@@ -209,18 +250,17 @@ class LocalSearch:
             raise InvalidInput(f"search state: {len(flat)} points do not split into primitives of lengths {lengths.tolist()}")
         edges = np.concatenate([[0], np.cumsum(lengths)])
         self.best = [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
-        written = np.asarray(state["counters"], dtype=np.int64)
-        # A state written before two-point relocations has no arity: its round moved one point.
-        counters = np.append(written, 1) if written.shape == (9,) else written
+        counters = np.asarray(state["counters"], dtype=np.int64)
         two = math.comb(PAIR_TRIES, 2)
         pairs = max(RELOCATE_TRIES**2, (two + SPLIT_TRIES) * two)  # a single-point round's, a two-point round's
-        if counters.shape != (10,) or (counters < 0).any() or counters[2] > len(STEPS) \
+        if counters.shape != (12,) or (counters < 0).any() or counters[2] > len(STEPS) \
                 or counters[3] > 2 * sum(max(n - 2, 0) for n in lengths.tolist()) or counters[8] > pairs \
-                or not 1 <= counters[9] <= RELOCATE_ARITY + 1:
-            raise InvalidInput(f"search state: counters {written.tolist()} are out of range")
+                or not 1 <= counters[9] <= RELOCATE_ARITY + 1 or counters[10] > 1 or counters[11] > PRUNE_TRIES:
+            raise InvalidInput(f"search state: counters {counters.tolist()} are out of range")
         (limit, trials, step_index, cursor, improved, done, relocating, rounds, pair,
-         arity) = (int(v) for v in counters)
+         arity, pruning, prune_pick) = (int(v) for v in counters)
         self.relocating, self.rounds, self.pair, self.arity = bool(relocating), rounds, pair, arity
+        self.pruning, self.prune_pick = bool(pruning), prune_pick
         self.best_windows = np.asarray(state["best_windows"], dtype=float).copy()
         self.limit, self.trials, self.step_index, self.cursor = limit, trials, step_index, cursor
         self.improved, self.done = bool(improved), bool(done)

@@ -69,8 +69,11 @@ class Stage:
             the threshold earns no reward, so the search never keeps a
             movement that would not converge (nor an illegible one, where the
             yardstick requires legibility). It moves points and never changes
-            their number. It needs a ``window`` of 2 or more: with 1, the start is
-            already settled and the stage is met at its first trial.
+            their number, unless it prunes. It needs a ``window`` of 2 or more: with 1,
+            the start is already settled and the stage is met at its first trial.
+        prune: a polish stage first takes points out while its trials still earn
+            a reward (under the threshold and legible): the movement keeps as
+            few via-points as the criteria need.
     """
 
     slots: int
@@ -84,6 +87,7 @@ class Stage:
     settle: bool = False
     grow: float = 0.0
     polish: float = 0.0
+    prune: bool = False
 
     def __post_init__(self):
         for name in ("slots", "cap"):
@@ -96,7 +100,7 @@ class Stage:
             raise InvalidInput(f"stage threshold_pct must be a percentage in (0, 100], got {self.threshold_pct!r}")
         if self.reward not in REWARDS:
             raise InvalidInput(f"unknown stage reward {self.reward!r}; choose one of {sorted(REWARDS)}")
-        for name in ("suppress", "force_end", "settle"):
+        for name in ("suppress", "force_end", "settle", "prune"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidInput(f"stage {name} must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.grow, bool) or not (isinstance(self.grow, (int, float)) and 0 <= self.grow <= 10):
@@ -111,6 +115,8 @@ class Stage:
         if self.reward in WHOLE_REWARDS and not self.polish:
             raise InvalidInput(f"reward {self.reward!r} scores a whole trial, which only a polish stage compares "
                                f"(set polish > 0 or choose a per-primitive or per-point reward)")
+        if self.prune and not self.polish:
+            raise InvalidInput("stage prune needs polish > 0: the polish search takes the points out")
         if self.polish and (not self.settle or self.grow):
             raise InvalidInput("a polish stage needs settle = true and grow = 0: it ends by replaying its best movement")
         for name in ("per_samples", "max_trials"):
@@ -214,12 +220,13 @@ PAPER_STAGES: tuple[Stage, ...] = (
 #: The default curriculum: the paper's numbers per 130 samples of each stroke (its K), local
 #: credit after stage 1, a safeguard on the intermediate stages' length, a one-movement stage
 #: that ends only when the learned policy has settled, and grows its via-points if it settled
-#: above its threshold, then a local search that moves the settled movement's via-points.
+#: above its threshold or illegible, then a local search that prunes and moves the settled movement's
+#: via-points.
 DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(slots=1, cap=30, threshold_pct=4.6, reward="eq5", per_samples=130, max_trials=150),
     Stage(slots=5, cap=4, threshold_pct=5.25, reward="local_l8", per_samples=130, max_trials=150),
     Stage(slots=10, cap=1, threshold_pct=5.25, reward="local_l8", per_samples=130, settle=True, grow=0.5),
-    Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", per_samples=130, settle=True, polish=16),
+    Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", per_samples=130, settle=True, polish=16, prune=True),
 )
 #: Trials over which the mean error is compared with a stage's threshold.
 WINDOW = 5
