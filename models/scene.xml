@@ -19,5 +19,7 @@
           contype="0" conaffinity="0"/>
     <camera name="top" pos="0 0.385 0.42" xyaxes="1 0 0 0 1 0" fovy="30"/>
     <camera name="oblique" pos="0 0.02 0.38" xyaxes="1 0 0 0 0.7071 0.7071" fovy="45"/>
+    <!-- Looks straight down; the renderer moves it over each movement's teaching trajectory to frame it. -->
+    <camera name="paper" pos="0 0.4 0.5" xyaxes="1 0 0 0 1 0" fovy="30"/>
   </worldbody>
 </mujoco>

@@ -177,3 +177,23 @@ def test_a_caption_names_the_polish_stage_instead_of_its_unused_slots():
     labels = [label for label, _ in montage_records([first, learned, polish, polish], stages)]
     assert labels == ["first trial", "end of stage 1 (point-to-point)", "end of stage 2 (5 via/primitive)",
                       "final movement"]
+
+
+def test_the_paper_camera_frames_the_writing_so_its_ink_fills_the_frame(movement):
+    """The same small stroke: the top camera shows it small; the paper camera fills the frame with it."""
+    spans = {}
+    for camera in ("top", "paper"):
+        w = Writer(size=(320, 240), camera=camera)
+        try:
+            # Both frames show the stroke as their teaching trajectory (what the paper camera frames).
+            bare = Movement(movement.t, movement.q, np.full_like(movement.pen, 10.0), teaching=movement.pen)
+            inked = Movement(movement.t, movement.q, movement.pen, teaching=movement.pen)
+            with_ink = w.frame(inked, movement.t[-1]).astype(int)
+            without = w.frame(bare, movement.t[-1]).astype(int)
+        finally:
+            w.close()
+        rows, cols = np.nonzero(np.abs(with_ink - without).sum(axis=2) > 60)
+        spans[camera] = (np.ptp(cols) / 320, np.ptp(rows) / 240)
+    # The stroke is 100 x 50 mm: the width binds, and fills PAPER_FILL of the frame (less the line's ends).
+    assert 0.75 < spans["paper"][0] < 0.95, spans
+    assert spans["paper"][0] > 2.5 * spans["top"][0], spans

@@ -151,13 +151,13 @@ def _run_any(search, trials):
 
 @pytest.mark.parametrize("change, message", [
     ({"lengths": np.array([3, 3])}, "do not split into primitives"),
-    ({"counters": np.array([9, 1, 5, 0, 0, 0, 0, 0, 0, 1, 0, 0])}, "out of range"),
-    ({"counters": np.array([9, 1, 0, -1, 0, 0, 0, 0, 0, 1, 0, 0])}, "out of range"),
-    ({"counters": np.array([9, 1, 0, 99, 0, 0, 0, 0, 0, 1, 0, 0])}, "out of range"),
-    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0])}, "out of range"),  # a round moving no points
-    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 4, 0, 0])}, "out of range"),  # beyond relocations' end
-    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 1, 2, 0])}, "out of range"),  # pruning is a flag
-    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 1, 1, 4])}, "out of range"),  # beyond a round's picks
+    ({"counters": np.array([9, 1, 5, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0])}, "out of range"),
+    ({"counters": np.array([9, 1, 0, -1, 0, 0, 0, 0, 0, 1, 0, 0, 0])}, "out of range"),
+    ({"counters": np.array([9, 1, 0, 99, 0, 0, 0, 0, 0, 1, 0, 0, 0])}, "out of range"),
+    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0])}, "out of range"),  # a round moving no points
+    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 4, 0, 0, 0])}, "out of range"),  # beyond relocations' end
+    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 1, 2, 0, 0])}, "out of range"),  # pruning is a flag
+    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 1, 1, 4, 0])}, "out of range"),  # beyond a round's picks
     ({"best_reward": None}, r"missing \['best_reward'\]"),
 ])
 def test_a_bad_search_state_is_an_error_that_names_it(change, message):

@@ -364,10 +364,10 @@ def _recording(source: str):
 
 
 def _cmd_suite(args) -> int:
-    from viapoint.experiments.suite import LASA, LETTERS, WORDS, run_suite
+    from viapoint.experiments.suite import expand_sources, run_suite
 
     base = _base_config(args)
-    sources = list(args.sources or [*LETTERS, *WORDS, *LASA])
+    sources = expand_sources(args.sources or ["letters", "words", "phrases", "lasa"])
     rows = run_suite(sources, args.seeds, Path(args.out), base=base, jobs=args.jobs, progress=not args.quiet)
     done = [r for r in rows if not r.get("error")]
     ratios = [r["ratio_mean"] for r in done if "ratio_mean" in r]
@@ -512,7 +512,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("run_dir", nargs="?", default=None, help="a learn run folder (runs/NAME)")
     render.add_argument("--trial", default="last", help="first, last or a trial number (default last)")
     render.add_argument("--montage", action="store_true", help="first trial, stage ends and final movement in one video")
-    render.add_argument("--camera", default="top", help="top or oblique (default top)")
+    render.add_argument("--camera", default="top",
+                        help="top, oblique, or paper: straight down, framing the writing (default top)")
     render.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (default 640x480, at most 1280x720)")
     render.add_argument("--fps", type=_positive(float), default=30.0, help="video frames per second (default 30)")
     render.add_argument("--speed", type=_positive(float), default=1.0,
@@ -528,7 +529,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.set_defaults(func=_cmd_render)
 
     suite = _subparser(sub, "suite", "learn letters, words and LASA shapes over seeds, each beside greedy extraction")
-    suite.add_argument("sources", nargs="*", help="teaching sources (default: a-z, five words, six LASA shapes)")
+    suite.add_argument("sources", nargs="*",
+                       help="teaching sources, or the groups letters, words, phrases, lasa (six shapes) and lasa:all "
+                            "(default: letters words phrases lasa)")
     suite.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default 0 1 2)")
     suite.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default all cores)")
     suite.add_argument("--config", default=None, help="base TOML run configuration")

@@ -3,8 +3,9 @@
 Start with each pen-down stroke's start and end. Write the letter with one
 movement per stroke through the current via-points (pass times fixed at the
 teaching samples' times), execute it, add the pen-down teaching sample of
-largest time-aligned position error, and repeat until the mean error is
-below a threshold or the via-point budget is spent. Errors are measured by
+largest time-aligned position error, and repeat until the mean error (and,
+if given, the largest error) is below a threshold or the via-point budget is
+spent. Errors are measured by
 the same trial environment that scores the learner.
 """
 
@@ -53,15 +54,23 @@ class Extraction:
         return float(self.mean_error_mm[i]), float(self.max_error_mm[i])
 
 
-def extract(env: TrialEnv, max_via: int = 12, threshold_mm: float = 0.0) -> Extraction:
-    """Greedy maximum-error via-point insertion on ``env``'s teaching trajectory."""
+def extract(env: TrialEnv, max_via: int = 12, threshold_mm: float = 0.0, max_threshold_mm: float = np.inf,
+            min_via: int = 0) -> Extraction:
+    """Greedy maximum-error via-point insertion on ``env``'s teaching trajectory.
+
+    It stops at ``max_via`` interior via-points, or once it has ``min_via`` or more and its
+    mean error is at most ``threshold_mm`` and its largest error at most ``max_threshold_mm``.
+    """
     T = env.teaching
     down = T.pen_down
     limit = int(down.sum()) - 2 * len(T.strokes)
     if isinstance(max_via, bool) or not (isinstance(max_via, (int, np.integer)) and 0 <= max_via <= limit):
         raise InvalidInput(f"max_via must be an integer in [0, {limit}], got {max_via!r}")
-    if not (isinstance(threshold_mm, (int, float)) and threshold_mm >= 0):
-        raise InvalidInput(f"threshold_mm must be a number >= 0, got {threshold_mm!r}")
+    for name, value in (("threshold_mm", threshold_mm), ("max_threshold_mm", max_threshold_mm)):
+        if isinstance(value, bool) or not (isinstance(value, (int, float)) and value >= 0):
+            raise InvalidInput(f"{name} must be a number >= 0, got {value!r}")
+    if isinstance(min_via, bool) or not (isinstance(min_via, (int, np.integer)) and min_via >= 0):
+        raise InvalidInput(f"min_via must be an integer >= 0, got {min_via!r}")
     chosen = [[int(a), int(b)] for a, b in T.strokes]
     counts, means, maxes, history = [], [], [], []
     while True:
@@ -73,7 +82,8 @@ def extract(env: TrialEnv, max_via: int = 12, threshold_mm: float = 0.0) -> Extr
         means.append(ev.mean_error_mm)
         maxes.append(ev.max_error_mm)
         history.append(prims)
-        if ev.mean_error_mm <= threshold_mm or interior >= max_via:
+        met = ev.mean_error_mm <= threshold_mm and ev.max_error_mm <= max_threshold_mm
+        if (met and interior >= min_via) or interior >= max_via:
             break
         err = np.linalg.norm(np.stack([np.interp(T.t, motion.t, motion.pen[:, i]) for i in range(2)], -1) - T.pen,
                              axis=1)

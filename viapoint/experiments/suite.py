@@ -1,10 +1,12 @@
 """The handwriting suite: letters, words and LASA shapes over seeds, each learner run beside greedy extraction.
 
 For every run the table gives: converged, trials, via-points, the learner's
-final mean and max error, the greedy extraction's errors with the same number
+final mean and max error (in mm and as a percentage of the letter size),
+whether it is legible, the greedy extraction's errors with the same number
 of interior via-points (Wada & Kawato insertion on the same teaching
-trajectory, scored by the same trial environment), their ratios, whether
-learning degraded within a stage, and the wall time.
+trajectory, scored by the same trial environment), their ratios, how many
+interior via-points greedy extraction needs to be legible, whether learning
+degraded within a stage, and the wall time.
 """
 
 from __future__ import annotations
@@ -21,12 +23,34 @@ import numpy as np
 from viapoint.experiments.config import RunConfig, TeachingConfig, from_toml, to_toml
 from viapoint.experiments.sweep import SweepRun, run_name, run_sweep, write_results
 from viapoint.io import atomic_write_text
+from viapoint.learning.stages import Yardstick
 
 LETTERS = tuple(string.ascii_lowercase)
-WORDS = ("hello", "nun", "quick", "brown", "jumps")
+#: Ten words of 3 to 7 letters: flat ones ('nun', 'mix', 'sun', 'minimum') and tall ones.
+WORDS = ("nun", "mix", "sun", "wave", "hello", "quick", "brown", "jumps", "brave", "minimum")
+#: Two phrases: spaces are pen lifts with a word gap.
+PHRASES = ("hello world", "quick brown fox")
 LASA = ("lasa:Sshape", "lasa:GShape", "lasa:NShape", "lasa:Worm", "lasa:heee", "lasa:Leaf_1")
+#: Source groups the suite command names: ``letters``, ``words``, ``phrases``, ``lasa`` (the six above) and
+#: ``lasa:all`` (all 30 shapes).
+GROUPS = {"letters": LETTERS, "words": WORDS, "phrases": PHRASES, "lasa": LASA}
 #: Trials over which "learning does not degrade" is checked within a stage.
 DEGRADE_WINDOW = 50
+#: Most interior via-points greedy extraction is given to become legible.
+GREEDY_LIMIT = 200
+
+
+def expand_sources(sources) -> list[str]:
+    """Sources with group names (:data:`GROUPS`, ``lasa:all``) replaced by their members."""
+    from viapoint.data import lasa
+
+    out: list[str] = []
+    for source in sources:
+        if source == "lasa:all":
+            out.extend(f"lasa:{shape}" for shape in lasa.shapes())
+        else:
+            out.extend(GROUPS.get(source, (source,)))
+    return out
 
 
 def suite_runs(sources, seeds, base: RunConfig) -> list[SweepRun]:
@@ -40,16 +64,22 @@ def suite_runs(sources, seeds, base: RunConfig) -> list[SweepRun]:
     return runs
 
 
-def greedy_curve(config_toml: str, max_via: int) -> dict:
-    """Greedy extraction errors on a run's teaching trajectory, 0..max_via interior via-points."""
+def greedy_curve(config_toml: str, min_via: int, limit: int) -> dict:
+    """Greedy extraction errors on a run's teaching trajectory from 0 interior via-points to ``min_via`` or more,
+    until it is legible (by the run's legibility rule) or has ``limit`` points."""
     from viapoint.analysis.extract import extract
     from viapoint.experiments.runs import replay_env
 
     config = from_toml(config_toml)
     env = replay_env(config)
+    yardstick = Yardstick.of(env.teaching, config.legibility)
     start = time.perf_counter()
-    ex = extract(env, max_via=max_via)
+    ex = extract(env, max_via=limit, threshold_mm=yardstick.rule.mean_pct / 100 * yardstick.letter_size_mm,
+                 max_threshold_mm=yardstick.rule.max_pct / 100 * yardstick.letter_size_mm, min_via=min(min_via, limit))
+    legible = [int(c) for c, m, x in zip(ex.counts, ex.mean_error_mm, ex.max_error_mm)
+               if yardstick.percent(m) <= yardstick.rule.mean_pct and yardstick.percent(x) <= yardstick.rule.max_pct]
     return {"counts": ex.counts.tolist(), "mean": ex.mean_error_mm.tolist(), "max": ex.max_error_mm.tolist(),
+            "legible_via": legible[0] if legible else None, "letter_size_mm": yardstick.letter_size_mm,
             "strokes": int(len(env.strokes)), "K": int(env.K), "wall_s": time.perf_counter() - start}
 
 
@@ -65,7 +95,7 @@ def degradation(records) -> float:
 
 
 def run_suite(sources, seeds, out: Path, base: RunConfig = RunConfig(), jobs: int = 2, progress: bool = True,
-              greedy_limit: int = 80) -> list[dict]:
+              greedy_limit: int = GREEDY_LIMIT) -> list[dict]:
     """Run the learner on every source and seed, then greedy extraction per source; write the tables."""
     from viapoint.experiments.runs import read_trials
 
@@ -81,10 +111,11 @@ def run_suite(sources, seeds, out: Path, base: RunConfig = RunConfig(), jobs: in
                                                       int(row["final_via"]) - int(strokes))
     cache_path = out / "greedy.json"
     cache = json.loads(cache_path.read_text()) if cache_path.is_file() else {}
-    todo = {s: n for s, n in need.items() if s not in cache or cache[s]["counts"][-1] < min(n, greedy_limit)}
+    todo = {s: n for s, n in need.items() if s not in cache or "legible_via" not in cache[s]
+            or cache[s]["counts"][-1] < min(n, greedy_limit)}
     configs = {r.varied["teaching.source"]: r.config for r in runs}
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
-        futures = {s: pool.submit(greedy_curve, to_toml(configs[s]), min(n, greedy_limit)) for s, n in todo.items()}
+        futures = {s: pool.submit(greedy_curve, to_toml(configs[s]), n, greedy_limit) for s, n in todo.items()}
         for s, f in futures.items():
             cache[s] = f.result()
     atomic_write_text(cache_path, json.dumps(cache, indent=1))
@@ -93,12 +124,13 @@ def run_suite(sources, seeds, out: Path, base: RunConfig = RunConfig(), jobs: in
         source = run.varied["teaching.source"]
         entry = {"source": source, "seed": run.config.seed, **{k: row.get(k) for k in (
             "converged", "trials", "final_via", "final_primitives", "final_mean_error_mm", "final_max_error_mm",
-            "wall_s", "error")}}
+            "final_mean_error_pct", "final_max_error_pct", "legible", "wall_s", "error")}}
         if row.get("final_via") and source in cache:
             g = cache[source]
             interior = int(row["final_via"]) - int(row["final_primitives"])
             i = min(int(np.searchsorted(g["counts"], interior)), len(g["counts"]) - 1)
-            entry.update(interior_via=interior, greedy_mean_mm=g["mean"][i], greedy_max_mm=g["max"][i],
+            entry.update(interior_via=interior, greedy_legible_via=g["legible_via"],
+                         greedy_mean_mm=g["mean"][i], greedy_max_mm=g["max"][i],
                          ratio_mean=row["final_mean_error_mm"] / g["mean"][i],
                          ratio_max=row["final_max_error_mm"] / g["max"][i],
                          degradation=degradation(read_trials(out / "runs" / run.name)))
@@ -109,17 +141,22 @@ def run_suite(sources, seeds, out: Path, base: RunConfig = RunConfig(), jobs: in
 
 
 def markdown(rows: list[dict]) -> str:
-    lines = ["| source | seed | converged | trials | via-points | learner mean / max [mm] | greedy mean / max [mm] "
-             "| ratio mean / max | degradation | wall [s] |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| source | seed | converged | legible | trials | via-points (interior) | greedy's for legible "
+             "| learner mean / max [mm] | of letter size [%] | greedy mean / max [mm] | ratio mean / max "
+             "| degradation | wall [s] |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if r.get("error"):
-            lines.append(f"| {r['source']} | {r['seed']} | error: {r['error']} | | | | | | | |")
+            lines.append(f"| {r['source']} | {r['seed']} | error: {r['error']} | | | | | | | | | | |")
             continue
         g = (f"{r['greedy_mean_mm']:.2f} / {r['greedy_max_mm']:.2f}" if "greedy_mean_mm" in r else "-")
         ratio = (f"{r['ratio_mean']:.2f} / {r['ratio_max']:.2f}" if "ratio_mean" in r else "-")
+        needed = r.get("greedy_legible_via")
         lines.append(
-            f"| {r['source']} | {r['seed']} | {'yes' if r['converged'] else 'NO'} | {r['trials']} | {r['final_via']} "
-            f"| {r['final_mean_error_mm']:.2f} / {r['final_max_error_mm']:.2f} | {g} | {ratio} "
+            f"| {r['source']} | {r['seed']} | {'yes' if r['converged'] else 'NO'} | {'yes' if r['legible'] else 'NO'} "
+            f"| {r['trials']} | {r['final_via']} ({r.get('interior_via', '-')}) "
+            f"| {needed if needed is not None else 'over ' + str(GREEDY_LIMIT)} "
+            f"| {r['final_mean_error_mm']:.2f} / {r['final_max_error_mm']:.2f} "
+            f"| {r['final_mean_error_pct']:.2f} / {r['final_max_error_pct']:.1f} | {g} | {ratio} "
             f"| {r.get('degradation', float('nan')):.2f} | {r['wall_s'] or 0:.0f} |")
     return "\n".join(lines) + "\n"
 

@@ -178,7 +178,8 @@ class PaperAgent:
         self.net = ActorCritic(self.params, max(s for s, _ in self.layout), sum(c for _, c in self.layout), K)
         # A polish stage searches from the last movement of the stage before (restored on resume).
         start = self.last_choice or [tuple(int(k) for k in s) for s in self.strokes]
-        self.search = LocalSearch(start, search_limit(start, stage.polish), stage.prune) if stage.polish else None
+        self.search = (LocalSearch(start, search_limit(start, stage.polish), stage.prune, stage.polish)
+                       if stage.polish else None)
 
     def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
         if self.search is not None:

@@ -12,7 +12,6 @@ from typing import Sequence
 import numpy as np
 
 from viapoint.learning.agent import TrialAgent
-from viapoint.learning.search import search_limit
 from viapoint.learning.stages import (WINDOW, Legibility, Stage, Yardstick, check_stages, final_trial_passes,
                                       settled_above, stage_met)
 from viapoint.learning.trial import TrialEnv, TrialRecord, count_via
@@ -103,10 +102,8 @@ class Learner:
         if search is None or self.budget is None:
             return
         first = self.trial - self.stage_trials  # trials before this stage
-        # Relocations and moves keep the number of points, so the best movement gives the start's limit.
-        own = search_limit(search.best, self.current.polish)
-        search.limit = max(1, min(own, self.budget - first - self.window))
-        if search.trials >= search.limit:
+        search.cap = max(1, self.budget - first - self.window)
+        if search.trials >= min(search.limit, search.cap):
             search.done = True
 
     def done(self, budget: int) -> bool:

@@ -7,7 +7,9 @@ that movement. With ``prune``, it first takes points out, the calmest first
 (its window's reward highest), trying the ``PRUNE_TRIES`` calmest: a
 removal is kept when the trial still earns a reward (the learner gives none
 to a movement above the stage's threshold or illegible), and pruning ends
-when none of them is kept. Then it relocates points: it
+when none of them is kept. After the relocations that follow, a pruning
+that took points out starts again, since the relocated points may spare
+more; the sweeps come once the count holds. The relocations: it
 takes a point out where its window's reward is highest (the error there is
 smallest) and puts one in where a window's reward is lowest, trying the
 first ``RELOCATE_TRIES`` distinct insertions, walking down from the worst
@@ -63,10 +65,14 @@ class LocalSearch:
     Args:
         start: the primitives to start from (tuples of increasing sample indices).
         limit: trials the search may take, its first (which measures ``start``) included.
-        prune: take points out first while the trials still earn a reward.
+        prune: take points out first while the trials still earn a reward; when
+            the relocations end after a pruning that took points out, prune again.
+        per_point: with pruning, the limit shrinks when a pruning ends, to the
+            trials so far plus this many per movable via-point left.
     """
 
-    def __init__(self, start: list[tuple[int, ...]], limit: int, prune: bool = False):
+    def __init__(self, start: list[tuple[int, ...]], limit: int, prune: bool = False,
+                 per_point: float | None = None):
         self.best = [tuple(int(k) for k in p) for p in start]
         self.limit = int(limit)
         self.best_reward = -np.inf
@@ -76,8 +82,11 @@ class LocalSearch:
         self.improved = False  # this sweep kept a probe
         self.done = False
         self.best_windows = np.zeros(0)  # the best movement's per-point rewards, in writing order
+        self.per_point = per_point
+        self.cap: int | None = None  # trials the run's budget leaves the search (set by the learner)
         self.pruning = bool(prune)
         self.prune_pick = 0  # index into this pruning round's calmest points
+        self.pruned = 0  # points taken out in this cycle
         self.relocating = True
         self.rounds = 0  # relocations kept
         self.pair = 0  # index into this round's (insertions, calmest points) pairs
@@ -96,6 +105,11 @@ class LocalSearch:
         if not p[j - 1] < p[j] < p[j + 1]:
             return None
         return [tuple(p) if n == i else q for n, q in enumerate(self.best)]
+
+    def _new_cycle(self) -> None:
+        """Start again from pruning, with relocations of the fewer points to follow."""
+        self.pruning, self.prune_pick, self.pruned = True, 0, 0
+        self.relocating, self.rounds, self.pair, self.arity = True, 0, 0, 1
 
     def _calm(self, count: int) -> list[tuple[int, int]]:
         """The ``count`` calmest movable points (primitive, position): the highest per-point rewards first."""
@@ -173,7 +187,9 @@ class LocalSearch:
             self._probe = self._pruned(self.prune_pick)
             if self._probe is not None:
                 return self._probe
-            self.pruning = False  # no calm point could go: the count is what the criteria need
+            self.pruning = False  # no calm point could go: the count is what the criteria need for now
+            if self.per_point is not None:  # polish the fewer points at the same rate
+                self.limit = min(self.limit, self.trials + search_limit(self.best, self.per_point))
             if not self._points():
                 self.done = True
                 return list(self.best)
@@ -182,6 +198,9 @@ class LocalSearch:
             if self._probe is not None:
                 return self._probe
             self.arity, self.pair = self.arity + 1, 0  # moving this many kept nothing: move one more at once
+        if self.relocating and self.pruned:  # the relocated points may spare more: prune and relocate again
+            self._new_cycle()
+            return self.choose()
         self.relocating = False
         while True:
             if self.cursor >= 2 * len(self._points()):  # the sweep is over
@@ -212,7 +231,7 @@ class LocalSearch:
         elif self._probe is not None and primitives == self._probe and self.pruning:
             if reward > 0.0:  # a trial the learner still rewards: one point fewer is enough
                 self.best, self.best_reward, self.best_windows = primitives, reward, windows
-                self.prune_pick = 0
+                self.prune_pick, self.pruned = 0, self.pruned + 1
             else:
                 self.prune_pick += 1
         elif self._probe is not None and primitives == self._probe:
@@ -227,7 +246,7 @@ class LocalSearch:
                 self.cursor += 2 - self.cursor % 2 if kept else 1  # a kept move goes on to the next point
         self._probe = None
         self.trials += 1
-        if self.trials >= self.limit:
+        if self.trials >= min(self.limit, self.cap or self.limit):
             self.done = True
         return gain
 
@@ -237,7 +256,7 @@ class LocalSearch:
         return {"best": np.concatenate([np.asarray(p, dtype=np.int64) for p in self.best]), "lengths": lengths,
                 "counters": np.array([self.limit, self.trials, self.step_index, self.cursor, self.improved,
                                       self.done, self.relocating, self.rounds, self.pair, self.arity,
-                                      self.pruning, self.prune_pick],
+                                      self.pruning, self.prune_pick, self.pruned],
                                      dtype=np.int64),
                 "best_reward": np.array([self.best_reward]), "best_windows": self.best_windows.copy()}
 
@@ -253,14 +272,14 @@ class LocalSearch:
         counters = np.asarray(state["counters"], dtype=np.int64)
         two = math.comb(PAIR_TRIES, 2)
         pairs = max(RELOCATE_TRIES**2, (two + SPLIT_TRIES) * two)  # a single-point round's, a two-point round's
-        if counters.shape != (12,) or (counters < 0).any() or counters[2] > len(STEPS) \
+        if counters.shape != (13,) or (counters < 0).any() or counters[2] > len(STEPS) \
                 or counters[3] > 2 * sum(max(n - 2, 0) for n in lengths.tolist()) or counters[8] > pairs \
                 or not 1 <= counters[9] <= RELOCATE_ARITY + 1 or counters[10] > 1 or counters[11] > PRUNE_TRIES:
             raise InvalidInput(f"search state: counters {counters.tolist()} are out of range")
         (limit, trials, step_index, cursor, improved, done, relocating, rounds, pair,
-         arity, pruning, prune_pick) = (int(v) for v in counters)
+         arity, pruning, prune_pick, pruned) = (int(v) for v in counters)
         self.relocating, self.rounds, self.pair, self.arity = bool(relocating), rounds, pair, arity
-        self.pruning, self.prune_pick = bool(pruning), prune_pick
+        self.pruning, self.prune_pick, self.pruned = bool(pruning), prune_pick, pruned
         self.best_windows = np.asarray(state["best_windows"], dtype=float).copy()
         self.limit, self.trials, self.step_index, self.cursor = limit, trials, step_index, cursor
         self.improved, self.done = bool(improved), bool(done)

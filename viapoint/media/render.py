@@ -24,7 +24,11 @@ from viapoint.interp import interp_columns
 from viapoint.physics.arm import MODELS_DIR, Arm, load_arm
 
 SCENE = MODELS_DIR / "scene.xml"
-CAMERAS = ("top", "oblique")
+CAMERAS = ("top", "oblique", "paper")
+#: Share of the frame the teaching trajectory's box fills with the "paper" camera (the rest is margin).
+PAPER_FILL = 0.85
+#: Opacity of the arm's geoms with the "paper" camera: faint, so it never hides the ink.
+PAPER_ARM_ALPHA = 0.15
 INK_RGBA = np.array([0.05, 0.1, 0.6, 1.0], dtype=np.float32)
 TEACH_RGBA = np.array([0.6, 0.6, 0.6, 0.5], dtype=np.float32)
 VIA_RGBA = np.array([0.85, 0.1, 0.1, 1.0], dtype=np.float32)
@@ -125,10 +129,11 @@ class Writer:
         self.size, self.camera = (w, h), camera
         self.data = mujoco.MjData(model)
         arm_geoms = [i for i in range(model.ngeom) if model.geom_bodyid[i] != 0]
-        model.geom_rgba[arm_geoms, 3] = ARM_ALPHA
+        model.geom_rgba[arm_geoms, 3] = PAPER_ARM_ALPHA if camera == "paper" else ARM_ALPHA
         model.vis.quality.offsamples = ANTIALIAS_SAMPLES if antialias else 0
         self.renderer = mujoco.Renderer(model, height=h, width=w, max_geom=model.ngeom + 2 * MAX_INK_SEGMENTS + 200)
         self._z = None
+        self._framed = None  # the movement the "paper" camera was last placed over
 
     def close(self) -> None:
         self.renderer.close()
@@ -155,10 +160,27 @@ class Writer:
                                 np.array([p[0], p[1], self._z]), _EYE, rgba)
             scene.ngeom += 1
 
+    def _frame_paper(self, movement: Movement) -> None:
+        """Place the "paper" camera straight above ``movement``'s writing so that it fills the frame."""
+        pts = movement.teaching if movement.teaching is not None else movement.pen
+        down = movement.teaching_down if movement.teaching is not None else movement.pen_down
+        pts = pts[down] if down is not None and np.any(down) else pts
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        cid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, "paper")
+        w, h = self.size
+        half_fov = math.radians(float(self.model.cam_fovy[cid])) / 2
+        # fovy spans the frame's height; the box's larger side, in those terms, sets the distance.
+        span = max(float(hi[1] - lo[1]), float(hi[0] - lo[0]) * h / w, 0.01) / PAPER_FILL
+        pen_z = float(self.data.site("pen").xpos[2]) if self._z is None else self._z - INK_Z
+        self.model.cam_pos[cid] = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), pen_z + span / (2 * math.tan(half_fov))]
+        self._framed = movement
+
     def frame(self, movement: Movement, t: float) -> np.ndarray:
         """One (h, w, 3) uint8 frame of ``movement`` at time ``t`` [s]."""
         model, data = self.model, self.data
         data.qpos[:] = interp_columns(t, movement.t, movement.q)
+        if self.camera == "paper" and self._framed is not movement:
+            self._frame_paper(movement)
         mujoco.mj_kinematics(model, data)
         mujoco.mj_camlight(model, data)
         if self._z is None:
