@@ -714,12 +714,59 @@ def bench_sweeps(trials: int = 50, letters=("a", "c", "o", "l"), seeds=(0, 1)) -
     return rows
 
 
+#: The text-length section: (letters, text); the 3-word phrase last. Each is learned from scratch on its seeds.
+TEXT_LENGTHS = ((1, "a"), (3, "mix"), (5, "hello"), (7, "minimum"), (11, "handwriting"), (13, "quick brown fox"))
+
+
+def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders")) -> dict:
+    """Trials, CPU time (one core) and via-points of whole learn runs against the text's length, with the store
+    off so that every primitive is computed; the slope of log CPU time against log letters, fitted over the
+    words. Writes ``text_length.md`` and ``text_length.csv`` and the figure ``figures/text_length.png``."""
+    import tempfile
+
+    from viapoint.experiments.suite import suite_runs
+    from viapoint.experiments.sweep import run_sweep, write_results
+    from viapoint.media.sweep_figures import write_length_figure
+
+    runs = suite_runs([text for _, text in TEXT_LENGTHS], seeds, viapoint.RunConfig())
+    with tempfile.TemporaryDirectory() as tmp, _primitive_store("off"):
+        table = run_sweep(runs, Path(tmp), jobs=jobs, progress=False)
+    letters = dict((text, n) for n, text in TEXT_LENGTHS)
+    rows = [{"text": r.varied["teaching.source"], "letters": letters[r.varied["teaching.source"]],
+             "seed": r.config.seed, **{k: row.get(k) for k in ("converged", "legible", "trials", "final_via",
+                                                               "final_mean_error_pct", "final_max_error_pct",
+                                                               "cpu_s", "wall_s", "error")}}
+            for r, row in zip(runs, table)]
+    write_results(rows, out / "text_length.csv")
+    lines = ["| text | letters | seed | converged | legible | trials | via-points | mean / max [% of letter size] "
+             "| CPU [s] |", "|---|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['text']} | {r['letters']} | {r['seed']} | {r['converged']} | {r['legible']} | {r['trials']} "
+              f"| {r['final_via']} | {r['final_mean_error_pct']:.2f} / {r['final_max_error_pct']:.1f} "
+              f"| {r['cpu_s']:.1f} |" for r in rows if not r.get("error")]
+    words = [r for r in rows if " " not in r["text"] and not r.get("error")]
+    fit = {name: float(np.polyfit(np.log([r["letters"] for r in words]), np.log([float(r[key]) for r in words]), 1)[0])
+           for name, key in (("CPU time", "cpu_s"), ("trials", "trials"), ("via-points", "final_via"))}
+    lines.append("")
+    lines += [f"slope of log {name} against log letters (words): {v:.2f}" for name, v in fit.items()]
+    atomic_write_text(out / "text_length.md", "\n".join(lines) + "\n")
+    write_length_figure(rows, out / "figures" / "text_length.png")
+    medians = {}
+    for n, text in TEXT_LENGTHS:
+        done = [r for r in rows if r["text"] == text and not r.get("error")]
+        medians[f"{text!r} ({n} letters): CPU s, median of {len(done)} seeds"] = _median([r["cpu_s"] for r in done])
+        medians[f"{text!r} ({n} letters): trials, median"] = _median([r["trials"] for r in done])
+        medians[f"{text!r} ({n} letters): via-points, median"] = _median([r["final_via"] for r in done])
+    return {**medians, **{f"slope: log {k} / log letters": v for k, v in fit.items()},
+            "runs converged and legible": sum(bool(r["converged"]) and bool(r["legible"]) for r in rows),
+            "runs": len(rows)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--json", default="renders/bench.json")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
-    parser.add_argument("--only", choices=["analyze", "sweeps", "render", "simulation"], default=None,
+    parser.add_argument("--only", choices=["analyze", "sweeps", "render", "simulation", "text-length"], default=None,
                         help="run one section only (printed, no JSON)")
     parser.add_argument("--tasks", type=int, default=12, help="random tasks of the accuracy check (default 12)")
     parser.add_argument("--fresh", action="store_true", help="also time a first run on an empty NLP cache")
@@ -727,6 +774,9 @@ def main() -> None:
     args = parser.parse_args()
     if args.only == "analyze":
         _print({"analyze, 1.7 M-row recording": bench_analyze()})
+        return
+    if args.only == "text-length":
+        _print({"text length: whole runs, store off": bench_text_length(tuple(args.seeds))})
         return
     if args.only == "sweeps":
         _print({"sweeps: 8 runs, 1 and 2 jobs, process pool and Ray": bench_sweeps()})

@@ -1,5 +1,6 @@
-"""The learner's outcome rules on short cases: one movement per stroke, placed at least about as
-well as greedy extraction with the same number of via-points, and no degradation within a stage.
+"""The learner's outcome rules on short cases: one legible movement per stroke, placed at least about
+as well as greedy extraction with the same number of via-points, through no more via-points than
+greedy extraction needs to be legible, and no degradation within a stage.
 
 One short letter runs in the default suite; a two-stroke letter, a word and a LASA shape at
 seeds the learner was not tuned on are `slow`.
@@ -13,6 +14,7 @@ from viapoint.analysis.extract import extract
 from viapoint.experiments.config import RunConfig, TeachingConfig
 from viapoint.experiments.runs import learn, read_trials
 from viapoint.experiments.suite import degradation
+from viapoint.learning.stages import Yardstick
 
 
 def _outcome(source: str, seed: int, tmp_path):
@@ -27,6 +29,12 @@ def _outcome(source: str, seed: int, tmp_path):
 
 def _assert_rules(run, records, final, greedy):
     assert run.learner.converged, final
+    yardstick = Yardstick.of(run.teaching)
+    assert yardstick.legible(final), (yardstick.percent(final.mean_error_mm), yardstick.percent(final.max_error_mm))
+    # Greedy extraction with fewer points than the learner's is never legible: the learner spends no more.
+    fewer = [(m, x) for m, x in zip(greedy.mean_error_mm[:-1], greedy.max_error_mm[:-1])
+             if yardstick.percent(m) <= 2.5 and yardstick.percent(x) <= 12.0]
+    assert not fewer, fewer
     assert final.n_primitives == len(run.teaching.strokes) and final.reached_end
     assert len(records) <= run.config.budget(run.teaching.K)
     assert greedy.counts[-1] == final.n_via - len(run.teaching.strokes)
@@ -40,6 +48,6 @@ def test_default_learner_writes_c_as_one_movement_as_well_as_greedy_extraction(t
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("source, seed", [("x", 11), ("hello", 12), ("lasa:Sshape", 13)])
+@pytest.mark.parametrize("source, seed", [("x", 111), ("brave", 112), ("lasa:Sshape", 113), ("sun moon", 114)])
 def test_default_learner_on_cases_it_was_not_tuned_on(source, seed, tmp_path):
     _assert_rules(*_outcome(source, seed, tmp_path))

@@ -115,3 +115,25 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
     fig.suptitle("Fig. 11 across seeds: via-points for the whole letter at the end of each stage", fontsize=11)
     files["fig11_across_seeds"] = save_figure(fig, out / "fig11_across_seeds.png")
     return files
+
+
+def write_length_figure(rows: list[dict], path: Path) -> Path:
+    """CPU time, trials and via-points of whole runs against the text's letters (log-log), one point per run and
+    the median per text; phrases marked apart. ``rows``: dicts with text, letters, cpu_s, trials, final_via."""
+    plt = pyplot()
+    done = [r for r in rows if not r.get("error")]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), layout="constrained")
+    for ax, key, label in zip(axes, ("cpu_s", "trials", "final_via"), ("CPU time, one core [s]", "trials",
+                                                                        "via-points")):
+        for phrase, marker, name in ((False, "o", "words"), (True, "s", "phrase")):
+            sel = [r for r in done if (" " in r["text"]) == phrase]
+            if not sel:
+                continue
+            ax.plot([r["letters"] for r in sel], [float(r[key]) for r in sel], marker, mfc="none", color="C0",
+                    alpha=0.6, label=f"{name}: a run")
+        texts = sorted({(r["letters"], r["text"]) for r in done})
+        med = [float(np.median([float(r[key]) for r in done if r["text"] == t])) for _, t in texts]
+        ax.plot([n for n, _ in texts], med, "C3-", lw=1.2, label="median over seeds")
+        ax.set(xscale="log", yscale="log", xlabel="letters", ylabel=label, title=label)
+    axes[0].legend(fontsize=7)
+    return save_figure(fig, path)
