@@ -168,7 +168,7 @@ def test_a_gap_in_the_time_stamps_is_rejected_naming_the_lines(tmp_path, capsys)
 
 def test_a_non_numeric_cell_is_named_as_such_not_as_a_nan_gap(tmp_path, capsys):
     err = _analyze_error(_recording_with_line(tmp_path, 20, "0.076,abc,0.4"), capsys)
-    assert "line 21, column 2 is not a number: 'abc'" in err and "NaN" not in err
+    assert "line 21, column 2 is not a number" in err and "abc" not in err and "NaN" not in err
 
 
 @pytest.mark.parametrize("text, message", [

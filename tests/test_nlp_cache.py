@@ -40,7 +40,7 @@ def test_a_compiled_library_has_a_checksum_and_is_reused_once_verified(cache, so
     library = nlp_cache.compiled_library(solver)
     assert library.startswith(str(cache)) and library.endswith(".so")
     lib = cache / os.path.basename(library)
-    assert (cache / (lib.name + ".sha256")).read_text().strip() == _sha(lib)
+    assert (cache / (lib.name + ".mac")).read_text().strip() == nlp_cache.library_mac(lib, lib.read_bytes())
     assert [p.name for p in cache.iterdir() if p.is_dir()] == []  # the build folder is gone
 
     def no_compile(*a):
@@ -71,7 +71,7 @@ def test_a_planted_library_never_runs(cache, solver, tmp_path, checksum):
     subprocess.run([shutil.which("gcc") or shutil.which("cc"), "-shared", "-fPIC", str(src), "-o", str(lib)],
                    check=True)
     if checksum == "removed":
-        (cache / (lib.name + ".sha256")).unlink()
+        nlp_cache.checksum_path(lib).unlink()
     path = nlp_cache.compiled_library(solver)
     ca.nlpsol("tiny", "ipopt", path, OPTS)  # what the planner does with the path
     assert not marker.exists()
@@ -189,6 +189,6 @@ def test_cache_command_reports_and_clears(cache, solver, capsys):
     assert f"{size / 2**20:.1f} MiB of a 128 MiB cap" in out
     assert main(["cache", "--clear"]) == 0
     assert f"cleared {cache}: removed 2 files" in capsys.readouterr().out
-    assert list(cache.iterdir()) == []
+    assert [p.name for p in cache.iterdir()] == [".viapoint-cache"]  # only viapoint's marker is left
     with pytest.raises(SystemExit):
         main(["cache", "--info", "--clear"])

@@ -124,10 +124,12 @@ def _context(root: Path, name: str, entries: int, age_s: float) -> Path:
     import os
     import time
 
-    folder = root / name
+    import hashlib
+
+    folder = root / hashlib.sha256(name.encode()).hexdigest()[:24]  # named as the store names contexts
     folder.mkdir(parents=True)
     for i in range(entries):
-        (folder / f"{i}.npz").write_bytes(b"x" * 1000)
+        (folder / f"{hashlib.sha256(bytes([i])).hexdigest()[:32]}.npz").write_bytes(b"x" * 1000)
     stamp = time.time() - age_s
     os.utime(folder, (stamp, stamp))
     return folder

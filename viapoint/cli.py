@@ -141,13 +141,12 @@ def _cmd_check(args) -> int:
 def _cmd_learn(args) -> int:
     import logging
 
+    from viapoint.data.sources import source_label
     from viapoint.experiments.runs import learn_and_finish
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     config = _run_config(args)
-    name = Path(config.teaching.source).stem if config.teaching.source.endswith((".csv", ".npy")) \
-        else config.teaching.source.replace(":", "-")
-    out = Path(args.out or f"runs/{name}-seed{config.seed}")
+    out = Path(args.out or f"runs/{source_label(config.teaching.source)}-seed{config.seed}")
     _, summary = learn_and_finish(config, out, resume=args.resume, progress=not args.quiet, workers=args.workers)
     print(json.dumps(summary["final"]))
     if summary["converged"]:
@@ -382,11 +381,12 @@ def _cmd_cache(args) -> int:
 
     root = store.default_store_dir()
     if args.clear:
+        if root is not None and root.is_dir():
+            store.check_clearable(root)  # before anything is deleted
         folder, files, freed = nlp_cache.clear()
         print(f"cleared {folder}: removed {files} files, {freed / 2**20:.1f} MiB")
         if root is not None and root.is_dir():
-            contexts = store.usage(root)
-            store.evict(root, 0)
+            contexts = store.clear(root)
             print(f"cleared {root}: removed {len(contexts)} contexts, {sum(u[2] for u in contexts)} primitives, "
                   f"{sum(u[3] for u in contexts) / 2**20:.1f} MiB")
         return 0

@@ -13,6 +13,11 @@ class Unreachable(InvalidInput):
     """A pen position lies outside the arm's reachable annulus (with margin)."""
 
 
+class UnsafePath(InvalidInput):
+    """A path viapoint would write or read is a symbolic link, not a regular file or folder, or leads out of
+    its folder."""
+
+
 class ModelError(ViapointError):
     """The MJCF is missing, does not compile, or lacks a required element."""
 
@@ -34,4 +39,5 @@ class RenderError(ViapointError):
 
 
 class CacheError(ViapointError):
-    """The compiled-NLP cache folder is unusable or unsafe (wrong owner or permissions)."""
+    """A cache folder (compiled NLPs, primitives) or the cache key is unusable or unsafe (wrong owner or
+    permissions, not viapoint's)."""

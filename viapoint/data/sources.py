@@ -30,6 +30,16 @@ def is_recording(source: str) -> bool:
     return Path(source).suffix.lower() in RECORDING_SUFFIXES
 
 
+def source_label(source: str) -> str:
+    """The name a run gets from its teaching source: a recording's file stem, else the source with ":" as "-",
+    made one safe path component (:func:`viapoint.io.safe_component`), so a run folder named after a source
+    never leaves the folder it is made in."""
+    from viapoint.io import safe_component
+
+    text = Path(source).stem if is_recording(source) else str(source).replace(":", "-")
+    return safe_component(text, fallback="source")
+
+
 def teaching_trajectory(
     source: str,
     arm,

@@ -104,7 +104,8 @@ def load_recording(path: str | Path, duration: float | None = None) -> Trajector
     byte-order mark. Every value must be a finite number of magnitude at most
     ``MAX_ABS_VALUE``, there must be at least 2 samples, and the time stamps
     must increase strictly, with no step over ``MAX_GAP_STEPS`` median steps;
-    errors name the line (CSV) or row (NPY).
+    errors name the line (CSV) or row (NPY) and the column, never the text in
+    the file (a file that is not a recording, or a link to one, stays unread).
     """
     path = Path(path)
     if not path.is_file():
@@ -161,8 +162,9 @@ def _check_times(path: Path, t: np.ndarray, where) -> None:
 def _read_npy(path: Path) -> np.ndarray:
     try:
         data = np.load(path, allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
-        raise InvalidInput(f"{path}: not a numeric .npy array: {exc}") from None
+    except (ValueError, OSError, EOFError) as exc:  # numpy's message may quote the file's header: not shown
+        why = "it holds pickled objects, which are never loaded" if "pickle" in str(exc) else "not a valid .npy file"
+        raise InvalidInput(f"{path}: not a numeric .npy array ({why})") from None
     if not isinstance(data, np.ndarray):
         raise InvalidInput(f"{path}: holds a {type(data).__name__}, not a single .npy array")
     if data.dtype.kind not in "iuf":
@@ -199,7 +201,7 @@ def _read_csv(path: Path):
         data = np.loadtxt(path, delimiter=",", skiprows=skip, comments=None, ndmin=2, encoding=encoding)
     except ValueError as exc:
         _explain_csv(path, text, skip)  # names the line and cell
-        raise InvalidInput(f"{path}: not a numeric CSV: {exc}") from None
+        raise InvalidInput(f"{path}: not a numeric CSV{_numpy_cell(exc, text, skip)}") from None
     if len(data) == 0:
         raise InvalidInput(f"{path}: no data rows after the header")
     lines: list[int] = []
@@ -210,6 +212,16 @@ def _read_csv(path: Path):
         return f"line {lines[i]}"
 
     return data, where
+
+
+def _numpy_cell(exc: ValueError, text: str, skip: int) -> str:
+    """" at line N, column C" from numpy's parse error (whose message quotes the cell: never shown), or ""."""
+    found = re.search(r"at row (\d+), column (\d+)", str(exc))
+    if not found:
+        return ""
+    row, column = int(found.group(1)), int(found.group(2))
+    lines = [n for n, line in enumerate(text.splitlines()[skip:], start=skip + 1) if line.strip()]
+    return f" at line {lines[row]}, column {column}" if row < len(lines) else f", column {column}"
 
 
 def _header_rows(first_line: str) -> int:
@@ -230,8 +242,9 @@ def _explain_csv(path: Path, text: str, skip: int) -> None:
         for c, cell in enumerate(cells, start=1):
             try:
                 float(cell)
-            except ValueError:
-                raise InvalidInput(f"{path}: line {n}, column {c} is not a number: {cell.strip()[:40]!r}") from None
+            except ValueError:  # the cell's text is not shown: the file may be anything
+                what = "is empty" if not cell.strip() else "is not a number"
+                raise InvalidInput(f"{path}: line {n}, column {c} {what}") from None
         if width is None:
             width = len(cells)
         elif len(cells) != width:

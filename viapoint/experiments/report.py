@@ -9,7 +9,9 @@ how many runs converged, trials to one movement, the end of stage 1, the
 final movement, speed minima and how many runs hold each of the paper's
 findings (a)-(e). ``report.md`` and ``report.json`` hold the same numbers.
 Only finished runs (with a ``summary.json``) enter the numbers; unfinished
-and failed runs are counted and named.
+and failed runs are counted and named. Run names must be plain folder names
+inside the sweep folder, and no run folder or file read may be a symbolic
+link: a report reads nothing from outside its sweep folder.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences
-from viapoint.io import atomic_write_text
+from viapoint.io import atomic_write_text, read_folder_text, real_folder
 
 REPORT_MD = "report.md"
 REPORT_JSON = "report.json"
@@ -51,16 +53,20 @@ def load_runs(sweep: Path) -> list[dict]:
     Reads ``sweep.json``; a folder without one (a suite) is read from its runs' ``config.toml``, the
     varied fields being those that differ between them.
     """
+    import os
+
     from viapoint.experiments.runs import SUMMARY, TRIALS, read_trials, run_config
-    from viapoint.experiments.sweep import ERROR, RESOLVED, RUNS, stored_runs
+    from viapoint.experiments.sweep import ERROR, RESOLVED, RUNS, run_folder, stored_runs
 
     sweep = Path(sweep)
     if not sweep.is_dir():
         raise InvalidInput(f"sweep folder not found: {sweep}")
-    if (sweep / RESOLVED).is_file():
+    real_folder(sweep / RUNS, within=sweep, create=False)
+    if os.path.lexists(sweep / RESOLVED):
         runs = [(r.name, r.varied, r.config) for r in stored_runs(sweep)]
     else:
-        folders = sorted(p for p in (sweep / RUNS).glob("*") if (p / "config.toml").is_file())
+        folders = sorted(run_folder(sweep, p.name) for p in (sweep / RUNS).glob("*")
+                         if os.path.lexists(p / "config.toml"))
         if not folders:
             raise InvalidInput(f"{sweep} holds neither {RESOLVED} nor run folders under {RUNS}/: not a sweep folder")
         configs = [run_config(p) for p in folders]
@@ -68,16 +74,16 @@ def load_runs(sweep: Path) -> list[dict]:
         runs = [(p.name, {k: _get(c, k) for k in keys}, c) for p, c in zip(folders, configs)]
     out = []
     for name, varied, config in runs:
-        folder = sweep / RUNS / name
+        folder = run_folder(sweep, name)
         entry = {"name": name, "varied": varied, "config": config, "status": "missing", "error": None,
                  "summary": None, "records": None}
-        if (folder / SUMMARY).is_file():
-            entry.update(status="finished", summary=json.loads((folder / SUMMARY).read_text()),
+        if os.path.lexists(folder / SUMMARY):
+            entry.update(status="finished", summary=json.loads(read_folder_text(folder / SUMMARY, "run summary")),
                          records=read_trials(folder))
-        elif (folder / ERROR).is_file():
-            text = (folder / ERROR).read_text().strip().splitlines()
+        elif os.path.lexists(folder / ERROR):
+            text = read_folder_text(folder / ERROR, "run error").strip().splitlines()
             entry.update(status="failed", error=text[-1] if text else "unknown error")
-        elif (folder / TRIALS).is_file():
+        elif os.path.lexists(folder / TRIALS):
             entry["status"] = "unfinished"
         out.append(entry)
     return out

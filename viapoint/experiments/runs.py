@@ -11,7 +11,8 @@ A run folder holds
 * after a run: ``summary.json``, ``final.npz`` and the figures.
 
 Run folders are data, never code: nothing here unpickles or imports what it
-reads. One process at a time writes a folder: an exclusive lock (``.lock``,
+reads. A run folder and the files in it are never symbolic links: viapoint
+neither writes nor reads through one (:mod:`viapoint.io`). One process at a time writes a folder: an exclusive lock (``.lock``,
 holding the writer's PID) is held for the whole run (with
 :func:`learn_and_finish`, until its summary is written), and a lock left by
 a killed process is taken over. A kill at any moment leaves a folder that
@@ -39,8 +40,9 @@ import numpy as np
 from viapoint.data.sources import teaching_trajectory
 from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
-from viapoint.experiments.config import RunConfig, differences, load_config, to_toml
-from viapoint.io import atomic_write_bytes, atomic_write_text
+from viapoint.experiments.config import RunConfig, differences, from_toml, to_toml
+from viapoint.io import (atomic_write_bytes, atomic_write_text, is_regular, open_regular, read_bytes,
+                         read_folder_text, real_folder)
 from viapoint.learning.agent import make_agent
 from viapoint.learning.learner import Learner
 from viapoint.learning.stages import converged
@@ -125,7 +127,8 @@ class RunLock:
     """An exclusive ``flock`` on ``folder/.lock`` that names its holder's PID.
 
     The kernel drops the lock when its process dies, so a lock file left by a
-    killed process is simply taken over.
+    killed process is simply taken over. The folder must be a real one and the
+    lock a regular file with no other name (a link is refused, never written through).
     """
 
     def __init__(self, folder: Path):
@@ -133,8 +136,9 @@ class RunLock:
         self._file = None
 
     def __enter__(self) -> "RunLock":
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        f = open(self.path, "a+")
+        real_folder(self.path.parent)
+        fd = open_regular(self.path, os.O_RDWR | os.O_CREAT, what="lock file", single_link=True)
+        f = os.fdopen(fd, "r+")
         try:
             fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
@@ -183,18 +187,18 @@ def remove_stale_temporaries(folder: Path) -> list[Path]:
 def run_config(out: Path) -> RunConfig:
     """The configuration a run in ``out`` was started with."""
     path = Path(out) / CONFIG
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise InvalidInput(f"{out} holds no {CONFIG}: not a learn run folder")
-    return load_config(path)
+    return from_toml(read_folder_text(path, "configuration file"), str(path))
 
 
 def read_trials(out: Path, limit: int | None = None) -> list[TrialRecord]:
     """The records of ``out/trials.jsonl`` (the first ``limit``), each checked; raises naming a bad line."""
     path = Path(out) / TRIALS
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise InvalidInput(f"{out} holds no {TRIALS}: not a learn run folder")
     records = []
-    with path.open("rb") as f:
+    with os.fdopen(open_regular(path, what="trials file"), "rb") as f:
         for n, raw in enumerate(f, start=1):
             if limit is not None and len(records) >= limit:
                 break
@@ -217,8 +221,9 @@ def read_trials(out: Path, limit: int | None = None) -> list[TrialRecord]:
 def read_checkpoint(out: Path) -> tuple[dict, dict[str, np.ndarray]]:
     """(header, arrays) of ``out/checkpoint.npz``; raises InvalidInput if it is torn or not a checkpoint."""
     path = Path(out) / CHECKPOINT
+    raw = read_bytes(path, "checkpoint")  # FileNotFoundError if missing; never through a link
     try:
-        loaded = np.load(path, allow_pickle=False)
+        loaded = np.load(io.BytesIO(raw), allow_pickle=False)
         if not isinstance(loaded, np.lib.npyio.NpzFile):
             raise ValueError(f"it holds a single {type(loaded).__name__}, not an NPZ archive")
         with loaded as npz:
@@ -300,12 +305,12 @@ def _folder(out, resume: bool) -> Path:
     """The run folder, created for a new run; for ``resume`` it must hold a run (checked before locking it,
     so that a wrong --out is left as it was)."""
     out = Path(out)
-    if out.exists() and not out.is_dir():
+    if out.exists() and not out.is_dir() and not out.is_symlink():
         raise InvalidInput(f"--out {out} is a file, not a folder")
-    if resume and not any((out / name).is_file() for name in (CHECKPOINT, CONFIG, LOCK)):
+    real_folder(out, create=False)  # a link is refused before anything is written
+    if resume and not (is_regular(out / CHECKPOINT) or is_regular(out / CONFIG) or os.path.lexists(out / LOCK)):
         raise InvalidInput(f"--resume: no run to resume in {out} (no {CHECKPOINT})")
-    out.mkdir(parents=True, exist_ok=True)
-    return out
+    return real_folder(out)
 
 
 def _learn(config: RunConfig, out: Path, resume: bool, progress: bool, stop_after: int | None,
@@ -313,10 +318,10 @@ def _learn(config: RunConfig, out: Path, resume: bool, progress: bool, stop_afte
     """:func:`learn` with the lock held."""
     remove_stale_temporaries(out)
     trials_path = out / TRIALS
-    has_checkpoint = (out / CHECKPOINT).is_file()
-    if not resume and (has_checkpoint or (trials_path.is_file() and trials_path.stat().st_size > 0)):
+    has_checkpoint = os.path.lexists(out / CHECKPOINT)
+    if not resume and (has_checkpoint or (os.path.lexists(trials_path) and trials_path.lstat().st_size > 0)):
         raise InvalidInput(f"{out} already holds a run; pass --resume to continue it or choose another --out")
-    if resume and (out / CONFIG).is_file():
+    if resume and os.path.lexists(out / CONFIG):
         _check_same_config(out, config)
     run = build(config, workers)
     if resume and has_checkpoint:
@@ -371,7 +376,8 @@ def _loop(run: Run, out: Path, progress: bool, stop_after: int | None) -> None:
     count = 0
     last_checkpoint = time.monotonic()
     try:
-        with (out / TRIALS).open("a") as f:
+        trials = open_regular(out / TRIALS, os.O_WRONLY | os.O_APPEND, what="trials file", single_link=True)
+        with os.fdopen(trials, "a") as f:
             while not learner.done(budget) and (stop_after is None or count < stop_after):
                 record = learner.step()
                 f.write(record.to_json() + "\n")

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from viapoint.experiments.config import RunConfig, TeachingConfig, from_toml, to_toml
-from viapoint.experiments.sweep import SweepRun, run_name, run_sweep, write_results
-from viapoint.io import atomic_write_text
+from viapoint.experiments.sweep import SweepRun, run_folder, run_name, run_sweep, write_results
+from viapoint.io import atomic_write_text, read_folder_text
 
 LETTERS = tuple(string.ascii_lowercase)
 WORDS = ("hello", "nun", "quick", "brown", "jumps")
@@ -80,7 +80,8 @@ def run_suite(sources, seeds, out: Path, base: RunConfig = RunConfig(), jobs: in
             need[run.varied["teaching.source"]] = max(need.get(run.varied["teaching.source"], 0),
                                                       int(row["final_via"]) - int(strokes))
     cache_path = out / "greedy.json"
-    cache = json.loads(cache_path.read_text()) if cache_path.is_file() else {}
+    cache = json.loads(read_folder_text(cache_path, "greedy cache")) if cache_path.exists() or cache_path.is_symlink() \
+        else {}
     todo = {s: n for s, n in need.items() if s not in cache or cache[s]["counts"][-1] < min(n, greedy_limit)}
     configs = {r.varied["teaching.source"]: r.config for r in runs}
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
@@ -101,7 +102,7 @@ def run_suite(sources, seeds, out: Path, base: RunConfig = RunConfig(), jobs: in
             entry.update(interior_via=interior, greedy_mean_mm=g["mean"][i], greedy_max_mm=g["max"][i],
                          ratio_mean=row["final_mean_error_mm"] / g["mean"][i],
                          ratio_max=row["final_max_error_mm"] / g["max"][i],
-                         degradation=degradation(read_trials(out / "runs" / run.name)))
+                         degradation=degradation(read_trials(run_folder(out, run.name))))
         rows.append(entry)
     write_results(rows, out / "suite.csv")
     atomic_write_text(out / "suite.md", markdown(rows))

@@ -23,6 +23,11 @@ skips finished runs (those with a ``summary.json``) and resumes unfinished
 ones; a failed run is recorded with its error (``error.txt`` in its folder,
 the ``error`` column) and does not stop the others.
 
+A run's name is one plain path component (:func:`viapoint.io.safe_component`),
+and neither the sweep folder, ``runs/`` nor a run folder may be a symbolic
+link: a sweep that finds one is refused before any run, so no run writes
+outside the sweep folder.
+
 Backends: ``local`` runs on a process pool of ``jobs`` workers; ``ray``
 submits one Ray task per run with one CPU each, to a cluster at an address
 or a local Ray instance. A Ray worker that sees the sweep folder (the same
@@ -39,7 +44,6 @@ import itertools
 import json
 import multiprocessing
 import os
-import re
 import secrets
 import tempfile
 import time
@@ -51,7 +55,8 @@ from typing import Callable
 
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, assign, differences, from_data, to_data, to_toml
-from viapoint.io import atomic_write_bytes, atomic_write_text, read_text_file
+from viapoint.io import (atomic_write_bytes, atomic_write_text, check_component, read_bytes, read_folder_text,
+                         read_text_file, real_folder, safe_component)
 
 SPEC = "sweep.toml"
 RESOLVED = "sweep.json"
@@ -80,12 +85,20 @@ class SweepRun:
 
 
 def run_name(varied: dict) -> str:
+    """The folder name of a run that varies ``varied``: one safe path component."""
     parts = []
     for key, value in varied.items():
         short = key.split(".")[-1]
         text = value if isinstance(value, str) else json.dumps(value)
         parts.append(f"{short}-{text}")
-    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", "_".join(parts)) or "base"
+    return safe_component("_".join(parts), fallback="base")
+
+
+def run_folder(sweep: Path, name: str, create: bool = False) -> Path:
+    """``sweep/runs/NAME``, checked: ``name`` one plain path component, and no folder from ``sweep`` down to
+    the run's a symbolic link (created if ``create``); raises UnsafePath naming what is wrong."""
+    check_component(name, "run name")
+    return real_folder(Path(sweep) / RUNS / name, within=Path(sweep), create=create)
 
 
 # -- the spec ---------------------------------------------------------------------
@@ -207,12 +220,13 @@ def spec_data(runs: list[SweepRun]) -> list[dict]:
 def open_sweep(out: Path, text: str, runs: list[SweepRun]) -> None:
     """Store the spec in ``out``, or check that ``out`` already holds this same sweep (naming a difference)."""
     out = Path(out)
-    if out.exists() and not out.is_dir():
+    if out.exists() and not out.is_dir() and not out.is_symlink():
         raise InvalidInput(f"--out {out} is a file, not a folder")
+    real_folder(out, create=False)
     stored = out / RESOLVED
-    if stored.is_file():
+    if os.path.lexists(stored):
         try:
-            old = json.loads(stored.read_text())
+            old = json.loads(read_folder_text(stored, "sweep file"))
             old_runs = {r["name"]: r for r in old["runs"]}
         except (ValueError, KeyError, TypeError):
             raise InvalidInput(f"{stored} is damaged; choose another --out") from None
@@ -226,7 +240,7 @@ def open_sweep(out: Path, text: str, runs: list[SweepRun]) -> None:
         return
     if out.is_dir() and any(out.iterdir()):
         raise InvalidInput(f"{out} is not empty and holds no sweep ({RESOLVED}); choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
+    real_folder(out)
     atomic_write_text(out / SPEC, text)
     atomic_write_text(stored, json.dumps({"format": SWEEP_FORMAT, "runs": spec_data(runs)}, indent=1))
 
@@ -244,10 +258,11 @@ def sweep_differences(old: dict, new: dict) -> list[str]:
 def stored_runs(out: Path) -> list[SweepRun]:
     """The runs a sweep folder was started with (from ``sweep.json``)."""
     path = Path(out) / RESOLVED
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise InvalidInput(f"{out} holds no {RESOLVED}: not a sweep folder")
-    data = json.loads(path.read_text())
-    return [SweepRun(r["name"], r["varied"], from_data(RunConfig, r["config"])) for r in data["runs"]]
+    data = json.loads(read_folder_text(path, "sweep file"))
+    return [SweepRun(check_component(r["name"], f"{path}: run name"), r["varied"], from_data(RunConfig, r["config"]))
+            for r in data["runs"]]
 
 
 # -- one run ----------------------------------------------------------------------
@@ -261,11 +276,11 @@ def run_one(config_toml: str, folder: str) -> dict:
 
     folder = Path(folder)
     summary_path = folder / SUMMARY
-    if summary_path.is_file():
-        return outcome_row(json.loads(summary_path.read_text()))
+    if os.path.lexists(summary_path):
+        return outcome_row(json.loads(read_folder_text(summary_path, "run summary")))
     config = from_toml(config_toml)
     start, cpu = time.perf_counter(), time.process_time()
-    resume = (folder / CHECKPOINT).is_file() or (folder / CONFIG).is_file()
+    resume = os.path.lexists(folder / CHECKPOINT) or os.path.lexists(folder / CONFIG)
     # One process per run: the sweep's pool already fills the cores.
     run = learn(config, folder, resume=resume, progress=False, workers=1)
     summary = finish_run(run, folder)
@@ -357,14 +372,14 @@ def run_sweep(runs: list[SweepRun], out: Path, jobs: int = 1, progress: bool = T
     check_backend(backend)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise InvalidInput(f"jobs must be a positive integer, got {jobs!r}")
+    real_folder(Path(out) / RUNS, within=Path(out))  # the sweep folder itself is no link either
     out = Path(out).resolve()
-    (out / RUNS).mkdir(parents=True, exist_ok=True)
     rows: dict[str, dict] = {}
     todo = []
     for r in runs:
-        summary = out / RUNS / r.name / SUMMARY
-        if summary.is_file():
-            rows[r.name] = {**outcome_row(json.loads(summary.read_text())), "status": "skipped"}
+        summary = run_folder(out, r.name) / SUMMARY  # every run folder checked before any run starts
+        if os.path.lexists(summary):
+            rows[r.name] = {**outcome_row(json.loads(read_folder_text(summary, "run summary"))), "status": "skipped"}
         else:
             todo.append(r)
     with RunLock(out):  # one driver per sweep folder
@@ -378,7 +393,7 @@ def run_sweep(runs: list[SweepRun], out: Path, jobs: int = 1, progress: bool = T
         def done(name: str, row: dict) -> None:
             folder = out / RUNS / name
             if row.get("error"):
-                folder.mkdir(parents=True, exist_ok=True)
+                run_folder(out, name, create=True)
                 atomic_write_text(folder / ERROR, row.pop("traceback", row["error"]))
                 row["status"] = "failed"
             else:
@@ -516,7 +531,7 @@ def _run_ray(todo: list[SweepRun], out: Path, jobs: int, address: str | None,
         refs = {}
         for r in todo:
             folder = out / RUNS / r.name
-            files = {n: (folder / n).read_bytes() for n in RESUME_FILES if (folder / n).is_file()}
+            files = {n: read_bytes(folder / n, n) for n in RESUME_FILES if os.path.lexists(folder / n)}
             ref = remote.remote(to_toml(r.config), str(folder), str(out / TOKEN), token, files)
             refs[ref] = r.name
         try:
@@ -529,7 +544,8 @@ def _run_ray(todo: list[SweepRun], out: Path, jobs: int, address: str | None,
                     except Exception as exc:  # noqa: BLE001 - a lost worker fails its run, not the sweep
                         row, files = _error_row(f"{type(exc).__name__}: {exc}"), None
                     for fname, data in (files or {}).items():
-                        atomic_write_bytes(out / RUNS / name / fname, data)
+                        atomic_write_bytes(run_folder(out, name, create=True) / check_component(fname, "file name"),
+                                           data)
                     done(name, row)
         except BaseException:
             for ref in refs:

@@ -21,6 +21,7 @@ import numpy as np
 
 from viapoint.errors import InvalidInput, RenderError
 from viapoint.interp import interp_columns
+from viapoint.io import check_destination
 from viapoint.physics.arm import MODELS_DIR, Arm, load_arm
 
 SCENE = MODELS_DIR / "scene.xml"
@@ -262,12 +263,13 @@ def _caption_patch(text: str, shape: tuple[int, ...]) -> tuple[tuple[int, int], 
 
 
 def check_writable(path: Path) -> Path:
-    """Raise InvalidInput unless a file can really be created at ``path``."""
+    """Raise InvalidInput unless a file can really be created at ``path`` (not through a link)."""
     import tempfile
 
     path = Path(path)
-    if path.is_dir():
+    if path.is_dir() and not path.is_symlink():
         raise InvalidInput(f"cannot write {path}: it is a directory")
+    check_destination(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".probe")
@@ -314,19 +316,25 @@ def write_video(frames, path: Path, fps: float = 30.0, preset: str = H264_PRESET
     first = next(frames, None)
     if first is None:
         raise InvalidInput(f"no frames to write to {path}")
-    partial = path.with_name(f".{path.stem}.partial{path.suffix}")
+    import tempfile
+
+    # A fresh name, created here: ffmpeg follows links, so it must never be handed a name planted beforehand.
+    fd, partial = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.partial.", suffix=path.suffix)
+    os.close(fd)
+    partial = Path(partial)
     try:
         args = ["-preset", preset] if codec == "h264" else []
         with mediapy.VideoWriter(partial, shape=first.shape[:2], fps=fps, codec=codec, ffmpeg_args=args) as video:
             video.add_image(first)
             for image in frames:
                 video.add_image(image)
+        os.chmod(partial, 0o644)
+        check_destination(path)
         os.replace(partial, path)
     except (RuntimeError, OSError, BrokenPipeError) as exc:
         raise RenderError(f"encoding {path} failed: {exc}") from None
     finally:
-        if partial.exists():
-            partial.unlink()
+        partial.unlink(missing_ok=True)
     return path
 
 

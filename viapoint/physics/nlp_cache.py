@@ -5,16 +5,22 @@ The cache folder is ``$VIAPOINT_CACHE/jit``, else ``$XDG_CACHE_HOME/viapoint/jit
 
 * ``nlp_<digest>.so``: a compiled library, named by the SHA-256 of its C
   source and compiler flags;
-* ``nlp_<digest>.so.sha256``: the SHA-256 of that library's bytes, written
-  after the library was moved into place by an atomic rename;
-* ``build-*/``: a compile in progress (casadi writes its C code there).
+* ``nlp_<digest>.so.mac``: the HMAC-SHA256 of that library's name and bytes
+  under this user's cache key (:mod:`viapoint.trust`), written after the
+  library was moved into place by an atomic rename;
+* ``index/<key>.auth``: which library a structure's description compiles to,
+  with its own HMAC;
+* ``build-*/``: a compile in progress (casadi writes its C code there);
+* ``.viapoint-cache``: the marker that makes the folder viapoint's.
 
-**Integrity.** A library is handed to casadi (which dlopens it) only after
-its bytes were read and matched against its checksum; a library that is
-truncated, altered, planted without a checksum, a link or owned by another
-user is compiled again and replaced. The checksum detects torn and stray
-files; it cannot stop someone who may write the folder, so a folder owned by
-another user, or writable by group or others, is refused (:class:`CacheError`).
+**Trust.** A library is handed to casadi (which dlopens it) only after its
+bytes were read and its MAC verified with the key, which lives outside the
+cache: a library that is truncated, altered, planted (even with a matching
+SHA-256), a link, owned by another user or writable by others is compiled
+again and replaced, never loaded. Besides, a folder owned by another user,
+writable by group or others, or holding files that are not viapoint's
+without the marker is refused (:class:`CacheError`), so nobody else can
+swap a library between its check and its loading.
 When the home cache cannot be created or written (a read-only home), the
 fallback is ``<temp>/viapoint-jit-<uid>``, which must be a real directory of
 this user with mode 0700; anything else there is refused, never reused.
@@ -32,8 +38,10 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import hmac
 import logging
 import os
+import re
 import shutil
 import stat
 import subprocess
@@ -41,7 +49,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from viapoint.errors import CacheError, PlanningError
+from viapoint import trust
+from viapoint.errors import CacheError, PlanningError, ViapointError
 
 log = logging.getLogger("viapoint.nlp_cache")
 
@@ -54,10 +63,18 @@ CACHE_CAP_BYTES = 128 * 2**20
 #: A build folder older than this [s] belongs to a killed compile (a compile takes 2-3 s).
 STALE_BUILD_S = 600.0
 LIBRARY_GLOB = "nlp_*.so"
-CHECKSUM_SUFFIX = ".sha256"
+#: The MAC beside each library.
+CHECKSUM_SUFFIX = ".mac"
+#: The plain checksums of earlier versions: removed with their library, never trusted.
+LEGACY_SUFFIX = ".sha256"
 BUILD_PREFIX = "build-"
 #: Build folders of earlier versions (``tempfile.TemporaryDirectory``'s names).
 LEGACY_BUILD_PREFIX = "tmp"
+INDEX = "index"
+INDEX_SUFFIX = ".auth"
+#: The names viapoint writes into the cache folder: only these are ever deleted.
+_LIBRARY = re.compile(r"nlp_\w+\.so")
+_OURS = re.compile(r"nlp_\w+\.so(\.mac|\.sha256)?|index|(build-|tmp)\w+|\.probe-\w+")
 
 
 # -- the folder ---------------------------------------------------------------------
@@ -73,25 +90,16 @@ def fallback_cache_dir() -> Path:
     return Path(tempfile.gettempdir()) / f"viapoint-jit-{os.geteuid()}"
 
 
-def check_folder(path: Path, private: bool) -> Path:
-    """Raise CacheError unless ``path`` is a directory (not a link) of this user that others cannot write.
+def ours(name: str) -> bool:
+    """Whether ``name`` in a cache folder is one viapoint writes (a library, its MAC, the index, a build)."""
+    return _OURS.fullmatch(name) is not None
 
-    ``private``: also unreadable by others (mode 0700), as a folder in the shared temp folder must be.
-    """
-    try:
-        st = os.lstat(path)
-    except OSError as exc:
-        raise CacheError(f"NLP cache {path} is not usable: {exc.strerror}") from None
-    if not stat.S_ISDIR(st.st_mode):
-        raise CacheError(f"NLP cache {path} is not a directory (a link or a file); refusing to use it")
-    if st.st_uid != os.geteuid():
-        raise CacheError(f"NLP cache {path} belongs to user id {st.st_uid}, not to this user ({os.geteuid()}); "
-                         "refusing to load libraries from it")
-    mode = stat.S_IMODE(st.st_mode)
-    if mode & (0o077 if private else 0o022):
-        need, fix = ("0700", "700") if private else ("writable by its owner only", "go-w")
-        raise CacheError(f"NLP cache {path} has mode {mode:04o}; it must be {need} (chmod {fix} {path}, or remove it)")
-    return path
+
+def check_folder(path: Path, private: bool) -> Path:
+    """Raise CacheError unless ``path`` is a directory (not a link) of this user that others cannot write
+    (``private``: mode 0700), and viapoint's (:func:`viapoint.trust.claim_folder`)."""
+    trust.check_own_folder(path, "NLP cache", private)
+    return trust.claim_folder(path, "NLP cache", ours)
 
 
 def _writable(path: Path) -> bool:
@@ -134,23 +142,46 @@ def checksum_path(library: Path) -> Path:
     return library.with_name(library.name + CHECKSUM_SUFFIX)
 
 
-def defect(library: Path) -> str | None:
-    """Why ``library`` must not be loaded, or None when it is a regular file of this user matching its checksum."""
+def _outside(library: Path) -> tuple[Path, ...]:
+    return (Path(library).parent,)
+
+
+def library_mac(library: Path, data: bytes) -> str:
+    """The MAC (hex) of a library's name and bytes under this user's key."""
+    return trust.mac("nlp library", library.name.encode(), data, outside=_outside(library)).hex()
+
+
+def _read_own(path: Path) -> tuple[bytes | None, str | None]:
+    """(bytes, None) of a regular file of this user that others cannot write, read without following a link,
+    or (None, why not)."""
     try:
-        st = os.lstat(library)
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK)
     except FileNotFoundError:
-        return "it does not exist"
-    if not stat.S_ISREG(st.st_mode):
-        return "it is not a regular file"
-    if st.st_uid != os.geteuid():
-        return f"it belongs to user id {st.st_uid}"
-    try:
-        expected = checksum_path(library).read_text().strip()
-    except (OSError, UnicodeDecodeError):
+        return None, "it does not exist"
+    except OSError:
+        return None, "it is not a regular file"
+    with os.fdopen(fd, "rb") as f:
+        why = trust.own_file(os.fstat(f.fileno()))
+        return (None, why) if why else (f.read(), None)
+
+
+def defect(library: Path) -> str | None:
+    """Why ``library`` must not be loaded, or None when it is a regular file of this user, others cannot write
+    it, and its MAC verifies under this user's key."""
+    library = Path(library)
+    data, why = _read_own(library)
+    if why:
+        return why
+    expected, why = _read_own(checksum_path(library))
+    if why:
         return "it has no readable checksum"
-    with open(library, "rb") as f:
-        actual = hashlib.sha256(f.read()).hexdigest()
-    return None if actual == expected else "its bytes do not match its checksum"
+    try:
+        actual = library_mac(library, data)
+    except CacheError as exc:
+        return f"the cache key is unusable: {exc}"
+    if not hmac.compare_digest(expected.strip(), actual.encode()):
+        return "its bytes do not match its checksum"  # the MAC: damaged, or not written with this key
+    return None
 
 
 def compiled_library(solver) -> str:
@@ -197,27 +228,38 @@ def _compile(build: Path, library: Path) -> None:
                             text=True)
     if result.returncode != 0:
         raise PlanningError(f"compiling the NLP failed: {result.stderr[-500:]}", status="compile_failed")
-    digest = hashlib.sha256(built.read_bytes()).hexdigest()
-    check = build / "nlp.so.sha256"
-    check.write_text(digest + "\n")
-    # Library first, checksum second, each by an atomic rename: a reader sees whole files only,
-    # and one that sees a new library beside an old checksum compiles again rather than loading it.
+    os.chmod(built, 0o755)  # whatever the umask: a library others may write is never loaded
+    check = build / "nlp.so.mac"
+    check.write_text(library_mac(library, built.read_bytes()) + "\n")
+    os.chmod(check, 0o644)
+    # Library first, MAC second, each by an atomic rename: a reader sees whole files only,
+    # and one that sees a new library beside an old MAC compiles again rather than loading it.
     os.replace(built, library)
     os.replace(check, checksum_path(library))
 
 
 # -- housekeeping -------------------------------------------------------------------
+def _is_build(path: Path) -> bool:
+    """Whether ``path`` is a build folder: a build name holding only the files a compile writes (``nlp.*``)."""
+    try:
+        return all(name.startswith("nlp.") for name in os.listdir(path))
+    except OSError:
+        return False
+
+
 def remove_stale_builds(cache: Path, older_than_s: float = STALE_BUILD_S) -> list[Path]:
     """Delete build folders and temporary files older than ``older_than_s`` (left by killed compiles)."""
     now, removed = time.time(), []
     for p in Path(cache).iterdir():
+        if not ours(p.name):
+            continue
         try:
             st = os.lstat(p)
         except FileNotFoundError:
             continue
         if now - st.st_mtime < older_than_s:
             continue
-        if stat.S_ISDIR(st.st_mode) and p.name.startswith((BUILD_PREFIX, LEGACY_BUILD_PREFIX)):
+        if stat.S_ISDIR(st.st_mode) and p.name.startswith((BUILD_PREFIX, LEGACY_BUILD_PREFIX)) and _is_build(p):
             shutil.rmtree(p, ignore_errors=True)
             removed.append(p)
         elif stat.S_ISREG(st.st_mode) and p.name.startswith(".probe-"):
@@ -227,21 +269,30 @@ def remove_stale_builds(cache: Path, older_than_s: float = STALE_BUILD_S) -> lis
 
 
 def _entries(cache: Path) -> list[tuple[Path, os.stat_result]]:
+    """The libraries of a cache folder (regular files named as viapoint names them) and their lstat."""
     out = []
     for p in Path(cache).glob(LIBRARY_GLOB):
         try:
-            out.append((p, os.lstat(p)))
+            st = os.lstat(p)
         except FileNotFoundError:
             continue
+        if _LIBRARY.fullmatch(p.name) and not stat.S_ISDIR(st.st_mode):
+            out.append((p, st))
     return out
 
 
+def _sidecars(library: Path) -> tuple[Path, Path]:
+    return checksum_path(library), library.with_name(library.name + LEGACY_SUFFIX)
+
+
 def evict(cache: Path, cap_bytes: int, keep: Path | None = None) -> list[Path]:
-    """Delete least recently used libraries (and their checksums) until the folder's libraries fit ``cap_bytes``."""
+    """Delete least recently used libraries (and their MACs) until the folder's libraries fit ``cap_bytes``."""
     libraries = sorted(_entries(cache), key=lambda e: e[1].st_mtime)
-    for check in Path(cache).glob(LIBRARY_GLOB + CHECKSUM_SUFFIX):  # a checksum without its library
-        if not check.with_name(check.name[: -len(CHECKSUM_SUFFIX)]).exists():
-            check.unlink(missing_ok=True)
+    for suffix in (CHECKSUM_SUFFIX, LEGACY_SUFFIX):  # a MAC or checksum without its library
+        for check in Path(cache).glob(LIBRARY_GLOB + suffix):
+            library = check.with_name(check.name[: -len(suffix)])
+            if ours(check.name) and not os.path.lexists(library):
+                check.unlink(missing_ok=True)
     total = sum(st.st_size for _, st in libraries)
     removed = []
     for path, st in libraries:
@@ -250,7 +301,8 @@ def evict(cache: Path, cap_bytes: int, keep: Path | None = None) -> list[Path]:
         if keep is not None and path == keep:
             continue
         path.unlink(missing_ok=True)
-        checksum_path(path).unlink(missing_ok=True)
+        for sidecar in _sidecars(path):
+            sidecar.unlink(missing_ok=True)
         total -= st.st_size
         removed.append(path)
     return removed
@@ -272,22 +324,31 @@ def info() -> CacheInfo:
     """Counts and size of the cache folder's contents."""
     cache = cache_folder()
     libraries = _entries(cache)
-    builds = [p for p in cache.iterdir() if p.is_dir() and p.name.startswith((BUILD_PREFIX, LEGACY_BUILD_PREFIX))]
+    builds = [p for p in cache.iterdir() if ours(p.name) and p.name.startswith((BUILD_PREFIX, LEGACY_BUILD_PREFIX))
+              and p.is_dir() and not p.is_symlink()]
     return CacheInfo(cache, len(libraries), sum(defect(p) is None for p, _ in libraries),
                      sum(st.st_size for _, st in libraries), CACHE_CAP_BYTES, len(builds))
 
 
 def clear() -> tuple[Path, int, int]:
-    """Delete every library, checksum and stale build folder: (folder, files removed, bytes freed).
+    """Delete every library, MAC and stale build folder: (folder, files removed, bytes freed).
 
-    Build folders younger than ``STALE_BUILD_S`` belong to compiles running now and are left alone.
+    Only what viapoint writes goes (names it makes, in a folder it marked); build folders younger
+    than ``STALE_BUILD_S`` belong to compiles running now and are left alone.
     """
     cache = cache_folder()
+    trust.check_marked(cache, "NLP cache")
     files, freed = 0, 0
-    for p in list(cache.glob(LIBRARY_GLOB)) + list(cache.glob(LIBRARY_GLOB + CHECKSUM_SUFFIX)):
+    doomed = [p for p, _ in _entries(cache)]
+    doomed += [p for suffix in (CHECKSUM_SUFFIX, LEGACY_SUFFIX) for p in cache.glob(LIBRARY_GLOB + suffix)
+               if ours(p.name)]
+    for p in doomed:
         try:
-            freed += os.lstat(p).st_size
+            st = os.lstat(p)
+            if stat.S_ISDIR(st.st_mode):
+                continue
             p.unlink()
+            freed += st.st_size
             files += 1
         except FileNotFoundError:
             continue
@@ -300,20 +361,28 @@ def clear() -> tuple[Path, int, int]:
 # The index maps a digest of everything the code is generated from (the caller's key) to the
 # library compiled from that code, so later processes load it without generating anything.
 def _index_path(key: str) -> Path:
-    return cache_folder() / "index" / f"{key}.txt"
+    return cache_folder() / INDEX / f"{key}{INDEX_SUFFIX}"
+
+
+def _index_mac(path: Path, key: str, name: str) -> str:
+    return trust.mac("nlp index", key.encode(), name.encode(), outside=(path.parent.parent,)).hex()
 
 
 def indexed_library(key: str) -> str | None:
-    """The library remembered under ``key`` by :func:`remember_library`, if it is still in the cache and
-    passes the same checks as :func:`compiled_library` (its checksum, its owner): else None, and the
-    caller generates and compiles the code again."""
+    """The library remembered under ``key`` by :func:`remember_library`, if its entry's MAC verifies and the
+    library is still in the cache and passes the same checks as :func:`compiled_library` (its MAC, its owner):
+    else None, and the caller generates and compiles the code again."""
     try:
-        name = _index_path(key).read_text().strip()
-    except (OSError, UnicodeDecodeError, CacheError):
+        path = _index_path(key)
+        data, why = _read_own(path)
+        if why:
+            return None
+        name, tag = data.decode().split()
+        if not (_LIBRARY.fullmatch(name) and hmac.compare_digest(tag, _index_mac(path, key, name))):
+            return None  # a damaged or forged index entry: rebuild
+    except (OSError, UnicodeDecodeError, ValueError, CacheError):
         return None
-    if not (name.startswith("nlp_") and name.endswith(".so") and "/" not in name):
-        return None  # a damaged index entry: rebuild
-    library = cache_folder() / name
+    library = path.parent.parent / name
     if defect(library) is not None:
         return None
     os.utime(library)  # least recently used goes first
@@ -322,14 +391,17 @@ def indexed_library(key: str) -> str | None:
 
 def remember_library(key: str, library: str) -> None:
     """Remember that ``key`` describes the code compiled into ``library`` (best effort)."""
-    path = _index_path(key)
+    from viapoint.io import atomic_write_bytes
+
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            f.write(Path(library).name)
-        os.replace(tmp, path)
-    except (OSError, CacheError):
+        path = _index_path(key)
+        try:
+            os.mkdir(path.parent, 0o700)
+        except FileExistsError:
+            pass
+        name = Path(library).name
+        atomic_write_bytes(path, f"{name} {_index_mac(path, key, name)}\n".encode(), durable=False)
+    except (OSError, ViapointError):
         pass  # a read-only cache: the next process generates the code again
 
 
@@ -365,7 +437,7 @@ class Compilation:
             self.failed = True  # no usable cache: stay on the virtual machine
             return
         try:
-            self._lock.parent.mkdir(parents=True, exist_ok=True)
+            self._lock.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
             if time.time() - self._lock.stat().st_mtime > STALE_LOCK_S:
                 self._lock.unlink(missing_ok=True)
         except FileNotFoundError:
