@@ -169,6 +169,7 @@ def _cmd_sweep(args) -> int:
     import logging
 
     from viapoint.experiments.sweep import check_backend, load_spec, open_sweep, run_sweep
+    from viapoint.io import safe_component
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     if args.model is not None:
@@ -176,7 +177,7 @@ def _cmd_sweep(args) -> int:
     spec = Path(args.spec)
     text, runs = load_spec(spec)
     check_backend(args.backend, args.address)
-    out = Path(args.out) if args.out else (spec if spec.is_dir() else Path("sweeps") / spec.stem)
+    out = Path(args.out) if args.out else (spec if spec.is_dir() else Path("sweeps") / safe_component(spec.stem, "sweep"))
     jobs = args.jobs or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     open_sweep(out, text, runs)
     where = {"local": f"a local process pool of {jobs} workers",

@@ -42,7 +42,7 @@ def safe_component(text: str, fallback: str = "run") -> str:
 
 def check_component(name, what: str = "name") -> str:
     """``name`` if it is one plain path component (what :func:`safe_component` makes), else UnsafePath."""
-    if not isinstance(name, str) or safe_component(name, "") != name:
+    if not isinstance(name, str) or not name or safe_component(name, "") != name:
         shown = repr(name) if len(repr(name)) <= 80 else repr(name)[:77] + "..."
         raise UnsafePath(f"{what} {shown} is not a plain folder name (letters, digits, '_', '.', '=', '-', "
                          "not starting with '.'); refusing to follow it")
@@ -53,14 +53,14 @@ def check_component(name, what: str = "name") -> str:
 def _lstat(path) -> os.stat_result | None:
     try:
         return os.lstat(path)
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):
         return None
 
 
 def _refuse_link(path: Path, st: os.stat_result, what: str = "folder") -> None:
     if stat.S_ISLNK(st.st_mode):
-        raise UnsafePath(f"{path} is a symbolic link; viapoint does not write through links (pass the {what} it "
-                         "points to, or remove the link)")
+        fix = "pass the folder it points to, or remove the link" if what == "folder" else "remove the link"
+        raise UnsafePath(f"{path} is a symbolic link; viapoint does not write through links ({fix})")
 
 
 def real_folder(path: Path, within: Path | None = None, create: bool = True) -> Path:
@@ -101,12 +101,6 @@ def real_folder(path: Path, within: Path | None = None, create: bool = True) -> 
     return path
 
 
-def is_regular(path: Path) -> bool:
-    """Whether ``path`` is a regular file (not a link to one)."""
-    st = _lstat(path)
-    return st is not None and stat.S_ISREG(st.st_mode)
-
-
 # -- files --------------------------------------------------------------------------
 def open_regular(path: Path, flags: int = os.O_RDONLY, mode: int = 0o644, what: str = "file",
                  single_link: bool = False) -> int:
@@ -120,6 +114,8 @@ def open_regular(path: Path, flags: int = os.O_RDONLY, mode: int = 0o644, what: 
     except OSError as exc:
         if exc.errno == errno.ELOOP:
             raise UnsafePath(f"{what} {path} is a symbolic link; refusing to open it") from None
+        if exc.errno == errno.EISDIR:
+            raise UnsafePath(f"{what} {path} is a folder, not a regular file; refusing to use it") from None
         raise
     try:
         st = os.fstat(fd)

@@ -162,9 +162,10 @@ def _check_times(path: Path, t: np.ndarray, where) -> None:
 def _read_npy(path: Path) -> np.ndarray:
     try:
         data = np.load(path, allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:  # numpy's message may quote the file's header: not shown
-        why = "it holds pickled objects, which are never loaded" if "pickle" in str(exc) else "not a valid .npy file"
-        raise InvalidInput(f"{path}: not a numeric .npy array ({why})") from None
+    except (ValueError, OSError, EOFError) as exc:
+        # numpy's own words about pickles are fixed text; its other messages may quote the file's header
+        why = str(exc) if "allow_pickle" in str(exc) else "not a valid .npy file"
+        raise InvalidInput(f"{path}: not a numeric .npy array: {why}") from None
     if not isinstance(data, np.ndarray):
         raise InvalidInput(f"{path}: holds a {type(data).__name__}, not a single .npy array")
     if data.dtype.kind not in "iuf":

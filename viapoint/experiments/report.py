@@ -17,6 +17,7 @@ link: a report reads nothing from outside its sweep folder.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -53,10 +54,8 @@ def load_runs(sweep: Path) -> list[dict]:
     Reads ``sweep.json``; a folder without one (a suite) is read from its runs' ``config.toml``, the
     varied fields being those that differ between them.
     """
-    import os
-
     from viapoint.experiments.runs import SUMMARY, TRIALS, read_trials, run_config
-    from viapoint.experiments.sweep import ERROR, RESOLVED, RUNS, run_folder, stored_runs
+    from viapoint.experiments.sweep import ERROR, RESOLVED, RUNS, stored_runs
 
     sweep = Path(sweep)
     if not sweep.is_dir():
@@ -65,7 +64,7 @@ def load_runs(sweep: Path) -> list[dict]:
     if os.path.lexists(sweep / RESOLVED):
         runs = [(r.name, r.varied, r.config) for r in stored_runs(sweep)]
     else:
-        folders = sorted(run_folder(sweep, p.name) for p in (sweep / RUNS).glob("*")
+        folders = sorted(real_folder(p, within=sweep, create=False) for p in (sweep / RUNS).glob("*")
                          if os.path.lexists(p / "config.toml"))
         if not folders:
             raise InvalidInput(f"{sweep} holds neither {RESOLVED} nor run folders under {RUNS}/: not a sweep folder")
@@ -73,8 +72,8 @@ def load_runs(sweep: Path) -> list[dict]:
         keys = sorted({d.split(":")[0] for c in configs[1:] for d in differences(configs[0], c)})
         runs = [(p.name, {k: _get(c, k) for k in keys}, c) for p, c in zip(folders, configs)]
     out = []
-    for name, varied, config in runs:
-        folder = run_folder(sweep, name)
+    for name, varied, config in runs:  # names are plain folder names (checked by stored_runs, or listed)
+        folder = real_folder(sweep / RUNS / name, within=sweep, create=False)
         entry = {"name": name, "varied": varied, "config": config, "status": "missing", "error": None,
                  "summary": None, "records": None}
         if os.path.lexists(folder / SUMMARY):

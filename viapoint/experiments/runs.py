@@ -12,7 +12,8 @@ A run folder holds
 
 Run folders are data, never code: nothing here unpickles or imports what it
 reads. A run folder and the files in it are never symbolic links: viapoint
-neither writes nor reads through one (:mod:`viapoint.io`). One process at a time writes a folder: an exclusive lock (``.lock``,
+neither writes nor reads through one (:mod:`viapoint.io`). One process at a
+time writes a folder: an exclusive lock (``.lock``,
 holding the writer's PID) is held for the whole run (with
 :func:`learn_and_finish`, until its summary is written), and a lock left by
 a killed process is taken over. A kill at any moment leaves a folder that
@@ -41,8 +42,8 @@ from viapoint.data.sources import teaching_trajectory
 from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences, from_toml, to_toml
-from viapoint.io import (atomic_write_bytes, atomic_write_text, is_regular, open_regular, read_bytes,
-                         read_folder_text, real_folder)
+from viapoint.io import (atomic_write_bytes, atomic_write_text, open_regular, read_bytes, read_folder_text,
+                         real_folder)
 from viapoint.learning.agent import make_agent
 from viapoint.learning.learner import Learner
 from viapoint.learning.stages import converged
@@ -308,7 +309,7 @@ def _folder(out, resume: bool) -> Path:
     if out.exists() and not out.is_dir() and not out.is_symlink():
         raise InvalidInput(f"--out {out} is a file, not a folder")
     real_folder(out, create=False)  # a link is refused before anything is written
-    if resume and not (is_regular(out / CHECKPOINT) or is_regular(out / CONFIG) or os.path.lexists(out / LOCK)):
+    if resume and not any(os.path.lexists(out / name) for name in (CHECKPOINT, CONFIG, LOCK)):
         raise InvalidInput(f"--resume: no run to resume in {out} (no {CHECKPOINT})")
     return real_folder(out)
 

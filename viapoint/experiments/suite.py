@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import string
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -80,8 +81,7 @@ def run_suite(sources, seeds, out: Path, base: RunConfig = RunConfig(), jobs: in
             need[run.varied["teaching.source"]] = max(need.get(run.varied["teaching.source"], 0),
                                                       int(row["final_via"]) - int(strokes))
     cache_path = out / "greedy.json"
-    cache = json.loads(read_folder_text(cache_path, "greedy cache")) if cache_path.exists() or cache_path.is_symlink() \
-        else {}
+    cache = json.loads(read_folder_text(cache_path, "greedy cache")) if os.path.lexists(cache_path) else {}
     todo = {s: n for s, n in need.items() if s not in cache or cache[s]["counts"][-1] < min(n, greedy_limit)}
     configs = {r.varied["teaching.source"]: r.config for r in runs}
     with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
