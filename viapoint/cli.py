@@ -177,7 +177,8 @@ def _cmd_sweep(args) -> int:
     spec = Path(args.spec)
     text, runs = load_spec(spec)
     check_backend(args.backend, args.address)
-    out = Path(args.out) if args.out else (spec if spec.is_dir() else Path("sweeps") / safe_component(spec.stem, "sweep"))
+    default = spec if spec.is_dir() else Path("sweeps") / safe_component(spec.stem, "sweep")
+    out = Path(args.out) if args.out else default
     jobs = args.jobs or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     open_sweep(out, text, runs)
     where = {"local": f"a local process pool of {jobs} workers",
