@@ -142,13 +142,12 @@ def _cmd_check(args) -> int:
 def _cmd_learn(args) -> int:
     import logging
 
+    from viapoint.data.sources import source_label
     from viapoint.experiments.runs import learn_and_finish
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     config = _run_config(args)
-    name = Path(config.teaching.source).stem if config.teaching.source.endswith((".csv", ".npy")) \
-        else config.teaching.source.replace(":", "-")
-    out = Path(args.out or f"runs/{name}-seed{config.seed}")
+    out = Path(args.out or f"runs/{source_label(config.teaching.source)}-seed{config.seed}")
     _, summary = learn_and_finish(config, out, resume=args.resume, progress=not args.quiet, workers=args.workers)
     print(json.dumps(summary["final"]))
     if summary["converged"]:
@@ -171,6 +170,7 @@ def _cmd_sweep(args) -> int:
     import logging
 
     from viapoint.experiments.sweep import check_backend, load_spec, open_sweep, run_sweep
+    from viapoint.io import safe_component
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     if args.model is not None:
@@ -178,7 +178,8 @@ def _cmd_sweep(args) -> int:
     spec = Path(args.spec)
     text, runs = load_spec(spec)
     check_backend(args.backend, args.address)
-    out = Path(args.out) if args.out else (spec if spec.is_dir() else Path("sweeps") / spec.stem)
+    default = spec if spec.is_dir() else Path("sweeps") / safe_component(spec.stem, "sweep")
+    out = Path(args.out) if args.out else default
     jobs = args.jobs or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     open_sweep(out, text, runs)
     where = {"local": f"a local process pool of {jobs} workers",
@@ -383,11 +384,12 @@ def _cmd_cache(args) -> int:
 
     root = store.default_store_dir()
     if args.clear:
+        if root is not None and root.is_dir():
+            store.check_clearable(root)  # before anything is deleted
         folder, files, freed = nlp_cache.clear()
         print(f"cleared {folder}: removed {files} files, {freed / 2**20:.1f} MiB")
         if root is not None and root.is_dir():
-            contexts = store.usage(root)
-            store.evict(root, 0)
+            contexts = store.clear(root)
             print(f"cleared {root}: removed {len(contexts)} contexts, {sum(u[2] for u in contexts)} primitives, "
                   f"{sum(u[3] for u in contexts) / 2**20:.1f} MiB")
         return 0
