@@ -49,7 +49,7 @@ def _changed(obj, last: bool = False, first: bool = False):
     whole-letter reward, settle and no growth, so a polish stage becomes a
     plain one, a later stage that does not grow becomes a polish stage (its
     grow stays 0), and the first stage (which cannot polish) and a growing
-    stage keep polish 0.
+    stage keep polish 0 (and so do not prune).
     """
     values = {f.name: _other(obj, f.name) for f in dataclasses.fields(obj)}
     if last:
@@ -59,6 +59,8 @@ def _changed(obj, last: bool = False, first: bool = False):
             values.update(polish=0.0, reward="local", settle=False, grow=0.0)
         elif not obj.grow and not first:
             values.update(polish=8.0, reward="whole", settle=True, grow=0.0)
+        if not values["polish"]:
+            values["prune"] = False  # only a polish stage prunes
     return type(obj)(**values)
 
 
@@ -73,7 +75,8 @@ def test_every_field_is_reachable_from_toml_and_from_set():
     every = _changed(default)
     a, b = to_data(default), to_data(every)
     assert [k for k in keys(default) if _get(a, k) == _get(b, k)] == [
-        "stages.0.polish", "stages.1.grow", "stages.2.polish", "stages.3.cap", "stages.3.grow"]
+        "stages.0.polish", "stages.0.prune", "stages.1.grow", "stages.2.polish", "stages.2.prune", "stages.3.cap",
+        "stages.3.grow"]
     assert from_toml(to_toml(every)) == every
     # The same configuration from the defaults and one --set per key.
     sets = [f"{k}={tomli_w.dumps({'v': _get(b, k)}).split('=', 1)[1].strip()}" for k in keys(default)]
