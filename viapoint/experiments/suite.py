@@ -74,6 +74,7 @@ def greedy_curve(config_toml: str, min_via: int, limit: int) -> dict:
     config = from_toml(config_toml)
     env = replay_env(config)
     yardstick = Yardstick.of(env.teaching, config.legibility)
+    limit = min(limit, int(env.teaching.pen_down.sum()) - 2 * len(env.strokes))  # every pen-down sample
     start = time.perf_counter()
     ex = extract(env, max_via=limit, threshold_mm=yardstick.rule.mean_pct / 100 * yardstick.letter_size_mm,
                  max_threshold_mm=yardstick.rule.max_pct / 100 * yardstick.letter_size_mm, min_via=min(min_via, limit))
@@ -137,8 +138,46 @@ def run_suite(sources, seeds, out: Path, base: RunConfig = RunConfig(), jobs: in
                          degradation=degradation(read_trials(run_folder(out, run.name))))
         rows.append(entry)
     write_results(rows, out / "suite.csv")
-    atomic_write_text(out / "suite.md", markdown(rows))
+    atomic_write_text(out / "suite.md", markdown(rows) + "\n" + outcome_lines(outcomes(rows)))
     return rows
+
+
+#: The outcome rules: share of runs converged and legible, the learner's mean error against greedy's with
+#: the same points (median, worst), its max error against greedy's, and degradation within a stage.
+RULES = {"converged_and_legible": 0.95, "median_ratio_mean": 1.0, "worst_ratio_mean": 1.25, "worst_ratio_max": 1.5,
+         "worst_degradation": 1.25}
+
+
+def outcomes(rows: list[dict]) -> dict:
+    """The suite's numbers for :data:`RULES`, and via-point economy: runs whose learner used no more interior
+    via-points than greedy extraction needs to be legible."""
+    done = [r for r in rows if not r.get("error") and "ratio_mean" in r]
+    good = [r for r in rows if not r.get("error") and r.get("converged") and r.get("legible")]
+    economy = [r for r in done if r.get("greedy_legible_via") is None or r["interior_via"] <= r["greedy_legible_via"]]
+    return {
+        "runs": len(rows), "converged_and_legible": len(good) / max(len(rows), 1),
+        "median_ratio_mean": float(np.median([r["ratio_mean"] for r in done])) if done else None,
+        "worst_ratio_mean": max((r["ratio_mean"] for r in done), default=None),
+        "worst_ratio_max": max((r["ratio_max"] for r in done), default=None),
+        "worst_degradation": max((r["degradation"] for r in done), default=None),
+        "no_more_via_than_greedy_needs": len(economy) / max(len(done), 1),
+    }
+
+
+def outcome_lines(numbers: dict) -> str:
+    """The outcome numbers as Markdown lines, each rule with its bound and whether it holds."""
+    lines = [f"{numbers['runs']} runs."]
+    for name, bound in RULES.items():
+        value = numbers[name]
+        if value is None:
+            lines.append(f"- {name}: no finished run")
+            continue
+        holds = value >= bound if name == "converged_and_legible" else value <= bound
+        lines.append(f"- {name}: {value:.3f} ({'holds' if holds else 'FAILS'}: "
+                     f"{'at least' if name == 'converged_and_legible' else 'at most'} {bound})")
+    lines.append(f"- no more interior via-points than greedy extraction needs to be legible: "
+                 f"{numbers['no_more_via_than_greedy_needs']:.0%} of runs")
+    return "\n".join(lines) + "\n"
 
 
 def markdown(rows: list[dict]) -> str:
