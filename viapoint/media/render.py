@@ -40,6 +40,12 @@ ARM_ALPHA = 0.45
 #: Most line geoms of the ink (thinned evenly): 200 segments of a 0.4 m letter are 2 mm each, about
 #: 6 pixels at 640x480, and cost a third of the 400 used before (each geom is two Python calls).
 MAX_INK_SEGMENTS = 200
+#: A longer path gets more segments, one per this length [m], up to ``MAX_LONG_SEGMENTS``: a 2 m word keeps
+#: 2 mm segments too.
+SEGMENT_LENGTH = 0.002
+MAX_LONG_SEGMENTS = 1200
+#: Most via-point markers drawn.
+MAX_VIA_MARKERS = 200
 #: Multisamples of the antialiased frames (MuJoCo's default); without, llvmpipe renders a
 #: 640x480 frame in 28 ms instead of 46 ms (measured by scripts/bench.py).
 ANTIALIAS_SAMPLES = 4
@@ -132,7 +138,8 @@ class Writer:
         arm_geoms = [i for i in range(model.ngeom) if model.geom_bodyid[i] != 0]
         model.geom_rgba[arm_geoms, 3] = PAPER_ARM_ALPHA if camera == "paper" else ARM_ALPHA
         model.vis.quality.offsamples = ANTIALIAS_SAMPLES if antialias else 0
-        self.renderer = mujoco.Renderer(model, height=h, width=w, max_geom=model.ngeom + 2 * MAX_INK_SEGMENTS + 200)
+        budget = model.ngeom + 2 * MAX_LONG_SEGMENTS + MAX_VIA_MARKERS + 50  # 50: the parts' rounding
+        self.renderer = mujoco.Renderer(model, height=h, width=w, max_geom=budget)
         self._z = None
         self._framed = None  # the movement the "paper" camera was last placed over
 
@@ -187,21 +194,16 @@ class Writer:
         if self._z is None:
             self._z = float(data.site("pen").xpos[2]) + INK_Z
         self.renderer.update_scene(data, camera=self.camera)
+        segments = _segments(movement)
         if movement.teaching is not None:
-            for part in _down_parts(movement.teaching, movement.teaching_down):
+            for part in _thinned(_down_parts(movement.teaching, movement.teaching_down), segments):
                 self._add_lines(part, TEACH_RGBA, 2.0)
         shown = movement.t <= t
         down = movement.pen_down[shown] if movement.pen_down is not None else None
-        parts = _down_parts(movement.pen[shown], down)
-        total = sum(len(p) for p in parts)
-        for part in parts:
-            if total > MAX_INK_SEGMENTS:  # thin the ink evenly so it fits the scene's geom budget
-                keep = max(2, int(round(len(part) * MAX_INK_SEGMENTS / total)))
-                part = part[np.linspace(0, len(part) - 1, keep).round().astype(int)]
-            if len(part) > 1:
-                self._add_lines(part, INK_RGBA, 4.0)
+        for part in _thinned(_down_parts(movement.pen[shown], down), segments):
+            self._add_lines(part, INK_RGBA, 4.0)
         if len(movement.via):
-            self._add_spheres(movement.via, VIA_RGBA, 0.003)
+            self._add_spheres(movement.via[:MAX_VIA_MARKERS], VIA_RGBA, 0.003)
         image = self.renderer.render()
         if movement.caption:
             image = caption(image, movement.caption)
@@ -243,6 +245,32 @@ def check_frame_count(durations: list[float], fps: float, speed: float, hold: fl
         raise InvalidInput(f"{total} frames at {fps} fps and speed {speed} exceed the limit of {MAX_FRAMES}; "
                            "lower --fps or raise --speed")
     return int(total)
+
+
+@functools.lru_cache(maxsize=8)
+def _path_segments(pen_bytes: bytes, count: int) -> int:
+    pen = np.frombuffer(pen_bytes).reshape(count, 2)
+    length = float(np.linalg.norm(np.diff(pen, axis=0), axis=1).sum())
+    return int(np.clip(length / SEGMENT_LENGTH, MAX_INK_SEGMENTS, MAX_LONG_SEGMENTS))
+
+
+def _segments(movement: Movement) -> int:
+    """Line segments for ``movement``'s ink (and its teaching trajectory): about one per ``SEGMENT_LENGTH``."""
+    pen = np.ascontiguousarray(movement.pen[:: max(1, len(movement.pen) // 2000)], dtype=float)
+    return _path_segments(pen.tobytes(), len(pen))
+
+
+def _thinned(parts: list[np.ndarray], segments: int) -> list[np.ndarray]:
+    """The polylines of ``parts`` thinned evenly to about ``segments`` segments in all (each keeps its ends)."""
+    total = sum(len(p) for p in parts)
+    out = []
+    for part in parts:
+        if total > segments:
+            keep = max(2, int(round(len(part) * segments / total)))
+            part = part[np.linspace(0, len(part) - 1, keep).round().astype(int)]
+        if len(part) > 1:
+            out.append(part)
+    return out
 
 
 def _down_parts(pen: np.ndarray, down: np.ndarray | None) -> list[np.ndarray]:
