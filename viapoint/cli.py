@@ -102,6 +102,13 @@ def _run_config(args):
     return RunConfig(**{**{f.name: getattr(config, f.name) for f in dataclasses.fields(config)}, **changes})
 
 
+def _check_points(points) -> None:
+    from viapoint.limits import check_at_most
+
+    if points:
+        check_at_most(len(points), "MAX_PLAN_POINTS", "--points: a count of")
+
+
 def _arm(args):
     from viapoint.physics.arm import load_arm
 
@@ -121,6 +128,7 @@ def _cmd_check(args) -> int:
     from viapoint.physics.planner import Planner
     from viapoint.physics.simulate import execute
 
+    _check_points(args.points)
     arm = _arm(args)
     points = np.array(args.points, dtype=float) if args.points else arm.home_pen + np.array(DEFAULT_CHECK_OFFSETS)
     pl = Planner(arm, args.criterion).plan(points, duration=args.duration, free_times=args.free_times)
@@ -230,6 +238,7 @@ def _cmd_render(args) -> int:
         from viapoint.physics.planner import Planner
         from viapoint.physics.simulate import execute
 
+        _check_points(args.points)
         check_frame_count([args.duration], args.fps, args.speed, 0.5)
         writer = Writer(size=size, camera=args.camera, antialias=args.antialias)
         arm = _arm(args)
@@ -249,6 +258,11 @@ def _cmd_render(args) -> int:
         if not records:
             raise InvalidInput(f"{run_dir} holds no trials yet")
         env = replay_env(config)
+        for r in records:  # a record must fit this run's trajectory and stages before it is replayed
+            try:
+                r.check(K=env.K, stages=len(config.stages))
+            except InvalidInput as exc:
+                raise InvalidInput(f"{run_dir / 'trials.jsonl'} line {r.trial}: {exc}") from None
         picks = montage_records(records, config.stages) if args.montage else [(None, pick_trial(records, args.trial))]
         check_frame_count([record_duration(env, r) for _, r in picks], args.fps, args.speed,
                           0.8 if len(picks) > 1 else 0.5)
@@ -288,6 +302,9 @@ def _cmd_extract(args) -> int:
     from viapoint.learning.trial import TrialEnv
     from viapoint.media.figures import write_extraction_figure
 
+    from viapoint.limits import check_at_most
+
+    check_at_most(args.max_via, "MAX_EXTRACT_VIA", "--max-via")
     arm = _arm(args)
     teaching = _teaching(args.letter, arm, args.size, args.duration)
     ex = extract(TrialEnv(arm, teaching, args.criterion), max_via=args.max_via, threshold_mm=args.threshold)
@@ -317,14 +334,15 @@ def _cmd_extract(args) -> int:
 
 
 def _cmd_analyze(args) -> int:
-    from viapoint.analysis.movement import MIN_MOVING_SPEED, analyze
-    from viapoint.data.sources import is_recording
+    from viapoint.analysis.movement import MIN_MOVING_SPEED, analyze, check_cutoff
+    from viapoint.data.sources import is_lasa, is_recording
     from viapoint.io import atomic_write_text
     from viapoint.media.figures import write_analysis_figures
 
+    check_cutoff(args.cutoff)
     teaching = None
     if args.teach is not None:
-        if is_recording(args.teach) or args.teach.startswith("lasa:"):
+        if is_recording(args.teach) or is_lasa(args.teach):
             teaching = _recording(args.teach)  # in its own coordinates, like the recordings it is compared with
         else:
             teaching = _teaching(args.teach, _arm(args), args.size)
@@ -354,10 +372,11 @@ def _cmd_analyze(args) -> int:
 def _recording(source: str):
     """A recording file, or a LASA demonstration in its own coordinates and clock."""
     from viapoint.data import lasa
-    from viapoint.data.sources import _lasa_spec
+    from viapoint.data.sources import _lasa_spec, check_source, is_lasa
     from viapoint.data.trajectory import load_recording
 
-    if source.startswith("lasa:"):
+    source = check_source(source)
+    if is_lasa(source):
         return lasa.demonstration(*_lasa_spec(source))
     return load_recording(source)
 
@@ -372,8 +391,11 @@ def _cmd_suite(args) -> int:
     ratios = [r["ratio_mean"] for r in done if "ratio_mean" in r]
     print(f"{sum(bool(r['converged']) for r in done)} of {len(rows)} runs converged; learner / greedy mean error: "
           f"median {np.median(ratios):.2f}, worst {max(ratios):.2f}" if ratios else "no run finished")
+    for r in rows:
+        if r.get("error"):
+            print(f"  failed: {r['source']} seed {r['seed']}: {r['error']}")
     print(f"wrote {Path(args.out) / 'suite.md'} and suite.csv")
-    return 0
+    return 1 if len(done) < len(rows) else 0  # as sweep: any failed run fails the command
 
 
 def _cmd_cache(args) -> int:

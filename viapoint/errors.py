@@ -25,6 +25,10 @@ class PlanningError(ViapointError):
         self.status = status
 
 
+class LearningError(ViapointError):
+    """The agent's weights or probabilities stopped being finite (a learning rate too large)."""
+
+
 class SimulationError(ViapointError):
     """MuJoCo raised a warning or the simulated state diverged."""
 

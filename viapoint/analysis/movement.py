@@ -31,6 +31,18 @@ NUMPY_PEAKS_MAX = 20_000
 SHAPE_ERROR_CHUNK = 65_536
 
 
+def check_cutoff(cutoff, fs: float | None = None) -> float:
+    """``cutoff`` [Hz] if it is a number from MIN_CUTOFF_HZ to below the Nyquist frequency of rate ``fs``
+    (when given); raises InvalidInput naming both bounds."""
+    from viapoint.limits import MIN_CUTOFF_HZ, limit_text
+
+    nyquist = "" if fs is None else f" and below the Nyquist frequency {fs / 2:g} Hz"
+    if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float, np.integer, np.floating)) or not (
+            cutoff >= MIN_CUTOFF_HZ and (fs is None or cutoff < fs / 2)):
+        raise InvalidInput(f"cut-off {cutoff!r} Hz must be at least {limit_text('MIN_CUTOFF_HZ')}{nyquist}")
+    return float(cutoff)
+
+
 def zero_phase_lowpass(x: np.ndarray, fs: float, cutoff: float = CUTOFF_HZ, order: int = ORDER) -> np.ndarray:
     """Zero-phase Butterworth low-pass along axis 0 whose -3 dB point is ``cutoff``.
 
@@ -45,8 +57,9 @@ def zero_phase_lowpass(x: np.ndarray, fs: float, cutoff: float = CUTOFF_HZ, orde
     from scipy.signal import butter, filtfilt  # scipy.signal takes about a second to import
 
     x = np.asarray(x, dtype=float)
-    if not (fs > 0 and 0 < cutoff < fs / 2):
-        raise InvalidInput(f"cut-off {cutoff} Hz must lie between 0 and the Nyquist frequency {fs / 2} Hz")
+    if not (fs > 0 and np.isfinite(fs)):
+        raise InvalidInput(f"sampling rate {fs!r} Hz must be positive and finite")
+    check_cutoff(cutoff, fs)
     warped = np.tan(np.pi * cutoff / fs) / (np.sqrt(2.0) - 1.0) ** (1.0 / (2 * order))
     design = np.arctan(warped) * fs / np.pi
     if design >= fs / 2:

@@ -17,6 +17,7 @@ import numpy as np
 from viapoint.data.trajectory import BOX, SAMPLE_DT, Trajectory, fit_scale
 from viapoint.errors import InvalidInput
 from viapoint.interp import interp_columns
+from viapoint.limits import MAX_TEACHING_SAMPLES, MIN_TEACHING_SAMPLES, check_at_most, limit_text
 
 FONT = "scripts"
 #: Points along each stroke's spline from which the samples are interpolated.
@@ -45,6 +46,7 @@ def glyph_strokes(text: str) -> list[np.ndarray]:
 
     if not isinstance(text, str) or not text:
         raise InvalidInput("letter text is empty")
+    check_at_most(len(text), "MAX_LETTER_CHARS", "letter text: a length of")
     font = HersheyFonts()
     font.load_default_font(FONT)
     for ch in text:
@@ -103,6 +105,18 @@ def _samples(duration: float, sample_dt: float) -> int:
     return max(2, int(round(duration / sample_dt)) + 1)
 
 
+def _check_samples(text: str, duration: float, least_share: float, sample_dt: float) -> None:
+    """Raise InvalidInput, before sampling, if the stroke of ``least_share`` of the pen-down time would get
+    under MIN_TEACHING_SAMPLES samples, or the letter over MAX_TEACHING_SAMPLES."""
+    least = (MIN_TEACHING_SAMPLES - 1) * sample_dt / least_share
+    if duration < least * (1 - 1e-9):
+        raise InvalidInput(f"duration {duration:g} s is too short for {text!r}: its shortest stroke needs at least "
+                           f"{limit_text('MIN_TEACHING_SAMPLES')} {sample_dt:g} s apart; give at least {least:.3g} s")
+    if duration / sample_dt + 1 > MAX_TEACHING_SAMPLES:
+        raise InvalidInput(f"{text!r} over {duration:g} s makes {duration / sample_dt + 1:.0f} samples "
+                           f"{sample_dt:g} s apart, over the limit of {limit_text('MAX_TEACHING_SAMPLES')}")
+
+
 def letter(
     text: str = "a",
     arm=None,
@@ -142,6 +156,7 @@ def letter(
     # Each stroke gets the share of the pen-down time that one power law gives it.
     clocks = [_power_law_clock(d) for d in dense]
     total = sum(c[-1] for c in clocks)
+    _check_samples(text, duration, min(c[-1] for c in clocks) / total, sample_dt)
     times, pens, strokes = [], [], []
     for i, (d, clock) in enumerate(zip(dense, clocks)):
         K = _samples(duration * clock[-1] / total, sample_dt)

@@ -17,6 +17,8 @@ import numpy as np
 
 from viapoint.errors import InvalidInput
 from viapoint.interp import interp_columns
+from viapoint.limits import MAX_RECORDING_ROWS, MAX_TEACHING_SAMPLES, limit_text
+from viapoint.reader import check_size, npy_header
 
 #: Time between teaching samples [s] (the paper's K = 130 samples of the 'a' over 2.58 s).
 SAMPLE_DT = 0.02
@@ -159,6 +161,15 @@ def _check_times(path: Path, t: np.ndarray, where) -> None:
 
 
 def _read_npy(path: Path) -> np.ndarray:
+    check_size(path.stat().st_size, str(path), "MAX_RECORDING_BYTES")
+    with path.open("rb") as f:  # the shape from the header, before numpy allocates it
+        shape, _, size = npy_header(f, str(path))
+        rest = path.stat().st_size - f.tell()
+    if shape and shape[0] > MAX_RECORDING_ROWS:
+        raise InvalidInput(f"{path}: its header claims {shape[0]} rows, over the limit of "
+                           f"{limit_text('MAX_RECORDING_ROWS')}")
+    if size > rest:
+        raise InvalidInput(f"{path}: its header claims shape {shape} ({size} bytes), but only {rest} bytes follow")
     try:
         data = np.load(path, allow_pickle=False)
     except (ValueError, OSError, EOFError) as exc:
@@ -188,11 +199,14 @@ def _decode(path: Path, raw: bytes) -> tuple[str, str]:
 
 def _read_csv(path: Path):
     """(data (n, c), where(i) naming data row i's file line); parsed by numpy, checked line by line on error."""
+    check_size(path.stat().st_size, str(path), "MAX_RECORDING_BYTES")
     text, encoding = _decode(path, path.read_bytes())
     if not re.search(r"\S", text):
         raise InvalidInput(f"{path}: the file is empty")
+    if text.count("\n") > MAX_RECORDING_ROWS + 1:
+        raise InvalidInput(f"{path}: {text.count(chr(10))} lines, over the limit of {limit_text('MAX_RECORDING_ROWS')}")
     end = text.find("\n")
-    skip = _header_rows(text[: end if end >= 0 else len(text)])
+    skip = _header_rows(path, text[: end if end >= 0 else len(text)])
     if skip and (end < 0 or not re.search(r"\S", text[end:])):
         raise InvalidInput(f"{path}: no data rows after the header")
     try:
@@ -212,12 +226,29 @@ def _read_csv(path: Path):
     return data, where
 
 
-def _header_rows(first_line: str) -> int:
-    try:
-        [float(v) for v in first_line.split(",")]
+def _header_rows(path: Path, first_line: str) -> int:
+    """1 if the first line names the columns (none is a number, as in ``t,x,y``), 0 if it is data.
+
+    A line of numbers with a cell that is not one is a damaged data row, not a header: it is refused
+    (naming the column, not quoting the file) rather than dropped.
+    """
+    cells = first_line.split(",")
+    numeric = [_is_number(c) for c in cells]
+    if all(numeric):
         return 0
-    except ValueError:
+    if not any(numeric) and all(c.strip() for c in cells):
         return 1
+    c = numeric.index(False) + 1
+    raise InvalidInput(f"{path}: line 1, column {c} is not a number, but line 1 is not a header either (a header "
+                       "names every column, as in t,x,y; a data row holds only numbers)")
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+        return True
+    except ValueError:
+        return False
 
 
 def _explain_csv(path: Path, text: str, skip: int) -> None:
@@ -244,6 +275,10 @@ def resample(traj: Trajectory, sample_dt: float = SAMPLE_DT) -> Trajectory:
         raise InvalidInput(f"sample_dt must be a positive number of seconds, got {sample_dt!r}")
     if len(traj.strokes) != 1:
         raise InvalidInput(f"{traj.name}: resample a trajectory with pen lifts stroke by stroke")
+    samples = traj.duration / sample_dt + 1  # checked as a float: a long recording must not reach int() or linspace
+    if not samples <= MAX_TEACHING_SAMPLES:
+        raise InvalidInput(f"{traj.name}: {traj.duration:.6g} s at samples {sample_dt:g} s apart makes {samples:.3g} "
+                           f"teaching samples, over the limit of {limit_text('MAX_TEACHING_SAMPLES')}")
     K = int(round(traj.duration / sample_dt)) + 1
     if K < 3:
         raise InvalidInput(f"{traj.name}: {traj.duration:.3f} s is under 3 samples of {sample_dt} s")

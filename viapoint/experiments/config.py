@@ -14,15 +14,16 @@ coordinates), ``model = "default"`` (the packaged ``models/arm.xml``).
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 import types
 import typing
 from pathlib import Path
 
 import numpy as np
 
+from viapoint.data.sources import check_source, check_timing
 from viapoint.errors import InvalidInput
-from viapoint.io import read_text_file
+from viapoint.limits import check_at_most
+from viapoint.reader import SyntaxProblem, parse_toml, parse_toml_value, read_text
 from viapoint.learning.agent import AgentParams
 from viapoint.learning.stages import DEFAULT_STAGES, WINDOW, Stage
 from viapoint.learning.trial import ALPHA, TAU_REF
@@ -49,18 +50,28 @@ class TeachingConfig:
     def __post_init__(self):
         if not self.source:
             raise InvalidInput("teaching.source must not be empty")
+        try:
+            object.__setattr__(self, "source", check_source(self.source))
+        except InvalidInput as exc:
+            raise InvalidInput(f"teaching.source: {exc}") from None
         if isinstance(self.size_mm, str):
             if self.size_mm != "native":
-                raise InvalidInput(f"teaching.size_mm must be [width, height] or \"native\", got {self.size_mm!r}")
+                raise InvalidInput(f"teaching.size_mm must be [width, height] or \"native\", got {brief(self.size_mm)}")
         elif len(self.size_mm) != 2 or not all(np.isfinite(v) and v > 0 for v in self.size_mm):
             raise InvalidInput(f"teaching.size_mm must be two positive numbers [mm], got {list(self.size_mm)}")
+        else:
+            check_at_most(max(self.size_mm), "MAX_SIZE_MM", "teaching.size_mm: a side [mm] of")
         if isinstance(self.duration_s, str):
             if self.duration_s != "auto":
-                raise InvalidInput(f"teaching.duration_s must be a number or \"auto\", got {self.duration_s!r}")
+                raise InvalidInput(f"teaching.duration_s must be a number or \"auto\", got {brief(self.duration_s)}")
         elif not (np.isfinite(self.duration_s) and self.duration_s > 0):
             raise InvalidInput(f"teaching.duration_s must be positive, got {self.duration_s!r}")
         if not (np.isfinite(self.sample_dt_s) and self.sample_dt_s > 0):
             raise InvalidInput(f"teaching.sample_dt_s must be positive, got {self.sample_dt_s!r}")
+        try:
+            check_timing(self.duration, self.sample_dt_s)
+        except InvalidInput as exc:
+            raise InvalidInput(f"teaching: {exc}") from None
 
     @property
     def size_m(self) -> tuple[float, float] | None:
@@ -132,13 +143,16 @@ class RunConfig:
             raise InvalidInput(f"seed must be an integer >= 0, got {self.seed!r}")
         if self.trials != "auto" and (isinstance(self.trials, bool) or not isinstance(self.trials, int)
                                       or self.trials < 1):
-            raise InvalidInput(f"trials must be a positive integer or \"auto\", got {self.trials!r}")
+            raise InvalidInput(f"trials must be a positive integer or \"auto\", got {brief(self.trials)}")
+        if self.trials != "auto":
+            check_at_most(self.trials, "MAX_TRIALS", "trials: a budget of")
         if self.criterion not in CRITERIA:
             raise InvalidInput(f"unknown criterion {self.criterion!r}; choose one of {CRITERIA}")
         if self.planner not in PLANNER_SETTINGS:
             raise InvalidInput(f"unknown planner {self.planner!r}; choose one of {sorted(PLANNER_SETTINGS)}")
         if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1:
             raise InvalidInput(f"window must be a positive integer, got {self.window!r}")
+        check_at_most(self.window, "MAX_TRIALS", "window: a window [trials] of")
         if not self.stages:
             raise InvalidInput("stages must hold at least one stage")
         if self.stages[-1].cap != 1:
@@ -203,6 +217,15 @@ def _kind(v) -> str:
             dict: "a table"}.get(type(v), type(v).__name__)
 
 
+def brief(v) -> str:
+    """A value's repr cut to a readable length (a wrong value may be megabytes long)."""
+    import reprlib
+
+    r = reprlib.Repr()
+    r.maxstring, r.maxother, r.maxlist, r.maxdict, r.maxlevel = 60, 60, 6, 6, 3
+    return r.repr(v)
+
+
 def _describe(tp) -> str:
     """A type as a reader says it: "a list of 2 numbers", "a string"."""
     origin, args = typing.get_origin(tp), typing.get_args(tp)
@@ -232,12 +255,12 @@ def _convert(tp, v, key: str):
         for option, exc in errors:
             if _same_kind(option, v):  # a list for a tuple option: its own error says which entry is wrong
                 raise exc
-        raise InvalidInput(f"{key} must be {' or '.join(_describe(o) for o in args)}, got {_kind(v)} {v!r}")
+        raise InvalidInput(f"{key} must be {' or '.join(_describe(o) for o in args)}, got {_kind(v)} {brief(v)}")
     if dataclasses.is_dataclass(tp):
         return from_data(tp, v, key)
     if origin is tuple:
         if not isinstance(v, (list, tuple)):
-            raise InvalidInput(f"{key} must be a list, got {_kind(v)} {v!r}")
+            raise InvalidInput(f"{key} must be a list, got {_kind(v)} {brief(v)}")
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_convert(args[0], x, f"{key}.{i}") for i, x in enumerate(v))
         if len(v) != len(args):
@@ -245,19 +268,20 @@ def _convert(tp, v, key: str):
         return tuple(_convert(a, x, f"{key}.{i}") for i, (a, x) in enumerate(zip(args, v)))
     if tp is bool:
         if not isinstance(v, bool):
-            raise InvalidInput(f"{key} must be true or false, got {_kind(v)} {v!r}")
+            raise InvalidInput(f"{key} must be true or false, got {_kind(v)} {brief(v)}")
         return v
     if tp is int:
         if isinstance(v, bool) or not isinstance(v, int):
-            raise InvalidInput(f"{key} must be an integer, got {_kind(v)} {v!r}")
+            raise InvalidInput(f"{key} must be an integer, got {_kind(v)} {brief(v)}")
         return v
     if tp is float:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise InvalidInput(f"{key} must be a number, got {_kind(v)} {v!r}")
+            raise InvalidInput(f"{key} must be a number, got {_kind(v)} {brief(v)}")
         return float(v)
     if tp is str:
         if not isinstance(v, str):
-            raise InvalidInput(f"{key} must be a string, got {_kind(v)} {v!r}")
+            raise InvalidInput(f"{key} must be a string, got {_kind(v)} {brief(v)}")
+        check_at_most(len(v), "MAX_STRING_CHARS", f"{key}: a string of length")
         return v
     raise TypeError(f"unsupported configuration type {tp!r} at {key}")
 
@@ -270,16 +294,12 @@ def to_toml(config: RunConfig) -> str:
 
 
 def from_toml(text: str, where: str = "configuration") -> RunConfig:
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InvalidInput(f"{where} is not valid TOML: {exc}") from None
-    return from_data(RunConfig, data)
+    return from_data(RunConfig, parse_toml(text, where))
 
 
 def load_config(path: str | Path) -> RunConfig:
     """Read a run configuration from a TOML file; missing keys take their defaults."""
-    return from_toml(read_text_file(path, "configuration file"), str(path))
+    return from_toml(read_text(path, "configuration file", "MAX_CONFIG_BYTES"), str(path))
 
 
 def override(config: RunConfig, assignments: list[str]) -> RunConfig:
@@ -293,8 +313,8 @@ def override(config: RunConfig, assignments: list[str]) -> RunConfig:
             raise InvalidInput(f"an override is key=value, got {text!r}")
         key, raw = (s.strip() for s in text.split("=", 1))
         try:
-            values[key] = tomllib.loads(f"v = {raw}")["v"]
-        except tomllib.TOMLDecodeError:
+            values[key] = parse_toml_value(raw, f"the value of --set {key[:80]}")
+        except SyntaxProblem:
             values[key] = raw  # a bare word is a string
     return assign(config, values)
 

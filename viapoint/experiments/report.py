@@ -52,6 +52,7 @@ def load_runs(sweep: Path) -> list[dict]:
     varied fields being those that differ between them.
     """
     from viapoint.experiments.runs import SUMMARY, TRIALS, read_trials, run_config
+    from viapoint.experiments.summary import read_summary
     from viapoint.experiments.sweep import ERROR, RESOLVED, RUNS, stored_runs
 
     sweep = Path(sweep)
@@ -72,15 +73,21 @@ def load_runs(sweep: Path) -> list[dict]:
         entry = {"name": name, "varied": varied, "config": config, "status": "missing", "error": None,
                  "summary": None, "records": None}
         if (folder / SUMMARY).is_file():
-            entry.update(status="finished", summary=json.loads((folder / SUMMARY).read_text()),
-                         records=read_trials(folder))
+            entry.update(status="finished", summary=read_summary(folder / SUMMARY), records=read_trials(folder))
         elif (folder / ERROR).is_file():
-            text = (folder / ERROR).read_text().strip().splitlines()
+            text = _tail(folder / ERROR).strip().splitlines()
             entry.update(status="failed", error=text[-1] if text else "unknown error")
         elif (folder / TRIALS).is_file():
             entry["status"] = "unfinished"
         out.append(entry)
     return out
+
+
+def _tail(path: Path, size: int = 4096) -> str:
+    """The last ``size`` bytes of a file as text (an error's last line; the file may be large or not UTF-8)."""
+    with open(path, "rb") as f:
+        f.seek(max(0, f.seek(0, 2) - size))
+        return f.read().decode("utf-8", "replace")
 
 
 def _get(config: RunConfig, key: str):

@@ -41,7 +41,9 @@ from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences, load_config, to_toml
 from viapoint.io import atomic_write_bytes, atomic_write_text
-from viapoint.learning.agent import make_agent
+from viapoint.limits import MAX_CHECKPOINT_NUMBERS, MAX_RECORD_LINE_BYTES, limit_text
+from viapoint.reader import npy_header, parse_json
+from viapoint.learning.agent import check_stages_fit, make_agent
 from viapoint.learning.learner import Learner
 from viapoint.learning.stages import converged
 from viapoint.learning.store import default_store_dir
@@ -102,6 +104,7 @@ def build(config: RunConfig, workers: int | None = None) -> Run:
     :func:`viapoint.learning.store.default_store_dir`). Neither changes a result.
     """
     env = replay_env(config, workers)
+    check_stages_fit(config.stages, env.strokes, env.K)  # before the first trial, not at the stage that fails
     warning = threshold_warning(config, env.teaching)
     if warning:
         log.warning(warning)
@@ -195,9 +198,14 @@ def read_trials(out: Path, limit: int | None = None) -> list[TrialRecord]:
         raise InvalidInput(f"{out} holds no {TRIALS}: not a learn run folder")
     records = []
     with path.open("rb") as f:
-        for n, raw in enumerate(f, start=1):
-            if limit is not None and len(records) >= limit:
+        n = 0
+        while limit is None or len(records) < limit:
+            raw = f.readline(MAX_RECORD_LINE_BYTES + 1)  # bounded: a line is never read whole before its check
+            n += 1
+            if not raw:
                 break
+            if len(raw) > MAX_RECORD_LINE_BYTES:
+                raise InvalidInput(f"{path} line {n} is longer than the limit of {limit_text('MAX_RECORD_LINE_BYTES')}")
             try:
                 line = raw.decode()
             except UnicodeDecodeError:
@@ -218,21 +226,42 @@ def read_checkpoint(out: Path) -> tuple[dict, dict[str, np.ndarray]]:
     """(header, arrays) of ``out/checkpoint.npz``; raises InvalidInput if it is torn or not a checkpoint."""
     path = Path(out) / CHECKPOINT
     try:
+        _check_npz_sizes(path)
         loaded = np.load(path, allow_pickle=False)
         if not isinstance(loaded, np.lib.npyio.NpzFile):
             raise ValueError(f"it holds a single {type(loaded).__name__}, not an NPZ archive")
         with loaded as npz:
             arrays = {k: npz[k] for k in npz.files}
-        header = json.loads(str(arrays.pop("header")))
+        header = parse_json(str(arrays.pop("header")), f"{path} header")
     except FileNotFoundError:
         raise
-    except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
+    except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise InvalidInput(f"{path} is damaged or not a viapoint checkpoint ({type(exc).__name__}: {exc}); "
                            "delete it to restart the run from trial 0") from None
     if not isinstance(header, dict) or header.get("format") != CHECKPOINT_FORMAT:
         raise InvalidInput(f"{path} has checkpoint format {header.get('format') if isinstance(header, dict) else None}"
                            f", this viapoint reads format {CHECKPOINT_FORMAT}")
     return header, arrays
+
+
+def _check_npz_sizes(path: Path) -> None:
+    """Raise ValueError for a member whose NPY header claims more than MAX_CHECKPOINT_NUMBERS numbers or
+    more bytes than the member holds, before numpy allocates it."""
+    if not zipfile.is_zipfile(path):
+        return  # np.load says what it is
+    with zipfile.ZipFile(path) as z:
+        for info in z.infolist():
+            with z.open(info) as f:
+                try:
+                    shape, dtype, size = npy_header(f, info.filename)
+                except InvalidInput as exc:
+                    raise ValueError(str(exc)) from None
+            count = size // max(dtype.itemsize, 1)
+            if count > MAX_CHECKPOINT_NUMBERS or size > 8 * MAX_CHECKPOINT_NUMBERS:
+                raise ValueError(f"{info.filename} claims shape {shape}, over the limit of "
+                                 f"{limit_text('MAX_CHECKPOINT_NUMBERS')}")
+            if size > info.file_size:
+                raise ValueError(f"{info.filename} claims shape {shape} ({size} bytes) in {info.file_size} bytes")
 
 
 def _write_checkpoint(out: Path, run: Run) -> None:
@@ -350,6 +379,8 @@ def _restore(run: Run, out: Path) -> None:
                                f"({key} {str(header.get(key))[:12]} -> {now[:12]}); start a new run")
     try:
         run.learner.load_state(header["learner"], arrays)
+    except InvalidInput as exc:
+        raise InvalidInput(f"{out / CHECKPOINT}: {exc}; delete it to restart the run from trial 0") from None
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
         raise InvalidInput(f"{out / CHECKPOINT} does not fit this run ({type(exc).__name__}: {exc}); "
                            "delete it to restart the run from trial 0") from None

@@ -18,9 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from viapoint.experiments.config import RunConfig, TeachingConfig, from_toml, to_toml
+from viapoint.errors import InvalidInput
+from viapoint.experiments.config import RunConfig, TeachingConfig, brief, from_toml, to_toml
 from viapoint.experiments.sweep import SweepRun, run_name, run_sweep, write_results
 from viapoint.io import atomic_write_text
+from viapoint.limits import check_at_most
+from viapoint.reader import read_json
 
 LETTERS = tuple(string.ascii_lowercase)
 WORDS = ("hello", "nun", "quick", "brown", "jumps")
@@ -30,6 +33,20 @@ DEGRADE_WINDOW = 50
 
 
 def suite_runs(sources, seeds, base: RunConfig) -> list[SweepRun]:
+    """One run per source and seed; a source or seed given twice is refused (it would run once and be
+    reported twice)."""
+    sources, seeds = list(sources), list(seeds)
+    if not sources or not seeds:
+        raise InvalidInput(f"a suite needs at least one source and one seed, got {len(sources)} and {len(seeds)}")
+    check_at_most(len(sources) * len(seeds), "MAX_SWEEP_RUNS",
+                  f"{len(sources)} sources x {len(seeds)} seeds: a run count of")
+    canonical = [_canonical(s) for s in sources]
+    for values, what, shown in ((canonical, "source", sources), (seeds, "seed", seeds)):
+        twice = next((i for i, v in enumerate(values) if v in values[:i]), None)
+        if twice is not None:
+            first = values.index(values[twice])
+            same = "" if shown[first] == shown[twice] else f" (as {shown[first]!r} and {shown[twice]!r})"
+            raise InvalidInput(f"{what} {brief(shown[twice])} is given twice{same}; give each {what} once")
     runs = []
     for source in sources:
         for seed in seeds:
@@ -38,6 +55,14 @@ def suite_runs(sources, seeds, base: RunConfig) -> list[SweepRun]:
             varied = {"teaching.source": source, "seed": seed}
             runs.append(SweepRun(run_name(varied), varied, config))
     return runs
+
+
+def _canonical(source: str) -> str:
+    """A source as one run would learn it: a LASA prefix in lower case, its default demonstration named."""
+    from viapoint.data.sources import check_source, is_lasa
+
+    source = check_source(source)
+    return f"{source}:0" if is_lasa(source) and source.count(":") == 1 else source
 
 
 def greedy_curve(config_toml: str, max_via: int) -> dict:
@@ -80,10 +105,10 @@ def run_suite(sources, seeds, out: Path, base: RunConfig = RunConfig(), jobs: in
             need[run.varied["teaching.source"]] = max(need.get(run.varied["teaching.source"], 0),
                                                       int(row["final_via"]) - int(strokes))
     cache_path = out / "greedy.json"
-    cache = json.loads(cache_path.read_text()) if cache_path.is_file() else {}
+    cache = _read_greedy(cache_path) if cache_path.is_file() else {}
     todo = {s: n for s, n in need.items() if s not in cache or cache[s]["counts"][-1] < min(n, greedy_limit)}
     configs = {r.varied["teaching.source"]: r.config for r in runs}
-    with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+    with ProcessPoolExecutor(max_workers=max(1, min(jobs, len(todo)))) as pool:
         futures = {s: pool.submit(greedy_curve, to_toml(configs[s]), min(n, greedy_limit)) for s, n in todo.items()}
         for s, f in futures.items():
             cache[s] = f.result()
@@ -106,6 +131,20 @@ def run_suite(sources, seeds, out: Path, base: RunConfig = RunConfig(), jobs: in
     write_results(rows, out / "suite.csv")
     atomic_write_text(out / "suite.md", markdown(rows))
     return rows
+
+
+def _read_greedy(path: Path) -> dict:
+    """greedy.json, each source's curve checked: a damaged entry is computed again, not trusted."""
+    data = read_json(path, "greedy.json")
+    if not isinstance(data, dict):
+        raise InvalidInput(f"{path} is damaged: it must be an object of curves by source; delete it")
+    keep = {}
+    for source, g in data.items():
+        lists = [g.get(k) for k in ("counts", "mean", "max")] if isinstance(g, dict) else [None]
+        if all(isinstance(v, list) and v and len(v) == len(lists[0]) for v in lists) and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) for v in lists for x in v):
+            keep[source] = g
+    return keep
 
 
 def markdown(rows: list[dict]) -> str:

@@ -88,3 +88,57 @@ def paper_criteria(records: list[TrialRecord], config: RunConfig, strokes: int =
         "e_minima_first_last": [first_minima, last_minima],
         "e_holds": bool(last_minima < first_minima),
     }
+
+
+# -- reading a summary back -----------------------------------------------------------------
+_NUMBER = (int, float)
+_COUNT = int
+#: The fields of summary.json that tables and reports read, with their types (a tuple: any of them).
+SUMMARY_FIELDS = {
+    "converged": bool,
+    "trials": _COUNT,
+    "final": {"n_via": _COUNT, "n_primitives": _COUNT, "mean_error_mm": _NUMBER, "max_error_mm": _NUMBER},
+    "criteria": {"b_trials_to_one_movement": (int, type(None)), **{f"{k}_holds": bool for k in "abcde"}},
+    "stage_first_trial": dict,
+    "stage_end_via": dict,
+    "stage1_last": {"n_primitives": _COUNT},
+    "first_minima": _COUNT,
+    "last_minima": _COUNT,
+}
+
+
+def check_summary(data, where: str) -> dict:
+    """``data`` if it holds every field of :data:`SUMMARY_FIELDS` with its type; raises InvalidInput naming
+    ``where`` and the first missing or wrong field."""
+    from viapoint.errors import InvalidInput
+
+    def walk(node, spec, key):
+        if isinstance(spec, dict):
+            if not isinstance(node, dict):
+                raise InvalidInput(f"{where} is damaged: {key or 'the file'} must be an object")
+            for name, sub in spec.items():
+                if name not in node:
+                    raise InvalidInput(f"{where} is damaged: it lacks the field {f'{key}.{name}' if key else name}")
+                walk(node[name], sub, f"{key}.{name}" if key else name)
+        elif not isinstance(node, spec) or (isinstance(node, bool) and spec is not bool):
+            raise InvalidInput(f"{where} is damaged: the field {key} has the wrong type")
+
+    walk(data, SUMMARY_FIELDS, "")
+    for name in ("wall_s", "cpu_s"):  # written by a sweep only
+        if data.get(name) is not None and (isinstance(data[name], bool) or not isinstance(data[name], _NUMBER)):
+            raise InvalidInput(f"{where} is damaged: the field {name} has the wrong type")
+    for name in ("stage_first_trial", "stage_end_via"):  # per stage, keyed by its number
+        for k, v in data[name].items():
+            if not k.isdigit() or isinstance(v, bool) or not isinstance(v, _NUMBER if name == "stage_end_via" else int):
+                raise InvalidInput(f"{where} is damaged: the field {name}.{k[:20]} is not a stage's number")
+    missing = sorted(set(data["stage_first_trial"]) - set(data["stage_end_via"]))
+    if missing:
+        raise InvalidInput(f"{where} is damaged: it lacks the field stage_end_via.{missing[0]}")
+    return data
+
+
+def read_summary(path) -> dict:
+    """The checked summary.json at ``path`` (see :func:`check_summary`)."""
+    from viapoint.reader import read_json
+
+    return check_summary(read_json(path, "summary"), str(path))

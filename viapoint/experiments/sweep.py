@@ -37,21 +37,24 @@ import dataclasses
 import io
 import itertools
 import json
+import math
 import multiprocessing
 import os
 import re
 import secrets
 import tempfile
 import time
-import tomllib
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Callable
 
 from viapoint.errors import InvalidInput
-from viapoint.experiments.config import RunConfig, assign, differences, from_data, to_data, to_toml
-from viapoint.io import atomic_write_bytes, atomic_write_text, read_text_file
+from viapoint.experiments.config import RunConfig, assign, brief, differences, from_data, to_data, to_toml
+from viapoint.experiments.summary import read_summary
+from viapoint.io import atomic_write_bytes, atomic_write_text
+from viapoint.limits import check_at_most
+from viapoint.reader import parse_toml, read_json, read_text
 
 SPEC = "sweep.toml"
 RESOLVED = "sweep.json"
@@ -97,9 +100,14 @@ def flatten(table: dict, where: str, prefix: str = "") -> dict:
         if isinstance(value, dict):
             if not value:
                 raise InvalidInput(f"{where}: {dotted!r} is an empty table")
-            out.update(flatten(value, where, dotted))
+            inner = flatten(value, where, dotted)
         else:
-            out[dotted] = value
+            inner = {dotted: value}
+        for k, v in inner.items():
+            if k in out:  # "agent.gamma" and agent = {gamma = ...}: two spellings of one field
+                raise InvalidInput(f"{where}: the field {k!r} is given twice (once as a quoted dotted key, once "
+                                   "as a table); keep one")
+            out[k] = v
     return out
 
 
@@ -138,13 +146,18 @@ def expand(spec: dict, where: str = "sweep spec") -> list[SweepRun]:
         axes = flatten(axes, where)
         for key, values in axes.items():
             if not isinstance(values, list) or not values:
-                raise InvalidInput(f"{where}: axis {key!r} must be a non-empty list of values, got {values!r}")
+                raise InvalidInput(f"{where}: axis {key!r} must be a non-empty list of values, got {brief(values)}")
+        count = math.prod(len(v) for v in axes.values())  # before a single run is expanded
+        check_at_most(count, "MAX_SWEEP_RUNS", f"{where}: the product of the axes' lengths "
+                      f"({' x '.join(str(len(v)) for v in axes.values())}), a run count of")
+        for key, values in axes.items():
             for value in values:  # each value alone first, so an error names its axis
                 _assign(base, {key: value}, f"{where}: axis {key!r} value {value!r}")
         combos = [dict(zip(axes, values)) for values in itertools.product(*axes.values())]
     elif listed is not None:
         if not isinstance(listed, list) or not listed or not all(isinstance(r, dict) and r for r in listed):
             raise InvalidInput(f"{where}: [[runs]] must list non-empty tables of fields")
+        check_at_most(len(listed), "MAX_SWEEP_RUNS", f"{where}: [[runs]] lists a run count of")
         combos = [flatten(r, where) for r in listed]
     else:
         combos = [{}]
@@ -184,11 +197,7 @@ def _absolute_paths(config: RunConfig) -> RunConfig:
 
 
 def parse_spec(text: str, where: str = "sweep spec") -> list[SweepRun]:
-    try:
-        spec = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InvalidInput(f"{where} is not valid TOML: {exc}") from None
-    return expand(spec, where)
+    return expand(parse_toml(text, where), where)
 
 
 def load_spec(path: str | Path) -> tuple[str, list[SweepRun]]:
@@ -196,7 +205,7 @@ def load_spec(path: str | Path) -> tuple[str, list[SweepRun]]:
     path = Path(path)
     if path.is_dir():
         path = path / SPEC
-    text = read_text_file(path, "sweep spec")
+    text = read_text(path, "sweep spec", "MAX_CONFIG_BYTES")
     return text, parse_spec(text, str(path))
 
 
@@ -211,13 +220,7 @@ def open_sweep(out: Path, text: str, runs: list[SweepRun]) -> None:
         raise InvalidInput(f"--out {out} is a file, not a folder")
     stored = out / RESOLVED
     if stored.is_file():
-        try:
-            old = json.loads(stored.read_text())
-            old_runs = {r["name"]: r for r in old["runs"]}
-        except (ValueError, KeyError, TypeError):
-            raise InvalidInput(f"{stored} is damaged; choose another --out") from None
-        if old.get("format") != SWEEP_FORMAT:
-            raise InvalidInput(f"{stored} has sweep format {old.get('format')}, this viapoint reads {SWEEP_FORMAT}")
+        old_runs = {r["name"]: r for r in read_resolved(out)}
         changed = sweep_differences(old_runs, {r.name: r for r in runs})
         if changed:
             more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
@@ -241,13 +244,37 @@ def sweep_differences(old: dict, new: dict) -> list[str]:
     return out
 
 
-def stored_runs(out: Path) -> list[SweepRun]:
-    """The runs a sweep folder was started with (from ``sweep.json``)."""
+def read_resolved(out: Path) -> list[dict]:
+    """The run entries of ``out/sweep.json`` ({name, varied, config}); raises InvalidInput naming the file
+    and the field when it is damaged."""
     path = Path(out) / RESOLVED
     if not path.is_file():
         raise InvalidInput(f"{out} holds no {RESOLVED}: not a sweep folder")
-    data = json.loads(path.read_text())
-    return [SweepRun(r["name"], r["varied"], from_data(RunConfig, r["config"])) for r in data["runs"]]
+    data = read_json(path, RESOLVED)
+    if not isinstance(data, dict) or not isinstance(data.get("runs"), list):
+        raise InvalidInput(f"{path} is damaged: it must be an object with a list \"runs\"; choose another --out "
+                           "or delete it")
+    if data.get("format") != SWEEP_FORMAT:
+        raise InvalidInput(f"{path} has sweep format {brief(data.get('format'))}, this viapoint reads {SWEEP_FORMAT}")
+    check_at_most(len(data["runs"]), "MAX_SWEEP_RUNS", f"{path}: a run count of")
+    for i, r in enumerate(data["runs"]):
+        fields = {"name": str, "varied": dict, "config": dict}
+        bad = [k for k, kind in fields.items() if not isinstance(r, dict) or not isinstance(r.get(k), kind)]
+        if bad:
+            raise InvalidInput(f"{path} is damaged: runs.{i}.{bad[0]} must be a {fields[bad[0]].__name__}")
+    return data["runs"]
+
+
+def stored_runs(out: Path) -> list[SweepRun]:
+    """The runs a sweep folder was started with (from ``sweep.json``)."""
+    path = Path(out) / RESOLVED
+    out_runs = []
+    for i, r in enumerate(read_resolved(out)):
+        try:
+            out_runs.append(SweepRun(r["name"], r["varied"], from_data(RunConfig, r["config"])))
+        except InvalidInput as exc:
+            raise InvalidInput(f"{path}: runs.{i}.config: {exc}") from None
+    return out_runs
 
 
 # -- one run ----------------------------------------------------------------------
@@ -262,7 +289,7 @@ def run_one(config_toml: str, folder: str) -> dict:
     folder = Path(folder)
     summary_path = folder / SUMMARY
     if summary_path.is_file():
-        return outcome_row(json.loads(summary_path.read_text()))
+        return outcome_row(read_summary(summary_path))
     config = from_toml(config_toml)
     start, cpu = time.perf_counter(), time.process_time()
     resume = (folder / CHECKPOINT).is_file() or (folder / CONFIG).is_file()
@@ -357,6 +384,8 @@ def run_sweep(runs: list[SweepRun], out: Path, jobs: int = 1, progress: bool = T
     check_backend(backend)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise InvalidInput(f"jobs must be a positive integer, got {jobs!r}")
+    check_at_most(jobs, "MAX_PROCESSES", "jobs:")
+    check_at_most(len(runs), "MAX_SWEEP_RUNS", "a run count of")
     out = Path(out).resolve()
     (out / RUNS).mkdir(parents=True, exist_ok=True)
     rows: dict[str, dict] = {}
@@ -364,7 +393,7 @@ def run_sweep(runs: list[SweepRun], out: Path, jobs: int = 1, progress: bool = T
     for r in runs:
         summary = out / RUNS / r.name / SUMMARY
         if summary.is_file():
-            rows[r.name] = {**outcome_row(json.loads(summary.read_text())), "status": "skipped"}
+            rows[r.name] = {**outcome_row(read_summary(summary)), "status": "skipped"}
         else:
             todo.append(r)
     with RunLock(out):  # one driver per sweep folder

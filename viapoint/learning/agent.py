@@ -15,8 +15,9 @@ from typing import Protocol
 
 import numpy as np
 
-from viapoint.errors import InvalidInput
-from viapoint.learning.rbf import GridRBF1D, GridRBF2D
+from viapoint.errors import InvalidInput, LearningError
+from viapoint.learning.rbf import GridRBF1D, GridRBF2D, normalized_gaussian
+from viapoint.limits import MAX_AGENT_NUMBERS, check_at_most, limit_text
 from viapoint.learning.search import LocalSearch, search_limit
 from viapoint.learning.stages import Stage
 from viapoint.learning.trial import POINT_REWARDS
@@ -103,6 +104,15 @@ class AgentParams:
             raise InvalidInput(f"gamma must lie in [0, 1], got {self.gamma}")
         if not isinstance(self.window, (int, np.integer)) or self.window < 1:
             raise InvalidInput(f"agent parameter window must be an integer >= 1, got {self.window!r}")
+        # Ranges in which the updates stay finite over any trial budget.
+        for name, limit in (("eta_actor", "MAX_LEARNING_RATE"), ("eta_preference", "MAX_LEARNING_RATE"),
+                            ("eta_critic", "MAX_AVERAGING_RATE"), ("baseline_rate", "MAX_AVERAGING_RATE"),
+                            ("initial_weight", "MAX_AGENT_GAIN"), ("G", "MAX_AGENT_GAIN"),
+                            ("window", "MAX_TEACHING_SAMPLES")):
+            check_at_most(getattr(self, name), limit, f"agent parameter {name}")
+        for name in ("prob_floor", "explore_fraction"):
+            if not getattr(self, name) <= 1:
+                raise InvalidInput(f"agent parameter {name} is a probability: at most 1, got {getattr(self, name)!r}")
 
 
 #: The agents a configuration can name (their classes are defined below).
@@ -115,8 +125,12 @@ class ActorCritic:
     def __init__(self, params: AgentParams, slots: int, S: int, K: int):
         if slots < 1 or S < 1 or K < 2:
             raise InvalidInput(f"need slots >= 1, S >= 1, K >= 2; got {slots}, {S}, {K}")
+        check_agent_numbers(slots, S, K)
         self.params, self.slots, self.S, self.K = params, slots, S, K
-        self.actors = [GridRBF2D(S, K, params.M_actor_l, params.M_actor_k, params.initial_weight) for _ in range(slots)]
+        bases = (normalized_gaussian(np.arange(S), np.arange(S), params.M_actor_l),
+                 normalized_gaussian(np.arange(K), np.arange(K), params.M_actor_k))
+        self.actors = [GridRBF2D(S, K, params.M_actor_l, params.M_actor_k, params.initial_weight, bases)
+                       for _ in range(slots)]
         self.critic = GridRBF1D(S, params.M_critic)
         k = np.arange(K)
         self._suppress = lambda j: -params.G / (1.0 + np.exp(-((k[j + 1 :] - j) - params.p) / params.T))
@@ -130,7 +144,12 @@ class ActorCritic:
         """Draw the next point from Prob(l, .) over the reach window, floored and renormalized."""
         cand = self.candidates(start, end)
         prob = np.maximum(self.actors[slot].prob_row(l)[cand], self.params.prob_floor)
-        return int(rng.choice(cand, p=prob / prob.sum()))
+        total = prob.sum()
+        if not np.isfinite(total):
+            raise LearningError(f"the actor of slot {slot} has non-finite probabilities for primitive {l} "
+                                f"(eta_actor {self.params.eta_actor:g}, eta_critic {self.params.eta_critic:g}): "
+                                "its weights diverged")
+        return int(rng.choice(cand, p=prob / total))
 
     def value(self, i: int) -> float:
         return self.critic.value(i) if i < self.S else 0.0
@@ -154,6 +173,36 @@ class ActorCritic:
 def stroke_layout(stage: Stage, strokes: np.ndarray) -> list[tuple[int, int]]:
     """(slots, cap) of ``stage`` on each pen-down stroke."""
     return [(stage.slots_for(int(b - a + 1)), stage.cap_for(int(b - a + 1))) for a, b in strokes]
+
+
+def agent_numbers(slots: int, S: int, K: int) -> int:
+    """Numbers the tables of a stage hold: actors and softmax preferences (slots x S x K each), the
+    shared bases (K x K, S x S) and the critic."""
+    return 2 * slots * S * K + K * K + S * S + S
+
+
+def check_agent_numbers(slots: int, S: int, K: int, where: str = "a stage") -> None:
+    """Raise InvalidInput, before anything is allocated, if a stage's tables exceed MAX_AGENT_NUMBERS."""
+    n = agent_numbers(int(slots), int(S), int(K))
+    if n > MAX_AGENT_NUMBERS:
+        raise InvalidInput(f"{where} of {slots} via-points per primitive and {S} primitives on {K} teaching "
+                           f"samples needs agent tables of {n} numbers, over the limit of "
+                           f"{limit_text('MAX_AGENT_NUMBERS')}; lower its slots or cap (or per_samples' scaling), "
+                           "or the trajectory's samples")
+
+
+def check_stages_fit(stages, strokes: np.ndarray, K: int) -> None:
+    """:func:`check_agent_numbers` for every stage of a curriculum (before its growth), before the first trial."""
+    for i, stage in enumerate(stages):
+        layout = stroke_layout(stage, strokes)
+        check_agent_numbers(max(s for s, _ in layout), sum(c for _, c in layout), K, f"stages.{i}")
+
+
+def _check_finite(state: dict[str, np.ndarray], names) -> None:
+    """Raise InvalidInput naming the first learned array of ``names`` that holds NaN or inf."""
+    for name in names:
+        if name in state and not np.isfinite(np.asarray(state[name], dtype=float)).all():
+            raise InvalidInput(f"agent state: {name} holds NaN or inf")
 
 
 class PaperAgent:
@@ -230,6 +279,7 @@ class PaperAgent:
         return out
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
+        _check_finite(state, ("actors", "critic", "preference", "baseline", "scale"))
         if self.search is not None:
             self.search.load_state({k[len("search."):]: v for k, v in state.items() if k.startswith("search.")})
         actors = np.asarray(state["actors"], dtype=float)
@@ -300,6 +350,9 @@ class LocalCreditAgent(PaperAgent):
             return super()._pick(slot, l, start, last, rng, point)
         cand = self.net.candidates(start, last)
         h = self.preference[l, slot, cand]
+        if not np.isfinite(h).all():
+            raise LearningError(f"the softmax of slot {slot} of primitive {l} has non-finite preferences "
+                                f"(eta_preference {self.params.eta_preference:g}): they diverged")
         explore = self.params.explore_fraction >= 1 or rng.random() < self.params.explore_fraction
         if explore:
             pi = np.exp(h - h.max())

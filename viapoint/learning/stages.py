@@ -15,6 +15,7 @@ from typing import Sequence
 import numpy as np
 
 from viapoint.errors import InvalidInput
+from viapoint.limits import check_at_most
 from viapoint.learning.trial import REWARDS, WHOLE_REWARDS, TrialRecord
 
 
@@ -79,6 +80,7 @@ class Stage:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise InvalidInput(f"stage {name} must be an integer >= 1, got {v!r}")
+            check_at_most(v, "MAX_STAGE_COUNT", f"stage {name}")
         if isinstance(self.threshold_mm, bool) or not (isinstance(self.threshold_mm, (int, float))
                                                       and np.isfinite(self.threshold_mm) and self.threshold_mm > 0):
             raise InvalidInput(f"stage threshold_mm must be a positive number, got {self.threshold_mm!r}")
@@ -105,6 +107,7 @@ class Stage:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise InvalidInput(f"stage {name} must be an integer >= 0, got {v!r}")
+            check_at_most(v, "MAX_STAGE_COUNT" if name == "per_samples" else "MAX_TRIALS", f"stage {name}")
 
     def grown(self, times: int) -> "Stage":
         """This stage after its slots grew ``times`` times."""

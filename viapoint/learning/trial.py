@@ -32,9 +32,11 @@ import numpy as np
 from viapoint.analysis.movement import speed_minima
 from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput, PlanningError, SimulationError
+from viapoint.limits import MAX_TEACHING_SAMPLES, check_at_most
 from viapoint.physics.arm import Arm
 from viapoint.physics.planner import DEFAULT, Planner, PlannerSettings
 from viapoint.physics.simulate import Simulator
+from viapoint.reader import parse_json
 
 log = logging.getLogger("viapoint.trial")
 
@@ -180,18 +182,17 @@ class TrialRecord:
     @classmethod
     def from_json(cls, line: str) -> "TrialRecord":
         """Parse one JSON line; raises InvalidInput naming what is wrong."""
-        try:
-            d = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise InvalidInput(f"not a JSON trial record: {exc}") from None
+        d = parse_json(line, "the trial record", "MAX_RECORD_LINE_BYTES")
         if not isinstance(d, dict):
             raise InvalidInput(f"a trial record is a JSON object, got {type(d).__name__}")
         names = [f.name for f in dataclasses.fields(cls)]
         missing, extra = set(names) - set(d), set(d) - set(names)
         if missing or extra:
             raise InvalidInput(f"trial record fields differ: missing {sorted(missing)}, unknown {sorted(extra)}")
+        if isinstance(d["primitives"], list):  # counted before each is converted
+            check_at_most(len(d["primitives"]), "MAX_PRIMITIVES_PER_RECORD", "field primitives: a count of")
         try:
-            return cls(
+            record = cls(
                 trial=_int(d["trial"]), stage=_int(d["stage"]), slots=_int(d["slots"]),
                 primitives=tuple(tuple(_int(k) for k in p) for p in d["primitives"]),
                 n_primitives=_int(d["n_primitives"]), n_via=_int(d["n_via"]), reached_end=_bool(d["reached_end"]),
@@ -202,6 +203,26 @@ class TrialRecord:
             )
         except (TypeError, ValueError) as exc:
             raise InvalidInput(f"a trial record field has the wrong type: {exc}") from None
+        record.check()
+        return record
+
+    def check(self, K: int | None = None, stages: int | None = None) -> None:
+        """Raise InvalidInput naming the field unless the record is one a run could write: trial and
+        stage from 1 (at most ``stages``), at least one primitive, each increasing sample indices
+        from 0 (below ``K``)."""
+        if self.trial < 1:
+            raise InvalidInput(f"field trial is {self.trial}; trials count from 1")
+        if self.stage < 1 or (stages is not None and self.stage > stages):
+            raise InvalidInput(f"field stage is {self.stage}; the run has stages 1 to {stages or 'N'}")
+        if not self.primitives:
+            raise InvalidInput("field primitives is empty; a trial has at least one primitive")
+        top = MAX_TEACHING_SAMPLES if K is None else K
+        for i, p in enumerate(self.primitives):
+            if len(p) < 2 or any(b <= a for a, b in zip(p, p[1:])) or p[0] < 0:
+                raise InvalidInput(f"field primitives: entry {i} is not increasing sample indices from 0: {list(p)[:8]}")
+            if p[-1] >= top:
+                raise InvalidInput(f"field primitives: entry {i} holds sample index {p[-1]}, beyond the last "
+                                   f"sample {top - 1}" + ("" if K is not None else " of any trajectory"))
 
 
 def _int(v) -> int:
@@ -272,6 +293,7 @@ class TrialEnv:
                  settings: PlannerSettings = DEFAULT):
         if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
             raise InvalidInput(f"workers must be a positive integer, got {workers!r}")
+        check_at_most(workers, "MAX_PROCESSES", "workers:")
         spacing = np.diff(teaching.t)
         off_steps = np.abs(spacing / arm.timestep - np.round(spacing / arm.timestep))
         if len(off_steps) and off_steps.max() > 1e-6:

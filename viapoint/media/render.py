@@ -21,6 +21,7 @@ import numpy as np
 
 from viapoint.errors import InvalidInput, RenderError
 from viapoint.interp import interp_columns
+from viapoint.limits import check_at_most
 from viapoint.physics.arm import MODELS_DIR, Arm, load_arm
 
 SCENE = MODELS_DIR / "scene.xml"
@@ -215,6 +216,12 @@ def check_frame_count(durations: list[float], fps: float, speed: float, hold: fl
     check_fps(fps)
     if not (np.isfinite(speed) and speed > 0):
         raise InvalidInput(f"speed must be positive and finite, got {speed}")
+    for d in durations:  # a clip's length is checked before any frame count is made of it
+        check_at_most(float(d), "MAX_DURATION_S", "a clip of duration [s]")
+    total = sum(d / speed * fps + 1 + hold * fps for d in durations)  # as a float: inf must not reach floor()
+    if not total <= MAX_FRAMES + len(durations):
+        raise InvalidInput(f"{total:.3g} frames at {fps} fps and speed {speed} exceed the limit of {MAX_FRAMES}; "
+                           "lower --fps or raise --speed")
     total = sum(math.floor(d / speed * fps + 1e-9) + 1 + round(hold * fps) for d in durations)
     if total > MAX_FRAMES:
         raise InvalidInput(f"{total} frames at {fps} fps and speed {speed} exceed the limit of {MAX_FRAMES}; "

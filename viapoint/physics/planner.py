@@ -46,6 +46,7 @@ import numpy as np
 
 from viapoint.errors import InvalidInput, PlanningError
 from viapoint.interp import clamped_cubic
+from viapoint.limits import check_at_most
 from viapoint.physics.arm import Arm
 from viapoint.physics.dynamics import Dynamics
 from viapoint.physics.jerk import kinematic_plan
@@ -533,6 +534,7 @@ class Planner:
             if not (math.isfinite(duration) and duration > 0):
                 raise InvalidInput(f"duration must be a positive finite number of seconds, got {duration!r}")
             times = np.linspace(0.0, float(duration), m)
+        check_at_most(float(times[-1]), "MAX_DURATION_S", "movement duration [s]")  # before any grid is sized on it
         self._check_grid(times, duration)
         return points, times
 

@@ -1,0 +1,137 @@
+"""The one safe reader of the TOML, JSON and NPY that users and run folders hand to viapoint.
+
+Each reader bounds what it reads before parsing or allocating it: the size
+in bytes, the nesting depth, the digits of an integer, the elements of an
+array (from the NPY header, before the data). What the parsers raise
+(syntax errors, RecursionError, Python's integer digit limit) becomes
+InvalidInput naming the file, line or key; file content is never quoted.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from viapoint.errors import InvalidInput
+from viapoint.limits import MAX_INTEGER_DIGITS, MAX_NESTING_DEPTH, limit_text, show
+
+_INTEGER_BOUND = 10**MAX_INTEGER_DIGITS
+
+
+class SyntaxProblem(InvalidInput):
+    """The text is not TOML or JSON at all (rather than beyond a limit)."""
+
+
+def check_size(size: int, where: str, limit: str) -> None:
+    """Raise InvalidInput if ``size`` bytes exceed the limit named ``limit`` (see viapoint.limits)."""
+    from viapoint import limits
+
+    if size > getattr(limits, limit):
+        raise InvalidInput(f"{where} holds {size} bytes, over the limit of {limit_text(limit)}")
+
+
+def check_tree(data, where: str) -> None:
+    """Raise InvalidInput, naming the key, for nesting beyond MAX_NESTING_DEPTH or an integer beyond
+    MAX_INTEGER_DIGITS digits. Iterative, so that no depth can exhaust the stack."""
+    stack = [(data, 0, "")]
+    while stack:
+        node, depth, key = stack.pop()
+        if isinstance(node, (dict, list)):
+            if depth >= MAX_NESTING_DEPTH:
+                raise InvalidInput(f"{where}: {_key(key)} nests deeper than the limit of "
+                                   f"{limit_text('MAX_NESTING_DEPTH')}")
+            items = node.items() if isinstance(node, dict) else enumerate(node)
+            stack.extend((v, depth + 1, f"{key}.{k}" if key else str(k)) for k, v in items)
+        elif isinstance(node, int) and not isinstance(node, bool) and not -_INTEGER_BOUND < node < _INTEGER_BOUND:
+            raise InvalidInput(f"{where}: {_key(key)} is {show(node)}, over the limit of "
+                               f"{limit_text('MAX_INTEGER_DIGITS')}")
+
+
+def _key(key: str) -> str:
+    if not key:
+        return "the value"
+    parts = key.split(".")
+    return f"key {'.'.join(parts[:4]) + ('...' if len(parts) > 4 else '')!r}"
+
+
+def _parse(load, text: str, where: str, kind: str, syntax_errors):
+    try:
+        return load(text)
+    except syntax_errors as exc:
+        raise SyntaxProblem(f"{where} is not valid {kind}: {exc}") from None
+    except RecursionError:
+        raise InvalidInput(f"{where} nests deeper than the limit of {limit_text('MAX_NESTING_DEPTH')}") from None
+    except ValueError as exc:  # Python's own digit limit, hit before check_tree sees the number
+        if "digits" not in str(exc):
+            raise SyntaxProblem(f"{where} is not valid {kind}: {exc}") from None
+        raise InvalidInput(f"{where} holds an integer over the limit of {limit_text('MAX_INTEGER_DIGITS')}") from None
+
+
+def parse_toml(text: str, where: str, limit: str = "MAX_CONFIG_BYTES") -> dict:
+    """The table of TOML ``text``; raises InvalidInput (SyntaxProblem for bad syntax) naming ``where``."""
+    check_size(len(text.encode("utf-8", "surrogatepass")), where, limit)
+    data = _parse(tomllib.loads, text, where, "TOML", tomllib.TOMLDecodeError)
+    check_tree(data, where)
+    return data
+
+
+def parse_toml_value(raw: str, where: str):
+    """The value of TOML ``raw`` as the right side of ``key = raw`` (a ``--set`` value)."""
+    check_size(len(raw.encode("utf-8", "surrogatepass")), where, "MAX_CONFIG_BYTES")
+    value = _parse(tomllib.loads, f"v = {raw}", where, "TOML", tomllib.TOMLDecodeError)["v"]
+    check_tree(value, where)
+    return value
+
+
+def parse_json(text: str | bytes, where: str, limit: str = "MAX_JSON_BYTES"):
+    """The value of JSON ``text``; raises InvalidInput (SyntaxProblem for bad syntax) naming ``where``."""
+    check_size(len(text), where, limit)
+    data = _parse(json.loads, text, where, "JSON", (json.JSONDecodeError, UnicodeDecodeError))
+    check_tree(data, where)
+    return data
+
+
+def read_text(path: Path, what: str, limit: str) -> str:
+    """The UTF-8 text of file ``path``, its size checked before it is read; errors name the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidInput(f"{what} not found: {path}")
+    check_size(os.stat(path).st_size, str(path), limit)
+    try:
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InvalidInput(f"{path} is not a UTF-8 text file (byte {exc.start})") from None
+
+
+def read_toml(path: Path, what: str = "configuration file") -> dict:
+    return parse_toml(read_text(path, what, "MAX_CONFIG_BYTES"), str(path))
+
+
+def read_json(path: Path, what: str = "JSON file", limit: str = "MAX_JSON_BYTES"):
+    return parse_json(read_text(path, what, limit), str(path), limit)
+
+
+def npy_header(f, where: str) -> tuple[tuple[int, ...], np.dtype, int]:
+    """(shape, dtype, data bytes) from the header of the NPY file open as ``f``, which is left at the data.
+
+    Reading the header alone lets a caller refuse an array by its shape before numpy allocates it.
+    """
+    fmt = np.lib.format
+    try:
+        version = fmt.read_magic(f)
+        if version == (1, 0):
+            shape, _, dtype = fmt.read_array_header_1_0(f)
+        elif version == (2, 0):
+            shape, _, dtype = fmt.read_array_header_2_0(f)
+        else:
+            raise ValueError(f"NPY format version {version[0]}.{version[1]} is not read here")
+    except (ValueError, OSError, EOFError, SyntaxError) as exc:
+        raise InvalidInput(f"{where}: not a .npy array ({exc})") from None
+    count = 1
+    for n in shape:
+        count *= int(n)
+    return tuple(int(n) for n in shape), dtype, count * dtype.itemsize
