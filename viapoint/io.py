@@ -1,12 +1,10 @@
-"""File helpers: atomic writes (a crash never leaves a half-written result), checked text reads, figures."""
+"""File helpers: atomic writes (a crash never leaves a half-written result), figures; reads are viapoint.reader's."""
 
 from __future__ import annotations
 
 import os
 import tempfile
 from pathlib import Path
-
-from viapoint.errors import InvalidInput
 
 
 def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
@@ -30,17 +28,6 @@ def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-
-
-def read_text_file(path: Path, what: str = "file") -> str:
-    """The text of ``path``; raises InvalidInput naming it if it is missing or not UTF-8 text."""
-    path = Path(path)
-    if not path.is_file():
-        raise InvalidInput(f"{what} not found: {path}")
-    try:
-        return path.read_text()
-    except UnicodeDecodeError:
-        raise InvalidInput(f"{path} is not a text file") from None
 
 
 def atomic_write_text(path: Path, text: str) -> None:

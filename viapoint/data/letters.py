@@ -113,7 +113,7 @@ def _check_samples(text: str, duration: float, least_share: float, sample_dt: fl
         raise InvalidInput(f"duration {duration:g} s is too short for {text!r}: its shortest stroke needs at least "
                            f"{limit_text('MIN_TEACHING_SAMPLES')} {sample_dt:g} s apart; give at least {least:.3g} s")
     if duration / sample_dt + 1 > MAX_TEACHING_SAMPLES:
-        raise InvalidInput(f"{text!r} over {duration:g} s makes {duration / sample_dt + 1:.0f} samples "
+        raise InvalidInput(f"{text!r} over {duration:g} s makes {duration / sample_dt + 1:.4g} samples "
                            f"{sample_dt:g} s apart, over the limit of {limit_text('MAX_TEACHING_SAMPLES')}")
 
 

@@ -23,8 +23,7 @@ from viapoint.data import lasa
 from viapoint.data.letters import check_reachable, letter
 from viapoint.data.trajectory import BOX, SAMPLE_DT, Trajectory, load_recording, place, resample
 from viapoint.errors import InvalidInput
-from viapoint.limits import (MAX_SIZE_MM, MAX_TEACHING_SAMPLES, MIN_TEACHING_SAMPLES, check_at_most, limit_text,
-                             show)
+from viapoint.limits import MAX_TEACHING_SAMPLES, MIN_TEACHING_SAMPLES, check_at_most, limit_text, show
 
 RECORDING_SUFFIXES = (".csv", ".npy")
 LASA_PREFIX = "lasa:"
@@ -69,6 +68,7 @@ def check_timing(duration, sample_dt: float) -> None:
     if isinstance(sample_dt, bool) or not (isinstance(sample_dt, (int, float)) and math.isfinite(sample_dt)
                                            and sample_dt > 0):
         raise InvalidInput(f"sample_dt must be a positive number of seconds, got {sample_dt!r}")
+    check_at_most(sample_dt, "MAX_DURATION_S", "sample_dt [s]")
     if duration is None:
         return
     if isinstance(duration, bool) or not (isinstance(duration, (int, float)) and math.isfinite(duration)
@@ -82,7 +82,7 @@ def check_timing(duration, sample_dt: float) -> None:
     samples = duration / sample_dt + 1
     if samples > MAX_TEACHING_SAMPLES:
         raise InvalidInput(f"duration {show(float(duration))} s with samples {sample_dt:g} s apart makes "
-                           f"{samples:.0f} teaching samples, over the limit of {limit_text('MAX_TEACHING_SAMPLES')}")
+                           f"{samples:.4g} teaching samples, over the limit of {limit_text('MAX_TEACHING_SAMPLES')}")
 
 
 def check_size_m(size) -> None:

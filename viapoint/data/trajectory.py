@@ -236,9 +236,10 @@ def _header_rows(path: Path, first_line: str) -> int:
     numeric = [_is_number(c) for c in cells]
     if all(numeric):
         return 0
-    if not any(numeric) and all(c.strip() for c in cells):
+    named = [bool(re.match(r"[A-Za-z_\"']", c.strip())) for c in cells]  # a name starts with a letter
+    if all(named):
         return 1
-    c = numeric.index(False) + 1
+    c = (numeric.index(False) if any(numeric) else named.index(False)) + 1
     raise InvalidInput(f"{path}: line 1, column {c} is not a number, but line 1 is not a header either (a header "
                        "names every column, as in t,x,y; a data row holds only numbers)")
 

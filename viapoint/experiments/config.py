@@ -53,7 +53,7 @@ class TeachingConfig:
         try:
             object.__setattr__(self, "source", check_source(self.source))
         except InvalidInput as exc:
-            raise InvalidInput(f"teaching.source: {exc}") from None
+            raise InvalidInput(str(exc).replace("teaching source", "teaching.source", 1)) from None
         if isinstance(self.size_mm, str):
             if self.size_mm != "native":
                 raise InvalidInput(f"teaching.size_mm must be [width, height] or \"native\", got {brief(self.size_mm)}")
