@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tomllib
 from pathlib import Path
 
@@ -58,9 +59,32 @@ def _key(key: str) -> str:
     return f"key {'.'.join(parts[:4]) + ('...' if len(parts) > 4 else '')!r}"
 
 
+class _TooLong(Exception):
+    """An integer of more digits than MAX_INTEGER_DIGITS, raised from inside the JSON parser."""
+
+
+def _json_int(digits: str) -> int:
+    if len(digits.lstrip("-")) > MAX_INTEGER_DIGITS:
+        raise _TooLong
+    return int(digits)
+
+
+def _json_depth(text: str | bytes) -> int:
+    """The deepest nesting of ``[`` and ``{`` in JSON text, strings left out (vectorized: no Python loop)."""
+    raw = text.encode("utf-8", "surrogatepass") if isinstance(text, str) else text
+    bare = np.frombuffer(re.sub(rb'"(?:[^"\\]|\\.)*"', b"", raw), dtype=np.uint8)
+    step = np.isin(bare, _OPEN).astype(np.int64) - np.isin(bare, _CLOSE)
+    return int(np.cumsum(step).max(initial=0))
+
+
+_OPEN, _CLOSE = np.frombuffer(b"[{", np.uint8), np.frombuffer(b"]}", np.uint8)
+
+
 def _parse(load, text: str, where: str, kind: str, syntax_errors):
     try:
         return load(text)
+    except _TooLong:
+        raise InvalidInput(f"{where} holds an integer over the limit of {limit_text('MAX_INTEGER_DIGITS')}") from None
     except syntax_errors as exc:
         raise SyntaxProblem(f"{where} is not valid {kind}: {exc}") from None
     except RecursionError:
@@ -90,9 +114,10 @@ def parse_toml_value(raw: str, where: str):
 def parse_json(text: str | bytes, where: str, limit: str = "MAX_JSON_BYTES"):
     """The value of JSON ``text``; raises InvalidInput (SyntaxProblem for bad syntax) naming ``where``."""
     check_size(len(text), where, limit)
-    data = _parse(json.loads, text, where, "JSON", (json.JSONDecodeError, UnicodeDecodeError))
-    check_tree(data, where)
-    return data
+    if _json_depth(text) > MAX_NESTING_DEPTH:  # before parsing: the text, not a tree, is walked
+        raise InvalidInput(f"{where} nests deeper than the limit of {limit_text('MAX_NESTING_DEPTH')}")
+    return _parse(lambda t: json.loads(t, parse_int=_json_int), text, where, "JSON",
+                  (json.JSONDecodeError, UnicodeDecodeError))
 
 
 def read_text(path: Path, what: str, limit: str) -> str:
