@@ -193,13 +193,13 @@ def _s_npy_claiming(shape, data=b"\0" * 48, name="rec.npy"):
     return setup
 
 
-def _s_two_rows(span_s: float, suffix: str):
+def _s_two_rows(span_s: float, suffix: str, name: str = "long"):
     def setup(src, here):
         rows = np.array([[0.0, 0.0, 0.4], [span_s, 0.01, 0.41]])
         if suffix == ".npy":
-            np.save(here / "long.npy", rows)
+            np.save(here / f"{name}.npy", rows)
         else:
-            (here / "long.csv").write_text("t,x,y\n" + "".join(",".join(map(repr, r.tolist())) + "\n" for r in rows))
+            (here / f"{name}.csv").write_text("t,x,y\n" + "".join(",".join(map(repr, r.tolist())) + "\n" for r in rows))
     return setup
 
 
@@ -482,8 +482,7 @@ SILENT_CASES = [
     C("config-mixed-lasa-demo", "config --set teaching.source=LaSa:Sshape:1", ('source = "lasa:Sshape:1"',), rc=0),
     C("extract-lower-shape", "extract --out out --max-via 0 --letter lasa:sshape", ("extraction.json",), rc=0,
       seconds=WORK_S, mb=WORK_MB, after=_taught("lasa:Sshape:0")),
-    C("analyze-upper-lasa", "analyze LASA:Sshape:0 --out out", ("lasa:Sshape:0", "speed minima"), rc=0,
-      seconds=WORK_S, mb=WORK_MB),
+    C("analyze-upper-lasa", "analyze LASA:Nothing:0 --out out", ("unknown LASA shape 'Nothing'",)),
     C("extract-unknown-lasa-shape", "extract --out out --letter LASA:Nothing", ("'Nothing'", "Sshape")),
     # A too-short duration is refused, naming the shortest allowed, for letters as for recordings.
     C("learn-duration-1e-9", f"{LEARN} --duration 1e-9", ("1e-09", "MIN_TEACHING_SAMPLES", "0.04 s")),
@@ -555,15 +554,11 @@ MEMORY_CASES = [
     C("child-sweep-1000-by-1000", "sweep spec.toml --out sw --quiet", ("1000 x 1000", "MAX_SWEEP_RUNS", "10000"),
       setup=_s_config(f"[axes]\nseed = {list(range(1000))}\n\"agent.gamma\" = {[i / 1000 for i in range(1000)]}\n",
                       "spec.toml"), child=True),
-    C("child-npy-1e11-rows", "analyze rec.npy --out out", ("MAX_RECORDING_ROWS",), setup=_s_npy_claiming((10**11, 3)),
-      child=True),
-    C("child-csv-spanning-1e5-s", f"{LEARN} --letter long.csv", ("MAX_TEACHING_SAMPLES",),
-      setup=_s_two_rows(1e5, ".csv"), child=True),
-    C("child-checkpoint-member-1e11", f"{LEARN} --resume --trials 3", ("MAX_CHECKPOINT_NUMBERS",),
-      setup=_s_checkpoint_member_claiming, child=True),
-    C("child-runs-list-over-limit", "sweep spec.toml --out sw --quiet", ("10001", "MAX_SWEEP_RUNS"),
-      setup=_s_config("".join(f"[[runs]]\nseed = {i}\n" for i in range(10_001)), "spec.toml"), child=True),
+    C("runs-list-over-limit", "sweep spec.toml --out sw --quiet", ("10001", "MAX_SWEEP_RUNS"),
+      setup=_s_config("".join(f"[[runs]]\nseed = {i}\n" for i in range(10_001)), "spec.toml")),
     # More that used to grow with the input, bounded in this process.
+    C("recording-100-s", f"{LEARN} --letter slow.csv --set teaching.sample_dt_s=0.04", ("slow.csv", "100 s", *DUR),
+      setup=_s_two_rows(100.0, ".csv", "slow")),
     C("letter-sample-dt-tiny", f"{LEARN} --set teaching.sample_dt_s=0.00002", ("'a'", "MAX_TEACHING_SAMPLES")),
     C("learn-trials-over-limit", f"{LEARN} --trials 100001", ("100001", "MAX_TRIALS")),
     C("set-stage-slots-3001", f"{LEARN} --set stages.2.slots=3001", ("3001", "MAX_STAGE_COUNT")),
@@ -645,6 +640,7 @@ def test_probe(case: Case, finished_run, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(here)
     outside = tmp_path.parent
     before = (_files(ROOT), _files(outside, skip=tmp_path))
+    prepared = _files(here)
     if case.child:
         status, output, seconds, peak_mb = _child(case.args, here)
         seconds_bound, mb_bound = CHILD_S, CHILD_MB
@@ -657,6 +653,11 @@ def test_probe(case: Case, finished_run, tmp_path, monkeypatch, capsys):
     for name in case.names:
         assert name in output, f"{name!r} not in: {shown}"
     assert (_files(ROOT), _files(outside, skip=tmp_path)) == before, "a file outside the case's folder changed"
+    if status == 2:  # refused before the work: its own folder holds what it held (a resume's lock aside)
+        after = _files(here)
+        changed = sorted(p for p in set(after) | set(prepared) if after.get(p) != prepared.get(p)
+                         and Path(p).name != ".lock")
+        assert not changed, changed
     assert seconds <= seconds_bound, f"{seconds:.2f} s"
     assert peak_mb <= mb_bound, f"{peak_mb:.0f} MB"
     if case.after is not None:

@@ -178,6 +178,7 @@ def _cmd_sweep(args) -> int:
     import logging
 
     from viapoint.experiments.sweep import check_backend, load_spec, open_sweep, run_sweep
+    from viapoint.limits import check_at_most
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     if args.model is not None:
@@ -187,6 +188,7 @@ def _cmd_sweep(args) -> int:
     check_backend(args.backend, args.address)
     out = Path(args.out) if args.out else (spec if spec.is_dir() else Path("sweeps") / spec.stem)
     jobs = args.jobs or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+    check_at_most(jobs, "MAX_PROCESSES", "--jobs")  # before the sweep folder is written
     open_sweep(out, text, runs)
     where = {"local": f"a local process pool of {jobs} workers",
              "ray": f"the Ray cluster at {args.address}" if args.address else f"a local Ray instance of {jobs} CPUs"}

@@ -54,12 +54,12 @@ def zero_phase_lowpass(x: np.ndarray, fs: float, cutoff: float = CUTOFF_HZ, orde
     ----------
     x : (n, ...) samples at rate ``fs`` [Hz].
     """
-    from scipy.signal import butter, filtfilt  # scipy.signal takes about a second to import
-
-    x = np.asarray(x, dtype=float)
     if not (fs > 0 and np.isfinite(fs)):
         raise InvalidInput(f"sampling rate {fs!r} Hz must be positive and finite")
     check_cutoff(cutoff, fs)
+    from scipy.signal import butter, filtfilt  # scipy.signal takes about a second to import
+
+    x = np.asarray(x, dtype=float)
     warped = np.tan(np.pi * cutoff / fs) / (np.sqrt(2.0) - 1.0) ** (1.0 / (2 * order))
     design = np.arctan(warped) * fs / np.pi
     if design >= fs / 2:

@@ -17,7 +17,7 @@ import numpy as np
 
 from viapoint.errors import InvalidInput
 from viapoint.interp import interp_columns
-from viapoint.limits import MAX_RECORDING_ROWS, MAX_TEACHING_SAMPLES, limit_text
+from viapoint.limits import MAX_DURATION_S, MAX_RECORDING_ROWS, MAX_TEACHING_SAMPLES, limit_text
 from viapoint.reader import check_size, npy_header
 
 #: Time between teaching samples [s] (the paper's K = 130 samples of the 'a' over 2.58 s).
@@ -280,6 +280,9 @@ def resample(traj: Trajectory, sample_dt: float = SAMPLE_DT) -> Trajectory:
     if not samples <= MAX_TEACHING_SAMPLES:
         raise InvalidInput(f"{traj.name}: {traj.duration:.6g} s at samples {sample_dt:g} s apart makes {samples:.3g} "
                            f"teaching samples, over the limit of {limit_text('MAX_TEACHING_SAMPLES')}")
+    if not traj.duration <= MAX_DURATION_S:  # its one movement must stay plannable
+        raise InvalidInput(f"{traj.name}: {traj.duration:.6g} s is over the limit of {limit_text('MAX_DURATION_S')}; "
+                           "give a shorter --duration")
     K = int(round(traj.duration / sample_dt)) + 1
     if K < 3:
         raise InvalidInput(f"{traj.name}: {traj.duration:.3f} s is under 3 samples of {sample_dt} s")
