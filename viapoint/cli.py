@@ -302,9 +302,8 @@ def _cmd_extract(args) -> int:
     from viapoint.analysis.extract import extract
     from viapoint.io import atomic_write_text
     from viapoint.learning.trial import TrialEnv
-    from viapoint.media.figures import write_extraction_figure
-
     from viapoint.limits import check_at_most
+    from viapoint.media.figures import write_extraction_figure
 
     check_at_most(args.max_via, "MAX_EXTRACT_VIA", "--max-via")
     arm = _arm(args)

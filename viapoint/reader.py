@@ -59,32 +59,31 @@ def _key(key: str) -> str:
     return f"key {'.'.join(parts[:4]) + ('...' if len(parts) > 4 else '')!r}"
 
 
-class _TooLong(Exception):
-    """An integer of more digits than MAX_INTEGER_DIGITS, raised from inside the JSON parser."""
-
-
-def _json_int(digits: str) -> int:
-    if len(digits.lstrip("-")) > MAX_INTEGER_DIGITS:
-        raise _TooLong
-    return int(digits)
-
-
-def _json_depth(text: str | bytes) -> int:
-    """The deepest nesting of ``[`` and ``{`` in JSON text, strings left out (vectorized: no Python loop)."""
+def _check_json_text(text: str | bytes, where: str) -> None:
+    """Raise InvalidInput for JSON text that nests deeper than MAX_NESTING_DEPTH or holds a number of more
+    than MAX_INTEGER_DIGITS digits, found in the text with its strings left out (no Python loop, no tree)."""
     raw = text.encode("utf-8", "surrogatepass") if isinstance(text, str) else text
-    bare = np.frombuffer(re.sub(rb'"(?:[^"\\]|\\.)*"', b"", raw), dtype=np.uint8)
-    step = np.isin(bare, _OPEN).astype(np.int64) - np.isin(bare, _CLOSE)
-    return int(np.cumsum(step).max(initial=0))
+    bare = _STRING.sub(b"", raw)
+    if b"1" * (MAX_INTEGER_DIGITS + 1) in bare.translate(_DIGITS_AS_ONES):
+        raise InvalidInput(f"{where} holds a number over the limit of {limit_text('MAX_INTEGER_DIGITS')}")
+    brackets = bare.translate(None, _NOT_BRACKETS)
+    for _ in range(MAX_NESTING_DEPTH):  # each pass removes the innermost level
+        brackets, removed = _INNERMOST.subn(b"", brackets)
+        if not removed:
+            break
+    if _INNERMOST.search(brackets):
+        raise InvalidInput(f"{where} nests deeper than the limit of {limit_text('MAX_NESTING_DEPTH')}")
 
 
-_OPEN, _CLOSE = np.frombuffer(b"[{", np.uint8), np.frombuffer(b"]}", np.uint8)
+_STRING = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"')
+_DIGITS_AS_ONES = bytes(ord("1") if chr(i).isdigit() and i < 128 else ord(" ") for i in range(256))
+_NOT_BRACKETS = bytes(i for i in range(256) if i not in b"[]{}")
+_INNERMOST = re.compile(rb"\[\]|\{\}")
 
 
 def _parse(load, text: str, where: str, kind: str, syntax_errors):
     try:
         return load(text)
-    except _TooLong:
-        raise InvalidInput(f"{where} holds an integer over the limit of {limit_text('MAX_INTEGER_DIGITS')}") from None
     except syntax_errors as exc:
         raise SyntaxProblem(f"{where} is not valid {kind}: {exc}") from None
     except RecursionError:
@@ -114,10 +113,8 @@ def parse_toml_value(raw: str, where: str):
 def parse_json(text: str | bytes, where: str, limit: str = "MAX_JSON_BYTES"):
     """The value of JSON ``text``; raises InvalidInput (SyntaxProblem for bad syntax) naming ``where``."""
     check_size(len(text), where, limit)
-    if _json_depth(text) > MAX_NESTING_DEPTH:  # before parsing: the text, not a tree, is walked
-        raise InvalidInput(f"{where} nests deeper than the limit of {limit_text('MAX_NESTING_DEPTH')}")
-    return _parse(lambda t: json.loads(t, parse_int=_json_int), text, where, "JSON",
-                  (json.JSONDecodeError, UnicodeDecodeError))
+    _check_json_text(text, where)  # before parsing
+    return _parse(json.loads, text, where, "JSON", (json.JSONDecodeError, UnicodeDecodeError))
 
 
 def read_text(path: Path, what: str, limit: str) -> str:

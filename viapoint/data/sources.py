@@ -18,7 +18,6 @@ import math
 import re
 from pathlib import Path
 
-
 from viapoint.data import lasa
 from viapoint.data.letters import check_reachable, letter
 from viapoint.data.trajectory import BOX, SAMPLE_DT, Trajectory, load_recording, place, resample

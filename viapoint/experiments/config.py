@@ -22,12 +22,12 @@ import numpy as np
 
 from viapoint.data.sources import check_source, check_timing
 from viapoint.errors import InvalidInput
-from viapoint.limits import check_at_most
-from viapoint.reader import SyntaxProblem, parse_toml, parse_toml_value, read_text
 from viapoint.learning.agent import AgentParams
 from viapoint.learning.stages import DEFAULT_STAGES, WINDOW, Stage
 from viapoint.learning.trial import ALPHA, TAU_REF
+from viapoint.limits import check_at_most
 from viapoint.physics.planner import BASELINE, CRITERIA, DEFAULT, PlannerSettings
+from viapoint.reader import SyntaxProblem, parse_toml, parse_toml_value, read_text
 
 
 @dataclasses.dataclass(frozen=True)

@@ -41,14 +41,14 @@ from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences, load_config, to_toml
 from viapoint.io import atomic_write_bytes, atomic_write_text
-from viapoint.limits import MAX_CHECKPOINT_NUMBERS, MAX_RECORD_LINE_BYTES, limit_text
-from viapoint.reader import npy_header, parse_json
 from viapoint.learning.agent import check_stages_fit, make_agent
 from viapoint.learning.learner import Learner
 from viapoint.learning.stages import converged
 from viapoint.learning.store import default_store_dir
 from viapoint.learning.trial import TrialEnv, TrialRecord, default_workers
+from viapoint.limits import MAX_CHECKPOINT_NUMBERS, MAX_RECORD_LINE_BYTES, limit_text
 from viapoint.physics.arm import Arm, load_arm
+from viapoint.reader import npy_header, parse_json
 
 log = logging.getLogger("viapoint.runs")
 

@@ -152,7 +152,7 @@ def expand(spec: dict, where: str = "sweep spec") -> list[SweepRun]:
                       f"({' x '.join(str(len(v)) for v in axes.values())}), a run count of")
         for key, values in axes.items():
             for value in values:  # each value alone first, so an error names its axis
-                _assign(base, {key: value}, f"{where}: axis {key!r} value {value!r}")
+                _assign(base, {key: value}, f"{where}: axis {key!r} value {brief(value)}")
         combos = [dict(zip(axes, values)) for values in itertools.product(*axes.values())]
     elif listed is not None:
         if not isinstance(listed, list) or not listed or not all(isinstance(r, dict) and r for r in listed):
