@@ -124,9 +124,3 @@ def check_at_most(value, name: str, what: str) -> None:
     if not value <= globals()[name]:
         raise InvalidInput(f"{what} {show(value)} is over the limit of {limit_text(name)}")
 
-
-def check_count(value, name: str, what: str, least: int = 0) -> None:
-    """Raise InvalidInput unless ``value`` is an integer from ``least`` to the limit ``name``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < least:
-        raise InvalidInput(f"{what} must be an integer >= {least}, got {show(value)}")
-    check_at_most(value, name, what)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from viapoint import limits
 from viapoint.errors import InvalidInput
 from viapoint.limits import MAX_INTEGER_DIGITS, MAX_NESTING_DEPTH, limit_text, show
 
@@ -29,8 +30,6 @@ class SyntaxProblem(InvalidInput):
 
 def check_size(size: int, where: str, limit: str) -> None:
     """Raise InvalidInput if ``size`` bytes exceed the limit named ``limit`` (see viapoint.limits)."""
-    from viapoint import limits
-
     if size > getattr(limits, limit):
         raise InvalidInput(f"{where} holds {size} bytes, over the limit of {limit_text(limit)}")
 
@@ -64,7 +63,7 @@ def _check_json_text(text: str | bytes, where: str) -> None:
     than MAX_INTEGER_DIGITS digits, found in the text with its strings left out (no Python loop, no tree)."""
     raw = text.encode("utf-8", "surrogatepass") if isinstance(text, str) else text
     bare = _STRING.sub(b"", raw)
-    if b"1" * (MAX_INTEGER_DIGITS + 1) in bare.translate(_DIGITS_AS_ONES):
+    if _TOO_MANY_DIGITS in bare.translate(_DIGITS_AS_ONES):
         raise InvalidInput(f"{where} holds a number over the limit of {limit_text('MAX_INTEGER_DIGITS')}")
     brackets = bare.translate(None, _NOT_BRACKETS)
     for _ in range(MAX_NESTING_DEPTH):  # each pass removes the innermost level
@@ -76,7 +75,8 @@ def _check_json_text(text: str | bytes, where: str) -> None:
 
 
 _STRING = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"')
-_DIGITS_AS_ONES = bytes(ord("1") if chr(i).isdigit() and i < 128 else ord(" ") for i in range(256))
+_DIGITS_AS_ONES = bytes(ord("1") if ord("0") <= i <= ord("9") else ord(" ") for i in range(256))
+_TOO_MANY_DIGITS = b"1" * (MAX_INTEGER_DIGITS + 1)
 _NOT_BRACKETS = bytes(i for i in range(256) if i not in b"[]{}")
 _INNERMOST = re.compile(rb"\[\]|\{\}")
 
@@ -88,7 +88,7 @@ def _parse(load, text: str, where: str, kind: str, syntax_errors):
         raise SyntaxProblem(f"{where} is not valid {kind}: {exc}") from None
     except RecursionError:
         raise InvalidInput(f"{where} nests deeper than the limit of {limit_text('MAX_NESTING_DEPTH')}") from None
-    except ValueError as exc:  # Python's own digit limit, hit before check_tree sees the number
+    except ValueError as exc:  # Python's own digit limit (TOML), hit before check_tree sees the number
         if "digits" not in str(exc):
             raise SyntaxProblem(f"{where} is not valid {kind}: {exc}") from None
         raise InvalidInput(f"{where} holds an integer over the limit of {limit_text('MAX_INTEGER_DIGITS')}") from None
@@ -127,10 +127,6 @@ def read_text(path: Path, what: str, limit: str) -> str:
         return path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as exc:
         raise InvalidInput(f"{path} is not a UTF-8 text file (byte {exc.start})") from None
-
-
-def read_toml(path: Path, what: str = "configuration file") -> dict:
-    return parse_toml(read_text(path, what, "MAX_CONFIG_BYTES"), str(path))
 
 
 def read_json(path: Path, what: str = "JSON file", limit: str = "MAX_JSON_BYTES"):
