@@ -102,6 +102,13 @@ def _run_config(args):
     return RunConfig(**{**{f.name: getattr(config, f.name) for f in dataclasses.fields(config)}, **changes})
 
 
+def _check_points(points) -> None:
+    from viapoint.limits import check_at_most
+
+    if points:
+        check_at_most(len(points), "MAX_PLAN_POINTS", "--points: a count of")
+
+
 def _arm(args):
     from viapoint.physics.arm import load_arm
 
@@ -122,6 +129,7 @@ def _cmd_check(args) -> int:
     from viapoint.physics.planner import Planner
     from viapoint.physics.simulate import execute
 
+    _check_points(args.points)
     arm = _arm(args)
     points = np.array(args.points, dtype=float) if args.points else arm.home_pen + np.array(DEFAULT_CHECK_OFFSETS)
     pl = Planner(arm, args.criterion).plan(points, duration=args.duration, free_times=args.free_times)
@@ -171,6 +179,7 @@ def _cmd_sweep(args) -> int:
 
     from viapoint.experiments.sweep import check_backend, load_spec, open_sweep, run_sweep
     from viapoint.io import safe_component
+    from viapoint.limits import check_at_most
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     if args.model is not None:
@@ -181,6 +190,7 @@ def _cmd_sweep(args) -> int:
     default = spec if spec.is_dir() else Path("sweeps") / safe_component(spec.stem, "sweep")
     out = Path(args.out) if args.out else default
     jobs = args.jobs or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+    check_at_most(jobs, "MAX_PROCESSES", "--jobs")  # before the sweep folder is written
     open_sweep(out, text, runs)
     where = {"local": f"a local process pool of {jobs} workers",
              "ray": f"the Ray cluster at {args.address}" if args.address else f"a local Ray instance of {jobs} CPUs"}
@@ -232,6 +242,7 @@ def _cmd_render(args) -> int:
         from viapoint.physics.planner import Planner
         from viapoint.physics.simulate import execute
 
+        _check_points(args.points)
         check_frame_count([args.duration], args.fps, args.speed, 0.5)
         writer = Writer(size=size, camera=args.camera, antialias=args.antialias)
         arm = _arm(args)
@@ -251,6 +262,11 @@ def _cmd_render(args) -> int:
         if not records:
             raise InvalidInput(f"{run_dir} holds no trials yet")
         env = replay_env(config)
+        for r in records:  # a record must fit this run's trajectory and stages before it is replayed
+            try:
+                r.check(K=env.K, stages=len(config.stages))
+            except InvalidInput as exc:
+                raise InvalidInput(f"{run_dir / 'trials.jsonl'} line {r.trial}: {exc}") from None
         picks = montage_records(records, config.stages) if args.montage else [(None, pick_trial(records, args.trial))]
         check_frame_count([record_duration(env, r) for _, r in picks], args.fps, args.speed,
                           0.8 if len(picks) > 1 else 0.5)
@@ -288,8 +304,10 @@ def _cmd_extract(args) -> int:
     from viapoint.analysis.extract import extract
     from viapoint.io import atomic_write_text
     from viapoint.learning.trial import TrialEnv
+    from viapoint.limits import check_at_most
     from viapoint.media.figures import write_extraction_figure
 
+    check_at_most(args.max_via, "MAX_EXTRACT_VIA", "--max-via")
     arm = _arm(args)
     teaching = _teaching(args.letter, arm, args.size, args.duration)
     ex = extract(TrialEnv(arm, teaching, args.criterion), max_via=args.max_via, threshold_mm=args.threshold)
@@ -319,14 +337,15 @@ def _cmd_extract(args) -> int:
 
 
 def _cmd_analyze(args) -> int:
-    from viapoint.analysis.movement import MIN_MOVING_SPEED, analyze
-    from viapoint.data.sources import is_recording
+    from viapoint.analysis.movement import MIN_MOVING_SPEED, analyze, check_cutoff
+    from viapoint.data.sources import is_lasa, is_recording
     from viapoint.io import atomic_write_text
     from viapoint.media.figures import write_analysis_figures
 
+    check_cutoff(args.cutoff)
     teaching = None
     if args.teach is not None:
-        if is_recording(args.teach) or args.teach.startswith("lasa:"):
+        if is_recording(args.teach) or is_lasa(args.teach):
             teaching = _recording(args.teach)  # in its own coordinates, like the recordings it is compared with
         else:
             teaching = _teaching(args.teach, _arm(args), args.size)
@@ -356,10 +375,11 @@ def _cmd_analyze(args) -> int:
 def _recording(source: str):
     """A recording file, or a LASA demonstration in its own coordinates and clock."""
     from viapoint.data import lasa
-    from viapoint.data.sources import _lasa_spec
+    from viapoint.data.sources import _lasa_spec, check_source, is_lasa
     from viapoint.data.trajectory import load_recording
 
-    if source.startswith("lasa:"):
+    source = check_source(source)
+    if is_lasa(source):
         return lasa.demonstration(*_lasa_spec(source))
     return load_recording(source)
 
@@ -374,8 +394,11 @@ def _cmd_suite(args) -> int:
     ratios = [r["ratio_mean"] for r in done if "ratio_mean" in r]
     print(f"{sum(bool(r['converged']) for r in done)} of {len(rows)} runs converged; learner / greedy mean error: "
           f"median {np.median(ratios):.2f}, worst {max(ratios):.2f}" if ratios else "no run finished")
+    for r in rows:
+        if r.get("error"):
+            print(f"  failed: {r['source']} seed {r['seed']}: {r['error']}")
     print(f"wrote {Path(args.out) / 'suite.md'} and suite.csv")
-    return 0
+    return 1 if len(done) < len(rows) else 0  # as sweep: any failed run fails the command
 
 
 def _cmd_cache(args) -> int:

@@ -1,4 +1,4 @@
-"""File helpers: atomic writes (a crash never leaves a half-written result), checked reads, safe names, figures.
+"""File helpers: atomic writes (a crash never leaves a half-written result), link-safe reads, safe names, figures.
 
 **Links.** viapoint never writes through a symbolic link: the folder a file
 is written into must be a real folder (:func:`real_folder`), and so must
@@ -7,7 +7,8 @@ atomically, a lock and a file appended to must not be a link, nor any file
 but a regular one (:func:`open_regular`). Files inside run and sweep folders
 are read the same way (:func:`read_bytes`), so a name in a folder never
 leads outside it. Folders above the one a user names (``--out``, a sweep
-folder) are the user's choice and are followed.
+folder) are the user's choice and are followed. Parsing, with its size,
+depth and digit limits, is :mod:`viapoint.reader`'s.
 """
 
 from __future__ import annotations
@@ -201,17 +202,6 @@ def check_destination(path: Path) -> Path:
         if not stat.S_ISREG(st.st_mode):
             raise UnsafePath(f"{path} is not a regular file; refusing to replace it")
     return path
-
-
-def read_text_file(path: Path, what: str = "file") -> str:
-    """The text of ``path``; raises InvalidInput naming it if it is missing or not UTF-8 text."""
-    path = Path(path)
-    if not path.is_file():
-        raise InvalidInput(f"{what} not found: {path}")
-    try:
-        return path.read_text()
-    except UnicodeDecodeError:
-        raise InvalidInput(f"{path} is not a text file") from None
 
 
 def atomic_write_text(path: Path, text: str) -> None:

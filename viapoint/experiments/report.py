@@ -24,7 +24,7 @@ import numpy as np
 
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences
-from viapoint.io import atomic_write_text, read_folder_text, real_folder
+from viapoint.io import atomic_write_text, open_regular, real_folder
 
 REPORT_MD = "report.md"
 REPORT_JSON = "report.json"
@@ -55,6 +55,7 @@ def load_runs(sweep: Path) -> list[dict]:
     varied fields being those that differ between them.
     """
     from viapoint.experiments.runs import SUMMARY, TRIALS, read_trials, run_config
+    from viapoint.experiments.summary import read_summary
     from viapoint.experiments.sweep import ERROR, RESOLVED, RUNS, stored_runs
 
     sweep = Path(sweep)
@@ -77,15 +78,21 @@ def load_runs(sweep: Path) -> list[dict]:
         entry = {"name": name, "varied": varied, "config": config, "status": "missing", "error": None,
                  "summary": None, "records": None}
         if os.path.lexists(folder / SUMMARY):
-            entry.update(status="finished", summary=json.loads(read_folder_text(folder / SUMMARY, "run summary")),
-                         records=read_trials(folder))
+            entry.update(status="finished", summary=read_summary(folder / SUMMARY), records=read_trials(folder))
         elif os.path.lexists(folder / ERROR):
-            text = read_folder_text(folder / ERROR, "run error").strip().splitlines()
+            text = _tail(folder / ERROR).strip().splitlines()
             entry.update(status="failed", error=text[-1] if text else "unknown error")
         elif os.path.lexists(folder / TRIALS):
             entry["status"] = "unfinished"
         out.append(entry)
     return out
+
+
+def _tail(path: Path, size: int = 4096) -> str:
+    """The last ``size`` bytes of a file as text (an error's last line; the file may be large or not UTF-8)."""
+    with os.fdopen(open_regular(path, what="run error"), "rb") as f:  # never through a link
+        f.seek(max(0, f.seek(0, 2) - size))
+        return f.read().decode("utf-8", "replace")
 
 
 def _get(config: RunConfig, key: str):

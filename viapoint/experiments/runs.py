@@ -44,12 +44,14 @@ from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences, from_toml, to_toml
 from viapoint.io import (atomic_write_bytes, atomic_write_text, open_regular, read_bytes, read_folder_text,
                          real_folder)
-from viapoint.learning.agent import make_agent
+from viapoint.learning.agent import check_stages_fit, make_agent
 from viapoint.learning.learner import Learner
 from viapoint.learning.stages import Yardstick, converged
 from viapoint.learning.store import default_store_dir
 from viapoint.learning.trial import TrialEnv, TrialRecord, default_workers
+from viapoint.limits import MAX_CHECKPOINT_NUMBERS, MAX_RECORD_LINE_BYTES, limit_text
 from viapoint.physics.arm import Arm, load_arm
+from viapoint.reader import npy_header, parse_json
 
 log = logging.getLogger("viapoint.runs")
 
@@ -85,6 +87,7 @@ def build(config: RunConfig, workers: int | None = None) -> Run:
     :func:`viapoint.learning.store.default_store_dir`). Neither changes a result.
     """
     env = replay_env(config, workers)
+    check_stages_fit(config.stages, env.strokes, env.K)  # before the first trial, not at the stage that fails
     learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window,
                       config.budget(env.K), config.legibility)
     return Run(config, env.arm, env.teaching, env, learner)
@@ -177,9 +180,14 @@ def read_trials(out: Path, limit: int | None = None) -> list[TrialRecord]:
         raise InvalidInput(f"{out} holds no {TRIALS}: not a learn run folder")
     records = []
     with os.fdopen(open_regular(path, what="trials file"), "rb") as f:
-        for n, raw in enumerate(f, start=1):
-            if limit is not None and len(records) >= limit:
+        n = 0
+        while limit is None or len(records) < limit:
+            raw = f.readline(MAX_RECORD_LINE_BYTES + 1)  # bounded: a line is never read whole before its check
+            n += 1
+            if not raw:
                 break
+            if len(raw) > MAX_RECORD_LINE_BYTES:
+                raise InvalidInput(f"{path} line {n} is longer than the limit of {limit_text('MAX_RECORD_LINE_BYTES')}")
             try:
                 line = raw.decode()
             except UnicodeDecodeError:
@@ -201,21 +209,42 @@ def read_checkpoint(out: Path) -> tuple[dict, dict[str, np.ndarray]]:
     path = Path(out) / CHECKPOINT
     raw = read_bytes(path, "checkpoint")  # FileNotFoundError if missing; never through a link
     try:
+        _check_npz_sizes(io.BytesIO(raw))
         loaded = np.load(io.BytesIO(raw), allow_pickle=False)
         if not isinstance(loaded, np.lib.npyio.NpzFile):
             raise ValueError(f"it holds a single {type(loaded).__name__}, not an NPZ archive")
         with loaded as npz:
             arrays = {k: npz[k] for k in npz.files}
-        header = json.loads(str(arrays.pop("header")))
+        header = parse_json(str(arrays.pop("header")), f"{path} header")
     except FileNotFoundError:
         raise
-    except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
+    except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise InvalidInput(f"{path} is damaged or not a viapoint checkpoint ({type(exc).__name__}: {exc}); "
                            "delete it to restart the run from trial 0") from None
     if not isinstance(header, dict) or header.get("format") != CHECKPOINT_FORMAT:
         raise InvalidInput(f"{path} has checkpoint format {header.get('format') if isinstance(header, dict) else None}"
                            f", this viapoint reads format {CHECKPOINT_FORMAT}")
     return header, arrays
+
+
+def _check_npz_sizes(archive: io.BytesIO) -> None:
+    """Raise ValueError for a member whose NPY header claims more than MAX_CHECKPOINT_NUMBERS numbers or
+    more bytes than the member holds, before numpy allocates it."""
+    if not zipfile.is_zipfile(archive):
+        return  # np.load says what it is
+    with zipfile.ZipFile(archive) as z:
+        for info in z.infolist():
+            with z.open(info) as f:
+                try:
+                    shape, dtype, size = npy_header(f, info.filename)
+                except InvalidInput as exc:
+                    raise ValueError(str(exc)) from None
+            count = size // max(dtype.itemsize, 1)
+            if count > MAX_CHECKPOINT_NUMBERS or size > 8 * MAX_CHECKPOINT_NUMBERS:
+                raise ValueError(f"{info.filename} claims shape {shape}, over the limit of "
+                                 f"{limit_text('MAX_CHECKPOINT_NUMBERS')}")
+            if size > info.file_size:
+                raise ValueError(f"{info.filename} claims shape {shape} ({size} bytes) in {info.file_size} bytes")
 
 
 def _write_checkpoint(out: Path, run: Run) -> None:
@@ -333,6 +362,8 @@ def _restore(run: Run, out: Path) -> None:
                                f"({key} {str(header.get(key))[:12]} -> {now[:12]}); start a new run")
     try:
         run.learner.load_state(header["learner"], arrays)
+    except InvalidInput as exc:
+        raise InvalidInput(f"{out / CHECKPOINT}: {exc}; delete it to restart the run from trial 0") from None
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
         raise InvalidInput(f"{out / CHECKPOINT} does not fit this run ({type(exc).__name__}: {exc}); "
                            "delete it to restart the run from trial 0") from None

@@ -42,21 +42,24 @@ import dataclasses
 import io
 import itertools
 import json
+import math
 import multiprocessing
 import os
 import secrets
 import tempfile
 import time
-import tomllib
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Callable
 
 from viapoint.errors import InvalidInput
-from viapoint.experiments.config import RunConfig, assign, differences, from_data, to_data, to_toml
-from viapoint.io import (atomic_write_bytes, atomic_write_text, check_component, read_bytes, read_folder_text,
-                         read_text_file, real_folder, safe_component)
+from viapoint.experiments.config import RunConfig, assign, brief, differences, from_data, to_data, to_toml
+from viapoint.experiments.summary import read_summary
+from viapoint.io import (atomic_write_bytes, atomic_write_text, check_component, read_bytes, real_folder,
+                         safe_component)
+from viapoint.limits import check_at_most
+from viapoint.reader import parse_toml, read_json, read_text
 
 SPEC = "sweep.toml"
 RESOLVED = "sweep.json"
@@ -110,9 +113,14 @@ def flatten(table: dict, where: str, prefix: str = "") -> dict:
         if isinstance(value, dict):
             if not value:
                 raise InvalidInput(f"{where}: {dotted!r} is an empty table")
-            out.update(flatten(value, where, dotted))
+            inner = flatten(value, where, dotted)
         else:
-            out[dotted] = value
+            inner = {dotted: value}
+        for k, v in inner.items():
+            if k in out:  # "agent.gamma" and agent = {gamma = ...}: two spellings of one field
+                raise InvalidInput(f"{where}: the field {k!r} is given twice (once as a quoted dotted key, once "
+                                   "as a table); keep one")
+            out[k] = v
     return out
 
 
@@ -151,13 +159,18 @@ def expand(spec: dict, where: str = "sweep spec") -> list[SweepRun]:
         axes = flatten(axes, where)
         for key, values in axes.items():
             if not isinstance(values, list) or not values:
-                raise InvalidInput(f"{where}: axis {key!r} must be a non-empty list of values, got {values!r}")
+                raise InvalidInput(f"{where}: axis {key!r} must be a non-empty list of values, got {brief(values)}")
+        count = math.prod(len(v) for v in axes.values())  # before a single run is expanded
+        check_at_most(count, "MAX_SWEEP_RUNS", f"{where}: the product of the axes' lengths "
+                      f"({' x '.join(str(len(v)) for v in axes.values())}), a run count of")
+        for key, values in axes.items():
             for value in values:  # each value alone first, so an error names its axis
-                _assign(base, {key: value}, f"{where}: axis {key!r} value {value!r}")
+                _assign(base, {key: value}, f"{where}: axis {key!r} value {brief(value)}")
         combos = [dict(zip(axes, values)) for values in itertools.product(*axes.values())]
     elif listed is not None:
         if not isinstance(listed, list) or not listed or not all(isinstance(r, dict) and r for r in listed):
             raise InvalidInput(f"{where}: [[runs]] must list non-empty tables of fields")
+        check_at_most(len(listed), "MAX_SWEEP_RUNS", f"{where}: [[runs]] lists a run count of")
         combos = [flatten(r, where) for r in listed]
     else:
         combos = [{}]
@@ -197,11 +210,7 @@ def _absolute_paths(config: RunConfig) -> RunConfig:
 
 
 def parse_spec(text: str, where: str = "sweep spec") -> list[SweepRun]:
-    try:
-        spec = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InvalidInput(f"{where} is not valid TOML: {exc}") from None
-    return expand(spec, where)
+    return expand(parse_toml(text, where), where)
 
 
 def load_spec(path: str | Path) -> tuple[str, list[SweepRun]]:
@@ -209,7 +218,7 @@ def load_spec(path: str | Path) -> tuple[str, list[SweepRun]]:
     path = Path(path)
     if path.is_dir():
         path = path / SPEC
-    text = read_text_file(path, "sweep spec")
+    text = read_text(path, "sweep spec", "MAX_CONFIG_BYTES")
     return text, parse_spec(text, str(path))
 
 
@@ -225,13 +234,7 @@ def open_sweep(out: Path, text: str, runs: list[SweepRun]) -> None:
     real_folder(out, create=False)
     stored = out / RESOLVED
     if os.path.lexists(stored):
-        try:
-            old = json.loads(read_folder_text(stored, "sweep file"))
-            old_runs = {r["name"]: r for r in old["runs"]}
-        except (ValueError, KeyError, TypeError):
-            raise InvalidInput(f"{stored} is damaged; choose another --out") from None
-        if old.get("format") != SWEEP_FORMAT:
-            raise InvalidInput(f"{stored} has sweep format {old.get('format')}, this viapoint reads {SWEEP_FORMAT}")
+        old_runs = {r["name"]: r for r in read_resolved(out)}
         changed = sweep_differences(old_runs, {r.name: r for r in runs})
         if changed:
             more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
@@ -255,14 +258,38 @@ def sweep_differences(old: dict, new: dict) -> list[str]:
     return out
 
 
-def stored_runs(out: Path) -> list[SweepRun]:
-    """The runs a sweep folder was started with (from ``sweep.json``)."""
+def read_resolved(out: Path) -> list[dict]:
+    """The run entries of ``out/sweep.json`` ({name, varied, config}); raises InvalidInput naming the file
+    and the field when it is damaged."""
     path = Path(out) / RESOLVED
     if not os.path.lexists(path):
         raise InvalidInput(f"{out} holds no {RESOLVED}: not a sweep folder")
-    data = json.loads(read_folder_text(path, "sweep file"))
-    return [SweepRun(check_component(r["name"], f"{path}: run name"), r["varied"], from_data(RunConfig, r["config"]))
-            for r in data["runs"]]
+    data = read_json(path, RESOLVED, follow_links=False)
+    if not isinstance(data, dict) or not isinstance(data.get("runs"), list):
+        raise InvalidInput(f"{path} is damaged: it must be an object with a list \"runs\"; choose another --out "
+                           "or delete it")
+    if data.get("format") != SWEEP_FORMAT:
+        raise InvalidInput(f"{path} has sweep format {brief(data.get('format'))}, this viapoint reads {SWEEP_FORMAT}")
+    check_at_most(len(data["runs"]), "MAX_SWEEP_RUNS", f"{path}: a run count of")
+    for i, r in enumerate(data["runs"]):
+        fields = {"name": str, "varied": dict, "config": dict}
+        bad = [k for k, kind in fields.items() if not isinstance(r, dict) or not isinstance(r.get(k), kind)]
+        if bad:
+            raise InvalidInput(f"{path} is damaged: runs.{i}.{bad[0]} must be a {fields[bad[0]].__name__}")
+    return data["runs"]
+
+
+def stored_runs(out: Path) -> list[SweepRun]:
+    """The runs a sweep folder was started with (from ``sweep.json``)."""
+    path = Path(out) / RESOLVED
+    out_runs = []
+    for i, r in enumerate(read_resolved(out)):
+        try:
+            out_runs.append(SweepRun(check_component(r["name"], f"{path}: run name"), r["varied"],
+                                     from_data(RunConfig, r["config"])))
+        except InvalidInput as exc:
+            raise InvalidInput(f"{path}: runs.{i}.config: {exc}") from None
+    return out_runs
 
 
 # -- one run ----------------------------------------------------------------------
@@ -277,7 +304,7 @@ def run_one(config_toml: str, folder: str) -> dict:
     folder = Path(folder)
     summary_path = folder / SUMMARY
     if os.path.lexists(summary_path):
-        return outcome_row(json.loads(read_folder_text(summary_path, "run summary")))
+        return outcome_row(read_summary(summary_path))
     config = from_toml(config_toml)
     start, cpu = time.perf_counter(), time.process_time()
     resume = os.path.lexists(folder / CHECKPOINT) or os.path.lexists(folder / CONFIG)
@@ -375,6 +402,8 @@ def run_sweep(runs: list[SweepRun], out: Path, jobs: int = 1, progress: bool = T
     check_backend(backend)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise InvalidInput(f"jobs must be a positive integer, got {jobs!r}")
+    check_at_most(jobs, "MAX_PROCESSES", "jobs:")
+    check_at_most(len(runs), "MAX_SWEEP_RUNS", "a run count of")
     real_folder(Path(out) / RUNS, within=Path(out))  # the sweep folder itself is no link either
     out = Path(out).resolve()
     rows: dict[str, dict] = {}
@@ -382,7 +411,7 @@ def run_sweep(runs: list[SweepRun], out: Path, jobs: int = 1, progress: bool = T
     for r in runs:
         summary = run_folder(out, r.name) / SUMMARY  # every run folder checked before any run starts
         if os.path.lexists(summary):
-            rows[r.name] = {**outcome_row(json.loads(read_folder_text(summary, "run summary"))), "status": "skipped"}
+            rows[r.name] = {**outcome_row(read_summary(summary)), "status": "skipped"}
         else:
             todo.append(r)
     with RunLock(out):  # one driver per sweep folder
