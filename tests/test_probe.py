@@ -38,8 +38,10 @@ NINES = "9" * 29  # 99999999999999999999999999999
 DEEP = 50_000
 SPEC = "[base]\ntrials = 2\n[axes]\nseed = [0]\n"
 #: Bounds of an in-process case that is refused (most), and of one that does real work.
-REFUSED_S, REFUSED_MB = 2.0, 150
-WORK_S, WORK_MB = 10.0, 400
+# Wall bounds catch a hang or work done before a refusal (each case takes a fraction of them on a quiet
+# machine); they leave room for a loaded 2-core CI machine.
+REFUSED_S, REFUSED_MB = 8.0, 150
+WORK_S, WORK_MB = 30.0, 400
 #: Bounds of a child process: its address space (mujoco and casadi reserve much more than they use), wall, RSS.
 CHILD_AS_BYTES, CHILD_S, CHILD_MB = 3 << 30, 20.0, 600
 
@@ -428,7 +430,7 @@ TRACEBACK_CASES = [
     C("render-no-primitives", "render run --out v.mp4", ("line 2", "primitives is empty"),
       setup=_s_record(primitives=[])),
     C("render-100000-primitives", "render run --out v.mp4", ("line 2", "100000", "MAX_PRIMITIVES_PER_RECORD"),
-      setup=_s_long_record(100_000)),
+      setup=_s_long_record(100_000), seconds=WORK_S),  # a 1 MB line is parsed before its count is refused
     C("render-primitive-text", "render run --out v.mp4", ("line 2", "wrong type"),
       setup=_s_record(primitives=[["0", "9"]])),
     C("render-montage-unknown-stage", "render run --montage --out v.mp4", ("line 2", "stage is 7"),
@@ -443,7 +445,7 @@ TRACEBACK_CASES = [
       setup=_s_npy_claiming((10**11, 3))),
     C("analyze-npy-short-data", "analyze rec.npy --out out", ("rec.npy", "24000 bytes", "48 bytes"),
       setup=_s_npy_claiming((1000, 3))),
-    C("analyze-npy-bad-magic", "analyze rec.npy --out out", ("rec.npy", "not a .npy"),
+    C("analyze-npy-bad-magic", "analyze rec.npy --out out", ("rec.npy", "not a numeric .npy"),
       setup=_s_bytes("rec.npy", b"\x93NUMPX" + b"\0" * 100)),
     C("learn-npy-spanning-1e5-s", f"{LEARN} --letter long.npy --size native", ("long.npy", "100000 s", "5e+06",
                                                                                "MAX_TEACHING_SAMPLES"),

@@ -334,11 +334,16 @@ def test_the_default_learn_folder_never_leaves_runs(capsys, tmp_path, monkeypatc
     work.mkdir(parents=True)
     monkeypatch.chdir(work)
     before = _snapshot(tmp_path / "top")
+    # A source that looks like a path is refused before any folder is made ...
     code, out, err = cli(capsys, "learn", "--letter", "../../../x", "--trials", "2", "--quiet")
+    assert code == 2 and "'../../../x' looks like a file path" in err, err
+    assert _snapshot(tmp_path / "top") == before
+    # ... and text with characters a folder name cannot hold is named safely inside runs/.
+    code, out, err = cli(capsys, "learn", "--letter", "a a", "--trials", "2", "--quiet")
     assert code == 0, err
     made = [p for p in (work / "runs").iterdir()]
     assert len(made) == 1 and (made[0] / "summary.json").is_file()
-    assert made[0].name == "_.._.._x-seed0" and str(made[0].name) in out
+    assert made[0].name == "a_a-seed0" and str(made[0].name) in out
     after = {k: v for k, v in _snapshot(tmp_path / "top").items() if not k.startswith("p/work")}
     assert after == {k: v for k, v in before.items() if not k.startswith("p/work")}
 

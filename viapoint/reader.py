@@ -161,7 +161,7 @@ def npy_header(f, where: str) -> tuple[tuple[int, ...], np.dtype, int]:
         else:
             raise ValueError(f"NPY format version {version[0]}.{version[1]} is not read here")
     except (ValueError, OSError, EOFError, SyntaxError) as exc:
-        raise InvalidInput(f"{where}: not a .npy array ({exc})") from None
+        raise InvalidInput(f"{where}: not a numeric .npy array (its header is not one numpy reads)") from None
     count = 1
     for n in shape:
         count *= int(n)

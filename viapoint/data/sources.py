@@ -96,8 +96,8 @@ def check_timing(duration, sample_dt: float) -> None:
 
 
 def check_size_m(size) -> None:
-    """Raise InvalidInput unless ``size`` is (width, height) [m] within MAX_SIZE_MM (None: native)."""
-    if size is None:
+    """Raise InvalidInput unless ``size`` is (width, height) [m] within MAX_SIZE_MM (None: native; "auto")."""
+    if size is None or size == AUTO:
         return
     try:
         w, h = (float(v) for v in size)

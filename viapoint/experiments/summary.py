@@ -122,6 +122,8 @@ SUMMARY_FIELDS = {
     "stage1_last": {"n_primitives": _COUNT},
     "first_minima": _COUNT,
     "last_minima": _COUNT,
+    "legibility": {"mean_error_pct": _NUMBER, "max_error_pct": _NUMBER, "legible": bool},
+    "stage_thresholds_mm": list,
 }
 
 
@@ -149,6 +151,9 @@ def check_summary(data, where: str) -> dict:
         for k, v in data[name].items():
             if not k.isdigit() or isinstance(v, bool) or not isinstance(v, _NUMBER if name == "stage_end_via" else int):
                 raise InvalidInput(f"{where} is damaged: the field {name}.{k[:20]} is not a stage's number")
+    if not data["stage_thresholds_mm"] or any(isinstance(v, bool) or not isinstance(v, _NUMBER)
+                                              for v in data["stage_thresholds_mm"]):
+        raise InvalidInput(f"{where} is damaged: the field stage_thresholds_mm must list a number per stage")
     missing = sorted(set(data["stage_first_trial"]) - set(data["stage_end_via"]))
     if missing:
         raise InvalidInput(f"{where} is damaged: it lacks the field stage_end_via.{missing[0]}")

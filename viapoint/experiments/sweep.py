@@ -14,7 +14,7 @@ A sweep spec is TOML::
     "teaching.source" = "hello"
     seed = 0
 
-Keys are dotted field paths (``agent.gamma``, ``stages.0.threshold_mm``),
+Keys are dotted field paths (``agent.gamma``, ``stages.0.threshold_pct``),
 quoted or written as TOML tables. Each run gets a folder ``SWEEP/runs/NAME``
 (NAME from its varied fields) and a row in ``SWEEP/results.csv``. The sweep
 folder keeps the spec (``sweep.toml``) and every run's resolved configuration
