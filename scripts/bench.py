@@ -20,7 +20,7 @@ the peak memory and time of ``viapoint analyze`` on a generated 1.7 M-row
 recording, and sweeps (the speed-up of 2 jobs over 1, Ray's overhead per run
 against the process pool); ``--fresh`` adds a first run on an empty NLP
 cache (compilation included), ``--hit-rate`` the primitive store's hit rate
-over seeds 0-4, ``--only analyze|sweeps|render|simulation`` runs one section.
+over seeds 0-4, ``--only analyze|planning|sweeps|render|simulation|text-length`` runs one section.
 """
 
 from __future__ import annotations
@@ -114,12 +114,34 @@ def bench_planning(arm, repeats: int) -> dict:
         rows[f"{case}: no jit / jit"] = ms["default, no jit"] / ms["default"]
         rows[f"{case}: IPOPT / Newton"] = ms["default on IPOPT"] / ms["default"]
         rows[f"{case}: default intervals"] = len(planners["default"].plan(p, duration=T, free_times=free).t) - 1
+    rows.update(bench_plan_calls(arm, repeats))
     lever("jit (compiled NLP, -O1)", True,
           f"{rows['10 via-points, fixed times: no jit / jit']:.1f}x on 10 via-points, "
           f"{rows['point-to-point 0.3 s: no jit / jit']:.1f}x on a 0.3 s stroke")
     lever("Newton's method on the KKT equations instead of IPOPT (fixed times)", True,
           f"IPOPT takes {rows['point-to-point 0.3 s: IPOPT / Newton']:.2f}x the plan time on a 0.3 s stroke, "
           f"{rows['10 via-points, fixed times: IPOPT / Newton']:.2f}x on 10 via-points")
+    return rows
+
+
+def bench_plan_calls(arm, repeats: int, tasks: int = 20) -> dict:
+    """A loop of ``viapoint.plan`` calls (its held planners) against a held :class:`Planner`, on random
+    point-to-point tasks; the target is at most 1.5x."""
+    rng = np.random.default_rng(0)
+    moves = [random_task(arm, rng, via=(0, 0), duration=(0.3, 1.0)) for _ in range(tasks)]
+    held = Planner(arm)
+    fns = {"viapoint.plan": lambda: [viapoint.plan(arm, p, times=t) for p, t in moves],
+           "held Planner": lambda: [held.plan(p, times=t) for p, t in moves],
+           "a new Planner per call": lambda: [Planner(arm).plan(p, times=t) for p, t in moves]}
+    ms = race(fns, repeats)
+    rows = {f"random point-to-point tasks: {name} [ms]": 1e3 * v / tasks for name, v in ms.items()}
+    rows["random point-to-point tasks: viapoint.plan / held Planner (target <= 1.5)"] = \
+        ms["viapoint.plan"] / ms["held Planner"]
+    rows["random point-to-point tasks: a new Planner per call / held Planner"] = \
+        ms["a new Planner per call"] / ms["held Planner"]
+    lever("viapoint.plan reuses a planner per (arm, criterion, settings)", True,
+          f"{rows['random point-to-point tasks: viapoint.plan / held Planner (target <= 1.5)']:.2f}x a held planner's "
+          f"time; a new planner per call {rows['random point-to-point tasks: a new Planner per call / held Planner']:.1f}x")
     return rows
 
 
@@ -766,7 +788,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--json", default="renders/bench.json")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
-    parser.add_argument("--only", choices=["analyze", "sweeps", "render", "simulation", "text-length"], default=None,
+    parser.add_argument("--only", choices=["analyze", "planning", "sweeps", "render", "simulation", "text-length"], default=None,
                         help="run one section only (printed, no JSON)")
     parser.add_argument("--tasks", type=int, default=12, help="random tasks of the accuracy check (default 12)")
     parser.add_argument("--fresh", action="store_true", help="also time a first run on an empty NLP cache")
@@ -774,6 +796,9 @@ def main() -> None:
     args = parser.parse_args()
     if args.only == "analyze":
         _print({"analyze, 1.7 M-row recording": bench_analyze()})
+        return
+    if args.only == "planning":
+        _print({"planning median": bench_planning(viapoint.load_arm(), args.repeats)})
         return
     if args.only == "text-length":
         _print({"text length: whole runs, store off": bench_text_length(tuple(args.seeds))})

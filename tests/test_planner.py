@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 import viapoint
-from viapoint.physics.planner import Planner
+from viapoint.physics.planner import BASELINE, Planner, held_planner
+from viapoint.physics.tasks import random_task
 
 
 @pytest.fixture(scope="module")
@@ -112,6 +113,21 @@ def test_problem_structure_is_built_once_and_reused(arm, letter_points):
         planner.plan(letter_points[:3] + shift, duration=0.9 + shift)
     assert planner.problem(2, 12, False) is problem
     assert len(planner._problems) == 1
+
+
+def test_a_loop_of_plan_calls_gives_a_held_planners_plans_on_one_reused_planner(arm):
+    rng = np.random.default_rng(3)
+    tasks = [random_task(arm, rng, via=(0, 3), duration=(0.3, 1.2)) for _ in range(6)]
+    held = Planner(arm)
+    for points, times in tasks:
+        a, b = viapoint.plan(arm, points, times=times), held.plan(points, times=times)
+        for name in ("t", "q", "qd", "qdd", "tau", "pen", "pass_times"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        assert a.cost == b.cost
+    assert held_planner(arm) is held_planner(arm)
+    assert held_planner(arm, "tc") is not held_planner(arm)
+    assert held_planner(arm, settings=BASELINE) is not held_planner(arm)
+    assert held_planner(viapoint.load_arm()) is not held_planner(arm)  # an arm is the same arm by identity
 
 
 def test_grid_follows_the_longest_segment(arm, letter_points):

@@ -12,11 +12,11 @@ The package follows the data of one trial::
 Public API::
 
     arm = viapoint.load_arm()
-    plan = viapoint.plan(arm, points, duration=2.6)
+    plan = viapoint.plan(arm, points, duration=2.6)   # reuses one Planner per arm and criterion
     run = viapoint.execute(arm, plan)
     report = viapoint.compare(plan, run)
     teaching = viapoint.teaching_trajectory("a", arm)
-    run = viapoint.learn(viapoint.RunConfig(), "runs/a-seed0")
+    run = viapoint.learn(viapoint.preset("default"), "runs/a-seed0")   # agent: LocalCreditAgent
 """
 
 import os
@@ -30,8 +30,9 @@ from viapoint.data.letters import letter  # noqa: E402
 from viapoint.data.sources import teaching_trajectory  # noqa: E402
 from viapoint.data.trajectory import Trajectory, load_recording  # noqa: E402
 from viapoint.experiments.config import RunConfig, load_config  # noqa: E402
+from viapoint.experiments.presets import PRESETS, preset  # noqa: E402
 from viapoint.experiments.runs import learn  # noqa: E402
-from viapoint.learning.agent import AgentParams, PaperAgent, TrialAgent  # noqa: E402
+from viapoint.learning.agent import AgentParams, LocalCreditAgent, PaperAgent, TrialAgent  # noqa: E402
 from viapoint.learning.learner import Learner  # noqa: E402
 from viapoint.learning.stages import Stage  # noqa: E402
 from viapoint.learning.trial import TrialEnv, TrialRecord  # noqa: E402
@@ -42,10 +43,10 @@ from viapoint.physics.plans import Plan, SolverInfo  # noqa: E402
 from viapoint.physics.simulate import Execution, Simulator, execute  # noqa: E402
 
 __all__ = [
-    "AgentParams", "Arm", "Comparison", "Execution", "Extraction", "Learner", "PaperAgent", "Plan", "Planner",
-    "RunConfig", "Simulator", "SolverInfo", "Stage", "Trajectory", "TrialAgent", "TrialEnv", "TrialRecord",
-    "compare", "errors", "execute", "extract", "learn", "letter", "load_arm", "load_config", "load_recording",
-    "plan", "teaching_trajectory",
+    "PRESETS", "AgentParams", "Arm", "Comparison", "Execution", "Extraction", "Learner", "LocalCreditAgent",
+    "PaperAgent", "Plan", "Planner", "RunConfig", "Simulator", "SolverInfo", "Stage", "Trajectory", "TrialAgent",
+    "TrialEnv", "TrialRecord", "compare", "errors", "execute", "extract", "learn", "letter", "load_arm",
+    "load_config", "load_recording", "plan", "preset", "teaching_trajectory",
 ]
 
 from viapoint.learning import gym_env as _gym_env  # noqa: E402

@@ -32,11 +32,13 @@ ends), so its optimum solves the KKT equations ``grad L = 0, g = 0``:
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import hashlib
 import math
 import shutil
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -445,10 +447,7 @@ class Planner:
         max_iter: int = 200,
         settings: PlannerSettings = DEFAULT,
     ):
-        if criterion not in CRITERIA:
-            raise InvalidInput(f"unknown criterion {criterion!r}; choose one of {CRITERIA}")
-        if not isinstance(settings, PlannerSettings):
-            raise InvalidInput(f"settings must be a PlannerSettings, got {type(settings).__name__}")
+        _check_choices(criterion, settings)
         if intervals is not None:
             if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or intervals < 1:
                 raise InvalidInput(f"intervals must be a positive integer, got {intervals!r}")
@@ -697,12 +696,47 @@ class Planner:
         )
 
 
-def plan(arm: Arm, points, times=None, duration=None, free_times: bool = False, criterion: str = "ctc") -> Plan:
+def _check_choices(criterion: str, settings: PlannerSettings) -> None:
+    if criterion not in CRITERIA:
+        raise InvalidInput(f"unknown criterion {criterion!r}; choose one of {CRITERIA}")
+    if not isinstance(settings, PlannerSettings):
+        raise InvalidInput(f"settings must be a PlannerSettings, got {type(settings).__name__}")
+
+
+#: Planners ``plan`` holds, per thread (a planner solves in work arrays of its own), least recently used first out.
+HELD_PLANNERS = 8
+_held = threading.local()
+
+
+def held_planner(arm: Arm, criterion: str = "ctc", settings: PlannerSettings = DEFAULT) -> Planner:
+    """The planner :func:`plan` reuses for (``arm``, ``criterion``, ``settings``) in this thread.
+
+    It is built on first use and kept among the ``HELD_PLANNERS`` most recently
+    used; it plans exactly as a fresh :class:`Planner` does (planners keep no
+    warm starts), only without building each problem structure again. An arm
+    is the same arm by identity: a held planner holds it, so its id cannot be
+    reused while the planner is held.
+    """
+    planners = getattr(_held, "planners", None)
+    if planners is None:
+        planners = _held.planners = collections.OrderedDict()
+    key = (id(arm), criterion, settings)
+    planner = planners.get(key)
+    if planner is None or planner.arm is not arm:
+        planner = planners[key] = Planner(arm, criterion, settings=settings)
+        while len(planners) > HELD_PLANNERS:
+            planners.popitem(last=False)
+    planners.move_to_end(key)
+    return planner
+
+
+def plan(arm: Arm, points, times=None, duration=None, free_times: bool = False, criterion: str = "ctc",
+         settings: PlannerSettings = DEFAULT) -> Plan:
     """Plan one movement of the pen through ``points``.
 
-    A convenience that builds a :class:`Planner` for this call; to plan many
-    movements, hold a :class:`Planner` and call its ``plan``, which builds each
-    problem structure once.
+    Repeated calls reuse one :class:`Planner` per (arm, criterion, settings)
+    and thread (:func:`held_planner`), so each problem structure is built
+    once; the plans equal those of a fresh planner.
 
     Args:
         arm: from :func:`viapoint.load_arm`.
@@ -713,12 +747,14 @@ def plan(arm: Arm, points, times=None, duration=None, free_times: bool = False, 
         free_times: optimize the pass times too (each segment keeps at least
             ``MIN_SEGMENT_FRACTION`` of an equal share).
         criterion: "ctc" (default), "tc", "hand_jerk" or "angle_jerk".
+        settings: grid, control parametrization and solver options (:data:`DEFAULT`).
 
     Raises:
         InvalidInput, Unreachable: before solving, naming the bad value.
         PlanningError: the solver did not converge (``.status`` holds why).
     """
-    return Planner(arm, criterion).plan(points, times=times, duration=duration, free_times=free_times)
+    _check_choices(criterion, settings)
+    return held_planner(arm, criterion, settings).plan(points, times=times, duration=duration, free_times=free_times)
 
 
 def check_solution(plan: Plan, what: str) -> None:
