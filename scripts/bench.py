@@ -135,13 +135,11 @@ def bench_plan_calls(arm, repeats: int, tasks: int = 20) -> dict:
            "a new Planner per call": lambda: [Planner(arm).plan(p, times=t) for p, t in moves]}
     ms = race(fns, repeats)
     rows = {f"random point-to-point tasks: {name} [ms]": 1e3 * v / tasks for name, v in ms.items()}
-    rows["random point-to-point tasks: viapoint.plan / held Planner (target <= 1.5)"] = \
-        ms["viapoint.plan"] / ms["held Planner"]
-    rows["random point-to-point tasks: a new Planner per call / held Planner"] = \
-        ms["a new Planner per call"] / ms["held Planner"]
+    cached, fresh = ms["viapoint.plan"] / ms["held Planner"], ms["a new Planner per call"] / ms["held Planner"]
+    rows["random point-to-point tasks: viapoint.plan / held Planner (target <= 1.5)"] = cached
+    rows["random point-to-point tasks: a new Planner per call / held Planner"] = fresh
     lever("viapoint.plan reuses a planner per (arm, criterion, settings)", True,
-          f"{rows['random point-to-point tasks: viapoint.plan / held Planner (target <= 1.5)']:.2f}x a held planner's "
-          f"time; a new planner per call {rows['random point-to-point tasks: a new Planner per call / held Planner']:.1f}x")
+          f"{cached:.2f}x a held planner's time; a new planner per call {fresh:.1f}x")
     return rows
 
 
@@ -788,7 +786,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--json", default="renders/bench.json")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
-    parser.add_argument("--only", choices=["analyze", "planning", "sweeps", "render", "simulation", "text-length"], default=None,
+    parser.add_argument("--only", choices=["analyze", "planning", "sweeps", "render", "simulation", "text-length"],
+                        default=None,
                         help="run one section only (printed, no JSON)")
     parser.add_argument("--tasks", type=int, default=12, help="random tasks of the accuracy check (default 12)")
     parser.add_argument("--fresh", action="store_true", help="also time a first run on an empty NLP cache")

@@ -472,7 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
     learn.add_argument("--preset", choices=sorted(PRESETS), default="default",
                        help="a named configuration: " + "; ".join(f"{k}: {v[0]}" for k, v in sorted(PRESETS.items())))
     learn.add_argument("--set", action="append", metavar="KEY=VALUE",
-                       help="override a configuration field, e.g. --set agent.gamma=0.3 --set stages.2.threshold_mm=3")
+                       help="override a configuration field, e.g. --set agent.gamma=0.3 --set stages.2.threshold_pct=4")
     _teaching_options(learn, None)
     learn.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
     learn.add_argument("--trials", type=_trial_budget, default=None,

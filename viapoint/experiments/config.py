@@ -16,6 +16,8 @@ recording's own coordinates), ``model = "default"`` (the packaged
 from __future__ import annotations
 
 import dataclasses
+import inspect
+import re
 import tomllib
 import types
 import typing
@@ -27,7 +29,7 @@ from viapoint.errors import InvalidInput
 from viapoint.io import read_text_file
 from viapoint.learning.agent import AgentParams
 from viapoint.learning.stages import DEFAULT_STAGES, WINDOW, Legibility, Stage
-from viapoint.learning.trial import ALPHA, TAU_REF
+from viapoint.learning.trial import ALPHA, REWARDS, TAU_REF
 from viapoint.physics.planner import BASELINE, CRITERIA, DEFAULT, PlannerSettings
 
 
@@ -295,7 +297,7 @@ def load_config(path: str | Path) -> RunConfig:
 def override(config: RunConfig, assignments: list[str]) -> RunConfig:
     """``config`` with ``key.path=value`` assignments applied; values are TOML (strings may be bare).
 
-    ``stages.2.threshold_mm=3`` indexes the stage list; ``teaching.source=b``.
+    ``stages.2.threshold_pct=4`` indexes the stage list; ``teaching.source=b``.
     """
     values = {}
     for text in assignments:
@@ -389,3 +391,155 @@ def differences(a: RunConfig, b: RunConfig, skip: tuple[str, ...] = ()) -> list[
 
     walk(to_data(a), to_data(b), "")
     return out
+
+
+# -- the configuration reference (docs/configuration.md) ---------------------------
+#: The command that writes ``docs/configuration.md``, named in its header.
+REFERENCE_COMMAND = "python scripts/write_config_docs.py"
+#: Units of the fields whose docstring gives none in brackets, or one shared with other fields that does not
+#: fit this one; "-" for names, switches and plain numbers.
+UNITS: dict[tuple[type, str], str] = {
+    (RunConfig, "seed"): "-", (RunConfig, "trials"): "trials", (RunConfig, "criterion"): "-",
+    (RunConfig, "planner"): "-", (RunConfig, "model"): "-", (RunConfig, "window"): "trials",
+    (TeachingConfig, "source"): "-",
+    (AgentParams, "M_actor_l"): "1/primitive^2", (AgentParams, "M_actor_k"): "1/sample^2",
+    (AgentParams, "M_critic"): "1/primitive^2", (AgentParams, "G"): "-",
+    **{(AgentParams, name): "-" for name in ("gamma", "eta_actor", "eta_critic", "initial_weight", "prob_floor",
+                                             "eta_preference", "baseline_rate", "explore_fraction", "kind")},
+    (Legibility, "mean_pct"): "% of letter size", (Legibility, "max_pct"): "% of letter size",
+    (Legibility, "required"): "-",
+    (Stage, "slots"): "via-points", (Stage, "cap"): "primitives", (Stage, "threshold_pct"): "% of letter height",
+    (Stage, "per_samples"): "samples", (Stage, "max_trials"): "trials", (Stage, "grow"): "fraction",
+    (Stage, "polish"): "trials per via-point",
+    **{(Stage, name): "-" for name in ("reward", "suppress", "force_end", "settle", "prune")},
+}
+#: One-line meanings of the fields whose docstring entry is too long for a table row, or names no choices.
+MEANINGS: dict[tuple[type, str], str] = {
+    (Stage, "polish"): "0: the agent learns as usual; N > 0: the stage polishes the previous stage's final "
+                       "movement by a deterministic search (prune, relocate, then sweeps; see "
+                       "[learning.md](learning.md)), at most N trials per via-point",
+    (Stage, "per_samples"): "0: `slots` and `cap` are as given; N > 0: they are per N samples of a stroke and "
+                            "scale with its length (more primitives, or in a one-movement stage more via-points)",
+    (Stage, "reward"): "the reward shaping: " + ", ".join(f"`{name}`" for name in REWARDS)
+                       + " (see [learning.md](learning.md))",
+}
+#: Longest meaning taken whole from a docstring; a longer one ends at its last clause that fits.
+MEANING_CHARS = 260
+
+
+def _first_paragraph(cls) -> str:
+    return " ".join(inspect.cleandoc(cls.__doc__ or "").split("\n\n")[0].split())
+
+
+def _attributes(cls) -> dict[str, str]:
+    """The ``Attributes:`` entries of a dataclass docstring, ``name: text`` (``a, b: text`` names several)."""
+    lines = inspect.cleandoc(cls.__doc__ or "").splitlines()
+    if "Attributes:" not in lines:
+        return {}
+    out: dict[str, list[str]] = {}
+    indent, current = None, None
+    for line in lines[lines.index("Attributes:") + 1:]:
+        if not line.strip():
+            continue
+        depth = len(line) - len(line.lstrip())
+        indent = depth if indent is None else indent
+        if depth < indent:
+            break
+        entry = re.match(r"([\w, ]+):\s*(.*)", line.strip()) if depth == indent else None
+        if entry:
+            current = [entry.group(2)]
+            out.update({name.strip(): current for name in entry.group(1).split(",")})
+        elif current is not None:
+            current.append(line.strip())
+    return {name: " ".join(text) for name, text in out.items()}
+
+
+def _markdown(text: str) -> str:
+    """Docstring markup as Markdown: ``code`` and :role:`~a.b.name` become `code` and `name`."""
+    text = re.sub(r":\w+:`~?([\w.]+)`", lambda m: f"`{m.group(1).rsplit('.', 1)[-1]}`", text)
+    return text.replace("``", "`").replace("|", "\\|")
+
+
+def _clause_cut(text: str, limit: int) -> str:
+    """``text`` if it fits ``limit`` characters, else up to its last '. ' or '; ' (outside parentheses) that does."""
+    if len(text) <= limit:
+        return text
+    depth, cut = 0, None
+    for i, ch in enumerate(text[:limit]):
+        depth += (ch == "(") - (ch == ")")
+        if depth == 0 and ch in ".;" and text[i + 1:i + 2] == " ":
+            cut = i
+    return text[:cut] if cut else text
+
+
+def _unit_and_meaning(cls, name: str) -> tuple[str, str]:
+    """A field's unit (its docstring's first ``[unit]``, or :data:`UNITS`) and its one-line meaning."""
+    text = _attributes(cls).get(name, "")
+    found = re.search(r"\s\[([^\]]+)\]", text)
+    unit = UNITS.get((cls, name)) or (found.group(1) if found else "-")
+    meaning = MEANINGS.get((cls, name)) or _clause_cut(re.sub(r"\s\[[^\]]+\]", "", text).rstrip("."),
+                                                        MEANING_CHARS)
+    return unit, _markdown(meaning)
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)
+
+
+def _leaf(config: RunConfig, key: str):
+    """(the dataclass that owns ``key``'s field, the field's name, its value), or None where ``config`` lacks it."""
+    node, parts = config, key.split(".")
+    for part in parts[:-1]:
+        if isinstance(node, tuple):
+            if int(part) >= len(node):
+                return None
+            node = node[int(part)]
+        else:
+            node = getattr(node, part)
+    return type(node), parts[-1], getattr(node, parts[-1])
+
+
+def reference_markdown() -> str:
+    """The configuration reference as Markdown, what ``docs/configuration.md`` holds: every settable key
+    (:func:`keys`) with its default, the ``paper`` preset's value, its unit and its meaning, taken from the
+    dataclass docstrings' ``Attributes:`` (and :data:`UNITS`, :data:`MEANINGS` where they fall short)."""
+    from viapoint.experiments.presets import PRESETS, preset
+
+    default, paper = RunConfig(), preset("paper")
+    lines = ["# Configuration reference", "",
+             f"<!-- Generated from the configuration classes by `{REFERENCE_COMMAND}`; tests/test_docs.py "
+             "checks that it is current. Do not edit by hand. -->", "",
+             "Every key of a run configuration, dotted as `--set KEY=VALUE`, sweep axes and `viapoint config` "
+             "name it. A TOML file read by `--config` may leave out any key, which then takes its default. "
+             "\"default\" is the preset `default` (what `viapoint learn` runs), \"paper\" the preset `paper` "
+             f"({PRESETS['paper'][0]}).", ""]
+    blocks: dict[str, list[str]] = {}
+    for key in keys(default):
+        parts = key.split(".")
+        blocks.setdefault(".".join(parts[:2]) if parts[0] == "stages" else parts[0] if len(parts) > 1 else "",
+                          []).append(key)
+    for head, block in blocks.items():
+        owner = _leaf(default, block[0])[0]
+        if head.startswith("stages."):
+            n = int(head.split(".")[1])
+            if n == 0:
+                lines += ["## stages", "", f"{_first_paragraph(owner)} The default curriculum has "
+                          f"{len(default.stages)} stages, the preset `paper` {len(paper.stages)}.", ""]
+            lines += [f"### {head}: stage {n + 1}", ""]
+        else:
+            lines += [f"## {head or 'top level'}", "", _first_paragraph(owner), ""]
+        lines += ["| key | default | paper | unit | meaning |", "|---|---|---|---|---|"]
+        for key in block:
+            cls, name, value = _leaf(default, key)
+            theirs = _leaf(paper, key)
+            unit, meaning = _unit_and_meaning(cls, name)
+            lines.append(f"| `{key}` | `{_toml_value(value)}` | "
+                         f"{'-' if theirs is None else '`' + _toml_value(theirs[2]) + '`'} | {unit} | {meaning} |")
+        lines.append("")
+    return "\n".join(lines)
