@@ -28,7 +28,7 @@ import numpy as np
 from viapoint.errors import InvalidInput
 from viapoint.io import read_text_file
 from viapoint.learning.agent import AgentParams
-from viapoint.learning.stages import DEFAULT_STAGES, WINDOW, Legibility, Stage
+from viapoint.learning.stages import DEFAULT_STAGES, PAPER_STAGES, WINDOW, Legibility, Stage
 from viapoint.learning.trial import ALPHA, REWARDS, TAU_REF
 from viapoint.physics.planner import BASELINE, CRITERIA, DEFAULT, PlannerSettings
 
@@ -169,6 +169,24 @@ class RunConfig:
     @property
     def model_path(self) -> Path | None:
         return None if self.model == "default" else Path(self.model)
+
+
+#: The named configurations of ``--preset`` and ``viapoint config --preset``: name -> (description, configuration).
+PRESETS: dict[str, tuple[str, RunConfig]] = {
+    "default": ("local credit after stage 1, stages scaled to each stroke, a settled and legible final movement",
+                RunConfig()),
+    "paper": ("the paper's actor-critic (Table 1) on its curriculum 30x1, 4x5, 1x10, unscaled; legibility "
+              "reported, not required",
+              RunConfig(trials=500, agent=AgentParams(kind="paper"), stages=PAPER_STAGES,
+                        legibility=Legibility(required=False))),
+}
+
+
+def preset(name: str) -> RunConfig:
+    """The configuration of the preset ``name``."""
+    if name not in PRESETS:
+        raise InvalidInput(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
+    return PRESETS[name][1]
 
 
 # -- dataclass <-> plain data ------------------------------------------------------
@@ -509,8 +527,6 @@ def reference_markdown() -> str:
     """The configuration reference as Markdown, what ``docs/configuration.md`` holds: every settable key
     (:func:`keys`) with its default, the ``paper`` preset's value, its unit and its meaning, taken from the
     dataclass docstrings' ``Attributes:`` (and :data:`UNITS`, :data:`MEANINGS` where they fall short)."""
-    from viapoint.experiments.presets import PRESETS, preset
-
     default, paper = RunConfig(), preset("paper")
     lines = ["# Configuration reference", "",
              f"<!-- Generated from the configuration classes by `{REFERENCE_COMMAND}`; tests/test_docs.py "
