@@ -41,7 +41,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's viapoint, whatever is installed
 import viapoint  # noqa: E402
+from viapoint.experiments.runs import build, learn_in_memory  # noqa: E402
 from viapoint.io import atomic_write_text  # noqa: E402
+from viapoint.physics.arm import with_timestep  # noqa: E402
 from viapoint.physics.planner import BASELINE, DEFAULT, Planner, finish_compiling  # noqa: E402
 from viapoint.physics.tasks import random_task  # noqa: E402
 
@@ -55,7 +57,7 @@ def first_version_arm():
     """The packaged arm as the first version simulated it: 1 ms steps, the constraint stage on."""
     import mujoco
 
-    return _with_timestep(viapoint.load_arm(), FIRST_TIMESTEP, enable=mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    return with_timestep(viapoint.load_arm(), FIRST_TIMESTEP, enable=mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
 
 
 def lever(name: str, kept: bool, number: str) -> None:
@@ -282,11 +284,9 @@ def bench_warm_start(planner, teaching, primitives) -> dict:
         near_seg = np.diff(T.t[list(near)])
         if planner.segment_intervals(near_seg, False) != n:
             continue
-        q_near = planner.arm.inverse_kinematics(T.pen[list(near)])
-        _, w = planner._solve(T.pen[list(near)], q_near, near_seg, n, free=False)
-        q_pts = planner.arm.inverse_kinematics(pts)
-        cold, _ = planner._solve(pts, q_pts, seg, n, free=False)
-        warm, _ = planner._solve(pts, q_pts, seg, n, free=False, warm=w)
+        _, w = planner.plan_fixed(T.pen[list(near)], T.t[list(near)] - T.t[near[0]])
+        cold, _ = planner.plan_fixed(pts, times)
+        warm, _ = planner.plan_fixed(pts, times, warm=w)
         cold_it.append(cold.solver.iterations)
         warm_it.append(warm.solver.iterations)
         cold_s.append(cold.solver.seconds)
@@ -341,7 +341,7 @@ def bench_simulation(arm, repeats: int) -> dict:
         rows[f"{name}: per 2.6 s movement [ms]"] = 1e3 * per
         rows[f"{name}: simulated s per wall s"] = 2.6 / per
     samples = np.arange(0.0, 2.6 + 1e-9, 0.02)
-    reference = viapoint.execute(_with_timestep(arm, REFERENCE_TIMESTEP), plan)
+    reference = viapoint.execute(with_timestep(arm, REFERENCE_TIMESTEP), plan)
     gap = {name: 1e6 * np.abs(viapoint.execute(a, plan).pen_at(samples) - reference.pen_at(samples)).max()
            for name, a in (("1 ms", first), ("default", arm))}
     rows[f"1 ms: pen against a {REFERENCE_TIMESTEP * 1e3:g} ms step [um]"] = gap["1 ms"]
@@ -362,40 +362,16 @@ def bench_simulation(arm, repeats: int) -> dict:
     return rows
 
 
-def _with_timestep(arm, timestep: float, enable: int = 0):
-    """A fresh copy of ``arm`` stepping at ``timestep`` [s], with the disabled stages in ``enable`` on again."""
-    from viapoint.physics.arm import arm_from_model
-
-    model = viapoint.load_arm(arm.path).model
-    model.opt.timestep = timestep
-    model.opt.disableflags &= ~int(enable)
-    return arm_from_model(model, arm.path)
-
-
 # -- whole runs -----------------------------------------------------------------------------
 def _in_process_run(seed: int, settings, workers: int, store, first_model: bool = False):
-    """The default learn run's trials without its files: (wall s, records-like tuples, env).
+    """The default learn run's trials without its files: (wall s, records, env).
 
     ``first_model`` simulates at the first version's 1 ms step."""
-    from viapoint.data.sources import teaching_trajectory
-    from viapoint.learning.agent import make_agent
-    from viapoint.learning.learner import Learner
-    from viapoint.learning.trial import TrialEnv
-
-    config = viapoint.RunConfig(seed=seed)
     start = time.perf_counter()
-    arm = first_version_arm() if first_model else viapoint.load_arm()
-    t = config.teaching
-    teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
-    env = TrialEnv(arm, teaching, config.criterion, config.reward.alpha, config.reward.tau_ref_s,
-                   workers=workers, store=store, settings=settings)
-    learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window,
-                      config.budget(env.K))
-    records = []
-    while not learner.done(config.budget(env.K)):
-        records.append(learner.step())
-    env.close()
-    return time.perf_counter() - start, records, env
+    run = build(viapoint.RunConfig(seed=seed), workers, store=store, settings=settings,
+                arm=first_version_arm() if first_model else None)
+    records = learn_in_memory(run)
+    return time.perf_counter() - start, records, run.env
 
 
 def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
@@ -421,15 +397,14 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
             wall_s, rec_s, _ = _in_process_run(seed, DEFAULT, workers, store)  # every primitive from the store
             assert [r.to_json() for r in rec_1] == [r.to_json() for r in rec_w] == [r.to_json() for r in rec_f] \
                 == [r.to_json() for r in rec_s]
-            with _primitive_store("off"):
-                start = time.perf_counter()
-                learn(viapoint.RunConfig(seed=seed), Path(tmp) / "run", progress=False)
-                wall_learn = time.perf_counter() - start
-            with _primitive_store(str(store)):
-                start = time.perf_counter()
-                learn(viapoint.RunConfig(seed=seed), Path(tmp) / "warm", progress=False)
-                wall_warm = time.perf_counter() - start
-            assert (Path(tmp) / "run" / "trials.jsonl").read_bytes() == (Path(tmp) / "warm" / "trials.jsonl").read_bytes()
+            start = time.perf_counter()
+            learn(viapoint.RunConfig(seed=seed), Path(tmp) / "run", progress=False, store=None)
+            wall_learn = time.perf_counter() - start
+            start = time.perf_counter()
+            learn(viapoint.RunConfig(seed=seed), Path(tmp) / "warm", progress=False, store=store)
+            wall_warm = time.perf_counter() - start
+            trials = [(Path(tmp) / name / "trials.jsonl").read_bytes() for name in ("run", "warm")]
+            assert trials[0] == trials[1]
             all_records.append(read_trials(Path(tmp) / "run"))
         primitives = primitives or list(env.cache)
         rows[f"seed {seed}: baseline trials / final error [mm]"] = f"{len(rec_b)} / {rec_b[-1].mean_error_mm:.4f}"
@@ -661,7 +636,7 @@ def _cores_available(n: int = 20_000_000) -> float:
 @contextlib.contextmanager
 def _primitive_store(value: str):
     """``VIAPOINT_PRIMITIVE_CACHE`` set to ``value`` (a folder, or "off") for the block, for this process and
-    the processes it starts."""
+    the processes it starts: a sweep's workers read it (``learn`` and ``build`` take ``store=`` instead)."""
     saved = os.environ.get("VIAPOINT_PRIMITIVE_CACHE")
     os.environ["VIAPOINT_PRIMITIVE_CACHE"] = value
     try:
@@ -836,31 +811,13 @@ def main() -> None:
     results["rendering 640x480"] = bench_render(arm, teaching, indices)
     results["analyze, 1.7 M-row recording"] = bench_analyze()
     results["sweeps: 8 runs, 1 and 2 jobs, process pool and Ray"] = bench_sweeps()
-    lever("fatrop (structure-exploiting interior point, via nlpsol with stage-ordered variables)", False,
-          "development measurement: 0.8 ms vs 1.9 ms for IPOPT on a point-to-point stroke, 1.1x on 10 via-points, "
-          "but no convergence (1000 iterations) on point-to-point strokes of 16 or more intervals; no free times")
-    lever("the KKT system as one expanded function per grid size", False,
-          "development measurement: the generated code of 80 intervals did not compile in 4 minutes and 5 GB; an MX "
-          "version without expansion compiled in 18 s and solved 10 via-points in 22 ms (IPOPT 9 ms)")
-    lever("LAPACK's banded LU on the stage-ordered KKT system (bandwidth 19) instead of casadi's QR", False,
-          "development measurement: 0.88 ms against 0.77-0.9 ms per step on 80 intervals, "
-          "more call overhead on strokes")
-    lever("executing a trial's new primitives together on 2 threads (Simulator.execute_many, in one process)", False,
-          "development measurement: 0.86x on the default seed-0 run (medians of 4, alternating: 6.9 s against "
-          "5.9 s, the same trials); its batches are about 3 short primitives, and MuJoCo's thread pool, even a "
-          "persistent one, costs more than the second thread saves (1.6 ms against 1.4 ms for three 0.16 s strokes)")
-    lever("casadi's other sparse solvers for the KKT step instead of QR", False,
-          "development measurement: csparse (LU) 550 ms against 5.4 ms for QR on 10 via-points (its ordering fills "
-          "the matrix in), 2.6-3.1 ms against 0.8-1.0 ms on a stroke; ldl meets zero pivots on the indefinite "
-          "KKT matrix, and every plan fell back to IPOPT")
-    lever("SQP with qrqp for point-to-point strokes", False,
-          "development measurement: 0.85 ms vs 1.75 ms, but fails on 0.02 s strokes (absolute tolerances), slower "
-          "from 5 segments on, and needs a second compiled library per structure")
     _print(results)
     print("\nlevers")
     for name, verdict, number in LEVERS:
         print(f"  [{verdict:7s}] {name}: {number}")
     results["levers"] = [{"lever": n, "verdict": v, "measured": m} for n, v, m in LEVERS]
+    # Levers measured once during development and not rerun here are described in the docs.
+    results["levers_not_rerun"] = "docs/performance.md#development-measurements-not-rerun-by-the-bench"
     atomic_write_text(Path(args.json), json.dumps(results, indent=2))
     print(f"\nwrote {args.json}")
 

@@ -5,7 +5,7 @@ import pytest
 
 import viapoint
 from viapoint.errors import InvalidInput
-from viapoint.analysis.extract import extract
+from viapoint.learning.extract import extract
 from viapoint.data.letters import letter
 from viapoint.learning.trial import TrialEnv
 from viapoint.physics.jerk import min_jerk_spline

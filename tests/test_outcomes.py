@@ -10,7 +10,7 @@ import dataclasses
 
 import pytest
 
-from viapoint.analysis.extract import extract
+from viapoint.learning.extract import extract
 from viapoint.experiments.config import RunConfig, TeachingConfig
 from viapoint.experiments.runs import learn, read_trials
 from viapoint.experiments.suite import degradation

@@ -7,9 +7,9 @@ import dataclasses
 
 import pytest
 
-from viapoint.experiments.runs import learn, read_trials
-from viapoint.experiments.summary import paper_criteria
 from viapoint.experiments.presets import preset
+from viapoint.experiments.runs import build, learn, learn_in_memory, read_trials
+from viapoint.experiments.summary import paper_criteria
 from viapoint.learning.stages import Yardstick
 
 
@@ -36,16 +36,15 @@ def test_paper_preset_on_the_baseline_planner_repeats_the_first_versions_run(tmp
     # planner's initial guess is now a numpy spline instead of scipy's, which moves the last digits.
     # The first version simulated at 1 ms with the constraint stage on (no constraint exists, so the
     # flag changes no number).
-    from viapoint.physics.arm import MODELS_DIR, load_arm
+    import mujoco
 
-    first_model = tmp_path / "arm.xml"
-    first_model.write_text((MODELS_DIR / "arm.xml").read_text().replace('timestep="0.002"', 'timestep="0.001"')
-                           .replace(' constraint="disable"', ""))
-    assert load_arm(first_model).timestep == 0.001 and load_arm(first_model).model.opt.disableflags != \
-        load_arm().model.opt.disableflags
-    config = dataclasses.replace(preset("paper"), planner="baseline", model=str(first_model))
-    run = learn(config, tmp_path / "baseline", progress=False, workers=1)
-    records = read_trials(tmp_path / "baseline")
+    from viapoint.physics.arm import load_arm, with_timestep
+
+    first_arm = with_timestep(load_arm(), 0.001, enable=mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    assert first_arm.timestep == 0.001 and first_arm.model.opt.disableflags != load_arm().model.opt.disableflags
+    config = dataclasses.replace(preset("paper"), planner="baseline")
+    run = build(config, workers=1, arm=first_arm)
+    records = learn_in_memory(run)
     assert run.learner.converged and len(records) == 131
     assert records[-1].mean_error_mm == pytest.approx(3.2499604739791135, rel=1e-12)
 

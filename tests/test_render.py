@@ -167,7 +167,8 @@ def test_a_caption_names_the_polish_stage_instead_of_its_unused_slots():
     from types import SimpleNamespace
 
     from viapoint.experiments.config import RunConfig
-    from viapoint.media.render import montage_records, stage_text
+    from viapoint.experiments.runs import montage_records
+    from viapoint.media.render import stage_text
 
     stages = RunConfig().stages
     polish = SimpleNamespace(stage=len(stages), slots=9, trial=3)

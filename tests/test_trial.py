@@ -33,7 +33,8 @@ def test_pen_up_transits_are_executed_but_not_scored(dotted):
 def test_pen_up_transits_draw_no_ink(dotted):
     from helpers import project
 
-    from viapoint.media.render import Writer, trial_movement
+    from viapoint.experiments.runs import trial_movement
+    from viapoint.media.render import Writer
 
     T = dotted.teaching
     record = TrialRecord(1, 1, 1, tuple((int(a), int(b)) for a, b in T.strokes), 2, 2, True, (1.0, 1.0), (0.0, 0.0),

@@ -25,7 +25,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from viapoint import errors  # noqa: E402
-from viapoint.analysis.extract import Extraction, extract  # noqa: E402
+from viapoint.learning.extract import Extraction, extract  # noqa: E402
 from viapoint.data.letters import letter  # noqa: E402
 from viapoint.data.sources import teaching_trajectory  # noqa: E402
 from viapoint.data.trajectory import Trajectory, load_recording  # noqa: E402

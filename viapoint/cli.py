@@ -221,12 +221,27 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _pick_trial(records: list, which: str):
+    """``--trial``: 'first', 'last' or a trial number -> that record; raises InvalidInput."""
+    if which == "first":
+        return records[0]
+    if which == "last":
+        return records[-1]
+    try:
+        n = int(which)
+    except ValueError:
+        raise InvalidInput(f"--trial must be first, last or a number, got {which!r}") from None
+    for r in records:
+        if r.trial == n:
+            return r
+    raise InvalidInput(f"trial {n} is not in this run (trials {records[0].trial}..{records[-1].trial})")
+
+
 def _cmd_render(args) -> int:
     import time
 
     from viapoint.media.render import (MAX_STRIP_FRAMES, Movement, Writer, check_fps, check_frame_count,
-                                       check_video_path, check_writable, keyframe_strip, montage_records,
-                                       parse_size, pick_trial, record_duration, trial_movement, write_png,
+                                       check_video_path, check_writable, keyframe_strip, parse_size, write_png,
                                        write_video)
 
     size = parse_size(args.size)  # size, fps, strip and video path are checked before any work
@@ -254,7 +269,8 @@ def _cmd_render(args) -> int:
     else:
         if args.run_dir is None:
             raise InvalidInput("give a learn run folder, or --plan")
-        from viapoint.experiments.runs import read_trials, replay_env, run_config
+        from viapoint.experiments.runs import (montage_records, read_trials, record_duration, replay_env,
+                                               run_config, trial_movement)
 
         run_dir = Path(args.run_dir)
         config = run_config(run_dir)
@@ -267,7 +283,7 @@ def _cmd_render(args) -> int:
                 r.check(K=env.K, stages=len(config.stages))
             except InvalidInput as exc:
                 raise InvalidInput(f"{run_dir / 'trials.jsonl'} line {r.trial}: {exc}") from None
-        picks = montage_records(records, config.stages) if args.montage else [(None, pick_trial(records, args.trial))]
+        picks = montage_records(records, config.stages) if args.montage else [(None, _pick_trial(records, args.trial))]
         check_frame_count([record_duration(env, r) for _, r in picks], args.fps, args.speed,
                           0.8 if len(picks) > 1 else 0.5)
         writer = Writer(size=size, camera=args.camera, antialias=args.antialias)
@@ -301,7 +317,7 @@ def _cmd_render(args) -> int:
 
 
 def _cmd_extract(args) -> int:
-    from viapoint.analysis.extract import extract
+    from viapoint.learning.extract import extract
     from viapoint.io import atomic_write_text
     from viapoint.learning.trial import TrialEnv
     from viapoint.limits import check_at_most

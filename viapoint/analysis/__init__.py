@@ -1,1 +1,1 @@
-"""Movement analysis of pen data and the greedy via-point extraction baseline."""
+"""Movement analysis of pen data: speed minima, filtering, normalized profiles (below learning, which uses it)."""

@@ -51,6 +51,7 @@ from viapoint.learning.store import default_store_dir
 from viapoint.learning.trial import TrialEnv, TrialRecord, default_workers
 from viapoint.limits import MAX_CHECKPOINT_NUMBERS, MAX_RECORD_LINE_BYTES, limit_text
 from viapoint.physics.arm import Arm, load_arm
+from viapoint.physics.planner import PlannerSettings
 from viapoint.reader import npy_header, parse_json
 
 log = logging.getLogger("viapoint.runs")
@@ -79,28 +80,63 @@ class Run:
     learner: Learner
 
 
-def build(config: RunConfig, workers: int | None = None) -> Run:
+class _DefaultStore:
+    """The type of :data:`DEFAULT_STORE`."""
+
+    def __repr__(self) -> str:
+        return "DEFAULT_STORE"
+
+
+#: ``store=DEFAULT_STORE``: the primitive store :func:`viapoint.learning.store.default_store_dir` names
+#: (``$VIAPOINT_PRIMITIVE_CACHE``, else the per-user cache).
+DEFAULT_STORE = _DefaultStore()
+Store = Path | str | None | _DefaultStore
+
+
+def _store_dir(store: Store) -> Path | None:
+    return default_store_dir() if isinstance(store, _DefaultStore) else None if store is None else Path(store)
+
+
+def build(config: RunConfig, workers: int | None = None, store: Store = DEFAULT_STORE,
+          settings: PlannerSettings | None = None, arm: Arm | None = None) -> Run:
     """Arm, teaching trajectory, trial environment and learner of ``config``.
 
     ``workers`` processes compute each trial's new primitives (default 1:
-    :func:`~viapoint.learning.trial.default_workers`); the on-disk primitive store is used unless switched off (see
-    :func:`viapoint.learning.store.default_store_dir`). Neither changes a result.
+    :func:`~viapoint.learning.trial.default_workers`). ``store``: the folder of the on-disk primitive
+    store, None for none, or :data:`DEFAULT_STORE` (see :func:`viapoint.learning.store.default_store_dir`).
+    Neither changes a result. ``settings`` replaces the configuration's planner settings and ``arm`` the
+    arm of its model file (e.g. :func:`viapoint.physics.arm.with_timestep`); both change results, and a
+    run built with them is not one that ``config`` describes: use it in memory (:func:`learn_in_memory`).
     """
-    env = replay_env(config, workers)
+    env = replay_env(config, workers, store=store, settings=settings, arm=arm)
     check_stages_fit(config.stages, env.strokes, env.K)  # before the first trial, not at the stage that fails
     learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window,
                       config.budget(env.K), config.legibility)
     return Run(config, env.arm, env.teaching, env, learner)
 
 
-def replay_env(config: RunConfig, workers: int | None = 1) -> TrialEnv:
-    """The trial environment of a run, e.g. to replay its records."""
-    arm = load_arm(config.model_path)
+def replay_env(config: RunConfig, workers: int | None = 1, store: Store = DEFAULT_STORE,
+               settings: PlannerSettings | None = None, arm: Arm | None = None) -> TrialEnv:
+    """The trial environment of a run, e.g. to replay its records (``store``, ``settings``, ``arm``: see
+    :func:`build`)."""
+    arm = load_arm(config.model_path) if arm is None else arm
     t = config.teaching
     teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
     return TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s,
-                    workers=default_workers() if workers is None else workers, store=default_store_dir(),
-                    settings=config.planner_settings)
+                    workers=default_workers() if workers is None else workers, store=_store_dir(store),
+                    settings=config.planner_settings if settings is None else settings)
+
+
+def learn_in_memory(run: Run) -> list[TrialRecord]:
+    """Every trial of a built run to its end, in this process and without files; closes its environment."""
+    budget = run.config.budget(run.env.K)
+    records = []
+    try:
+        while not run.learner.done(budget):
+            records.append(run.learner.step())
+    finally:
+        run.env.close()
+    return records
 
 
 # -- the lock ---------------------------------------------------------------------
@@ -264,6 +300,7 @@ def learn(
     progress: bool = True,
     stop_after: int | None = None,
     workers: int | None = None,
+    store: Store = DEFAULT_STORE,
 ) -> Run:
     """Run (or resume) the learning run of ``config`` in folder ``out``.
 
@@ -272,20 +309,20 @@ def learn(
     and the teaching samples must be unchanged. A folder that a killed run
     left before its first checkpoint is restarted from trial 0.
     ``stop_after`` ends this call after that many trials, leaving a resumable run.
-    ``workers``: see :func:`build` (the run's files do not depend on it).
+    ``workers``, ``store``: see :func:`build` (the run's files depend on neither).
     """
     with _locked_folder(out, resume) as out:
-        return _learn(config, out, resume, progress, stop_after, workers)
+        return _learn(config, out, resume, progress, stop_after, workers, store)
 
 
 def learn_and_finish(config: RunConfig, out: Path, resume: bool = False, progress: bool = True,
-                     workers: int | None = None) -> tuple[Run, dict]:
+                     workers: int | None = None, store: Store = DEFAULT_STORE) -> tuple[Run, dict]:
     """:func:`learn`, then :func:`finish_run`, under one lock: (run, summary).
 
     No other process can change the folder between the last trial and the summary.
     """
     with _locked_folder(out, resume) as out:
-        run = _learn(config, out, resume, progress, None, workers)
+        run = _learn(config, out, resume, progress, None, workers, store)
         return run, finish_run(run, out)
 
 
@@ -321,7 +358,7 @@ def _folder(out, resume: bool) -> Path:
 
 
 def _learn(config: RunConfig, out: Path, resume: bool, progress: bool, stop_after: int | None,
-           workers: int | None = None) -> Run:
+           workers: int | None = None, store: Store = DEFAULT_STORE) -> Run:
     """:func:`learn` with the lock held."""
     remove_stale_temporaries(out)
     trials_path = out / TRIALS
@@ -330,7 +367,7 @@ def _learn(config: RunConfig, out: Path, resume: bool, progress: bool, stop_afte
         raise InvalidInput(f"{out} already holds a run; pass --resume to continue it or choose another --out")
     if resume and os.path.lexists(out / CONFIG):
         _check_same_config(out, config)
-    run = build(config, workers)
+    run = build(config, workers, store)
     if resume and has_checkpoint:
         _restore(run, out)
     elif resume:  # a run killed before its first checkpoint: nothing to keep
@@ -421,8 +458,43 @@ def finish_run(run: Run, out: Path) -> dict:
     if not records:
         raise InvalidInput(f"{out / TRIALS} holds no trials")
     summary = run_summary(records, run.config, run.teaching)
-    write_figures(run.env, records, run.config, summary, out)
-    write_final_ink(run.env, records[-1], summary, out)
-    write_final(run.env, records[-1], out)
+    env, T, last = run.env, run.teaching, records[-1]
+    write_figures(T, records, env.replay, run.config, summary, out)
+    final = env.replay(last)
+    write_final_ink(T, last, final, summary, out)
+    plans = [env.planner.plan(T.pen[list(p)], times=T.t[list(p)] - T.t[p[0]]) for p in last.primitives]
+    write_final(T, last, final, plans, out)
     atomic_write_text(out / SUMMARY, json.dumps(summary, indent=2))
     return summary
+
+
+# -- replaying recorded trials: which to show, and their movements ----------------
+def trial_movement(env: TrialEnv, record: TrialRecord, caption_text: str | None = None, stages=None):
+    """The :class:`~viapoint.media.render.Movement` of a recorded learn trial, replayed on its trial
+    environment (deterministic); captioned ``caption_text``, or by :func:`~viapoint.media.render.trial_caption`."""
+    from viapoint.media.render import motion_movement, trial_caption
+
+    motion = env.replay(record)
+    return motion_movement(motion, env.teaching, trial_caption(record, stages) if caption_text is None else caption_text)
+
+
+def record_duration(env: TrialEnv, record: TrialRecord) -> float:
+    """Upper bound [s] of the replayed movement of ``record`` (from its via-point times, without simulating)."""
+    t = env.teaching.t
+    first = min(p[0] for p in record.primitives)
+    last = max(p[-1] for p in record.primitives)
+    return float(t[last] - t[first]) + env.arm.timestep
+
+
+def montage_records(records: list[TrialRecord], stages=None) -> list[tuple[str, TrialRecord]]:
+    """The story of Figs. 8-9: first trial, end of stage 1, end of each later stage, final."""
+    from viapoint.media.render import stage_text
+
+    picks = [("first trial", records[0])]
+    for s in sorted({r.stage for r in records}):
+        last = [r for r in records if r.stage == s][-1]
+        label = "end of stage 1 (point-to-point)" if s == 1 else f"end of stage {s} ({stage_text(last, stages)})"
+        if last is records[-1]:
+            label = "final movement"
+        picks.append((label, last))
+    return picks

@@ -93,7 +93,7 @@ def _canonical(source: str) -> str:
 def greedy_curve(config_toml: str, min_via: int, limit: int) -> dict:
     """Greedy extraction errors on a run's teaching trajectory from 0 interior via-points to ``min_via`` or more,
     until it is legible (by the run's legibility rule) or has ``limit`` points."""
-    from viapoint.analysis.extract import extract
+    from viapoint.learning.extract import extract
     from viapoint.experiments.runs import replay_env
 
     config = from_toml(config_toml)

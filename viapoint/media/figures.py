@@ -1,18 +1,28 @@
 """Figures: the paper's Figs. 7-12 of a learn run and its final.npz; analysis and extraction figures.
 
-A run's figures are drawn from its trial records, and a trial's motion comes
-from replaying it on the trial environment.
+A run's figures are drawn from its trial records and the executed motions of
+those trials: the caller replays them (``replay(record) -> motion``, a motion
+with ``t``, ``q``, ``pen``, ``pen_down`` and ``via``); media never builds an
+environment.
 """
 
 from __future__ import annotations
 
 import io
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from viapoint.data.trajectory import Trajectory
 from viapoint.io import atomic_write_bytes, pyplot, save_figure
-from viapoint.learning.trial import TrialEnv, TrialRecord
+
+#: A learn trial's record (viapoint.learning.trial.TrialRecord) and its executed motion
+#: (viapoint.learning.trial.Motion); media reads their fields and imports neither.
+TrialRecord = Any
+Motion = Any
+Replay = Callable[[TrialRecord], Motion]
 
 
 def block_means(values: np.ndarray, size: int = 5) -> tuple[np.ndarray, np.ndarray]:
@@ -32,9 +42,7 @@ def _pen_down_lines(ax, pen: np.ndarray, down: np.ndarray, style: str, **kw):
                                                                                    if k != "label"}))
 
 
-def _draw(ax, env: TrialEnv, record: TrialRecord, title: str):
-    T = env.teaching
-    motion = env.replay(record)
+def _draw(ax, T: Trajectory, record: TrialRecord, motion: Motion, title: str):
     _pen_down_lines(ax, T.pen, T.pen_down, "--", color="0.6", lw=1.5, label="teaching")
     _pen_down_lines(ax, motion.pen, motion.pen_down, "C0-", lw=1.5, label="executed")
     via = motion.via
@@ -49,15 +57,14 @@ def _draw(ax, env: TrialEnv, record: TrialRecord, title: str):
     ax.set_aspect("equal")
 
 
-def write_final_ink(env: TrialEnv, record: TrialRecord, summary: dict, out: Path) -> Path:
-    """The final movement's ink over the teaching trajectory, with its via-points, both errors in mm and
-    as a share of the letter size, and whether it is legible: ``final_ink.png`` in ``out``."""
+def write_final_ink(T: Trajectory, record: TrialRecord, motion: Motion, summary: dict, out: Path) -> Path:
+    """The final movement's ink (``motion``, the replay of ``record``) over the teaching trajectory ``T``,
+    with its via-points, both errors in mm and as a share of the letter size, and whether it is legible:
+    ``final_ink.png`` in ``out``."""
     plt = pyplot()
-    T = env.teaching
     width, height = np.ptp(T.pen[T.pen_down], axis=0)
     aspect = float(np.clip(width / max(height, 1e-9), 0.6, 8.0))
     fig, ax = plt.subplots(figsize=(min(4.0 * aspect, 16.0) + 1.0, 4.6))
-    motion = env.replay(record)
     _pen_down_lines(ax, T.pen, T.pen_down, "-", color="0.75", lw=4.0, label="teaching", solid_capstyle="round")
     _pen_down_lines(ax, motion.pen, motion.pen_down, "C0-", lw=1.4, label="executed ink")
     via = motion.via
@@ -88,8 +95,10 @@ def outcome_line(summary: dict) -> str:
     return f"NOT converged: stopped {summary['stopped']} after {summary['trials']} trials"
 
 
-def write_figures(env: TrialEnv, records: list[TrialRecord], config, summary: dict, out: Path) -> dict[str, Path]:
-    """Figs. 7-12 as PNGs in ``out``; returns their paths by name."""
+def write_figures(T: Trajectory, records: list[TrialRecord], replay: Replay, config, summary: dict,
+                  out: Path) -> dict[str, Path]:
+    """Figs. 7-12 of a run on teaching trajectory ``T`` as PNGs in ``out``; ``replay`` gives the executed
+    motion of the few records drawn. Returns their paths by name."""
     plt = pyplot()
     out = Path(out)
     files = {}
@@ -112,8 +121,8 @@ def write_figures(env: TrialEnv, records: list[TrialRecord], config, summary: di
     files["fig7_stage1_error"] = save_figure(fig, out / "fig7_stage1_error.png")
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    _draw(axes[0], env, records[0], "Fig. 8 left: first trial")
-    _draw(axes[1], env, last_of[1], "Fig. 8 right: end of stage 1")
+    _draw(axes[0], T, records[0], replay(records[0]), "Fig. 8 left: first trial")
+    _draw(axes[1], T, last_of[1], replay(last_of[1]), "Fig. 8 right: end of stage 1")
     axes[0].legend(fontsize=8)
     files["fig8_stage1_paths"] = save_figure(fig, out / "fig8_stage1_paths.png")
 
@@ -122,7 +131,8 @@ def write_figures(env: TrialEnv, records: list[TrialRecord], config, summary: di
         fig, axes = plt.subplots(1, len(later), figsize=(5.5 * len(later), 4.2), squeeze=False)
         for ax, s in zip(axes[0], later):
             polish = " (polished)" if config.stages[s - 1].polish else ""
-            _draw(ax, env, last_of[s], f"Fig. 9: {last_of[s].slots} via-points per primitive{polish}")
+            _draw(ax, T, last_of[s], replay(last_of[s]),
+                  f"Fig. 9: {last_of[s].slots} via-points per primitive{polish}")
         files["fig9_multi_via_paths"] = save_figure(fig, out / "fig9_multi_via_paths.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -153,8 +163,9 @@ def write_figures(env: TrialEnv, records: list[TrialRecord], config, summary: di
     files["fig11_via_per_stage"] = save_figure(fig, out / "fig11_via_per_stage.png")
 
     fig, ax = plt.subplots(figsize=(6, 4))
-    for rec, style, label in ((records[0], "C1-", "early (trial 1)"), (records[-1], "C0-", f"late (trial {records[-1].trial})")):
-        motion = env.replay(rec)
+    late = f"late (trial {records[-1].trial})"
+    for rec, style, label in ((records[0], "C1-", "early (trial 1)"), (records[-1], "C0-", late)):
+        motion = replay(rec)
         v = np.linalg.norm(np.gradient(motion.pen, motion.t, axis=0), axis=1)
         ax.plot(motion.t / motion.t[-1], v / v.max(), style, label=f"{label}: {rec.speed_minima} minima")
     ax.set(title="Fig. 12: normalized tangential speed", xlabel="normalized time", ylabel="normalized speed")
@@ -163,12 +174,10 @@ def write_figures(env: TrialEnv, records: list[TrialRecord], config, summary: di
     return files
 
 
-def write_final(env: TrialEnv, record: TrialRecord, out: Path) -> Path:
-    """``final.npz``: teaching trajectory, via-points, plans and executed path of ``record``."""
-    T = env.teaching
-    motion = env.replay(record)
+def write_final(T: Trajectory, record: TrialRecord, motion: Motion, plans: list, out: Path) -> Path:
+    """``final.npz``: teaching trajectory ``T``, via-points, ``plans`` (one :class:`viapoint.Plan` per
+    primitive of ``record``) and the executed path ``motion`` of ``record``."""
     via = motion.via
-    plans = [env.planner.plan(T.pen[list(p)], times=T.t[list(p)] - T.t[p[0]]) for p in record.primitives]
     offsets = [T.t[p[0]] for p in record.primitives]
     width = max(len(p) for p in record.primitives)
     buf = io.BytesIO()

@@ -423,50 +423,15 @@ def stage_text(record, stages=None) -> str:
     return f"{record.slots} via/primitive"
 
 
-def trial_movement(env, record, caption_text: str | None = None, stages=None) -> Movement:
-    """The :class:`Movement` of a recorded learn trial, replayed on its trial environment (deterministic)."""
-    motion = env.replay(record)
-    T = env.teaching
-    if caption_text is None:
-        caption_text = (
-            f"trial {record.trial}  stage {record.stage} ({stage_text(record, stages)})\n"
-            f"{record.counts}, error {record.mean_error_mm:.2f} mm"
-        )
+def motion_movement(motion, teaching, caption_text: str = "") -> Movement:
+    """The :class:`Movement` of an executed motion (``t``, ``q``, ``pen``, ``pen_down``, ``via``: a learn
+    trial's replay) over its teaching trajectory."""
+    T = teaching
     return Movement(t=motion.t, q=motion.q, pen=motion.pen, teaching=T.pen, via=T.pen[motion.via],
                     caption=caption_text, pen_down=motion.pen_down, teaching_down=T.pen_down)
 
 
-def record_duration(env, record) -> float:
-    """Upper bound [s] of the replayed movement of ``record`` (from its via-point times, without simulating)."""
-    t = env.teaching.t
-    first = min(p[0] for p in record.primitives)
-    last = max(p[-1] for p in record.primitives)
-    return float(t[last] - t[first]) + env.arm.timestep
-
-
-def pick_trial(records: list, which: str):
-    """'first', 'last' or a trial number -> that record; raises InvalidInput."""
-    if which == "first":
-        return records[0]
-    if which == "last":
-        return records[-1]
-    try:
-        n = int(which)
-    except ValueError:
-        raise InvalidInput(f"--trial must be first, last or a number, got {which!r}") from None
-    for r in records:
-        if r.trial == n:
-            return r
-    raise InvalidInput(f"trial {n} is not in this run (trials {records[0].trial}..{records[-1].trial})")
-
-
-def montage_records(records: list, stages=None) -> list[tuple[str, object]]:
-    """The story of Figs. 8-9: first trial, end of stage 1, end of each later stage, final."""
-    picks = [("first trial", records[0])]
-    for s in sorted({r.stage for r in records}):
-        last = [r for r in records if r.stage == s][-1]
-        label = "end of stage 1 (point-to-point)" if s == 1 else f"end of stage {s} ({stage_text(last, stages)})"
-        if last is records[-1]:
-            label = "final movement"
-        picks.append((label, last))
-    return picks
+def trial_caption(record, stages=None) -> str:
+    """A learn trial's caption: its number, stage, via-points per primitive and error."""
+    return (f"trial {record.trial}  stage {record.stage} ({stage_text(record, stages)})\n"
+            f"{record.counts}, error {record.mean_error_mm:.2f} mm")

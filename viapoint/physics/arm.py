@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 from pathlib import Path
 
 import mujoco
@@ -243,3 +244,20 @@ def arm_from_model(model: mujoco.MjModel, path: Path) -> Arm:
         timestep=float(model.opt.timestep),
         elbow_sign=1.0 if home[1] >= 0 else -1.0,
     )
+
+
+def with_timestep(arm: Arm, timestep: float, enable: int = 0) -> Arm:
+    """A copy of ``arm`` that steps at ``timestep`` [s] (``arm`` is left as it is).
+
+    ``enable``: ``mujoco.mjtDisableBit`` flags of simulation stages the model
+    disables that the copy runs again (e.g. ``mjDSBL_CONSTRAINT``: the first
+    version's model ran the constraint stage, which changes no number here).
+    """
+    import copy
+
+    if not (math.isfinite(timestep) and timestep > 0):
+        raise ModelError(f"timestep must be a positive number of seconds, got {timestep!r}")
+    model = copy.deepcopy(arm.model)
+    model.opt.timestep = timestep
+    model.opt.disableflags &= ~int(enable)
+    return arm_from_model(model, arm.path)

@@ -588,6 +588,21 @@ class Planner:
             return dataclasses.replace(fixed, solver=dataclasses.replace(total, status="kept fixed times; free search ended worse"))
         return dataclasses.replace(free, solver=total)
 
+    def plan_fixed(self, points, times, warm: np.ndarray | None = None) -> tuple[Plan, np.ndarray]:
+        """Plan through ``points`` at fixed ``times`` (an optimal-control criterion only) on the grid
+        :meth:`plan` uses, and also return the solver's variables, from which another solve of the
+        same grid (:meth:`segment_intervals`) can start as ``warm``: (plan, variables).
+
+        :meth:`plan` never warm-starts (a cached plan must equal a recomputed one bit for bit); this
+        is for measuring what a warm start would save.
+        """
+        if self.criterion not in OPTIMAL_CONTROL:
+            raise InvalidInput(f"plan_fixed is available for {OPTIMAL_CONTROL}, not for {self.criterion!r}")
+        points, times = self._check(points, times, None, False)
+        seg_T = np.diff(times)
+        return self._solve(points, self.arm.inverse_kinematics(points), seg_T,
+                           self.segment_intervals(seg_T, False), free=False, warm=warm)
+
     def _guess(self, q_pts, seg_T, prob: _Problem) -> np.ndarray:
         """Initial states and controls (X, U) from a clamped cubic spline through the via-points in joint space."""
         node_t = np.concatenate([[0.0], np.cumsum(np.repeat(seg_T / prob.n, prob.n))])
