@@ -108,7 +108,8 @@ def bench_planning(arm, repeats: int) -> dict:
     finish_compiling()  # time compiled NLPs, as a warm cache has them
     rows = {}
     for case, (p, T, free) in cases.items():
-        fns = {name: (lambda pl=pl: pl.plan(p, duration=T, free_times=free)) for name, pl in planners.items()}
+        fns = {name: (lambda pl=pl, p=p, T=T, free=free: pl.plan(p, duration=T, free_times=free))
+               for name, pl in planners.items()}
         ms = race(fns, repeats if not free else max(3, repeats // 3))
         for name in planners:
             rows[f"{case}: {name} [ms]"] = 1e3 * ms[name]
@@ -411,7 +412,8 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
         rows[f"seed {seed}: default trials / final error [mm]"] = f"{len(rec_1)} / {rec_1[-1].mean_error_mm:.4f}"
         rows[f"seed {seed}: primitives planned"] = len(env.cache)
         rows[f"seed {seed}: plans Newton's method left to IPOPT"] = env.planner.newton_fallbacks
-        rows[f"seed {seed}: default at 1 ms trials / final error [mm]"] = f"{len(rec_m)} / {rec_m[-1].mean_error_mm:.4f}"
+        rows[f"seed {seed}: default at 1 ms trials / final error [mm]"] = (
+            f"{len(rec_m)} / {rec_m[-1].mean_error_mm:.4f}")
         rows[f"seed {seed}: baseline, 1 process [s]"] = wall_b
         rows[f"seed {seed}: default at 1 ms, 1 process [s]"] = wall_m
         rows[f"seed {seed}: default, 1 process [s]"] = wall_1
@@ -432,7 +434,8 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
     lever(f"planning the primitives of a trial on {workers} worker processes by default (`learn --workers` "
           "stays)", gain > 1.05, f"{gain:.2f}x on a whole run (bit-identical trials)")
     lever("primitive store on disk", True,
-          f"a rerun of seed {s0} takes {rows[f'seed {s0}: default, {workers} workers, warm primitive store [s]']:.2f} s "
+          f"a rerun of seed {s0} takes "
+          f"{rows[f'seed {s0}: default, {workers} workers, warm primitive store [s]']:.2f} s "
           f"instead of {rows[f'seed {s0}: default, {workers} workers [s]']:.2f} s; filling it costs the first run "
           f"{rows[f'seed {s0}: default, {workers} workers, filling an empty primitive store [s]']:.2f} s")
     return rows, primitives, all_records
@@ -479,7 +482,10 @@ def bench_criteria(arm, teaching, indices, repeats: int) -> dict:
         pts, times = teaching.pen[indices], teaching.t[indices]
         planner.plan(pts, times=times)
         finish_compiling()
-        ms = 1e3 * race({"plan": lambda: planner.plan(pts, times=times)}, repeats)["plan"]
+        def once(planner=planner, pts=pts, times=times):
+            return planner.plan(pts, times=times)
+
+        ms = 1e3 * race({"plan": once}, repeats)["plan"]
         run = viapoint.execute(arm, planner.plan(pts, times=times), inverse=False)
         err = np.linalg.norm(run.pen_at(teaching.t) - teaching.pen, axis=1)
         rows[f"{criterion}: plan [ms]"] = ms
@@ -506,7 +512,8 @@ def bench_learning(arm, teaching, records_per_seed) -> tuple[dict, list[int]]:
     for records in records_per_seed:
         one = [r for r in records if r.n_primitives == 1 and r.reached_end]
         trials.append(len(records))
-        settled.append(paper_criteria(records, viapoint.RunConfig(), Yardstick.of(teaching))["b_trials_to_one_movement"])
+        criteria = paper_criteria(records, viapoint.RunConfig(), Yardstick.of(teaching))
+        settled.append(criteria["b_trials_to_one_movement"])
         final.append(records[-1].n_via - 1)  # the learner chooses the end point too
         for target, out in ((4.0, via4), (2.0, via2)):
             good = [r.n_via - 1 for r in one if r.mean_error_mm <= target]

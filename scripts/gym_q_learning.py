@@ -33,12 +33,12 @@ def q_learning(env: gymnasium.Env, trials: int, seed: int, alpha: float = 0.5, g
         epsilon = max(0.05, 1.0 - trial / (0.6 * trials))
         done = False
         while not done:
-            k, l, _ = obs
-            a = int(rng.integers(env.action_space.n)) if rng.random() < epsilon else int(np.argmax(q[k, l]))
+            k, level, _ = obs
+            a = int(rng.integers(env.action_space.n)) if rng.random() < epsilon else int(np.argmax(q[k, level]))
             nxt, r, terminated, truncated, info = env.step(a)
             done = terminated or truncated
             target = r if done else r + gamma * q[nxt[0], nxt[1]].max()
-            q[k, l, a] += alpha * (target - q[k, l, a])
+            q[k, level, a] += alpha * (target - q[k, level, a])
             obs = nxt
         errors.append(info["mean_error_mm"])
         obs, _ = env.reset()

@@ -51,12 +51,13 @@ def main() -> None:
 
     plt = pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
-    for result, t, pen, minima in people:
+    for _result, t, pen, _minima in people:
         tn, vn = normalized_profile(t, pen)
         axes[0].plot(tn, vn, color="0.6", lw=1)
     for (label, record, motion), style in zip(learner, ("C1-", "C0-")):
         v = tangential_speed(motion.t, motion.pen)
-        axes[0].plot(motion.t / motion.t[-1], v / v.max(), style, lw=1.5, label=f"{label}: {record.speed_minima} minima")
+        axes[0].plot(motion.t / motion.t[-1], v / v.max(), style, lw=1.5,
+                     label=f"{label}: {record.speed_minima} minima")
     axes[0].plot([], [], color="0.6", label="people (7 demonstrations)")
     axes[0].set(title=f"LASA {args.shape}: normalized tangential speed", xlabel="normalized time",
                 ylabel="normalized speed")

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from helpers import min_jerk_strokes
 
 from viapoint.analysis.movement import (
@@ -15,7 +14,7 @@ from viapoint.analysis.movement import (
     time_aligned_error,
     zero_phase_lowpass,
 )
-from viapoint.data.trajectory import Trajectory, load_recording
+from viapoint.data.trajectory import load_recording
 from viapoint.errors import InvalidInput
 
 DISPLACEMENTS = np.array([[0.03, 0.01], [-0.01, 0.03], [-0.03, -0.01], [0.02, -0.03], [0.03, 0.02]])
@@ -110,7 +109,8 @@ def test_recording_round_trip_and_analysis(tmp_path):
     [
         (lambda d: d.__setitem__((5, 0), d[4, 0]), "duplicate time stamp"),
         (lambda d: d.__setitem__((5, 0), d[3, 0]), "time stamps go back at line 7"),
-        (lambda d: d.__setitem__((slice(10, 14), 1), np.nan), r"line 12 holds NaN or inf \(4 rows in all, the last at line 15\)"),
+        (lambda d: d.__setitem__((slice(10, 14), 1), np.nan),
+         r"line 12 holds NaN or inf \(4 rows in all, the last at line 15\)"),
     ],
 )
 def test_bad_recordings_are_rejected_with_the_file_line(tmp_path, mutate, message):

@@ -6,9 +6,9 @@ import warnings
 
 import numpy as np
 import pytest
+from helpers import min_jerk_strokes
 
 import viapoint
-from helpers import min_jerk_strokes
 from viapoint.analysis.movement import analyze, shape_error
 from viapoint.cli import main
 from viapoint.data.trajectory import MAX_ABS_VALUE, load_recording
@@ -68,7 +68,8 @@ def test_a_sample_spacing_off_the_simulation_steps_is_invalid_input(arm):
     from viapoint.data.sources import teaching_trajectory
     from viapoint.learning.trial import TrialEnv
 
-    with pytest.raises(InvalidInput, match=r"a: sample spacing 0.015 s is not a multiple of the simulation step 0.002 s"):
+    with pytest.raises(InvalidInput,
+                       match=r"a: sample spacing 0.015 s is not a multiple of the simulation step 0.002 s"):
         TrialEnv(arm, teaching_trajectory("a", arm, sample_dt=0.015))
     assert TrialEnv(arm, teaching_trajectory("a", arm, sample_dt=0.016)).K > 0
 

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import viapoint
+from viapoint.data.letters import letter
 from viapoint.errors import InvalidInput
 from viapoint.learning.extract import extract
-from viapoint.data.letters import letter
 from viapoint.learning.trial import TrialEnv
 from viapoint.physics.jerk import min_jerk_spline
 

@@ -47,7 +47,6 @@ def test_extract_prints_and_writes_error_against_via_points(tmp_path, capsys):
 
 def test_analyze_writes_figures_and_numbers_for_a_series_of_trials(tmp_path, capsys):
     import numpy as np
-
     from helpers import min_jerk_strokes
 
     files = []

@@ -10,10 +10,10 @@ import dataclasses
 
 import pytest
 
-from viapoint.learning.extract import extract
 from viapoint.experiments.config import RunConfig, TeachingConfig
 from viapoint.experiments.runs import learn, read_trials
 from viapoint.experiments.suite import degradation
+from viapoint.learning.extract import extract
 from viapoint.learning.stages import Yardstick
 
 

@@ -66,7 +66,7 @@ def test_baseline_cost_equals_half_integral_of_squared_torque_rate(arm, letter_p
 
 def test_free_pass_times_never_cost_more_than_equal_spacing(arm, letter_points):
     rng = np.random.default_rng(3)
-    for trial in range(3):
+    for _ in range(3):
         idx = np.sort(rng.choice(np.arange(1, 10), size=4, replace=False))
         pts = letter_points[np.r_[0, idx, 10]]
         fixed = viapoint.plan(arm, pts, duration=1.5)

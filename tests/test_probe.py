@@ -20,9 +20,9 @@ import threading
 import time
 import tracemalloc
 import zipfile
+from collections.abc import Callable
 from io import BytesIO
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import pytest

@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
+from helpers import project, read_video_frames
 
 import viapoint
 from viapoint.errors import InvalidInput
-from helpers import project, read_video_frames
-
 from viapoint.media.render import Movement, Writer, keyframe_strip, write_png, write_video
 
 

@@ -25,7 +25,6 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from viapoint import errors  # noqa: E402
-from viapoint.learning.extract import Extraction, extract  # noqa: E402
 from viapoint.data.letters import letter  # noqa: E402
 from viapoint.data.sources import teaching_trajectory  # noqa: E402
 from viapoint.data.trajectory import Trajectory, load_recording  # noqa: E402
@@ -33,6 +32,7 @@ from viapoint.experiments.config import RunConfig, load_config  # noqa: E402
 from viapoint.experiments.presets import PRESETS, preset  # noqa: E402
 from viapoint.experiments.runs import learn  # noqa: E402
 from viapoint.learning.agent import AgentParams, LocalCreditAgent, PaperAgent, TrialAgent  # noqa: E402
+from viapoint.learning.extract import Extraction, extract  # noqa: E402
 from viapoint.learning.learner import Learner  # noqa: E402
 from viapoint.learning.stages import Stage  # noqa: E402
 from viapoint.learning.trial import TrialEnv, TrialRecord  # noqa: E402

@@ -63,7 +63,8 @@ def _size_mm(text: str):
     try:
         w, h = (float(v) for v in text.lower().split("x"))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"size is WIDTHxHEIGHT in mm (e.g. 130x250), auto or native, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"size is WIDTHxHEIGHT in mm (e.g. 130x250), auto or native, got {text!r}") from None
     if not (math.isfinite(w) and math.isfinite(h) and w > 0 and h > 0):
         raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
     return (w, h)
@@ -240,9 +241,19 @@ def _pick_trial(records: list, which: str):
 def _cmd_render(args) -> int:
     import time
 
-    from viapoint.media.render import (MAX_STRIP_FRAMES, Movement, Writer, check_fps, check_frame_count,
-                                       check_video_path, check_writable, keyframe_strip, parse_size, write_png,
-                                       write_video)
+    from viapoint.media.render import (
+        MAX_STRIP_FRAMES,
+        Movement,
+        Writer,
+        check_fps,
+        check_frame_count,
+        check_video_path,
+        check_writable,
+        keyframe_strip,
+        parse_size,
+        write_png,
+        write_video,
+    )
 
     size = parse_size(args.size)  # size, fps, strip and video path are checked before any work
     check_fps(args.fps)
@@ -269,8 +280,14 @@ def _cmd_render(args) -> int:
     else:
         if args.run_dir is None:
             raise InvalidInput("give a learn run folder, or --plan")
-        from viapoint.experiments.runs import (montage_records, read_trials, record_duration, replay_env,
-                                               run_config, trial_movement)
+        from viapoint.experiments.runs import (
+            montage_records,
+            read_trials,
+            record_duration,
+            replay_env,
+            run_config,
+            trial_movement,
+        )
 
         run_dir = Path(args.run_dir)
         config = run_config(run_dir)
@@ -317,8 +334,8 @@ def _cmd_render(args) -> int:
 
 
 def _cmd_extract(args) -> int:
-    from viapoint.learning.extract import extract
     from viapoint.io import atomic_write_text
+    from viapoint.learning.extract import extract
     from viapoint.learning.trial import TrialEnv
     from viapoint.limits import check_at_most
     from viapoint.media.figures import write_extraction_figure
@@ -458,7 +475,8 @@ def _subparser(sub, name: str, help_text: str) -> argparse.ArgumentParser:
 def _teaching_options(p: argparse.ArgumentParser, default_letter: str | None) -> None:
     p.add_argument("--letter", default=default_letter,
                    help="Hershey 'scripts' letters or word, a t,x,y CSV/NPY file, or lasa:SHAPE[:DEMO]"
-                        + (f" (default {default_letter})" if default_letter else " (default from the configuration: a)"))
+                        + (f" (default {default_letter})" if default_letter
+                           else " (default from the configuration: a)"))
     p.add_argument("--size", type=_size_mm, default=None if default_letter is None else "auto",
                    metavar="WxH", help="box the trajectory is scaled into, in mm; auto (default): text at the "
                                        "default 'a''s letter size, smaller only where it would leave the "
@@ -499,7 +517,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     check = _subparser(sub, "check", "plan a movement, execute it in MuJoCo, compare torques and paths")
     check.add_argument("--points", type=_point, nargs="+", metavar="X,Y",
-                       help="pen positions in metres, start first and end last (default: 5 points around the writing centre)")
+                       help="pen positions in metres, start first and end last "
+                            "(default: 5 points around the writing centre)")
     check.add_argument("--duration", type=_positive(float), default=1.6, help="movement time [s] (default 1.6)")
     check.add_argument("--free-times", action="store_true", help="optimize the pass times")
     check.add_argument("--criterion", choices=CRITERIA, default="ctc", help="planning criterion")
@@ -542,7 +561,8 @@ def build_parser() -> argparse.ArgumentParser:
     analyze = _subparser(sub, "analyze", "speed minima (and errors against a teaching trajectory) of pen recordings")
     analyze.add_argument("files", nargs="+", help="CSV/NPY files of t,x,y in seconds and metres, or lasa:SHAPE:DEMO")
     analyze.add_argument("--teach", default=None,
-                         help="compare with this letter, CSV/NPY trajectory or lasa:SHAPE:DEMO (default: no comparison)")
+                         help="compare with this letter, CSV/NPY trajectory or lasa:SHAPE:DEMO "
+                              "(default: no comparison)")
     analyze.add_argument("--size", type=_size_mm, default="auto", metavar="WxH",
                          help="with --teach: its box in mm, or auto (default, as for learn)")
     analyze.add_argument("--cutoff", type=_positive(float), default=10.0, help="low-pass cut-off [Hz] (default 10)")
@@ -552,7 +572,8 @@ def build_parser() -> argparse.ArgumentParser:
     render = _subparser(sub, "render", "headless video of a learn run's trial, a montage, or a planned movement")
     render.add_argument("run_dir", nargs="?", default=None, help="a learn run folder (runs/NAME)")
     render.add_argument("--trial", default="last", help="first, last or a trial number (default last)")
-    render.add_argument("--montage", action="store_true", help="first trial, stage ends and final movement in one video")
+    render.add_argument("--montage", action="store_true",
+                        help="first trial, stage ends and final movement in one video")
     render.add_argument("--camera", default="top",
                         help="top, oblique, or paper: straight down, framing the writing (default top)")
     render.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (default 640x480, at most 1280x720)")

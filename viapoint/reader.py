@@ -160,7 +160,7 @@ def npy_header(f, where: str) -> tuple[tuple[int, ...], np.dtype, int]:
             shape, _, dtype = fmt.read_array_header_2_0(f)
         else:
             raise ValueError(f"NPY format version {version[0]}.{version[1]} is not read here")
-    except (ValueError, OSError, EOFError, SyntaxError) as exc:
+    except (ValueError, OSError, EOFError, SyntaxError):
         raise InvalidInput(f"{where}: not a numeric .npy array (its header is not one numpy reads)") from None
     count = 1
     for n in shape:

@@ -26,8 +26,8 @@ import hmac
 import os
 import secrets
 import stat
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from viapoint.errors import CacheError
 

@@ -167,4 +167,5 @@ def _lasa_spec(source: str) -> tuple[str, int]:
     try:
         return shape, int(parts[2])
     except ValueError:
-        raise InvalidInput(f"LASA demonstration must be an integer from 0 to {lasa.DEMOS - 1}, got {parts[2]!r}") from None
+        raise InvalidInput(
+            f"LASA demonstration must be an integer from 0 to {lasa.DEMOS - 1}, got {parts[2]!r}") from None

@@ -42,8 +42,7 @@ from viapoint.data.sources import teaching_trajectory
 from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences, from_toml, to_toml
-from viapoint.io import (atomic_write_bytes, atomic_write_text, open_regular, read_bytes, read_folder_text,
-                         real_folder)
+from viapoint.io import atomic_write_bytes, atomic_write_text, open_regular, read_bytes, read_folder_text, real_folder
 from viapoint.learning.agent import check_stages_fit, make_agent
 from viapoint.learning.learner import Learner
 from viapoint.learning.stages import Yardstick, converged
@@ -152,7 +151,7 @@ class RunLock:
         self.path = Path(folder) / LOCK
         self._file = None
 
-    def __enter__(self) -> "RunLock":
+    def __enter__(self) -> RunLock:
         real_folder(self.path.parent)
         fd = open_regular(self.path, os.O_RDWR | os.O_CREAT, what="lock file", single_link=True)
         f = os.fdopen(fd, "r+")
@@ -475,7 +474,8 @@ def trial_movement(env: TrialEnv, record: TrialRecord, caption_text: str | None 
     from viapoint.media.render import motion_movement, trial_caption
 
     motion = env.replay(record)
-    return motion_movement(motion, env.teaching, trial_caption(record, stages) if caption_text is None else caption_text)
+    text = trial_caption(record, stages) if caption_text is None else caption_text
+    return motion_movement(motion, env.teaching, text)
 
 
 def record_duration(env: TrialEnv, record: TrialRecord) -> float:

@@ -93,8 +93,8 @@ def _canonical(source: str) -> str:
 def greedy_curve(config_toml: str, min_via: int, limit: int) -> dict:
     """Greedy extraction errors on a run's teaching trajectory from 0 interior via-points to ``min_via`` or more,
     until it is legible (by the run's legibility rule) or has ``limit`` points."""
-    from viapoint.learning.extract import extract
     from viapoint.experiments.runs import replay_env
+    from viapoint.learning.extract import extract
 
     config = from_toml(config_toml)
     env = replay_env(config)
@@ -121,13 +121,13 @@ def degradation(records) -> float:
     return worst
 
 
-def run_suite(sources, seeds, out: Path, base: RunConfig = RunConfig(), jobs: int = 2, progress: bool = True,
+def run_suite(sources, seeds, out: Path, base: RunConfig | None = None, jobs: int = 2, progress: bool = True,
               greedy_limit: int = GREEDY_LIMIT) -> list[dict]:
     """Run the learner on every source and seed, then greedy extraction per source; write the tables."""
     from viapoint.experiments.runs import read_trials
 
     out = Path(out)
-    runs = suite_runs(sources, seeds, base)
+    runs = suite_runs(sources, seeds, RunConfig() if base is None else base)
     table = run_sweep(runs, out, jobs=jobs, progress=progress)
     # Greedy, once per source, up to the largest interior count any seed ended with.
     need: dict[str, int] = {}

@@ -102,7 +102,8 @@ def paper_criteria(records: list[TrialRecord], config: RunConfig, yardstick: Yar
         "c_holds": bool(done and last.n_via <= 12 * strokes
                         and last.mean_error_mm <= C_ERROR_FRACTION * yardstick.letter_height_mm),
         "d_stage_end_via": end_via,
-        "d_holds": bool(len(end_via) == sum(not s.polish for s in config.stages) and all(b < a for a, b in zip(end_via, end_via[1:]))),
+        "d_holds": bool(len(end_via) == sum(not s.polish for s in config.stages)
+                        and all(b < a for a, b in zip(end_via, end_via[1:]))),
         "e_minima_first_last": [first_minima, last_minima],
         "e_holds": bool(last_minima < first_minima),
     }

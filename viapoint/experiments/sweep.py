@@ -49,15 +49,14 @@ import secrets
 import tempfile
 import time
 import traceback
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Callable
 
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, assign, brief, differences, from_data, to_data, to_toml
 from viapoint.experiments.summary import read_summary
-from viapoint.io import (atomic_write_bytes, atomic_write_text, check_component, read_bytes, real_folder,
-                         safe_component)
+from viapoint.io import atomic_write_bytes, atomic_write_text, check_component, read_bytes, real_folder, safe_component
 from viapoint.limits import check_at_most
 from viapoint.reader import parse_toml, read_json, read_text
 
@@ -75,7 +74,8 @@ SWEEP_FORMAT = 1
 #: The outcome columns of results.csv, in order (per-stage columns follow, the error last).
 OUTCOMES = ("converged", "trials", "trials_to_one_movement", "stage1_end_trial", "stage1_end_primitives",
             "final_via", "final_primitives", "final_mean_error_mm", "final_max_error_mm",
-            "final_mean_error_pct", "final_max_error_pct", "legible", "speed_minima_first", "speed_minima_last", "wall_s", "cpu_s")
+            "final_mean_error_pct", "final_max_error_pct", "legible", "speed_minima_first", "speed_minima_last",
+            "wall_s", "cpu_s")
 
 
 @dataclasses.dataclass(frozen=True)

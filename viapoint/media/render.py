@@ -181,7 +181,8 @@ class Writer:
         # fovy spans the frame's height; the box's larger side, in those terms, sets the distance.
         span = max(float(hi[1] - lo[1]), float(hi[0] - lo[0]) * h / w, 0.01) / PAPER_FILL
         pen_z = float(self.data.site("pen").xpos[2]) if self._z is None else self._z - INK_Z
-        self.model.cam_pos[cid] = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), pen_z + span / (2 * math.tan(half_fov))]
+        height = pen_z + span / (2 * math.tan(half_fov))
+        self.model.cam_pos[cid] = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), height]
         self._framed = movement
 
     def frame(self, movement: Movement, t: float) -> np.ndarray:

@@ -82,7 +82,10 @@ class Arm:
         Solves J qd = v and J qdd = a - dJ/dt qd exactly, J the pen Jacobian at ``q`` (n, 2).
         """
         upper, fore = self.link_vectors(q)
-        perp = lambda v: np.stack([-v[..., 1], v[..., 0]], axis=-1)  # d/dtheta of a rotating vector
+
+        def perp(v):  # d/dtheta of a rotating vector
+            return np.stack([-v[..., 1], v[..., 0]], axis=-1)
+
         J = np.stack([perp(upper + fore), perp(fore)], axis=-1)
         qd = np.linalg.solve(J, vel[..., None])[..., 0]
         centripetal = -(upper * qd[:, :1] ** 2 + fore * (qd[:, :1] + qd[:, 1:]) ** 2)

@@ -173,7 +173,7 @@ class PlannerSettings:
             n = _size_at_least(max(self.min_intervals, math.ceil(longest_s / self.interval_s - 1e-9)))
         return n * self.refine
 
-    def finer(self, factor: int) -> "PlannerSettings":
+    def finer(self, factor: int) -> PlannerSettings:
         """The same settings on a grid ``factor`` times finer in every segment."""
         return dataclasses.replace(self, refine=self.refine * factor)
 
@@ -585,7 +585,8 @@ class Planner:
                            fixed.solver.seconds + free.solver.seconds)
         # The free-time problem is nonconvex: never return worse than its start.
         if free.cost > fixed.cost:
-            return dataclasses.replace(fixed, solver=dataclasses.replace(total, status="kept fixed times; free search ended worse"))
+            worse = dataclasses.replace(total, status="kept fixed times; free search ended worse")
+            return dataclasses.replace(fixed, solver=worse)
         return dataclasses.replace(free, solver=total)
 
     def plan_fixed(self, points, times, warm: np.ndarray | None = None) -> tuple[Plan, np.ndarray]:

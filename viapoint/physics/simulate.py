@@ -120,7 +120,8 @@ def _prepare(arm: Arm, data: mujoco.MjData, plan: Plan) -> tuple[np.ndarray, np.
     ctrl = plan.tau_at(mid)
     peak = float(np.abs(ctrl).max())
     if peak > MAX_CTRL:  # MuJoCo would flag the value as unstable and write a warning log
-        raise SimulationError(f"the simulation would diverge: commanded torque {peak:.3g} N m exceeds {MAX_CTRL:.0e} N m")
+        raise SimulationError(
+            f"the simulation would diverge: commanded torque {peak:.3g} N m exceeds {MAX_CTRL:.0e} N m")
     mujoco.mj_resetData(model, data)
     data.qpos[:] = plan.q[0]
     data.qvel[:] = plan.qd[0]
@@ -139,7 +140,8 @@ def _finish(arm: Arm, datas: list[mujoco.MjData], plan: Plan, state: np.ndarray,
     if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
         bad = int(np.flatnonzero(~(np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)))[0])
         raise SimulationError(f"simulation diverged: non-finite state at step {bad} (t = {bad * dt:.3f} s)")
-    counts = np.sum([d.warning.number for d in datas], axis=0)  # one array read per MjData (per-item access costs 0.4 ms)
+    # One array read per MjData (per-item access costs 0.4 ms).
+    counts = np.sum([d.warning.number for d in datas], axis=0)
     warned = [mujoco.mjtWarning(i).name for i in np.flatnonzero(counts)]
     if warned:
         raise SimulationError(f"MuJoCo warned during the simulation: {', '.join(warned)}")
