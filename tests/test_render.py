@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
+from helpers import project, read_video_frames
 
 import viapoint
 from viapoint.errors import InvalidInput
-from helpers import project, read_video_frames
-
 from viapoint.media.render import Movement, Writer, keyframe_strip, write_png, write_video
 
 
@@ -167,7 +166,8 @@ def test_a_caption_names_the_polish_stage_instead_of_its_unused_slots():
     from types import SimpleNamespace
 
     from viapoint.experiments.config import RunConfig
-    from viapoint.media.render import montage_records, stage_text
+    from viapoint.experiments.runs import montage_records
+    from viapoint.media.render import stage_text
 
     stages = RunConfig().stages
     polish = SimpleNamespace(stage=len(stages), slots=9, trial=3)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 from pathlib import Path
 
 import mujoco
@@ -81,7 +82,10 @@ class Arm:
         Solves J qd = v and J qdd = a - dJ/dt qd exactly, J the pen Jacobian at ``q`` (n, 2).
         """
         upper, fore = self.link_vectors(q)
-        perp = lambda v: np.stack([-v[..., 1], v[..., 0]], axis=-1)  # d/dtheta of a rotating vector
+
+        def perp(v):  # d/dtheta of a rotating vector
+            return np.stack([-v[..., 1], v[..., 0]], axis=-1)
+
         J = np.stack([perp(upper + fore), perp(fore)], axis=-1)
         qd = np.linalg.solve(J, vel[..., None])[..., 0]
         centripetal = -(upper * qd[:, :1] ** 2 + fore * (qd[:, :1] + qd[:, 1:]) ** 2)
@@ -243,3 +247,20 @@ def arm_from_model(model: mujoco.MjModel, path: Path) -> Arm:
         timestep=float(model.opt.timestep),
         elbow_sign=1.0 if home[1] >= 0 else -1.0,
     )
+
+
+def with_timestep(arm: Arm, timestep: float, enable: int = 0) -> Arm:
+    """A copy of ``arm`` that steps at ``timestep`` [s] (``arm`` is left as it is).
+
+    ``enable``: ``mujoco.mjtDisableBit`` flags of simulation stages the model
+    disables that the copy runs again (e.g. ``mjDSBL_CONSTRAINT``: the first
+    version's model ran the constraint stage, which changes no number here).
+    """
+    import copy
+
+    if not (math.isfinite(timestep) and timestep > 0):
+        raise ModelError(f"timestep must be a positive number of seconds, got {timestep!r}")
+    model = copy.deepcopy(arm.model)
+    model.opt.timestep = timestep
+    model.opt.disableflags &= ~int(enable)
+    return arm_from_model(model, arm.path)

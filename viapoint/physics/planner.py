@@ -173,7 +173,7 @@ class PlannerSettings:
             n = _size_at_least(max(self.min_intervals, math.ceil(longest_s / self.interval_s - 1e-9)))
         return n * self.refine
 
-    def finer(self, factor: int) -> "PlannerSettings":
+    def finer(self, factor: int) -> PlannerSettings:
         """The same settings on a grid ``factor`` times finer in every segment."""
         return dataclasses.replace(self, refine=self.refine * factor)
 
@@ -585,8 +585,24 @@ class Planner:
                            fixed.solver.seconds + free.solver.seconds)
         # The free-time problem is nonconvex: never return worse than its start.
         if free.cost > fixed.cost:
-            return dataclasses.replace(fixed, solver=dataclasses.replace(total, status="kept fixed times; free search ended worse"))
+            worse = dataclasses.replace(total, status="kept fixed times; free search ended worse")
+            return dataclasses.replace(fixed, solver=worse)
         return dataclasses.replace(free, solver=total)
+
+    def plan_fixed(self, points, times, warm: np.ndarray | None = None) -> tuple[Plan, np.ndarray]:
+        """Plan through ``points`` at fixed ``times`` (an optimal-control criterion only) on the grid
+        :meth:`plan` uses, and also return the solver's variables, from which another solve of the
+        same grid (:meth:`segment_intervals`) can start as ``warm``: (plan, variables).
+
+        :meth:`plan` never warm-starts (a cached plan must equal a recomputed one bit for bit); this
+        is for measuring what a warm start would save.
+        """
+        if self.criterion not in OPTIMAL_CONTROL:
+            raise InvalidInput(f"plan_fixed is available for {OPTIMAL_CONTROL}, not for {self.criterion!r}")
+        points, times = self._check(points, times, None, False)
+        seg_T = np.diff(times)
+        return self._solve(points, self.arm.inverse_kinematics(points), seg_T,
+                           self.segment_intervals(seg_T, False), free=False, warm=warm)
 
     def _guess(self, q_pts, seg_T, prob: _Problem) -> np.ndarray:
         """Initial states and controls (X, U) from a clamped cubic spline through the via-points in joint space."""
