@@ -45,6 +45,7 @@ import json
 import math
 import multiprocessing
 import os
+import re
 import secrets
 import tempfile
 import time
@@ -210,6 +211,8 @@ def _absolute_paths(config: RunConfig) -> RunConfig:
 
 
 def parse_spec(text: str, where: str = "sweep spec") -> list[SweepRun]:
+    # A [[runs]] header per run: too many are refused before the spec is parsed (which costs ~1 ms a table).
+    check_at_most(len(re.findall(r"^\s*\[\[\s*runs\s*\]\]", text, re.M)), "MAX_SWEEP_RUNS", f"{where}: a run count of")
     return expand(parse_toml(text, where), where)
 
 
