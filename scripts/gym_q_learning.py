@@ -60,7 +60,7 @@ def main() -> None:
     args = parser.parse_args()
 
     env = gymnasium.make("viapoint/Letter-v0", letter=args.letter)
-    shared = env.unwrapped.trials  # one trial environment, one primitive cache, for both agents
+    shared = env.unwrapped.trial_env  # one trial environment, one primitive cache, for both agents
     stage = env.unwrapped.stage
     results = {
         "tabular Q-learning (gymnasium)": q_learning(env, args.trials, args.seed),

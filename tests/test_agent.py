@@ -76,7 +76,7 @@ def test_negative_td_error_does_not_suppress_later_points():
 
 
 def test_choices_stay_in_the_reach_window_and_are_seeded():
-    agent = ActorCritic(AgentParams(window=30), slots=1, S=4, K=130)
+    agent = ActorCritic(AgentParams(reach=30), slots=1, S=4, K=130)
     a = [agent.choose(0, 0, 100, np.random.default_rng(7)) for _ in range(50)]
     b = [agent.choose(0, 0, 100, np.random.default_rng(7)) for _ in range(50)]
     assert a == b

@@ -29,6 +29,8 @@ def _other(obj, name: str):
         return 2.5
     if name == "trials":
         return 7 if value == "auto" else "auto"
+    if name == "steps":
+        return (3, 1)
     if name == "grow":  # growing needs settle, which flips too
         return 0.5 if value == 0 else 0.0
     if name == "stages":
@@ -56,10 +58,10 @@ def _changed(obj, last: bool = False, first: bool = False):
         values["cap"] = 1
     if isinstance(obj, Stage):
         if obj.polish:
-            values.update(polish=0.0, reward="local", settle=False, grow=0.0)
+            values.update(polish_trials_per_via=0.0, reward="local", settle=False, grow=0.0)
         elif not obj.grow and not first:
-            values.update(polish=8.0, reward="whole", settle=True, grow=0.0)
-        if not values["polish"]:
+            values.update(polish_trials_per_via=8.0, reward="whole", settle=True, grow=0.0)
+        if not values["polish_trials_per_via"]:
             values["prune"] = False  # only a polish stage prunes
     return type(obj)(**values)
 
@@ -75,7 +77,8 @@ def test_every_field_is_reachable_from_toml_and_from_set():
     every = _changed(default)
     a, b = to_data(default), to_data(every)
     assert [k for k in keys(default) if _get(a, k) == _get(b, k)] == [
-        "stages.0.polish", "stages.0.prune", "stages.1.grow", "stages.2.polish", "stages.2.prune", "stages.3.cap",
+        "stages.0.polish_trials_per_via", "stages.0.prune", "stages.1.grow", "stages.2.polish_trials_per_via",
+        "stages.2.prune", "stages.3.cap",
         "stages.3.grow"]
     assert from_toml(to_toml(every)) == every
     # The same configuration from the defaults and one --set per key.

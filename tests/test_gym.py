@@ -47,7 +47,7 @@ def test_episode_rewards_are_the_learner_rewards_of_its_primitives(trials):
     steps, info = _episode(env, 3)
     rewards = [r for _, r in steps[1:] if r != 0.0]
     ev = trials.evaluate(info["primitives"], env.stage.reward)
-    np.testing.assert_allclose(rewards, ev.rewards, rtol=0, atol=0)
+    np.testing.assert_allclose(rewards, ev.reward.values, rtol=0, atol=0)
     assert info["mean_error_mm"] == ev.mean_error_mm
     assert info["primitives"][0][0] == 0 and info["primitives"][-1][-1] == 129
     assert len(info["primitives"]) <= 30

@@ -58,7 +58,7 @@ def test_resumed_run_equals_uninterrupted_run_bit_for_bit(tmp_path):
 def _loose(polish_threshold_pct: float = 100.0) -> tuple[Stage, ...]:
     """The default stages with thresholds so loose that each is met after its 5-trial window."""
     return tuple(Stage(s.slots, s.cap, polish_threshold_pct if s.polish else 100.0, s.reward, settle=bool(s.polish),
-                       polish=s.polish) for s in RunConfig().stages)
+                       polish_trials_per_via=s.polish_trials_per_via) for s in RunConfig().stages)
 
 
 #: A rule every movement meets, so that the loose stages are met after their windows.
@@ -172,3 +172,46 @@ def test_a_failing_primitive_is_logged_and_the_run_goes_on(caplog, monkeypatch):
     assert "synthetic solver failure" in caplog.text
     assert record.n_primitives >= 2 and np.isfinite(record.mean_error_mm)
     assert run.learner.step().trial == 2
+
+
+class _ProtocolOnly:
+    """An agent with the TrialAgent methods and nothing else (no ``search`` for a learner to reach into)."""
+
+    __slots__ = ("_inner",)
+
+    def __init__(self, inner):
+        self._inner = inner
+
+    def begin_stage(self, stage, strokes, K, handover=None):
+        self._inner.begin_stage(stage, strokes, K, handover)
+
+    def choose(self, rng):
+        return self._inner.choose(rng)
+
+    def update(self, primitives, rewards):
+        return self._inner.update(primitives, rewards)
+
+    def state(self):
+        return self._inner.state()
+
+    def load_state(self, state):
+        self._inner.load_state(state)
+
+
+def test_the_learner_hands_the_polish_stage_to_its_agent_through_the_protocol(tmp_path):
+    from viapoint.experiments.runs import build
+    from viapoint.learning.agent import make_agent
+    from viapoint.learning.learner import Learner
+    from viapoint.learning.search import PolishAgent
+
+    config = RunConfig(seed=3, trials=30, stages=_loose(), legibility=ANY)
+    learn(config, tmp_path / "plain", progress=False)
+    env = build(config).env
+    learner = Learner(env, _ProtocolOnly(make_agent(config.agent)), config.stages, config.seed, config.window,
+                      config.budget(env.K), config.legibility, polish=_ProtocolOnly(PolishAgent(config.search)))
+    records = []
+    while not learner.done(config.budget(env.K)):
+        records.append(learner.step())
+    assert [r.to_json() for r in records] == [r.to_json() for r in read_trials(tmp_path / "plain")]
+    assert records[-1].stage == 4
+    assert all(k.startswith("polish.search.") for k in learner.state()[1])  # saved under its own names

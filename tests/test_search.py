@@ -4,10 +4,17 @@ import numpy as np
 import pytest
 
 from viapoint.errors import InvalidInput
-from viapoint.learning.search import STEPS, LocalSearch, search_limit
+from viapoint.learning.search import Phase, LocalSearch, SearchParams, search_limit
 from viapoint.learning.stages import Stage
+from viapoint.learning.trial import RewardKind, Rewards
 
 START = [(0, 10, 20, 30, 40)]
+STEPS = SearchParams().steps
+
+
+def _w(whole, *windows) -> Rewards:
+    """A whole-letter reward and the per-point (window) rewards after it."""
+    return Rewards(RewardKind.WHOLE_THEN_POINTS, tuple(float(w) for w in windows), float(whole))
 TARGET = (0, 13, 18, 33, 40)
 
 
@@ -21,7 +28,7 @@ def _run(search: LocalSearch, trials: int) -> list:
     for _ in range(trials):
         prims = search.choose()
         chosen.append(prims)
-        search.update(prims, (_reward(prims),))
+        search.update(prims, _w(_reward(prims),))
     return chosen
 
 
@@ -53,10 +60,10 @@ def test_probes_keep_the_ends_and_the_order_and_move_one_point_by_one_step():
 def test_a_probe_that_does_not_beat_the_best_is_dropped():
     search = LocalSearch(START, limit=200)
     first = search.choose()
-    search.update(first, (0.0,))  # the start holds the highest reward there is
+    search.update(first, _w(0.0,))  # the start holds the highest reward there is
     for _ in range(30):
         prims = search.choose()
-        search.update(prims, (-1.0,))
+        search.update(prims, _w(-1.0,))
     assert search.best == START and search.done and search.choose() == START
 
 
@@ -80,11 +87,11 @@ def test_a_two_point_relocation_takes_points_out_of_one_primitive_and_puts_them_
     start = [(0, 10, 20, 30), (30, 40, 50, 60)]
     search = LocalSearch(start, limit=200)
     windows = (0.99, 0.98, 0.5, 0.1, 0.2, 0.97)  # calmest 10, 20 (first primitive); worst 40's, 50's windows
-    search.update(search.choose(), (1.0,) + windows)
-    while search.arity == 1:
+    search.update(search.choose(), _w(1.0, *windows))
+    while search.record.arity == 1:
         probe = search.choose()
-        if search.arity == 1:
-            search.update(probe, (0.0,) + windows)
+        if search.record.arity == 1:
+            search.update(probe, _w(0.0, *windows))
     assert probe == [(0, 30), (30, 35, 40, 45, 50, 60)]  # 10 and 20 out; in at 35 (40's side) and 45 (50's)
 
 
@@ -95,42 +102,45 @@ def test_a_search_restored_inside_a_two_point_round_continues_exactly():
         chosen = []
         for _ in range(trials):
             chosen.append(search.choose())
-            search.update(chosen[-1], (0.0 if search.trials else 1.0, 0.9, 0.99, 0.5, 0.8, 0.95, 0.85))
+            search.update(chosen[-1], _w(0.0 if search.trials else 1.0, 0.9, 0.99, 0.5, 0.8, 0.95, 0.85))
         return chosen
 
     whole = run(LocalSearch(start, limit=200), 40)
     first = LocalSearch(start, limit=200)
     part = run(first, 28)
-    assert first.arity == 2 and first.pair == 2
+    assert first.record.arity == 2 and first.record.pair == 2
     resumed = LocalSearch([(0, 60)], limit=1)
     resumed.load_state({k: v.copy() for k, v in first.state().items()})
     assert part + run(resumed, 12) == whole
 
 
-def test_a_search_state_in_any_other_layout_is_refused():
+def test_a_search_state_saves_its_phase_and_counters_by_name():
     search = LocalSearch(START, limit=50)
-    search.update(search.choose(), (0.5, 0.9, 0.99, 0.5, 0.8))
+    search.update(search.choose(), _w(0.5, 0.9, 0.99, 0.5, 0.8))
+    search.update(search.choose(), _w(0.0, 0.9, 0.99, 0.5, 0.8))
     state = search.state()
-    state["counters"] = state["counters"][:10]  # a layout without the pruning counters
-    with pytest.raises(InvalidInput, match="out of range"):
+    assert str(state["phase"]) == "relocate" and int(state["relocate.pair"]) == 1
+    assert {k for k in state if "." in k} == {"relocate.rounds", "relocate.pair", "relocate.arity", "relocate.pruned"}
+    del state["relocate.pair"]
+    with pytest.raises(InvalidInput, match="missing 'relocate.pair'"):
         LocalSearch([(0, 40)], limit=1).load_state(state)
 
 
 def test_pruning_takes_out_the_calmest_point_while_trials_earn_a_reward_then_relocates():
     search = LocalSearch(START, limit=50, prune=True)
     windows = (0.9, 0.99, 0.5, 0.8)  # point 20's window is the calmest, then 10's, then 40's
-    search.update(search.choose(), (0.5, *windows))
+    search.update(search.choose(), _w(0.5, *windows))
     probe = search.choose()
     assert probe == [(0, 10, 30, 40)]  # 20 out
-    search.update(probe, (0.4, 0.9, 0.5, 0.8))  # a worse reward, but a reward: one point fewer is enough
+    search.update(probe, _w(0.4, 0.9, 0.5, 0.8))  # a worse reward, but a reward: one point fewer is enough
     assert search.best == [(0, 10, 30, 40)]
     refused = [search.choose()]
-    search.update(refused[-1], (0.0, 0.5, 0.8))  # above the threshold: no reward, not kept
+    search.update(refused[-1], _w(0.0, 0.5, 0.8))  # above the threshold: no reward, not kept
     refused.append(search.choose())
-    search.update(refused[-1], (0.0, 0.9, 0.8))
+    search.update(refused[-1], _w(0.0, 0.9, 0.8))
     assert refused == [[(0, 30, 40)], [(0, 10, 40)]] and search.best == [(0, 10, 30, 40)]  # 10 is calmer than 30
     # A round of PRUNE_TRIES refusals (here every point of the movement) ends the pruning.
-    assert not search.pruning or search.choose() not in refused
+    assert search.phase is not Phase.PRUNE or search.choose() not in refused
     resumed = LocalSearch([(0, 40)], limit=1)
     resumed.load_state({k: v.copy() for k, v in search.state().items()})
     assert resumed.choose() == search.choose() and resumed.best == search.best
@@ -145,23 +155,27 @@ def _run_any(search, trials):
     chosen = []
     for _ in range(trials):
         chosen.append(search.choose())
-        search.update(chosen[-1], (-1.0,))
+        search.update(chosen[-1], _w(-1.0,))
     return chosen
+
+
+_SWEEP = {"phase": np.array("sweep"), "sweep.step": 0, "sweep.cursor": 0, "sweep.improved": 0}
 
 
 @pytest.mark.parametrize("change, message", [
     ({"lengths": np.array([3, 3])}, "do not split into primitives"),
-    ({"counters": np.array([9, 1, 5, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0])}, "out of range"),
-    ({"counters": np.array([9, 1, 0, -1, 0, 0, 0, 0, 0, 1, 0, 0, 0])}, "out of range"),
-    ({"counters": np.array([9, 1, 0, 99, 0, 0, 0, 0, 0, 1, 0, 0, 0])}, "out of range"),
-    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0])}, "out of range"),  # a round moving no points
-    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 4, 0, 0, 0])}, "out of range"),  # beyond relocations' end
-    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 1, 2, 0, 0])}, "out of range"),  # pruning is a flag
-    ({"counters": np.array([9, 1, 0, 0, 0, 0, 1, 0, 0, 1, 1, 4, 0])}, "out of range"),  # beyond a round's picks
+    ({**_SWEEP, "sweep.step": 5}, "sweep.step out of range"),
+    ({**_SWEEP, "sweep.cursor": -1}, "a negative counter out of range"),
+    ({**_SWEEP, "sweep.cursor": 99}, "sweep.cursor out of range"),
+    ({"relocate.arity": 0}, "relocate.arity out of range"),  # a round moving no points
+    ({"relocate.arity": 4}, "relocate.arity out of range"),  # beyond relocations' end
+    ({**_SWEEP, "sweep.improved": 2}, "sweep.improved out of range"),  # a flag
+    ({"phase": np.array("prune"), "prune.pick": 4, "prune.pruned": 0}, "prune.pick out of range"),
+    ({"phase": np.array("wander")}, "unknown phase"),
     ({"best_reward": None}, r"missing \['best_reward'\]"),
 ])
 def test_a_bad_search_state_is_an_error_that_names_it(change, message):
-    state = LocalSearch(START, limit=9).state()
+    state = LocalSearch(START, limit=9).state()  # in its first phase, relocate (no pruning)
     for key, value in change.items():
         if value is None:
             del state[key]
@@ -177,11 +191,11 @@ def test_the_limit_counts_trials_per_movable_via_point():
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"reward": "local_l8", "settle": True, "polish": 12}, "its reward must be one of"),
-    ({"reward": "whole", "settle": False, "polish": 12}, "needs settle = true and grow = 0"),
-    ({"reward": "whole", "settle": True, "grow": 0.5, "polish": 12}, "needs settle = true and grow = 0"),
-    ({"reward": "whole", "settle": True, "polish": -1}, "stage polish must be a number"),
-    ({"reward": "whole", "settle": True, "polish": True}, "stage polish must be a number"),
+    ({"reward": "local_l8", "settle": True, "polish_trials_per_via": 12}, "its reward must be one of"),
+    ({"reward": "whole", "settle": False, "polish_trials_per_via": 12}, "needs settle = true and grow = 0"),
+    ({"reward": "whole", "settle": True, "grow": 0.5, "polish_trials_per_via": 12}, "needs settle = true and grow = 0"),
+    ({"reward": "whole", "settle": True, "polish_trials_per_via": -1}, "stage polish_trials_per_via must be a number"),
+    ({"reward": "whole", "settle": True, "polish_trials_per_via": True}, "stage polish_trials_per_via must be a number"),
     ({"reward": "whole", "settle": True}, "only a polish stage compares"),
 ])
 def test_a_polish_stage_that_cannot_search_is_an_error(kwargs, message):
@@ -193,21 +207,21 @@ def test_the_first_stage_cannot_polish():
     from viapoint.learning.stages import check_stages
 
     with pytest.raises(InvalidInput, match="the first stage cannot polish"):
-        check_stages([Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", settle=True, polish=12)])
+        check_stages([Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", settle=True, polish_trials_per_via=12)])
 
 
 def test_a_relocation_moves_the_calmest_point_into_the_worst_window_first():
     search = LocalSearch(START, limit=50)
-    search.update(search.choose(), (0.5, 0.9, 0.99, 0.5, 0.8))  # point 20's window is calmest, 30's worst
+    search.update(search.choose(), _w(0.5, 0.9, 0.99, 0.5, 0.8))  # point 20's window is calmest, 30's worst
     probe = search.choose()
     assert probe == [(0, 10, 25, 30, 40)]  # 20 out, one in at the middle of the longer side of 30
-    search.update(probe, (0.7, 0.9, 0.9, 0.9, 0.9))
-    assert search.best == probe and search.rounds == 1 and search.pair == 0
+    search.update(probe, _w(0.7, 0.9, 0.9, 0.9, 0.9))
+    assert search.best == probe and search.record.rounds == 1 and search.record.pair == 0
 
 
 def test_without_point_rewards_the_search_only_sweeps():
     search = LocalSearch(START, limit=50)
-    search.update(search.choose(), (0.5,))
+    search.update(search.choose(), _w(0.5,))
     assert search.choose() == [(0, 8, 20, 30, 40)]  # the first sweep probe: 10 two samples earlier
 
 
@@ -215,14 +229,14 @@ def test_a_relocation_round_never_probes_the_same_movement_twice():
     start = [(0, 10, 20, 40, 50, 60, 70, 80, 90)]
     search = LocalSearch(start, limit=200)
     # The two worst windows, 20's and 40's, share their longer side: both would put a point in at 30.
-    search.update(search.choose(), (0.0, 0.9, 0.1, 0.1, 0.3, 0.4, 0.5, 0.98, 0.99))
+    search.update(search.choose(), _w(0.0, 0.9, 0.1, 0.1, 0.3, 0.4, 0.5, 0.98, 0.99))
     probes = []
-    while search.relocating:
+    while search.phase is Phase.RELOCATE:
         probe = search.choose()
-        if not search.relocating:
+        if not search.phase is Phase.RELOCATE:
             break
         probes.append(probe)
-        search.update(probe, (-1.0,) + (0.5,) * 8)  # nothing is kept: one round
+        search.update(probe, _w(-1.0, *(0.5,) * 8))  # nothing is kept: one round
     single, double = probes[:25], probes[25:]
     assert len(single) == len(set(map(tuple, single))) == 25  # 5 distinct insertions x 5 calmest points
     inserted = {k for (p,) in single for k in set(p) - set(start[0])}
@@ -238,14 +252,77 @@ def test_when_moving_one_point_keeps_nothing_two_move_together_and_a_kept_pair_r
     start = [(0, 10, 20, 30, 40, 50, 60)]
     search = LocalSearch(start, limit=200)
     windows = (0.9, 0.99, 0.5, 0.8, 0.95, 0.85)  # calmest 20, 50, 10; worst windows 30's, 40's, 60's
-    search.update(search.choose(), (1.0,) + windows)
+    search.update(search.choose(), _w(1.0, *windows))
     for _ in range(25):  # 5 insertions x 5 calmest points, one at a time: nothing is kept
         probe = search.choose()
-        assert search.arity == 1 and len(set(probe[0]) - set(start[0])) == 1
-        search.update(probe, (0.0,) + windows)
+        assert search.record.arity == 1 and len(set(probe[0]) - set(start[0])) == 1
+        search.update(probe, _w(0.0, *windows))
     probe = search.choose()
-    assert search.arity == 2 and probe == [(0, 10, 25, 30, 35, 40, 60)]  # 20 and 50 out, in at 25 and 35
-    search.update(probe, (2.0,) + windows)
-    assert search.best == probe and search.rounds == 1 and search.pair == 0
+    assert search.record.arity == 2 and probe == [(0, 10, 25, 30, 35, 40, 60)]  # 20 and 50 out, in at 25 and 35
+    search.update(probe, _w(2.0, *windows))
+    assert search.best == probe and search.record.rounds == 1 and search.record.pair == 0
     probe = search.choose()  # the next round moves one point again
-    assert search.arity == 1 and len(set(probe[0]) - set(search.best[0])) == 1
+    assert search.record.arity == 1 and len(set(probe[0]) - set(search.best[0])) == 1
+
+
+def test_the_search_params_reach_the_probes():
+    first = {}
+    for steps in ((2, 1), (3, 1)):
+        search = LocalSearch(START, limit=50, params=SearchParams(steps=steps))
+        search.update(search.choose(), _w(0.5))
+        first[steps] = search.choose()  # without point rewards: the first sweep probe
+    assert first[(2, 1)] == [(0, 8, 20, 30, 40)] and first[(3, 1)] == [(0, 7, 20, 30, 40)]
+    # prune_tries bounds the removals a pruning round tries
+    search = LocalSearch(START, limit=50, prune=True, params=SearchParams(prune_tries=1))
+    search.update(search.choose(), _w(0.5, 0.9, 0.99, 0.5, 0.8))
+    search.update(search.choose(), _w(0.0, 0.9, 0.5, 0.8))
+    assert search.choose() != [(0, 20, 30, 40)] and search.phase is Phase.RELOCATE
+
+
+def test_a_run_config_carries_the_search_block_to_the_polish_agent():
+    from viapoint.experiments.config import RunConfig, override
+
+    config = override(RunConfig(), ["search.steps=[3, 1]", "search.relocate_tries=4"])
+    assert config.search == SearchParams(steps=(3, 1), relocate_tries=4)
+    with pytest.raises(InvalidInput, match="search.steps"):
+        override(RunConfig(), ["search.steps=[]"])
+
+
+def _polish_stage():
+    return Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", settle=True, polish_trials_per_via=16,
+                 prune=True)
+
+
+def test_the_polish_agent_resumes_bit_for_bit_from_its_named_state():
+    from viapoint.learning.agent import Handover
+    from viapoint.learning.search import PolishAgent
+
+    start = [(0, 10, 20, 30, 40, 50, 60)]
+    strokes = np.array([[0, 60]])
+
+    def run(agent, trials):
+        chosen = []
+        for _ in range(trials):
+            chosen.append(agent.choose(None))
+            p = chosen[-1][0]
+            windows = [0.5 + 0.01 * ((k * 7) % 11) for k in p[1:]]
+            agent.update(chosen[-1], _w(1.0 - 0.001 * abs(len(p) - 6) - 1e-5 * (sum(p) % 7), *windows))
+        return chosen
+
+    whole = PolishAgent()
+    whole.begin_stage(_polish_stage(), strokes, 61, Handover(start=start, trial_cap=70))
+    expected = run(whole, 60)
+    first = PolishAgent()
+    first.begin_stage(_polish_stage(), strokes, 61, Handover(start=start, trial_cap=70))
+    part = run(first, 23)
+    state = first.state()
+    assert "search.phase" in state and "search.counters" not in state
+    resumed = PolishAgent()
+    resumed.begin_stage(_polish_stage(), strokes, 61, Handover(start=None, trial_cap=70))  # as on resume
+    resumed.load_state({k: v.copy() for k, v in state.items()})
+    assert part + run(resumed, 37) == expected
+    # the trial cap the learner hands over ends the search
+    capped = PolishAgent()
+    capped.begin_stage(_polish_stage(), strokes, 61, Handover(start=start, trial_cap=10))
+    played = run(capped, 14)
+    assert capped.search.done and played[10:] == [capped.search.best] * 4

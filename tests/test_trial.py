@@ -5,7 +5,7 @@ import pytest
 
 import viapoint
 from viapoint.errors import InvalidInput
-from viapoint.learning.trial import TrialEnv, TrialRecord
+from viapoint.learning.trial import RewardKind, Rewards, TrialEnv, TrialRecord
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +25,7 @@ def test_pen_up_transits_are_executed_but_not_scored(dotted):
     down = ~transit
     err = np.linalg.norm(motion.pen[down] - T.pen_at(motion.t[down]), axis=1)
     assert ev.mean_error_mm == pytest.approx(err.mean() * 1e3, rel=1e-12)
-    assert len(ev.rewards) == 2  # one per scored primitive, none for the transit
+    assert ev.reward.kind is RewardKind.PER_PRIMITIVE and len(ev.reward.values) == 2  # none for the transit
     every = np.linalg.norm(motion.pen - T.pen_at(motion.t), axis=1)
     assert abs(every.mean() - err.mean()) > 0.05 * err.mean()  # scoring the transit would have changed it
 
@@ -60,11 +60,11 @@ def test_local_point_rewards_score_each_via_point_between_its_neighbours(arm):
     env = TrialEnv(arm, viapoint.letter("a", arm))
     prims = [(0, 20, 45, 70, 100, 129)]
     ev = env.evaluate(prims, "local")
-    assert len(ev.rewards) == 5
+    assert ev.reward.kind is RewardKind.PER_POINT and ev.reward.whole is None and len(ev.reward.values) == 5
     t, err = env.errors(env.path(prims))
     T = env.teaching
     chain = [0, 20, 45, 70, 100, 129]
-    for i, r in enumerate(ev.rewards, start=1):
+    for i, r in enumerate(ev.reward.values, start=1):
         a, b = T.t[chain[i - 1]], T.t[chain[min(i + 1, 5)]]
         inside = (t >= a) & (t <= b)
         mean = np.trapezoid(err[inside], t[inside]) / (b - a)
@@ -77,9 +77,11 @@ def test_the_whole_reward_scores_the_mean_and_a_fifth_of_the_maximum_over_the_pe
     ev = dotted.evaluate(prims, "whole")
     _, err = dotted.errors(dotted.path(prims))
     # one for the letter, its two strokes together, then each chosen point's window as "local_l8" gives it
-    assert ev.rewards[1:] == dotted.evaluate(prims, "local_l8").rewards and len(ev.rewards) == 1 + 4
+    assert ev.reward.kind is RewardKind.WHOLE_THEN_POINTS
+    assert ev.reward.values == dotted.evaluate(prims, "local_l8").reward.values and len(ev.reward.values) == 4
+    assert ev.reward.flat == (ev.reward.whole, *ev.reward.values)
     expected = np.exp(-dotted.alpha * dotted.tau_ref * (err.mean() + 0.2 * err.max()))
-    assert ev.rewards[0] == pytest.approx(expected, rel=1e-12)
+    assert ev.reward.whole == pytest.approx(expected, rel=1e-12)
     assert ev.mean_error_mm == pytest.approx(err.mean() * 1e3, rel=1e-12)
 
 
@@ -123,3 +125,25 @@ def test_replay_gives_the_recorded_motion_and_bad_primitives_are_rejected(arm):
         env.primitive((40, 30))
     with pytest.raises(InvalidInput, match="unknown reward"):
         env.evaluate(prims, "nope")
+
+
+def test_rewards_say_what_they_are_and_flatten_as_trials_jsonl_lists_them():
+    per_primitive = Rewards(RewardKind.PER_PRIMITIVE, (0.5, 0.25))
+    whole = Rewards(RewardKind.WHOLE_THEN_POINTS, (0.5, 0.25), whole=0.75)
+    assert per_primitive.flat == (0.5, 0.25) and whole.flat == (0.75, 0.5, 0.25)
+    assert whole.zeroed() == Rewards(RewardKind.WHOLE_THEN_POINTS, (0.0, 0.0), whole=0.0)
+    with pytest.raises(InvalidInput, match="need whole-letter reward"):
+        Rewards(RewardKind.WHOLE_THEN_POINTS, (0.5,))
+    with pytest.raises(InvalidInput, match="take no whole-letter reward"):
+        Rewards(RewardKind.PER_POINT, (0.5,), whole=1.0)
+
+
+def test_every_reward_name_maps_once_to_a_shaping_and_a_kind():
+    from viapoint.learning.trial import REWARDS, SHAPINGS
+
+    assert REWARDS == tuple(SHAPINGS)
+    kinds = {name: s.kind for name, s in SHAPINGS.items()}
+    assert kinds["eq5"] is kinds["duration_normalized"] is RewardKind.PER_PRIMITIVE
+    assert {n for n, k in kinds.items() if k is RewardKind.PER_POINT} == {
+        "local", "local_rms", "local_l4", "local_l8", "local_l16", "to_go"}
+    assert [n for n, k in kinds.items() if k is RewardKind.WHOLE_THEN_POINTS] == ["whole"]

@@ -27,8 +27,9 @@ import numpy as np
 from viapoint.data.sources import check_source, check_timing
 from viapoint.errors import InvalidInput
 from viapoint.learning.agent import AgentParams
+from viapoint.learning.search import SearchParams
 from viapoint.learning.stages import DEFAULT_STAGES, PAPER_STAGES, WINDOW, Legibility, Stage
-from viapoint.learning.trial import ALPHA, REWARDS, TAU_REF
+from viapoint.learning.trial import ALPHA, REWARDS, TAU_REF, WHOLE_MAX_WEIGHT, WHOLE_POINT_POWER
 from viapoint.limits import check_at_most
 from viapoint.physics.planner import BASELINE, CRITERIA, DEFAULT, PlannerSettings
 from viapoint.reader import SyntaxProblem, parse_toml, parse_toml_value, read_text
@@ -100,27 +101,32 @@ class RewardConfig:
     Attributes:
         alpha: eq. (5)'s alpha [1/(m s)] (Table 1: 800).
         tau_ref_s: reference duration of the duration-normalized reward [s].
+        whole_max_weight: weight of the maximum pen-down error beside the mean in the "whole" reward
+            [-]: a handwriting movement's maximum is typically 4-8x its mean, so 0.2 gives it about as
+            much say as the mean.
+        whole_point_power: power mean of the error that the "whole" reward's point rewards take over
+            their windows [-]: 8, as "local_l8", so that a window's worst error places the relocations.
     """
 
     alpha: float = ALPHA
     tau_ref_s: float = TAU_REF
+    whole_max_weight: float = WHOLE_MAX_WEIGHT
+    whole_point_power: int = WHOLE_POINT_POWER
 
     def __post_init__(self):
         for name in ("alpha", "tau_ref_s"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise InvalidInput(f"reward.{name} must be positive and finite, got {v!r}")
+        if not (np.isfinite(self.whole_max_weight) and 0 <= self.whole_max_weight <= 100):
+            raise InvalidInput(f"reward.whole_max_weight must be a number from 0 to 100, got {self.whole_max_weight!r}")
+        if isinstance(self.whole_point_power, bool) or not 1 <= self.whole_point_power <= 64:
+            raise InvalidInput(f"reward.whole_point_power must be an integer from 1 to 64, got {self.whole_point_power!r}")
 
 
 #: Planner settings by name: the default grid, or the earlier fixed 100-interval grid (which
 #: reproduces runs made before the default changed, bit for bit).
 PLANNER_SETTINGS = {"default": DEFAULT, "baseline": BASELINE}
-
-#: The "auto" trial budget: at least this many trials ...
-AUTO_MIN_TRIALS = 1000
-#: ... or this many per teaching sample (measured: runs converged within about 3 trials per sample).
-AUTO_TRIALS_PER_SAMPLE = 6
-
 
 @dataclasses.dataclass(frozen=True)
 class RunConfig:
@@ -128,18 +134,24 @@ class RunConfig:
 
     Attributes:
         seed: seeds every random choice of the run (an integer >= 0).
-        trials: the trial budget, or "auto": ``max(AUTO_MIN_TRIALS, AUTO_TRIALS_PER_SAMPLE * K)`` for a
+        trials: the trial budget, or "auto": ``max(budget_min_trials, budget_trials_per_sample * K)`` for a
             teaching trajectory of K samples (1000 for the default 'a', K = 130).
+        budget_min_trials: the "auto" budget's least number of trials [trials]: enough for a short letter's
+            four stages and their windows.
+        budget_trials_per_sample: the "auto" budget's trials per teaching sample [trials per sample]:
+            runs converged within about 3 trials per sample, so 6 leaves room.
         criterion: the planning criterion ("ctc", "tc", "hand_jerk", "angle_jerk").
         planner: the planner's grid and solver settings by name, a key of ``PLANNER_SETTINGS``.
         model: the MJCF arm file, or "default".
         window: trials over which a stage's threshold is checked.
-        teaching, reward, agent, legibility: see their classes.
+        teaching, reward, agent, search, legibility: see their classes.
         stages: the curriculum, first stage first.
     """
 
     seed: int = 0
     trials: int | str = "auto"
+    budget_min_trials: int = 1000
+    budget_trials_per_sample: int = 6
     criterion: str = "ctc"
     planner: str = "default"
     model: str = "default"
@@ -147,6 +159,7 @@ class RunConfig:
     teaching: TeachingConfig = TeachingConfig()
     reward: RewardConfig = RewardConfig()
     agent: AgentParams = AgentParams()
+    search: SearchParams = SearchParams()
     legibility: Legibility = Legibility()
     stages: tuple[Stage, ...] = DEFAULT_STAGES
 
@@ -158,6 +171,11 @@ class RunConfig:
             raise InvalidInput(f"trials must be a positive integer or \"auto\", got {brief(self.trials)}")
         if self.trials != "auto":
             check_at_most(self.trials, "MAX_TRIALS", "trials: a budget of")
+        for name in ("budget_min_trials", "budget_trials_per_sample"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise InvalidInput(f"{name} must be a positive integer, got {brief(v)}")
+            check_at_most(v, "MAX_TRIALS", f"{name}: a count of")
         if self.criterion not in CRITERIA:
             raise InvalidInput(f"unknown criterion {self.criterion!r}; choose one of {CRITERIA}")
         if self.planner not in PLANNER_SETTINGS:
@@ -173,7 +191,7 @@ class RunConfig:
     def budget(self, samples: int) -> int:
         """The trial budget for a teaching trajectory of ``samples`` samples."""
         if self.trials == "auto":
-            return max(AUTO_MIN_TRIALS, AUTO_TRIALS_PER_SAMPLE * int(samples))
+            return max(self.budget_min_trials, self.budget_trials_per_sample * int(samples))
         return int(self.trials)
 
     @property
@@ -448,12 +466,12 @@ UNITS: dict[tuple[type, str], str] = {
     (Legibility, "required"): "-",
     (Stage, "slots"): "via-points", (Stage, "cap"): "primitives", (Stage, "threshold_pct"): "% of letter height",
     (Stage, "per_samples"): "samples", (Stage, "max_trials"): "trials", (Stage, "grow"): "fraction",
-    (Stage, "polish"): "trials per via-point",
+    (Stage, "polish_trials_per_via"): "trials per via-point",
     **{(Stage, name): "-" for name in ("reward", "suppress", "force_end", "settle", "prune")},
 }
 #: One-line meanings of the fields whose docstring entry is too long for a table row, or names no choices.
 MEANINGS: dict[tuple[type, str], str] = {
-    (Stage, "polish"): "0: the agent learns as usual; N > 0: the stage polishes the previous stage's final "
+    (Stage, "polish_trials_per_via"): "0: the agent learns as usual; N > 0: the stage polishes the previous stage's final "
                        "movement by a deterministic search (prune, relocate, then sweeps; see "
                        "[learning.md](learning.md)), at most N trials per via-point",
     (Stage, "per_samples"): "0: `slots` and `cap` are as given; N > 0: they are per N samples of a stroke and "

@@ -46,6 +46,7 @@ from viapoint.io import (atomic_write_bytes, atomic_write_text, open_regular, re
                          real_folder)
 from viapoint.learning.agent import check_stages_fit, make_agent
 from viapoint.learning.learner import Learner
+from viapoint.learning.search import PolishAgent
 from viapoint.learning.stages import Yardstick, converged
 from viapoint.learning.store import default_store_dir
 from viapoint.learning.trial import TrialEnv, TrialRecord, default_workers
@@ -89,7 +90,7 @@ def build(config: RunConfig, workers: int | None = None) -> Run:
     env = replay_env(config, workers)
     check_stages_fit(config.stages, env.strokes, env.K)  # before the first trial, not at the stage that fails
     learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window,
-                      config.budget(env.K), config.legibility)
+                      config.budget(env.K), config.legibility, polish=PolishAgent(config.search))
     return Run(config, env.arm, env.teaching, env, learner)
 
 
@@ -100,7 +101,8 @@ def replay_env(config: RunConfig, workers: int | None = 1) -> TrialEnv:
     teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
     return TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s,
                     workers=default_workers() if workers is None else workers, store=default_store_dir(),
-                    settings=config.planner_settings)
+                    settings=config.planner_settings, whole_max_weight=config.reward.whole_max_weight,
+                    whole_point_power=config.reward.whole_point_power)
 
 
 # -- the lock ---------------------------------------------------------------------

@@ -18,22 +18,35 @@ import numpy as np
 from viapoint.errors import InvalidInput, LearningError
 from viapoint.learning.rbf import GridRBF1D, GridRBF2D, normalized_gaussian
 from viapoint.limits import MAX_AGENT_NUMBERS, check_at_most, limit_text
-from viapoint.learning.search import LocalSearch, search_limit
 from viapoint.learning.stages import Stage
-from viapoint.learning.trial import POINT_REWARDS
+from viapoint.learning.trial import RewardKind, Rewards
+
+
+@dataclasses.dataclass(frozen=True)
+class Handover:
+    """What the learner hands an agent at the start of a stage.
+
+    Attributes:
+        start: the previous stage's last movement (None in the first stage); a polish stage starts from it.
+        trial_cap: trials the run's budget leaves this stage before its final window (None: no budget).
+    """
+
+    start: list[tuple[int, ...]] | None = None
+    trial_cap: int | None = None
 
 
 class TrialAgent(Protocol):
     """What the learner needs of an agent."""
 
-    def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int) -> None:
-        """Start a stage on a teaching trajectory of ``K`` samples with pen-down ``strokes`` (s, 2)."""
+    def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int, handover: Handover | None = None) -> None:
+        """Start a stage on a teaching trajectory of ``K`` samples with pen-down ``strokes`` (s, 2); ``handover``
+        holds the previous stage's last movement and the trials the budget leaves (an agent may ignore it)."""
 
     def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
         """The primitives (tuples of sample indices) of the next trial."""
 
-    def update(self, primitives: list[tuple[int, ...]], rewards: tuple[float, ...]) -> list[float]:
-        """Learn from one trial's rewards; returns one TD error per primitive."""
+    def update(self, primitives: list[tuple[int, ...]], rewards: Rewards) -> list[float]:
+        """Learn from one trial's rewards; returns one TD error per entry of ``rewards.flat``."""
 
     def state(self) -> dict[str, np.ndarray]:
         """The learned parameters as named arrays (for checkpoints)."""
@@ -52,7 +65,7 @@ class AgentParams:
         gamma: discount rate of eq. (6).
         eta_actor, eta_critic: learning rates of eqs. (11) and (13).
         G, p, T: gain, position and softness of eq. (12)'s suppression [samples].
-        window: reach window W [samples]: a primitive starting at k_s may
+        reach: reach window W [samples]: a primitive starting at k_s may
             choose k_s < k <= k_s + W (the paper's p).
         initial_weight: actor weights start uniform and positive.
         prob_floor: Prob is clipped below here before renormalizing over the
@@ -68,6 +81,9 @@ class AgentParams:
             samples its softmax in a trial; otherwise it plays its most
             preferred point, so fewer neighbours move at once and each
             local reward speaks more about its own slot's choice.
+        prior_width: width of :class:`LocalCreditAgent`'s initial Gaussian preferences [spacings]: one
+            spacing of an even spread of the stroke's points, so that the reach window rarely cuts a
+            choice short and neighbouring slots start apart.
         kind: which agent: "paper" (:class:`PaperAgent`) or "local_credit"
             (:class:`LocalCreditAgent`).
     """
@@ -81,12 +97,13 @@ class AgentParams:
     G: float = 5.0
     p: float = 30.0
     T: float = 6.0
-    window: int = 30
+    reach: int = 30
     initial_weight: float = 1.0
     prob_floor: float = 0.001
     eta_preference: float = 0.7
     baseline_rate: float = 0.1
     explore_fraction: float = 0.3
+    prior_width: float = 1.0
     kind: str = "local_credit"
 
     def __post_init__(self):
@@ -102,13 +119,13 @@ class AgentParams:
                 raise InvalidInput(f"agent parameter {f.name} must be positive and finite, got {v!r}")
         if not 0 <= self.gamma <= 1:
             raise InvalidInput(f"gamma must lie in [0, 1], got {self.gamma}")
-        if not isinstance(self.window, (int, np.integer)) or self.window < 1:
-            raise InvalidInput(f"agent parameter window must be an integer >= 1, got {self.window!r}")
+        if not isinstance(self.reach, (int, np.integer)) or self.reach < 1:
+            raise InvalidInput(f"agent parameter reach must be an integer >= 1, got {self.reach!r}")
         # Ranges in which the updates stay finite over any trial budget.
         for name, limit in (("eta_actor", "MAX_LEARNING_RATE"), ("eta_preference", "MAX_LEARNING_RATE"),
                             ("eta_critic", "MAX_AVERAGING_RATE"), ("baseline_rate", "MAX_AVERAGING_RATE"),
                             ("initial_weight", "MAX_AGENT_GAIN"), ("G", "MAX_AGENT_GAIN"),
-                            ("window", "MAX_TEACHING_SAMPLES")):
+                            ("reach", "MAX_TEACHING_SAMPLES"), ("prior_width", "MAX_TEACHING_SAMPLES")):
             check_at_most(getattr(self, name), limit, f"agent parameter {name}")
         for name in ("prob_floor", "explore_fraction"):
             if not getattr(self, name) <= 1:
@@ -138,7 +155,7 @@ class ActorCritic:
     def candidates(self, start: int, end: int | None = None) -> np.ndarray:
         """Indices a slot may choose after ``start``: start < k <= min(end, start + W); ``end`` defaults to K - 1."""
         end = self.K - 1 if end is None else end
-        return np.arange(start + 1, min(end, start + self.params.window) + 1)
+        return np.arange(start + 1, min(end, start + self.params.reach) + 1)
 
     def choose(self, slot: int, l: int, start: int, rng: np.random.Generator, end: int | None = None) -> int:
         """Draw the next point from Prob(l, .) over the reach window, floored and renormalized."""
@@ -218,24 +235,14 @@ class PaperAgent:
         self.params = params
         self.stage: Stage | None = None
         self.net: ActorCritic | None = None
-        self.last_choice: list[tuple[int, ...]] | None = None  # a polish stage starts from it
-        self.search: LocalSearch | None = None
 
-    def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int) -> None:
+    def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int, handover: Handover | None = None) -> None:
         self.stage, self.strokes = stage, np.asarray(strokes)
         self.layout = stroke_layout(stage, self.strokes)
         self.net = ActorCritic(self.params, max(s for s, _ in self.layout), sum(c for _, c in self.layout), K)
-        # A polish stage searches from the last movement of the stage before (restored on resume).
-        start = self.last_choice or [tuple(int(k) for k in s) for s in self.strokes]
-        self.search = (LocalSearch(start, search_limit(start, stage.polish), stage.prune, stage.polish)
-                       if stage.polish else None)
 
     def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
-        if self.search is not None:
-            self.last_choice = self.search.choose()
-            return self.last_choice
-        self.last_choice = self._choose(rng)
-        return self.last_choice
+        return self._choose(rng)
 
     def _choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
         stage = self.stage
@@ -264,25 +271,18 @@ class PaperAgent:
         """Slot ``slot`` of primitive ``l`` chooses the point after ``start`` (the stroke ends at ``last``)."""
         return self.net.choose(slot, l, start, rng, end=last)
 
-    def update(self, primitives: list[tuple[int, ...]], rewards: tuple[float, ...]) -> list[float]:
-        if self.search is not None:
-            return [self.search.update(primitives, rewards)] + [0.0] * (len(rewards) - 1)
+    def update(self, primitives: list[tuple[int, ...]], rewards: Rewards) -> list[float]:
         td = []
-        for i, (p, r) in enumerate(zip(primitives, rewards)):
+        for i, (p, r) in enumerate(zip(primitives, rewards.values)):
             v_next = self.net.value(i + 1) if i + 1 < len(primitives) else 0.0
             td.append(self.net.update(i, list(p[1:]), r, v_next, suppress=self.stage.suppress))
         return td
 
     def state(self) -> dict[str, np.ndarray]:
-        out = {"actors": np.stack([a.weights for a in self.net.actors]), "critic": self.net.critic.weights.copy()}
-        if self.search is not None:
-            out.update({f"search.{k}": v for k, v in self.search.state().items()})
-        return out
+        return {"actors": np.stack([a.weights for a in self.net.actors]), "critic": self.net.critic.weights.copy()}
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
         _check_finite(state, ("actors", "critic", "preference", "baseline", "scale"))
-        if self.search is not None:
-            self.search.load_state({k[len("search."):]: v for k, v in state.items() if k.startswith("search.")})
         actors = np.asarray(state["actors"], dtype=float)
         if actors.shape != (len(self.net.actors), *self.net.actors[0].weights.shape):
             raise InvalidInput(f"agent state: actor weights of shape {actors.shape} do not fit this stage")
@@ -316,9 +316,9 @@ class LocalCreditAgent(PaperAgent):
     waits for: the final movement is the learned policy, not a lucky draw.
     """
 
-    def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int) -> None:
-        super().begin_stage(stage, strokes, K)
-        self.local = stage.reward in POINT_REWARDS
+    def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int, handover: Handover | None = None) -> None:
+        super().begin_stage(stage, strokes, K, handover)
+        self.local = stage.reward_kind is RewardKind.PER_POINT
         if self.local:
             rows, slots = self.net.S, self.net.slots
             self.preference = self._prior(K)
@@ -328,7 +328,7 @@ class LocalCreditAgent(PaperAgent):
         self._decisions: list[tuple[int, int, int, int, np.ndarray]] = []
 
     def _prior(self, K: int) -> np.ndarray:
-        """Initial softmax preferences: a Gaussian, one spacing wide, around each slot's share of its
+        """Initial softmax preferences: a Gaussian, ``prior_width`` spacings wide, around each slot's share of its
         stroke if the points spread evenly, so that the reach window rarely cuts a choice short. It
         uses only the stroke's sample count, not its shape."""
         pref = np.zeros((self.net.S, self.net.slots, K))
@@ -336,7 +336,7 @@ class LocalCreditAgent(PaperAgent):
         row = 0
         for (first, last), (slots, cap) in zip(self.strokes, self.layout):
             n = slots * cap
-            spacing = max((last - first) / n, 1.0)
+            spacing = max((last - first) / n, 1.0) * self.params.prior_width
             for j in range(n):
                 pref[row + j // slots, j % slots] = -0.5 * ((k - (first + (j + 1) * (last - first) / n)) / spacing) ** 2
             row += cap
@@ -363,12 +363,12 @@ class LocalCreditAgent(PaperAgent):
         self._decisions.append((point, l, slot, choice, cand, explore))
         return choice
 
-    def update(self, primitives: list[tuple[int, ...]], rewards: tuple[float, ...]) -> list[float]:
+    def update(self, primitives: list[tuple[int, ...]], rewards: Rewards) -> list[float]:
         if not self.local:
             return super().update(primitives, rewards)
-        p, td = self.params, [0.0] * len(rewards)
+        p, td = self.params, [0.0] * len(rewards.values)
         for point, l, slot, k, cand, explore in self._decisions:
-            r = rewards[point]
+            r = rewards.values[point]
             if not self.seen[l, slot]:
                 self.baseline[l, slot], self.seen[l, slot] = r, True
             delta = r - self.baseline[l, slot]

@@ -35,7 +35,7 @@ from gymnasium import spaces
 
 from viapoint.learning.agent import stroke_layout
 from viapoint.learning.stages import DEFAULT_STAGES, Stage
-from viapoint.learning.trial import POINT_REWARDS, REWARDS, TrialEnv
+from viapoint.learning.trial import RewardKind, TrialEnv
 
 ENV_ID = "viapoint/Letter-v0"
 
@@ -46,18 +46,18 @@ class LetterEnv(gymnasium.Env):
     Args:
         letter: a teaching source (letter or word, recording file, ``lasa:SHAPE[:DEMO]``).
         stage: the curriculum stage whose slots, cap and reward shaping apply.
-        window: reach window W [samples].
+        reach: reach window W [samples].
         render_mode: None or "rgb_array".
         env: an existing :class:`TrialEnv` to share (its primitive cache too); default one built for ``letter``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(self, letter: str = "a", stage: Stage = DEFAULT_STAGES[0], window: int = 30,
+    def __init__(self, letter: str = "a", stage: Stage = DEFAULT_STAGES[0], reach: int = 30,
                  render_mode: str | None = None, env: TrialEnv | None = None, size=(640, 480)):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if stage.reward in POINT_REWARDS:
+        if stage.reward_kind is not RewardKind.PER_PRIMITIVE:
             raise ValueError(f"the environment rewards primitives; stage reward {stage.reward!r} rewards via-points")
         if env is None:
             from viapoint.data.sources import teaching_trajectory
@@ -65,12 +65,12 @@ class LetterEnv(gymnasium.Env):
 
             arm = load_arm()
             env = TrialEnv(arm, teaching_trajectory(letter, arm))
-        self.trials, self.stage, self.window = env, stage, int(window)
+        self.trial_env, self.stage, self.reach = env, stage, int(reach)
         self.render_mode, self._size, self._writer = render_mode, size, None
         self._layout = stroke_layout(stage, env.strokes)  # (slots, cap) per stroke
         self._S = sum(cap for _, cap in self._layout)
         self.observation_space = spaces.MultiDiscrete([env.K, self._S, max(s for s, _ in self._layout)])
-        self.action_space = spaces.Discrete(self.window)
+        self.action_space = spaces.Discrete(self.reach)
         self._primitives: list[tuple[int, ...]] = []
         self._points: list[int] = []
         self._stroke = 0
@@ -81,16 +81,16 @@ class LetterEnv(gymnasium.Env):
                         dtype=np.int64)
 
     def _stroke_end(self) -> int:
-        return int(self.trials.strokes[self._stroke, 1])
+        return int(self.trial_env.strokes[self._stroke, 1])
 
     def _count_in_stroke(self) -> int:
-        first, last = self.trials.strokes[self._stroke]
+        first, last = self.trial_env.strokes[self._stroke]
         return sum(1 for p in self._primitives if first <= p[0] < last)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self._primitives, self._stroke = [], 0
-        self._points = [int(self.trials.strokes[0, 0])]
+        self._points = [int(self.trial_env.strokes[0, 0])]
         return self._obs(), {}
 
     def step(self, action):
@@ -109,30 +109,27 @@ class LetterEnv(gymnasium.Env):
             self._primitives.append(primitive)
             reward = self._reward(primitive)
             if choice == end or final:  # the stroke is written, or its cap is spent
-                if self._stroke == len(self.trials.strokes) - 1:
+                if self._stroke == len(self.trial_env.strokes) - 1:
                     terminated, truncated = choice == end, choice != end
                 else:
                     self._stroke += 1
-                    self._points = [int(self.trials.strokes[self._stroke, 0])]
+                    self._points = [int(self.trial_env.strokes[self._stroke, 0])]
             else:
                 self._points = [choice]
         info = {}
         if terminated or truncated:
-            ev = self.trials.evaluate(self._primitives, stage.reward)
-            reward = ev.rewards[-1]  # the rest of an unfinished letter is charged to the last primitive
+            ev = self.trial_env.evaluate(self._primitives, stage.reward)
+            reward = ev.reward.values[-1]  # the rest of an unfinished letter is charged to the last primitive
             info = {"mean_error_mm": ev.mean_error_mm, "max_error_mm": ev.max_error_mm,
                     "n_via": int(sum(len(p) - 1 for p in self._primitives)),
-                    "primitives": list(self._primitives), "rewards": ev.rewards}
+                    "primitives": list(self._primitives), "rewards": ev.reward.values}
             obs = np.array([self._points[-1], min(len(self._primitives), self._S) - 1, 0], dtype=np.int64)
         else:
             obs = self._obs()
         return obs, float(reward), terminated, truncated, info
 
     def _reward(self, primitive: tuple[int, ...]) -> float:
-        T = self.trials.teaching
-        res = self.trials.primitive(primitive)
-        duration = T.t[primitive[-1]] - T.t[primitive[0]]
-        return REWARDS[self.stage.reward](res.integral, duration, self.trials.alpha, self.trials.tau_ref)
+        return self.trial_env.primitive_reward(primitive, self.stage.reward)
 
     # -- rendering -----------------------------------------------------------------
     def render(self):
@@ -142,13 +139,13 @@ class LetterEnv(gymnasium.Env):
 
         if self._writer is None:
             self._writer = Writer(size=self._size)
-        T = self.trials.teaching
+        T = self.trial_env.teaching
         if not self._primitives:
-            q = self.trials.arm.inverse_kinematics(T.pen[self._points[:1]])
+            q = self.trial_env.arm.inverse_kinematics(T.pen[self._points[:1]])
             movement = Movement(np.zeros(2), np.repeat(q, 2, axis=0), np.repeat(T.pen[self._points[:1]], 2, axis=0),
                                 teaching=T.pen, teaching_down=T.pen_down)
         else:
-            motion = self.trials.path(self._primitives)
+            motion = self.trial_env.path(self._primitives)
             movement = Movement(motion.t, motion.q, motion.pen, teaching=T.pen, via=T.pen[motion.via],
                                 pen_down=motion.pen_down, teaching_down=T.pen_down)
         return self._writer.frame(movement, float(movement.t[-1]))

@@ -11,7 +11,8 @@ from typing import Sequence
 
 import numpy as np
 
-from viapoint.learning.agent import TrialAgent
+from viapoint.learning.agent import Handover, TrialAgent
+from viapoint.learning.search import PolishAgent
 from viapoint.learning.stages import (WINDOW, Legibility, Stage, Yardstick, check_stages, final_trial_passes,
                                       settled_above, stage_met)
 from viapoint.learning.trial import TrialEnv, TrialRecord, count_via
@@ -22,8 +23,9 @@ class Learner:
 
     Args:
         env: the trial environment (teaching trajectory, arm, planner).
-        agent: chooses primitives and learns (see :class:`~viapoint.learning.agent.TrialAgent`).
-        stages: the curriculum; each stage starts the agent afresh.
+        agent: chooses primitives and learns in the learning stages (see
+            :class:`~viapoint.learning.agent.TrialAgent`).
+        stages: the curriculum; each stage starts its agent afresh.
         seed: seeds the one ``numpy.random.Generator`` of all choices.
         window: trials over which a stage's threshold is checked.
         legibility: the legibility rule; the thresholds and the rule are judged on the
@@ -33,11 +35,16 @@ class Learner:
             trials before the budget ends, so that the search itself does not
             run the run out of trials. On resume the cap follows the budget
             given now; a search that has already ended stays ended.
+        polish: the agent of the polish stages (default a
+            :class:`~viapoint.learning.search.PolishAgent` of the default search parameters).
+            Each stage's agent gets a :class:`~viapoint.learning.agent.Handover`: the previous
+            stage's last movement and the trials the budget leaves the stage.
     """
 
     def __init__(self, env: TrialEnv, agent: TrialAgent, stages: Sequence[Stage], seed: int, window: int = WINDOW,
-                 budget: int | None = None, legibility: Legibility = Legibility()):
+                 budget: int | None = None, legibility: Legibility = Legibility(), polish: TrialAgent | None = None):
         self.env, self.agent, self.stages, self.window = env, agent, check_stages(stages), int(window)
+        self.polish: TrialAgent = PolishAgent() if polish is None else polish
         self.yardstick = Yardstick.of(env.teaching, legibility)
         self.budget = None if budget is None else int(budget)
         self.rng = np.random.default_rng(seed)
@@ -47,30 +54,47 @@ class Learner:
         self.growths = 0  # times the current stage's slots grew
         self.stage_records: list[TrialRecord] = []  # this stage's trials (only their last ``window`` matter)
         self.converged = False
-        self.agent.begin_stage(self.stages[0], env.strokes, env.K)
+        self.last_movement: list[tuple[int, ...]] | None = None  # the last trial's primitives
+        self._begin_stage()
 
     @property
     def current(self) -> Stage:
         """The current stage, with its slots grown as often as it settled above its threshold."""
         return self.stages[self.stage].grown(self.growths)
 
+    @property
+    def active(self) -> TrialAgent:
+        """The current stage's agent: the polish agent in a polish stage, else the learning agent."""
+        return self.polish if self.current.polish else self.agent
+
+    def _begin_stage(self) -> None:
+        """Start the current stage's agent, handing it the last movement and the trials the budget leaves."""
+        cap = None
+        if self.budget is not None:  # a polish search's best movement can then settle before the budget
+            first = self.trial - self.stage_trials  # trials before this stage
+            cap = max(1, self.budget - first - self.window)
+        start = None if self.last_movement is None else list(self.last_movement)
+        self.active.begin_stage(self.current, self.env.strokes, self.env.K, Handover(start=start, trial_cap=cap))
+
     def step(self) -> TrialRecord:
         """Run one trial: choose, execute and score, learn, and move through the curriculum."""
         stage = self.current
-        prims = self.agent.choose(self.rng)
+        agent = self.active
+        prims = agent.choose(self.rng)
+        self.last_movement = [tuple(int(k) for k in p) for p in prims]
         ev = self.env.evaluate(prims, stage.reward)
-        rewards, slots = ev.rewards, stage.slots
+        rewards, slots = ev.reward, stage.slots
         if stage.polish:
             slots = max(len(p) - 1 for p in prims)  # the points come from the movement it polishes
             # Never keep a movement that would not converge.
             if ev.mean_error_mm >= self.yardstick.threshold_mm(stage) or not self.yardstick.acceptable(ev):
-                rewards = (0.0,) * len(rewards)
-        td = self.agent.update(prims, rewards)
+                rewards = rewards.zeroed()
+        td = agent.update(prims, rewards)
         self.trial += 1
         record = TrialRecord(
             trial=self.trial, stage=self.stage + 1, slots=slots,
             primitives=tuple(tuple(int(k) for k in p) for p in prims), n_primitives=len(prims),
-            n_via=count_via(prims), reached_end=ev.reached_end, rewards=rewards, td_errors=tuple(td),
+            n_via=count_via(prims), reached_end=ev.reached_end, rewards=rewards.flat, td_errors=tuple(td),
             mean_error_mm=ev.mean_error_mm, max_error_mm=ev.max_error_mm, speed_minima=ev.speed_minima,
             cost=ev.cost, failed=ev.failed,
         )
@@ -93,18 +117,7 @@ class Learner:
             self.stage += 1
             self.growths = 0
         self.stage_records, self.stage_trials = [], 0
-        self.agent.begin_stage(self.current, self.env.strokes, self.env.K)
-        self._cap_search()
-
-    def _cap_search(self) -> None:
-        """Cap a polish search's trials so that its best movement can settle before the budget."""
-        search = getattr(self.agent, "search", None)
-        if search is None or self.budget is None:
-            return
-        first = self.trial - self.stage_trials  # trials before this stage
-        search.cap = max(1, self.budget - first - self.window)
-        if search.trials >= min(search.limit, search.cap):
-            search.done = True
+        self._begin_stage()
 
     def done(self, budget: int) -> bool:
         return self.converged or self.trial >= budget
@@ -115,15 +128,14 @@ class Learner:
         scalars = {"trial": self.trial, "stage": self.stage, "stage_trials": self.stage_trials, "growths": self.growths,
                    "converged": self.converged, "rng": self.rng.bit_generator.state,
                    "stage_records": [r.to_json() for r in self.stage_records]}
-        arrays = {}
-        arrays.update({f"agent.{k}": v for k, v in self.agent.state().items()})
-        return scalars, arrays
+        prefix = "polish." if self.current.polish else "agent."  # the current stage's agent
+        return scalars, {f"{prefix}{k}": v for k, v in self.active.state().items()}
 
     def load_state(self, scalars: dict, arrays: dict[str, np.ndarray]) -> None:
         self.trial, self.stage, self.converged = int(scalars["trial"]), int(scalars["stage"]), bool(scalars["converged"])
         self.stage_trials, self.growths = int(scalars["stage_trials"]), int(scalars["growths"])
         self.stage_records = [TrialRecord.from_json(r) for r in scalars["stage_records"]]
-        self.agent.begin_stage(self.current, self.env.strokes, self.env.K)
-        self.agent.load_state({k[len("agent."):]: v for k, v in arrays.items() if k.startswith("agent.")})
-        self._cap_search()  # the budget may differ from the checkpointed run's
+        self._begin_stage()  # the budget, and so the trial cap, may differ from the checkpointed run's
+        prefix = "polish." if self.current.polish else "agent."
+        self.active.load_state({k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)})
         self.rng.bit_generator.state = scalars["rng"]

@@ -4,7 +4,7 @@ An actor-critic that has settled sits at a local optimum of its own rewards
 (per-point rewards over short windows), which is not the whole letter's
 error, with as many points as its stage gave it. The search starts from
 that movement. With ``prune``, it first takes points out, the calmest first
-(its window's reward highest), trying the ``PRUNE_TRIES`` calmest: a
+(its window's reward highest), trying the ``prune_tries`` calmest: a
 removal is kept when the trial still earns a reward (the learner gives none
 to a movement above the stage's threshold or illegible), and pruning ends
 when none of them is kept. After the relocations that follow, a pruning
@@ -12,13 +12,13 @@ that took points out starts again, since the relocated points may spare
 more; the sweeps come once the count holds. The relocations: it
 takes a point out where its window's reward is highest (the error there is
 smallest) and puts one in where a window's reward is lowest, trying the
-first ``RELOCATE_TRIES`` distinct insertions, walking down from the worst
+first ``relocate_tries`` distinct insertions, walking down from the worst
 window (two neighbouring windows can share the side a point would go in),
-against the ``RELOCATE_TRIES`` calmest points. When moving one point keeps
+against the ``relocate_tries`` calmest points. When moving one point keeps
 nothing, a round moves two together: the pairs among the first
-``PAIR_TRIES`` insertions, and two points at the thirds of a worst window's
-longer side (the first ``SPLIT_TRIES`` distinct such splits, walking down
-from the worst window), against the pairs among the ``PAIR_TRIES`` calmest
+``pair_tries`` insertions, and two points at the thirds of a worst window's
+longer side (the first ``split_tries`` distinct such splits, walking down
+from the worst window), against the pairs among the ``pair_tries`` calmest
 points. Where the error needs more points than its neighbours, one more
 point alone can make it worse. Then it moves one via-point at a time by
 ``step`` samples, earlier then later. A trial whose whole-letter reward
@@ -29,6 +29,12 @@ number of points. When a sweep over every point keeps nothing, the step
 shrinks; after the last step, or when the trial limit is spent, the search
 plays its best movement from then on.
 
+Its phases are explicit (:class:`Phase`): PRUNE, RELOCATE, SWEEP and DONE, each
+with its own small record of counters (:class:`Prune`, :class:`Relocate`,
+:class:`Sweep`, :class:`Done`), saved by name in checkpoints. Its tries and steps
+are the ``[search]`` configuration block (:class:`SearchParams`). The polish stage's
+agent is :class:`PolishAgent`, which the learner hands a polish stage to.
+
 It is deterministic: no random draws, and the same rewards give the same
 probes. Every probe is a trial, scored from the simulated pen like any other.
 After pruning the number of points never changes (a relocation takes as
@@ -37,26 +43,111 @@ many out as it puts in), and the ends of every primitive stay where they are.
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import itertools
 import math
+from typing import ClassVar
 
 import numpy as np
 
 from viapoint.errors import InvalidInput
+from viapoint.learning.agent import Handover
+from viapoint.learning.stages import Stage
+from viapoint.learning.trial import RewardKind, Rewards, interior_points
 
-#: Calmest points a pruning round tries to take out, one trial each.
-PRUNE_TRIES = 3
-#: Sample steps of the sweeps, largest first.
-STEPS = (2, 1)
-#: Distinct insertions and calmest points a relocation round pairs (so at most this squared probes a round).
-RELOCATE_TRIES = 5
-#: Points a relocation moves at once: one, then (when moving one keeps nothing) two together.
-RELOCATE_ARITY = 2
-#: Insertions and calmest points that two-point relocations choose their pairs among.
-PAIR_TRIES = 3
-#: Splits a two-point round also tries: two points at the thirds of a worst window's longer side, the first
-#: this many distinct ones walking down from the worst window (a side under 3 samples has no thirds).
-SPLIT_TRIES = 2
+
+@dataclasses.dataclass(frozen=True)
+class SearchParams:
+    """The polish search's tries and steps (the ``[search]`` block).
+
+    Attributes:
+        steps: sample steps of the sweeps, largest first [samples]: the first moves a point far enough
+            to leave a shallow optimum, the last is one sample, the finest a movement can take.
+        relocate_tries: distinct insertions and calmest points a single-point relocation round pairs
+            [probes per side]: at most its square in probes a round, enough to reach past the neighbours
+            of the worst window.
+        relocate_arity: points a relocation moves at most at once [points]: one, then (when moving one
+            keeps nothing) two together, where the error needs more points than its neighbours.
+        pair_tries: insertions and calmest points that relocations of several points choose their sets among
+            [probes per side]: fewer than ``relocate_tries``, since the sets grow combinatorially.
+        split_tries: splits a two-point round also tries [splits]: two points at the thirds of a worst
+            window's longer side, the first this many distinct ones from the worst window.
+        prune_tries: calmest points a pruning round tries to take out [trials]: a few, since a point whose
+            removal costs the reward in its calm window rarely spares one in a busier one.
+    """
+
+    steps: tuple[int, ...] = (2, 1)
+    relocate_tries: int = 5
+    relocate_arity: int = 2
+    pair_tries: int = 3
+    split_tries: int = 2
+    prune_tries: int = 3
+
+    def __post_init__(self):
+        steps = tuple(self.steps)
+        if not steps or any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1 for v in steps):
+            raise InvalidInput(f"search.steps must be a non-empty list of integers >= 1, got {list(steps)!r}")
+        object.__setattr__(self, "steps", tuple(int(v) for v in steps))
+        for name in ("relocate_tries", "relocate_arity", "pair_tries", "split_tries", "prune_tries"):
+            v = getattr(self, name)
+            low = 1 if name == "relocate_arity" else 0
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not low <= v <= 100:
+                raise InvalidInput(f"search.{name} must be an integer from {low} to 100, got {v!r}")
+
+
+class Phase(enum.Enum):
+    """What the search does next."""
+
+    PRUNE = "prune"
+    RELOCATE = "relocate"
+    SWEEP = "sweep"
+    DONE = "done"
+
+
+@dataclasses.dataclass(frozen=True)
+class Prune:
+    """Taking points out. ``pick``: index into this round's calmest points; ``pruned``: points taken out
+    in this cycle (a relocation phase after a pruning that took some out prunes again)."""
+
+    phase: ClassVar[Phase] = Phase.PRUNE
+    pick: int = 0
+    pruned: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class Relocate:
+    """Moving points out of calm windows into bad ones. ``rounds``: relocations kept; ``pair``: index into
+    this round's (insertions, removals) pairs; ``arity``: points this round moves at once; ``pruned``:
+    as :class:`Prune`'s."""
+
+    phase: ClassVar[Phase] = Phase.RELOCATE
+    rounds: int = 0
+    pair: int = 0
+    arity: int = 1
+    pruned: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """Moving one point at a time by ``steps[step]`` samples. ``cursor``: index into the sweep's
+    (point, direction) probes; ``improved``: this sweep kept a probe."""
+
+    phase: ClassVar[Phase] = Phase.SWEEP
+    step: int = 0
+    cursor: int = 0
+    improved: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class Done:
+    """The search is over: it replays its best movement."""
+
+    phase: ClassVar[Phase] = Phase.DONE
+
+
+#: Each phase's record class.
+RECORDS = {cls.phase: cls for cls in (Prune, Relocate, Sweep, Done)}
 
 
 class LocalSearch:
@@ -69,47 +160,46 @@ class LocalSearch:
             the relocations end after a pruning that took points out, prune again.
         per_point: with pruning, the limit shrinks when a pruning ends, to the
             trials so far plus this many per movable via-point left.
+        params: the search's tries and steps.
     """
 
     def __init__(self, start: list[tuple[int, ...]], limit: int, prune: bool = False,
-                 per_point: float | None = None):
+                 per_point: float | None = None, params: SearchParams = SearchParams()):
+        self.params = params
         self.best = [tuple(int(k) for k in p) for p in start]
         self.limit = int(limit)
         self.best_reward = -np.inf
         self.trials = 0
-        self.step_index = 0
-        self.cursor = 0  # index into the sweep's (point, direction) probes
-        self.improved = False  # this sweep kept a probe
-        self.done = False
         self.best_windows = np.zeros(0)  # the best movement's per-point rewards, in writing order
         self.per_point = per_point
         self.cap: int | None = None  # trials the run's budget leaves the search (set by the learner)
-        self.pruning = bool(prune)
-        self.prune_pick = 0  # index into this pruning round's calmest points
-        self.pruned = 0  # points taken out in this cycle
-        self.relocating = True
-        self.rounds = 0  # relocations kept
-        self.pair = 0  # index into this round's (insertions, calmest points) pairs
-        self.arity = 1  # points this round's relocations move at once (RELOCATE_ARITY + 1 once they ended)
+        self.record: Prune | Relocate | Sweep | Done = Prune() if prune else Relocate()
         self._probe: list[tuple[int, ...]] | None = None
+
+    @property
+    def phase(self) -> Phase:
+        return self.record.phase
+
+    @property
+    def done(self) -> bool:
+        return self.record.phase is Phase.DONE
+
+    def finish(self) -> None:
+        """End the search: it replays its best movement from now on."""
+        self.record = Done()
 
     # (primitive, position) of every movable point, in writing order
     def _points(self) -> list[tuple[int, int]]:
         return [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p) - 1)]
 
-    def _move(self, probe: int) -> list[tuple[int, ...]] | None:
-        """The ``probe``-th move of the sweep applied to the best movement, None if it breaks the order."""
-        i, j = self._points()[probe // 2]
+    def _move(self, sweep: Sweep) -> list[tuple[int, ...]] | None:
+        """The sweep's ``cursor``-th move applied to the best movement, None if it breaks the order."""
+        i, j = self._points()[sweep.cursor // 2]
         p = list(self.best[i])
-        p[j] += STEPS[self.step_index] * (1 if probe % 2 else -1)
+        p[j] += self.params.steps[sweep.step] * (1 if sweep.cursor % 2 else -1)
         if not p[j - 1] < p[j] < p[j + 1]:
             return None
         return [tuple(p) if n == i else q for n, q in enumerate(self.best)]
-
-    def _new_cycle(self) -> None:
-        """Start again from pruning, with relocations of the fewer points to follow."""
-        self.pruning, self.prune_pick, self.pruned = True, 0, 0
-        self.relocating, self.rounds, self.pair, self.arity = True, 0, 0, 1
 
     def _calm(self, count: int) -> list[tuple[int, int]]:
         """The ``count`` calmest movable points (primitive, position): the highest per-point rewards first."""
@@ -122,7 +212,7 @@ class LocalSearch:
 
     def _pruned(self, pick: int) -> list[tuple[int, ...]] | None:
         """The best movement without its ``pick``-th calmest point, None once the round's points are spent."""
-        calm = self._calm(PRUNE_TRIES)
+        calm = self._calm(self.params.prune_tries)
         if pick >= len(calm):
             return None
         i, j = calm[pick]
@@ -133,16 +223,17 @@ class LocalSearch:
         """This round's insertions (primitive, new sample), removals (primitive, position) and splits.
 
         Insertions go in at the middle of the longer side of the worst windows,
-        the first ``RELOCATE_TRIES`` distinct ones (neighbouring windows share
+        the first ``relocate_tries`` distinct ones (neighbouring windows share
         a side); a split puts two points at the thirds of such a side, the
-        first ``SPLIT_TRIES`` distinct ones (a side under 3 samples has none);
+        first ``split_tries`` distinct ones (a side under 3 samples has none);
         removals take the calmest points.
         """
         flat = [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p))]  # the windows' points
         w = self.best_windows
         if len(w) != len(flat):
             return [], [], []  # no per-point rewards to place by
-        calm = self._calm(RELOCATE_TRIES)
+        tries, split_tries = self.params.relocate_tries, self.params.split_tries
+        calm = self._calm(tries)
         inserts: list[tuple[int, int]] = []
         splits: list[tuple[tuple[int, int], tuple[int, int]]] = []
         for n in sorted(range(len(flat)), key=lambda n: (w[n], n)):
@@ -150,29 +241,30 @@ class LocalSearch:
             left, right = qa[ja] - qa[ja - 1], (qa[ja + 1] - qa[ja] if ja + 1 < len(qa) else 0)
             lo, hi = (qa[ja - 1], qa[ja]) if left >= right else (qa[ja], qa[ja + 1])  # the longer side
             new = (lo + hi) // 2
-            if new not in qa and (ia, new) not in inserts and len(inserts) < RELOCATE_TRIES:
+            if new not in qa and (ia, new) not in inserts and len(inserts) < tries:
                 inserts.append((ia, new))
             thirds = ((ia, lo + (hi - lo) // 3), (ia, lo + 2 * (hi - lo) // 3))
-            if lo < thirds[0][1] < thirds[1][1] < hi and thirds not in splits and len(splits) < SPLIT_TRIES:
+            if lo < thirds[0][1] < thirds[1][1] < hi and thirds not in splits and len(splits) < split_tries:
                 splits.append(thirds)
-            if len(inserts) == RELOCATE_TRIES and len(splits) == SPLIT_TRIES:
+            if len(inserts) == tries and len(splits) == split_tries:
                 break
         return inserts, calm, splits
 
-    def _relocation(self, pair: int) -> list[tuple[int, ...]] | None:
+    def _relocation(self, round_: Relocate) -> list[tuple[int, ...]] | None:
         """The ``pair``-th relocation of this round, None once the round's pairs are spent."""
         inserts, calm, splits = self._relocation_moves()
-        if self.arity > 1:
-            inserts, calm = (list(itertools.combinations(m[:PAIR_TRIES], self.arity)) for m in (inserts, calm))
-            inserts += splits if self.arity == 2 else []
+        if round_.arity > 1:
+            inserts, calm = (list(itertools.combinations(m[:self.params.pair_tries], round_.arity))
+                             for m in (inserts, calm))
+            inserts += splits if round_.arity == 2 else []
         else:
             inserts, calm = [(m,) for m in inserts], [(m,) for m in calm]
-        if pair >= len(inserts) * len(calm):
+        if round_.pair >= len(inserts) * len(calm):
             return None
         out = [list(p) for p in self.best]
-        for ib, jb in sorted(calm[pair % len(calm)], reverse=True):  # the later first: positions stay valid
+        for ib, jb in sorted(calm[round_.pair % len(calm)], reverse=True):  # the later first: positions stay valid
             del out[ib][jb]
-        for ia, new in inserts[pair // len(calm)]:
+        for ia, new in inserts[round_.pair // len(calm)]:
             out[ia] = sorted(out[ia] + [new])
         return [tuple(p) for p in out]
 
@@ -180,114 +272,199 @@ class LocalSearch:
         """The next trial: the start (first), the next relocation or sweep probe, or the best once done."""
         self._probe = None
         if self.trials and not self._points():  # nothing to move
-            self.done = True
+            self.finish()
         if self.trials == 0 or self.done:
             return list(self.best)
-        if self.pruning:
-            self._probe = self._pruned(self.prune_pick)
+        if isinstance(self.record, Prune):
+            self._probe = self._pruned(self.record.pick)
             if self._probe is not None:
                 return self._probe
-            self.pruning = False  # no calm point could go: the count is what the criteria need for now
+            # No calm point could go: the count is what the criteria need for now.
             if self.per_point is not None:  # polish the fewer points at the same rate
                 self.limit = min(self.limit, self.trials + search_limit(self.best, self.per_point))
+            self.record = Relocate(pruned=self.record.pruned)
             if not self._points():
-                self.done = True
+                self.finish()
                 return list(self.best)
-        while self.relocating and self.rounds < len(self._points()) // 2 and self.arity <= RELOCATE_ARITY:
-            self._probe = self._relocation(self.pair)
-            if self._probe is not None:
-                return self._probe
-            self.arity, self.pair = self.arity + 1, 0  # moving this many kept nothing: move one more at once
-        if self.relocating and self.pruned:  # the relocated points may spare more: prune and relocate again
-            self._new_cycle()
-            return self.choose()
-        self.relocating = False
+        if isinstance(self.record, Relocate):
+            round_ = self.record
+            while round_.rounds < len(self._points()) // 2 and round_.arity <= self.params.relocate_arity:
+                self._probe = self._relocation(round_)
+                if self._probe is not None:
+                    self.record = round_
+                    return self._probe
+                # Moving this many kept nothing: move one more at once.
+                round_ = dataclasses.replace(round_, arity=round_.arity + 1, pair=0)
+            if round_.pruned:  # the relocated points may spare more: prune and relocate again
+                self.record = Prune()
+                return self.choose()
+            self.record = Sweep()
+        sweep = self.record
+        assert isinstance(sweep, Sweep)
         while True:
-            if self.cursor >= 2 * len(self._points()):  # the sweep is over
-                self.cursor = 0
-                if not self.improved:
-                    self.step_index += 1
-                    if self.step_index == len(STEPS):
-                        self.done = True
+            if sweep.cursor >= 2 * len(self._points()):  # the sweep is over
+                sweep = dataclasses.replace(sweep, cursor=0)
+                if not sweep.improved:
+                    sweep = dataclasses.replace(sweep, step=sweep.step + 1)
+                    if sweep.step == len(self.params.steps):
+                        self.finish()
                         return list(self.best)
-                self.improved = False
-            probe = self._move(self.cursor)
+                sweep = dataclasses.replace(sweep, improved=False)
+            probe = self._move(sweep)
             if probe is not None:
-                self._probe = probe
+                self.record, self._probe = sweep, probe
                 return probe
-            self.cursor += 1
+            sweep = dataclasses.replace(sweep, cursor=sweep.cursor + 1)
 
-    def update(self, primitives: list[tuple[int, ...]], rewards) -> float:
+    def update(self, primitives: list[tuple[int, ...]], rewards: Rewards) -> float:
         """Keep ``primitives`` if it was the probe and beat the best; returns reward - best before.
 
-        ``rewards``: the whole trial's reward, then (optionally) one per chosen
+        ``rewards``: a whole-letter reward, then (optionally) one per chosen
         point in writing order, which place the relocations.
         """
+        if rewards.kind is not RewardKind.WHOLE_THEN_POINTS:
+            raise InvalidInput(f"the polish search compares whole trials: it needs a whole-letter reward, "
+                               f"got {rewards.kind.value} rewards")
         primitives = [tuple(int(k) for k in p) for p in primitives]
-        reward, windows = float(rewards[0]), np.asarray(rewards[1:], dtype=float)
+        reward, windows = float(rewards.whole), np.asarray(rewards.values, dtype=float)
         gain = float(reward - self.best_reward) if self.trials else 0.0
+        record, probed = self.record, self._probe is not None and primitives == self._probe
         if self.trials == 0:
             self.best_reward, self.best_windows = reward, windows
-        elif self._probe is not None and primitives == self._probe and self.pruning:
+        elif probed and isinstance(record, Prune):
             if reward > 0.0:  # a trial the learner still rewards: one point fewer is enough
                 self.best, self.best_reward, self.best_windows = primitives, reward, windows
-                self.prune_pick, self.pruned = 0, self.pruned + 1
+                self.record = Prune(pick=0, pruned=record.pruned + 1)
             else:
-                self.prune_pick += 1
-        elif self._probe is not None and primitives == self._probe:
+                self.record = dataclasses.replace(record, pick=record.pick + 1)
+        elif probed:
             kept = reward > self.best_reward
             if kept:
                 self.best, self.best_reward, self.best_windows = primitives, reward, windows
-            if self.relocating:
-                self.rounds, self.pair, self.arity = (self.rounds + 1, 0, 1) if kept else \
-                    (self.rounds, self.pair + 1, self.arity)
-            else:
-                self.improved = self.improved or kept
-                self.cursor += 2 - self.cursor % 2 if kept else 1  # a kept move goes on to the next point
+            if isinstance(record, Relocate):
+                self.record = Relocate(rounds=record.rounds + 1, pruned=record.pruned) if kept else \
+                    dataclasses.replace(record, pair=record.pair + 1)
+            elif isinstance(record, Sweep):  # a kept move goes on to the next point
+                self.record = Sweep(record.step, record.cursor + (2 - record.cursor % 2 if kept else 1),
+                                    record.improved or kept)
         self._probe = None
         self.trials += 1
-        if self.trials >= min(self.limit, self.cap or self.limit):
-            self.done = True
+        self._check_limit()
         return gain
+
+    def _check_limit(self) -> None:
+        if self.trials >= min(self.limit, self.cap or self.limit):
+            self.finish()
 
     # -- checkpoint state -------------------------------------------------------------
     def state(self) -> dict[str, np.ndarray]:
+        """Named arrays: the best movement and its rewards, the trial counts, the phase by name and its
+        record's fields as ``PHASE.FIELD`` (``prune.pick``, ``relocate.arity``, ``sweep.cursor``)."""
         lengths = np.array([len(p) for p in self.best], dtype=np.int64)
-        return {"best": np.concatenate([np.asarray(p, dtype=np.int64) for p in self.best]), "lengths": lengths,
-                "counters": np.array([self.limit, self.trials, self.step_index, self.cursor, self.improved,
-                                      self.done, self.relocating, self.rounds, self.pair, self.arity,
-                                      self.pruning, self.prune_pick, self.pruned],
-                                     dtype=np.int64),
-                "best_reward": np.array([self.best_reward]), "best_windows": self.best_windows.copy()}
+        out = {"best": np.concatenate([np.asarray(p, dtype=np.int64) for p in self.best]), "lengths": lengths,
+               "limit": np.array(self.limit, dtype=np.int64), "trials": np.array(self.trials, dtype=np.int64),
+               "phase": np.array(self.phase.value),
+               "best_reward": np.array([self.best_reward]), "best_windows": self.best_windows.copy()}
+        for f in dataclasses.fields(self.record):
+            out[f"{self.phase.value}.{f.name}"] = np.array(int(getattr(self.record, f.name)), dtype=np.int64)
+        return out
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
-        missing = {"best", "lengths", "counters", "best_reward", "best_windows"} - set(state)
+        missing = {"best", "lengths", "limit", "trials", "phase", "best_reward", "best_windows"} - set(state)
         if missing:
             raise InvalidInput(f"search state: missing {sorted(missing)}")
         flat, lengths = np.asarray(state["best"], dtype=np.int64), np.asarray(state["lengths"], dtype=np.int64)
         if lengths.ndim != 1 or flat.ndim != 1 or int(lengths.sum()) != len(flat) or (lengths < 2).any():
             raise InvalidInput(f"search state: {len(flat)} points do not split into primitives of lengths {lengths.tolist()}")
         edges = np.concatenate([[0], np.cumsum(lengths)])
-        self.best = [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
-        counters = np.asarray(state["counters"], dtype=np.int64)
-        two = math.comb(PAIR_TRIES, 2)
-        pairs = max(RELOCATE_TRIES**2, (two + SPLIT_TRIES) * two)  # a single-point round's, a two-point round's
-        if counters.shape != (13,) or (counters < 0).any() or counters[2] > len(STEPS) \
-                or counters[3] > 2 * sum(max(n - 2, 0) for n in lengths.tolist()) or counters[8] > pairs \
-                or not 1 <= counters[9] <= RELOCATE_ARITY + 1 or counters[10] > 1 or counters[11] > PRUNE_TRIES:
-            raise InvalidInput(f"search state: counters {counters.tolist()} are out of range")
-        (limit, trials, step_index, cursor, improved, done, relocating, rounds, pair,
-         arity, pruning, prune_pick, pruned) = (int(v) for v in counters)
-        self.relocating, self.rounds, self.pair, self.arity = bool(relocating), rounds, pair, arity
-        self.pruning, self.prune_pick, self.pruned = bool(pruning), prune_pick, pruned
+        best = [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
+        name = str(np.asarray(state["phase"]))
+        phases = {p.value: p for p in Phase}
+        if name not in phases:
+            raise InvalidInput(f"search state: unknown phase {name[:40]!r}; one of {sorted(phases)}")
+        cls = RECORDS[phases[name]]
+        values = {}
+        for f in dataclasses.fields(cls):
+            key = f"{name}.{f.name}"
+            if key not in state:
+                raise InvalidInput(f"search state: missing {key!r}")
+            values[f.name] = int(np.asarray(state[key], dtype=np.int64).reshape(-1)[0])
+        limit, trials = (int(np.asarray(state[k], dtype=np.int64).reshape(-1)[0]) for k in ("limit", "trials"))
+        record = cls(**values)
+        problem = self._out_of_range(record, best) or ("trials or limit" if min(limit, trials) < 0 else None)
+        if problem:
+            raise InvalidInput(f"search state: {problem} out of range in {name} {values} "
+                               f"(limit {limit}, trials {trials})")
+        self.best, self.limit, self.trials = best, limit, trials
+        self.record = dataclasses.replace(record, improved=bool(record.improved)) if isinstance(record, Sweep) \
+            else record
         self.best_windows = np.asarray(state["best_windows"], dtype=float).copy()
-        self.limit, self.trials, self.step_index, self.cursor = limit, trials, step_index, cursor
-        self.improved, self.done = bool(improved), bool(done)
         self.best_reward = float(np.asarray(state["best_reward"])[0])
         self._probe = None
+
+    def _out_of_range(self, record, best) -> str | None:
+        """The first field of ``record`` that no search on ``best`` with these params could hold, or None."""
+        p = self.params
+        if any(int(getattr(record, f.name)) < 0 for f in dataclasses.fields(record)):
+            return "a negative counter"
+        if isinstance(record, Prune) and record.pick > p.prune_tries:
+            return "prune.pick"
+        if isinstance(record, Relocate):
+            several = math.comb(p.pair_tries, 2)
+            pairs = max(p.relocate_tries ** 2, (several + p.split_tries) * several,
+                        max(math.comb(p.pair_tries, a) ** 2 for a in range(1, p.relocate_arity + 1)))
+            if record.pair > pairs:
+                return "relocate.pair"
+            if not 1 <= record.arity <= p.relocate_arity + 1:
+                return "relocate.arity"
+        if isinstance(record, Sweep):
+            if record.step > len(p.steps):
+                return "sweep.step"
+            if record.cursor > 2 * interior_points(best):
+                return "sweep.cursor"
+            if int(record.improved) > 1:
+                return "sweep.improved"
+        return None
 
 
 def search_limit(start: list[tuple[int, ...]], per_point: float) -> int:
     """Trials of a search from ``start`` at ``per_point`` trials per movable via-point (at least one)."""
-    points = sum(max(len(p) - 2, 0) for p in start)
-    return max(1, int(np.ceil(per_point * points)))
+    return max(1, int(np.ceil(per_point * interior_points(start))))
+
+
+class PolishAgent:
+    """The polish stage's agent (a :class:`~viapoint.learning.agent.TrialAgent`): a :class:`LocalSearch`
+    from the movement the learner hands over (the previous stage's last), capped at the trials the
+    run's budget leaves it.
+
+    Args:
+        params: the search's tries and steps (the ``[search]`` block).
+    """
+
+    def __init__(self, params: SearchParams = SearchParams()):
+        self.params = params
+        self.search: LocalSearch | None = None
+
+    def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int, handover: Handover | None = None) -> None:
+        handover = handover or Handover()
+        start = handover.start or [tuple(int(k) for k in s) for s in np.asarray(strokes)]
+        per_via = stage.polish_trials_per_via
+        self.search = LocalSearch(start, search_limit(start, per_via), stage.prune, per_via, self.params)
+        self.search.cap = handover.trial_cap
+        if handover.trial_cap is not None:
+            self.search._check_limit()
+
+    def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
+        return self.search.choose()
+
+    def update(self, primitives: list[tuple[int, ...]], rewards: Rewards) -> list[float]:
+        """One TD-like number per reward: the gain over the best so far, then zeros."""
+        return [self.search.update(primitives, rewards)] + [0.0] * len(rewards.values)
+
+    def state(self) -> dict[str, np.ndarray]:
+        return {f"search.{k}": v for k, v in self.search.state().items()}
+
+    def load_state(self, state: dict[str, np.ndarray]) -> None:
+        self.search.load_state({k[len("search."):]: v for k, v in state.items() if k.startswith("search.")})
+        if self.search.cap is not None:  # the budget may differ from the checkpointed run's
+            self.search._check_limit()

@@ -23,7 +23,7 @@ import numpy as np
 
 from viapoint.errors import InvalidInput
 from viapoint.limits import check_at_most
-from viapoint.learning.trial import REWARDS, WHOLE_REWARDS, TrialRecord
+from viapoint.learning.trial import REWARDS, SHAPINGS, RewardKind, TrialRecord
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,9 +55,9 @@ class Stage:
             illegible, its slots grow by this fraction (at least by one) and
             it starts again, as the paper raises the via-points per primitive
             until one movement reproduces the pattern; 0: never.
-        polish: 0: the agent learns as usual; N > 0: the stage searches
+        polish_trials_per_via: 0: the agent learns as usual; N > 0: the stage searches
             locally from the previous stage's final movement
-            (:class:`~viapoint.learning.search.LocalSearch`): first points
+            (:class:`~viapoint.learning.search.PolishAgent`): first points
             relocated, out of the calmest windows and into the worst (by the
             per-point rewards that follow the whole-letter reward), one at
             a time, or two together once moving one keeps nothing, then one
@@ -87,8 +87,18 @@ class Stage:
     max_trials: int = 0
     settle: bool = False
     grow: float = 0.0
-    polish: float = 0.0
+    polish_trials_per_via: float = 0.0
     prune: bool = False
+
+    @property
+    def polish(self) -> bool:
+        """The stage polishes the previous stage's movement (``polish_trials_per_via`` > 0)."""
+        return bool(self.polish_trials_per_via)
+
+    @property
+    def reward_kind(self) -> RewardKind:
+        """What the stage's rewards are (:data:`~viapoint.learning.trial.SHAPINGS`)."""
+        return SHAPINGS[self.reward].kind
 
     def __post_init__(self):
         for name in ("slots", "cap"):
@@ -109,16 +119,19 @@ class Stage:
             raise InvalidInput(f"stage grow must be a number from 0 to 10, got {self.grow!r}")
         if self.grow and not self.settle:
             raise InvalidInput("stage grow needs settle = true: a stage grows when it settles above its threshold")
-        if isinstance(self.polish, bool) or not (isinstance(self.polish, (int, float)) and 0 <= self.polish <= 1000):
-            raise InvalidInput(f"stage polish must be a number of trials per via-point from 0 to 1000, got {self.polish!r}")
-        if self.polish and self.reward not in WHOLE_REWARDS:
-            raise InvalidInput(f"a polish stage compares whole trials: its reward must be one of {sorted(WHOLE_REWARDS)}, "
+        v = self.polish_trials_per_via
+        if isinstance(v, bool) or not (isinstance(v, (int, float)) and 0 <= v <= 1000):
+            raise InvalidInput(f"stage polish_trials_per_via must be a number of trials per via-point from 0 to 1000, "
+                               f"got {v!r}")
+        whole = sorted(n for n, s in SHAPINGS.items() if s.kind is RewardKind.WHOLE_THEN_POINTS)
+        if self.polish and self.reward_kind is not RewardKind.WHOLE_THEN_POINTS:
+            raise InvalidInput(f"a polish stage compares whole trials: its reward must be one of {whole}, "
                                f"got {self.reward!r}")
-        if self.reward in WHOLE_REWARDS and not self.polish:
+        if self.reward_kind is RewardKind.WHOLE_THEN_POINTS and not self.polish:
             raise InvalidInput(f"reward {self.reward!r} scores a whole trial, which only a polish stage compares "
-                               f"(set polish > 0 or choose a per-primitive or per-point reward)")
+                               f"(set polish_trials_per_via > 0 or choose a per-primitive or per-point reward)")
         if self.prune and not self.polish:
-            raise InvalidInput("stage prune needs polish > 0: the polish search takes the points out")
+            raise InvalidInput("stage prune needs polish_trials_per_via > 0: the polish search takes the points out")
         if self.polish and (not self.settle or self.grow):
             raise InvalidInput("a polish stage needs settle = true and grow = 0: it ends by replaying its best movement")
         for name in ("per_samples", "max_trials"):
@@ -229,7 +242,8 @@ DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(slots=1, cap=30, threshold_pct=4.6, reward="eq5", per_samples=130, max_trials=150),
     Stage(slots=5, cap=4, threshold_pct=5.25, reward="local_l8", per_samples=130, max_trials=150),
     Stage(slots=10, cap=1, threshold_pct=5.25, reward="local_l8", per_samples=130, settle=True, grow=0.5),
-    Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", per_samples=130, settle=True, polish=16, prune=True),
+    Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", per_samples=130, settle=True, polish_trials_per_via=16,
+          prune=True),
 )
 #: Trials over which the mean error is compared with a stage's threshold.
 WINDOW = 5

@@ -20,6 +20,7 @@ agent's job.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import json
 import logging
 import multiprocessing
@@ -62,33 +63,88 @@ def duration_normalized_reward(integral: float, duration: float, alpha: float, t
     return float(np.exp(-alpha * ((tau_ref / duration) * integral)))
 
 
-#: The named reward shapings a stage can use. "local" gives one reward per chosen via-point:
-#: the duration-normalized reward of the error between its two neighbouring points, the part
-#: of the letter that moving it changes (credit where the choice acts, instead of one reward
-#: shared by every via-point of a primitive).
-REWARDS: dict[str, Callable[[float, float, float, float], float]] = {
-    "eq5": eq5_reward,
-    "duration_normalized": duration_normalized_reward,
-    "local": duration_normalized_reward,
-    "local_rms": duration_normalized_reward,
-    "local_l4": duration_normalized_reward,
-    "local_l8": duration_normalized_reward,
-    "local_l16": duration_normalized_reward,
-    "to_go": duration_normalized_reward,
-    "whole": duration_normalized_reward,
+class RewardKind(enum.Enum):
+    """What an evaluation's rewards are."""
+
+    PER_PRIMITIVE = "per_primitive"  # one per scored primitive
+    PER_POINT = "per_point"  # one per chosen via-point, in writing order
+    WHOLE_THEN_POINTS = "whole_then_points"  # one for the whole letter, then one per chosen via-point
+
+
+@dataclasses.dataclass(frozen=True)
+class Shaping:
+    """A named reward shaping: its function of (integral [m s], duration [s], alpha, tau_ref), the kind
+    of rewards it gives, the power mean its point rewards take of the error over their windows (1: the
+    mean; None: the run's ``whole_point_power``), and whether a point's window runs to the stroke's end."""
+
+    function: Callable[[float, float, float, float], float]
+    kind: RewardKind
+    power: int | None = 1
+    to_go: bool = False
+
+
+#: The named reward shapings a stage can use: the one table from the configuration's spelling to a
+#: shaping and a kind. "local..." give one reward per chosen via-point: the duration-normalized reward
+#: of the error between its two neighbouring points, the part of the letter that moving it changes
+#: (credit where the choice acts, instead of one reward shared by every via-point of a primitive);
+#: "_lN" takes the N-power mean of the error over the window. "whole" scores the mean plus
+#: ``whole_max_weight`` times the maximum of the pen-down error, so that a search on it keeps both low,
+#: and then gives each chosen point's window reward (its power ``whole_point_power``), so that the
+#: search knows where the error is.
+SHAPINGS: dict[str, Shaping] = {
+    "eq5": Shaping(eq5_reward, RewardKind.PER_PRIMITIVE),
+    "duration_normalized": Shaping(duration_normalized_reward, RewardKind.PER_PRIMITIVE),
+    "local": Shaping(duration_normalized_reward, RewardKind.PER_POINT),
+    "local_rms": Shaping(duration_normalized_reward, RewardKind.PER_POINT, power=2),
+    "local_l4": Shaping(duration_normalized_reward, RewardKind.PER_POINT, power=4),
+    "local_l8": Shaping(duration_normalized_reward, RewardKind.PER_POINT, power=8),
+    "local_l16": Shaping(duration_normalized_reward, RewardKind.PER_POINT, power=16),
+    "to_go": Shaping(duration_normalized_reward, RewardKind.PER_POINT, to_go=True),
+    "whole": Shaping(duration_normalized_reward, RewardKind.WHOLE_THEN_POINTS, power=None),
 }
-#: Shapings that reward each chosen point rather than each primitive.
-POINT_REWARDS = frozenset({"local", "local_rms", "local_l4", "local_l8", "local_l16", "to_go"})
-#: The power mean of the error a point reward takes over its window (1: the mean); "whole" gives
-#: its point rewards as "local_l8" does.
-POINT_POWER = {"local_rms": 2, "local_l4": 4, "local_l8": 8, "local_l16": 16, "whole": 8}
-#: Shapings that reward the whole letter first: "whole" scores the mean plus ``WHOLE_MAX_WEIGHT``
-#: times the maximum of the pen-down error, so that a search on it keeps both low, and then gives
-#: each chosen point's window reward, so that the search knows where the error is.
-WHOLE_REWARDS = frozenset({"whole"})
+#: The reward names a stage can use.
+REWARDS: tuple[str, ...] = tuple(SHAPINGS)
 #: Weight of the maximum error in the "whole" reward: the maximum of a handwriting movement is
 #: typically 4-8x its mean, so 0.2 gives it about as much say as the mean.
 WHOLE_MAX_WEIGHT = 0.2
+#: The power mean of the error the "whole" reward's point rewards take over their windows (as "local_l8").
+WHOLE_POINT_POWER = 8
+
+
+def shaping(name: str) -> Shaping:
+    """The shaping of the reward ``name``; raises InvalidInput naming the choices."""
+    if name not in SHAPINGS:
+        raise InvalidInput(f"unknown reward {name!r}; choose one of {sorted(SHAPINGS)}")
+    return SHAPINGS[name]
+
+
+@dataclasses.dataclass(frozen=True)
+class Rewards:
+    """What a trial's rewards mean.
+
+    Attributes:
+        kind: per primitive, per chosen point, or a whole-letter reward then per chosen point.
+        values: one per scored primitive (``PER_PRIMITIVE``) or one per chosen point in writing order.
+        whole: the whole-letter reward (``WHOLE_THEN_POINTS``), else None.
+    """
+
+    kind: RewardKind
+    values: tuple[float, ...]
+    whole: float | None = None
+
+    def __post_init__(self):
+        if (self.whole is None) == (self.kind is RewardKind.WHOLE_THEN_POINTS):
+            raise InvalidInput(f"{self.kind.value} rewards {'need' if self.whole is None else 'take no'} "
+                               "whole-letter reward")
+
+    @property
+    def flat(self) -> tuple[float, ...]:
+        """The rewards as ``trials.jsonl`` lists them: the whole-letter reward (if any) first, then the values."""
+        return self.values if self.whole is None else (self.whole, *self.values)
+
+    def zeroed(self) -> "Rewards":
+        """The same kind and count of rewards, all zero (a trial that earns nothing)."""
+        return Rewards(self.kind, (0.0,) * len(self.values), None if self.whole is None else 0.0)
 
 
 # -- value types --------------------------------------------------------------
@@ -121,8 +177,7 @@ class Evaluation:
     """What a trial's primitives earned.
 
     Attributes:
-        rewards: one per scored primitive, one per chosen point for a point reward, or, for
-            a whole reward (:data:`WHOLE_REWARDS`), one for the letter and then one per chosen point.
+        reward: the trial's rewards and what they mean (:class:`Rewards`).
         reached_end: the last primitive ends at the teaching trajectory's last sample.
         mean_error_mm, max_error_mm: time-aligned pen error over the pen-down
             part of the letter, on the simulation grid [mm].
@@ -131,7 +186,7 @@ class Evaluation:
         failed: the primitives whose planning or simulation failed.
     """
 
-    rewards: tuple[float, ...]
+    reward: Rewards
     reached_end: bool
     mean_error_mm: float
     max_error_mm: float
@@ -147,7 +202,7 @@ class TrialRecord:
     ``primitives`` are the scored primitives (pen-up transits are implied by
     the teaching trajectory's strokes); ``rewards`` and ``td_errors`` have
     one entry per primitive, or per chosen via-point under a point reward
-    ("local"). Errors in mm.
+    ("local"), as :attr:`Rewards.flat` lists them. Errors in mm.
     """
 
     trial: int
@@ -170,6 +225,11 @@ class TrialRecord:
         """"1 primitive, 10 via-points": the trial's size as a caption says it."""
         plural = "" if self.n_primitives == 1 else "s"
         return f"{self.n_primitives} primitive{plural}, {self.n_via} via-points"
+
+    @property
+    def interior_via(self) -> int:
+        """Via-points between the primitives' ends (:attr:`n_via` counts each primitive's end too)."""
+        return interior_points(self.primitives)
 
     def to_json(self) -> str:
         d = dataclasses.asdict(self)
@@ -286,11 +346,14 @@ class TrialEnv:
         store: folder of the on-disk primitive store shared across runs
             (:func:`viapoint.learning.store.default_store_dir`), or None.
         settings: the planner's settings.
+        whole_max_weight: weight of the maximum error in the "whole" reward.
+        whole_point_power: power mean of the error in the "whole" reward's point rewards.
     """
 
     def __init__(self, arm: Arm, teaching: Trajectory, criterion: str = "ctc", alpha: float = ALPHA,
                  tau_ref: float = TAU_REF, workers: int = 1, store: Path | None = None,
-                 settings: PlannerSettings = DEFAULT):
+                 settings: PlannerSettings = DEFAULT, whole_max_weight: float = WHOLE_MAX_WEIGHT,
+                 whole_point_power: int = WHOLE_POINT_POWER):
         if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
             raise InvalidInput(f"workers must be a positive integer, got {workers!r}")
         check_at_most(workers, "MAX_PROCESSES", "workers:")
@@ -302,6 +365,7 @@ class TrialEnv:
                                f"multiple of the simulation step {arm.timestep:g} s")
         self.arm, self.teaching = arm, teaching
         self.alpha, self.tau_ref = float(alpha), float(tau_ref)
+        self.whole_max_weight, self.whole_point_power = float(whole_max_weight), int(whole_point_power)
         self.planner = Planner(arm, criterion, settings=settings)
         self.simulator = Simulator(arm)
         self.cache: dict[tuple[int, ...], Primitive] = {}
@@ -458,17 +522,22 @@ class TrialEnv:
         down = T.down_at(t) if len(T.strokes) > 1 else np.ones(len(t), dtype=bool)
         return t[down], np.linalg.norm(pen[down] - T.pen_at(t[down]), axis=1)
 
+    def primitive_reward(self, primitive: tuple[int, ...], reward: str) -> float:
+        """The per-primitive reward ``reward`` of one executed primitive (no unreached rest charged)."""
+        T, res = self.teaching, self.primitive(primitive)
+        return shaping(reward).function(res.integral, T.t[primitive[-1]] - T.t[primitive[0]], self.alpha,
+                                        self.tau_ref)
+
     def evaluate(self, primitives: list[tuple[int, ...]], reward: str = "eq5") -> Evaluation:
         """Execute ``primitives`` (cached) and score them with the named reward shaping.
 
         If the trial stops short of the letter's end, the unreached rest is
         charged to its last primitive as error (the pen resting there).
         """
-        if reward not in REWARDS:
-            raise InvalidInput(f"unknown reward {reward!r}; choose one of {sorted(REWARDS)}")
+        shape = shaping(reward)
         if not primitives:
             raise InvalidInput("a trial needs at least one primitive")
-        T, shaping = self.teaching, REWARDS[reward]
+        T, f = self.teaching, shape.function
         last = primitives[-1][-1]
         self.prefetch(list(primitives) + [p for p in self.transits() if p[1] <= last])
         results = [self.primitive(p) for p in primitives]
@@ -482,25 +551,25 @@ class TrialEnv:
             before = err[~rest][-1] if (~rest).any() else err[0]
             rest_integral = float(np.trapezoid(np.r_[before, err[rest]], np.r_[last_t, t_all[rest]]))
             rest_duration = T.t[-1] - last_t
-        rewards = []
-        if reward in WHOLE_REWARDS:  # the error over the whole letter as one integral over the letter's duration
+        whole, values = None, []
+        if shape.kind is RewardKind.WHOLE_THEN_POINTS:  # the error over the whole letter as one integral over its duration
             duration = float(T.t[-1] - T.t[0])
-            rewards.append(shaping(float(np.mean(err) + WHOLE_MAX_WEIGHT * np.max(err)) * duration, duration,
-                                   self.alpha, self.tau_ref))
-        if reward in POINT_REWARDS or reward in WHOLE_REWARDS:  # a whole reward's point rewards say where the error is
+            whole = f(float(np.mean(err) + self.whole_max_weight * np.max(err)) * duration, duration,
+                      self.alpha, self.tau_ref)
+        if shape.kind is RewardKind.PER_PRIMITIVE:
+            for i, (p, res) in enumerate(zip(primitives, results)):
+                integral, duration = res.integral, T.t[p[-1]] - T.t[p[0]]
+                if rest_duration and i == len(primitives) - 1:
+                    integral, duration = integral + rest_integral, duration + rest_duration
+                values.append(f(integral, duration, self.alpha, self.tau_ref))
+        else:  # a whole reward's point rewards say where the error is
+            power = self.whole_point_power if shape.power is None else shape.power
             for integral, duration in self._point_windows(primitives, t_all, err, rest_integral, rest_duration,
-                                                          to_go=reward == "to_go", power=POINT_POWER.get(reward, 1)):
-                rewards.append(shaping(integral, duration, self.alpha, self.tau_ref))
-        for i, (p, res) in enumerate(zip(primitives, results)):
-            if reward in POINT_REWARDS or reward in WHOLE_REWARDS:
-                break
-            integral, duration = res.integral, T.t[p[-1]] - T.t[p[0]]
-            if rest_duration and i == len(primitives) - 1:
-                integral, duration = integral + rest_integral, duration + rest_duration
-            rewards.append(shaping(integral, duration, self.alpha, self.tau_ref))
+                                                          to_go=shape.to_go, power=power):
+                values.append(f(integral, duration, self.alpha, self.tau_ref))
         down = motion.pen_down
         return Evaluation(
-            rewards=tuple(rewards),
+            reward=Rewards(shape.kind, tuple(values), whole),
             reached_end=bool(reached),
             mean_error_mm=float(np.mean(err) * 1e3),
             max_error_mm=float(np.max(err) * 1e3),
@@ -573,3 +642,8 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 def count_via(primitives) -> int:
     """Via-points of a trial: every point its primitives chose (each primitive's end included)."""
     return int(sum(len(p) - 1 for p in primitives))
+
+
+def interior_points(primitives) -> int:
+    """Via-points of a trial between its primitives' ends: the points a search may move."""
+    return int(sum(max(len(p) - 2, 0) for p in primitives))
