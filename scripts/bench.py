@@ -532,9 +532,9 @@ def bench_learning(arm, teaching, records_per_seed) -> tuple[dict, list[int]]:
         one = [r for r in records if r.n_primitives == 1 and r.reached_end]
         trials.append(len(records))
         settled.append(paper_criteria(records, viapoint.RunConfig(), Yardstick.of(teaching))["b_trials_to_one_movement"])
-        final.append(records[-1].n_via - 1)  # the learner chooses the end point too
+        final.append(records[-1].interior_via)  # n_via counts the end point too
         for target, out in ((4.0, via4), (2.0, via2)):
-            good = [r.n_via - 1 for r in one if r.mean_error_mm <= target]
+            good = [r.interior_via for r in one if r.mean_error_mm <= target]
             out.append(min(good) if good else None)
     rows.update({
         "learner: seeds": len(records_per_seed),

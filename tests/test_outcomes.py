@@ -22,7 +22,7 @@ def _outcome(source: str, seed: int, tmp_path):
     run = learn(config, tmp_path / "run", progress=False)
     records = read_trials(tmp_path / "run")
     final = records[-1]
-    interior = final.n_via - len(run.teaching.strokes)
+    interior = final.interior_via
     greedy = extract(run.env, max_via=interior)
     return run, records, final, greedy
 
@@ -37,7 +37,7 @@ def _assert_rules(run, records, final, greedy):
     assert not fewer, fewer
     assert final.n_primitives == len(run.teaching.strokes) and final.reached_end
     assert len(records) <= run.config.budget(run.teaching.K)
-    assert greedy.counts[-1] == final.n_via - len(run.teaching.strokes)
+    assert greedy.counts[-1] == final.interior_via
     assert final.mean_error_mm <= 1.25 * greedy.mean_error_mm[-1], (final.mean_error_mm, greedy.mean_error_mm[-1])
     assert final.max_error_mm <= 1.5 * greedy.max_error_mm[-1], (final.max_error_mm, greedy.max_error_mm[-1])
     assert degradation(records) <= 1.25

@@ -147,3 +147,8 @@ def test_every_reward_name_maps_once_to_a_shaping_and_a_kind():
     assert {n for n, k in kinds.items() if k is RewardKind.PER_POINT} == {
         "local", "local_rms", "local_l4", "local_l8", "local_l16", "to_go"}
     assert [n for n, k in kinds.items() if k is RewardKind.WHOLE_THEN_POINTS] == ["whole"]
+
+
+def test_interior_via_counts_the_points_between_the_primitives_ends():
+    record = TrialRecord(1, 4, 5, ((0, 5, 9, 20), (25, 30, 40)), 2, 5, True, (1.0,), (0.0,), 1.0, 1.0, 0, 0.0, ())
+    assert record.n_via == 5 and record.interior_via == 3  # n_via counts each primitive's end too
