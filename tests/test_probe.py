@@ -297,7 +297,7 @@ TRACEBACK_CASES = [
     C("set-stage-max-trials-huge", f"{LEARN} --set stages.0.max_trials=1000000000", ("1000000000", "MAX_TRIALS")),
     C("set-stage-per-samples-huge", f"{LEARN} --set stages.0.per_samples=1000000000",
       ("1000000000", "MAX_STAGE_COUNT")),
-    C("set-agent-window-huge", f"{LEARN} --set agent.reach=1000000000", ("1000000000", "MAX_TEACHING_SAMPLES")),
+    C("set-agent-reach-huge", f"{LEARN} --set agent.reach=1000000000", ("1000000000", "MAX_TEACHING_SAMPLES")),
     C("learn-seed-5000-digits", f"{LEARN} --seed {'9' * 5000}", ("invalid int value",)),
 
     # Deep or huge TOML: --set values, configuration files, sweep specs.
