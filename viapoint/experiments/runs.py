@@ -45,6 +45,7 @@ from viapoint.experiments.config import RunConfig, differences, from_toml, to_to
 from viapoint.io import atomic_write_bytes, atomic_write_text, open_regular, read_bytes, read_folder_text, real_folder
 from viapoint.learning.agent import check_stages_fit, make_agent
 from viapoint.learning.learner import Learner
+from viapoint.learning.search import PolishAgent
 from viapoint.learning.stages import Yardstick, converged
 from viapoint.learning.store import default_store_dir
 from viapoint.learning.trial import TrialEnv, TrialRecord, default_workers
@@ -110,7 +111,7 @@ def build(config: RunConfig, workers: int | None = None, store: Store = DEFAULT_
     env = replay_env(config, workers, store=store, settings=settings, arm=arm)
     check_stages_fit(config.stages, env.strokes, env.K)  # before the first trial, not at the stage that fails
     learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window,
-                      config.budget(env.K), config.legibility)
+                      config.budget(env.K), config.legibility, polish=PolishAgent(config.search))
     return Run(config, env.arm, env.teaching, env, learner)
 
 
@@ -123,7 +124,8 @@ def replay_env(config: RunConfig, workers: int | None = 1, store: Store = DEFAUL
     teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
     return TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s,
                     workers=default_workers() if workers is None else workers, store=_store_dir(store),
-                    settings=config.planner_settings if settings is None else settings)
+                    settings=config.planner_settings if settings is None else settings,
+                    whole_max_weight=config.reward.whole_max_weight, whole_point_power=config.reward.whole_point_power)
 
 
 def learn_in_memory(run: Run) -> list[TrialRecord]:
