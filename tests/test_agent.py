@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from viapoint.learning.agent import ActorCritic, AgentParams
 from viapoint.errors import InvalidInput
+from viapoint.learning.agent import ActorCritic, AgentParams
 from viapoint.learning.rbf import GridRBF2D, normalized_gaussian
 
 
@@ -46,7 +46,8 @@ def test_one_td_update_by_hand():
     params = AgentParams()
     agent = ActorCritic(params, slots=1, S=3, K=50)
     agent.critic.weights[:] = [0.5, 0.3, 0.1]
-    v = lambda i: float(agent.critic.B[i] @ agent.critic.weights)
+    def v(i):
+        return float(agent.critic.B[i] @ agent.critic.weights)
     r, l, j = 0.9, 0, 10
     expected_E = r + 0.2 * v(1) - v(0)  # eq. (10)
     w_before = agent.actors[0].weights.copy()

@@ -14,7 +14,8 @@ from viapoint.learning.stages import DEFAULT_STAGES, Stage
 from viapoint.physics.arm import DEFAULT_MODEL
 
 #: Valid values of each string field; the first that differs from the current one is taken.
-OTHER_STRINGS = {"criterion": ("tc",), "planner": ("baseline", "default"), "model": (str(DEFAULT_MODEL),), "source": ("b",), "kind": ("paper",),
+OTHER_STRINGS = {"criterion": ("tc",), "planner": ("baseline", "default"), "model": (str(DEFAULT_MODEL),),
+                 "source": ("b",), "kind": ("paper",),
                  "reward": ("local", "local_rms", "local_l8")}
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from viapoint.errors import InvalidInput
-from viapoint.learning.search import Phase, LocalSearch, SearchParams, search_limit
+from viapoint.learning.search import LocalSearch, Phase, SearchParams, search_limit
 from viapoint.learning.stages import Stage
 from viapoint.learning.trial import RewardKind, Rewards
 
@@ -195,7 +195,8 @@ def test_the_limit_counts_trials_per_movable_via_point():
     ({"reward": "whole", "settle": False, "polish_trials_per_via": 12}, "needs settle = true and grow = 0"),
     ({"reward": "whole", "settle": True, "grow": 0.5, "polish_trials_per_via": 12}, "needs settle = true and grow = 0"),
     ({"reward": "whole", "settle": True, "polish_trials_per_via": -1}, "stage polish_trials_per_via must be a number"),
-    ({"reward": "whole", "settle": True, "polish_trials_per_via": True}, "stage polish_trials_per_via must be a number"),
+    ({"reward": "whole", "settle": True, "polish_trials_per_via": True},
+     "stage polish_trials_per_via must be a number"),
     ({"reward": "whole", "settle": True}, "only a polish stage compares"),
 ])
 def test_a_polish_stage_that_cannot_search_is_an_error(kwargs, message):
@@ -207,7 +208,8 @@ def test_the_first_stage_cannot_polish():
     from viapoint.learning.stages import check_stages
 
     with pytest.raises(InvalidInput, match="the first stage cannot polish"):
-        check_stages([Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", settle=True, polish_trials_per_via=12)])
+        check_stages([Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", settle=True,
+                            polish_trials_per_via=12)])
 
 
 def test_a_relocation_moves_the_calmest_point_into_the_worst_window_first():
@@ -233,7 +235,7 @@ def test_a_relocation_round_never_probes_the_same_movement_twice():
     probes = []
     while search.phase is Phase.RELOCATE:
         probe = search.choose()
-        if not search.phase is Phase.RELOCATE:
+        if search.phase is not Phase.RELOCATE:
             break
         probes.append(probe)
         search.update(probe, _w(-1.0, *(0.5,) * 8))  # nothing is kept: one round

@@ -121,10 +121,9 @@ def test_the_store_digest_covers_every_module_the_planner_and_simulator_import()
 
 
 def _context(root: Path, name: str, entries: int, age_s: float) -> Path:
+    import hashlib
     import os
     import time
-
-    import hashlib
 
     folder = root / hashlib.sha256(name.encode()).hexdigest()[:24]  # named as the store names contexts
     folder.mkdir(parents=True)

@@ -121,7 +121,8 @@ class RewardConfig:
         if not (np.isfinite(self.whole_max_weight) and 0 <= self.whole_max_weight <= 100):
             raise InvalidInput(f"reward.whole_max_weight must be a number from 0 to 100, got {self.whole_max_weight!r}")
         if isinstance(self.whole_point_power, bool) or not 1 <= self.whole_point_power <= 64:
-            raise InvalidInput(f"reward.whole_point_power must be an integer from 1 to 64, got {self.whole_point_power!r}")
+            raise InvalidInput(f"reward.whole_point_power must be an integer from 1 to 64, "
+                               f"got {self.whole_point_power!r}")
 
 
 #: Planner settings by name: the default grid, or the earlier fixed 100-interval grid (which
@@ -186,7 +187,8 @@ class RunConfig:
         if not self.stages:
             raise InvalidInput("stages must hold at least one stage")
         if self.stages[-1].cap != 1:
-            raise InvalidInput(f"the last stage must allow exactly one primitive per stroke, got cap {self.stages[-1].cap}")
+            raise InvalidInput(f"the last stage must allow exactly one primitive per stroke, "
+                               f"got cap {self.stages[-1].cap}")
 
     def budget(self, samples: int) -> int:
         """The trial budget for a teaching trajectory of ``samples`` samples."""
@@ -471,7 +473,8 @@ UNITS: dict[tuple[type, str], str] = {
 }
 #: One-line meanings of the fields whose docstring entry is too long for a table row, or names no choices.
 MEANINGS: dict[tuple[type, str], str] = {
-    (Stage, "polish_trials_per_via"): "0: the agent learns as usual; N > 0: the stage polishes the previous stage's final "
+    (Stage, "polish_trials_per_via"): "0: the agent learns as usual; N > 0: the stage polishes the previous "
+                                      "stage's final "
                        "movement by a deterministic search (prune, relocate, then sweeps; see "
                        "[learning.md](learning.md)), at most N trials per via-point",
     (Stage, "per_samples"): "0: `slots` and `cap` are as given; N > 0: they are per N samples of a stroke and "

@@ -17,9 +17,9 @@ import numpy as np
 
 from viapoint.errors import InvalidInput, LearningError
 from viapoint.learning.rbf import GridRBF1D, GridRBF2D, normalized_gaussian
-from viapoint.limits import MAX_AGENT_NUMBERS, check_at_most, limit_text
 from viapoint.learning.stages import Stage
 from viapoint.learning.trial import RewardKind, Rewards
+from viapoint.limits import MAX_AGENT_NUMBERS, check_at_most, limit_text
 
 
 @dataclasses.dataclass(frozen=True)

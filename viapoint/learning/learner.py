@@ -7,14 +7,22 @@ from its rewards, and :mod:`viapoint.experiments.runs` writes run folders.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from viapoint.learning.agent import Handover, TrialAgent
 from viapoint.learning.search import PolishAgent
-from viapoint.learning.stages import (WINDOW, Legibility, Stage, Yardstick, check_stages, final_trial_passes,
-                                      settled_above, stage_met)
+from viapoint.learning.stages import (
+    WINDOW,
+    Legibility,
+    Stage,
+    Yardstick,
+    check_stages,
+    final_trial_passes,
+    settled_above,
+    stage_met,
+)
 from viapoint.learning.trial import TrialEnv, TrialRecord, count_via
 
 
@@ -132,7 +140,8 @@ class Learner:
         return scalars, {f"{prefix}{k}": v for k, v in self.active.state().items()}
 
     def load_state(self, scalars: dict, arrays: dict[str, np.ndarray]) -> None:
-        self.trial, self.stage, self.converged = int(scalars["trial"]), int(scalars["stage"]), bool(scalars["converged"])
+        self.trial, self.stage = int(scalars["trial"]), int(scalars["stage"])
+        self.converged = bool(scalars["converged"])
         self.stage_trials, self.growths = int(scalars["stage_trials"]), int(scalars["growths"])
         self.stage_records = [TrialRecord.from_json(r) for r in scalars["stage_records"]]
         self._begin_stage()  # the budget, and so the trial cap, may differ from the checkpointed run's

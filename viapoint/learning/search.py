@@ -375,7 +375,8 @@ class LocalSearch:
             raise InvalidInput(f"search state: missing {sorted(missing)}")
         flat, lengths = np.asarray(state["best"], dtype=np.int64), np.asarray(state["lengths"], dtype=np.int64)
         if lengths.ndim != 1 or flat.ndim != 1 or int(lengths.sum()) != len(flat) or (lengths < 2).any():
-            raise InvalidInput(f"search state: {len(flat)} points do not split into primitives of lengths {lengths.tolist()}")
+            raise InvalidInput(f"search state: {len(flat)} points do not split into primitives of lengths "
+                               f"{lengths.tolist()}")
         edges = np.concatenate([[0], np.cumsum(lengths)])
         best = [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
         name = str(np.asarray(state["phase"]))

@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from viapoint.errors import InvalidInput
-from viapoint.limits import check_at_most
 from viapoint.learning.trial import REWARDS, SHAPINGS, RewardKind, TrialRecord
+from viapoint.limits import check_at_most
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,14 +133,15 @@ class Stage:
         if self.prune and not self.polish:
             raise InvalidInput("stage prune needs polish_trials_per_via > 0: the polish search takes the points out")
         if self.polish and (not self.settle or self.grow):
-            raise InvalidInput("a polish stage needs settle = true and grow = 0: it ends by replaying its best movement")
+            raise InvalidInput("a polish stage needs settle = true and grow = 0: "
+                               "it ends by replaying its best movement")
         for name in ("per_samples", "max_trials"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise InvalidInput(f"stage {name} must be an integer >= 0, got {v!r}")
             check_at_most(v, "MAX_STAGE_COUNT" if name == "per_samples" else "MAX_TRIALS", f"stage {name}")
 
-    def grown(self, times: int) -> "Stage":
+    def grown(self, times: int) -> Stage:
         """This stage after its slots grew ``times`` times."""
         slots = self.slots
         for _ in range(times):
@@ -203,7 +204,7 @@ class Yardstick:
     rule: Legibility = Legibility()
 
     @classmethod
-    def of(cls, teaching, rule: Legibility = Legibility()) -> "Yardstick":
+    def of(cls, teaching, rule: Legibility = Legibility()) -> Yardstick:
         """The yardstick of a teaching :class:`~viapoint.data.trajectory.Trajectory`."""
         return cls(teaching.letter_height * 1e3, teaching.letter_size * 1e3, rule)
 

@@ -78,7 +78,8 @@ def default_store_dir() -> Path | None:
         return None
     if chosen and chosen.lower() not in ("on", "1", "yes", "true"):
         return Path(chosen)
-    root = os.environ.get("VIAPOINT_CACHE") or Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "viapoint"
+    cache_home = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    root = os.environ.get("VIAPOINT_CACHE") or cache_home / "viapoint"
     return Path(root) / "primitives"
 
 

@@ -25,8 +25,8 @@ import json
 import logging
 import multiprocessing
 import weakref
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -142,7 +142,7 @@ class Rewards:
         """The rewards as ``trials.jsonl`` lists them: the whole-letter reward (if any) first, then the values."""
         return self.values if self.whole is None else (self.whole, *self.values)
 
-    def zeroed(self) -> "Rewards":
+    def zeroed(self) -> Rewards:
         """The same kind and count of rewards, all zero (a trial that earns nothing)."""
         return Rewards(self.kind, (0.0,) * len(self.values), None if self.whole is None else 0.0)
 
@@ -240,7 +240,7 @@ class TrialRecord:
         return json.dumps(d)
 
     @classmethod
-    def from_json(cls, line: str) -> "TrialRecord":
+    def from_json(cls, line: str) -> TrialRecord:
         """Parse one JSON line; raises InvalidInput naming what is wrong."""
         d = parse_json(line, "the trial record", "MAX_RECORD_LINE_BYTES")
         if not isinstance(d, dict):
@@ -279,7 +279,8 @@ class TrialRecord:
         top = MAX_TEACHING_SAMPLES if K is None else K
         for i, p in enumerate(self.primitives):
             if len(p) < 2 or any(b <= a for a, b in zip(p, p[1:])) or p[0] < 0:
-                raise InvalidInput(f"field primitives: entry {i} is not increasing sample indices from 0: {list(p)[:8]}")
+                raise InvalidInput(f"field primitives: entry {i} is not increasing sample indices from 0: "
+                                   f"{list(p)[:8]}")
             if p[-1] >= top:
                 raise InvalidInput(f"field primitives: entry {i} holds sample index {p[-1]}, beyond the last "
                                    f"sample {top - 1}" + ("" if K is not None else " of any trajectory"))
@@ -552,7 +553,8 @@ class TrialEnv:
             rest_integral = float(np.trapezoid(np.r_[before, err[rest]], np.r_[last_t, t_all[rest]]))
             rest_duration = T.t[-1] - last_t
         whole, values = None, []
-        if shape.kind is RewardKind.WHOLE_THEN_POINTS:  # the error over the whole letter as one integral over its duration
+        # The error over the whole letter as one integral over its duration.
+        if shape.kind is RewardKind.WHOLE_THEN_POINTS:
             duration = float(T.t[-1] - T.t[0])
             whole = f(float(np.mean(err) + self.whole_max_weight * np.max(err)) * duration, duration,
                       self.alpha, self.tau_ref)
