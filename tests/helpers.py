@@ -57,3 +57,16 @@ def read_video_frames(path) -> list[np.ndarray]:
     return [np.frombuffer(f, np.uint8).reshape(h, w, 3) for f in reader]
 
 
+
+
+def plant_library(lib, marker) -> None:
+    """Compile at ``lib`` a shared library whose constructor creates the file ``marker`` when it is loaded."""
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    src = Path(marker).with_suffix(".c")
+    src.write_text('#include <stdio.h>\n__attribute__((constructor)) static void run(void) '
+                   f'{{ FILE *f = fopen("{marker}", "w"); if (f) fclose(f); }}\n')
+    subprocess.run([shutil.which("gcc") or shutil.which("cc"), "-shared", "-fPIC", str(src), "-o", str(lib)],
+                   check=True)

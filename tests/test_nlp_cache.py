@@ -3,11 +3,11 @@
 import hashlib
 import os
 import shutil
-import subprocess
 import time
 
 import casadi as ca
 import pytest
+from helpers import plant_library
 
 from viapoint.cli import main
 from viapoint.errors import CacheError
@@ -65,11 +65,7 @@ def test_a_truncated_library_is_compiled_again_before_it_is_loaded(cache, solver
 def test_a_planted_library_never_runs(cache, solver, tmp_path, checksum):
     lib = cache / os.path.basename(nlp_cache.compiled_library(solver))
     marker = tmp_path / "planted-library-ran"
-    src = tmp_path / "evil.c"
-    src.write_text('#include <stdio.h>\n__attribute__((constructor)) static void run(void) '
-                   f'{{ FILE *f = fopen("{marker}", "w"); if (f) fclose(f); }}\n')
-    subprocess.run([shutil.which("gcc") or shutil.which("cc"), "-shared", "-fPIC", str(src), "-o", str(lib)],
-                   check=True)
+    plant_library(lib, marker)
     if checksum == "removed":
         nlp_cache.checksum_path(lib).unlink()
     path = nlp_cache.compiled_library(solver)
@@ -77,8 +73,7 @@ def test_a_planted_library_never_runs(cache, solver, tmp_path, checksum):
     assert not marker.exists()
     assert nlp_cache.defect(lib) is None
     # The planted library was real: loading it does run its constructor.
-    subprocess.run([shutil.which("gcc") or shutil.which("cc"), "-shared", "-fPIC", str(src), "-o",
-                    str(tmp_path / "evil.so")], check=True)
+    plant_library(tmp_path / "evil.so", marker)
     import ctypes
 
     ctypes.CDLL(str(tmp_path / "evil.so"))

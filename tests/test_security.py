@@ -10,11 +10,11 @@ import json
 import os
 import shutil
 import stat
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import plant_library
 
 from viapoint import trust
 from viapoint.cli import main
@@ -511,11 +511,7 @@ def test_a_planted_library_with_a_matching_checksum_never_runs(tmp_path, monkeyp
     solver = ca.nlpsol("tiny", "ipopt", {"x": x, "f": (x - 1.5) ** 2}, OPTS)
     lib = Path(nlp_cache.compiled_library(solver))
     marker = tmp_path / "planted-library-ran"
-    src = tmp_path / "evil.c"
-    src.write_text('#include <stdio.h>\n__attribute__((constructor)) static void run(void) '
-                   f'{{ FILE *f = fopen("{marker}", "w"); if (f) fclose(f); }}\n')
-    subprocess.run([shutil.which("gcc") or shutil.which("cc"), "-shared", "-fPIC", str(src), "-o", str(lib)],
-                   check=True)
+    plant_library(lib, marker)
     for suffix in (".mac", ".sha256"):  # what a forger can compute without the key
         lib.with_name(lib.name + suffix).unlink(missing_ok=True)
     lib.with_name(lib.name + sidecar).write_text(hashlib.sha256(lib.read_bytes()).hexdigest() + "\n")

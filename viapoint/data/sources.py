@@ -23,7 +23,7 @@ from pathlib import Path
 
 from viapoint.data import lasa
 from viapoint.data.letters import AUTO, check_reachable, letter
-from viapoint.data.trajectory import BOX, SAMPLE_DT, Trajectory, load_recording, place, resample
+from viapoint.data.trajectory import BOX, SAMPLE_DT, Trajectory, check_box, load_recording, place, resample
 from viapoint.errors import InvalidInput
 from viapoint.limits import MAX_TEACHING_SAMPLES, MIN_TEACHING_SAMPLES, check_at_most, limit_text, show
 
@@ -99,12 +99,7 @@ def check_size_m(size) -> None:
     """Raise InvalidInput unless ``size`` is (width, height) [m] within MAX_SIZE_MM (None: native; "auto")."""
     if size is None or size == AUTO:
         return
-    try:
-        w, h = (float(v) for v in size)
-    except (TypeError, ValueError):
-        raise InvalidInput(f"size must be (width, height) in metres, got {size!r}") from None
-    if not (math.isfinite(w) and math.isfinite(h) and w > 0 and h > 0):
-        raise InvalidInput(f"size must be positive and finite, got {w!r} x {h!r} m")
+    w, h = check_box(size)
     check_at_most(max(w, h) * 1e3, "MAX_SIZE_MM", "size: a side [mm] of")
 
 

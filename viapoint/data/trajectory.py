@@ -326,7 +326,7 @@ def resample(traj: Trajectory, sample_dt: float = SAMPLE_DT) -> Trajectory:
 
 def fit_scale(extent: np.ndarray, box: tuple[float, float] = BOX) -> float:
     """The uniform scale that fits a shape of ``extent`` (width, height) into ``box`` [m], aspect kept."""
-    box = _check_box(box)
+    box = check_box(box)
     extent = np.asarray(extent, dtype=float)
     with np.errstate(divide="ignore"):
         scales = np.where(extent > 0, np.array(box) / np.maximum(extent, 1e-300), np.inf)
@@ -335,7 +335,8 @@ def fit_scale(extent: np.ndarray, box: tuple[float, float] = BOX) -> float:
     return float(scales.min())
 
 
-def _check_box(box) -> tuple[float, float]:
+def check_box(box) -> tuple[float, float]:
+    """``box`` as (width, height) [m], both positive and finite; InvalidInput naming it otherwise."""
     try:
         w, h = (float(v) for v in box)
     except (TypeError, ValueError):
