@@ -204,10 +204,8 @@ def _read_npy(path: Path) -> np.ndarray:
 
 def _decode(path: Path, raw: bytes) -> tuple[str, str]:
     """(text, encoding) of a CSV file's bytes; raises InvalidInput for binary or undecodable files."""
-    for bom, _encoding in _BOMS:
-        if raw.startswith(bom):
-            break
-    else:
+    encoding = next((name for bom, name in _BOMS if raw.startswith(bom)), None)
+    if encoding is None:
         encoding = "utf-8"
         if b"\x00" in raw[:65536]:
             raise InvalidInput(f"{path}: not a text CSV file (it holds NUL bytes: binary data, or UTF-16 "
