@@ -328,3 +328,73 @@ def test_the_polish_agent_resumes_bit_for_bit_from_its_named_state():
     capped.begin_stage(_polish_stage(), strokes, 61, Handover(start=start, trial_cap=10))
     played = run(capped, 14)
     assert capped.search.done and played[10:] == [capped.search.best] * 4
+
+
+def _sweep_probes(params, start, count):
+    """The first ``count`` sweep probes from ``start`` when nothing beats it (no point rewards: only sweeps)."""
+    search = LocalSearch(start, limit=500, params=params)
+    search.update(search.choose(), _w(1.0))
+    probes = []
+    for _ in range(count):
+        probe = search.choose()
+        if search.done:
+            break
+        probes.append(probe)
+        search.update(probe, _w(0.0))
+    return probes
+
+
+def test_block_shifts_move_three_neighbouring_points_together_and_are_off_by_default():
+    start = [(0, 10, 20, 30, 40, 50), (50, 60, 70, 80)]  # 4 + 2 movable points: 2 + 0 runs of three
+    assert SearchParams().block_shift is False
+    off = _sweep_probes(SearchParams(), start, 200)
+    on = _sweep_probes(SearchParams(block_shift=True), start, 200)
+    singles = 2 * 6  # every movable point, earlier then later, per step
+    assert len(off) == 2 * singles  # steps 2 then 1, nothing kept
+    assert on[:singles] == off[:singles] and on[singles + 4:2 * singles + 4] == off[singles:]
+    blocks = on[singles:singles + 4] + on[2 * singles + 4:]
+    assert blocks == [[(0, 8, 18, 28, 40, 50), start[1]], [(0, 12, 22, 32, 40, 50), start[1]],
+                      [(0, 10, 18, 28, 38, 50), start[1]], [(0, 10, 22, 32, 42, 50), start[1]],
+                      [(0, 9, 19, 29, 40, 50), start[1]], [(0, 11, 21, 31, 40, 50), start[1]],
+                      [(0, 10, 19, 29, 39, 50), start[1]], [(0, 10, 21, 31, 41, 50), start[1]]]
+    for probe in on:  # the ends of every primitive stay, the points keep their order
+        assert [(p[0], p[-1]) for p in probe] == [(p[0], p[-1]) for p in start]
+        assert all(x < y for p in probe for x, y in zip(p, p[1:]))
+
+
+def test_a_block_shift_that_would_pass_a_neighbour_is_skipped_and_a_kept_one_becomes_the_best():
+    start = [(0, 2, 4, 6, 8, 30)]
+    search = LocalSearch(start, limit=500, params=SearchParams(steps=(2,), block_shift=True))
+    search.update(search.choose(), _w(1.0))
+    probes = []
+    while not search.done:
+        probes.append(search.choose())
+        if search.done:
+            break
+        search.update(probes[-1], _w(2.0 if probes[-1] == [(0, 2, 6, 8, 10, 30)] else 0.0))
+    # 2, 4, 6 can move neither way, nor 4, 6, 8 earlier; 4, 6, 8 later is the only block shift
+    assert probes[:2] == [[(0, 2, 4, 6, 10, 30)], [(0, 2, 6, 8, 10, 30)]]  # 8 later, then the block
+    assert search.best == [(0, 2, 6, 8, 10, 30)] and search.best_reward == 2.0
+
+
+def test_a_search_restored_inside_its_block_shifts_continues_exactly():
+    params = SearchParams(block_shift=True)
+    whole = _run(LocalSearch(START, limit=200, params=params), 60)
+    first = LocalSearch(START, limit=200, params=params)
+    part = _run(first, 7)  # the start, 5 single moves (3 kept), then the first block shift
+    assert first.phase is Phase.SWEEP and first.record.cursor == 2 * 3 + 1
+    assert part[-1] == [(0, 10, 16, 30, 40)]  # 12, 18 and 32 two samples earlier together
+    resumed = LocalSearch([(0, 40)], limit=1, params=params)
+    resumed.load_state({k: v.copy() for k, v in first.state().items()})
+    assert part + _run(resumed, 53) == whole
+    assert whole[-1] == [TARGET]  # block shifts on, the separable optimum is still reached
+    with pytest.raises(InvalidInput, match="sweep.cursor out of range"):  # without block shifts, no such probe
+        LocalSearch([(0, 40)], limit=1).load_state(first.state())
+
+
+def test_the_block_shift_switch_is_a_search_field_of_a_run_config():
+    from viapoint.experiments.config import RunConfig, override
+
+    assert override(RunConfig(), ["search.block_shift=true"]).search == SearchParams(block_shift=True)
+    with pytest.raises(InvalidInput, match="block_shift"):
+        SearchParams(block_shift=1)

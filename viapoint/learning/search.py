@@ -21,7 +21,9 @@ longer side (the first ``split_tries`` distinct such splits, walking down
 from the worst window), against the pairs among the ``pair_tries`` calmest
 points. Where the error needs more points than its neighbours, one more
 point alone can make it worse. Then it moves one via-point at a time by
-``step`` samples, earlier then later. A trial whose whole-letter reward
+``step`` samples, earlier then later (with ``block_shift``, each sweep then moves
+every run of three neighbouring interior points of one primitive together, the
+same way). A trial whose whole-letter reward
 beats the best so far is kept. A kept relocation (of one point or two)
 starts a new round of single-point relocations. Relocations end when a
 two-point round keeps nothing, or after as many kept relocations as half the
@@ -75,6 +77,10 @@ class SearchParams:
             window's longer side, the first this many distinct ones from the worst window.
         prune_tries: calmest points a pruning round tries to take out [trials]: a few, since a point whose
             removal costs the reward in its calm window rarely spares one in a busier one.
+        block_shift: a sweep, after its single points, also moves each run of three neighbouring interior
+            points of one primitive together by its step, earlier then later: where the error wants a stretch
+            of the letter earlier or later, which single moves reach only through worse movements. Off by
+            default (the sweeps of every earlier run).
     """
 
     steps: tuple[int, ...] = (2, 1)
@@ -83,6 +89,7 @@ class SearchParams:
     pair_tries: int = 3
     split_tries: int = 2
     prune_tries: int = 3
+    block_shift: bool = False
 
     def __post_init__(self):
         steps = tuple(self.steps)
@@ -94,6 +101,13 @@ class SearchParams:
             low = 1 if name == "relocate_arity" else 0
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not low <= v <= 100:
                 raise InvalidInput(f"search.{name} must be an integer from {low} to 100, got {v!r}")
+        if not isinstance(self.block_shift, (bool, np.bool_)):
+            raise InvalidInput(f"search.block_shift must be true or false, got {self.block_shift!r}")
+        object.__setattr__(self, "block_shift", bool(self.block_shift))
+
+
+#: Neighbouring interior points a block shift (``SearchParams.block_shift``) moves together.
+BLOCK = 3
 
 
 class Phase(enum.Enum):
@@ -130,8 +144,9 @@ class Relocate:
 
 @dataclasses.dataclass(frozen=True)
 class Sweep:
-    """Moving one point at a time by ``steps[step]`` samples. ``cursor``: index into the sweep's
-    (point, direction) probes; ``improved``: this sweep kept a probe."""
+    """Moving one point at a time (then, with ``block_shift``, each run of three) by ``steps[step]``
+    samples. ``cursor``: index into the sweep's (move, direction) probes; ``improved``: this sweep kept
+    a probe."""
 
     phase: ClassVar[Phase] = Phase.SWEEP
     step: int = 0
@@ -192,12 +207,21 @@ class LocalSearch:
     def _points(self) -> list[tuple[int, int]]:
         return [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p) - 1)]
 
+    def _sweep_moves(self, best: list[tuple[int, ...]]) -> list[tuple[int, int, int]]:
+        """A sweep's moves (primitive, first position, points moved) in order: every movable point, then
+        with ``block_shift`` every run of :data:`BLOCK` neighbouring interior points of one primitive."""
+        moves = [(i, j, 1) for i, p in enumerate(best) for j in range(1, len(p) - 1)]
+        if self.params.block_shift:
+            moves += [(i, j, BLOCK) for i, p in enumerate(best) for j in range(1, len(p) - BLOCK)]
+        return moves
+
     def _move(self, sweep: Sweep) -> list[tuple[int, ...]] | None:
         """The sweep's ``cursor``-th move applied to the best movement, None if it breaks the order."""
-        i, j = self._points()[sweep.cursor // 2]
+        i, j, width = self._sweep_moves(self.best)[sweep.cursor // 2]
         p = list(self.best[i])
-        p[j] += self.params.steps[sweep.step] * (1 if sweep.cursor % 2 else -1)
-        if not p[j - 1] < p[j] < p[j + 1]:
+        for m in range(j, j + width):
+            p[m] += self.params.steps[sweep.step] * (1 if sweep.cursor % 2 else -1)
+        if not (p[j - 1] < p[j] and p[j + width - 1] < p[j + width]):  # the moved keep their order among themselves
             return None
         return [tuple(p) if n == i else q for n, q in enumerate(self.best)]
 
@@ -302,7 +326,7 @@ class LocalSearch:
         sweep = self.record
         assert isinstance(sweep, Sweep)
         while True:
-            if sweep.cursor >= 2 * len(self._points()):  # the sweep is over
+            if sweep.cursor >= 2 * len(self._sweep_moves(self.best)):  # the sweep is over
                 sweep = dataclasses.replace(sweep, cursor=0)
                 if not sweep.improved:
                     sweep = dataclasses.replace(sweep, step=sweep.step + 1)
@@ -421,7 +445,7 @@ class LocalSearch:
         if isinstance(record, Sweep):
             if record.step > len(p.steps):
                 return "sweep.step"
-            if record.cursor > 2 * interior_points(best):
+            if record.cursor > 2 * len(self._sweep_moves(best)):
                 return "sweep.cursor"
             if int(record.improved) > 1:
                 return "sweep.improved"
