@@ -204,7 +204,7 @@ def arm_from_model(model: mujoco.MjModel, path: Path) -> Arm:
     com = model.body_ipos[bodies, :2].copy()
     inertia = np.empty(2)
     for i, b in enumerate(bodies):
-        rot = np.empty(9)
+        rot: np.ndarray = np.empty(9)
         mujoco.mju_quat2Mat(rot, model.body_iquat[b])
         rot = rot.reshape(3, 3)
         inertia[i] = (rot @ np.diag(model.body_inertia[b]) @ rot.T)[2, 2]

@@ -79,8 +79,8 @@ class Dynamics:
         out = np.empty((len(args[0]), 2))
         buffer, call = self._mapped(f, len(out)).buffer()
         for i, a in enumerate(args):
-            buffer.set_arg(i, memoryview(a))
-        buffer.set_res(0, memoryview(out))
+            buffer.set_arg(i, a.data)  # type: ignore[call-arg]  # casadi's stub wrongly requires size
+        buffer.set_res(0, out.data)  # type: ignore[call-arg]  # casadi's stub wrongly requires size
         call()
         return out
 

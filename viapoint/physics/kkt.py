@@ -160,7 +160,8 @@ class KKTSystem:
         self.values = np.zeros(self.nnz)
         self.rhs = np.zeros(size)
         self.step = np.zeros(size)
-        self._bound = None
+        # (interval, via, their buffer calls, the linear solve's): set by _bind before each solve
+        self._bound: tuple[ca.Function, ca.Function | None, list, tuple] | None = None
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
@@ -171,9 +172,9 @@ class KKTSystem:
     def _buffer(f: ca.Function, args: list, results: list):
         buffer, call = f.buffer()
         for i, a in enumerate(args):
-            buffer.set_arg(i, memoryview(a))
+            buffer.set_arg(i, memoryview(a))  # type: ignore[call-arg]  # casadi's stub wrongly requires size
         for i, a in enumerate(results):
-            buffer.set_res(i, memoryview(a))
+            buffer.set_res(i, memoryview(a))  # type: ignore[call-arg]  # casadi's stub wrongly requires size
         return buffer, call
 
     def _bind(self, interval: ca.Function, via: ca.Function | None) -> None:
@@ -192,6 +193,7 @@ class KKTSystem:
         nx, N, nw, y, out, at, r = self.nx, self.N, self.nw, self.y, self.out, self.at, self.r
         if self.V:
             np.take(y, self.q_via, out=self.q)
+        assert self._bound is not None, "_bind comes first"
         for buffer, call in self._bound[2]:
             call()
             if buffer.ret() != 0:  # casadi leaves the outputs as they were
@@ -231,6 +233,7 @@ class KKTSystem:
         for iteration in range(1, max_iter + 1):
             self.values[:] = np.bincount(self.mapping, weights=self.out[self.source] * self.sign, minlength=self.nnz)
             np.take(self.r, keep, out=self.rhs)
+            assert self._bound is not None, "_bind comes first"
             buffer, call = self._bound[3]
             call()
             if buffer.ret() != 0:  # a singular KKT matrix

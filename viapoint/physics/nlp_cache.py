@@ -172,9 +172,11 @@ def defect(library: Path) -> str | None:
     data, why = _read_own(library)
     if why:
         return why
+    assert data is not None, "_read_own gives bytes or why not"
     expected, why = _read_own(checksum_path(library))
     if why:
         return "it has no readable checksum"
+    assert expected is not None, "_read_own gives bytes or why not"
     try:
         actual = library_mac(library, data)
     except CacheError as exc:
@@ -377,6 +379,7 @@ def indexed_library(key: str) -> str | None:
         data, why = _read_own(path)
         if why:
             return None
+        assert data is not None, "_read_own gives bytes or why not"
         name, tag = data.decode().split()
         if not (_LIBRARY.fullmatch(name) and hmac.compare_digest(tag, _index_mac(path, key, name))):
             return None  # a damaged or forged index entry: rebuild
@@ -422,7 +425,9 @@ class Compilation:
 
     def __init__(self, solver, key: str):
         self.solver, self.key = solver, key
-        self._pid, self._owner = None, os.getpid()
+        self._pid: int | None = None
+        self._owner = os.getpid()
+        self._lock: Path | None
         try:
             self._lock = _index_path(key).with_suffix(".lock")
         except CacheError:
@@ -489,6 +494,6 @@ class Compilation:
             _, status = os.waitpid(self._pid, 0)
             self.failed = self.failed or status != 0
             self._pid = None
-        while self._lock.exists() and indexed_library(self.key) is None:
+        while self._lock is not None and self._lock.exists() and indexed_library(self.key) is None:
             time.sleep(0.05)
         return indexed_library(self.key)

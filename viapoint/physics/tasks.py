@@ -29,11 +29,11 @@ def random_task(arm: Arm, rng: np.random.Generator, via: tuple[int, int] = (0, 1
     speed = float(rng.uniform(*SPEEDS))
     lengths = speed * total * rng.dirichlet(np.full(m + 1, 2.0))
     lo, hi = arm.home_pen - HALF_AREA, arm.home_pen + HALF_AREA
-    points = [arm.home_pen + rng.uniform(-0.02, 0.02, 2)]
+    walk = [arm.home_pen + rng.uniform(-0.02, 0.02, 2)]
     for length in lengths:
         angle = rng.uniform(0, 2 * np.pi)
-        points.append(np.clip(points[-1] + length * np.array([np.cos(angle), np.sin(angle)]), lo, hi))
-    points = np.array(points)
+        walk.append(np.clip(walk[-1] + length * np.array([np.cos(angle), np.sin(angle)]), lo, hi))
+    points = np.array(walk)
     seg = np.linalg.norm(np.diff(points, axis=0), axis=1) + 1e-3
     gaps = MIN_SEGMENT_S + (total - MIN_SEGMENT_S * (m + 1)) * seg / seg.sum()
     return points, np.round(np.r_[0.0, np.cumsum(gaps)] / arm.timestep) * arm.timestep
