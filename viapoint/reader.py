@@ -81,7 +81,7 @@ _NOT_BRACKETS = bytes(i for i in range(256) if i not in b"[]{}")
 _INNERMOST = re.compile(rb"\[\]|\{\}")
 
 
-def _parse(load, text: str, where: str, kind: str, syntax_errors):
+def _parse(load, text: str | bytes, where: str, kind: str, syntax_errors):
     try:
         return load(text)
     except syntax_errors as exc:

@@ -203,7 +203,9 @@ def letter(
     clocks = [_power_law_clock(d) for d in dense]
     total = sum(c[-1] for c in clocks)
     _check_samples(text, duration, min(c[-1] for c in clocks) / total, sample_dt)
-    times, pens, strokes = [], [], []
+    times: list[np.ndarray] = []
+    pens: list[np.ndarray] = []
+    strokes: list[list[int]] = []
     for i, (d, clock) in enumerate(zip(dense, clocks)):
         K = _samples(duration * clock[-1] / total, sample_dt)
         t_dense = clock * ((K - 1) * sample_dt) / clock[-1]

@@ -136,7 +136,8 @@ def teaching_trajectory(
         raw = dataclasses.replace(raw, t=(raw.t - raw.t[0]) * duration / raw.duration)
     traj = resample(raw, sample_dt)
     if size is not None:
-        traj = place(traj, arm.home_pen, BOX if size == AUTO else size)
+        # check_size_m refused every str but AUTO
+        traj = place(traj, arm.home_pen, BOX if isinstance(size, str) else size)
     return check_reachable(traj, arm)
 
 

@@ -224,9 +224,9 @@ def _read_csv(path: Path):
     text, encoding = _decode(path, path.read_bytes())
     if not re.search(r"\S", text):
         raise InvalidInput(f"{path}: the file is empty")
-    lines = text.count("\n")
-    if lines > MAX_RECORDING_ROWS + 1:  # a header line besides the rows
-        raise InvalidInput(f"{path}: {lines} lines, over the limit of {limit_text('MAX_RECORDING_ROWS')}")
+    n_lines = text.count("\n")
+    if n_lines > MAX_RECORDING_ROWS + 1:  # a header line besides the rows
+        raise InvalidInput(f"{path}: {n_lines} lines, over the limit of {limit_text('MAX_RECORDING_ROWS')}")
     end = text.find("\n")
     skip = _header_rows(path, text[: end if end >= 0 else len(text)])
     if skip and (end < 0 or not re.search(r"\S", text[end:])):

@@ -42,6 +42,7 @@ import threading
 import time
 import warnings
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -203,8 +204,13 @@ DEFAULT = PlannerSettings()
 class _CompiledCode:
     """Code that runs on casadi's virtual machine until its compiled library (``_compilation``) is ready."""
 
-    _compilation = None
-    what = "code"
+    _compilation: Compilation | None = None
+    #: Structures queued for compiling count their solves (set when queued).
+    solves: int
+
+    @property
+    def what(self) -> str:
+        return "code"
 
     def _load(self, library: str | None) -> None:
         raise NotImplementedError
@@ -250,7 +256,7 @@ class _Problem(_CompiledCode):
         self.N = segments * n
         self.newton = settings.solver == "newton" and not free_times
         self._dyn, self._settings = dyn, settings
-        opts = {
+        opts: dict[str, Any] = {
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",
             "print_time": False,
@@ -262,7 +268,8 @@ class _Problem(_CompiledCode):
             opts.update({"ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0})
         if not settings.multiplier_estimate:
             opts["ipopt.constr_mult_init_max"] = 0.0
-        self._opts, self._compilation, self._solver = opts, None, None
+        self._opts, self._compilation = opts, None
+        self._solver: ca.Function | None = None
         if self.newton:  # no code of its own: the planner's _NewtonFunctions, mapped over its grid
             # (q, qd, tau) at both ends are fixed by the rest states.
             fixed = np.concatenate([np.arange(6), self.N * self.nx + np.arange(6)])
@@ -279,7 +286,10 @@ class _Problem(_CompiledCode):
 
     def _load(self, library: str | None) -> None:
         """IPOPT on the compiled ``library``, or on casadi's virtual machine (None)."""
-        self._solver = ca.nlpsol("ctc", "ipopt", library or self._nlp(self._dyn, self._settings), self._opts)
+        if library:  # casadi's stub types the library path and the NLP dict as separate overloads
+            self._solver = ca.nlpsol("ctc", "ipopt", library, self._opts)
+        else:
+            self._solver = ca.nlpsol("ctc", "ipopt", self._nlp(self._dyn, self._settings), self._opts)
 
     @property
     def solver(self):
@@ -329,12 +339,15 @@ class _NewtonFunctions(_CompiledCode):
     """The interval and via-point functions of Newton's method for one arm, criterion and control
     parametrization (every grid size shares them), compiled like an NLP structure."""
 
-    what = "Newton's functions"
+    @property
+    def what(self) -> str:
+        return "Newton's functions"
 
     def __init__(self, dyn: Dynamics, settings: PlannerSettings, jit: bool):
         self.linear = settings.control == "linear"
         self._dyn, self._substeps = dyn, settings.substeps
-        self._compilation, self._mapped = None, {}
+        self._compilation = None
+        self._mapped: dict[tuple[int, int], tuple[ca.Function, ca.Function | None]] = {}
         if not jit:
             self._load(None)
             return
@@ -375,15 +388,22 @@ _QUEUE: list[_CompiledCode] = []
 COMPILE_AFTER = 3
 
 
+def _pending(p: _CompiledCode) -> Compilation:
+    """A queued structure's compilation: swap_in keeps a structure queued only while it has one."""
+    assert p._compilation is not None, f"{p.what} is queued without a compilation"
+    return p._compilation
+
+
 def _advance_compilations() -> None:
     """Swap in finished libraries; keep one compiling child running per process."""
     _QUEUE[:] = [p for p in _QUEUE if p.swap_in()]
-    if any(p._compilation.running() for p in _QUEUE):
+    if any(_pending(p).running() for p in _QUEUE):
         return
     for p in sorted(_QUEUE, key=lambda p: -p.solves):  # the most used first
-        if p.solves >= COMPILE_AFTER and p._compilation._pid is None:
-            p._compilation.start()
-            if p._compilation.running():
+        compilation = _pending(p)
+        if p.solves >= COMPILE_AFTER and compilation._pid is None:
+            compilation.start()
+            if compilation.running():
                 return
 
 
@@ -402,7 +422,7 @@ def finish_compiling() -> None:
 @functools.cache
 def _code_digest() -> str:
     """Digest of the sources and library version the NLP code is generated from."""
-    h = hashlib.sha256(ca.__version__.encode())
+    h = hashlib.sha256(ca.__version__.encode())  # type: ignore[attr-defined]  # casadi's stub omits __version__
     for module in ("planner", "kkt", "dynamics", "arm"):
         h.update((Path(__file__).parent / f"{module}.py").read_bytes())
     return h.hexdigest()
@@ -467,7 +487,7 @@ class Planner:
         self.max_iter = int(max_iter)
         #: Fixed-time problems Newton's method left to IPOPT (in this process; worker processes keep their own).
         self.newton_fallbacks = 0
-        self._newton_functions = None
+        self._newton_functions: _NewtonFunctions | None = None
 
     def _newton(self) -> _NewtonFunctions:
         """Newton's interval and via-point functions, built (or loaded) on first use."""
@@ -604,7 +624,7 @@ class Planner:
         return self._solve(points, self.arm.inverse_kinematics(points), seg_T,
                            self.segment_intervals(seg_T, False), free=False, warm=warm)
 
-    def _guess(self, q_pts, seg_T, prob: _Problem) -> np.ndarray:
+    def _guess(self, q_pts, seg_T, prob: _Problem) -> tuple[np.ndarray, np.ndarray]:
         """Initial states and controls (X, U) from a clamped cubic spline through the via-points in joint space."""
         node_t = np.concatenate([[0.0], np.cumsum(np.repeat(seg_T / prob.n, prob.n))])
         knots = np.concatenate([[0.0], np.cumsum(seg_T)])
@@ -627,31 +647,31 @@ class Planner:
             _advance_compilations()
         N, nx = prob.N, prob.nx
         if warm is not None:
-            w0 = [warm[: nx * (N + 1) + 2 * N]]
+            w0_parts = [warm[: nx * (N + 1) + 2 * N]]
         else:
             X0, U0 = self._guess(q_pts, seg_T, prob)
-            w0 = [X0.ravel(order="F"), U0.ravel(order="F")]
+            w0_parts = [X0.ravel(order="F"), U0.ravel(order="F")]
         lbX = np.full((nx, N + 1), -np.inf)
         ubX = np.full((nx, N + 1), np.inf)
         for col, qb in ((0, q_pts[0]), (N, q_pts[-1])):
             rest_tau = self._rest_torque(qb)
             lbX[:6, col] = ubX[:6, col] = np.concatenate([qb, np.zeros(2), rest_tau])
-        lbw = [lbX.ravel(order="F"), np.full(2 * N, -np.inf)]
-        ubw = [ubX.ravel(order="F"), np.full(2 * N, np.inf)]
+        lbw_parts = [lbX.ravel(order="F"), np.full(2 * N, -np.inf)]
+        ubw_parts = [ubX.ravel(order="F"), np.full(2 * N, np.inf)]
         via = points[1:-1].T.ravel(order="F")
         total = float(seg_T.sum())
         if free:
-            w0.append(seg_T)
-            lbw.append(np.full(segments, MIN_SEGMENT_FRACTION * total / segments))
-            ubw.append(np.full(segments, np.inf))
+            w0_parts.append(seg_T)
+            lbw_parts.append(np.full(segments, MIN_SEGMENT_FRACTION * total / segments))
+            ubw_parts.append(np.full(segments, np.inf))
             p = np.concatenate([via, [total]])
         else:
             p = np.concatenate([via, seg_T])
         start = time.perf_counter()
-        w0, lbw, ubw = np.concatenate(w0), np.concatenate(lbw), np.concatenate(ubw)
+        w0, lbw, ubw = np.concatenate(w0_parts), np.concatenate(lbw_parts), np.concatenate(ubw_parts)
         w, newton_iterations = None, 0
         if prob.newton:
-            interval_map, via_map = compiling.mapped(N, segments - 1)
+            interval_map, via_map = self._newton().mapped(N, segments - 1)  # ``compiling``, built above
             h = np.repeat(seg_T / n, n)
             w, cost, newton_iterations = prob.system.solve(interval_map, via_map, w0, lbw[prob.system.fixed], h,
                                                            points[1:-1], self.settings.newton_tol, NEWTON_MAX_ITER)
