@@ -35,6 +35,7 @@ import os
 import time
 import zipfile
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -151,7 +152,7 @@ class RunLock:
 
     def __init__(self, folder: Path):
         self.path = Path(folder) / LOCK
-        self._file = None
+        self._file: TextIO | None = None
 
     def __enter__(self) -> RunLock:
         real_folder(self.path.parent)
@@ -215,7 +216,7 @@ def read_trials(out: Path, limit: int | None = None) -> list[TrialRecord]:
     path = Path(out) / TRIALS
     if not os.path.lexists(path):
         raise InvalidInput(f"{out} holds no {TRIALS}: not a learn run folder")
-    records = []
+    records: list[TrialRecord] = []
     with os.fdopen(open_regular(path, what="trials file"), "rb") as f:
         n = 0
         while limit is None or len(records) < limit:
@@ -289,7 +290,8 @@ def _write_checkpoint(out: Path, run: Run) -> None:
     header = {"format": CHECKPOINT_FORMAT, "learner": scalars, "model_fingerprint": run.arm.fingerprint(),
               "teaching_fingerprint": run.teaching.fingerprint()}
     buf = io.BytesIO()
-    np.savez(buf, header=np.array(json.dumps(header)), **arrays)
+    # numpy's stub takes **arrays as possibly its allow_pickle flag
+    np.savez(buf, header=np.array(json.dumps(header)), **arrays)  # type: ignore[arg-type]
     atomic_write_bytes(Path(out) / CHECKPOINT, buf.getvalue())
 
 

@@ -18,6 +18,7 @@ import string
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -210,7 +211,7 @@ def _read_greedy(path: Path) -> dict:
         raise InvalidInput(f"{path} is damaged: it must be an object of curves by source; delete it")
     keep = {}
     for source, g in data.items():
-        lists = [g.get(k) for k in ("counts", "mean", "max")] if isinstance(g, dict) else [None]
+        lists: list[Any] = [g.get(k) for k in ("counts", "mean", "max")] if isinstance(g, dict) else [None]
         if all(isinstance(v, list) and v and len(v) == len(lists[0]) for v in lists) and all(
                 isinstance(x, (int, float)) and not isinstance(x, bool) for v in lists for x in v):
             keep[source] = g

@@ -141,8 +141,8 @@ class Writer:
         model.vis.quality.offsamples = ANTIALIAS_SAMPLES if antialias else 0
         budget = model.ngeom + 2 * MAX_LONG_SEGMENTS + MAX_VIA_MARKERS + 50  # 50: the parts' rounding
         self.renderer = mujoco.Renderer(model, height=h, width=w, max_geom=budget)
-        self._z = None
-        self._framed = None  # the movement the "paper" camera was last placed over
+        self._z: float | None = None
+        self._framed: Movement | None = None  # the movement the "paper" camera was last placed over
 
     def close(self) -> None:
         self.renderer.close()
@@ -311,8 +311,8 @@ def _caption_patch(text: str, shape: tuple[int, ...]) -> tuple[tuple[int, int], 
         font = ImageFont.load_default(size=size)
     except TypeError:
         font = ImageFont.load_default()
-    box = draw.multiline_textbbox((8, 6), text, font=font)
-    x0, y0, x1, y1 = max(box[0] - 4, 0), max(box[1] - 3, 0), box[2] + 4, box[3] + 3
+    box = draw.multiline_textbbox((8, 6), text, font=font)  # whole pixels, though Pillow's stub says float
+    x0, y0, x1, y1 = int(max(box[0] - 4, 0)), int(max(box[1] - 3, 0)), int(box[2] + 4), int(box[3] + 3)
     draw.rectangle((x0, y0, x1, y1), fill=(255, 255, 255))
     draw.multiline_text((8, 6), text, fill=(20, 20, 20), font=font)
     patch = np.asarray(img)[y0:y1 + 1, x0:x1 + 1].copy()
@@ -377,9 +377,9 @@ def write_video(frames, path: Path, fps: float = 30.0, preset: str = H264_PRESET
     import tempfile
 
     # A fresh name, created here: ffmpeg follows links, so it must never be handed a name planted beforehand.
-    fd, partial = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.partial.", suffix=path.suffix)
+    fd, partial_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.partial.", suffix=path.suffix)
     os.close(fd)
-    partial = Path(partial)
+    partial = Path(partial_name)
     try:
         args = ["-preset", preset] if codec == "h264" else []
         with mediapy.VideoWriter(partial, shape=first.shape[:2], fps=fps, codec=codec, ffmpeg_args=args) as video:
