@@ -224,7 +224,7 @@ def preset(name: str) -> RunConfig:
 
 
 # -- dataclass <-> plain data ------------------------------------------------------
-def to_data(obj) -> dict:
+def to_data(obj) -> typing.Any:
     """A config dataclass as nested dicts and lists (what TOML and JSON hold)."""
     if dataclasses.is_dataclass(obj):
         return {f.name: to_data(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
@@ -431,8 +431,8 @@ def _index(node: list, part: str, key: str) -> int:
     return i
 
 
-def differences(a: RunConfig, b: RunConfig, skip: tuple[str, ...] = ()) -> list[str]:
-    """Lines ``key: a -> b`` naming every field where two configurations differ."""
+def differences(a: RunConfig | dict, b: RunConfig | dict, skip: tuple[str, ...] = ()) -> list[str]:
+    """Lines ``key: a -> b`` naming every field where two configurations (or their :func:`to_data`) differ."""
     out: list[str] = []
 
     def walk(x, y, key):

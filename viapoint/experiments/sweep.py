@@ -53,6 +53,7 @@ import traceback
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
+from typing import Any
 
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, assign, brief, differences, from_data, to_data, to_toml
@@ -175,7 +176,8 @@ def expand(spec: dict, where: str = "sweep spec") -> list[SweepRun]:
         combos = [flatten(r, where) for r in listed]
     else:
         combos = [{}]
-    runs, seen = [], {}
+    runs: list[SweepRun] = []
+    seen: dict[str, dict] = {}  # the combination of each configuration (as TOML)
     for i, combo in enumerate(combos):
         config = _absolute_paths(_assign(base, combo, f"{where}: run {i + 1} {combo}"))
         key = to_toml(config)
@@ -201,7 +203,7 @@ def _absolute_paths(config: RunConfig) -> RunConfig:
     """Relative model and recording paths made absolute, so a worker anywhere finds them."""
     from viapoint.data.sources import is_recording
 
-    changes = {}
+    changes: dict[str, Any] = {}
     if config.model != "default" and not Path(config.model).is_absolute():
         changes["model"] = str(Path(config.model).resolve())
     source = config.teaching.source
@@ -296,7 +298,7 @@ def stored_runs(out: Path) -> list[SweepRun]:
 
 
 # -- one run ----------------------------------------------------------------------
-def run_one(config_toml: str, folder: str) -> dict:
+def run_one(config_toml: str, folder: str | Path) -> dict:
     """Run (or resume, or skip if finished) one run in ``folder``; returns its outcome row.
 
     Takes plain data so it can run in another process or on a Ray worker.
@@ -505,7 +507,7 @@ def start_ray(address: str | None, jobs: int) -> bool:
 
     if ray.is_initialized():
         return False
-    options = {"include_dashboard": False, "logging_level": "WARNING", "log_to_driver": False}
+    options: dict[str, Any] = {"include_dashboard": False, "logging_level": "WARNING", "log_to_driver": False}
     try:
         if address:
             ray.init(address=address, **options)
@@ -575,10 +577,10 @@ def _run_ray(todo: list[SweepRun], out: Path, jobs: int, address: str | None,
                 for ref in ready:
                     name = refs.pop(ref)
                     try:
-                        row, files, _ = ray.get(ref)
+                        row, results, _ = ray.get(ref)
                     except Exception as exc:  # noqa: BLE001 - a lost worker fails its run, not the sweep
-                        row, files = _error_row(f"{type(exc).__name__}: {exc}"), None
-                    for fname, data in (files or {}).items():
+                        row, results = _error_row(f"{type(exc).__name__}: {exc}"), None
+                    for fname, data in (results or {}).items():
                         atomic_write_bytes(run_folder(out, name, create=True) / check_component(fname, "file name"),
                                            data)
                     done(name, row)
