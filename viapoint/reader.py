@@ -117,7 +117,7 @@ def parse_json(text: str | bytes, where: str, limit: str = "MAX_JSON_BYTES"):
     return _parse(json.loads, text, where, "JSON", (json.JSONDecodeError, UnicodeDecodeError))
 
 
-def read_text(path: Path, what: str, limit: str, follow_links: bool = True) -> str:
+def read_text(path: str | Path, what: str, limit: str, follow_links: bool = True) -> str:
     """The UTF-8 text of file ``path``, its size checked before it is read; errors name the file.
 
     ``follow_links`` false: a file inside a run, sweep or cache folder, read only if it is a regular file

@@ -302,9 +302,9 @@ def _convert(tp, v, key: str):
                 return _convert(option, v, key)
             except InvalidInput as exc:
                 errors.append((option, exc))
-        for option, exc in errors:
+        for option, error in errors:
             if _same_kind(option, v):  # a list for a tuple option: its own error says which entry is wrong
-                raise exc
+                raise error
         raise InvalidInput(f"{key} must be {' or '.join(_describe(o) for o in args)}, got {_kind(v)} {brief(v)}")
     if dataclasses.is_dataclass(tp):
         return from_data(tp, v, key)
