@@ -22,7 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from viapoint.errors import InvalidInput
-from viapoint.learning.trial import REWARDS, SHAPINGS, RewardKind, TrialRecord
+from viapoint.learning.trial import REWARDS, SHAPINGS, Evaluation, RewardKind, TrialRecord
 from viapoint.limits import check_at_most
 
 
@@ -216,12 +216,12 @@ class Yardstick:
         """An error [mm] as a percentage of the letter size."""
         return 100.0 * float(error_mm) / self.letter_size_mm
 
-    def legible(self, record: TrialRecord) -> bool:
+    def legible(self, record: TrialRecord | Evaluation) -> bool:
         """The trial's mean and maximum errors are within the rule's percentages of the letter size."""
         return (self.percent(record.mean_error_mm) <= self.rule.mean_pct
                 and self.percent(record.max_error_mm) <= self.rule.max_pct)
 
-    def acceptable(self, record: TrialRecord) -> bool:
+    def acceptable(self, record: TrialRecord | Evaluation) -> bool:
         """Legible, where the rule requires it."""
         return not self.rule.required or self.legible(record)
 

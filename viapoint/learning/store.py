@@ -110,7 +110,9 @@ def sources() -> tuple[str, ...]:
 def code_digest() -> str:
     """SHA-256 of the :func:`sources` and of the casadi, MuJoCo and numpy versions."""
     root = Path(__file__).resolve().parents[1]
-    h = hashlib.sha256(f"{casadi.__version__} {mujoco.__version__} {np.__version__}".encode())
+    # The ignore: casadi's stub omits __version__.
+    versions = f"{casadi.__version__} {mujoco.__version__} {np.__version__}"  # type: ignore[attr-defined]
+    h = hashlib.sha256(versions.encode())
     for name in sources():
         h.update((root / name).read_bytes())
     return h.hexdigest()
@@ -225,7 +227,7 @@ class PrimitiveStore:
             if failed:
                 arrays["failed"] = message
             buf = io.BytesIO()
-            np.savez(buf, **arrays)
+            np.savez(buf, **arrays)  # type: ignore[arg-type]  # numpy's stub: **arrays might hold allow_pickle
             try:
                 os.mkdir(self.folder, 0o700)
             except FileExistsError:

@@ -632,6 +632,7 @@ def _init_worker(path, fingerprint, teaching, criterion, alpha, tau_ref, setting
 
 
 def _compute_in_worker(indices: tuple[int, ...]) -> Primitive:
+    assert _WORKER_ENV is not None, "the pool's initializer sets the worker's environment"
     return _WORKER_ENV._compute(indices)
 
 
