@@ -236,6 +236,18 @@ class PaperAgent:
         self.stage: Stage | None = None
         self.net: ActorCritic | None = None
 
+    @property
+    def _stage(self) -> Stage:
+        """The current stage: :meth:`begin_stage` sets it before anything reads it."""
+        assert self.stage is not None, "begin_stage comes first"
+        return self.stage
+
+    @property
+    def _net(self) -> ActorCritic:
+        """The current stage's actor-critic: :meth:`begin_stage` builds it before anything reads it."""
+        assert self.net is not None, "begin_stage comes first"
+        return self.net
+
     def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int, handover: Handover | None = None) -> None:
         self.stage, self.strokes = stage, np.asarray(strokes)
         self.layout = stroke_layout(stage, self.strokes)
@@ -245,7 +257,7 @@ class PaperAgent:
         return self._choose(rng)
 
     def _choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
-        stage = self.stage
+        stage = self._stage
         prims: list[tuple[int, ...]] = []
         point = 0  # index of the chosen point in the trial, as point rewards count them
         for (first, last), (slots, cap) in zip(self.strokes, self.layout):
@@ -269,26 +281,26 @@ class PaperAgent:
 
     def _pick(self, slot: int, l: int, start: int, last: int, rng: np.random.Generator, point: int) -> int:
         """Slot ``slot`` of primitive ``l`` chooses the point after ``start`` (the stroke ends at ``last``)."""
-        return self.net.choose(slot, l, start, rng, end=last)
+        return self._net.choose(slot, l, start, rng, end=last)
 
     def update(self, primitives: list[tuple[int, ...]], rewards: Rewards) -> list[float]:
         td = []
         for i, (p, r) in enumerate(zip(primitives, rewards.values)):
-            v_next = self.net.value(i + 1) if i + 1 < len(primitives) else 0.0
-            td.append(self.net.update(i, list(p[1:]), r, v_next, suppress=self.stage.suppress))
+            v_next = self._net.value(i + 1) if i + 1 < len(primitives) else 0.0
+            td.append(self._net.update(i, list(p[1:]), r, v_next, suppress=self._stage.suppress))
         return td
 
     def state(self) -> dict[str, np.ndarray]:
-        return {"actors": np.stack([a.weights for a in self.net.actors]), "critic": self.net.critic.weights.copy()}
+        return {"actors": np.stack([a.weights for a in self._net.actors]), "critic": self._net.critic.weights.copy()}
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
         _check_finite(state, ("actors", "critic", "preference", "baseline", "scale"))
         actors = np.asarray(state["actors"], dtype=float)
-        if actors.shape != (len(self.net.actors), *self.net.actors[0].weights.shape):
+        if actors.shape != (len(self._net.actors), *self._net.actors[0].weights.shape):
             raise InvalidInput(f"agent state: actor weights of shape {actors.shape} do not fit this stage")
-        for a, w in zip(self.net.actors, actors):
+        for a, w in zip(self._net.actors, actors):
             a.weights[:] = w
-        self.net.critic.weights[:] = state["critic"]
+        self._net.critic.weights[:] = state["critic"]
 
 
 class LocalCreditAgent(PaperAgent):
@@ -320,18 +332,19 @@ class LocalCreditAgent(PaperAgent):
         super().begin_stage(stage, strokes, K, handover)
         self.local = stage.reward_kind is RewardKind.PER_POINT
         if self.local:
-            rows, slots = self.net.S, self.net.slots
+            rows, slots = self._net.S, self._net.slots
             self.preference = self._prior(K)
             self.baseline = np.zeros((rows, slots))
             self.seen = np.zeros((rows, slots), dtype=bool)
             self.scale = np.zeros(1)
-        self._decisions: list[tuple[int, int, int, int, np.ndarray]] = []
+        # (point, primitive, slot, choice, candidates, explored) of each local choice this trial
+        self._decisions: list[tuple[int, int, int, int, np.ndarray, bool]] = []
 
     def _prior(self, K: int) -> np.ndarray:
         """Initial softmax preferences: a Gaussian, ``prior_width`` spacings wide, around each slot's share of its
         stroke if the points spread evenly, so that the reach window rarely cuts a choice short. It
         uses only the stroke's sample count, not its shape."""
-        pref = np.zeros((self.net.S, self.net.slots, K))
+        pref = np.zeros((self._net.S, self._net.slots, K))
         k = np.arange(K)
         row = 0
         for (first, last), (slots, cap) in zip(self.strokes, self.layout):
@@ -349,7 +362,7 @@ class LocalCreditAgent(PaperAgent):
     def _pick(self, slot: int, l: int, start: int, last: int, rng: np.random.Generator, point: int) -> int:
         if not self.local:
             return super()._pick(slot, l, start, last, rng, point)
-        cand = self.net.candidates(start, last)
+        cand = self._net.candidates(start, last)
         h = self.preference[l, slot, cand]
         if not np.isfinite(h).all():
             raise LearningError(f"the softmax of slot {slot} of primitive {l} has non-finite preferences "
