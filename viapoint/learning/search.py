@@ -47,7 +47,7 @@ import dataclasses
 import enum
 import itertools
 import math
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -252,13 +252,16 @@ class LocalSearch:
 
     def _relocation(self, round_: Relocate) -> list[tuple[int, ...]] | None:
         """The ``pair``-th relocation of this round, None once the round's pairs are spent."""
-        inserts, calm, splits = self._relocation_moves()
+        insert_moves, calm_moves, splits = self._relocation_moves()
+        # Each entry: the (primitive, sample) insertions, or the (primitive, position) removals, made together.
+        inserts: list[tuple[tuple[int, int], ...]]
+        calm: list[tuple[tuple[int, int], ...]]
         if round_.arity > 1:
             inserts, calm = (list(itertools.combinations(m[:self.params.pair_tries], round_.arity))
-                             for m in (inserts, calm))
+                             for m in (insert_moves, calm_moves))
             inserts += splits if round_.arity == 2 else []
         else:
-            inserts, calm = [(m,) for m in inserts], [(m,) for m in calm]
+            inserts, calm = [(m,) for m in insert_moves], [(m,) for m in calm_moves]
         if round_.pair >= len(inserts) * len(calm):
             return None
         out = [list(p) for p in self.best]
@@ -325,6 +328,7 @@ class LocalSearch:
         if rewards.kind is not RewardKind.WHOLE_THEN_POINTS:
             raise InvalidInput(f"the polish search compares whole trials: it needs a whole-letter reward, "
                                f"got {rewards.kind.value} rewards")
+        assert rewards.whole is not None, "Rewards holds a whole-letter reward exactly when its kind has one"
         primitives = [tuple(int(k) for k in p) for p in primitives]
         reward, windows = float(rewards.whole), np.asarray(rewards.values, dtype=float)
         gain = float(reward - self.best_reward) if self.trials else 0.0
@@ -384,7 +388,7 @@ class LocalSearch:
         if name not in phases:
             raise InvalidInput(f"search state: unknown phase {name[:40]!r}; one of {sorted(phases)}")
         cls = RECORDS[phases[name]]
-        values = {}
+        values: dict[str, Any] = {}  # ints, for the record's int and bool fields
         for f in dataclasses.fields(cls):
             key = f"{name}.{f.name}"
             if key not in state:
@@ -446,6 +450,12 @@ class PolishAgent:
         self.params = params
         self.search: LocalSearch | None = None
 
+    @property
+    def _search(self) -> LocalSearch:
+        """The stage's search: :meth:`begin_stage` builds it before anything reads it."""
+        assert self.search is not None, "begin_stage comes first"
+        return self.search
+
     def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int, handover: Handover | None = None) -> None:
         handover = handover or Handover()
         start = handover.start or [tuple(int(k) for k in s) for s in np.asarray(strokes)]
@@ -456,16 +466,17 @@ class PolishAgent:
             self.search._check_limit()
 
     def choose(self, rng: np.random.Generator) -> list[tuple[int, ...]]:
-        return self.search.choose()
+        return self._search.choose()
 
     def update(self, primitives: list[tuple[int, ...]], rewards: Rewards) -> list[float]:
         """One TD-like number per reward: the gain over the best so far, then zeros."""
-        return [self.search.update(primitives, rewards)] + [0.0] * len(rewards.values)
+        return [self._search.update(primitives, rewards)] + [0.0] * len(rewards.values)
 
     def state(self) -> dict[str, np.ndarray]:
-        return {f"search.{k}": v for k, v in self.search.state().items()}
+        return {f"search.{k}": v for k, v in self._search.state().items()}
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
-        self.search.load_state({k[len("search."):]: v for k, v in state.items() if k.startswith("search.")})
-        if self.search.cap is not None:  # the budget may differ from the checkpointed run's
-            self.search._check_limit()
+        search = self._search
+        search.load_state({k[len("search."):]: v for k, v in state.items() if k.startswith("search.")})
+        if search.cap is not None:  # the budget may differ from the checkpointed run's
+            search._check_limit()
