@@ -204,7 +204,7 @@ def _read_npy(path: Path) -> np.ndarray:
 
 def _decode(path: Path, raw: bytes) -> tuple[str, str]:
     """(text, encoding) of a CSV file's bytes; raises InvalidInput for binary or undecodable files."""
-    for bom, _encoding in _BOMS:
+    for bom, encoding in _BOMS:  # noqa: B007 - the encoding found is used after the loop
         if raw.startswith(bom):
             break
     else:
