@@ -224,7 +224,7 @@ def preset(name: str) -> RunConfig:
 
 
 # -- dataclass <-> plain data ------------------------------------------------------
-def to_data(obj) -> dict:
+def to_data(obj) -> typing.Any:
     """A config dataclass as nested dicts and lists (what TOML and JSON hold)."""
     if dataclasses.is_dataclass(obj):
         return {f.name: to_data(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
@@ -302,9 +302,9 @@ def _convert(tp, v, key: str):
                 return _convert(option, v, key)
             except InvalidInput as exc:
                 errors.append((option, exc))
-        for option, exc in errors:
+        for option, error in errors:
             if _same_kind(option, v):  # a list for a tuple option: its own error says which entry is wrong
-                raise exc
+                raise error
         raise InvalidInput(f"{key} must be {' or '.join(_describe(o) for o in args)}, got {_kind(v)} {brief(v)}")
     if dataclasses.is_dataclass(tp):
         return from_data(tp, v, key)
@@ -431,8 +431,8 @@ def _index(node: list, part: str, key: str) -> int:
     return i
 
 
-def differences(a: RunConfig, b: RunConfig, skip: tuple[str, ...] = ()) -> list[str]:
-    """Lines ``key: a -> b`` naming every field where two configurations differ."""
+def differences(a: RunConfig | dict, b: RunConfig | dict, skip: tuple[str, ...] = ()) -> list[str]:
+    """Lines ``key: a -> b`` naming every field where two configurations (or their :func:`to_data`) differ."""
     out: list[str] = []
 
     def walk(x, y, key):
