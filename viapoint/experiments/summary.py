@@ -6,7 +6,7 @@ import numpy as np
 
 from viapoint.data.trajectory import Trajectory
 from viapoint.experiments.config import RunConfig
-from viapoint.learning.stages import Yardstick, converged
+from viapoint.learning.stages import Yardstick, converged, one_movement
 from viapoint.learning.trial import TrialRecord
 
 #: The paper reaches the one-movement letter in about 300 trials (Fig. 10); (b) allows up to this many.
@@ -62,13 +62,30 @@ def run_summary(records: list[TrialRecord], config: RunConfig, teaching: Traject
     }
 
 
+def first_one_movement(records: list[TrialRecord], config: RunConfig, strokes: int = 1) -> int:
+    """The trial at which the run first wrote the letter as one settled movement per stroke: the first
+    ``window`` trials of a settling stage that chose the same one-movement primitives (a stage that grows
+    its via-points for legibility settles again later; the paper has no such growth), else the last trial
+    before a polish stage (the paper's stages do not settle)."""
+    w = config.window
+    for i in range(w - 1, len(records)):
+        recent = records[i - w + 1 : i + 1]
+        stage = config.stages[recent[-1].stage - 1]
+        if (stage.settle and not stage.polish and all(r.stage == recent[-1].stage for r in recent)
+                and all(r.primitives == recent[-1].primitives for r in recent) and one_movement(recent[-1], strokes)):
+            return int(recent[-1].trial)
+    unpolished = [r for r in records if not config.stages[r.stage - 1].polish]
+    return int((unpolished or records)[-1].trial)
+
+
 def paper_criteria(records: list[TrialRecord], config: RunConfig, yardstick: Yardstick, strokes: int = 1) -> dict:
     """The paper's findings (a)-(e), checked on a run, with their numbers.
 
     (a) the stage-1 error, averaged over ``window`` trials, falls at least 2x
         within 100 trials, and stage 1 is left with its threshold met;
-    (b) the run converges to one movement within ``PAPER_TRIALS_BOUND`` trials (with a polish
-        stage, which starts from one movement that has settled, the trials before it);
+    (b) the run converges, and first writes the letter as one settled movement within
+        ``PAPER_TRIALS_BOUND`` trials (:func:`first_one_movement`; growing the via-points for
+        legibility and the polish come after it and are this package's, not the paper's);
     (c) its final movement uses at most 12 via-points at most 4 mm mean error (the paper's numbers
         for its 'a', per stroke and scaled to the letter height);
     (d) the via-points needed at the end of each stage fall from stage to stage (a polish
@@ -90,8 +107,7 @@ def paper_criteria(records: list[TrialRecord], config: RunConfig, yardstick: Yar
     first_minima = float(np.mean([r.speed_minima for r in records[:w]]))
     last_minima = float(np.mean([r.speed_minima for r in records[-w:]]))
     done = converged(records, config.stages, yardstick, w, strokes)
-    unpolished = [r for r in records if not config.stages[r.stage - 1].polish]
-    one_movement_trial = int((unpolished or records)[-1].trial)
+    one_movement_trial = first_one_movement(records, config, strokes)
     return {
         "a_stage1_error_fall": float(rolling[0] / rolling.min()),
         "a_holds": bool(rolling[0] / rolling.min() >= 2.0 and left_stage1),
