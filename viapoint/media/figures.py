@@ -64,8 +64,9 @@ def write_final_ink(T: Trajectory, record: TrialRecord, motion: Motion, summary:
     plt = pyplot()
     width, height = np.ptp(T.pen[T.pen_down], axis=0)
     aspect = float(np.clip(width / max(height, 1e-9), 0.6, 8.0))
-    width_in = min(4.0 * aspect, 16.0)
-    fig, ax = plt.subplots(figsize=(width_in + 1.0, width_in / aspect + 1.6))  # the axes' height follows the ink
+    width_in = float(np.clip(4.0 * aspect, 6.0, 16.0))  # wide enough for the two-line title
+    # The axes' height follows the ink, within a page.
+    fig, ax = plt.subplots(figsize=(width_in + 1.0, min(width_in / aspect + 1.6, 9.0)))
     _pen_down_lines(ax, T.pen, T.pen_down, "-", color="0.75", lw=4.0, label="teaching", solid_capstyle="round")
     _pen_down_lines(ax, motion.pen, motion.pen_down, "C0-", lw=1.4, label="executed ink")
     via = motion.via
