@@ -187,5 +187,12 @@ def test_stage_thresholds_scale_with_the_letter_height_and_keep_the_default_as_s
     stages = RunConfig().stages
     a = Yardstick.of(letter("a", arm))
     assert [round(a.threshold_mm(s), 2) for s in stages] == [3.5, 4.0, 4.0, 4.0]  # set for the default 'a'
-    small = Yardstick.of(letter("a", arm, size=(0.013, 0.025)))  # a tenth of the size: a tenth of the thresholds
-    assert small.threshold_mm(stages[0]) == pytest.approx(a.threshold_mm(stages[0]) / 10, rel=1e-9)
+    small = Yardstick.of(letter("a", arm, size=(0.065, 0.125)))  # half the size: half the thresholds
+    assert small.threshold_mm(stages[0]) == pytest.approx(a.threshold_mm(stages[0]) / 2, rel=1e-9)
+
+
+def test_a_box_too_small_for_its_letters_is_refused_naming_the_size_and_the_limit(arm):
+    with pytest.raises(InvalidInput, match=r"size 10 x 10 mm is too small for 'hello': its letters would be 1\.7 mm "
+                                           r"tall, below the smallest letter height of 10 mm"):
+        letter("hello", arm, size=(0.01, 0.01))
+    assert letter("a", arm, size=(0.02, 0.04)).letter_height >= 0.010  # an 'a' 20 mm wide is still written

@@ -44,6 +44,9 @@ MIN_TRANSIT = 0.2
 #: Smallest letter height [m] a text is shrunk to so that it fits the workspace: a third of the default
 #: 'a''s 76 mm, where a letter still spans about 40 samples of 20 ms at the default pen speed.
 MIN_LETTER_HEIGHT = 0.025
+#: Smallest letter height [m] a given box may scale text to: about 17 samples of 20 ms per letter at the
+#: default pen speed, the least that leaves a stroke's shape to its via-points.
+MIN_BOX_LETTER_HEIGHT = 0.010
 #: The size word of the default placement: every text at the default 'a''s letter size.
 AUTO = "auto"
 
@@ -196,6 +199,12 @@ def letter(
         scale = _auto_scale(text, np.vstack(dense) - 0.5 * (lo + hi), centre, arm)
     else:
         scale = fit_scale(hi - lo, size)
+        height = _font_letter_height() * scale
+        if height < MIN_BOX_LETTER_HEIGHT:
+            raise InvalidInput(
+                f"size {size[0] * 1e3:g} x {size[1] * 1e3:g} mm is too small for {text!r}: its letters would be "
+                f"{height * 1e3:.1f} mm tall, below the smallest letter height of {MIN_BOX_LETTER_HEIGHT * 1e3:g} mm "
+                f"(MIN_BOX_LETTER_HEIGHT); give a larger --size, or leave it out for the default letter size")
     dense = [(d - 0.5 * (lo + hi)) * scale + centre for d in dense]
     if duration is None:
         duration = sum(float(np.linalg.norm(np.diff(d, axis=0), axis=1).sum()) for d in dense) / PEN_SPEED
