@@ -100,16 +100,22 @@ def bench_planning(arm, repeats: int) -> dict:
         "10 via-points, fixed times": (pts, 2.6, False),
         "10 via-points, free times (fixed-time start, then IPOPT)": (pts, 2.6, True),
     }
-    planners = {"baseline": Planner(arm, settings=BASELINE), "default": Planner(arm),
-                "default, no jit": Planner(arm, jit=False), "default on IPOPT": Planner(arm, settings=IPOPT)}
+    planners = {
+        "baseline": Planner(arm, settings=BASELINE),
+        "default": Planner(arm),
+        "default, no jit": Planner(arm, jit=False),
+        "default on IPOPT": Planner(arm, settings=IPOPT),
+    }
     for p, T, free in cases.values():
         for pl in planners.values():
             pl.plan(p, duration=T, free_times=free)
     finish_compiling()  # time compiled NLPs, as a warm cache has them
     rows = {}
     for case, (p, T, free) in cases.items():
-        fns = {name: (lambda pl=pl, p=p, T=T, free=free: pl.plan(p, duration=T, free_times=free))
-               for name, pl in planners.items()}
+        fns = {
+            name: (lambda pl=pl, p=p, T=T, free=free: pl.plan(p, duration=T, free_times=free))
+            for name, pl in planners.items()
+        }
         ms = race(fns, repeats if not free else max(3, repeats // 3))
         for name in planners:
             rows[f"{case}: {name} [ms]"] = 1e3 * ms[name]
@@ -118,12 +124,18 @@ def bench_planning(arm, repeats: int) -> dict:
         rows[f"{case}: IPOPT / Newton"] = ms["default on IPOPT"] / ms["default"]
         rows[f"{case}: default intervals"] = len(planners["default"].plan(p, duration=T, free_times=free).t) - 1
     rows.update(bench_plan_calls(arm, repeats))
-    lever("jit (compiled NLP, -O1)", True,
-          f"{rows['10 via-points, fixed times: no jit / jit']:.1f}x on 10 via-points, "
-          f"{rows['point-to-point 0.3 s: no jit / jit']:.1f}x on a 0.3 s stroke")
-    lever("Newton's method on the KKT equations instead of IPOPT (fixed times)", True,
-          f"IPOPT takes {rows['point-to-point 0.3 s: IPOPT / Newton']:.2f}x the plan time on a 0.3 s stroke, "
-          f"{rows['10 via-points, fixed times: IPOPT / Newton']:.2f}x on 10 via-points")
+    lever(
+        "jit (compiled NLP, -O1)",
+        True,
+        f"{rows['10 via-points, fixed times: no jit / jit']:.1f}x on 10 via-points, "
+        f"{rows['point-to-point 0.3 s: no jit / jit']:.1f}x on a 0.3 s stroke",
+    )
+    lever(
+        "Newton's method on the KKT equations instead of IPOPT (fixed times)",
+        True,
+        f"IPOPT takes {rows['point-to-point 0.3 s: IPOPT / Newton']:.2f}x the plan time on a 0.3 s stroke, "
+        f"{rows['10 via-points, fixed times: IPOPT / Newton']:.2f}x on 10 via-points",
+    )
     return rows
 
 
@@ -133,16 +145,21 @@ def bench_plan_calls(arm, repeats: int, tasks: int = 20) -> dict:
     rng = np.random.default_rng(0)
     moves = [random_task(arm, rng, via=(0, 0), duration=(0.3, 1.0)) for _ in range(tasks)]
     held = Planner(arm)
-    fns = {"viapoint.plan": lambda: [viapoint.plan(arm, p, times=t) for p, t in moves],
-           "held Planner": lambda: [held.plan(p, times=t) for p, t in moves],
-           "a new Planner per call": lambda: [Planner(arm).plan(p, times=t) for p, t in moves]}
+    fns = {
+        "viapoint.plan": lambda: [viapoint.plan(arm, p, times=t) for p, t in moves],
+        "held Planner": lambda: [held.plan(p, times=t) for p, t in moves],
+        "a new Planner per call": lambda: [Planner(arm).plan(p, times=t) for p, t in moves],
+    }
     ms = race(fns, repeats)
     rows = {f"random point-to-point tasks: {name} [ms]": 1e3 * v / tasks for name, v in ms.items()}
     cached, fresh = ms["viapoint.plan"] / ms["held Planner"], ms["a new Planner per call"] / ms["held Planner"]
     rows["random point-to-point tasks: viapoint.plan / held Planner (target <= 1.5)"] = cached
     rows["random point-to-point tasks: a new Planner per call / held Planner"] = fresh
-    lever("viapoint.plan reuses a planner per (arm, criterion, settings)", True,
-          f"{cached:.2f}x a held planner's time; a new planner per call {fresh:.1f}x")
+    lever(
+        "viapoint.plan reuses a planner per (arm, criterion, settings)",
+        True,
+        f"{cached:.2f}x a held planner's time; a new planner per call {fresh:.1f}x",
+    )
     return rows
 
 
@@ -162,18 +179,24 @@ def bench_accuracy(arm, tasks: int) -> dict:
         rows[f"{name}: worst cost difference to a 4x finer grid [%]"] = 100 * max(cost)
         rows[f"{name}: worst execution deviation from the plan [mm]"] = max(dev)
         rows[f"{name}: median intervals"] = statistics.median(sizes)
-    ok = rows["default: worst cost difference to a 4x finer grid [%]"] < 1 and \
-        rows["default: worst execution deviation from the plan [mm]"] < 0.05
-    lever("grid of <= 50 ms intervals, >= 8 per segment, piecewise-linear torque rate", ok,
-          f"cost within {rows['default: worst cost difference to a 4x finer grid [%]']:.3f}% of 4x finer "
-          f"(baseline {rows['baseline: worst cost difference to a 4x finer grid [%]']:.2f}%), execution within "
-          f"{rows['default: worst execution deviation from the plan [mm]']:.4f} mm "
-          f"(baseline {rows['baseline: worst execution deviation from the plan [mm]']:.4f} mm) on {tasks} random tasks")
+    ok = (
+        rows["default: worst cost difference to a 4x finer grid [%]"] < 1
+        and rows["default: worst execution deviation from the plan [mm]"] < 0.05
+    )
+    lever(
+        "grid of <= 50 ms intervals, >= 8 per segment, piecewise-linear torque rate",
+        ok,
+        f"cost within {rows['default: worst cost difference to a 4x finer grid [%]']:.3f}% of 4x finer "
+        f"(baseline {rows['baseline: worst cost difference to a 4x finer grid [%]']:.2f}%), execution within "
+        f"{rows['default: worst execution deviation from the plan [mm]']:.4f} mm "
+        f"(baseline {rows['baseline: worst execution deviation from the plan [mm]']:.4f} mm) on {tasks} random tasks",
+    )
     return rows
 
 
-def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repeats: int,
-                         every: list[tuple[int, ...]] | None = None) -> dict:
+def bench_planner_levers(
+    arm, teaching, primitives: list[tuple[int, ...]], repeats: int, every: list[tuple[int, ...]] | None = None
+) -> dict:
     """Planner options against the default, on primitives a learn run planned (4 passes, alternating).
 
     Solver seconds are summed (plan() wall time adds the same Python work to
@@ -219,16 +242,24 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
 
     def largest_differences(a: str, b: str) -> tuple[float, float]:
         """Largest relative cost difference and pen difference [m] between two variants' plans."""
-        return (max(abs(x.cost - y.cost) / y.cost for x, y in zip(plans[a], plans[b])),
-                max(float(np.abs(x.pen - y.pen).max()) for x, y in zip(plans[a], plans[b])))
+        return (
+            max(abs(x.cost - y.cost) / y.cost for x, y in zip(plans[a], plans[b])),
+            max(float(np.abs(x.pen - y.pen).max()) for x, y in zip(plans[a], plans[b])),
+        )
 
     tight = "IPOPT tol 1e-10"
-    (rows["IPOPT tol 1e-6 vs 1e-10: largest relative cost difference"],
-     rows["IPOPT tol 1e-6 vs 1e-10: largest pen difference [m]"]) = largest_differences("IPOPT", tight)
-    (rows["Newton vs IPOPT tol 1e-10: largest relative cost difference"],
-     rows["Newton vs IPOPT tol 1e-10: largest pen difference [m]"]) = largest_differences("default", tight)
-    (rows["Newton tol 1e-8 vs 1e-12: largest relative cost difference"],
-     rows["Newton tol 1e-8 vs 1e-12: largest pen difference [m]"]) = largest_differences("default", "Newton tol 1e-12")
+    (
+        rows["IPOPT tol 1e-6 vs 1e-10: largest relative cost difference"],
+        rows["IPOPT tol 1e-6 vs 1e-10: largest pen difference [m]"],
+    ) = largest_differences("IPOPT", tight)
+    (
+        rows["Newton vs IPOPT tol 1e-10: largest relative cost difference"],
+        rows["Newton vs IPOPT tol 1e-10: largest pen difference [m]"],
+    ) = largest_differences("default", tight)
+    (
+        rows["Newton tol 1e-8 vs 1e-12: largest relative cost difference"],
+        rows["Newton tol 1e-8 vs 1e-12: largest pen difference [m]"],
+    ) = largest_differences("default", "Newton tol 1e-12")
     noise = abs(rows["default, again: total / default"] - 1)
 
     def verdict(name: str, against: str = "default") -> tuple[bool, str]:
@@ -238,33 +269,47 @@ def bench_planner_levers(arm, teaching, primitives: list[tuple[int, ...]], repea
         return r >= 1 - noise, f"without it {r:.2f}x the solver time{note}"
 
     kept, text = verdict("IPOPT")
-    lever("Newton's method on the KKT equations instead of IPOPT, on a learn run's primitives", kept,
-          f"IPOPT takes {rows['IPOPT: total / default']:.2f}x the solver time; {rows['IPOPT: mean iterations']:.2f} "
-          f"against {rows['default: mean iterations']:.2f} iterations; against IPOPT at tol 1e-10 the cost "
-          f"differs by at most {rows['Newton vs IPOPT tol 1e-10: largest relative cost difference']:.1e}, the pen "
-          f"by {rows['Newton vs IPOPT tol 1e-10: largest pen difference [m]']:.1e} m")
+    lever(
+        "Newton's method on the KKT equations instead of IPOPT, on a learn run's primitives",
+        kept,
+        f"IPOPT takes {rows['IPOPT: total / default']:.2f}x the solver time; {rows['IPOPT: mean iterations']:.2f} "
+        f"against {rows['default: mean iterations']:.2f} iterations; against IPOPT at tol 1e-10 the cost "
+        f"differs by at most {rows['Newton vs IPOPT tol 1e-10: largest relative cost difference']:.1e}, the pen "
+        f"by {rows['Newton vs IPOPT tol 1e-10: largest pen difference [m]']:.1e} m",
+    )
     kept, text = verdict("Newton tol 1e-12")
-    lever("Newton's tolerance 1e-8 instead of 1e-12", kept,
-          f"{text}; {rows['Newton tol 1e-12: mean iterations']:.2f} -> {rows['default: mean iterations']:.2f} "
-          f"iterations; cost moves by at most "
-          f"{rows['Newton tol 1e-8 vs 1e-12: largest relative cost difference']:.1e}, "
-          f"pen by {rows['Newton tol 1e-8 vs 1e-12: largest pen difference [m]']:.1e} m")
+    lever(
+        "Newton's tolerance 1e-8 instead of 1e-12",
+        kept,
+        f"{text}; {rows['Newton tol 1e-12: mean iterations']:.2f} -> {rows['default: mean iterations']:.2f} "
+        f"iterations; cost moves by at most "
+        f"{rows['Newton tol 1e-8 vs 1e-12: largest relative cost difference']:.1e}, "
+        f"pen by {rows['Newton tol 1e-8 vs 1e-12: largest pen difference [m]']:.1e} m",
+    )
     kept, text = verdict(tight, "IPOPT")
-    lever("IPOPT (on fixed-time primitives; it now solves free times): tolerance 1e-6 instead of 1e-10", kept,
-          f"{text}; {rows[tight + ': mean iterations']:.2f} -> {rows['IPOPT: mean iterations']:.2f} iterations; "
-          f"cost moves by at most {rows['IPOPT tol 1e-6 vs 1e-10: largest relative cost difference']:.1e}, pen by "
-          f"{rows['IPOPT tol 1e-6 vs 1e-10: largest pen difference [m]']:.1e} m")
+    lever(
+        "IPOPT (on fixed-time primitives; it now solves free times): tolerance 1e-6 instead of 1e-10",
+        kept,
+        f"{text}; {rows[tight + ': mean iterations']:.2f} -> {rows['IPOPT: mean iterations']:.2f} iterations; "
+        f"cost moves by at most {rows['IPOPT tol 1e-6 vs 1e-10: largest relative cost difference']:.1e}, pen by "
+        f"{rows['IPOPT tol 1e-6 vs 1e-10: largest pen difference [m]']:.1e} m",
+    )
     lever("IPOPT: MUMPS scaling off", *verdict("IPOPT, MUMPS scaling on", "IPOPT"))
     kept, text = verdict("IPOPT, least-squares multipliers", "IPOPT")
-    lever("IPOPT: zero initial multipliers instead of its least-squares estimate (one linear solve less)", kept,
-          f"{text}; {rows['IPOPT, least-squares multipliers: mean iterations']:.2f} vs "
-          f"{rows['IPOPT: mean iterations']:.2f} iterations")
+    lever(
+        "IPOPT: zero initial multipliers instead of its least-squares estimate (one linear solve less)",
+        kept,
+        f"{text}; {rows['IPOPT, least-squares multipliers: mean iterations']:.2f} vs "
+        f"{rows['IPOPT: mean iterations']:.2f} iterations",
+    )
     r = rows["2 RK4 substeps: total / default"]
-    lever("2 RK4 substeps per interval", False,
-          f"{r:.2f}x the solver time; not needed for accuracy at 50 ms intervals")
-    lever("planner settings together (on a learn run's primitives)", True,
-          f"baseline takes {rows['baseline: total / default']:.2f}x the solver time "
-          f"(noise: the default against itself {rows['default, again: total / default']:.3f}x)")
+    lever("2 RK4 substeps per interval", False, f"{r:.2f}x the solver time; not needed for accuracy at 50 ms intervals")
+    lever(
+        "planner settings together (on a learn run's primitives)",
+        True,
+        f"baseline takes {rows['baseline: total / default']:.2f}x the solver time "
+        f"(noise: the default against itself {rows['default, again: total / default']:.3f}x)",
+    )
     rows.update(bench_warm_start(planners["default"], teaching, every or primitives))
     return rows
 
@@ -295,16 +340,22 @@ def bench_warm_start(planner, teaching, primitives) -> dict:
         diff.append(abs(cold.cost - warm.cost) / cold.cost)
     if not cold_it:
         return {}
-    rows = {"warm start: strokes": len(cold_it), "warm start: cold mean iterations": float(np.mean(cold_it)),
-            "warm start: warm mean iterations": float(np.mean(warm_it)),
-            "warm start: cold median solve [ms]": 1e3 * statistics.median(cold_s),
-            "warm start: warm median solve [ms]": 1e3 * statistics.median(warm_s),
-            "warm start: largest relative cost difference": max(diff)}
-    lever("warm start from the neighbouring stroke's solution", False,
-          f"{rows['warm start: cold mean iterations']:.2f} -> {rows['warm start: warm mean iterations']:.2f} "
-          f"iterations, {rows['warm start: cold median solve [ms]']:.2f} -> "
-          f"{rows['warm start: warm median solve [ms]']:.2f} ms; results would depend on what was cached first, "
-          "so cached would no longer equal recomputed bit for bit")
+    rows = {
+        "warm start: strokes": len(cold_it),
+        "warm start: cold mean iterations": float(np.mean(cold_it)),
+        "warm start: warm mean iterations": float(np.mean(warm_it)),
+        "warm start: cold median solve [ms]": 1e3 * statistics.median(cold_s),
+        "warm start: warm median solve [ms]": 1e3 * statistics.median(warm_s),
+        "warm start: largest relative cost difference": max(diff),
+    }
+    lever(
+        "warm start from the neighbouring stroke's solution",
+        False,
+        f"{rows['warm start: cold mean iterations']:.2f} -> {rows['warm start: warm mean iterations']:.2f} "
+        f"iterations, {rows['warm start: cold median solve [ms]']:.2f} -> "
+        f"{rows['warm start: warm median solve [ms]']:.2f} ms; results would depend on what was cached first, "
+        "so cached would no longer equal recomputed bit for bit",
+    )
     return rows
 
 
@@ -327,15 +378,18 @@ def bench_simulation(arm, repeats: int) -> dict:
         mj_inverse_dynamics(first, run.q, run.qd)
 
     batch = [plan] * 8
-    s = race({
-        "baseline (1 ms, mj_inverse loop)": baseline,
-        "1 ms, vectorized inverse": lambda: first_sim.execute(plan),
-        "vectorized inverse": lambda: sim.execute(plan),
-        "no inverse": lambda: sim.execute(plan, inverse=False),
-        "no inverse, sensors disabled": lambda: quiet_sim.execute(plan, inverse=False),
-        "8 movements, 1 thread": lambda: sim.execute_many(batch, threads=1),
-        "8 movements, 2 threads": lambda: sim.execute_many(batch, threads=2),
-    }, repeats)
+    s = race(
+        {
+            "baseline (1 ms, mj_inverse loop)": baseline,
+            "1 ms, vectorized inverse": lambda: first_sim.execute(plan),
+            "vectorized inverse": lambda: sim.execute(plan),
+            "no inverse": lambda: sim.execute(plan, inverse=False),
+            "no inverse, sensors disabled": lambda: quiet_sim.execute(plan, inverse=False),
+            "8 movements, 1 thread": lambda: sim.execute_many(batch, threads=1),
+            "8 movements, 2 threads": lambda: sim.execute_many(batch, threads=2),
+        },
+        repeats,
+    )
     rows = {}
     for name, sec in s.items():
         per = sec / 8 if name.startswith("8 movements") else sec
@@ -343,23 +397,38 @@ def bench_simulation(arm, repeats: int) -> dict:
         rows[f"{name}: simulated s per wall s"] = 2.6 / per
     samples = np.arange(0.0, 2.6 + 1e-9, 0.02)
     reference = viapoint.execute(with_timestep(arm, REFERENCE_TIMESTEP), plan)
-    gap = {name: 1e6 * np.abs(viapoint.execute(a, plan).pen_at(samples) - reference.pen_at(samples)).max()
-           for name, a in (("1 ms", first), ("default", arm))}
+    gap = {
+        name: 1e6 * np.abs(viapoint.execute(a, plan).pen_at(samples) - reference.pen_at(samples)).max()
+        for name, a in (("1 ms", first), ("default", arm))
+    }
     rows[f"1 ms: pen against a {REFERENCE_TIMESTEP * 1e3:g} ms step [um]"] = gap["1 ms"]
     rows[f"default: pen against a {REFERENCE_TIMESTEP * 1e3:g} ms step [um]"] = gap["default"]
-    lever("inverse dynamics vectorized (numpy) instead of a Python loop of mj_inverse", True,
-          f"{rows['baseline (1 ms, mj_inverse loop): simulated s per wall s']:.0f}x -> "
-          f"{rows['1 ms, vectorized inverse: simulated s per wall s']:.0f}x real time with the check")
-    lever(f"MuJoCo step {arm.timestep * 1e3:g} ms instead of 1 ms, constraint stage off", True,
-          f"{rows['1 ms, vectorized inverse: simulated s per wall s']:.0f}x -> "
-          f"{rows['vectorized inverse: simulated s per wall s']:.0f}x real time with the check; the pen at the "
-          f"20 ms samples {gap['default']:.2f} um from a {REFERENCE_TIMESTEP * 1e3:g} ms step "
-          f"(1 ms: {gap['1 ms']:.2f} um)")
-    lever("sensors disabled", False, f"{rows['no inverse: per 2.6 s movement [ms]']:.2f} -> "
-          f"{rows['no inverse, sensors disabled: per 2.6 s movement [ms]']:.2f} ms")
-    lever("parallel rollouts, one MjData per thread (Simulator.execute_many)", True,
-          f"{rows['8 movements, 1 thread: simulated s per wall s']:.0f}x -> "
-          f"{rows['8 movements, 2 threads: simulated s per wall s']:.0f}x real time with the check")
+    lever(
+        "inverse dynamics vectorized (numpy) instead of a Python loop of mj_inverse",
+        True,
+        f"{rows['baseline (1 ms, mj_inverse loop): simulated s per wall s']:.0f}x -> "
+        f"{rows['1 ms, vectorized inverse: simulated s per wall s']:.0f}x real time with the check",
+    )
+    lever(
+        f"MuJoCo step {arm.timestep * 1e3:g} ms instead of 1 ms, constraint stage off",
+        True,
+        f"{rows['1 ms, vectorized inverse: simulated s per wall s']:.0f}x -> "
+        f"{rows['vectorized inverse: simulated s per wall s']:.0f}x real time with the check; the pen at the "
+        f"20 ms samples {gap['default']:.2f} um from a {REFERENCE_TIMESTEP * 1e3:g} ms step "
+        f"(1 ms: {gap['1 ms']:.2f} um)",
+    )
+    lever(
+        "sensors disabled",
+        False,
+        f"{rows['no inverse: per 2.6 s movement [ms]']:.2f} -> "
+        f"{rows['no inverse, sensors disabled: per 2.6 s movement [ms]']:.2f} ms",
+    )
+    lever(
+        "parallel rollouts, one MjData per thread (Simulator.execute_many)",
+        True,
+        f"{rows['8 movements, 1 thread: simulated s per wall s']:.0f}x -> "
+        f"{rows['8 movements, 2 threads: simulated s per wall s']:.0f}x real time with the check",
+    )
     return rows
 
 
@@ -369,14 +438,20 @@ def _in_process_run(seed: int, settings, workers: int, store, first_model: bool 
 
     ``first_model`` simulates at the first version's 1 ms step."""
     start = time.perf_counter()
-    run = build(viapoint.RunConfig(seed=seed), workers, store=store, settings=settings,
-                arm=first_version_arm() if first_model else None)
+    run = build(
+        viapoint.RunConfig(seed=seed),
+        workers,
+        store=store,
+        settings=settings,
+        arm=first_version_arm() if first_model else None,
+    )
     records = learn_in_memory(run)
     return time.perf_counter() - start, records, run.env
 
 
 def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
     from viapoint.experiments.runs import learn, read_trials
+
     rows = {}
     primitives, all_records = [], []
     workers = max(2, min(8, os.cpu_count() or 1))  # the candidate: one worker process per core
@@ -396,8 +471,12 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
             wall_w, rec_w, _ = _in_process_run(seed, DEFAULT, workers, None)
             wall_f, rec_f, _ = _in_process_run(seed, DEFAULT, workers, store)  # fills the store
             wall_s, rec_s, _ = _in_process_run(seed, DEFAULT, workers, store)  # every primitive from the store
-            assert [r.to_json() for r in rec_1] == [r.to_json() for r in rec_w] == [r.to_json() for r in rec_f] \
+            assert (
+                [r.to_json() for r in rec_1]
+                == [r.to_json() for r in rec_w]
+                == [r.to_json() for r in rec_f]
                 == [r.to_json() for r in rec_s]
+            )
             start = time.perf_counter()
             learn(viapoint.RunConfig(seed=seed), Path(tmp) / "run", progress=False, store=None)
             wall_learn = time.perf_counter() - start
@@ -413,7 +492,8 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
         rows[f"seed {seed}: primitives planned"] = len(env.cache)
         rows[f"seed {seed}: plans Newton's method left to IPOPT"] = env.planner.newton_fallbacks
         rows[f"seed {seed}: default at 1 ms trials / final error [mm]"] = (
-            f"{len(rec_m)} / {rec_m[-1].mean_error_mm:.4f}")
+            f"{len(rec_m)} / {rec_m[-1].mean_error_mm:.4f}"
+        )
         rows[f"seed {seed}: baseline, 1 process [s]"] = wall_b
         rows[f"seed {seed}: default at 1 ms, 1 process [s]"] = wall_m
         rows[f"seed {seed}: default, 1 process [s]"] = wall_1
@@ -426,29 +506,44 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
         rows[f"seed {seed}: baseline / default (1 process)"] = wall_b / wall_1
         rows[f"seed {seed}: default on IPOPT, 1 process [s]"] = wall_i
         rows[f"seed {seed}: IPOPT / Newton (1 process)"] = wall_i / wall_1
-        rows[f"seed {seed}: IPOPT and Newton choose the same trials"] = (
-            [r.primitives for r in rec_i] == [r.primitives for r in rec_1])
+        rows[f"seed {seed}: IPOPT and Newton choose the same trials"] = [r.primitives for r in rec_i] == [
+            r.primitives for r in rec_1
+        ]
         rows[f"seed {seed}: 1 process / {workers} workers"] = wall_1 / wall_w
     s0 = seeds[0]
-    gain = rows[f'seed {s0}: 1 process / {workers} workers']
-    lever(f"planning the primitives of a trial on {workers} worker processes by default (`learn --workers` "
-          "stays)", gain > 1.05, f"{gain:.2f}x on a whole run (bit-identical trials)")
-    lever("primitive store on disk", True,
-          f"a rerun of seed {s0} takes "
-          f"{rows[f'seed {s0}: default, {workers} workers, warm primitive store [s]']:.2f} s "
-          f"instead of {rows[f'seed {s0}: default, {workers} workers [s]']:.2f} s; filling it costs the first run "
-          f"{rows[f'seed {s0}: default, {workers} workers, filling an empty primitive store [s]']:.2f} s")
+    gain = rows[f"seed {s0}: 1 process / {workers} workers"]
+    lever(
+        f"planning the primitives of a trial on {workers} worker processes by default (`learn --workers` stays)",
+        gain > 1.05,
+        f"{gain:.2f}x on a whole run (bit-identical trials)",
+    )
+    lever(
+        "primitive store on disk",
+        True,
+        f"a rerun of seed {s0} takes "
+        f"{rows[f'seed {s0}: default, {workers} workers, warm primitive store [s]']:.2f} s "
+        f"instead of {rows[f'seed {s0}: default, {workers} workers [s]']:.2f} s; filling it costs the first run "
+        f"{rows[f'seed {s0}: default, {workers} workers, filling an empty primitive store [s]']:.2f} s",
+    )
     return rows, primitives, all_records
 
 
 def bench_fresh() -> dict:
     """The first default run on a machine: an empty NLP cache, compilation included (a subprocess)."""
     with tempfile.TemporaryDirectory() as tmp:
-        env = {**os.environ, "VIAPOINT_CACHE": str(Path(tmp) / "cache"), "VIAPOINT_PRIMITIVE_CACHE": "off",
-               "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+        env = {
+            **os.environ,
+            "VIAPOINT_CACHE": str(Path(tmp) / "cache"),
+            "VIAPOINT_PRIMITIVE_CACHE": "off",
+            "PYTHONPATH": str(Path(__file__).resolve().parents[1]),
+        }
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "viapoint.cli", "learn", "--out", str(Path(tmp) / "run"), "--quiet"],
-                       env=env, check=True, capture_output=True)
+        subprocess.run(
+            [sys.executable, "-m", "viapoint.cli", "learn", "--out", str(Path(tmp) / "run"), "--quiet"],
+            env=env,
+            check=True,
+            capture_output=True,
+        )
         wall = time.perf_counter() - start
         libraries = len(list((Path(tmp) / "cache" / "jit").glob("nlp_*.so")))
     return {"first default run, empty NLP cache [s]": wall, "NLP structures compiled": libraries}
@@ -466,7 +561,8 @@ def bench_hit_rate(seeds=(0, 1, 2, 3, 4)) -> dict:
             hits, lookups = hits + st.hits, lookups + n
             rows[f"seed {seed}: hits / lookups"] = f"{st.hits} / {n} ({st.hits / n:.1%})"
             rows[f"seed {seed}: trials / final error [mm] / wall [s]"] = (
-                f"{len(records)} / {records[-1].mean_error_mm:.4f} / {wall:.1f}")
+                f"{len(records)} / {records[-1].mean_error_mm:.4f} / {wall:.1f}"
+            )
     rows["seeds 0-4: hit rate"] = hits / lookups
     return rows
 
@@ -482,6 +578,7 @@ def bench_criteria(arm, teaching, indices, repeats: int) -> dict:
         pts, times = teaching.pen[indices], teaching.t[indices]
         planner.plan(pts, times=times)
         finish_compiling()
+
         def once(planner=planner, pts=pts, times=times):
             return planner.plan(pts, times=times)
 
@@ -518,14 +615,16 @@ def bench_learning(arm, teaching, records_per_seed) -> tuple[dict, list[int]]:
         for target, out in ((4.0, via4), (2.0, via2)):
             good = [r.interior_via for r in one if r.mean_error_mm <= target]
             out.append(min(good) if good else None)
-    rows.update({
-        "learner: seeds": len(records_per_seed),
-        "learner: final interior via-points (median)": statistics.median(final),
-        "learner: fewest interior via-points of a one-movement trial <= 4 mm (median)": _median(via4),
-        "learner: fewest interior via-points of a one-movement trial <= 2 mm (median)": _median(via2),
-        "learner: trials to the settled one movement, before the polish (median)": _median(settled),
-        "learner: trials in all (median)": statistics.median(trials),
-    })
+    rows.update(
+        {
+            "learner: seeds": len(records_per_seed),
+            "learner: final interior via-points (median)": statistics.median(final),
+            "learner: fewest interior via-points of a one-movement trial <= 4 mm (median)": _median(via4),
+            "learner: fewest interior via-points of a one-movement trial <= 2 mm (median)": _median(via2),
+            "learner: trials to the settled one movement, before the polish (median)": _median(settled),
+            "learner: trials in all (median)": statistics.median(trials),
+        }
+    )
     return rows, ex.indices
 
 
@@ -548,33 +647,49 @@ def bench_render(arm, teaching, indices) -> dict:
     frames = len(writers[False].frames(movement, fps=30, hold=0.0))
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.mp4"
-        s = race({
-            "baseline (multisampled, render then encode)": lambda: write_video(
-                writers[True].frames(movement, fps=30, hold=0.0), path, fps=30, preset="medium"),
-            "multisampled, encoded while rendering": lambda: write_video(
-                writers[True].iter_frames(movement, fps=30, hold=0.0), path, fps=30),
-            "no multisampling, render then encode": lambda: write_video(
-                writers[False].frames(movement, fps=30, hold=0.0), path, fps=30),
-            "default (no multisampling, encoded while rendering)": lambda: write_video(
-                writers[False].iter_frames(movement, fps=30, hold=0.0), path, fps=30),
-            "the same with x264's default preset (medium)": lambda: write_video(
-                writers[False].iter_frames(movement, fps=30, hold=0.0), path, fps=30, preset="medium"),
-            "default, render only": lambda: writers[False].frames(movement, fps=30, hold=0.0),
-        }, 3)
+        s = race(
+            {
+                "baseline (multisampled, render then encode)": lambda: write_video(
+                    writers[True].frames(movement, fps=30, hold=0.0), path, fps=30, preset="medium"
+                ),
+                "multisampled, encoded while rendering": lambda: write_video(
+                    writers[True].iter_frames(movement, fps=30, hold=0.0), path, fps=30
+                ),
+                "no multisampling, render then encode": lambda: write_video(
+                    writers[False].frames(movement, fps=30, hold=0.0), path, fps=30
+                ),
+                "default (no multisampling, encoded while rendering)": lambda: write_video(
+                    writers[False].iter_frames(movement, fps=30, hold=0.0), path, fps=30
+                ),
+                "the same with x264's default preset (medium)": lambda: write_video(
+                    writers[False].iter_frames(movement, fps=30, hold=0.0), path, fps=30, preset="medium"
+                ),
+                "default, render only": lambda: writers[False].frames(movement, fps=30, hold=0.0),
+            },
+            3,
+        )
     rows = {"frames": frames}
     rows.update({f"{name} [frames/s]": frames / sec for name, sec in s.items()})
     fps = {name: frames / sec for name, sec in s.items()}
     # Kept whatever this run's medians of 3 say: the frames are never all held in memory.
-    lever("video encoded while rendering (no frame list held in memory)", True,
-          f"{fps['no multisampling, render then encode']:.1f} -> "
-          f"{fps['default (no multisampling, encoded while rendering)']:.1f} frames/s end to end")
+    lever(
+        "video encoded while rendering (no frame list held in memory)",
+        True,
+        f"{fps['no multisampling, render then encode']:.1f} -> "
+        f"{fps['default (no multisampling, encoded while rendering)']:.1f} frames/s end to end",
+    )
     medium = fps["the same with x264's default preset (medium)"]
-    lever("x264 preset veryfast instead of ffmpeg's medium", True,
-          f"{medium:.1f} -> "
-          f"{fps['default (no multisampling, encoded while rendering)']:.1f} frames/s end to end")
-    lever("no multisampling (--antialias brings it back)", True,
-          f"{fps['multisampled, encoded while rendering']:.1f} -> "
-          f"{fps['default (no multisampling, encoded while rendering)']:.1f} frames/s end to end")
+    lever(
+        "x264 preset veryfast instead of ffmpeg's medium",
+        True,
+        f"{medium:.1f} -> {fps['default (no multisampling, encoded while rendering)']:.1f} frames/s end to end",
+    )
+    lever(
+        "no multisampling (--antialias brings it back)",
+        True,
+        f"{fps['multisampled, encoded while rendering']:.1f} -> "
+        f"{fps['default (no multisampling, encoded while rendering)']:.1f} frames/s end to end",
+    )
     return rows
 
 
@@ -610,8 +725,12 @@ def analyze_peak_memory(recording: Path, out: Path) -> dict:
         if proc.returncode != 0:
             err.seek(0)
             raise RuntimeError(f"{' '.join(cmd)} failed: {err.read()[-500:]}")
-    return {"rows": sum(1 for _ in open(recording)) - 1, "file [MB]": recording.stat().st_size / 1e6,
-            "peak resident memory [MB]": usage.ru_maxrss / 1024, "wall [s]": wall}
+    return {
+        "rows": sum(1 for _ in open(recording)) - 1,
+        "file [MB]": recording.stat().st_size / 1e6,
+        "peak resident memory [MB]": usage.ru_maxrss / 1024,
+        "wall [s]": wall,
+    }
 
 
 def bench_analyze(rows: int = ANALYZE_ROWS) -> dict:
@@ -686,15 +805,17 @@ def bench_sweeps(trials: int = 50, letters=("a", "c", "o", "l"), seeds=(0, 1)) -
     with tempfile.TemporaryDirectory() as tmp, _primitive_store("off"):
         one, one_runs, one_cores = _sweep_wall(runs, Path(tmp) / "jobs1", 1)
         two, two_runs, two_cores = _sweep_wall(runs, Path(tmp) / "jobs2", 2)
-        rows.update({
-            "1 job: sweep wall [s]": one,
-            "2 jobs: sweep wall [s]": two,
-            "speed-up, 2 jobs over 1 (target >= 1.7 on 2 cores)": one / two,
-            "1 job: run wall [s] (median)": statistics.median(one_runs),
-            "2 jobs: run wall [s] (median)": statistics.median(two_runs),
-            "1 job: cores used (the runs' CPU s per sweep wall s)": one_cores,
-            "2 jobs: cores used (the runs' CPU s per sweep wall s)": two_cores,
-        })
+        rows.update(
+            {
+                "1 job: sweep wall [s]": one,
+                "2 jobs: sweep wall [s]": two,
+                "speed-up, 2 jobs over 1 (target >= 1.7 on 2 cores)": one / two,
+                "1 job: run wall [s] (median)": statistics.median(one_runs),
+                "2 jobs: run wall [s] (median)": statistics.median(two_runs),
+                "1 job: cores used (the runs' CPU s per sweep wall s)": one_cores,
+                "2 jobs: cores used (the runs' CPU s per sweep wall s)": two_cores,
+            }
+        )
         try:
             import ray
         except ImportError:
@@ -706,13 +827,15 @@ def bench_sweeps(trials: int = 50, letters=("a", "c", "o", "l"), seeds=(0, 1)) -
             on_ray, ray_runs, ray_cores = _sweep_wall(runs, Path(tmp) / "ray", 2, backend="ray")
         finally:
             ray.shutdown()
-        rows.update({
-            "ray (2 CPUs): sweep wall [s], start-up excluded": on_ray,
-            "ray: run wall [s] (median)": statistics.median(ray_runs),
-            "ray: cores used (the runs' CPU s per sweep wall s)": ray_cores,
-            "ray over the 2-job pool: sweep wall ratio": on_ray / two,
-            "ray overhead per run against the 2-job pool [s]": (on_ray - two) / len(runs),
-        })
+        rows.update(
+            {
+                "ray (2 CPUs): sweep wall [s], start-up excluded": on_ray,
+                "ray: run wall [s] (median)": statistics.median(ray_runs),
+                "ray: cores used (the runs' CPU s per sweep wall s)": ray_cores,
+                "ray over the 2-job pool: sweep wall ratio": on_ray / two,
+                "ray overhead per run against the 2-job pool [s]": (on_ray - two) / len(runs),
+            }
+        )
     return rows
 
 
@@ -734,20 +857,46 @@ def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders"
     with tempfile.TemporaryDirectory() as tmp, _primitive_store("off"):
         table = run_sweep(runs, Path(tmp), jobs=jobs, progress=False)
     letters = dict((text, n) for n, text in TEXT_LENGTHS)
-    rows = [{"text": r.varied["teaching.source"], "letters": letters[r.varied["teaching.source"]],
-             "seed": r.config.seed, **{k: row.get(k) for k in ("converged", "legible", "trials", "final_via",
-                                                               "final_mean_error_pct", "final_max_error_pct",
-                                                               "cpu_s", "wall_s", "error")}}
-            for r, row in zip(runs, table)]
+    rows = [
+        {
+            "text": r.varied["teaching.source"],
+            "letters": letters[r.varied["teaching.source"]],
+            "seed": r.config.seed,
+            **{
+                k: row.get(k)
+                for k in (
+                    "converged",
+                    "legible",
+                    "trials",
+                    "final_via",
+                    "final_mean_error_pct",
+                    "final_max_error_pct",
+                    "cpu_s",
+                    "wall_s",
+                    "error",
+                )
+            },
+        }
+        for r, row in zip(runs, table)
+    ]
     write_results(rows, out / "text_length.csv")
-    lines = ["| text | letters | seed | converged | legible | trials | via-points | mean / max [% of letter size] "
-             "| CPU [s] |", "|---|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['text']} | {r['letters']} | {r['seed']} | {r['converged']} | {r['legible']} | {r['trials']} "
-              f"| {r['final_via']} | {r['final_mean_error_pct']:.2f} / {r['final_max_error_pct']:.1f} "
-              f"| {r['cpu_s']:.1f} |" for r in rows if not r.get("error")]
+    lines = [
+        "| text | letters | seed | converged | legible | trials | via-points | mean / max [% of letter size] "
+        "| CPU [s] |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {r['text']} | {r['letters']} | {r['seed']} | {r['converged']} | {r['legible']} | {r['trials']} "
+        f"| {r['final_via']} | {r['final_mean_error_pct']:.2f} / {r['final_max_error_pct']:.1f} "
+        f"| {r['cpu_s']:.1f} |"
+        for r in rows
+        if not r.get("error")
+    ]
     words = [r for r in rows if " " not in r["text"] and not r.get("error")]
-    fit = {name: float(np.polyfit(np.log([r["letters"] for r in words]), np.log([float(r[key]) for r in words]), 1)[0])
-           for name, key in (("CPU time", "cpu_s"), ("trials", "trials"), ("via-points", "final_via"))}
+    fit = {
+        name: float(np.polyfit(np.log([r["letters"] for r in words]), np.log([float(r[key]) for r in words]), 1)[0])
+        for name, key in (("CPU time", "cpu_s"), ("trials", "trials"), ("via-points", "final_via"))
+    }
     lines.append("")
     lines += [f"slope of log {name} against log letters (words): {v:.2f}" for name, v in fit.items()]
     atomic_write_text(out / "text_length.md", "\n".join(lines) + "\n")
@@ -758,9 +907,12 @@ def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders"
         medians[f"{text!r} ({n} letters): CPU s, median of {len(done)} seeds"] = _median([r["cpu_s"] for r in done])
         medians[f"{text!r} ({n} letters): trials, median"] = _median([r["trials"] for r in done])
         medians[f"{text!r} ({n} letters): via-points, median"] = _median([r["final_via"] for r in done])
-    return {**medians, **{f"slope: log {k} / log letters": v for k, v in fit.items()},
-            "runs converged and legible": sum(bool(r["converged"]) and bool(r["legible"]) for r in rows),
-            "runs": len(rows)}
+    return {
+        **medians,
+        **{f"slope: log {k} / log letters": v for k, v in fit.items()},
+        "runs converged and legible": sum(bool(r["converged"]) and bool(r["legible"]) for r in rows),
+        "runs": len(rows),
+    }
 
 
 def main() -> None:
@@ -768,9 +920,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--json", default="renders/bench.json")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
-    parser.add_argument("--only", choices=["analyze", "planning", "sweeps", "render", "simulation", "text-length"],
-                        default=None,
-                        help="run one section only (printed, no JSON)")
+    parser.add_argument(
+        "--only",
+        choices=["analyze", "planning", "sweeps", "render", "simulation", "text-length"],
+        default=None,
+        help="run one section only (printed, no JSON)",
+    )
     parser.add_argument("--tasks", type=int, default=12, help="random tasks of the accuracy check (default 12)")
     parser.add_argument("--fresh", action="store_true", help="also time a first run on an empty NLP cache")
     parser.add_argument("--hit-rate", action="store_true", help="also measure the store's hit rate over seeds 0-4")
@@ -807,8 +962,9 @@ def main() -> None:
     results["whole default learn runs"], primitives, records = bench_runs(args.seeds)
     rng = np.random.default_rng(0)
     sample = [primitives[i] for i in sorted(rng.choice(len(primitives), min(150, len(primitives)), replace=False))]
-    results["planner levers on a learn run's primitives"] = bench_planner_levers(arm, teaching, sample, args.repeats,
-                                                                                 primitives)
+    results["planner levers on a learn run's primitives"] = bench_planner_levers(
+        arm, teaching, sample, args.repeats, primitives
+    )
     if args.fresh:
         results["first run on a fresh machine"] = bench_fresh()
     if args.hit_rate:

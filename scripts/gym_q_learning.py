@@ -66,8 +66,10 @@ def main() -> None:
         "tabular Q-learning (gymnasium)": q_learning(env, args.trials, args.seed),
         "paper actor-critic (same stage)": paper_agent(shared, stage, args.trials, args.seed),
     }
-    print(f"letter {args.letter!r}, stage: {stage.slots} via-point(s) per primitive, at most {stage.cap} "
-          f"primitives, {args.trials} trials, seed {args.seed}")
+    print(
+        f"letter {args.letter!r}, stage: {stage.slots} via-point(s) per primitive, at most {stage.cap} "
+        f"primitives, {args.trials} trials, seed {args.seed}"
+    )
     print(f"{'agent':36s} {'last 10 trials [mm]':>20s} {'best trial [mm]':>16s}")
     for name, errors in results.items():
         print(f"{name:36s} {np.mean(errors[-10:]):20.2f} {min(errors):16.2f}")

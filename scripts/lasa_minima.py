@@ -56,11 +56,13 @@ def main() -> None:
         axes[0].plot(tn, vn, color="0.6", lw=1)
     for (label, record, motion), style in zip(learner, ("C1-", "C0-")):
         v = tangential_speed(motion.t, motion.pen)
-        axes[0].plot(motion.t / motion.t[-1], v / v.max(), style, lw=1.5,
-                     label=f"{label}: {record.speed_minima} minima")
+        axes[0].plot(
+            motion.t / motion.t[-1], v / v.max(), style, lw=1.5, label=f"{label}: {record.speed_minima} minima"
+        )
     axes[0].plot([], [], color="0.6", label="people (7 demonstrations)")
-    axes[0].set(title=f"LASA {args.shape}: normalized tangential speed", xlabel="normalized time",
-                ylabel="normalized speed")
+    axes[0].set(
+        title=f"LASA {args.shape}: normalized tangential speed", xlabel="normalized time", ylabel="normalized speed"
+    )
     axes[0].legend(fontsize=8)
     names = [f"demo {i}" for i in range(len(people))] + ["learner\nfirst", "learner\nlast"]
     counts = [r.minima for r, *_ in people] + [rec.speed_minima for _, rec, _ in learner]
@@ -69,14 +71,26 @@ def main() -> None:
     axes[1].set(title="speed minima (via-points, in the paper's reading)", ylabel="minima")
     out = Path(args.out)
     png = save_figure(fig, out / "lasa_minima.png")
-    data = {"shape": args.shape, "run": str(run_dir),
-            "people": [dataclasses.asdict(r) for r, *_ in people],
-            "learner": [{"trial": rec.trial, "speed_minima": rec.speed_minima, "mean_error_mm": rec.mean_error_mm,
-                         "n_via": rec.n_via} for _, rec, _ in learner],
-            "people_minima_median": float(np.median([r.minima for r, *_ in people]))}
+    data = {
+        "shape": args.shape,
+        "run": str(run_dir),
+        "people": [dataclasses.asdict(r) for r, *_ in people],
+        "learner": [
+            {
+                "trial": rec.trial,
+                "speed_minima": rec.speed_minima,
+                "mean_error_mm": rec.mean_error_mm,
+                "n_via": rec.n_via,
+            }
+            for _, rec, _ in learner
+        ],
+        "people_minima_median": float(np.median([r.minima for r, *_ in people])),
+    }
     atomic_write_text(out / "lasa_minima.json", json.dumps(data, indent=2))
-    print(f"people: {[r.minima for r, *_ in people]} speed minima; learner: {counts[-2]} (first trial) -> "
-          f"{counts[-1]} (trial {records[-1].trial})")
+    print(
+        f"people: {[r.minima for r, *_ in people]} speed minima; learner: {counts[-2]} (first trial) -> "
+        f"{counts[-1]} (trial {records[-1].trial})"
+    )
     print(f"wrote {png} and {out / 'lasa_minima.json'}")
 
 

@@ -10,8 +10,13 @@ from viapoint.errors import InvalidInput
 
 
 def min_jerk_strokes(
-    displacements: np.ndarray, duration: float, onset_step: float, fs: float = 250.0, noise_m: float = 0.0,
-    rng: np.random.Generator | None = None, rest: float = 0.3,
+    displacements: np.ndarray,
+    duration: float,
+    onset_step: float,
+    fs: float = 250.0,
+    noise_m: float = 0.0,
+    rng: np.random.Generator | None = None,
+    rest: float = 0.3,
 ) -> Trajectory:
     """A synthetic recording: a sum of minimum-jerk strokes (Flash & Henis superposition).
 
@@ -57,8 +62,6 @@ def read_video_frames(path) -> list[np.ndarray]:
     return [np.frombuffer(f, np.uint8).reshape(h, w, 3) for f in reader]
 
 
-
-
 def plant_library(lib, marker) -> None:
     """Compile at ``lib`` a shared library whose constructor creates the file ``marker`` when it is loaded."""
     import shutil
@@ -66,7 +69,10 @@ def plant_library(lib, marker) -> None:
     from pathlib import Path
 
     src = Path(marker).with_suffix(".c")
-    src.write_text('#include <stdio.h>\n__attribute__((constructor)) static void run(void) '
-                   f'{{ FILE *f = fopen("{marker}", "w"); if (f) fclose(f); }}\n')
-    subprocess.run([shutil.which("gcc") or shutil.which("cc"), "-shared", "-fPIC", str(src), "-o", str(lib)],
-                   check=True)
+    src.write_text(
+        "#include <stdio.h>\n__attribute__((constructor)) static void run(void) "
+        f'{{ FILE *f = fopen("{marker}", "w"); if (f) fclose(f); }}\n'
+    )
+    subprocess.run(
+        [shutil.which("gcc") or shutil.which("cc"), "-shared", "-fPIC", str(src), "-o", str(lib)], check=True
+    )

@@ -46,8 +46,10 @@ def test_one_td_update_by_hand():
     params = AgentParams()
     agent = ActorCritic(params, slots=1, S=3, K=50)
     agent.critic.weights[:] = [0.5, 0.3, 0.1]
+
     def v(i):
         return float(agent.critic.B[i] @ agent.critic.weights)
+
     r, l, j = 0.9, 0, 10
     expected_E = r + 0.2 * v(1) - v(0)  # eq. (10)
     w_before = agent.actors[0].weights.copy()

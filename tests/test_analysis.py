@@ -109,8 +109,10 @@ def test_recording_round_trip_and_analysis(tmp_path):
     [
         (lambda d: d.__setitem__((5, 0), d[4, 0]), "duplicate time stamp"),
         (lambda d: d.__setitem__((5, 0), d[3, 0]), "time stamps go back at line 7"),
-        (lambda d: d.__setitem__((slice(10, 14), 1), np.nan),
-         r"line 12 holds NaN or inf \(4 rows in all, the last at line 15\)"),
+        (
+            lambda d: d.__setitem__((slice(10, 14), 1), np.nan),
+            r"line 12 holds NaN or inf \(4 rows in all, the last at line 15\)",
+        ),
     ],
 )
 def test_bad_recordings_are_rejected_with_the_file_line(tmp_path, mutate, message):

@@ -22,11 +22,17 @@ FIVE = ((-0.06, -0.02), (-0.02, 0.03), (0.02, -0.01), (0.05, 0.025), (0.07, -0.0
 # -- planner --------------------------------------------------------------------------
 def test_a_duration_too_short_for_the_grid_names_the_shortest_allowed(arm):
     pts = arm.home_pen + np.array(FIVE)
-    with pytest.raises(InvalidInput, match=r"duration 0.001 s is too short for the planner's grid: 4 segments of 8 "
-                                           r"intervals need at least 0.0032 s \(MIN_INTERVAL_S = 0.0001 s"):
+    with pytest.raises(
+        InvalidInput,
+        match=r"duration 0.001 s is too short for the planner's grid: 4 segments of 8 "
+        r"intervals need at least 0.0032 s \(MIN_INTERVAL_S = 0.0001 s",
+    ):
         viapoint.plan(arm, pts, duration=0.001)
-    with pytest.raises(InvalidInput, match=r"segment 1 \(times\[1\]=0.5 to times\[2\]=0.501\) lasts 0.001 s, too short "
-                                           r"for the planner's grid: with 12 intervals it must last at least 0.0012 s"):
+    with pytest.raises(
+        InvalidInput,
+        match=r"segment 1 \(times\[1\]=0.5 to times\[2\]=0.501\) lasts 0.001 s, too short "
+        r"for the planner's grid: with 12 intervals it must last at least 0.0012 s",
+    ):
         viapoint.plan(arm, pts, times=[0.0, 0.5, 0.501, 1.0, 1.5])
     with pytest.raises(InvalidInput, match=r"must span at least 2 simulation steps of 0.002 s, 0.004 s"):
         viapoint.plan(arm, pts, duration=0.001, criterion="hand_jerk")
@@ -41,12 +47,18 @@ def test_check_with_a_sub_millisecond_duration_exits_with_the_error(tmp_path, ca
         assert "too short" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("points, message", [
-    ("0.1,0.4", r"points must hold real numbers, got <U7 values: '0.1,0.4'"),
-    ([[0.1, 0.4], [0.1]], r"points must be a rectangular array of numbers, got the ragged \[\[0.1, 0.4\], \[0.1\]\]"),
-    ([["a", "b"], ["c", "d"]], r"points must hold real numbers, got <U1 values"),
-    ([[0.1 + 1j, 0.4], [0.1, 0.4]], r"points must hold real numbers, got complex128 values"),
-])
+@pytest.mark.parametrize(
+    "points, message",
+    [
+        ("0.1,0.4", r"points must hold real numbers, got <U7 values: '0.1,0.4'"),
+        (
+            [[0.1, 0.4], [0.1]],
+            r"points must be a rectangular array of numbers, got the ragged \[\[0.1, 0.4\], \[0.1\]\]",
+        ),
+        ([["a", "b"], ["c", "d"]], r"points must hold real numbers, got <U1 values"),
+        ([[0.1 + 1j, 0.4], [0.1, 0.4]], r"points must hold real numbers, got complex128 values"),
+    ],
+)
 def test_points_that_are_not_a_numeric_array_are_invalid_input(arm, points, message):
     with pytest.raises(InvalidInput, match=message):
         viapoint.plan(arm, points, duration=1.0)
@@ -68,8 +80,9 @@ def test_a_sample_spacing_off_the_simulation_steps_is_invalid_input(arm):
     from viapoint.data.sources import teaching_trajectory
     from viapoint.learning.trial import TrialEnv
 
-    with pytest.raises(InvalidInput,
-                       match=r"a: sample spacing 0.015 s is not a multiple of the simulation step 0.002 s"):
+    with pytest.raises(
+        InvalidInput, match=r"a: sample spacing 0.015 s is not a multiple of the simulation step 0.002 s"
+    ):
         TrialEnv(arm, teaching_trajectory("a", arm, sample_dt=0.015))
     assert TrialEnv(arm, teaching_trajectory("a", arm, sample_dt=0.016)).K > 0
 
@@ -78,8 +91,11 @@ def test_an_acceptable_only_plan_beyond_the_torque_bound_is_a_planning_error(arm
     # The input check rejects this 1 ms movement, so the solver is called directly, as before the check.
     planner = Planner(arm)
     pts = arm.home_pen + np.array([[-0.05, 0.0], [0.05, 0.0]])
-    with pytest.raises(PlanningError, match=r"reached only IPOPT's acceptable level, with joint torques up to "
-                                            r"\d\.\d+e\+05 N m, beyond the physiological bound of 100 N m") as info:
+    with pytest.raises(
+        PlanningError,
+        match=r"reached only IPOPT's acceptable level, with joint torques up to "
+        r"\d\.\d+e\+05 N m, beyond the physiological bound of 100 N m",
+    ) as info:
         planner._solve(pts, arm.inverse_kinematics(pts), np.array([0.001]), planner_module.MIN_INTERVALS, free=False)
     assert info.value.status == "Solved_To_Acceptable_Level"
 
@@ -172,13 +188,16 @@ def test_a_non_numeric_cell_is_named_as_such_not_as_a_nan_gap(tmp_path, capsys):
     assert "line 21, column 2 is not a number" in err and "abc" not in err and "NaN" not in err
 
 
-@pytest.mark.parametrize("text, message", [
-    ("t,x,y\n0,0.1,0.4\n", "1 samples; a recording needs at least 2"),
-    ("", "the file is empty"),
-    ("\n  \n", "the file is empty"),
-    ("t,x,y\n", "no data rows after the header"),
-    ("t,x,y\n0,0.1,0.4\n0.004,0.1\n", "line 3 has 2 columns, the lines before it 3"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("t,x,y\n0,0.1,0.4\n", "1 samples; a recording needs at least 2"),
+        ("", "the file is empty"),
+        ("\n  \n", "the file is empty"),
+        ("t,x,y\n", "no data rows after the header"),
+        ("t,x,y\n0,0.1,0.4\n0.004,0.1\n", "line 3 has 2 columns, the lines before it 3"),
+    ],
+)
 def test_too_short_and_empty_recordings_are_rejected_without_warnings(tmp_path, capsys, text, message):
     path = tmp_path / "short.csv"
     path.write_text(text)
@@ -224,6 +243,7 @@ def test_shape_error_is_exact_and_its_memory_bounded():
 @pytest.fixture()
 def no_work(monkeypatch):
     """Fail the test if rendering or planning starts."""
+
     def refuse(*a, **k):
         raise AssertionError("work started before the input was checked")
 
@@ -231,24 +251,30 @@ def no_work(monkeypatch):
     monkeypatch.setattr("viapoint.media.render.Writer.__init__", refuse)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--fps", "1e9"], "fps must be a frame rate above 0 and at most 240 frames/s, got 1000000000.0"),
-    (["--fps", "100", "--speed", "1e-6"], "frames at 100.0 fps and speed 1e-06 exceed the limit of 20000"),
-    (["--size", "1x1"], "size '1x1' is too small; frames are at least 16x16"),
-    (["--size", "15x480"], "size '15x480' is too small"),
-    (["--strip-frames", "33", "--strip", "s.png"], "--strip-frames must be at most 32, got 33"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--fps", "1e9"], "fps must be a frame rate above 0 and at most 240 frames/s, got 1000000000.0"),
+        (["--fps", "100", "--speed", "1e-6"], "frames at 100.0 fps and speed 1e-06 exceed the limit of 20000"),
+        (["--size", "1x1"], "size '1x1' is too small; frames are at least 16x16"),
+        (["--size", "15x480"], "size '15x480' is too small"),
+        (["--strip-frames", "33", "--strip", "s.png"], "--strip-frames must be at most 32, got 33"),
+    ],
+)
 def test_render_rejects_bad_settings_before_any_work(tmp_path, capsys, no_work, args, message):
     assert main(["render", "--plan", "--out", str(tmp_path / "v.mp4"), *args]) == 2
     assert message in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--fps", "inf"], "argument --fps: expected a positive finite float, got 'inf'"),
-    (["--fps", "nan"], "argument --fps: expected a positive finite float, got 'nan'"),
-    (["--strip-frames", "0"], "argument --strip-frames: expected a positive finite int, got '0'"),
-    (["--strip-frames", "-3"], "argument --strip-frames: expected a positive finite int, got '-3'"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--fps", "inf"], "argument --fps: expected a positive finite float, got 'inf'"),
+        (["--fps", "nan"], "argument --fps: expected a positive finite float, got 'nan'"),
+        (["--strip-frames", "0"], "argument --strip-frames: expected a positive finite int, got '0'"),
+        (["--strip-frames", "-3"], "argument --strip-frames: expected a positive finite int, got '-3'"),
+    ],
+)
 def test_render_arguments_out_of_range_are_argparse_errors(capsys, no_work, args, message):
     with pytest.raises(SystemExit):
         main(["render", "--plan", *args])

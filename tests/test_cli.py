@@ -51,8 +51,9 @@ def test_analyze_writes_figures_and_numbers_for_a_series_of_trials(tmp_path, cap
 
     files = []
     for i, n in enumerate((5, 3, 2)):
-        rec = min_jerk_strokes(np.tile([[0.02, 0.01], [-0.01, 0.02]], (3, 1))[:n], 0.5, 0.35, noise_m=5e-5,
-                               rng=np.random.default_rng(i))
+        rec = min_jerk_strokes(
+            np.tile([[0.02, 0.01], [-0.01, 0.02]], (3, 1))[:n], 0.5, 0.35, noise_m=5e-5, rng=np.random.default_rng(i)
+        )
         path = tmp_path / f"trial{i}.csv"
         np.savetxt(path, np.c_[rec.t, rec.pen + [0.0, 0.4]], delimiter=",", header="t,x,y", comments="")
         files.append(str(path))

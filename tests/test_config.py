@@ -14,9 +14,14 @@ from viapoint.learning.stages import DEFAULT_STAGES, Stage
 from viapoint.physics.arm import DEFAULT_MODEL
 
 #: Valid values of each string field; the first that differs from the current one is taken.
-OTHER_STRINGS = {"criterion": ("tc",), "planner": ("baseline", "default"), "model": (str(DEFAULT_MODEL),),
-                 "source": ("b",), "kind": ("paper",),
-                 "reward": ("local", "local_rms", "local_l8")}
+OTHER_STRINGS = {
+    "criterion": ("tc",),
+    "planner": ("baseline", "default"),
+    "model": (str(DEFAULT_MODEL),),
+    "source": ("b",),
+    "kind": ("paper",),
+    "reward": ("local", "local_rms", "local_l8"),
+}
 
 
 def _other(obj, name: str):
@@ -78,9 +83,14 @@ def test_every_field_is_reachable_from_toml_and_from_set():
     every = _changed(default)
     a, b = to_data(default), to_data(every)
     assert [k for k in keys(default) if _get(a, k) == _get(b, k)] == [
-        "stages.0.polish_trials_per_via", "stages.0.prune", "stages.1.grow", "stages.2.polish_trials_per_via",
-        "stages.2.prune", "stages.3.cap",
-        "stages.3.grow"]
+        "stages.0.polish_trials_per_via",
+        "stages.0.prune",
+        "stages.1.grow",
+        "stages.2.polish_trials_per_via",
+        "stages.2.prune",
+        "stages.3.cap",
+        "stages.3.grow",
+    ]
     assert from_toml(to_toml(every)) == every
     # The same configuration from the defaults and one --set per key.
     sets = [f"{k}={tomli_w.dumps({'v': _get(b, k)}).split('=', 1)[1].strip()}" for k in keys(default)]
@@ -97,8 +107,7 @@ def test_every_dataclass_field_has_a_key():
                 out += fields(tp, f"{prefix}{f.name}.")
             elif f.name == "stages":
                 stage = typing.get_args(tp)[0]
-                out += [f"stages.{i}.{g.name}" for i in range(len(DEFAULT_STAGES))
-                    for g in dataclasses.fields(stage)]
+                out += [f"stages.{i}.{g.name}" for i in range(len(DEFAULT_STAGES)) for g in dataclasses.fields(stage)]
             else:
                 out.append(prefix + f.name)
         return out
@@ -117,50 +126,70 @@ def test_learn_takes_a_file_then_set_then_flags(tmp_path):
 
     path = tmp_path / "run.toml"
     path.write_text('seed = 4\ntrials = 9\n[agent]\ngamma = 0.5\n[teaching]\nsource = "o"\n')
-    args = build_parser().parse_args(["learn", "--config", str(path), "--set", "agent.gamma=0.25",
-                                      "--set", "stages.0.threshold_pct=3", "--seed", "7"])
+    args = build_parser().parse_args(
+        [
+            "learn",
+            "--config",
+            str(path),
+            "--set",
+            "agent.gamma=0.25",
+            "--set",
+            "stages.0.threshold_pct=3",
+            "--seed",
+            "7",
+        ]
+    )
     config = _run_config(args)
     assert (config.seed, config.trials, config.agent.gamma) == (7, 9, 0.25)
     assert config.teaching.source == "o" and config.stages[0].threshold_pct == 3.0
     assert config.stages[1:] == RunConfig().stages[1:]
 
 
-@pytest.mark.parametrize("assignment, message", [
-    ("agent.foo=1", r"unknown configuration key 'agent.foo'; agent takes \['G', "),
-    ("foo=1", r"unknown configuration key 'foo'; the top level takes \['agent', "),
-    ("seed.x=1", r"unknown configuration key 'seed.x'; seed is a single value"),
-    ("agent.gamma=abc", r"agent.gamma must be a number, got a string 'abc'"),
-    ("seed=1.5", r"seed must be an integer, got a number 1.5"),
-    ("trials=true", r"trials must be an integer or a string, got a boolean True"),
-    ("trials=0", r"trials must be a positive integer or \"auto\", got 0"),
-    ("stages.5.cap=1", r"stages.5: index 5 is out of range \(the list has 4 entries\)"),
-    ("stages.x.cap=1", r"stages.x: a list is indexed by a number, got 'x'"),
-    ("stages.0.slots=0", r"stages.0: stage slots must be an integer >= 1, got 0"),
-    ("stages.0.suppress=1", r"stages.0.suppress must be true or false, got an integer 1"),
-    ("stages.0={slots=1}", r"stages.0 lacks the required keys stages.0.cap, stages.0.threshold_pct"),
-    ("teaching.size_mm=[1]", r"teaching.size_mm must hold 2 values, got 1"),
-    ("teaching.size_mm.0=abc", r"unknown configuration key 'teaching.size_mm.0'; teaching.size_mm is a single value"),
-    ("teaching.size_mm=big", r"teaching.size_mm must be \[width, height\], \"auto\" or \"native\", got 'big'"),
-    ("teaching.duration_s=true", r"teaching.duration_s must be a number or a string, got a boolean True"),
-    ("teaching=3", r"teaching must be a table, got an integer"),
-    ("agent.kind=foo", r"agent: unknown agent kind 'foo'"),
-    ("reward.alpha=-1", r"reward.alpha must be positive and finite, got -1.0"),
-    ("reward.tau_ref_s=nan", r"reward.tau_ref_s must be positive and finite, got nan"),
-    ("stages.3.cap=2", r"the last stage must allow exactly one primitive per stroke"),
-    ("seed", r"an override is key=value, got 'seed'"),
-])
+@pytest.mark.parametrize(
+    "assignment, message",
+    [
+        ("agent.foo=1", r"unknown configuration key 'agent.foo'; agent takes \['G', "),
+        ("foo=1", r"unknown configuration key 'foo'; the top level takes \['agent', "),
+        ("seed.x=1", r"unknown configuration key 'seed.x'; seed is a single value"),
+        ("agent.gamma=abc", r"agent.gamma must be a number, got a string 'abc'"),
+        ("seed=1.5", r"seed must be an integer, got a number 1.5"),
+        ("trials=true", r"trials must be an integer or a string, got a boolean True"),
+        ("trials=0", r"trials must be a positive integer or \"auto\", got 0"),
+        ("stages.5.cap=1", r"stages.5: index 5 is out of range \(the list has 4 entries\)"),
+        ("stages.x.cap=1", r"stages.x: a list is indexed by a number, got 'x'"),
+        ("stages.0.slots=0", r"stages.0: stage slots must be an integer >= 1, got 0"),
+        ("stages.0.suppress=1", r"stages.0.suppress must be true or false, got an integer 1"),
+        ("stages.0={slots=1}", r"stages.0 lacks the required keys stages.0.cap, stages.0.threshold_pct"),
+        ("teaching.size_mm=[1]", r"teaching.size_mm must hold 2 values, got 1"),
+        (
+            "teaching.size_mm.0=abc",
+            r"unknown configuration key 'teaching.size_mm.0'; teaching.size_mm is a single value",
+        ),
+        ("teaching.size_mm=big", r"teaching.size_mm must be \[width, height\], \"auto\" or \"native\", got 'big'"),
+        ("teaching.duration_s=true", r"teaching.duration_s must be a number or a string, got a boolean True"),
+        ("teaching=3", r"teaching must be a table, got an integer"),
+        ("agent.kind=foo", r"agent: unknown agent kind 'foo'"),
+        ("reward.alpha=-1", r"reward.alpha must be positive and finite, got -1.0"),
+        ("reward.tau_ref_s=nan", r"reward.tau_ref_s must be positive and finite, got nan"),
+        ("stages.3.cap=2", r"the last stage must allow exactly one primitive per stroke"),
+        ("seed", r"an override is key=value, got 'seed'"),
+    ],
+)
 def test_bad_overrides_are_errors_that_name_the_key(assignment, message):
     with pytest.raises(InvalidInput, match=message):
         override(RunConfig(), [assignment])
 
 
-@pytest.mark.parametrize("text, message", [
-    ("[agent]\nfoo = 1", r"unknown configuration key 'agent.foo'"),
-    ("[[stages]]\nslots = 1\ncap = 1\nthreshold_pct = 1\nbad = 2", r"unknown configuration key 'stages.0.bad'"),
-    ("seed = 'x'", r"seed must be an integer, got a string 'x'"),
-    ("stages = 3", r"stages must be a list, got an integer 3"),
-    ("seed = 1\nseed = 2", r"is not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[agent]\nfoo = 1", r"unknown configuration key 'agent.foo'"),
+        ("[[stages]]\nslots = 1\ncap = 1\nthreshold_pct = 1\nbad = 2", r"unknown configuration key 'stages.0.bad'"),
+        ("seed = 'x'", r"seed must be an integer, got a string 'x'"),
+        ("stages = 3", r"stages must be a list, got an integer 3"),
+        ("seed = 1\nseed = 2", r"is not valid TOML"),
+    ],
+)
 def test_bad_configuration_files_are_errors_that_name_the_key(tmp_path, text, message):
     path = tmp_path / "bad.toml"
     path.write_text(text)

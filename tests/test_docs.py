@@ -14,8 +14,11 @@ def test_the_configuration_reference_is_current():
 
 
 def test_the_configuration_reference_has_a_row_with_a_unit_and_a_meaning_for_every_key():
-    rows = {line.split("|")[1].strip().strip("`"): line.split("|")[2:6] for line in reference_markdown().splitlines()
-            if line.startswith("| `")}
+    rows = {
+        line.split("|")[1].strip().strip("`"): line.split("|")[2:6]
+        for line in reference_markdown().splitlines()
+        if line.startswith("| `")
+    }
     assert list(rows) == keys(preset("default"))
     for key, (default, paper, unit, meaning) in rows.items():
         assert default.strip() and paper.strip() and unit.strip() and len(meaning.strip()) > 10, key

@@ -10,8 +10,11 @@ from viapoint.physics.dynamics import Dynamics
 @pytest.fixture(scope="module")
 def states():
     rng = np.random.default_rng(42)
-    return (rng.uniform(-np.pi, np.pi, size=(25, 2)), rng.uniform(-6, 6, size=(25, 2)),
-            rng.uniform(-40, 40, size=(25, 2)))
+    return (
+        rng.uniform(-np.pi, np.pi, size=(25, 2)),
+        rng.uniform(-6, 6, size=(25, 2)),
+        rng.uniform(-40, 40, size=(25, 2)),
+    )
 
 
 def _forward(arm, q, qd):

@@ -19,7 +19,7 @@ def test_clamped_cubic_equals_scipys_clamped_spline_and_its_derivatives():
 
 def test_hermite_reproduces_a_cubic_and_its_derivatives_exactly():
     knots = np.array([0.0, 0.3, 1.0])
-    f = lambda t: np.c_[2 * t**3 - t + 1, -t**3 + 4 * t**2]  # noqa: E731
+    f = lambda t: np.c_[2 * t**3 - t + 1, -(t**3) + 4 * t**2]  # noqa: E731
     df = lambda t: np.c_[6 * t**2 - 1, -3 * t**2 + 8 * t]  # noqa: E731
     ddf = lambda t: np.c_[12 * t, -6 * t + 8]  # noqa: E731
     x = np.linspace(0.0, 1.0, 41)

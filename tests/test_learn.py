@@ -26,8 +26,17 @@ def test_short_learn_run_writes_trials_checkpoint_final_and_figures(tmp_path, ca
     assert len(first.rewards) == first.n_primitives == len(first.td_errors)
     assert all(0 < r <= 1 for r in first.rewards)
     assert 1.0 < first.mean_error_mm < 30.0
-    for name in ("config.toml", "checkpoint.npz", "final.npz", "summary.json", "fig7_stage1_error.png",
-                 "fig8_stage1_paths.png", "fig10_whole_run_error.png", "fig11_via_per_stage.png", "fig12_speed.png"):
+    for name in (
+        "config.toml",
+        "checkpoint.npz",
+        "final.npz",
+        "summary.json",
+        "fig7_stage1_error.png",
+        "fig8_stage1_paths.png",
+        "fig10_whole_run_error.png",
+        "fig11_via_per_stage.png",
+        "fig12_speed.png",
+    ):
         assert (out / name).stat().st_size > 0, name
     final = np.load(out / "final.npz", allow_pickle=False)
     assert final["teaching_pen"].shape == (130, 2)
@@ -57,8 +66,17 @@ def test_resumed_run_equals_uninterrupted_run_bit_for_bit(tmp_path):
 
 def _loose(polish_threshold_pct: float = 100.0) -> tuple[Stage, ...]:
     """The default stages with thresholds so loose that each is met after its 5-trial window."""
-    return tuple(Stage(s.slots, s.cap, polish_threshold_pct if s.polish else 100.0, s.reward, settle=bool(s.polish),
-                       polish_trials_per_via=s.polish_trials_per_via) for s in RunConfig().stages)
+    return tuple(
+        Stage(
+            s.slots,
+            s.cap,
+            polish_threshold_pct if s.polish else 100.0,
+            s.reward,
+            settle=bool(s.polish),
+            polish_trials_per_via=s.polish_trials_per_via,
+        )
+        for s in RunConfig().stages
+    )
 
 
 #: A rule every movement meets, so that the loose stages are met after their windows.
@@ -76,8 +94,11 @@ def test_a_run_resumed_inside_the_polish_stage_equals_the_uninterrupted_run(tmp_
 
 
 def test_the_polish_keeps_no_movement_above_its_threshold(tmp_path):
-    learn(RunConfig(seed=0, trials=45, stages=_loose(polish_threshold_pct=0.01), legibility=ANY), tmp_path / "run",
-          progress=False)
+    learn(
+        RunConfig(seed=0, trials=45, stages=_loose(polish_threshold_pct=0.01), legibility=ANY),
+        tmp_path / "run",
+        progress=False,
+    )
     records = read_trials(tmp_path / "run")
     start, polish = records[14], records[15:]
     assert [r.stage for r in polish] == [4] * 30 and all(r.mean_error_mm > 0.01 for r in polish)
@@ -207,8 +228,16 @@ def test_the_learner_hands_the_polish_stage_to_its_agent_through_the_protocol(tm
     config = RunConfig(seed=3, trials=30, stages=_loose(), legibility=ANY)
     learn(config, tmp_path / "plain", progress=False)
     env = build(config).env
-    learner = Learner(env, _ProtocolOnly(make_agent(config.agent)), config.stages, config.seed, config.window,
-                      config.budget(env.K), config.legibility, polish=_ProtocolOnly(PolishAgent(config.search)))
+    learner = Learner(
+        env,
+        _ProtocolOnly(make_agent(config.agent)),
+        config.stages,
+        config.seed,
+        config.window,
+        config.budget(env.K),
+        config.legibility,
+        polish=_ProtocolOnly(PolishAgent(config.search)),
+    )
     records = []
     while not learner.done(config.budget(env.K)):
         records.append(learner.step())

@@ -67,9 +67,12 @@ def test_spaces_are_pen_lifts_with_a_word_gap(arm):
 
 
 def test_a_text_that_fits_only_below_the_smallest_letter_height_is_refused_naming_the_limit(arm):
-    with pytest.raises(Unreachable, match=r"'the quick brown fox jumps over' fits the arm's workspace \(reach "
-                                          r"0.590 m\) only with letters [0-9.]+ mm tall, below the smallest letter "
-                                          r"height of 25 mm"):
+    with pytest.raises(
+        Unreachable,
+        match=r"'the quick brown fox jumps over' fits the arm's workspace \(reach "
+        r"0.590 m\) only with letters [0-9.]+ mm tall, below the smallest letter "
+        r"height of 25 mm",
+    ):
         letter("the quick brown fox jumps over", arm)
     assert letter("the quick brown fox", arm).letter_height >= 0.025  # a shorter phrase fits
 
@@ -169,12 +172,15 @@ def test_a_lasa_shape_loads_with_its_own_timing(arm):
     np.testing.assert_allclose(s_T / s_T[-1], frac, atol=0.01)
 
 
-@pytest.mark.parametrize("source, message", [
-    ("lasa:NoSuchShape", "unknown LASA shape 'NoSuchShape'"),
-    ("lasa:Sshape:7", "from 0 to 6, got 7"),
-    ("lasa:Sshape:x", "from 0 to 6, got 'x'"),
-    ("lasa:", "lasa:SHAPE or lasa:SHAPE:DEMO"),
-])
+@pytest.mark.parametrize(
+    "source, message",
+    [
+        ("lasa:NoSuchShape", "unknown LASA shape 'NoSuchShape'"),
+        ("lasa:Sshape:7", "from 0 to 6, got 7"),
+        ("lasa:Sshape:x", "from 0 to 6, got 'x'"),
+        ("lasa:", "lasa:SHAPE or lasa:SHAPE:DEMO"),
+    ],
+)
 def test_bad_lasa_sources_are_rejected(arm, source, message):
     with pytest.raises(InvalidInput, match=message):
         teaching_trajectory(source, arm)
@@ -192,7 +198,10 @@ def test_stage_thresholds_scale_with_the_letter_height_and_keep_the_default_as_s
 
 
 def test_a_box_too_small_for_its_letters_is_refused_naming_the_size_and_the_limit(arm):
-    with pytest.raises(InvalidInput, match=r"size 10 x 10 mm is too small for 'hello': its letters would be 1\.7 mm "
-                                           r"tall, below the smallest letter height of 10 mm"):
+    with pytest.raises(
+        InvalidInput,
+        match=r"size 10 x 10 mm is too small for 'hello': its letters would be 1\.7 mm "
+        r"tall, below the smallest letter height of 10 mm",
+    ):
         letter("hello", arm, size=(0.01, 0.01))
     assert letter("a", arm, size=(0.02, 0.04)).letter_height >= 0.010  # an 'a' 20 mm wide is still written

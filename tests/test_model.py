@@ -50,8 +50,9 @@ def test_one_second_of_quasi_random_torques_raises_no_warning(arm):
         s = k / steps * 10
         data.ctrl[:] = knots[int(s)] + (s - int(s)) * (knots[int(s) + 1] - knots[int(s)])
         mujoco.mj_step(model, data)
-    assert all(w.number == 0 for w in data.warning), [mujoco.mjtWarning(i).name for i, w in enumerate(data.warning)
-                                                      if w.number]
+    assert all(w.number == 0 for w in data.warning), [
+        mujoco.mjtWarning(i).name for i, w in enumerate(data.warning) if w.number
+    ]
     assert np.isfinite(data.qpos).all() and np.abs(data.qvel).max() > 0.1
 
 

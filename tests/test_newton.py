@@ -37,8 +37,11 @@ def test_a_tighter_newton_tolerance_takes_more_steps_to_ipopts_optimum(arm, lett
     tight = Planner(arm, jit=False, settings=dataclasses.replace(DEFAULT, newton_tol=1e-12))
     ipopt = Planner(arm, jit=False, settings=dataclasses.replace(IPOPT, tol=1e-10))
     default = Planner(arm, jit=False)
-    a, b, ref = default.plan(letter_points, duration=2.6), tight.plan(letter_points, duration=2.6), \
-        ipopt.plan(letter_points, duration=2.6)
+    a, b, ref = (
+        default.plan(letter_points, duration=2.6),
+        tight.plan(letter_points, duration=2.6),
+        ipopt.plan(letter_points, duration=2.6),
+    )
     assert b.solver.iterations > a.solver.iterations
     assert abs(b.cost - ref.cost) <= 1e-11 * ref.cost < abs(a.cost - ref.cost)
 

@@ -13,8 +13,7 @@ from viapoint.cli import main
 from viapoint.errors import CacheError
 from viapoint.physics import nlp_cache
 
-pytestmark = pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None,
-                                reason="needs a C compiler")
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None and shutil.which("cc") is None, reason="needs a C compiler")
 OPTS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False}
 
 

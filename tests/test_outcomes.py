@@ -32,8 +32,11 @@ def _assert_rules(run, records, final, greedy):
     yardstick = Yardstick.of(run.teaching)
     assert yardstick.legible(final), (yardstick.percent(final.mean_error_mm), yardstick.percent(final.max_error_mm))
     # Greedy extraction with fewer points than the learner's is never legible: the learner spends no more.
-    fewer = [(m, x) for m, x in zip(greedy.mean_error_mm[:-1], greedy.max_error_mm[:-1])
-             if yardstick.percent(m) <= 2.5 and yardstick.percent(x) <= 12.0]
+    fewer = [
+        (m, x)
+        for m, x in zip(greedy.mean_error_mm[:-1], greedy.max_error_mm[:-1])
+        if yardstick.percent(m) <= 2.5 and yardstick.percent(x) <= 12.0
+    ]
     assert not fewer, fewer
     assert final.n_primitives == len(run.teaching.strokes) and final.reached_end
     assert len(records) <= run.config.budget(run.teaching.K)

@@ -16,8 +16,9 @@ from viapoint.learning.stages import Yardstick
 def _criteria(seed, tmp_path, name="paper"):
     config = dataclasses.replace(preset(name), seed=seed)
     run = learn(config, tmp_path / f"{name}{seed}", progress=False)
-    return paper_criteria(read_trials(tmp_path / f"{name}{seed}"), config,
-                          Yardstick.of(run.teaching, config.legibility))
+    return paper_criteria(
+        read_trials(tmp_path / f"{name}{seed}"), config, Yardstick.of(run.teaching, config.legibility)
+    )
 
 
 def _assert_all(c):

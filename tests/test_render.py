@@ -44,8 +44,10 @@ def test_ink_is_visible_along_the_projected_pen_path(writer, movement):
     pix = project(writer, movement.pen[::25]).round().astype(int)
     inside = (pix[:, 0] >= 0) & (pix[:, 0] < 320) & (pix[:, 1] >= 0) & (pix[:, 1] < 240)
     assert inside.all()
-    changed = [np.abs(with_ink[r - 1 : r + 2, c - 1 : c + 2] - without[r - 1 : r + 2, c - 1 : c + 2]).sum() > 60
-               for c, r in pix]
+    changed = [
+        np.abs(with_ink[r - 1 : r + 2, c - 1 : c + 2] - without[r - 1 : r + 2, c - 1 : c + 2]).sum() > 60
+        for c, r in pix
+    ]
     assert np.mean(changed) > 0.8
     # Far from the path nothing changes.
     assert np.abs(with_ink[:30, -30:] - without[:30, -30:]).max() == 0
@@ -60,8 +62,9 @@ def test_mp4_decodes_back_with_the_right_frame_count(writer, movement, tmp_path)
     assert np.abs(back[-1].astype(int) - frames[-1].astype(int)).mean() < 8  # lossy h264, same picture
 
 
-def test_veryfast_and_medium_presets_give_the_same_picture_and_an_unknown_preset_is_invalid_input(writer, movement,
-                                                                                               tmp_path):
+def test_veryfast_and_medium_presets_give_the_same_picture_and_an_unknown_preset_is_invalid_input(
+    writer, movement, tmp_path
+):
     from viapoint.errors import InvalidInput
 
     frames = writer.frames(movement, fps=15, hold=0.0)
@@ -175,8 +178,12 @@ def test_a_caption_names_the_polish_stage_instead_of_its_unused_slots():
     assert stage_text(polish, stages) == "polish" and stage_text(learned, stages) == "5 via/primitive"
     first = SimpleNamespace(stage=1, slots=1, trial=1)
     labels = [label for label, _ in montage_records([first, learned, polish, polish], stages)]
-    assert labels == ["first trial", "end of stage 1 (point-to-point)", "end of stage 2 (5 via/primitive)",
-                      "final movement"]
+    assert labels == [
+        "first trial",
+        "end of stage 1 (point-to-point)",
+        "end of stage 2 (5 via/primitive)",
+        "final movement",
+    ]
 
 
 def test_the_paper_camera_frames_the_writing_so_its_ink_fills_the_frame(movement):

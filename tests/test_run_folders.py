@@ -40,8 +40,13 @@ def _trials(out: Path) -> bytes:
 def _spawn(out: Path, *extra: str) -> subprocess.Popen:
     """``viapoint learn`` in its own process, running this checkout's code."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.Popen([sys.executable, "-m", "viapoint.cli", *LEARN, "--out", str(out), *extra], cwd=ROOT,
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    return subprocess.Popen(
+        [sys.executable, "-m", "viapoint.cli", *LEARN, "--out", str(out), *extra],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
 
 
 # -- a run folder is data ----------------------------------------------------------------
@@ -68,8 +73,9 @@ def _plant(out: Path, how: str, marker: Path) -> None:
             (out / name).write_bytes(payload)
 
 
-@pytest.mark.parametrize("how", ["pickle as checkpoint.npz", "object array in checkpoint.npz",
-                                 "pickles beside an intact checkpoint"])
+@pytest.mark.parametrize(
+    "how", ["pickle as checkpoint.npz", "object array in checkpoint.npz", "pickles beside an intact checkpoint"]
+)
 def test_a_planted_pickle_is_never_executed_by_any_command(reference, tmp_path, capsys, how):
     marker = tmp_path / "payload-ran"
     pickle.loads(pickle.dumps(_Payload(marker))).close()  # the payload is live: loading it makes the file
@@ -91,8 +97,19 @@ def test_a_planted_pickle_is_never_executed_by_any_command(reference, tmp_path, 
     for name in ("checkpoint.npz", "checkpoint.pkl", "final.npz"):
         if (out / name).exists():
             assert main(["analyze", str(out / name), "--out", str(tmp_path / "a")]) == 2
-            assert main(["analyze", str(reference / "trials.jsonl"), "--teach", str(out / name),
-                         "--out", str(tmp_path / "a")]) == 2
+            assert (
+                main(
+                    [
+                        "analyze",
+                        str(reference / "trials.jsonl"),
+                        "--teach",
+                        str(out / name),
+                        "--out",
+                        str(tmp_path / "a"),
+                    ]
+                )
+                == 2
+            )
     assert not marker.exists()
 
 
@@ -104,10 +121,16 @@ def test_no_module_of_the_package_imports_pickle():
     offenders = []
     for path in Path(viapoint.__file__).parent.rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module] if isinstance(node, ast.ImportFrom) else []
-            offenders += [f"{path.name}: {n}" for n in names
-                          if n and n.split(".")[0] in ("pickle", "dill", "cloudpickle")]
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
+            offenders += [
+                f"{path.name}: {n}" for n in names if n and n.split(".")[0] in ("pickle", "dill", "cloudpickle")
+            ]
     assert offenders == []
 
 
@@ -118,8 +141,8 @@ def test_two_learn_processes_on_one_folder_one_fails_naming_the_other(reference,
     results = [(p, *p.communicate(timeout=300)) for p in procs]
     codes = sorted(p.returncode for p, _, _ in results)
     assert codes == [0, 2], [(p.returncode, e.decode()[-500:]) for p, _, e in results]
-    (winner, out_text, _), = [r for r in results if r[0].returncode == 0]
-    (_, _, loser_err), = [r for r in results if r[0].returncode == 2]
+    ((winner, out_text, _),) = [r for r in results if r[0].returncode == 0]
+    ((_, _, loser_err),) = [r for r in results if r[0].returncode == 2]
     assert f"is in use by another viapoint process (PID {winner.pid})" in loser_err.decode()
     assert "Traceback" not in loser_err.decode()
     assert _trials(out) == _trials(reference)
@@ -184,11 +207,14 @@ def test_a_killed_learn_always_resumes_to_the_uninterrupted_trials(reference, tm
     assert any(lines >= 1 for _, _, lines, _ in states), states
 
 
-@pytest.mark.parametrize("left", [
-    [".lock"],
-    [".lock", "config.toml"],
-    [".lock", "config.toml", "trials.jsonl", ".checkpoint.npz.k1ll3d.tmp"],
-])
+@pytest.mark.parametrize(
+    "left",
+    [
+        [".lock"],
+        [".lock", "config.toml"],
+        [".lock", "config.toml", "trials.jsonl", ".checkpoint.npz.k1ll3d.tmp"],
+    ],
+)
 def test_a_folder_killed_before_its_first_checkpoint_restarts_from_trial_0(reference, tmp_path, caplog, left):
     out = tmp_path / "run"
     out.mkdir()
@@ -238,14 +264,21 @@ def _damage_header(out: Path, **changes) -> None:
     np.savez(out / "checkpoint.npz", **arrays)
 
 
-@pytest.mark.parametrize("damage, message", [
-    (lambda out: (out / "checkpoint.npz").write_bytes((out / "checkpoint.npz").read_bytes()[:300]),
-     r"checkpoint.npz is damaged or not a viapoint checkpoint \(BadZipFile"),
-    (lambda out: (out / "checkpoint.npz").write_bytes(_npy_bytes(np.zeros(3))),
-     "it holds a single ndarray, not an NPZ archive"),
-    (lambda out: _damage_header(out, stage=99), r"checkpoint.npz does not fit this run \(IndexError"),
-    (lambda out: _damage_header(out, rng="seed"), r"checkpoint.npz does not fit this run"),
-])
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (
+            lambda out: (out / "checkpoint.npz").write_bytes((out / "checkpoint.npz").read_bytes()[:300]),
+            r"checkpoint.npz is damaged or not a viapoint checkpoint \(BadZipFile",
+        ),
+        (
+            lambda out: (out / "checkpoint.npz").write_bytes(_npy_bytes(np.zeros(3))),
+            "it holds a single ndarray, not an NPZ archive",
+        ),
+        (lambda out: _damage_header(out, stage=99), r"checkpoint.npz does not fit this run \(IndexError"),
+        (lambda out: _damage_header(out, rng="seed"), r"checkpoint.npz does not fit this run"),
+    ],
+)
 def test_a_damaged_checkpoint_is_a_clean_error(reference, tmp_path, damage, message):
     out = tmp_path / "run"
     shutil.copytree(reference, out)
@@ -288,4 +321,3 @@ def test_resume_refuses_a_changed_model_file_or_teaching_file(tmp_path):
     np.savetxt(csv, data, delimiter=",", header="t,x,y", comments="")
     with pytest.raises(InvalidInput, match=r"the teaching samples changed since .* was started"):
         learn(dataclasses.replace(config, trials=2), tmp_path / "csv-run", resume=True, progress=False)
-

@@ -15,6 +15,8 @@ STEPS = SearchParams().steps
 def _w(whole, *windows) -> Rewards:
     """A whole-letter reward and the per-point (window) rewards after it."""
     return Rewards(RewardKind.WHOLE_THEN_POINTS, tuple(float(w) for w in windows), float(whole))
+
+
 TARGET = (0, 13, 18, 33, 40)
 
 
@@ -28,7 +30,12 @@ def _run(search: LocalSearch, trials: int) -> list:
     for _ in range(trials):
         prims = search.choose()
         chosen.append(prims)
-        search.update(prims, _w(_reward(prims),))
+        search.update(
+            prims,
+            _w(
+                _reward(prims),
+            ),
+        )
     return chosen
 
 
@@ -60,10 +67,20 @@ def test_probes_keep_the_ends_and_the_order_and_move_one_point_by_one_step():
 def test_a_probe_that_does_not_beat_the_best_is_dropped():
     search = LocalSearch(START, limit=200)
     first = search.choose()
-    search.update(first, _w(0.0,))  # the start holds the highest reward there is
+    search.update(
+        first,
+        _w(
+            0.0,
+        ),
+    )  # the start holds the highest reward there is
     for _ in range(30):
         prims = search.choose()
-        search.update(prims, _w(-1.0,))
+        search.update(
+            prims,
+            _w(
+                -1.0,
+            ),
+        )
     assert search.best == START and search.done and search.choose() == START
 
 
@@ -155,25 +172,33 @@ def _run_any(search, trials):
     chosen = []
     for _ in range(trials):
         chosen.append(search.choose())
-        search.update(chosen[-1], _w(-1.0,))
+        search.update(
+            chosen[-1],
+            _w(
+                -1.0,
+            ),
+        )
     return chosen
 
 
 _SWEEP = {"phase": np.array("sweep"), "sweep.step": 0, "sweep.cursor": 0, "sweep.improved": 0}
 
 
-@pytest.mark.parametrize("change, message", [
-    ({"lengths": np.array([3, 3])}, "do not split into primitives"),
-    ({**_SWEEP, "sweep.step": 5}, "sweep.step out of range"),
-    ({**_SWEEP, "sweep.cursor": -1}, "a negative counter out of range"),
-    ({**_SWEEP, "sweep.cursor": 99}, "sweep.cursor out of range"),
-    ({"relocate.arity": 0}, "relocate.arity out of range"),  # a round moving no points
-    ({"relocate.arity": 4}, "relocate.arity out of range"),  # beyond relocations' end
-    ({**_SWEEP, "sweep.improved": 2}, "sweep.improved out of range"),  # a flag
-    ({"phase": np.array("prune"), "prune.pick": 4, "prune.pruned": 0}, "prune.pick out of range"),
-    ({"phase": np.array("wander")}, "unknown phase"),
-    ({"best_reward": None}, r"missing \['best_reward'\]"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"lengths": np.array([3, 3])}, "do not split into primitives"),
+        ({**_SWEEP, "sweep.step": 5}, "sweep.step out of range"),
+        ({**_SWEEP, "sweep.cursor": -1}, "a negative counter out of range"),
+        ({**_SWEEP, "sweep.cursor": 99}, "sweep.cursor out of range"),
+        ({"relocate.arity": 0}, "relocate.arity out of range"),  # a round moving no points
+        ({"relocate.arity": 4}, "relocate.arity out of range"),  # beyond relocations' end
+        ({**_SWEEP, "sweep.improved": 2}, "sweep.improved out of range"),  # a flag
+        ({"phase": np.array("prune"), "prune.pick": 4, "prune.pruned": 0}, "prune.pick out of range"),
+        ({"phase": np.array("wander")}, "unknown phase"),
+        ({"best_reward": None}, r"missing \['best_reward'\]"),
+    ],
+)
 def test_a_bad_search_state_is_an_error_that_names_it(change, message):
     state = LocalSearch(START, limit=9).state()  # in its first phase, relocate (no pruning)
     for key, value in change.items():
@@ -190,15 +215,26 @@ def test_the_limit_counts_trials_per_movable_via_point():
     assert search_limit([(0, 20)], 12) == 1
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"reward": "local_l8", "settle": True, "polish_trials_per_via": 12}, "its reward must be one of"),
-    ({"reward": "whole", "settle": False, "polish_trials_per_via": 12}, "needs settle = true and grow = 0"),
-    ({"reward": "whole", "settle": True, "grow": 0.5, "polish_trials_per_via": 12}, "needs settle = true and grow = 0"),
-    ({"reward": "whole", "settle": True, "polish_trials_per_via": -1}, "stage polish_trials_per_via must be a number"),
-    ({"reward": "whole", "settle": True, "polish_trials_per_via": True},
-     "stage polish_trials_per_via must be a number"),
-    ({"reward": "whole", "settle": True}, "only a polish stage compares"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"reward": "local_l8", "settle": True, "polish_trials_per_via": 12}, "its reward must be one of"),
+        ({"reward": "whole", "settle": False, "polish_trials_per_via": 12}, "needs settle = true and grow = 0"),
+        (
+            {"reward": "whole", "settle": True, "grow": 0.5, "polish_trials_per_via": 12},
+            "needs settle = true and grow = 0",
+        ),
+        (
+            {"reward": "whole", "settle": True, "polish_trials_per_via": -1},
+            "stage polish_trials_per_via must be a number",
+        ),
+        (
+            {"reward": "whole", "settle": True, "polish_trials_per_via": True},
+            "stage polish_trials_per_via must be a number",
+        ),
+        ({"reward": "whole", "settle": True}, "only a polish stage compares"),
+    ],
+)
 def test_a_polish_stage_that_cannot_search_is_an_error(kwargs, message):
     with pytest.raises(InvalidInput, match=message):
         Stage(slots=10, cap=1, threshold_pct=5.25, **kwargs)
@@ -208,8 +244,9 @@ def test_the_first_stage_cannot_polish():
     from viapoint.learning.stages import check_stages
 
     with pytest.raises(InvalidInput, match="the first stage cannot polish"):
-        check_stages([Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", settle=True,
-                            polish_trials_per_via=12)])
+        check_stages(
+            [Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", settle=True, polish_trials_per_via=12)]
+        )
 
 
 def test_a_relocation_moves_the_calmest_point_into_the_worst_window_first():
@@ -223,7 +260,12 @@ def test_a_relocation_moves_the_calmest_point_into_the_worst_window_first():
 
 def test_without_point_rewards_the_search_only_sweeps():
     search = LocalSearch(START, limit=50)
-    search.update(search.choose(), _w(0.5,))
+    search.update(
+        search.choose(),
+        _w(
+            0.5,
+        ),
+    )
     assert search.choose() == [(0, 8, 20, 30, 40)]  # the first sweep probe: 10 two samples earlier
 
 
@@ -291,8 +333,7 @@ def test_a_run_config_carries_the_search_block_to_the_polish_agent():
 
 
 def _polish_stage():
-    return Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", settle=True, polish_trials_per_via=16,
-                 prune=True)
+    return Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", settle=True, polish_trials_per_via=16, prune=True)
 
 
 def test_the_polish_agent_resumes_bit_for_bit_from_its_named_state():
@@ -351,12 +392,18 @@ def test_block_shifts_move_three_neighbouring_points_together_and_are_off_by_def
     on = _sweep_probes(SearchParams(block_shift=True), start, 200)
     singles = 2 * 6  # every movable point, earlier then later, per step
     assert len(off) == 2 * singles  # steps 2 then 1, nothing kept
-    assert on[:singles] == off[:singles] and on[singles + 4:2 * singles + 4] == off[singles:]
-    blocks = on[singles:singles + 4] + on[2 * singles + 4:]
-    assert blocks == [[(0, 8, 18, 28, 40, 50), start[1]], [(0, 12, 22, 32, 40, 50), start[1]],
-                      [(0, 10, 18, 28, 38, 50), start[1]], [(0, 10, 22, 32, 42, 50), start[1]],
-                      [(0, 9, 19, 29, 40, 50), start[1]], [(0, 11, 21, 31, 40, 50), start[1]],
-                      [(0, 10, 19, 29, 39, 50), start[1]], [(0, 10, 21, 31, 41, 50), start[1]]]
+    assert on[:singles] == off[:singles] and on[singles + 4 : 2 * singles + 4] == off[singles:]
+    blocks = on[singles : singles + 4] + on[2 * singles + 4 :]
+    assert blocks == [
+        [(0, 8, 18, 28, 40, 50), start[1]],
+        [(0, 12, 22, 32, 40, 50), start[1]],
+        [(0, 10, 18, 28, 38, 50), start[1]],
+        [(0, 10, 22, 32, 42, 50), start[1]],
+        [(0, 9, 19, 29, 40, 50), start[1]],
+        [(0, 11, 21, 31, 40, 50), start[1]],
+        [(0, 10, 19, 29, 39, 50), start[1]],
+        [(0, 10, 21, 31, 41, 50), start[1]],
+    ]
     for probe in on:  # the ends of every primitive stay, the points keep their order
         assert [(p[0], p[-1]) for p in probe] == [(p[0], p[-1]) for p in start]
         assert all(x < y for p in probe for x, y in zip(p, p[1:]))

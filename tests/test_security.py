@@ -58,8 +58,7 @@ def _snapshot(root: Path) -> dict:
         for name in dirs + files:
             p = Path(folder) / name
             st = os.lstat(p)
-            body = (os.readlink(p) if stat.S_ISLNK(st.st_mode) else
-                    p.read_bytes() if stat.S_ISREG(st.st_mode) else None)
+            body = os.readlink(p) if stat.S_ISLNK(st.st_mode) else p.read_bytes() if stat.S_ISREG(st.st_mode) else None
             out[str(p.relative_to(root))] = (stat.S_IFMT(st.st_mode), st.st_mtime_ns, st.st_size, body)
     return out
 
@@ -136,7 +135,7 @@ def _forge(entry: Path, shift_m: float = 0.003) -> None:
         arrays = {k: npz[k] for k in npz.files}
     meta, values = arrays["meta"], arrays["values"].copy()
     n = int(meta[1])
-    values[2 + 3 * n:] += shift_m
+    values[2 + 3 * n :] += shift_m
     message = arrays.get("failed", np.zeros(0, dtype=np.uint8))
     arrays.update(values=values, meta=np.concatenate([meta[:-4], _keyless_checksum(meta[:-4], values, message)]))
     with open(entry, "wb") as f:
@@ -151,8 +150,18 @@ def _lock_link(folder: Path, outside: Outside) -> None:
 
 def test_learn_resume_never_writes_through_a_lock_link(capsys, outside, isolated):
     _lock_link(isolated / "run", outside)
-    refused(capsys, "learn", "--resume", "--out", "run", "--trials", "2", "--quiet", naming="run/.lock",
-            message="symbolic link")
+    refused(
+        capsys,
+        "learn",
+        "--resume",
+        "--out",
+        "run",
+        "--trials",
+        "2",
+        "--quiet",
+        naming="run/.lock",
+        message="symbolic link",
+    )
     outside.unchanged()
 
 
@@ -171,8 +180,20 @@ def test_sweep_never_writes_through_its_folders_lock_link(capsys, outside, isola
 
 def test_suite_never_writes_through_its_folders_lock_link(capsys, outside, isolated):
     _lock_link(isolated / "su", outside)
-    refused(capsys, "suite", "a", "--seeds", "0", "--jobs", "1", "--out", "su", "--quiet", naming="su/.lock",
-            message="symbolic link")
+    refused(
+        capsys,
+        "suite",
+        "a",
+        "--seeds",
+        "0",
+        "--jobs",
+        "1",
+        "--out",
+        "su",
+        "--quiet",
+        naming="su/.lock",
+        message="symbolic link",
+    )
     outside.unchanged()
 
 
@@ -233,8 +254,20 @@ def test_suite_refuses_a_run_folder_that_is_a_link(capsys, outside, isolated):
     runs = isolated / "su" / "runs"
     runs.mkdir(parents=True)
     (runs / run_name({"teaching.source": "a", "seed": 0})).symlink_to(outside.elsewhere)
-    refused(capsys, "suite", "a", "--seeds", "0", "--jobs", "1", "--out", "su", "--quiet",
-            naming="su/runs/source-a_seed-0", message="symbolic link")
+    refused(
+        capsys,
+        "suite",
+        "a",
+        "--seeds",
+        "0",
+        "--jobs",
+        "1",
+        "--out",
+        "su",
+        "--quiet",
+        naming="su/runs/source-a_seed-0",
+        message="symbolic link",
+    )
     outside.unchanged()
 
 
@@ -251,8 +284,18 @@ def test_resume_refuses_a_run_file_that_is_a_link(capsys, outside, isolated, nam
     (run / "config.toml").write_text(to_toml(RunConfig(trials=2)))
     (run / name).unlink(missing_ok=True)
     (run / name).symlink_to(outside.victim)
-    refused(capsys, "learn", "--resume", "--out", "run", "--trials", "2", "--quiet", naming=f"run/{name}",
-            message="symbolic link")
+    refused(
+        capsys,
+        "learn",
+        "--resume",
+        "--out",
+        "run",
+        "--trials",
+        "2",
+        "--quiet",
+        naming=f"run/{name}",
+        message="symbolic link",
+    )
     outside.unchanged()
 
 
@@ -303,21 +346,36 @@ def test_render_refuses_a_run_file_that_is_a_link(capsys, outside, isolated, nam
 def test_render_never_hands_ffmpeg_a_planted_name(capsys, outside, isolated):
     (isolated / "renders").mkdir()
     (isolated / "renders" / ".p.partial.mp4").symlink_to(outside.victim)  # the name it used to write first
-    code, out, err = cli(capsys, "render", "--plan", "--size", "64x48", "--duration", "0.3", "--fps", "10",
-                         "--out", "renders/p.mp4")
+    code, out, err = cli(
+        capsys, "render", "--plan", "--size", "64x48", "--duration", "0.3", "--fps", "10", "--out", "renders/p.mp4"
+    )
     assert code == 0, err
     assert (isolated / "renders" / "p.mp4").stat().st_size > 0
     outside.unchanged()
 
 
 # -- 3. names made from sources -------------------------------------------------------------
-@pytest.mark.parametrize("source", ["../../../x", "..", ".", "/etc/passwd", "a/b/c", ".hidden", "~root",
-                                    "lasa:../../Sshape", "x" * 5000, "a\x00b", "\N{SNOWMAN} /..", ""])
+@pytest.mark.parametrize(
+    "source",
+    [
+        "../../../x",
+        "..",
+        ".",
+        "/etc/passwd",
+        "a/b/c",
+        ".hidden",
+        "~root",
+        "lasa:../../Sshape",
+        "x" * 5000,
+        "a\x00b",
+        "\N{SNOWMAN} /..",
+        "",
+    ],
+)
 def test_a_name_made_from_a_source_is_one_safe_component(tmp_path, source):
     from viapoint.data.sources import source_label
 
-    for name in (source_label(source), run_name({"teaching.source": source, "seed": 0}),
-                 safe_component(source)):
+    for name in (source_label(source), run_name({"teaching.source": source, "seed": 0}), safe_component(source)):
         assert name and "/" not in name and not name.startswith(".") and len(name) <= 200
         assert (tmp_path / "runs" / name).resolve().parent == (tmp_path / "runs").resolve()
 
@@ -364,8 +422,9 @@ def _rename_run(sweep: Path, name: str) -> None:
     (sweep / "sweep.json").write_text(json.dumps(data))
 
 
-@pytest.mark.parametrize("name", ["../../../outside/elsewhere", "/abs/elsewhere", "..", ".", "", "a/b", "a\x00b",
-                                  ".hidden"])
+@pytest.mark.parametrize(
+    "name", ["../../../outside/elsewhere", "/abs/elsewhere", "..", ".", "", "a/b", "a\x00b", ".hidden"]
+)
 def test_report_refuses_a_run_name_that_is_not_a_plain_folder_name(capsys, outside, isolated, name):
     (outside.elsewhere / "error.txt").write_text(f"Traceback\n{SECRET}\n")
     outside.before = _snapshot(outside.root)
@@ -529,7 +588,7 @@ def test_a_library_group_can_write_or_signed_with_another_key_is_not_loaded(tmp_
 
     monkeypatch.setenv("VIAPOINT_CACHE", str(tmp_path / "cache"))
     x = ca.SX.sym("x")
-    lib = Path(nlp_cache.compiled_library(ca.nlpsol("tiny", "ipopt", {"x": x, "f": x ** 2}, OPTS)))
+    lib = Path(nlp_cache.compiled_library(ca.nlpsol("tiny", "ipopt", {"x": x, "f": x**2}, OPTS)))
     assert nlp_cache.defect(lib) is None
     lib.chmod(0o775)
     assert "group or others may write it" in nlp_cache.defect(lib)
@@ -573,13 +632,16 @@ def test_the_default_key_lives_in_the_config_folder_not_the_cache(tmp_path, monk
     assert trust.key_path() == tmp_path / "config" / "viapoint" / "cache.key"
 
 
-@pytest.mark.parametrize("how, message", [
-    ("readable by others", "has mode 0644; it must be 0600"),
-    ("a link", "must be a regular file, not a link"),
-    ("folder writable by others", "has mode 0777; it must be writable by its owner only"),
-    ("damaged", "is damaged"),
-    ("inside the cache", "lies inside the cache"),
-])
+@pytest.mark.parametrize(
+    "how, message",
+    [
+        ("readable by others", "has mode 0644; it must be 0600"),
+        ("a link", "must be a regular file, not a link"),
+        ("folder writable by others", "has mode 0777; it must be writable by its owner only"),
+        ("damaged", "is damaged"),
+        ("inside the cache", "lies inside the cache"),
+    ],
+)
 def test_an_unsafe_key_is_refused_naming_it(tmp_path, monkeypatch, how, message):
     folder = tmp_path / "cfg"
     folder.mkdir(mode=0o700)
@@ -671,8 +733,9 @@ def test_clear_and_eviction_delete_only_viapoints_entries(capsys, arm, tmp_path,
     assert [p.name for p in env.store.folder.iterdir()] == ["mine.txt"]
     monkeypatch.setenv("VIAPOINT_PRIMITIVE_CACHE", str(store))
     assert cli(capsys, "cache", "--clear")[0] == 0
-    assert sorted(p.name for p in store.iterdir()) == sorted([trust.MARKER, store_module.STAMP, "notes.txt", "thesis",
-                                                              env.store.folder.name])
+    assert sorted(p.name for p in store.iterdir()) == sorted(
+        [trust.MARKER, store_module.STAMP, "notes.txt", "thesis", env.store.folder.name]
+    )
 
 
 def test_cache_clear_refuses_an_nlp_cache_holding_foreign_files(capsys, tmp_path, monkeypatch):
@@ -731,9 +794,11 @@ def test_a_recording_error_names_the_line_never_the_text(capsys, outside, isolat
     outside.secret.write_text(CONTENTS[content])
     outside.before = _snapshot(outside.root)
     (isolated / "rec.csv").symlink_to(outside.secret)
-    args = {"analyze": ["analyze", "rec.csv", "--out", "o"],
-            "learn": ["learn", "--letter", "rec.csv", "--trials", "2", "--quiet", "--out", "o"],
-            "extract": ["extract", "--letter", "rec.csv", "--out", "o"]}[command]
+    args = {
+        "analyze": ["analyze", "rec.csv", "--out", "o"],
+        "learn": ["learn", "--letter", "rec.csv", "--trials", "2", "--quiet", "--out", "o"],
+        "extract": ["extract", "--letter", "rec.csv", "--out", "o"],
+    }[command]
     err = refused(capsys, *args, naming="rec.csv")
     assert SECRET not in err and "1_0" not in err and "root:" not in err
     assert "line" in err or "columns" in err or "samples" in err

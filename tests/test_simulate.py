@@ -109,8 +109,10 @@ def test_vectorized_inverse_dynamics_equals_mj_inverse(arm, ten_via_run):
 
 def test_batched_parallel_execution_equals_one_at_a_time_bit_for_bit(arm, letter_points):
     sim = viapoint.Simulator(arm)
-    plans = [viapoint.plan(arm, letter_points[a:b], duration=d)
-             for a, b, d in ((0, 2, 0.3), (2, 7, 1.1), (0, 11, 2.6), (5, 7, 0.42))]
+    plans = [
+        viapoint.plan(arm, letter_points[a:b], duration=d)
+        for a, b, d in ((0, 2, 0.3), (2, 7, 1.1), (0, 11, 2.6), (5, 7, 0.42))
+    ]
     alone = [sim.execute(p) for p in plans]
     for threads in (1, 2, 3):
         batch = sim.execute_many(plans, threads=threads)

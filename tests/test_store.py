@@ -114,8 +114,17 @@ def test_the_store_digest_covers_every_module_the_planner_and_simulator_import()
 
     found = set(store.sources())
     # Newton's KKT assembly and the closed-form criteria decide primitives as much as the planner does.
-    assert {"physics/planner.py", "physics/kkt.py", "physics/jerk.py", "physics/dynamics.py", "physics/arm.py",
-            "physics/plans.py", "physics/simulate.py", "interp.py", "learning/trial.py"} <= found
+    assert {
+        "physics/planner.py",
+        "physics/kkt.py",
+        "physics/jerk.py",
+        "physics/dynamics.py",
+        "physics/arm.py",
+        "physics/plans.py",
+        "physics/simulate.py",
+        "interp.py",
+        "learning/trial.py",
+    } <= found
     package = Path(viapoint.__file__).parent
     assert all((package / name).is_file() for name in found)
 

@@ -34,8 +34,11 @@ def _imports(path: Path, modules: dict[str, Path]) -> set[str]:
 def test_the_module_dependency_graph_has_no_cycles():
     modules = _modules()
     # Package __init__ files only re-export; the graph is between modules.
-    graph = {m: {d for d in _imports(p, modules) if not modules[d].name == "__init__.py"}
-             for m, p in modules.items() if p.name != "__init__.py"}
+    graph = {
+        m: {d for d in _imports(p, modules) if not modules[d].name == "__init__.py"}
+        for m, p in modules.items()
+        if p.name != "__init__.py"
+    }
     state: dict[str, int] = {}
     path: list[str] = []
 
@@ -44,7 +47,7 @@ def test_the_module_dependency_graph_has_no_cycles():
         path.append(m)
         for d in sorted(graph.get(m, ())):
             if state.get(d) == 1:
-                raise AssertionError("import cycle: " + " -> ".join(path[path.index(d):] + [d]))
+                raise AssertionError("import cycle: " + " -> ".join(path[path.index(d) :] + [d]))
             if d not in state:
                 visit(d)
         path.pop()
@@ -58,8 +61,12 @@ def test_the_module_dependency_graph_has_no_cycles():
 
 def test_no_module_refers_to_files_outside_the_repository_or_to_issue_numbers():
     pattern = re.compile(r"MODEL\.md|FACTS\.md|ARCHITECTURE\.md|\.\./shared|\bissue \d|#\d+\b")
-    offenders = [f"{p.relative_to(PACKAGE.parent)}:{i}" for p in PACKAGE.rglob("*.py")
-                 for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
+    offenders = [
+        f"{p.relative_to(PACKAGE.parent)}:{i}"
+        for p in PACKAGE.rglob("*.py")
+        for i, line in enumerate(p.read_text().splitlines(), 1)
+        if pattern.search(line)
+    ]
     assert not offenders, offenders
 
 
@@ -108,8 +115,12 @@ def test_every_subpackage_has_a_layer():
 
 def test_subpackages_import_only_their_own_layer_or_lower_ones():
     rank = {name: i for i, layer in enumerate(LAYERS) for name in layer}
-    upward = [f"{a} -> {b} ({', '.join(sorted(files))})" for a, targets in _layer_graph().items()
-              for b, files in targets.items() if rank[b] >= rank[a]]
+    upward = [
+        f"{a} -> {b} ({', '.join(sorted(files))})"
+        for a, targets in _layer_graph().items()
+        for b, files in targets.items()
+        if rank[b] >= rank[a]
+    ]
     assert not upward, "imports that point up or sideways: " + "; ".join(upward)
 
 
@@ -122,7 +133,7 @@ def test_the_subpackage_dependency_graph_has_no_cycles():
         state[m] = 1
         for d in sorted(graph.get(m, ())):
             if state.get(d) == 1:
-                raise AssertionError("subpackage import cycle: " + " -> ".join(path[path.index(d):] + [m, d]))
+                raise AssertionError("subpackage import cycle: " + " -> ".join(path[path.index(d) :] + [m, d]))
             if d not in state:
                 visit(d, path + [m])
         state[m] = 2

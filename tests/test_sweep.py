@@ -79,8 +79,9 @@ def test_spec_expands_to_the_product_with_names_and_full_configurations():
     assert runs[2].config.teaching.source == "c" and runs[2].config.seed == 0
     assert all(r.config.trials == 4 and r.config.window == 1 for r in runs)
     assert [s.threshold_pct for s in runs[0].config.stages] == [100.0] * 4
-    listed = parse_spec('preset = "paper"\n[[runs]]\nteaching.source = "hello"\n[[runs]]\nseed = 2\n'
-                        '"agent.gamma" = 0.3\n')
+    listed = parse_spec(
+        'preset = "paper"\n[[runs]]\nteaching.source = "hello"\n[[runs]]\nseed = 2\n"agent.gamma" = 0.3\n'
+    )
     assert [r.name for r in listed] == ["source-hello", "seed-2_gamma-0.3"]
     assert listed[0].config.agent.kind == "paper" and listed[1].config.agent.gamma == 0.3
     assert listed[1].config.teaching.source == "a"
@@ -92,20 +93,23 @@ def test_the_paper_spec_is_the_paper_preset_over_five_seeds():
     assert [r.config for r in runs] == [dataclasses.replace(preset("paper"), seed=s) for s in range(5)]
 
 
-@pytest.mark.parametrize("text, message", [
-    ("[axes]\nagent.foo = [1, 2]", r"axis 'agent.foo' value 1: unknown configuration key 'agent.foo'; agent takes"),
-    ("[base]\ntrail = 3\n[axes]\nseed = [0]", r"\[base\]: unknown configuration key 'trail'"),
-    ("[axis]\nseed = [0]", r"unknown key 'axis'"),
-    ("[axes]\nseed = []", r"axis 'seed' must be a non-empty list of values"),
-    ("[axes]\nseed = 3", r"axis 'seed' must be a non-empty list of values, got 3"),
-    ("[axes]\nseed = [0, \"one\"]", r"axis 'seed' value 'one': seed must be an integer, got a string 'one'"),
-    ("[axes]\n\"stages.0.cap\" = [2.5]", r"axis 'stages.0.cap' value 2.5: stages.0.cap must be an integer"),
-    ("[axes]\nseed = [0, 1, 0]", r"duplicate run \{'seed': 0\}: the same configuration as \{'seed': 0\}"),
-    ("[[runs]]\nseed = 1\n[[runs]]\nseed = 2\n[[runs]]\nseed = 1", r"duplicate run \{'seed': 1\}"),
-    ("[axes]\ntrials = [5, 500]\n[[runs]]\nseed = 1", r"give \[axes\] or \[\[runs\]\], not both"),
-    ("preset = \"nope\"", r"unknown preset 'nope'"),
-    ("[axes\nseed = [0]", r"is not valid TOML"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[axes]\nagent.foo = [1, 2]", r"axis 'agent.foo' value 1: unknown configuration key 'agent.foo'; agent takes"),
+        ("[base]\ntrail = 3\n[axes]\nseed = [0]", r"\[base\]: unknown configuration key 'trail'"),
+        ("[axis]\nseed = [0]", r"unknown key 'axis'"),
+        ("[axes]\nseed = []", r"axis 'seed' must be a non-empty list of values"),
+        ("[axes]\nseed = 3", r"axis 'seed' must be a non-empty list of values, got 3"),
+        ('[axes]\nseed = [0, "one"]', r"axis 'seed' value 'one': seed must be an integer, got a string 'one'"),
+        ('[axes]\n"stages.0.cap" = [2.5]', r"axis 'stages.0.cap' value 2.5: stages.0.cap must be an integer"),
+        ("[axes]\nseed = [0, 1, 0]", r"duplicate run \{'seed': 0\}: the same configuration as \{'seed': 0\}"),
+        ("[[runs]]\nseed = 1\n[[runs]]\nseed = 2\n[[runs]]\nseed = 1", r"duplicate run \{'seed': 1\}"),
+        ("[axes]\ntrials = [5, 500]\n[[runs]]\nseed = 1", r"give \[axes\] or \[\[runs\]\], not both"),
+        ('preset = "nope"', r"unknown preset 'nope'"),
+        ("[axes\nseed = [0]", r"is not valid TOML"),
+    ],
+)
 def test_bad_specs_are_clean_errors_naming_the_key(text, message):
     with pytest.raises(InvalidInput, match=message):
         parse_spec(text, "spec.toml")
@@ -149,15 +153,34 @@ def test_pool_sweep_runs_equal_the_same_runs_started_alone_with_learn(pool_sweep
     assert len(set(trials.values())) == 4 and all(t.count(b"\n") == 4 for t in trials.values())
     for name in NAMES:
         alone = tmp_path / name
-        assert main(["learn", "--config", str(pool_sweep / "runs" / name / "config.toml"), "--out", str(alone),
-                     "--quiet"]) == 0
+        assert (
+            main(["learn", "--config", str(pool_sweep / "runs" / name / "config.toml"), "--out", str(alone), "--quiet"])
+            == 0
+        )
         assert (alone / "trials.jsonl").read_bytes() == trials[name], name
         assert (alone / "config.toml").read_bytes() == (pool_sweep / "runs" / name / "config.toml").read_bytes()
     # The same run from flags rather than the stored configuration.
     flags = ["--set", "window=1", "--set", "legibility.required=false"] + [
-        a for s in range(4) for a in ("--set", f"stages.{s}.threshold_pct=100")]
-    assert main(["learn", "--letter", "c", "--seed", "1", "--trials", "4", *flags, "--out", str(tmp_path / "flags"),
-                 "--quiet"]) == 0
+        a for s in range(4) for a in ("--set", f"stages.{s}.threshold_pct=100")
+    ]
+    assert (
+        main(
+            [
+                "learn",
+                "--letter",
+                "c",
+                "--seed",
+                "1",
+                "--trials",
+                "4",
+                *flags,
+                "--out",
+                str(tmp_path / "flags"),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert (tmp_path / "flags" / "trials.jsonl").read_bytes() == trials["source-c_seed-1"]
     capsys.readouterr()
     assert main(["sweep", str(pool_sweep), "--quiet"]) == 0  # the folder alone resumes its own spec
@@ -179,8 +202,9 @@ def test_a_ray_worker_that_cannot_see_the_sweep_folder_sends_the_run_back(ray_se
     name = "source-c_seed-1"
     config = (pool_sweep / "runs" / name / "config.toml").read_text()
     task = ray.remote(num_cpus=1, max_retries=0)(ray_task).options(runtime_env=ray_runtime_env())
-    row, files, worker_viapoint = ray.get(task.remote(config, str(tmp_path / "elsewhere"),
-                                                      str(tmp_path / "no-token"), "x", {}))
+    row, files, worker_viapoint = ray.get(
+        task.remote(config, str(tmp_path / "elsewhere"), str(tmp_path / "no-token"), "x", {})
+    )
     assert Path(worker_viapoint).resolve() == Path(viapoint.__file__).resolve()  # the worker ran this tree's code
     assert row["converged"] is True and row["error"] == ""
     assert files["trials.jsonl"] == _trials(pool_sweep)[name]
@@ -191,9 +215,14 @@ def test_a_ray_worker_that_cannot_see_the_sweep_folder_sends_the_run_back(ray_se
 def test_an_interrupted_sweep_reruns_only_what_is_unfinished(spec_file, pool_sweep, tmp_path, capsys):
     out = tmp_path / "killed"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}
-    proc = subprocess.Popen([sys.executable, "-m", "viapoint.cli", "sweep", str(spec_file), "--out", str(out),
-                             "--jobs", "1", "--quiet"], cwd=ROOT, env=env, start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "viapoint.cli", "sweep", str(spec_file), "--out", str(out), "--jobs", "1", "--quiet"],
+        cwd=ROOT,
+        env=env,
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     first = out / "runs" / NAMES[0] / "summary.json"
     deadline = time.monotonic() + 240
     while not first.is_file() and proc.poll() is None and time.monotonic() < deadline:
@@ -227,8 +256,9 @@ def test_a_failed_run_is_recorded_and_the_others_complete(tmp_path, capsys):
     assert "gone.csv" in rows["source-gone.csv"]["error"] and rows["source-gone.csv"]["converged"] == ""
     assert "Traceback" in (out / "runs" / "source-gone.csv" / "error.txt").read_text()
     # The stored configuration names the recording by its absolute path, so any worker finds it.
-    assert json.loads((out / "sweep.json").read_text())["runs"][1]["config"]["teaching"]["source"] == \
-        str((Path.cwd() / "gone.csv").resolve())
+    assert json.loads((out / "sweep.json").read_text())["runs"][1]["config"]["teaching"]["source"] == str(
+        (Path.cwd() / "gone.csv").resolve()
+    )
     assert main(["report", str(out)]) == 0
     report = (out / "report.md").read_text()
     assert "2 runs in 2 conditions: 1 finished" in report and "source-gone.csv (source gone.csv): failed" in report
@@ -238,8 +268,13 @@ def test_a_failed_run_is_recorded_and_the_others_complete(tmp_path, capsys):
 def test_report_gives_figures_tables_and_numbers_across_seeds(pool_sweep, tmp_path):
     out = tmp_path / "report"
     assert main(["report", str(pool_sweep), "--out", str(out)]) == 0
-    for name in ("fig7_across_seeds.png", "fig10_across_seeds.png", "fig11_across_seeds.png", "report.md",
-                 "report.json"):
+    for name in (
+        "fig7_across_seeds.png",
+        "fig10_across_seeds.png",
+        "fig11_across_seeds.png",
+        "report.md",
+        "report.json",
+    ):
         assert (out / name).stat().st_size > 0, name
     data = json.loads((out / "report.json").read_text())
     assert data["runs"] == 4 and data["finished"] == 4 and data["converged"] == 4 and data["failed"] == 0

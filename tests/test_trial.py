@@ -37,8 +37,9 @@ def test_pen_up_transits_draw_no_ink(dotted):
     from viapoint.media.render import Writer
 
     T = dotted.teaching
-    record = TrialRecord(1, 1, 1, tuple((int(a), int(b)) for a, b in T.strokes), 2, 2, True, (1.0, 1.0), (0.0, 0.0),
-                         1.0, 1.0, 0, 0.0, ())
+    record = TrialRecord(
+        1, 1, 1, tuple((int(a), int(b)) for a, b in T.strokes), 2, 2, True, (1.0, 1.0), (0.0, 0.0), 1.0, 1.0, 0, 0.0, ()
+    )
     movement = trial_movement(dotted, record)
     writer = Writer(size=(320, 240))
     try:
@@ -50,8 +51,10 @@ def test_pen_up_transits_draw_no_ink(dotted):
         stroke = movement.pen[np.flatnonzero(~transit)[::40]]
         c, r = project(writer, mid).round().astype(int)[0]
         assert np.abs(inked[r - 1 : r + 2, c - 1 : c + 2] - bare[r - 1 : r + 2, c - 1 : c + 2]).sum() == 0
-        changed = [np.abs(inked[r - 1 : r + 2, c - 1 : c + 2] - bare[r - 1 : r + 2, c - 1 : c + 2]).sum() > 60
-                   for c, r in project(writer, stroke).round().astype(int)]
+        changed = [
+            np.abs(inked[r - 1 : r + 2, c - 1 : c + 2] - bare[r - 1 : r + 2, c - 1 : c + 2]).sum() > 60
+            for c, r in project(writer, stroke).round().astype(int)
+        ]
         assert np.mean(changed) > 0.5
     finally:
         writer.close()
@@ -146,7 +149,13 @@ def test_every_reward_name_maps_once_to_a_shaping_and_a_kind():
     kinds = {name: s.kind for name, s in SHAPINGS.items()}
     assert kinds["eq5"] is kinds["duration_normalized"] is RewardKind.PER_PRIMITIVE
     assert {n for n, k in kinds.items() if k is RewardKind.PER_POINT} == {
-        "local", "local_rms", "local_l4", "local_l8", "local_l16", "to_go"}
+        "local",
+        "local_rms",
+        "local_l4",
+        "local_l8",
+        "local_l16",
+        "to_go",
+    }
     assert [n for n, k in kinds.items() if k is RewardKind.WHOLE_THEN_POINTS] == ["whole"]
 
 

@@ -64,7 +64,8 @@ def _size_mm(text: str):
         w, h = (float(v) for v in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"size is WIDTHxHEIGHT in mm (e.g. 130x250), auto or native, got {text!r}") from None
+            f"size is WIDTHxHEIGHT in mm (e.g. 130x250), auto or native, got {text!r}"
+        ) from None
     if not (math.isfinite(w) and math.isfinite(h) and w > 0 and h > 0):
         raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
     return (w, h)
@@ -119,8 +120,7 @@ def _arm(args):
 def _teaching(source: str, arm, size="auto", duration=None):
     from viapoint.data.sources import teaching_trajectory
 
-    size_m = {"native": None, "auto": "auto"}.get(size) if isinstance(size, str) else (size[0] * 1e-3,
-                                                                                        size[1] * 1e-3)
+    size_m = {"native": None, "auto": "auto"}.get(size) if isinstance(size, str) else (size[0] * 1e-3, size[1] * 1e-3)
     return teaching_trajectory(source, arm, size=size_m, duration=duration)
 
 
@@ -137,8 +137,10 @@ def _cmd_check(args) -> int:
     run = execute(arm, pl)
     cmp = compare(pl, run)
     files = write_report(pl, run, cmp, Path(args.out))
-    print(f"{len(points)} points, {pl.duration:.3f} s, criterion {pl.criterion}, cost {pl.cost:.4f}, "
-          f"solver {pl.solver.status} in {pl.solver.iterations} iterations ({pl.solver.seconds * 1e3:.1f} ms)")
+    print(
+        f"{len(points)} points, {pl.duration:.3f} s, criterion {pl.criterion}, cost {pl.cost:.4f}, "
+        f"solver {pl.solver.status} in {pl.solver.iterations} iterations ({pl.solver.seconds * 1e3:.1f} ms)"
+    )
     print(f"{'':28s}{'max':>12s}{'rms':>12s}")
     print(f"{'planned vs applied [N m]':28s}{cmp.tau_applied_max:12.3e}{cmp.tau_applied_rms:12.3e}")
     print(f"{'planned vs inverse [N m]':28s}{cmp.tau_inverse_max:12.3e}{cmp.tau_inverse_rms:12.3e}")
@@ -162,8 +164,10 @@ def _cmd_learn(args) -> int:
     if summary["converged"]:
         print(f"converged: one movement per stroke after {summary['trials']} trials")
     else:
-        print(f"NOT converged: stopped {summary['stopped']} after {summary['trials']} trials "
-              f"(stage {summary['final']['stage']} of {len(config.stages)}); continue with --resume --trials N")
+        print(
+            f"NOT converged: stopped {summary['stopped']} after {summary['trials']} trials "
+            f"(stage {summary['final']['stage']} of {len(config.stages)}); continue with --resume --trials N"
+        )
     print(f"wrote {out}/config.toml, trials.jsonl, summary.json, final.npz and figures fig7-fig12 and final_ink.png")
     return 0
 
@@ -184,7 +188,7 @@ def _cmd_sweep(args) -> int:
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     if args.model is not None:
-        raise InvalidInput("a sweep takes its arm model from the spec: model = \"PATH\" under [base] or as an axis")
+        raise InvalidInput('a sweep takes its arm model from the spec: model = "PATH" under [base] or as an axis')
     spec = Path(args.spec)
     text, runs = load_spec(spec)
     check_backend(args.backend, args.address)
@@ -193,19 +197,24 @@ def _cmd_sweep(args) -> int:
     jobs = args.jobs or (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
     check_at_most(jobs, "MAX_PROCESSES", "--jobs")  # before the sweep folder is written
     open_sweep(out, text, runs)
-    where = {"local": f"a local process pool of {jobs} workers",
-             "ray": f"the Ray cluster at {args.address}" if args.address else f"a local Ray instance of {jobs} CPUs"}
+    where = {
+        "local": f"a local process pool of {jobs} workers",
+        "ray": f"the Ray cluster at {args.address}" if args.address else f"a local Ray instance of {jobs} CPUs",
+    }
     print(f"sweep of {len(runs)} runs into {out} on {where[args.backend]}")
     try:
         table = run_sweep(runs, out, jobs=jobs, progress=not args.quiet, backend=args.backend, address=args.address)
     except KeyboardInterrupt:
-        print(f"interrupted: finished runs are kept; rerun `viapoint sweep {out}` to complete the rest",
-              file=sys.stderr)
+        print(
+            f"interrupted: finished runs are kept; rerun `viapoint sweep {out}` to complete the rest", file=sys.stderr
+        )
         return 130
     counts = {s: sum(1 for r in table if r["status"] == s) for s in ("finished", "skipped", "failed")}
     converged = sum(1 for r in table if r.get("converged") is True)
-    print(f"{len(table)} runs: {counts['finished']} ran now, {counts['skipped']} skipped (finished before), "
-          f"{counts['failed']} failed; {converged} converged")
+    print(
+        f"{len(table)} runs: {counts['finished']} ran now, {counts['skipped']} skipped (finished before), "
+        f"{counts['failed']} failed; {converged} converged"
+    )
     for r in table:
         if r["status"] == "failed":
             print(f"  failed: {r['run']}: {r['error']} (see {out / 'runs' / r['run'] / 'error.txt'})")
@@ -301,12 +310,15 @@ def _cmd_render(args) -> int:
             except InvalidInput as exc:
                 raise InvalidInput(f"{run_dir / 'trials.jsonl'} line {r.trial}: {exc}") from None
         picks = montage_records(records, config.stages) if args.montage else [(None, _pick_trial(records, args.trial))]
-        check_frame_count([record_duration(env, r) for _, r in picks], args.fps, args.speed,
-                          0.8 if len(picks) > 1 else 0.5)
+        check_frame_count(
+            [record_duration(env, r) for _, r in picks], args.fps, args.speed, 0.8 if len(picks) > 1 else 0.5
+        )
         writer = Writer(size=size, camera=args.camera, antialias=args.antialias)
         if args.montage:
-            movements = [trial_movement(env, r, f"{label}\ntrial {r.trial}: {r.n_via} via-points, "
-                                                 f"{r.mean_error_mm:.2f} mm") for label, r in picks]
+            movements = [
+                trial_movement(env, r, f"{label}\ntrial {r.trial}: {r.n_via} via-points, {r.mean_error_mm:.2f} mm")
+                for label, r in picks
+            ]
             name = f"{run_dir.name}-montage"
         else:
             record = picks[0][1]
@@ -328,8 +340,10 @@ def _cmd_render(args) -> int:
 
     write_video(frames(), out, fps=args.fps)
     seconds = time.perf_counter() - start
-    print(f"wrote {out}: {count[0]} frames {size[0]}x{size[1]} at {args.fps} fps "
-          f"({count[0] / seconds:.1f} frames/s end to end)")
+    print(
+        f"wrote {out}: {count[0]} frames {size[0]}x{size[1]} at {args.fps} fps "
+        f"({count[0] / seconds:.1f} frames/s end to end)"
+    )
     return 0
 
 
@@ -393,14 +407,24 @@ def _cmd_analyze(args) -> int:
         if result.peak_speed_m_s < MIN_MOVING_SPEED:
             line += f" (the pen rests: peak speed {result.peak_speed_m_s * 1e3:.2f} mm/s)"
         if teaching is not None:
-            line += (f", error {result.time_aligned_error_mm:.2f} mm time-aligned, "
-                     f"{result.shape_error_mm:.2f} mm shape against {teaching.name}")
+            line += (
+                f", error {result.time_aligned_error_mm:.2f} mm time-aligned, "
+                f"{result.shape_error_mm:.2f} mm shape against {teaching.name}"
+            )
         print(line)
     out = Path(args.out)
     files = write_analysis_figures(results, filtered, minima, teaching, out)
-    atomic_write_text(out / "analysis.json", json.dumps({
-        "teaching": teaching.name if teaching is not None else None, "cutoff_hz": args.cutoff,
-        "trials": [dataclasses.asdict(r) for r in results]}, indent=2))
+    atomic_write_text(
+        out / "analysis.json",
+        json.dumps(
+            {
+                "teaching": teaching.name if teaching is not None else None,
+                "cutoff_hz": args.cutoff,
+                "trials": [dataclasses.asdict(r) for r in results],
+            },
+            indent=2,
+        ),
+    )
     print(f"wrote {out / 'analysis.json'} and {len(files)} figures")
     return 0
 
@@ -425,8 +449,12 @@ def _cmd_suite(args) -> int:
     rows = run_suite(sources, args.seeds, Path(args.out), base=base, jobs=args.jobs, progress=not args.quiet)
     done = [r for r in rows if not r.get("error")]
     ratios = [r["ratio_mean"] for r in done if "ratio_mean" in r]
-    print(f"{sum(bool(r['converged']) for r in done)} of {len(rows)} runs converged; learner / greedy mean error: "
-          f"median {np.median(ratios):.2f}, worst {max(ratios):.2f}" if ratios else "no run finished")
+    print(
+        f"{sum(bool(r['converged']) for r in done)} of {len(rows)} runs converged; learner / greedy mean error: "
+        f"median {np.median(ratios):.2f}, worst {max(ratios):.2f}"
+        if ratios
+        else "no run finished"
+    )
     for r in rows:
         if r.get("error"):
             print(f"  failed: {r['source']} seed {r['seed']}: {r['error']}")
@@ -446,22 +474,28 @@ def _cmd_cache(args) -> int:
         print(f"cleared {folder}: removed {files} files, {freed / 2**20:.1f} MiB")
         if root is not None and root.is_dir():
             contexts = store.clear(root)
-            print(f"cleared {root}: removed {len(contexts)} contexts, {sum(u[2] for u in contexts)} primitives, "
-                  f"{sum(u[3] for u in contexts) / 2**20:.1f} MiB")
+            print(
+                f"cleared {root}: removed {len(contexts)} contexts, {sum(u[2] for u in contexts)} primitives, "
+                f"{sum(u[3] for u in contexts) / 2**20:.1f} MiB"
+            )
         return 0
     i = nlp_cache.info()
     print(f"folder      {i.folder}")
     print(f"libraries   {i.libraries} ({i.verified} verified, {i.libraries - i.verified} to be compiled again)")
-    print(f"size        {i.bytes / 2**20:.1f} MiB of a {i.cap_bytes / 2**20:.0f} MiB cap "
-          "(least recently used libraries are evicted beyond it)")
+    print(
+        f"size        {i.bytes / 2**20:.1f} MiB of a {i.cap_bytes / 2**20:.0f} MiB cap "
+        "(least recently used libraries are evicted beyond it)"
+    )
     print(f"builds      {i.builds} build folders (in progress, or left by killed compiles)")
     if root is None:
         print("primitives  off (VIAPOINT_PRIMITIVE_CACHE=off)")
     else:
         contexts = store.usage(root) if root.is_dir() else []
-        print(f"primitives  {root}: {len(contexts)} contexts, {sum(u[2] for u in contexts)} primitives, "
-              f"{sum(u[3] for u in contexts) / 2**20:.1f} MiB of a {store.STORE_CAP_BYTES / 2**20:.0f} MiB cap "
-              "(least recently used contexts are evicted beyond it)")
+        print(
+            f"primitives  {root}: {len(contexts)} contexts, {sum(u[2] for u in contexts)} primitives, "
+            f"{sum(u[3] for u in contexts) / 2**20:.1f} MiB of a {store.STORE_CAP_BYTES / 2**20:.0f} MiB cap "
+            "(least recently used contexts are evicted beyond it)"
+        )
     return 0
 
 
@@ -473,16 +507,27 @@ def _subparser(sub, name: str, help_text: str) -> argparse.ArgumentParser:
 
 
 def _teaching_options(p: argparse.ArgumentParser, default_letter: str | None) -> None:
-    p.add_argument("--letter", default=default_letter,
-                   help="Hershey 'scripts' letters or word, a t,x,y CSV/NPY file, or lasa:SHAPE[:DEMO]"
-                        + (f" (default {default_letter})" if default_letter
-                           else " (default from the configuration: a)"))
-    p.add_argument("--size", type=_size_mm, default=None if default_letter is None else "auto",
-                   metavar="WxH", help="box the trajectory is scaled into, in mm; auto (default): text at the "
-                                       "default 'a''s letter size, smaller only where it would leave the "
-                                       "workspace, recordings into 130x250; native: a recording's own coordinates")
-    p.add_argument("--duration", type=_positive(float), default=None,
-                   help="pen-down writing time [s] (default: follows the path length, or the recording's clock)")
+    p.add_argument(
+        "--letter",
+        default=default_letter,
+        help="Hershey 'scripts' letters or word, a t,x,y CSV/NPY file, or lasa:SHAPE[:DEMO]"
+        + (f" (default {default_letter})" if default_letter else " (default from the configuration: a)"),
+    )
+    p.add_argument(
+        "--size",
+        type=_size_mm,
+        default=None if default_letter is None else "auto",
+        metavar="WxH",
+        help="box the trajectory is scaled into, in mm; auto (default): text at the "
+        "default 'a''s letter size, smaller only where it would leave the "
+        "workspace, recordings into 130x250; native: a recording's own coordinates",
+    )
+    p.add_argument(
+        "--duration",
+        type=_positive(float),
+        default=None,
+        help="pen-down writing time [s] (default: follows the path length, or the recording's clock)",
+    )
 
 
 def _add_sweep_commands(sub) -> None:
@@ -491,13 +536,23 @@ def _add_sweep_commands(sub) -> None:
     sweep = _subparser(sub, "sweep", "run a sweep spec (base configuration x axes) on all cores or on Ray")
     sweep.add_argument("spec", help="sweep spec TOML ([base], [axes] or [[runs]]), or a sweep folder to resume")
     sweep.add_argument("--out", default=None, help="sweep folder (default sweeps/SPEC_NAME)")
-    sweep.add_argument("--jobs", type=_positive(int), default=None,
-                       help="local: worker processes; ray without --address: CPUs of the local instance "
-                            "(default all cores)")
-    sweep.add_argument("--backend", choices=BACKENDS, default="local",
-                       help="local process pool, or ray (pip install 'viapoint[ray]'; default local)")
-    sweep.add_argument("--address", default=None,
-                       help="with --backend ray: the cluster, e.g. HEAD_IP:6379 (default: a local Ray instance)")
+    sweep.add_argument(
+        "--jobs",
+        type=_positive(int),
+        default=None,
+        help="local: worker processes; ray without --address: CPUs of the local instance (default all cores)",
+    )
+    sweep.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="local process pool, or ray (pip install 'viapoint[ray]'; default local)",
+    )
+    sweep.add_argument(
+        "--address",
+        default=None,
+        help="with --backend ray: the cluster, e.g. HEAD_IP:6379 (default: a local Ray instance)",
+    )
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_cmd_sweep)
 
@@ -516,9 +571,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--model", default=None, help="MJCF arm file (default models/arm.xml)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     check = _subparser(sub, "check", "plan a movement, execute it in MuJoCo, compare torques and paths")
-    check.add_argument("--points", type=_point, nargs="+", metavar="X,Y",
-                       help="pen positions in metres, start first and end last "
-                            "(default: 5 points around the writing centre)")
+    check.add_argument(
+        "--points",
+        type=_point,
+        nargs="+",
+        metavar="X,Y",
+        help="pen positions in metres, start first and end last (default: 5 points around the writing centre)",
+    )
     check.add_argument("--duration", type=_positive(float), default=1.6, help="movement time [s] (default 1.6)")
     check.add_argument("--free-times", action="store_true", help="optimize the pass times")
     check.add_argument("--criterion", choices=CRITERIA, default="ctc", help="planning criterion")
@@ -527,22 +586,38 @@ def build_parser() -> argparse.ArgumentParser:
 
     learn = _subparser(sub, "learn", "learn a letter through via-points (the paper's experiment)")
     learn.add_argument("--config", default=None, help="TOML run configuration (see `viapoint config`)")
-    learn.add_argument("--preset", choices=sorted(PRESETS), default="default",
-                       help="a named configuration: " + "; ".join(f"{k}: {v[0]}" for k, v in sorted(PRESETS.items())))
-    learn.add_argument("--set", action="append", metavar="KEY=VALUE",
-                       help="override a configuration field, e.g. --set agent.gamma=0.3 --set stages.2.threshold_pct=4")
+    learn.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default="default",
+        help="a named configuration: " + "; ".join(f"{k}: {v[0]}" for k, v in sorted(PRESETS.items())),
+    )
+    learn.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override a configuration field, e.g. --set agent.gamma=0.3 --set stages.2.threshold_pct=4",
+    )
     _teaching_options(learn, None)
     learn.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
-    learn.add_argument("--trials", type=_trial_budget, default=None,
-                       help="trial budget, a number or auto (default auto: max(1000, 6 x teaching samples))")
+    learn.add_argument(
+        "--trials",
+        type=_trial_budget,
+        default=None,
+        help="trial budget, a number or auto (default auto: max(1000, 6 x teaching samples))",
+    )
     learn.add_argument("--criterion", choices=CRITERIA, default=None, help="planning criterion (default ctc)")
     learn.add_argument("--out", default=None, help="run folder (default runs/SOURCE-seedSEED)")
     learn.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     learn.add_argument("--quiet", action="store_true", help="no progress bar")
-    learn.add_argument("--workers", type=_positive(int), default=None,
-                       help="processes planning each trial's new primitives (default 1, this process: "
-                            "primitives take milliseconds, less than a round trip to a worker; results do not "
-                            "depend on it)")
+    learn.add_argument(
+        "--workers",
+        type=_positive(int),
+        default=None,
+        help="processes planning each trial's new primitives (default 1, this process: "
+        "primitives take milliseconds, less than a round trip to a worker; results do not "
+        "depend on it)",
+    )
     learn.set_defaults(func=_cmd_learn)
 
     config = _subparser(sub, "config", "print a full run configuration as TOML (the defaults, or a preset)")
@@ -560,11 +635,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     analyze = _subparser(sub, "analyze", "speed minima (and errors against a teaching trajectory) of pen recordings")
     analyze.add_argument("files", nargs="+", help="CSV/NPY files of t,x,y in seconds and metres, or lasa:SHAPE:DEMO")
-    analyze.add_argument("--teach", default=None,
-                         help="compare with this letter, CSV/NPY trajectory or lasa:SHAPE:DEMO "
-                              "(default: no comparison)")
-    analyze.add_argument("--size", type=_size_mm, default="auto", metavar="WxH",
-                         help="with --teach: its box in mm, or auto (default, as for learn)")
+    analyze.add_argument(
+        "--teach",
+        default=None,
+        help="compare with this letter, CSV/NPY trajectory or lasa:SHAPE:DEMO (default: no comparison)",
+    )
+    analyze.add_argument(
+        "--size",
+        type=_size_mm,
+        default="auto",
+        metavar="WxH",
+        help="with --teach: its box in mm, or auto (default, as for learn)",
+    )
     analyze.add_argument("--cutoff", type=_positive(float), default=10.0, help="low-pass cut-off [Hz] (default 10)")
     analyze.add_argument("--out", default="renders/analysis", help="output folder (default renders/analysis)")
     analyze.set_defaults(func=_cmd_analyze)
@@ -572,17 +654,21 @@ def build_parser() -> argparse.ArgumentParser:
     render = _subparser(sub, "render", "headless video of a learn run's trial, a montage, or a planned movement")
     render.add_argument("run_dir", nargs="?", default=None, help="a learn run folder (runs/NAME)")
     render.add_argument("--trial", default="last", help="first, last or a trial number (default last)")
-    render.add_argument("--montage", action="store_true",
-                        help="first trial, stage ends and final movement in one video")
-    render.add_argument("--camera", default="top",
-                        help="top, oblique, or paper: straight down, framing the writing (default top)")
+    render.add_argument(
+        "--montage", action="store_true", help="first trial, stage ends and final movement in one video"
+    )
+    render.add_argument(
+        "--camera", default="top", help="top, oblique, or paper: straight down, framing the writing (default top)"
+    )
     render.add_argument("--size", default="640x480", help="WIDTHxHEIGHT (default 640x480, at most 1280x720)")
     render.add_argument("--fps", type=_positive(float), default=30.0, help="video frames per second (default 30)")
-    render.add_argument("--speed", type=_positive(float), default=1.0,
-                        help="simulated seconds per video second (default 1)")
+    render.add_argument(
+        "--speed", type=_positive(float), default=1.0, help="simulated seconds per video second (default 1)"
+    )
     render.add_argument("--out", default=None, help="video path, .mp4 (h264) or .gif (default renders/NAME.mp4)")
-    render.add_argument("--antialias", action="store_true",
-                        help="multisampled frames: smoother lines, about 1.6x slower")
+    render.add_argument(
+        "--antialias", action="store_true", help="multisampled frames: smoother lines, about 1.6x slower"
+    )
     render.add_argument("--strip", default=None, metavar="PNG", help="also write a keyframe strip of the last movement")
     render.add_argument("--strip-frames", type=_positive(int), default=6, help="keyframes in the strip (default 6)")
     render.add_argument("--plan", action="store_true", help="render a planned movement instead of a run")
@@ -591,9 +677,12 @@ def build_parser() -> argparse.ArgumentParser:
     render.set_defaults(func=_cmd_render)
 
     suite = _subparser(sub, "suite", "learn letters, words and LASA shapes over seeds, each beside greedy extraction")
-    suite.add_argument("sources", nargs="*",
-                       help="teaching sources, or the groups letters, words, phrases, lasa (six shapes) and lasa:all "
-                            "(default: letters words phrases lasa)")
+    suite.add_argument(
+        "sources",
+        nargs="*",
+        help="teaching sources, or the groups letters, words, phrases, lasa (six shapes) and lasa:all "
+        "(default: letters words phrases lasa)",
+    )
     suite.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default 0 1 2)")
     suite.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default all cores)")
     suite.add_argument("--config", default=None, help="base TOML run configuration")
@@ -603,8 +692,9 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("--quiet", action="store_true", help="no progress bar")
     suite.set_defaults(func=_cmd_suite)
 
-    cache = _subparser(sub, "cache", "report on (--info) or empty (--clear) the caches of compiled NLPs and of "
-                                     "executed primitives")
+    cache = _subparser(
+        sub, "cache", "report on (--info) or empty (--clear) the caches of compiled NLPs and of executed primitives"
+    )
     what = cache.add_mutually_exclusive_group(required=True)
     what.add_argument("--info", action="store_true", help="folders, libraries, primitives, sizes and caps")
     what.add_argument("--clear", action="store_true", help="delete every compiled library and stored primitive")

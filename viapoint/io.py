@@ -45,8 +45,10 @@ def check_component(name, what: str = "name") -> str:
     """``name`` if it is one plain path component (what :func:`safe_component` makes), else UnsafePath."""
     if not isinstance(name, str) or not name or safe_component(name, "") != name:
         shown = repr(name) if len(repr(name)) <= 80 else repr(name)[:77] + "..."
-        raise UnsafePath(f"{what} {shown} is not a plain folder name (letters, digits, '_', '.', '=', '-', "
-                         "not starting with '.'); refusing to follow it")
+        raise UnsafePath(
+            f"{what} {shown} is not a plain folder name (letters, digits, '_', '.', '=', '-', "
+            "not starting with '.'); refusing to follow it"
+        )
     return name
 
 
@@ -103,8 +105,9 @@ def real_folder(path: Path, within: Path | None = None, create: bool = True) -> 
 
 
 # -- files --------------------------------------------------------------------------
-def open_regular(path: Path, flags: int = os.O_RDONLY, mode: int = 0o644, what: str = "file",
-                 single_link: bool = False) -> int:
+def open_regular(
+    path: Path, flags: int = os.O_RDONLY, mode: int = 0o644, what: str = "file", single_link: bool = False
+) -> int:
     """A descriptor of ``path`` opened without following a link; UnsafePath naming it if it is a link or not a
     regular file, or (``single_link``, for a file written in place) if other names share its data.
 
@@ -123,8 +126,10 @@ def open_regular(path: Path, flags: int = os.O_RDONLY, mode: int = 0o644, what: 
         if not stat.S_ISREG(st.st_mode):
             raise UnsafePath(f"{what} {path} is not a regular file; refusing to use it")
         if single_link and st.st_nlink > 1:
-            raise UnsafePath(f"{what} {path} has {st.st_nlink - 1} other hard link(s); writing it would change "
-                             "them too (copy it, or remove it)")
+            raise UnsafePath(
+                f"{what} {path} has {st.st_nlink - 1} other hard link(s); writing it would change "
+                "them too (copy it, or remove it)"
+            )
         os.set_blocking(fd, True)
     except BaseException:
         os.close(fd)
@@ -170,8 +175,9 @@ def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
         while True:
             tmp = f".{path.name}.{secrets.token_hex(4)}.tmp"
             try:
-                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600,
-                             dir_fd=folder)
+                fd = os.open(
+                    tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600, dir_fd=folder
+                )
                 break
             except FileExistsError:
                 continue

@@ -84,15 +84,32 @@ MIN_CUTOFF_HZ = 0.5
 
 #: The unit of each limit, as messages and the README write it.
 UNITS = {
-    "MAX_DURATION_S": "s", "MIN_TEACHING_SAMPLES": "samples", "MAX_TEACHING_SAMPLES": "samples",
-    "MAX_SIZE_MM": "mm", "MAX_LETTER_CHARS": "characters", "MAX_STRING_CHARS": "characters",
-    "MAX_PLAN_POINTS": "points", "MAX_EXTRACT_VIA": "via-points", "MAX_TRIALS": "trials",
-    "MAX_STAGE_COUNT": "", "MAX_AGENT_NUMBERS": "numbers", "MAX_LEARNING_RATE": "",
-    "MAX_AVERAGING_RATE": "", "MAX_AGENT_GAIN": "", "MAX_PRIMITIVES_PER_RECORD": "primitives",
-    "MAX_SWEEP_RUNS": "runs", "MAX_PROCESSES": "processes", "MAX_CONFIG_BYTES": "bytes",
-    "MAX_JSON_BYTES": "bytes", "MAX_RECORD_LINE_BYTES": "bytes", "MAX_RECORDING_BYTES": "bytes",
-    "MAX_RECORDING_ROWS": "rows", "MAX_NESTING_DEPTH": "levels", "MAX_INTEGER_DIGITS": "digits",
-    "MAX_CHECKPOINT_NUMBERS": "numbers", "MIN_CUTOFF_HZ": "Hz",
+    "MAX_DURATION_S": "s",
+    "MIN_TEACHING_SAMPLES": "samples",
+    "MAX_TEACHING_SAMPLES": "samples",
+    "MAX_SIZE_MM": "mm",
+    "MAX_LETTER_CHARS": "characters",
+    "MAX_STRING_CHARS": "characters",
+    "MAX_PLAN_POINTS": "points",
+    "MAX_EXTRACT_VIA": "via-points",
+    "MAX_TRIALS": "trials",
+    "MAX_STAGE_COUNT": "",
+    "MAX_AGENT_NUMBERS": "numbers",
+    "MAX_LEARNING_RATE": "",
+    "MAX_AVERAGING_RATE": "",
+    "MAX_AGENT_GAIN": "",
+    "MAX_PRIMITIVES_PER_RECORD": "primitives",
+    "MAX_SWEEP_RUNS": "runs",
+    "MAX_PROCESSES": "processes",
+    "MAX_CONFIG_BYTES": "bytes",
+    "MAX_JSON_BYTES": "bytes",
+    "MAX_RECORD_LINE_BYTES": "bytes",
+    "MAX_RECORDING_BYTES": "bytes",
+    "MAX_RECORDING_ROWS": "rows",
+    "MAX_NESTING_DEPTH": "levels",
+    "MAX_INTEGER_DIGITS": "digits",
+    "MAX_CHECKPOINT_NUMBERS": "numbers",
+    "MIN_CUTOFF_HZ": "Hz",
 }
 
 
@@ -123,4 +140,3 @@ def check_at_most(value, name: str, what: str) -> None:
     """Raise InvalidInput unless ``value`` is at most the limit ``name`` (NaN is never within)."""
     if not value <= globals()[name]:
         raise InvalidInput(f"{what} {show(value)} is over the limit of {limit_text(name)}")
-

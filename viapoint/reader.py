@@ -42,13 +42,15 @@ def check_tree(data, where: str) -> None:
         node, depth, key = stack.pop()
         if isinstance(node, (dict, list)):
             if depth >= MAX_NESTING_DEPTH:
-                raise InvalidInput(f"{where}: {_key(key)} nests deeper than the limit of "
-                                   f"{limit_text('MAX_NESTING_DEPTH')}")
+                raise InvalidInput(
+                    f"{where}: {_key(key)} nests deeper than the limit of {limit_text('MAX_NESTING_DEPTH')}"
+                )
             items = node.items() if isinstance(node, dict) else enumerate(node)
             stack.extend((v, depth + 1, f"{key}.{k}" if key else str(k)) for k, v in items)
         elif isinstance(node, int) and not isinstance(node, bool) and not -_INTEGER_BOUND < node < _INTEGER_BOUND:
-            raise InvalidInput(f"{where}: {_key(key)} is {show(node)}, over the limit of "
-                               f"{limit_text('MAX_INTEGER_DIGITS')}")
+            raise InvalidInput(
+                f"{where}: {_key(key)} is {show(node)}, over the limit of {limit_text('MAX_INTEGER_DIGITS')}"
+            )
 
 
 def _key(key: str) -> str:

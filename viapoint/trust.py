@@ -51,8 +51,9 @@ def check_own_folder(path: Path, what: str, private: bool = False) -> Path:
     if not stat.S_ISDIR(st.st_mode):
         raise CacheError(f"{what} {path} is not a directory (a link or a file); refusing to use it")
     if st.st_uid != os.geteuid():
-        raise CacheError(f"{what} {path} belongs to user id {st.st_uid}, not to this user ({os.geteuid()}); "
-                         "refusing to trust it")
+        raise CacheError(
+            f"{what} {path} belongs to user id {st.st_uid}, not to this user ({os.geteuid()}); refusing to trust it"
+        )
     mode = stat.S_IMODE(st.st_mode)
     if mode & (0o077 if private else 0o022):
         need, fix = ("0700", "700") if private else ("writable by its owner only", "go-w")
@@ -89,8 +90,10 @@ def claim_folder(folder: Path, what: str, ours: Callable[[str], bool]) -> Path:
         return folder
     foreign = sorted(name for name in os.listdir(folder) if name != MARKER and not ours(name))
     if foreign:
-        raise CacheError(f"{what} {folder} holds files viapoint did not write (e.g. {foreign[0]!r}) and no "
-                         f"{MARKER} marker; refusing to use or clear it: choose an empty or new folder")
+        raise CacheError(
+            f"{what} {folder} holds files viapoint did not write (e.g. {foreign[0]!r}) and no "
+            f"{MARKER} marker; refusing to use or clear it: choose an empty or new folder"
+        )
     fd = os.open(folder / MARKER, os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
     with os.fdopen(fd, "w") as f:
         f.write(f"viapoint {what}: viapoint may delete the entries it wrote here\n")
@@ -100,8 +103,10 @@ def claim_folder(folder: Path, what: str, ours: Callable[[str], bool]) -> Path:
 def check_marked(folder: Path, what: str) -> Path:
     """Raise CacheError unless ``folder`` carries viapoint's marker (before clearing it)."""
     if not is_marked(folder):
-        raise CacheError(f"{what} {folder} has no {MARKER} marker: viapoint did not create it, so it clears "
-                         "nothing there (delete its contents yourself if they are viapoint's)")
+        raise CacheError(
+            f"{what} {folder} has no {MARKER} marker: viapoint did not create it, so it clears "
+            "nothing there (delete its contents yourself if they are viapoint's)"
+        )
     return Path(folder)
 
 
@@ -124,8 +129,9 @@ def cache_key(outside: tuple[Path, ...] = ()) -> bytes:
             path.resolve().relative_to(Path(folder).resolve())
         except ValueError:
             continue
-        raise CacheError(f"the cache key {path} lies inside the cache {folder}; it must live outside it "
-                         f"(set {KEY_ENV} elsewhere)")
+        raise CacheError(
+            f"the cache key {path} lies inside the cache {folder}; it must live outside it (set {KEY_ENV} elsewhere)"
+        )
     key = _KEYS.get(str(path))
     if key is None:
         key = _KEYS[str(path)] = _load_key(path)
@@ -149,23 +155,27 @@ def _load_key(path: Path) -> bytes:
         _create_key(path)
         fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK)
     except OSError as exc:
-        raise CacheError(f"cache key {path} cannot be opened ({exc.strerror}); it must be a regular file, "
-                         "not a link") from None
+        raise CacheError(
+            f"cache key {path} cannot be opened ({exc.strerror}); it must be a regular file, not a link"
+        ) from None
     with os.fdopen(fd, "rb") as f:
         st = os.fstat(f.fileno())
         if not stat.S_ISREG(st.st_mode) or st.st_uid != os.geteuid():
             raise CacheError(f"cache key {path} is not a regular file of this user; refusing to use it")
         if st.st_mode & 0o077:
-            raise CacheError(f"cache key {path} has mode {stat.S_IMODE(st.st_mode):04o}; it must be 0600 "
-                             f"(chmod 600 {path})")
+            raise CacheError(
+                f"cache key {path} has mode {stat.S_IMODE(st.st_mode):04o}; it must be 0600 (chmod 600 {path})"
+            )
         text = f.read(4 * KEY_BYTES)
     try:
         key = bytes.fromhex(text.decode().strip())
     except (UnicodeDecodeError, ValueError):
         key = b""
     if len(key) != KEY_BYTES:
-        raise CacheError(f"cache key {path} is damaged (not {2 * KEY_BYTES} hex digits); delete it to make a new "
-                         "one (every cache entry is then computed again)")
+        raise CacheError(
+            f"cache key {path} is damaged (not {2 * KEY_BYTES} hex digits); delete it to make a new "
+            "one (every cache entry is then computed again)"
+        )
     return key
 
 

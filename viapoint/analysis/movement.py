@@ -37,8 +37,11 @@ def check_cutoff(cutoff, fs: float | None = None) -> float:
     from viapoint.limits import MIN_CUTOFF_HZ, limit_text
 
     nyquist = "" if fs is None else f" and below the Nyquist frequency {fs / 2:g} Hz"
-    if isinstance(cutoff, bool) or not isinstance(cutoff, (int, float, np.integer, np.floating)) or not (
-            cutoff >= MIN_CUTOFF_HZ and (fs is None or cutoff < fs / 2)):
+    if (
+        isinstance(cutoff, bool)
+        or not isinstance(cutoff, (int, float, np.integer, np.floating))
+        or not (cutoff >= MIN_CUTOFF_HZ and (fs is None or cutoff < fs / 2))
+    ):
         raise InvalidInput(f"cut-off {cutoff!r} Hz must be at least {limit_text('MIN_CUTOFF_HZ')}{nyquist}")
     return float(cutoff)
 
@@ -115,9 +118,9 @@ def prominent_peaks(x: np.ndarray, min_prominence: float) -> np.ndarray:
     for peak in peaks:
         # A peak's base on each side: the lowest sample before x first rises above the peak.
         higher = np.flatnonzero(~(x[:peak] <= x[peak]))  # written so that NaN stops the search, as in scipy
-        left = x[(higher[-1] + 1 if len(higher) else 0):peak + 1].min()
-        higher = np.flatnonzero(~(x[peak + 1:] <= x[peak]))
-        right = x[peak:(peak + 1 + higher[0] if len(higher) else n)].min()
+        left = x[(higher[-1] + 1 if len(higher) else 0) : peak + 1].min()
+        higher = np.flatnonzero(~(x[peak + 1 :] <= x[peak]))
+        right = x[peak : (peak + 1 + higher[0] if len(higher) else n)].min()
         if x[peak] - max(left, right) >= min_prominence:
             kept.append(peak)
     return np.asarray(kept, dtype=int)
@@ -230,8 +233,9 @@ def analyze(rec: Trajectory, teaching: Trajectory | None = None, cutoff: float =
     except InvalidInput as exc:
         raise InvalidInput(f"{rec.name}: {exc}") from None
     if not np.isfinite(pen).all():
-        raise InvalidInput(f"{rec.name}: the filtered pen is not finite (values too large, up to "
-                           f"{np.abs(rec.pen).max():.3g})")
+        raise InvalidInput(
+            f"{rec.name}: the filtered pen is not finite (values too large, up to {np.abs(rec.pen).max():.3g})"
+        )
     minima = speed_minima(rec.t, pen)
     aligned = shape = None
     if teaching is not None:

@@ -150,11 +150,15 @@ def _check_samples(text: str, duration: float, least_share: float, sample_dt: fl
     under MIN_TEACHING_SAMPLES samples, or the letter over MAX_TEACHING_SAMPLES."""
     least = (MIN_TEACHING_SAMPLES - 1) * sample_dt / least_share
     if duration < least * (1 - 1e-9):
-        raise InvalidInput(f"duration {duration:g} s is too short for {text!r}: its shortest stroke needs at least "
-                           f"{limit_text('MIN_TEACHING_SAMPLES')} {sample_dt:g} s apart; give at least {least:.3g} s")
+        raise InvalidInput(
+            f"duration {duration:g} s is too short for {text!r}: its shortest stroke needs at least "
+            f"{limit_text('MIN_TEACHING_SAMPLES')} {sample_dt:g} s apart; give at least {least:.3g} s"
+        )
     if duration / sample_dt + 1 > MAX_TEACHING_SAMPLES:
-        raise InvalidInput(f"{text!r} over {duration:g} s makes {duration / sample_dt + 1:.4g} samples "
-                           f"{sample_dt:g} s apart, over the limit of {limit_text('MAX_TEACHING_SAMPLES')}")
+        raise InvalidInput(
+            f"{text!r} over {duration:g} s makes {duration / sample_dt + 1:.4g} samples "
+            f"{sample_dt:g} s apart, over the limit of {limit_text('MAX_TEACHING_SAMPLES')}"
+        )
 
 
 def letter(
@@ -185,8 +189,9 @@ def letter(
     """
     if not (isinstance(sample_dt, (int, float)) and np.isfinite(sample_dt) and sample_dt > 0):
         raise InvalidInput(f"sample_dt must be a positive number of seconds, got {sample_dt!r}")
-    if duration is not None and not (isinstance(duration, (int, float)) and not isinstance(duration, bool)
-                                     and np.isfinite(duration) and duration > 0):
+    if duration is not None and not (
+        isinstance(duration, (int, float)) and not isinstance(duration, bool) and np.isfinite(duration) and duration > 0
+    ):
         raise InvalidInput(f"duration must be a positive number of seconds, got {duration!r}")
     dense = [_smooth(p) for p in glyph_strokes(text)]
     lo, hi = np.vstack(dense).min(axis=0), np.vstack(dense).max(axis=0)
@@ -204,7 +209,8 @@ def letter(
             raise InvalidInput(
                 f"size {size[0] * 1e3:g} x {size[1] * 1e3:g} mm is too small for {text!r}: its letters would be "
                 f"{height * 1e3:.1f} mm tall, below the smallest letter height of {MIN_BOX_LETTER_HEIGHT * 1e3:g} mm "
-                f"(MIN_BOX_LETTER_HEIGHT); give a larger --size, or leave it out for the default letter size")
+                f"(MIN_BOX_LETTER_HEIGHT); give a larger --size, or leave it out for the default letter size"
+            )
     dense = [(d - 0.5 * (lo + hi)) * scale + centre for d in dense]
     if duration is None:
         duration = sum(float(np.linalg.norm(np.diff(d, axis=0), axis=1).sum()) for d in dense) / PEN_SPEED
@@ -231,8 +237,13 @@ def letter(
         strokes.append([start, start + K - 1])
         times.append(offset + tk - tk[0])
         pens.append(pen)
-    traj = Trajectory(t=np.concatenate(times), pen=np.vstack(pens), name=text, strokes=np.array(strokes),
-                      font_letter_height=_font_letter_height() * scale)
+    traj = Trajectory(
+        t=np.concatenate(times),
+        pen=np.vstack(pens),
+        name=text,
+        strokes=np.array(strokes),
+        font_letter_height=_font_letter_height() * scale,
+    )
     return check_reachable(traj, arm)
 
 
@@ -249,7 +260,8 @@ def _auto_scale(text: str, offsets: np.ndarray, centre: np.ndarray, arm) -> floa
         raise Unreachable(
             f"{text!r} fits the arm's workspace (reach {arm.reach[1]:.3f} m) only with letters {height * 1e3:.1f} mm "
             f"tall, below the smallest letter height of {smallest * 1e3:.0f} mm: learn it in shorter pieces, "
-            f"or give a box with --size WxH")
+            f"or give a box with --size WxH"
+        )
     return fits
 
 

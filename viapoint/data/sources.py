@@ -45,6 +45,8 @@ def source_label(source: str) -> str:
 
     text = Path(source).stem if is_recording(source) else str(source).replace(":", "-")
     return safe_component(text, fallback="source")
+
+
 def is_lasa(source: str) -> bool:
     """A LASA source, its prefix in any case ("lasa:", "LASA:")."""
     return source[: len(LASA_PREFIX)].lower() == LASA_PREFIX
@@ -60,14 +62,16 @@ def check_source(source) -> str:
         raise InvalidInput(f"teaching source must be a non-empty string, got {source!r}")
     check_at_most(len(source), "MAX_STRING_CHARS", "teaching source: a length of")
     if is_lasa(source):
-        return LASA_PREFIX + source[len(LASA_PREFIX):]
+        return LASA_PREFIX + source[len(LASA_PREFIX) :]
     if is_recording(source):
         return source
     shown = repr(source) if len(source) <= 60 else repr(source[:60]) + "..."
     if _PATH_LIKE.search(source):
-        raise InvalidInput(f"teaching source {shown} looks like a file path, but a recording is a .csv or .npy "
-                           f"file (for a LASA shape write lasa:SHAPE); letters and words hold no '/' and end in no "
-                           "file extension")
+        raise InvalidInput(
+            f"teaching source {shown} looks like a file path, but a recording is a .csv or .npy "
+            f"file (for a LASA shape write lasa:SHAPE); letters and words hold no '/' and end in no "
+            "file extension"
+        )
     check_at_most(len(source), "MAX_LETTER_CHARS", f"letter text {shown}: a length of")
     return source
 
@@ -75,24 +79,30 @@ def check_source(source) -> str:
 def check_timing(duration, sample_dt: float) -> None:
     """Raise InvalidInput unless ``duration`` [s] (None: the source's own) gives from MIN_TEACHING_SAMPLES
     to MAX_TEACHING_SAMPLES samples ``sample_dt`` [s] apart, within MAX_DURATION_S."""
-    if isinstance(sample_dt, bool) or not (isinstance(sample_dt, (int, float)) and math.isfinite(sample_dt)
-                                           and sample_dt > 0):
+    if isinstance(sample_dt, bool) or not (
+        isinstance(sample_dt, (int, float)) and math.isfinite(sample_dt) and sample_dt > 0
+    ):
         raise InvalidInput(f"sample_dt must be a positive number of seconds, got {sample_dt!r}")
     check_at_most(sample_dt, "MAX_DURATION_S", "sample_dt [s]")
     if duration is None:
         return
-    if isinstance(duration, bool) or not (isinstance(duration, (int, float)) and math.isfinite(duration)
-                                          and duration > 0):
+    if isinstance(duration, bool) or not (
+        isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0
+    ):
         raise InvalidInput(f"duration must be a positive number of seconds, got {duration!r}")
     check_at_most(duration, "MAX_DURATION_S", "duration [s]")
     least = (MIN_TEACHING_SAMPLES - 1) * sample_dt
     if duration < least * (1 - 1e-9):
-        raise InvalidInput(f"duration {show(float(duration))} s is too short: a teaching trajectory needs at least "
-                           f"{limit_text('MIN_TEACHING_SAMPLES')} {sample_dt:g} s apart, {least:g} s")
+        raise InvalidInput(
+            f"duration {show(float(duration))} s is too short: a teaching trajectory needs at least "
+            f"{limit_text('MIN_TEACHING_SAMPLES')} {sample_dt:g} s apart, {least:g} s"
+        )
     samples = duration / sample_dt + 1
     if samples > MAX_TEACHING_SAMPLES:
-        raise InvalidInput(f"duration {show(float(duration))} s with samples {sample_dt:g} s apart makes "
-                           f"{samples:.4g} teaching samples, over the limit of {limit_text('MAX_TEACHING_SAMPLES')}")
+        raise InvalidInput(
+            f"duration {show(float(duration))} s with samples {sample_dt:g} s apart makes "
+            f"{samples:.4g} teaching samples, over the limit of {limit_text('MAX_TEACHING_SAMPLES')}"
+        )
 
 
 def check_size_m(size) -> None:
@@ -145,8 +155,10 @@ def _within_samples(traj: Trajectory) -> Trajectory:
     """``traj`` if its samples, pen-up transits included, are within MAX_TEACHING_SAMPLES (the learner's
     tables grow with them)."""
     if traj.K > MAX_TEACHING_SAMPLES:
-        raise InvalidInput(f"{traj.name}: {traj.K} teaching samples with its pen-up transits, over the limit of "
-                           f"{limit_text('MAX_TEACHING_SAMPLES')}; give a shorter --duration or a smaller --size")
+        raise InvalidInput(
+            f"{traj.name}: {traj.K} teaching samples with its pen-up transits, over the limit of "
+            f"{limit_text('MAX_TEACHING_SAMPLES')}; give a shorter --duration or a smaller --size"
+        )
     return traj
 
 
@@ -164,4 +176,5 @@ def _lasa_spec(source: str) -> tuple[str, int]:
         return shape, int(parts[2])
     except ValueError:
         raise InvalidInput(
-            f"LASA demonstration must be an integer from 0 to {lasa.DEMOS - 1}, got {parts[2]!r}") from None
+            f"LASA demonstration must be an integer from 0 to {lasa.DEMOS - 1}, got {parts[2]!r}"
+        ) from None

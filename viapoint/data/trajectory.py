@@ -149,8 +149,10 @@ def load_recording(path: str | Path, duration: float | None = None) -> Trajector
     huge = (np.abs(data) > MAX_ABS_VALUE).any(axis=1)
     if huge.any():
         i = int(np.flatnonzero(huge)[0])
-        raise InvalidInput(f"{path}: {where(i)} holds {data[i].tolist()}, beyond the largest magnitude "
-                           f"{MAX_ABS_VALUE:g} a recording value may have")
+        raise InvalidInput(
+            f"{path}: {where(i)} holds {data[i].tolist()}, beyond the largest magnitude "
+            f"{MAX_ABS_VALUE:g} a recording value may have"
+        )
     if data.shape[1] == 3:
         t, pen = data[:, 0], data[:, 1:]
         _check_times(path, t, where)
@@ -173,10 +175,12 @@ def _check_times(path: Path, t: np.ndarray, where) -> None:
     gaps = np.flatnonzero(dt > MAX_GAP_STEPS * step)
     if len(gaps):
         i = int(gaps[0])
-        raise InvalidInput(f"{path}: a gap of {dt[i]:.6g} s in the time stamps between {where(i)} (t = {t[i]:.6g}) "
-                           f"and {where(i + 1)} (t = {t[i + 1]:.6g}), over {MAX_GAP_STEPS:g} times the median step "
-                           f"{step:.3g} s{f' ({len(gaps)} gaps in all)' if len(gaps) > 1 else ''}; "
-                           "split the recording there")
+        raise InvalidInput(
+            f"{path}: a gap of {dt[i]:.6g} s in the time stamps between {where(i)} (t = {t[i]:.6g}) "
+            f"and {where(i + 1)} (t = {t[i + 1]:.6g}), over {MAX_GAP_STEPS:g} times the median step "
+            f"{step:.3g} s{f' ({len(gaps)} gaps in all)' if len(gaps) > 1 else ''}; "
+            "split the recording there"
+        )
 
 
 def _read_npy(path: Path) -> np.ndarray:
@@ -185,8 +189,9 @@ def _read_npy(path: Path) -> np.ndarray:
         shape, _, size = npy_header(f, str(path))
         rest = path.stat().st_size - f.tell()
     if shape and shape[0] > MAX_RECORDING_ROWS:
-        raise InvalidInput(f"{path}: its header claims {shape[0]} rows, over the limit of "
-                           f"{limit_text('MAX_RECORDING_ROWS')}")
+        raise InvalidInput(
+            f"{path}: its header claims {shape[0]} rows, over the limit of {limit_text('MAX_RECORDING_ROWS')}"
+        )
     if size > rest:
         raise InvalidInput(f"{path}: its header claims shape {shape} ({size} bytes), but only {rest} bytes follow")
     try:
@@ -208,8 +213,9 @@ def _decode(path: Path, raw: bytes) -> tuple[str, str]:
     if encoding is None:
         encoding = "utf-8"
         if b"\x00" in raw[:65536]:
-            raise InvalidInput(f"{path}: not a text CSV file (it holds NUL bytes: binary data, or UTF-16 "
-                               "without a byte-order mark)")
+            raise InvalidInput(
+                f"{path}: not a text CSV file (it holds NUL bytes: binary data, or UTF-16 without a byte-order mark)"
+            )
     try:
         return raw.decode(encoding), encoding
     except UnicodeDecodeError as exc:
@@ -247,7 +253,7 @@ def _read_csv(path: Path):
 
 
 def _numpy_cell(exc: ValueError, text: str, skip: int) -> str:
-    """" at line N, column C" from numpy's parse error (whose message quotes the cell: never shown), or ""."""
+    """ " at line N, column C" from numpy's parse error (whose message quotes the cell: never shown), or ""."""
     found = re.search(r"at row (\d+), column (\d+)", str(exc))
     if not found:
         return ""
@@ -270,8 +276,10 @@ def _header_rows(path: Path, first_line: str) -> int:
     if all(named):
         return 1
     c = (numeric.index(False) if any(numeric) else named.index(False)) + 1
-    raise InvalidInput(f"{path}: line 1, column {c} is not a number, but line 1 is not a header either (a header "
-                       "names every column, as in t,x,y; a data row holds only numbers)")
+    raise InvalidInput(
+        f"{path}: line 1, column {c} is not a number, but line 1 is not a header either (a header "
+        "names every column, as in t,x,y; a data row holds only numbers)"
+    )
 
 
 def _is_number(cell: str) -> bool:
@@ -309,11 +317,15 @@ def resample(traj: Trajectory, sample_dt: float = SAMPLE_DT) -> Trajectory:
         raise InvalidInput(f"{traj.name}: resample a trajectory with pen lifts stroke by stroke")
     samples = traj.duration / sample_dt + 1  # checked as a float: a long recording must not reach int() or linspace
     if not samples <= MAX_TEACHING_SAMPLES:
-        raise InvalidInput(f"{traj.name}: {traj.duration:.6g} s at samples {sample_dt:g} s apart makes {samples:.3g} "
-                           f"teaching samples, over the limit of {limit_text('MAX_TEACHING_SAMPLES')}")
+        raise InvalidInput(
+            f"{traj.name}: {traj.duration:.6g} s at samples {sample_dt:g} s apart makes {samples:.3g} "
+            f"teaching samples, over the limit of {limit_text('MAX_TEACHING_SAMPLES')}"
+        )
     if not traj.duration <= MAX_DURATION_S:  # its one movement must stay plannable
-        raise InvalidInput(f"{traj.name}: {traj.duration:.6g} s is over the limit of {limit_text('MAX_DURATION_S')}; "
-                           "give a shorter --duration")
+        raise InvalidInput(
+            f"{traj.name}: {traj.duration:.6g} s is over the limit of {limit_text('MAX_DURATION_S')}; "
+            "give a shorter --duration"
+        )
     K = int(round(traj.duration / sample_dt)) + 1
     if K < 3:
         raise InvalidInput(f"{traj.name}: {traj.duration:.3f} s is under 3 samples of {sample_dt} s")

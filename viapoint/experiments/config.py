@@ -64,15 +64,16 @@ class TeachingConfig:
             raise InvalidInput(str(exc).replace("teaching source", "teaching.source", 1)) from None
         if isinstance(self.size_mm, str):
             if self.size_mm not in ("auto", "native"):
-                raise InvalidInput(f"teaching.size_mm must be [width, height], \"auto\" or \"native\", "
-                                   f"got {brief(self.size_mm)}")
+                raise InvalidInput(
+                    f'teaching.size_mm must be [width, height], "auto" or "native", got {brief(self.size_mm)}'
+                )
         elif len(self.size_mm) != 2 or not all(np.isfinite(v) and v > 0 for v in self.size_mm):
             raise InvalidInput(f"teaching.size_mm must be two positive numbers [mm], got {list(self.size_mm)}")
         else:
             check_at_most(max(self.size_mm), "MAX_SIZE_MM", "teaching.size_mm: a side [mm] of")
         if isinstance(self.duration_s, str):
             if self.duration_s != "auto":
-                raise InvalidInput(f"teaching.duration_s must be a number or \"auto\", got {brief(self.duration_s)}")
+                raise InvalidInput(f'teaching.duration_s must be a number or "auto", got {brief(self.duration_s)}')
         elif not (np.isfinite(self.duration_s) and self.duration_s > 0):
             raise InvalidInput(f"teaching.duration_s must be positive, got {self.duration_s!r}")
         if not (np.isfinite(self.sample_dt_s) and self.sample_dt_s > 0):
@@ -121,13 +122,15 @@ class RewardConfig:
         if not (np.isfinite(self.whole_max_weight) and 0 <= self.whole_max_weight <= 100):
             raise InvalidInput(f"reward.whole_max_weight must be a number from 0 to 100, got {self.whole_max_weight!r}")
         if isinstance(self.whole_point_power, bool) or not 1 <= self.whole_point_power <= 64:
-            raise InvalidInput(f"reward.whole_point_power must be an integer from 1 to 64, "
-                               f"got {self.whole_point_power!r}")
+            raise InvalidInput(
+                f"reward.whole_point_power must be an integer from 1 to 64, got {self.whole_point_power!r}"
+            )
 
 
 #: Planner settings by name: the default grid, or the earlier fixed 100-interval grid (which
 #: reproduces runs made before the default changed, bit for bit).
 PLANNER_SETTINGS = {"default": DEFAULT, "baseline": BASELINE}
+
 
 @dataclasses.dataclass(frozen=True)
 class RunConfig:
@@ -167,9 +170,10 @@ class RunConfig:
     def __post_init__(self):
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InvalidInput(f"seed must be an integer >= 0, got {self.seed!r}")
-        if self.trials != "auto" and (isinstance(self.trials, bool) or not isinstance(self.trials, int)
-                                      or self.trials < 1):
-            raise InvalidInput(f"trials must be a positive integer or \"auto\", got {brief(self.trials)}")
+        if self.trials != "auto" and (
+            isinstance(self.trials, bool) or not isinstance(self.trials, int) or self.trials < 1
+        ):
+            raise InvalidInput(f'trials must be a positive integer or "auto", got {brief(self.trials)}')
         if self.trials != "auto":
             check_at_most(self.trials, "MAX_TRIALS", "trials: a budget of")
         for name in ("budget_min_trials", "budget_trials_per_sample"):
@@ -187,8 +191,9 @@ class RunConfig:
         if not self.stages:
             raise InvalidInput("stages must hold at least one stage")
         if self.stages[-1].cap != 1:
-            raise InvalidInput(f"the last stage must allow exactly one primitive per stroke, "
-                               f"got cap {self.stages[-1].cap}")
+            raise InvalidInput(
+                f"the last stage must allow exactly one primitive per stroke, got cap {self.stages[-1].cap}"
+            )
 
     def budget(self, samples: int) -> int:
         """The trial budget for a teaching trajectory of ``samples`` samples."""
@@ -207,12 +212,17 @@ class RunConfig:
 
 #: The named configurations of ``--preset`` and ``viapoint config --preset``: name -> (description, configuration).
 PRESETS: dict[str, tuple[str, RunConfig]] = {
-    "default": ("local credit after stage 1, stages scaled to each stroke, a settled and legible final movement",
-                RunConfig()),
-    "paper": ("the paper's actor-critic (Table 1) on its curriculum 30x1, 4x5, 1x10, unscaled; legibility "
-              "reported, not required",
-              RunConfig(trials=500, agent=AgentParams(kind="paper"), stages=PAPER_STAGES,
-                        legibility=Legibility(required=False))),
+    "default": (
+        "local credit after stage 1, stages scaled to each stroke, a settled and legible final movement",
+        RunConfig(),
+    ),
+    "paper": (
+        "the paper's actor-critic (Table 1) on its curriculum 30x1, 4x5, 1x10, unscaled; legibility "
+        "reported, not required",
+        RunConfig(
+            trials=500, agent=AgentParams(kind="paper"), stages=PAPER_STAGES, legibility=Legibility(required=False)
+        ),
+    ),
 }
 
 
@@ -242,13 +252,19 @@ def from_data(cls, data, where: str = ""):
     names = {f.name for f in fields}
     unknown = sorted(set(data) - names)
     if unknown:
-        raise InvalidInput(f"unknown configuration key {_join(where, unknown[0])!r}; "
-                           f"{where or 'the top level'} takes {sorted(names)}")
-    missing = [f.name for f in fields if f.name not in data and f.default is dataclasses.MISSING
-               and f.default_factory is dataclasses.MISSING]
+        raise InvalidInput(
+            f"unknown configuration key {_join(where, unknown[0])!r}; {where or 'the top level'} takes {sorted(names)}"
+        )
+    missing = [
+        f.name
+        for f in fields
+        if f.name not in data and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+    ]
     if missing:
-        raise InvalidInput(f"{where or 'the configuration'} lacks the required key"
-                           f"{'s' if len(missing) > 1 else ''} {', '.join(_join(where, m) for m in missing)}")
+        raise InvalidInput(
+            f"{where or 'the configuration'} lacks the required key"
+            f"{'s' if len(missing) > 1 else ''} {', '.join(_join(where, m) for m in missing)}"
+        )
     values = {k: _convert(hints[k], v, _join(where, k)) for k, v in data.items()}
     try:
         return cls(**values)
@@ -263,8 +279,14 @@ def _join(where: str, key) -> str:
 
 
 def _kind(v) -> str:
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "a list",
-            dict: "a table"}.get(type(v), type(v).__name__)
+    return {
+        bool: "a boolean",
+        int: "an integer",
+        float: "a number",
+        str: "a string",
+        list: "a list",
+        dict: "a table",
+    }.get(type(v), type(v).__name__)
 
 
 def brief(v) -> str:
@@ -408,8 +430,11 @@ def keys(config: RunConfig) -> list[str]:
 
 def _unknown(node, key: str):
     parent = key.rsplit(".", 1)[0] if "." in key else ""
-    takes = f"; {parent or 'the top level'} takes {sorted(node)}" if isinstance(node, dict) else \
-        f"; {parent} is a single value"
+    takes = (
+        f"; {parent or 'the top level'} takes {sorted(node)}"
+        if isinstance(node, dict)
+        else f"; {parent} is a single value"
+    )
     raise InvalidInput(f"unknown configuration key {key!r}{takes}")
 
 
@@ -457,30 +482,54 @@ REFERENCE_COMMAND = "python scripts/write_config_docs.py"
 #: Units of the fields whose docstring gives none in brackets, or one shared with other fields that does not
 #: fit this one; "-" for names, switches and plain numbers.
 UNITS: dict[tuple[type, str], str] = {
-    (RunConfig, "seed"): "-", (RunConfig, "trials"): "trials", (RunConfig, "criterion"): "-",
-    (RunConfig, "planner"): "-", (RunConfig, "model"): "-", (RunConfig, "window"): "trials",
+    (RunConfig, "seed"): "-",
+    (RunConfig, "trials"): "trials",
+    (RunConfig, "criterion"): "-",
+    (RunConfig, "planner"): "-",
+    (RunConfig, "model"): "-",
+    (RunConfig, "window"): "trials",
     (TeachingConfig, "source"): "-",
-    (AgentParams, "M_actor_l"): "1/primitive^2", (AgentParams, "M_actor_k"): "1/sample^2",
-    (AgentParams, "M_critic"): "1/primitive^2", (AgentParams, "G"): "-",
-    **{(AgentParams, name): "-" for name in ("gamma", "eta_actor", "eta_critic", "initial_weight", "prob_floor",
-                                             "eta_preference", "baseline_rate", "explore_fraction", "kind")},
-    (Legibility, "mean_pct"): "% of letter size", (Legibility, "max_pct"): "% of letter size",
+    (AgentParams, "M_actor_l"): "1/primitive^2",
+    (AgentParams, "M_actor_k"): "1/sample^2",
+    (AgentParams, "M_critic"): "1/primitive^2",
+    (AgentParams, "G"): "-",
+    **{
+        (AgentParams, name): "-"
+        for name in (
+            "gamma",
+            "eta_actor",
+            "eta_critic",
+            "initial_weight",
+            "prob_floor",
+            "eta_preference",
+            "baseline_rate",
+            "explore_fraction",
+            "kind",
+        )
+    },
+    (Legibility, "mean_pct"): "% of letter size",
+    (Legibility, "max_pct"): "% of letter size",
     (Legibility, "required"): "-",
-    (Stage, "slots"): "via-points", (Stage, "cap"): "primitives", (Stage, "threshold_pct"): "% of letter height",
-    (Stage, "per_samples"): "samples", (Stage, "max_trials"): "trials", (Stage, "grow"): "fraction",
+    (Stage, "slots"): "via-points",
+    (Stage, "cap"): "primitives",
+    (Stage, "threshold_pct"): "% of letter height",
+    (Stage, "per_samples"): "samples",
+    (Stage, "max_trials"): "trials",
+    (Stage, "grow"): "fraction",
     (Stage, "polish_trials_per_via"): "trials per via-point",
     **{(Stage, name): "-" for name in ("reward", "suppress", "force_end", "settle", "prune")},
 }
 #: One-line meanings of the fields whose docstring entry is too long for a table row, or names no choices.
 MEANINGS: dict[tuple[type, str], str] = {
     (Stage, "polish_trials_per_via"): "0: the agent learns as usual; N > 0: the stage polishes the previous "
-                                      "stage's final "
-                       "movement by a deterministic search (prune, relocate, then sweeps; see "
-                       "[learning.md](learning.md)), at most N trials per via-point",
+    "stage's final "
+    "movement by a deterministic search (prune, relocate, then sweeps; see "
+    "[learning.md](learning.md)), at most N trials per via-point",
     (Stage, "per_samples"): "0: `slots` and `cap` are as given; N > 0: they are per N samples of a stroke and "
-                            "scale with its length (more primitives, or in a one-movement stage more via-points)",
-    (Stage, "reward"): "the reward shaping: " + ", ".join(f"`{name}`" for name in REWARDS)
-                       + " (see [learning.md](learning.md))",
+    "scale with its length (more primitives, or in a one-movement stage more via-points)",
+    (Stage, "reward"): "the reward shaping: "
+    + ", ".join(f"`{name}`" for name in REWARDS)
+    + " (see [learning.md](learning.md))",
 }
 #: Longest meaning taken whole from a docstring; a longer one ends at its last clause that fits.
 MEANING_CHARS = 260
@@ -497,7 +546,7 @@ def _attributes(cls) -> dict[str, str]:
         return {}
     out: dict[str, list[str]] = {}
     indent, current = None, None
-    for line in lines[lines.index("Attributes:") + 1:]:
+    for line in lines[lines.index("Attributes:") + 1 :]:
         if not line.strip():
             continue
         depth = len(line) - len(line.lstrip())
@@ -526,7 +575,7 @@ def _clause_cut(text: str, limit: int) -> str:
     depth, cut = 0, None
     for i, ch in enumerate(text[:limit]):
         depth += (ch == "(") - (ch == ")")
-        if depth == 0 and ch in ".;" and text[i + 1:i + 2] == " ":
+        if depth == 0 and ch in ".;" and text[i + 1 : i + 2] == " ":
             cut = i
     return text[:cut] if cut else text
 
@@ -536,8 +585,7 @@ def _unit_and_meaning(cls, name: str) -> tuple[str, str]:
     text = _attributes(cls).get(name, "")
     found = re.search(r"\s\[([^\]]+)\]", text)
     unit = UNITS.get((cls, name)) or (found.group(1) if found else "-")
-    meaning = MEANINGS.get((cls, name)) or _clause_cut(re.sub(r"\s\[[^\]]+\]", "", text).rstrip("."),
-                                                        MEANING_CHARS)
+    meaning = MEANINGS.get((cls, name)) or _clause_cut(re.sub(r"\s\[[^\]]+\]", "", text).rstrip("."), MEANING_CHARS)
     return unit, _markdown(meaning)
 
 
@@ -569,25 +617,36 @@ def reference_markdown() -> str:
     (:func:`keys`) with its default, the ``paper`` preset's value, its unit and its meaning, taken from the
     dataclass docstrings' ``Attributes:`` (and :data:`UNITS`, :data:`MEANINGS` where they fall short)."""
     default, paper = RunConfig(), preset("paper")
-    lines = ["# Configuration reference", "",
-             f"<!-- Generated from the configuration classes by `{REFERENCE_COMMAND}`; tests/test_docs.py "
-             "checks that it is current. Do not edit by hand. -->", "",
-             "Every key of a run configuration, dotted as `--set KEY=VALUE`, sweep axes and `viapoint config` "
-             "name it. A TOML file read by `--config` may leave out any key, which then takes its default. "
-             "\"default\" is the preset `default` (what `viapoint learn` runs), \"paper\" the preset `paper` "
-             f"({PRESETS['paper'][0]}).", ""]
+    lines = [
+        "# Configuration reference",
+        "",
+        f"<!-- Generated from the configuration classes by `{REFERENCE_COMMAND}`; tests/test_docs.py "
+        "checks that it is current. Do not edit by hand. -->",
+        "",
+        "Every key of a run configuration, dotted as `--set KEY=VALUE`, sweep axes and `viapoint config` "
+        "name it. A TOML file read by `--config` may leave out any key, which then takes its default. "
+        '"default" is the preset `default` (what `viapoint learn` runs), "paper" the preset `paper` '
+        f"({PRESETS['paper'][0]}).",
+        "",
+    ]
     blocks: dict[str, list[str]] = {}
     for key in keys(default):
         parts = key.split(".")
-        blocks.setdefault(".".join(parts[:2]) if parts[0] == "stages" else parts[0] if len(parts) > 1 else "",
-                          []).append(key)
+        blocks.setdefault(
+            ".".join(parts[:2]) if parts[0] == "stages" else parts[0] if len(parts) > 1 else "", []
+        ).append(key)
     for head, block in blocks.items():
         owner = _leaf(default, block[0])[0]
         if head.startswith("stages."):
             n = int(head.split(".")[1])
             if n == 0:
-                lines += ["## stages", "", f"{_first_paragraph(owner)} The default curriculum has "
-                          f"{len(default.stages)} stages, the preset `paper` {len(paper.stages)}.", ""]
+                lines += [
+                    "## stages",
+                    "",
+                    f"{_first_paragraph(owner)} The default curriculum has "
+                    f"{len(default.stages)} stages, the preset `paper` {len(paper.stages)}.",
+                    "",
+                ]
             lines += [f"### {head}: stage {n + 1}", ""]
         else:
             lines += [f"## {head or 'top level'}", "", _first_paragraph(owner), ""]
@@ -596,7 +655,9 @@ def reference_markdown() -> str:
             cls, name, value = _leaf(default, key)
             theirs = _leaf(paper, key)
             unit, meaning = _unit_and_meaning(cls, name)
-            lines.append(f"| `{key}` | `{_toml_value(value)}` | "
-                         f"{'-' if theirs is None else '`' + _toml_value(theirs[2]) + '`'} | {unit} | {meaning} |")
+            lines.append(
+                f"| `{key}` | `{_toml_value(value)}` | "
+                f"{'-' if theirs is None else '`' + _toml_value(theirs[2]) + '`'} | {unit} | {meaning} |"
+            )
         lines.append("")
     return "\n".join(lines)

@@ -30,11 +30,11 @@ REPORT_MD = "report.md"
 REPORT_JSON = "report.json"
 #: The paper's numbers for its one run on the letter 'a' (Tokunaga & Wada).
 PAPER = {
-    "stage1_end_trial": 87,          # Fig. 8: stage 1 ends near trial 87 ...
-    "stage1_end_primitives": 22,     # ... with 22 primitives
-    "final_via": 10,                 # Fig. 9: one movement through 10 via-points
-    "trials_to_one_movement": 300,   # Fig. 10: about 300 trials in all
-    "error_falls": True,             # Fig. 10: the position error falls over the run
+    "stage1_end_trial": 87,  # Fig. 8: stage 1 ends near trial 87 ...
+    "stage1_end_primitives": 22,  # ... with 22 primitives
+    "final_via": 10,  # Fig. 9: one movement through 10 via-points
+    "trials_to_one_movement": 300,  # Fig. 10: about 300 trials in all
+    "error_falls": True,  # Fig. 10: the position error falls over the run
     "via_fall_stage_to_stage": True,  # Fig. 11: the via-points needed fall from stage to stage
 }
 #: The paper's findings checked on each run (see :func:`viapoint.experiments.summary.paper_criteria`).
@@ -65,8 +65,11 @@ def load_runs(sweep: Path) -> list[dict]:
     if os.path.lexists(sweep / RESOLVED):
         runs = [(r.name, r.varied, r.config) for r in stored_runs(sweep)]
     else:
-        folders = sorted(real_folder(p, within=sweep, create=False) for p in (sweep / RUNS).glob("*")
-                         if os.path.lexists(p / "config.toml"))
+        folders = sorted(
+            real_folder(p, within=sweep, create=False)
+            for p in (sweep / RUNS).glob("*")
+            if os.path.lexists(p / "config.toml")
+        )
         if not folders:
             raise InvalidInput(f"{sweep} holds neither {RESOLVED} nor run folders under {RUNS}/: not a sweep folder")
         configs = [run_config(p) for p in folders]
@@ -75,8 +78,15 @@ def load_runs(sweep: Path) -> list[dict]:
     out = []
     for name, varied, config in runs:  # names are plain folder names (checked by stored_runs, or listed)
         folder = real_folder(sweep / RUNS / name, within=sweep, create=False)
-        entry = {"name": name, "varied": varied, "config": config, "status": "missing", "error": None,
-                 "summary": None, "records": None}
+        entry = {
+            "name": name,
+            "varied": varied,
+            "config": config,
+            "status": "missing",
+            "error": None,
+            "summary": None,
+            "records": None,
+        }
         if os.path.lexists(folder / SUMMARY):
             entry.update(status="finished", summary=read_summary(folder / SUMMARY), records=read_trials(folder))
         elif os.path.lexists(folder / ERROR):
@@ -189,9 +199,12 @@ def condition_numbers(label: str, fields: dict, members: list[dict]) -> dict:
 
 
 def _stage_labels(config: RunConfig) -> list[str]:
-    return [f"stage {i + 1}: polish" if s.polish else
-            f"stage {i + 1}: {s.slots} via/prim" + (f"/{s.per_samples} samples" if s.per_samples else "")
-            for i, s in enumerate(config.stages)]
+    return [
+        f"stage {i + 1}: polish"
+        if s.polish
+        else f"stage {i + 1}: {s.slots} via/prim" + (f"/{s.per_samples} samples" if s.per_samples else "")
+        for i, s in enumerate(config.stages)
+    ]
 
 
 def _run_numbers(run: dict) -> dict:
@@ -200,8 +213,12 @@ def _run_numbers(run: dict) -> dict:
 
     row = outcome_row(run["summary"])
     stages = len(run["config"].stages)
-    return {**row, "name": run["name"], "varied": run["varied"],
-            "stage_end_via": [row.get(f"stage{s + 1}_end_via") for s in range(stages)]}
+    return {
+        **row,
+        "name": run["name"],
+        "varied": run["varied"],
+        "stage_end_via": [row.get(f"stage{s + 1}_end_via") for s in range(stages)],
+    }
 
 
 # -- writing ----------------------------------------------------------------------
@@ -214,9 +231,12 @@ def write_report(sweep: Path, out: Path | None = None) -> dict[str, Path]:
     runs = load_runs(sweep)
     groups = [condition_numbers(*c) for c in conditions(runs)]
     files = write_sweep_figures(groups, PAPER, out)
-    per_run = [{k: v for k, v in _run_numbers(r).items() if k != "error"} if r["status"] == "finished"
-               else {"name": r["name"], "varied": r["varied"], "status": r["status"], "error": r["error"]}
-               for r in runs]
+    per_run = [
+        {k: v for k, v in _run_numbers(r).items() if k != "error"}
+        if r["status"] == "finished"
+        else {"name": r["name"], "varied": r["varied"], "status": r["status"], "error": r["error"]}
+        for r in runs
+    ]
     data = {
         "sweep": sweep.resolve().name,
         "runs": len(runs),
@@ -243,17 +263,22 @@ def _iqr(s: dict, fmt: str = ".0f") -> str:
 
 def markdown(data: dict) -> str:
     groups = data["conditions"]
-    lines = [f"# Sweep {data['sweep']}", "",
-             f"{data['runs']} runs in {len(groups)} condition{'s' if len(groups) != 1 else ''}: "
-             f"{data['finished']} finished, {data['converged']} of them converged to one movement; "
-             f"{data['failed']} failed, {data['runs'] - data['finished'] - data['failed']} unfinished.",
-             "Numbers are medians [interquartile range] over each condition's finished runs; the paper's row is "
-             "its one run on the letter 'a'.", "",
-             "## Per condition", "",
-             "| condition | runs | converged | trials to one movement | end of stage 1: trial, primitives "
-             "| via-points at each stage's end | final via-points | final mean / max error [mm] "
-             "| speed minima first -> last | findings a-e held | wall [s] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"# Sweep {data['sweep']}",
+        "",
+        f"{data['runs']} runs in {len(groups)} condition{'s' if len(groups) != 1 else ''}: "
+        f"{data['finished']} finished, {data['converged']} of them converged to one movement; "
+        f"{data['failed']} failed, {data['runs'] - data['finished'] - data['failed']} unfinished.",
+        "Numbers are medians [interquartile range] over each condition's finished runs; the paper's row is "
+        "its one run on the letter 'a'.",
+        "",
+        "## Per condition",
+        "",
+        "| condition | runs | converged | trials to one movement | end of stage 1: trial, primitives "
+        "| via-points at each stage's end | final via-points | final mean / max error [mm] "
+        "| speed minima first -> last | findings a-e held | wall [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for g in groups:
         via = " -> ".join(_iqr(s, ".1f") if s["n"] else "-" for s in g["stage_end_via"])
         held = " ".join(f"{k} {n}/{g['finished']}" for k, n in g["findings_held"].items())
@@ -261,11 +286,14 @@ def markdown(data: dict) -> str:
             f"| {g['label']} | {g['runs']} | {g['converged']} of {g['finished']} | {_iqr(g['trials_to_one_movement'])} "
             f"| {_iqr(g['stage1_end_trial'])}, {_iqr(g['stage1_end_primitives'])} | {via} | {_iqr(g['final_via'])} "
             f"| {_iqr(g['final_mean_error_mm'], '.2f')} / {_iqr(g['final_max_error_mm'], '.2f')} "
-            f"| {_iqr(g['speed_minima_first'])} -> {_iqr(g['speed_minima_last'])} | {held} | {_iqr(g['wall_s'])} |")
+            f"| {_iqr(g['speed_minima_first'])} -> {_iqr(g['speed_minima_last'])} | {held} | {_iqr(g['wall_s'])} |"
+        )
     p = data["paper"]
-    lines.append(f"| paper ('a', one run) | 1 | yes | about {p['trials_to_one_movement']} "
-                 f"| {p['stage1_end_trial']}, {p['stage1_end_primitives']} | {p['stage1_end_primitives']} -> ... -> "
-                 f"{p['final_via']} (falls) | {p['final_via']} | - | many -> few | - | - |")
+    lines.append(
+        f"| paper ('a', one run) | 1 | yes | about {p['trials_to_one_movement']} "
+        f"| {p['stage1_end_trial']}, {p['stage1_end_primitives']} | {p['stage1_end_primitives']} -> ... -> "
+        f"{p['final_via']} (falls) | {p['final_via']} | - | many -> few | - | - |"
+    )
     lines += ["", "Findings: " + "; ".join(f"({k}) {v}" for k, v in data["findings"].items()) + ".", ""]
     problems = [(g["label"], n, e) for g in groups for n, e in g["failed"].items()]
     unfinished = [n for g in groups for n in g["unfinished"]]
@@ -274,10 +302,13 @@ def markdown(data: dict) -> str:
         lines += [f"- {n} ({label}): failed: {e}" for label, n, e in problems]
         lines += [f"- {n}: unfinished (rerun the sweep to complete it)" for n in unfinished]
         lines.append("")
-    lines += ["## Per run", "",
-              "| run | converged | trials | end of stage 1: trial, primitives | via-points at each stage's end "
-              "| final via-points | final mean / max error [mm] | speed minima first -> last | wall [s] |",
-              "|---|---|---|---|---|---|---|---|---|"]
+    lines += [
+        "## Per run",
+        "",
+        "| run | converged | trials | end of stage 1: trial, primitives | via-points at each stage's end "
+        "| final via-points | final mean / max error [mm] | speed minima first -> last | wall [s] |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in data["per_run"]:
         if "converged" not in r:
             lines.append(f"| {r['name']} | {r['status']}{': ' + r['error'] if r['error'] else ''} | | | | | | | |")
@@ -285,9 +316,11 @@ def markdown(data: dict) -> str:
         via = " -> ".join("-" if v is None else f"{v:.1f}" for v in r["stage_end_via"])
         s1 = "-" if r["stage1_end_trial"] is None else f"{r['stage1_end_trial']}, {r['stage1_end_primitives']}"
         wall = "-" if r["wall_s"] is None else f"{r['wall_s']:.0f}"
-        lines.append(f"| {r['name']} | {'yes' if r['converged'] else 'NO'} | {r['trials']} | {s1} | {via} "
-                     f"| {r['final_via']} | {r['final_mean_error_mm']:.2f} / {r['final_max_error_mm']:.2f} "
-                     f"| {r['speed_minima_first']} -> {r['speed_minima_last']} | {wall} |")
+        lines.append(
+            f"| {r['name']} | {'yes' if r['converged'] else 'NO'} | {r['trials']} | {s1} | {via} "
+            f"| {r['final_via']} | {r['final_mean_error_mm']:.2f} / {r['final_max_error_mm']:.2f} "
+            f"| {r['speed_minima_first']} -> {r['speed_minima_last']} | {wall} |"
+        )
     lines += ["", "## Figures", ""]
     lines += [f"![{k}]({v})" for k, v in data["figures"].items()]
     return "\n".join(lines) + "\n"

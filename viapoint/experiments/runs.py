@@ -98,8 +98,13 @@ def _store_dir(store: Store) -> Path | None:
     return default_store_dir() if isinstance(store, _DefaultStore) else None if store is None else Path(store)
 
 
-def build(config: RunConfig, workers: int | None = None, store: Store = DEFAULT_STORE,
-          settings: PlannerSettings | None = None, arm: Arm | None = None) -> Run:
+def build(
+    config: RunConfig,
+    workers: int | None = None,
+    store: Store = DEFAULT_STORE,
+    settings: PlannerSettings | None = None,
+    arm: Arm | None = None,
+) -> Run:
     """Arm, teaching trajectory, trial environment and learner of ``config``.
 
     ``workers`` processes compute each trial's new primitives (default 1:
@@ -111,22 +116,43 @@ def build(config: RunConfig, workers: int | None = None, store: Store = DEFAULT_
     """
     env = replay_env(config, workers, store=store, settings=settings, arm=arm)
     check_stages_fit(config.stages, env.strokes, env.K)  # before the first trial, not at the stage that fails
-    learner = Learner(env, make_agent(config.agent), config.stages, config.seed, config.window,
-                      config.budget(env.K), config.legibility, polish=PolishAgent(config.search))
+    learner = Learner(
+        env,
+        make_agent(config.agent),
+        config.stages,
+        config.seed,
+        config.window,
+        config.budget(env.K),
+        config.legibility,
+        polish=PolishAgent(config.search),
+    )
     return Run(config, env.arm, env.teaching, env, learner)
 
 
-def replay_env(config: RunConfig, workers: int | None = 1, store: Store = DEFAULT_STORE,
-               settings: PlannerSettings | None = None, arm: Arm | None = None) -> TrialEnv:
+def replay_env(
+    config: RunConfig,
+    workers: int | None = 1,
+    store: Store = DEFAULT_STORE,
+    settings: PlannerSettings | None = None,
+    arm: Arm | None = None,
+) -> TrialEnv:
     """The trial environment of a run, e.g. to replay its records (``store``, ``settings``, ``arm``: see
     :func:`build`)."""
     arm = load_arm(config.model_path) if arm is None else arm
     t = config.teaching
     teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
-    return TrialEnv(arm, teaching, config.criterion, alpha=config.reward.alpha, tau_ref=config.reward.tau_ref_s,
-                    workers=default_workers() if workers is None else workers, store=_store_dir(store),
-                    settings=config.planner_settings if settings is None else settings,
-                    whole_max_weight=config.reward.whole_max_weight, whole_point_power=config.reward.whole_point_power)
+    return TrialEnv(
+        arm,
+        teaching,
+        config.criterion,
+        alpha=config.reward.alpha,
+        tau_ref=config.reward.tau_ref_s,
+        workers=default_workers() if workers is None else workers,
+        store=_store_dir(store),
+        settings=config.planner_settings if settings is None else settings,
+        whole_max_weight=config.reward.whole_max_weight,
+        whole_point_power=config.reward.whole_point_power,
+    )
 
 
 def learn_in_memory(run: Run) -> list[TrialRecord]:
@@ -166,8 +192,10 @@ class RunLock:
                 raise
             holder = _holder(f)
             f.close()
-            raise InvalidInput(f"{self.path.parent} is in use by another viapoint process (PID {holder}); "
-                               "wait for it or choose another --out") from None
+            raise InvalidInput(
+                f"{self.path.parent} is in use by another viapoint process (PID {holder}); "
+                "wait for it or choose another --out"
+            ) from None
         f.seek(0)
         f.truncate()
         f.write(str(os.getpid()))
@@ -257,11 +285,15 @@ def read_checkpoint(out: Path) -> tuple[dict, dict[str, np.ndarray]]:
     except FileNotFoundError:
         raise
     except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        raise InvalidInput(f"{path} is damaged or not a viapoint checkpoint ({type(exc).__name__}: {exc}); "
-                           "delete it to restart the run from trial 0") from None
+        raise InvalidInput(
+            f"{path} is damaged or not a viapoint checkpoint ({type(exc).__name__}: {exc}); "
+            "delete it to restart the run from trial 0"
+        ) from None
     if not isinstance(header, dict) or header.get("format") != CHECKPOINT_FORMAT:
-        raise InvalidInput(f"{path} has checkpoint format {header.get('format') if isinstance(header, dict) else None}"
-                           f", this viapoint reads format {CHECKPOINT_FORMAT}")
+        raise InvalidInput(
+            f"{path} has checkpoint format {header.get('format') if isinstance(header, dict) else None}"
+            f", this viapoint reads format {CHECKPOINT_FORMAT}"
+        )
     return header, arrays
 
 
@@ -279,16 +311,21 @@ def _check_npz_sizes(archive: io.BytesIO) -> None:
                     raise ValueError(str(exc)) from None
             count = size // max(dtype.itemsize, 1)
             if count > MAX_CHECKPOINT_NUMBERS or size > 8 * MAX_CHECKPOINT_NUMBERS:
-                raise ValueError(f"{info.filename} claims shape {shape}, over the limit of "
-                                 f"{limit_text('MAX_CHECKPOINT_NUMBERS')}")
+                raise ValueError(
+                    f"{info.filename} claims shape {shape}, over the limit of {limit_text('MAX_CHECKPOINT_NUMBERS')}"
+                )
             if size > info.file_size:
                 raise ValueError(f"{info.filename} claims shape {shape} ({size} bytes) in {info.file_size} bytes")
 
 
 def _write_checkpoint(out: Path, run: Run) -> None:
     scalars, arrays = run.learner.state()
-    header = {"format": CHECKPOINT_FORMAT, "learner": scalars, "model_fingerprint": run.arm.fingerprint(),
-              "teaching_fingerprint": run.teaching.fingerprint()}
+    header = {
+        "format": CHECKPOINT_FORMAT,
+        "learner": scalars,
+        "model_fingerprint": run.arm.fingerprint(),
+        "teaching_fingerprint": run.teaching.fingerprint(),
+    }
     buf = io.BytesIO()
     # numpy's stub takes **arrays as possibly its allow_pickle flag
     np.savez(buf, header=np.array(json.dumps(header)), **arrays)  # type: ignore[arg-type]
@@ -318,8 +355,14 @@ def learn(
         return _learn(config, out, resume, progress, stop_after, workers, store)
 
 
-def learn_and_finish(config: RunConfig, out: Path, resume: bool = False, progress: bool = True,
-                     workers: int | None = None, store: Store = DEFAULT_STORE) -> tuple[Run, dict]:
+def learn_and_finish(
+    config: RunConfig,
+    out: Path,
+    resume: bool = False,
+    progress: bool = True,
+    workers: int | None = None,
+    store: Store = DEFAULT_STORE,
+) -> tuple[Run, dict]:
     """:func:`learn`, then :func:`finish_run`, under one lock: (run, summary).
 
     No other process can change the folder between the last trial and the summary.
@@ -360,8 +403,15 @@ def _folder(out, resume: bool) -> Path:
     return real_folder(out)
 
 
-def _learn(config: RunConfig, out: Path, resume: bool, progress: bool, stop_after: int | None,
-           workers: int | None = None, store: Store = DEFAULT_STORE) -> Run:
+def _learn(
+    config: RunConfig,
+    out: Path,
+    resume: bool,
+    progress: bool,
+    stop_after: int | None,
+    workers: int | None = None,
+    store: Store = DEFAULT_STORE,
+) -> Run:
     """:func:`learn` with the lock held."""
     remove_stale_temporaries(out)
     trials_path = out / TRIALS
@@ -389,24 +439,31 @@ def _learn(config: RunConfig, out: Path, resume: bool, progress: bool, stop_afte
 def _check_same_config(out: Path, config: RunConfig) -> None:
     changed = differences(run_config(out), config, skip=("trials",))
     if changed:
-        raise InvalidInput(f"--resume: {out} was started with another configuration; differing fields: "
-                           + "; ".join(changed))
+        raise InvalidInput(
+            f"--resume: {out} was started with another configuration; differing fields: " + "; ".join(changed)
+        )
 
 
 def _restore(run: Run, out: Path) -> None:
     header, arrays = read_checkpoint(out)
-    for key, now, what in (("model_fingerprint", run.arm.fingerprint(), "the compiled arm model"),
-                           ("teaching_fingerprint", run.teaching.fingerprint(), "the teaching samples")):
+    for key, now, what in (
+        ("model_fingerprint", run.arm.fingerprint(), "the compiled arm model"),
+        ("teaching_fingerprint", run.teaching.fingerprint(), "the teaching samples"),
+    ):
         if header.get(key) != now:
-            raise InvalidInput(f"--resume: {what} changed since {out} was started "
-                               f"({key} {str(header.get(key))[:12]} -> {now[:12]}); start a new run")
+            raise InvalidInput(
+                f"--resume: {what} changed since {out} was started "
+                f"({key} {str(header.get(key))[:12]} -> {now[:12]}); start a new run"
+            )
     try:
         run.learner.load_state(header["learner"], arrays)
     except InvalidInput as exc:
         raise InvalidInput(f"{out / CHECKPOINT}: {exc}; delete it to restart the run from trial 0") from None
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
-        raise InvalidInput(f"{out / CHECKPOINT} does not fit this run ({type(exc).__name__}: {exc}); "
-                           "delete it to restart the run from trial 0") from None
+        raise InvalidInput(
+            f"{out / CHECKPOINT} does not fit this run ({type(exc).__name__}: {exc}); "
+            "delete it to restart the run from trial 0"
+        ) from None
     n = run.learner.trial
     records = read_trials(out, limit=n)
     if len(records) != n:
@@ -438,8 +495,12 @@ def _loop(run: Run, out: Path, progress: bool, stop_after: int | None) -> None:
                     last_checkpoint = time.monotonic()
                 if bar is not None:
                     bar.update(1)
-                    bar.set_postfix(stage=record.stage, err=f"{record.mean_error_mm:.2f}mm", via=record.n_via,
-                                    prims=record.n_primitives)
+                    bar.set_postfix(
+                        stage=record.stage,
+                        err=f"{record.mean_error_mm:.2f}mm",
+                        via=record.n_via,
+                        prims=record.n_primitives,
+                    )
     finally:
         if bar is not None:
             bar.close()
@@ -447,8 +508,9 @@ def _loop(run: Run, out: Path, progress: bool, stop_after: int | None) -> None:
 
 def is_converged(records: list[TrialRecord], config: RunConfig, teaching: Trajectory) -> bool:
     """Whether the run of ``records`` on ``teaching`` converged (see :func:`viapoint.learning.stages.converged`)."""
-    return converged(records, config.stages, Yardstick.of(teaching, config.legibility), config.window,
-                     len(teaching.strokes))
+    return converged(
+        records, config.stages, Yardstick.of(teaching, config.legibility), config.window, len(teaching.strokes)
+    )
 
 
 def finish_run(run: Run, out: Path) -> dict:

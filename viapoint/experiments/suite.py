@@ -64,8 +64,9 @@ def suite_runs(sources, seeds, base: RunConfig) -> list[SweepRun]:
     sources, seeds = list(sources), list(seeds)
     if not sources or not seeds:
         raise InvalidInput(f"a suite needs at least one source and one seed, got {len(sources)} and {len(seeds)}")
-    check_at_most(len(sources) * len(seeds), "MAX_SWEEP_RUNS",
-                  f"{len(sources)} sources x {len(seeds)} seeds: a run count of")
+    check_at_most(
+        len(sources) * len(seeds), "MAX_SWEEP_RUNS", f"{len(sources)} sources x {len(seeds)} seeds: a run count of"
+    )
     canonical = [_canonical(s) for s in sources]
     for values, what, shown in ((canonical, "source", sources), (seeds, "seed", seeds)):
         twice = next((i for i, v in enumerate(values) if v in values[:i]), None)
@@ -76,8 +77,7 @@ def suite_runs(sources, seeds, base: RunConfig) -> list[SweepRun]:
     runs = []
     for source in sources:
         for seed in seeds:
-            config = dataclasses.replace(base, seed=seed,
-                                         teaching=dataclasses.replace(base.teaching, source=source))
+            config = dataclasses.replace(base, seed=seed, teaching=dataclasses.replace(base.teaching, source=source))
             varied = {"teaching.source": source, "seed": seed}
             runs.append(SweepRun(run_name(varied), varied, config))
     return runs
@@ -102,13 +102,28 @@ def greedy_curve(config_toml: str, min_via: int, limit: int) -> dict:
     yardstick = Yardstick.of(env.teaching, config.legibility)
     limit = min(limit, int(env.teaching.pen_down.sum()) - 2 * len(env.strokes))  # every pen-down sample
     start = time.perf_counter()
-    ex = extract(env, max_via=limit, threshold_mm=yardstick.rule.mean_pct / 100 * yardstick.letter_size_mm,
-                 max_threshold_mm=yardstick.rule.max_pct / 100 * yardstick.letter_size_mm, min_via=min(min_via, limit))
-    legible = [int(c) for c, m, x in zip(ex.counts, ex.mean_error_mm, ex.max_error_mm)
-               if yardstick.percent(m) <= yardstick.rule.mean_pct and yardstick.percent(x) <= yardstick.rule.max_pct]
-    return {"counts": ex.counts.tolist(), "mean": ex.mean_error_mm.tolist(), "max": ex.max_error_mm.tolist(),
-            "legible_via": legible[0] if legible else None, "letter_size_mm": yardstick.letter_size_mm,
-            "strokes": int(len(env.strokes)), "K": int(env.K), "wall_s": time.perf_counter() - start}
+    ex = extract(
+        env,
+        max_via=limit,
+        threshold_mm=yardstick.rule.mean_pct / 100 * yardstick.letter_size_mm,
+        max_threshold_mm=yardstick.rule.max_pct / 100 * yardstick.letter_size_mm,
+        min_via=min(min_via, limit),
+    )
+    legible = [
+        int(c)
+        for c, m, x in zip(ex.counts, ex.mean_error_mm, ex.max_error_mm)
+        if yardstick.percent(m) <= yardstick.rule.mean_pct and yardstick.percent(x) <= yardstick.rule.max_pct
+    ]
+    return {
+        "counts": ex.counts.tolist(),
+        "mean": ex.mean_error_mm.tolist(),
+        "max": ex.max_error_mm.tolist(),
+        "legible_via": legible[0] if legible else None,
+        "letter_size_mm": yardstick.letter_size_mm,
+        "strokes": int(len(env.strokes)),
+        "K": int(env.K),
+        "wall_s": time.perf_counter() - start,
+    }
 
 
 def degradation(records) -> float:
@@ -122,8 +137,15 @@ def degradation(records) -> float:
     return worst
 
 
-def run_suite(sources, seeds, out: Path, base: RunConfig | None = None, jobs: int = 2, progress: bool = True,
-              greedy_limit: int = GREEDY_LIMIT) -> list[dict]:
+def run_suite(
+    sources,
+    seeds,
+    out: Path,
+    base: RunConfig | None = None,
+    jobs: int = 2,
+    progress: bool = True,
+    greedy_limit: int = GREEDY_LIMIT,
+) -> list[dict]:
     """Run the learner on every source and seed, then greedy extraction per source; write the tables."""
     from viapoint.experiments.runs import read_trials
 
@@ -135,12 +157,16 @@ def run_suite(sources, seeds, out: Path, base: RunConfig | None = None, jobs: in
     for run, row in zip(runs, table):
         if row.get("final_via"):
             strokes = row["final_primitives"]
-            need[run.varied["teaching.source"]] = max(need.get(run.varied["teaching.source"], 0),
-                                                      int(row["final_via"]) - int(strokes))
+            need[run.varied["teaching.source"]] = max(
+                need.get(run.varied["teaching.source"], 0), int(row["final_via"]) - int(strokes)
+            )
     cache_path = out / "greedy.json"
     cache = _read_greedy(cache_path) if os.path.lexists(cache_path) else {}
-    todo = {s: n for s, n in need.items() if s not in cache or "legible_via" not in cache[s]
-            or cache[s]["counts"][-1] < min(n, greedy_limit)}
+    todo = {
+        s: n
+        for s, n in need.items()
+        if s not in cache or "legible_via" not in cache[s] or cache[s]["counts"][-1] < min(n, greedy_limit)
+    }
     configs = {r.varied["teaching.source"]: r.config for r in runs}
     with ProcessPoolExecutor(max_workers=max(1, min(jobs, len(todo)))) as pool:
         futures = {s: pool.submit(greedy_curve, to_toml(configs[s]), n, greedy_limit) for s, n in todo.items()}
@@ -150,18 +176,39 @@ def run_suite(sources, seeds, out: Path, base: RunConfig | None = None, jobs: in
     rows = []
     for run, row in zip(runs, table):
         source = run.varied["teaching.source"]
-        entry = {"source": source, "seed": run.config.seed, **{k: row.get(k) for k in (
-            "converged", "trials", "final_via", "final_primitives", "final_mean_error_mm", "final_max_error_mm",
-            "final_mean_error_pct", "final_max_error_pct", "legible", "wall_s", "error")}}
+        entry = {
+            "source": source,
+            "seed": run.config.seed,
+            **{
+                k: row.get(k)
+                for k in (
+                    "converged",
+                    "trials",
+                    "final_via",
+                    "final_primitives",
+                    "final_mean_error_mm",
+                    "final_max_error_mm",
+                    "final_mean_error_pct",
+                    "final_max_error_pct",
+                    "legible",
+                    "wall_s",
+                    "error",
+                )
+            },
+        }
         if row.get("final_via") and source in cache:
             g = cache[source]
             interior = int(row["final_via"]) - int(row["final_primitives"])
             i = min(int(np.searchsorted(g["counts"], interior)), len(g["counts"]) - 1)
-            entry.update(interior_via=interior, greedy_legible_via=g["legible_via"],
-                         greedy_mean_mm=g["mean"][i], greedy_max_mm=g["max"][i],
-                         ratio_mean=row["final_mean_error_mm"] / g["mean"][i],
-                         ratio_max=row["final_max_error_mm"] / g["max"][i],
-                         degradation=degradation(read_trials(run_folder(out, run.name))))
+            entry.update(
+                interior_via=interior,
+                greedy_legible_via=g["legible_via"],
+                greedy_mean_mm=g["mean"][i],
+                greedy_max_mm=g["max"][i],
+                ratio_mean=row["final_mean_error_mm"] / g["mean"][i],
+                ratio_max=row["final_max_error_mm"] / g["max"][i],
+                degradation=degradation(read_trials(run_folder(out, run.name))),
+            )
         rows.append(entry)
     write_results(rows, out / "suite.csv")
     atomic_write_text(out / "suite.md", markdown(rows) + "\n" + outcome_lines(outcomes(rows)))
@@ -170,8 +217,13 @@ def run_suite(sources, seeds, out: Path, base: RunConfig | None = None, jobs: in
 
 #: The outcome rules: share of runs converged and legible, the learner's mean error against greedy's with
 #: the same points (median, worst), its max error against greedy's, and degradation within a stage.
-RULES = {"converged_and_legible": 0.95, "median_ratio_mean": 1.0, "worst_ratio_mean": 1.25, "worst_ratio_max": 1.5,
-         "worst_degradation": 1.25}
+RULES = {
+    "converged_and_legible": 0.95,
+    "median_ratio_mean": 1.0,
+    "worst_ratio_mean": 1.25,
+    "worst_ratio_max": 1.5,
+    "worst_degradation": 1.25,
+}
 
 
 def outcomes(rows: list[dict]) -> dict:
@@ -181,7 +233,8 @@ def outcomes(rows: list[dict]) -> dict:
     good = [r for r in rows if not r.get("error") and r.get("converged") and r.get("legible")]
     economy = [r for r in done if r.get("greedy_legible_via") is None or r["interior_via"] <= r["greedy_legible_via"]]
     return {
-        "runs": len(rows), "converged_and_legible": len(good) / max(len(rows), 1),
+        "runs": len(rows),
+        "converged_and_legible": len(good) / max(len(rows), 1),
         "median_ratio_mean": float(np.median([r["ratio_mean"] for r in done])) if done else None,
         "worst_ratio_mean": max((r["ratio_mean"] for r in done), default=None),
         "worst_ratio_max": max((r["ratio_max"] for r in done), default=None),
@@ -199,11 +252,17 @@ def outcome_lines(numbers: dict) -> str:
             lines.append(f"- {name}: no finished run")
             continue
         holds = value >= bound if name == "converged_and_legible" else value <= bound
-        lines.append(f"- {name}: {value:.3f} ({'holds' if holds else 'FAILS'}: "
-                     f"{'at least' if name == 'converged_and_legible' else 'at most'} {bound})")
-    lines.append(f"- no more interior via-points than greedy extraction needs to be legible: "
-                 f"{numbers['no_more_via_than_greedy_needs']:.0%} of runs")
+        lines.append(
+            f"- {name}: {value:.3f} ({'holds' if holds else 'FAILS'}: "
+            f"{'at least' if name == 'converged_and_legible' else 'at most'} {bound})"
+        )
+    lines.append(
+        f"- no more interior via-points than greedy extraction needs to be legible: "
+        f"{numbers['no_more_via_than_greedy_needs']:.0%} of runs"
+    )
     return "\n".join(lines) + "\n"
+
+
 def _read_greedy(path: Path) -> dict:
     """greedy.json, each source's curve checked: a damaged entry is computed again, not trusted."""
     data = read_json(path, "greedy.json", follow_links=False)
@@ -213,21 +272,25 @@ def _read_greedy(path: Path) -> dict:
     for source, g in data.items():
         lists: list[Any] = [g.get(k) for k in ("counts", "mean", "max")] if isinstance(g, dict) else [None]
         if all(isinstance(v, list) and v and len(v) == len(lists[0]) for v in lists) and all(
-                isinstance(x, (int, float)) and not isinstance(x, bool) for v in lists for x in v):
+            isinstance(x, (int, float)) and not isinstance(x, bool) for v in lists for x in v
+        ):
             keep[source] = g
     return keep
 
 
 def markdown(rows: list[dict]) -> str:
-    lines = ["| source | seed | converged | legible | trials | via-points (interior) | greedy's for legible "
-             "| learner mean / max [mm] | of letter size [%] | greedy mean / max [mm] | ratio mean / max "
-             "| degradation | wall [s] |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| source | seed | converged | legible | trials | via-points (interior) | greedy's for legible "
+        "| learner mean / max [mm] | of letter size [%] | greedy mean / max [mm] | ratio mean / max "
+        "| degradation | wall [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         if r.get("error"):
             lines.append(f"| {r['source']} | {r['seed']} | error: {r['error']} | | | | | | | | | | |")
             continue
-        g = (f"{r['greedy_mean_mm']:.2f} / {r['greedy_max_mm']:.2f}" if "greedy_mean_mm" in r else "-")
-        ratio = (f"{r['ratio_mean']:.2f} / {r['ratio_max']:.2f}" if "ratio_mean" in r else "-")
+        g = f"{r['greedy_mean_mm']:.2f} / {r['greedy_max_mm']:.2f}" if "greedy_mean_mm" in r else "-"
+        ratio = f"{r['ratio_mean']:.2f} / {r['ratio_max']:.2f}" if "ratio_mean" in r else "-"
         needed = r.get("greedy_legible_via")
         lines.append(
             f"| {r['source']} | {r['seed']} | {'yes' if r['converged'] else 'NO'} | {'yes' if r['legible'] else 'NO'} "
@@ -235,7 +298,8 @@ def markdown(rows: list[dict]) -> str:
             f"| {needed if needed is not None else 'over ' + str(GREEDY_LIMIT)} "
             f"| {r['final_mean_error_mm']:.2f} / {r['final_max_error_mm']:.2f} "
             f"| {r['final_mean_error_pct']:.2f} / {r['final_max_error_pct']:.1f} | {g} | {ratio} "
-            f"| {r.get('degradation', float('nan')):.2f} | {r['wall_s'] or 0:.0f} |")
+            f"| {r.get('degradation', float('nan')):.2f} | {r['wall_s'] or 0:.0f} |"
+        )
     return "\n".join(lines) + "\n"
 
 

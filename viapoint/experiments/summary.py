@@ -38,15 +38,29 @@ def run_summary(records: list[TrialRecord], config: RunConfig, teaching: Traject
         "budget": config.budget(samples),
         "strokes": strokes,
         "converged": done,
-        "stopped": "converged" if done else ("at its trial budget" if len(records) >= config.budget(samples)
-                                             else "interrupted"),
-        "final": {k: getattr(last, k) for k in ("trial", "stage", "n_primitives", "n_via", "mean_error_mm",
-                                                  "max_error_mm", "speed_minima", "reached_end")},
+        "stopped": "converged"
+        if done
+        else ("at its trial budget" if len(records) >= config.budget(samples) else "interrupted"),
+        "final": {
+            k: getattr(last, k)
+            for k in (
+                "trial",
+                "stage",
+                "n_primitives",
+                "n_via",
+                "mean_error_mm",
+                "max_error_mm",
+                "speed_minima",
+                "reached_end",
+            )
+        },
         "legibility": {
-            "letter_size_mm": yardstick.letter_size_mm, "letter_height_mm": yardstick.letter_height_mm,
+            "letter_size_mm": yardstick.letter_size_mm,
+            "letter_height_mm": yardstick.letter_height_mm,
             "mean_error_pct": yardstick.percent(last.mean_error_mm),
             "max_error_pct": yardstick.percent(last.max_error_mm),
-            "mean_limit_pct": config.legibility.mean_pct, "max_limit_pct": config.legibility.max_pct,
+            "mean_limit_pct": config.legibility.mean_pct,
+            "max_limit_pct": config.legibility.max_pct,
             "legible": yardstick.legible(last),
             "first_legible_trial": next((r.trial for r in records if yardstick.legible(r)), None),
         },
@@ -54,8 +68,11 @@ def run_summary(records: list[TrialRecord], config: RunConfig, teaching: Traject
         "stage_first_trial": {str(s): rs[0].trial for s, rs in stages.items()},
         "stage_mean_via": {str(s): float(np.mean([r.n_via for r in rs])) for s, rs in stages.items()},
         "stage_end_via": {str(s): float(np.mean([r.n_via for r in rs][-w:])) for s, rs in stages.items()},
-        "stage1_last": {"trial": stage1.trial, "n_primitives": stage1.n_primitives,
-                        "mean_error_mm": stage1.mean_error_mm},
+        "stage1_last": {
+            "trial": stage1.trial,
+            "n_primitives": stage1.n_primitives,
+            "mean_error_mm": stage1.mean_error_mm,
+        },
         "first_minima": records[0].speed_minima,
         "last_minima": last.speed_minima,
         "criteria": paper_criteria(records, config, yardstick, strokes),
@@ -71,8 +88,13 @@ def first_one_movement(records: list[TrialRecord], config: RunConfig, strokes: i
     for i in range(w - 1, len(records)):
         recent = records[i - w + 1 : i + 1]
         stage = config.stages[recent[-1].stage - 1]
-        if (stage.settle and not stage.polish and all(r.stage == recent[-1].stage for r in recent)
-                and all(r.primitives == recent[-1].primitives for r in recent) and one_movement(recent[-1], strokes)):
+        if (
+            stage.settle
+            and not stage.polish
+            and all(r.stage == recent[-1].stage for r in recent)
+            and all(r.primitives == recent[-1].primitives for r in recent)
+            and one_movement(recent[-1], strokes)
+        ):
             return int(recent[-1].trial)
     unpolished = [r for r in records if not config.stages[r.stage - 1].polish]
     return int((unpolished or records)[-1].trial)
@@ -99,11 +121,15 @@ def paper_criteria(records: list[TrialRecord], config: RunConfig, yardstick: Yar
     rolling = np.convolve(s1, np.ones(w) / w, mode="valid") if len(s1) >= w else np.array([np.mean(s1)])
     # Stage 1 is left because its threshold was met, not because its trial limit ran out.
     s1_all = err[stage == 1]
-    left_stage1 = bool((stage > 1).any() and len(s1_all) >= w
-                       and s1_all[-w:].mean() < yardstick.threshold_mm(config.stages[0]))
+    left_stage1 = bool(
+        (stage > 1).any() and len(s1_all) >= w and s1_all[-w:].mean() < yardstick.threshold_mm(config.stages[0])
+    )
     last = records[-1]
-    end_via = [float(np.mean([r.n_via for r in rs][-w:])) for s, rs in sorted(_by_stage(records).items())
-               if not config.stages[s - 1].polish]
+    end_via = [
+        float(np.mean([r.n_via for r in rs][-w:]))
+        for s, rs in sorted(_by_stage(records).items())
+        if not config.stages[s - 1].polish
+    ]
     first_minima = float(np.mean([r.speed_minima for r in records[:w]]))
     last_minima = float(np.mean([r.speed_minima for r in records[-w:]]))
     done = converged(records, config.stages, yardstick, w, strokes)
@@ -115,11 +141,14 @@ def paper_criteria(records: list[TrialRecord], config: RunConfig, yardstick: Yar
         "b_holds": bool(done and one_movement_trial <= PAPER_TRIALS_BOUND),
         "c_final_via": int(last.n_via),
         "c_final_error_mm": float(last.mean_error_mm),
-        "c_holds": bool(done and last.n_via <= 12 * strokes
-                        and last.mean_error_mm <= C_ERROR_FRACTION * yardstick.letter_height_mm),
+        "c_holds": bool(
+            done and last.n_via <= 12 * strokes and last.mean_error_mm <= C_ERROR_FRACTION * yardstick.letter_height_mm
+        ),
         "d_stage_end_via": end_via,
-        "d_holds": bool(len(end_via) == sum(not s.polish for s in config.stages)
-                        and all(b < a for a, b in zip(end_via, end_via[1:]))),
+        "d_holds": bool(
+            len(end_via) == sum(not s.polish for s in config.stages)
+            and all(b < a for a, b in zip(end_via, end_via[1:]))
+        ),
         "e_minima_first_last": [first_minima, last_minima],
         "e_holds": bool(last_minima < first_minima),
     }
@@ -168,8 +197,9 @@ def check_summary(data, where: str) -> dict:
         for k, v in data[name].items():
             if not k.isdigit() or isinstance(v, bool) or not isinstance(v, _NUMBER if name == "stage_end_via" else int):
                 raise InvalidInput(f"{where} is damaged: the field {name}.{k[:20]} is not a stage's number")
-    if not data["stage_thresholds_mm"] or any(isinstance(v, bool) or not isinstance(v, _NUMBER)
-                                              for v in data["stage_thresholds_mm"]):
+    if not data["stage_thresholds_mm"] or any(
+        isinstance(v, bool) or not isinstance(v, _NUMBER) for v in data["stage_thresholds_mm"]
+    ):
         raise InvalidInput(f"{where} is damaged: the field stage_thresholds_mm must list a number per stage")
     missing = sorted(set(data["stage_first_trial"]) - set(data["stage_end_via"]))
     if missing:

@@ -74,10 +74,24 @@ SPEC_KEYS = ("preset", "base", "axes", "runs")
 #: Format of sweep.json; another one is refused rather than misread.
 SWEEP_FORMAT = 1
 #: The outcome columns of results.csv, in order (per-stage columns follow, the error last).
-OUTCOMES = ("converged", "trials", "trials_to_one_movement", "stage1_end_trial", "stage1_end_primitives",
-            "final_via", "final_primitives", "final_mean_error_mm", "final_max_error_mm",
-            "final_mean_error_pct", "final_max_error_pct", "legible", "speed_minima_first", "speed_minima_last",
-            "wall_s", "cpu_s")
+OUTCOMES = (
+    "converged",
+    "trials",
+    "trials_to_one_movement",
+    "stage1_end_trial",
+    "stage1_end_primitives",
+    "final_via",
+    "final_primitives",
+    "final_mean_error_mm",
+    "final_max_error_mm",
+    "final_mean_error_pct",
+    "final_max_error_pct",
+    "legible",
+    "speed_minima_first",
+    "speed_minima_last",
+    "wall_s",
+    "cpu_s",
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,8 +134,9 @@ def flatten(table: dict, where: str, prefix: str = "") -> dict:
             inner = {dotted: value}
         for k, v in inner.items():
             if k in out:  # "agent.gamma" and agent = {gamma = ...}: two spellings of one field
-                raise InvalidInput(f"{where}: the field {k!r} is given twice (once as a quoted dotted key, once "
-                                   "as a table); keep one")
+                raise InvalidInput(
+                    f"{where}: the field {k!r} is given twice (once as a quoted dotted key, once as a table); keep one"
+                )
             out[k] = v
     return out
 
@@ -163,8 +178,12 @@ def expand(spec: dict, where: str = "sweep spec") -> list[SweepRun]:
             if not isinstance(values, list) or not values:
                 raise InvalidInput(f"{where}: axis {key!r} must be a non-empty list of values, got {brief(values)}")
         count = math.prod(len(v) for v in axes.values())  # before a single run is expanded
-        check_at_most(count, "MAX_SWEEP_RUNS", f"{where}: the product of the axes' lengths "
-                      f"({' x '.join(str(len(v)) for v in axes.values())}), a run count of")
+        check_at_most(
+            count,
+            "MAX_SWEEP_RUNS",
+            f"{where}: the product of the axes' lengths "
+            f"({' x '.join(str(len(v)) for v in axes.values())}), a run count of",
+        )
         for key, values in axes.items():
             for value in values:  # each value alone first, so an error names its axis
                 _assign(base, {key: value}, f"{where}: axis {key!r} value {brief(value)}")
@@ -187,8 +206,9 @@ def expand(spec: dict, where: str = "sweep spec") -> list[SweepRun]:
         runs.append(SweepRun(run_name(combo), combo, config))
     names = [r.name for r in runs]
     if len(set(names)) != len(names):
-        raise InvalidInput(f"{where}: two runs would share the folder name "
-                           f"{next(n for n in names if names.count(n) > 1)!r}")
+        raise InvalidInput(
+            f"{where}: two runs would share the folder name {next(n for n in names if names.count(n) > 1)!r}"
+        )
     return runs
 
 
@@ -243,8 +263,12 @@ def open_sweep(out: Path, text: str, runs: list[SweepRun]) -> None:
         changed = sweep_differences(old_runs, {r.name: r for r in runs})
         if changed:
             more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
-            raise InvalidInput(f"{out} holds a different sweep: " + "; ".join(changed[:3]) + more
-                               + f". Rerun it with its own spec ({out / SPEC}) or choose another --out")
+            raise InvalidInput(
+                f"{out} holds a different sweep: "
+                + "; ".join(changed[:3])
+                + more
+                + f". Rerun it with its own spec ({out / SPEC}) or choose another --out"
+            )
         return
     if out.is_dir() and any(out.iterdir()):
         raise InvalidInput(f"{out} is not empty and holds no sweep ({RESOLVED}); choose another --out")
@@ -271,8 +295,9 @@ def read_resolved(out: Path) -> list[dict]:
         raise InvalidInput(f"{out} holds no {RESOLVED}: not a sweep folder")
     data = read_json(path, RESOLVED, follow_links=False)
     if not isinstance(data, dict) or not isinstance(data.get("runs"), list):
-        raise InvalidInput(f"{path} is damaged: it must be an object with a list \"runs\"; choose another --out "
-                           "or delete it")
+        raise InvalidInput(
+            f'{path} is damaged: it must be an object with a list "runs"; choose another --out or delete it'
+        )
     if data.get("format") != SWEEP_FORMAT:
         raise InvalidInput(f"{path} has sweep format {brief(data.get('format'))}, this viapoint reads {SWEEP_FORMAT}")
     check_at_most(len(data["runs"]), "MAX_SWEEP_RUNS", f"{path}: a run count of")
@@ -290,8 +315,11 @@ def stored_runs(out: Path) -> list[SweepRun]:
     out_runs = []
     for i, r in enumerate(read_resolved(out)):
         try:
-            out_runs.append(SweepRun(check_component(r["name"], f"{path}: run name"), r["varied"],
-                                     from_data(RunConfig, r["config"])))
+            out_runs.append(
+                SweepRun(
+                    check_component(r["name"], f"{path}: run name"), r["varied"], from_data(RunConfig, r["config"])
+                )
+            )
         except InvalidInput as exc:
             raise InvalidInput(f"{path}: runs.{i}.config: {exc}") from None
     return out_runs
@@ -383,8 +411,9 @@ def ray_task(config_toml: str, folder: str, token_path: str, token: str, files: 
         for name, data in files.items():
             atomic_write_bytes(Path(tmp) / name, data)
         row = _guarded(run_one, config_toml, tmp)
-        back = {p.name: p.read_bytes() for p in sorted(Path(tmp).iterdir())
-                if p.is_file() and not p.name.startswith(".")}
+        back = {
+            p.name: p.read_bytes() for p in sorted(Path(tmp).iterdir()) if p.is_file() and not p.name.startswith(".")
+        }
     return row, back, viapoint.__file__
 
 
@@ -393,8 +422,14 @@ RESUME_FILES = ("config.toml", "trials.jsonl", "checkpoint.npz")
 
 
 # -- the sweep --------------------------------------------------------------------
-def run_sweep(runs: list[SweepRun], out: Path, jobs: int = 1, progress: bool = True, backend: str = "local",
-              address: str | None = None) -> list[dict]:
+def run_sweep(
+    runs: list[SweepRun],
+    out: Path,
+    jobs: int = 1,
+    progress: bool = True,
+    backend: str = "local",
+    address: str | None = None,
+) -> list[dict]:
     """Run every run of a sweep; write ``results.csv``; return its rows (with a ``status`` each).
 
     ``status`` is "finished" (ran now), "skipped" (finished before) or "failed". A run's ``wall_s``
@@ -484,8 +519,14 @@ def _pool_context():
     if "forkserver" not in multiprocessing.get_all_start_methods():
         return multiprocessing.get_context("spawn")
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["viapoint.experiments.runs", "viapoint.experiments.sweep", "viapoint.media.figures",
-                                "matplotlib.backends.backend_agg"])
+    ctx.set_forkserver_preload(
+        [
+            "viapoint.experiments.runs",
+            "viapoint.experiments.sweep",
+            "viapoint.media.figures",
+            "matplotlib.backends.backend_agg",
+        ]
+    )
     return ctx
 
 
@@ -543,8 +584,10 @@ def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
     try:
         socket.create_connection((host, int(port)), timeout=timeout_s).close()
     except OSError as exc:
-        raise InvalidInput(f"cannot reach a Ray cluster at {address!r} ({exc}); start one with "
-                           "`ray start --head` and pass the address it prints") from None
+        raise InvalidInput(
+            f"cannot reach a Ray cluster at {address!r} ({exc}); start one with "
+            "`ray start --head` and pass the address it prints"
+        ) from None
 
 
 def ray_runtime_env() -> dict:
@@ -556,8 +599,9 @@ def ray_runtime_env() -> dict:
     return {"env_vars": {"PYTHONPATH": path}}
 
 
-def _run_ray(todo: list[SweepRun], out: Path, jobs: int, address: str | None,
-             done: Callable[[str, dict], None]) -> None:
+def _run_ray(
+    todo: list[SweepRun], out: Path, jobs: int, address: str | None, done: Callable[[str, dict], None]
+) -> None:
     started = start_ray(address, jobs)
     import ray
 
@@ -581,8 +625,9 @@ def _run_ray(todo: list[SweepRun], out: Path, jobs: int, address: str | None,
                     except Exception as exc:  # noqa: BLE001 - a lost worker fails its run, not the sweep
                         row, results = _error_row(f"{type(exc).__name__}: {exc}"), None
                     for fname, data in (results or {}).items():
-                        atomic_write_bytes(run_folder(out, name, create=True) / check_component(fname, "file name"),
-                                           data)
+                        atomic_write_bytes(
+                            run_folder(out, name, create=True) / check_component(fname, "file name"), data
+                        )
                     done(name, row)
         except BaseException:
             for ref in refs:
@@ -596,10 +641,14 @@ def _run_ray(todo: list[SweepRun], out: Path, jobs: int, address: str | None,
 
 # -- results.csv ------------------------------------------------------------------
 def _write_table(runs: list[SweepRun], rows: dict[str, dict], out: Path) -> list[dict]:
-    table = [{"run": r.name, **{k: _cell(v) for k, v in r.varied.items()}, **rows[r.name]}
-             for r in runs if r.name in rows]
-    write_results([{k: v for k, v in row.items() if k != "status"} for row in table], out / RESULTS,
-                  first=["run", *dict.fromkeys(k for r in runs for k in r.varied), *OUTCOMES])
+    table = [
+        {"run": r.name, **{k: _cell(v) for k, v in r.varied.items()}, **rows[r.name]} for r in runs if r.name in rows
+    ]
+    write_results(
+        [{k: v for k, v in row.items() if k != "status"} for row in table],
+        out / RESULTS,
+        first=["run", *dict.fromkeys(k for r in runs for k in r.varied), *OUTCOMES],
+    )
     return table
 
 

@@ -122,10 +122,16 @@ class AgentParams:
         if not isinstance(self.reach, (int, np.integer)) or self.reach < 1:
             raise InvalidInput(f"agent parameter reach must be an integer >= 1, got {self.reach!r}")
         # Ranges in which the updates stay finite over any trial budget.
-        for name, limit in (("eta_actor", "MAX_LEARNING_RATE"), ("eta_preference", "MAX_LEARNING_RATE"),
-                            ("eta_critic", "MAX_AVERAGING_RATE"), ("baseline_rate", "MAX_AVERAGING_RATE"),
-                            ("initial_weight", "MAX_AGENT_GAIN"), ("G", "MAX_AGENT_GAIN"),
-                            ("reach", "MAX_TEACHING_SAMPLES"), ("prior_width", "MAX_TEACHING_SAMPLES")):
+        for name, limit in (
+            ("eta_actor", "MAX_LEARNING_RATE"),
+            ("eta_preference", "MAX_LEARNING_RATE"),
+            ("eta_critic", "MAX_AVERAGING_RATE"),
+            ("baseline_rate", "MAX_AVERAGING_RATE"),
+            ("initial_weight", "MAX_AGENT_GAIN"),
+            ("G", "MAX_AGENT_GAIN"),
+            ("reach", "MAX_TEACHING_SAMPLES"),
+            ("prior_width", "MAX_TEACHING_SAMPLES"),
+        ):
             check_at_most(getattr(self, name), limit, f"agent parameter {name}")
         for name in ("prob_floor", "explore_fraction"):
             if not getattr(self, name) <= 1:
@@ -144,10 +150,13 @@ class ActorCritic:
             raise InvalidInput(f"need slots >= 1, S >= 1, K >= 2; got {slots}, {S}, {K}")
         check_agent_numbers(slots, S, K)
         self.params, self.slots, self.S, self.K = params, slots, S, K
-        bases = (normalized_gaussian(np.arange(S), np.arange(S), params.M_actor_l),
-                 normalized_gaussian(np.arange(K), np.arange(K), params.M_actor_k))
-        self.actors = [GridRBF2D(S, K, params.M_actor_l, params.M_actor_k, params.initial_weight, bases)
-                       for _ in range(slots)]
+        bases = (
+            normalized_gaussian(np.arange(S), np.arange(S), params.M_actor_l),
+            normalized_gaussian(np.arange(K), np.arange(K), params.M_actor_k),
+        )
+        self.actors = [
+            GridRBF2D(S, K, params.M_actor_l, params.M_actor_k, params.initial_weight, bases) for _ in range(slots)
+        ]
         self.critic = GridRBF1D(S, params.M_critic)
         k = np.arange(K)
         self._suppress = lambda j: -params.G / (1.0 + np.exp(-((k[j + 1 :] - j) - params.p) / params.T))
@@ -163,9 +172,11 @@ class ActorCritic:
         prob = np.maximum(self.actors[slot].prob_row(l)[cand], self.params.prob_floor)
         total = prob.sum()
         if not np.isfinite(total):
-            raise LearningError(f"the actor of slot {slot} has non-finite probabilities for primitive {l} "
-                                f"(eta_actor {self.params.eta_actor:g}, eta_critic {self.params.eta_critic:g}): "
-                                "its weights diverged")
+            raise LearningError(
+                f"the actor of slot {slot} has non-finite probabilities for primitive {l} "
+                f"(eta_actor {self.params.eta_actor:g}, eta_critic {self.params.eta_critic:g}): "
+                "its weights diverged"
+            )
         return int(rng.choice(cand, p=prob / total))
 
     def value(self, i: int) -> float:
@@ -202,10 +213,12 @@ def check_agent_numbers(slots: int, S: int, K: int, where: str = "a stage") -> N
     """Raise InvalidInput, before anything is allocated, if a stage's tables exceed MAX_AGENT_NUMBERS."""
     n = agent_numbers(int(slots), int(S), int(K))
     if n > MAX_AGENT_NUMBERS:
-        raise InvalidInput(f"{where} of {slots} via-points per primitive and {S} primitives on {K} teaching "
-                           f"samples needs agent tables of {n} numbers, over the limit of "
-                           f"{limit_text('MAX_AGENT_NUMBERS')}; lower its slots or cap (or per_samples' scaling), "
-                           "or the trajectory's samples")
+        raise InvalidInput(
+            f"{where} of {slots} via-points per primitive and {S} primitives on {K} teaching "
+            f"samples needs agent tables of {n} numbers, over the limit of "
+            f"{limit_text('MAX_AGENT_NUMBERS')}; lower its slots or cap (or per_samples' scaling), "
+            "or the trajectory's samples"
+        )
 
 
 def check_stages_fit(stages, strokes: np.ndarray, K: int) -> None:
@@ -365,8 +378,10 @@ class LocalCreditAgent(PaperAgent):
         cand = self._net.candidates(start, last)
         h = self.preference[l, slot, cand]
         if not np.isfinite(h).all():
-            raise LearningError(f"the softmax of slot {slot} of primitive {l} has non-finite preferences "
-                                f"(eta_preference {self.params.eta_preference:g}): they diverged")
+            raise LearningError(
+                f"the softmax of slot {slot} of primitive {l} has non-finite preferences "
+                f"(eta_preference {self.params.eta_preference:g}): they diverged"
+            )
         explore = self.params.explore_fraction >= 1 or rng.random() < self.params.explore_fraction
         if explore:
             pi = np.exp(h - h.max())
@@ -401,8 +416,12 @@ class LocalCreditAgent(PaperAgent):
     def state(self) -> dict[str, np.ndarray]:
         out = super().state()
         if self.local:
-            out.update(preference=self.preference.copy(), baseline=self.baseline.copy(), seen=self.seen.copy(),
-                       scale=self.scale.copy())
+            out.update(
+                preference=self.preference.copy(),
+                baseline=self.baseline.copy(),
+                seen=self.seen.copy(),
+                scale=self.scale.copy(),
+            )
         return out
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:

@@ -54,8 +54,9 @@ class Extraction:
         return float(self.mean_error_mm[i]), float(self.max_error_mm[i])
 
 
-def extract(env: TrialEnv, max_via: int = 12, threshold_mm: float = 0.0, max_threshold_mm: float = np.inf,
-            min_via: int = 0) -> Extraction:
+def extract(
+    env: TrialEnv, max_via: int = 12, threshold_mm: float = 0.0, max_threshold_mm: float = np.inf, min_via: int = 0
+) -> Extraction:
     """Greedy maximum-error via-point insertion on ``env``'s teaching trajectory.
 
     It stops at ``max_via`` interior via-points, or once it has ``min_via`` or more and its
@@ -85,8 +86,9 @@ def extract(env: TrialEnv, max_via: int = 12, threshold_mm: float = 0.0, max_thr
         met = ev.mean_error_mm <= threshold_mm and ev.max_error_mm <= max_threshold_mm
         if (met and interior >= min_via) or interior >= max_via:
             break
-        err = np.linalg.norm(np.stack([np.interp(T.t, motion.t, motion.pen[:, i]) for i in range(2)], -1) - T.pen,
-                             axis=1)
+        err = np.linalg.norm(
+            np.stack([np.interp(T.t, motion.t, motion.pen[:, i]) for i in range(2)], -1) - T.pen, axis=1
+        )
         err[~down] = -1.0
         err[[k for c in chosen for k in c]] = -1.0  # a chosen point is never chosen again
         k = int(np.argmax(err))

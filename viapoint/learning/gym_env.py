@@ -53,8 +53,15 @@ class LetterEnv(gymnasium.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(self, letter: str = "a", stage: Stage = DEFAULT_STAGES[0], reach: int = 30,
-                 render_mode: str | None = None, env: TrialEnv | None = None, size=(640, 480)):
+    def __init__(
+        self,
+        letter: str = "a",
+        stage: Stage = DEFAULT_STAGES[0],
+        reach: int = 30,
+        render_mode: str | None = None,
+        env: TrialEnv | None = None,
+        size=(640, 480),
+    ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if stage.reward_kind is not RewardKind.PER_PRIMITIVE:
@@ -77,8 +84,9 @@ class LetterEnv(gymnasium.Env):
 
     # -- state ---------------------------------------------------------------------
     def _obs(self) -> np.ndarray:
-        return np.array([self._points[-1], min(len(self._primitives), self._S - 1), len(self._points) - 1],
-                        dtype=np.int64)
+        return np.array(
+            [self._points[-1], min(len(self._primitives), self._S - 1), len(self._points) - 1], dtype=np.int64
+        )
 
     def _stroke_end(self) -> int:
         return int(self.trial_env.strokes[self._stroke, 1])
@@ -120,9 +128,13 @@ class LetterEnv(gymnasium.Env):
         if terminated or truncated:
             ev = self.trial_env.evaluate(self._primitives, stage.reward)
             reward = ev.reward.values[-1]  # the rest of an unfinished letter is charged to the last primitive
-            info = {"mean_error_mm": ev.mean_error_mm, "max_error_mm": ev.max_error_mm,
-                    "n_via": int(sum(len(p) - 1 for p in self._primitives)),
-                    "primitives": list(self._primitives), "rewards": ev.reward.values}
+            info = {
+                "mean_error_mm": ev.mean_error_mm,
+                "max_error_mm": ev.max_error_mm,
+                "n_via": int(sum(len(p) - 1 for p in self._primitives)),
+                "primitives": list(self._primitives),
+                "rewards": ev.reward.values,
+            }
             obs = np.array([self._points[-1], min(len(self._primitives), self._S) - 1, 0], dtype=np.int64)
         else:
             obs = self._obs()
@@ -142,12 +154,24 @@ class LetterEnv(gymnasium.Env):
         T = self.trial_env.teaching
         if not self._primitives:
             q = self.trial_env.arm.inverse_kinematics(T.pen[self._points[:1]])
-            movement = Movement(np.zeros(2), np.repeat(q, 2, axis=0), np.repeat(T.pen[self._points[:1]], 2, axis=0),
-                                teaching=T.pen, teaching_down=T.pen_down)
+            movement = Movement(
+                np.zeros(2),
+                np.repeat(q, 2, axis=0),
+                np.repeat(T.pen[self._points[:1]], 2, axis=0),
+                teaching=T.pen,
+                teaching_down=T.pen_down,
+            )
         else:
             motion = self.trial_env.path(self._primitives)
-            movement = Movement(motion.t, motion.q, motion.pen, teaching=T.pen, via=T.pen[motion.via],
-                                pen_down=motion.pen_down, teaching_down=T.pen_down)
+            movement = Movement(
+                motion.t,
+                motion.q,
+                motion.pen,
+                teaching=T.pen,
+                via=T.pen[motion.via],
+                pen_down=motion.pen_down,
+                teaching_down=T.pen_down,
+            )
         return self._writer.frame(movement, float(movement.t[-1]))
 
     def close(self):

@@ -49,8 +49,17 @@ class Learner:
             stage's last movement and the trials the budget leaves the stage.
     """
 
-    def __init__(self, env: TrialEnv, agent: TrialAgent, stages: Sequence[Stage], seed: int, window: int = WINDOW,
-                 budget: int | None = None, legibility: Legibility = Legibility(), polish: TrialAgent | None = None):
+    def __init__(
+        self,
+        env: TrialEnv,
+        agent: TrialAgent,
+        stages: Sequence[Stage],
+        seed: int,
+        window: int = WINDOW,
+        budget: int | None = None,
+        legibility: Legibility = Legibility(),
+        polish: TrialAgent | None = None,
+    ):
         self.env, self.agent, self.stages, self.window = env, agent, check_stages(stages), int(window)
         self.polish: TrialAgent = PolishAgent() if polish is None else polish
         self.yardstick = Yardstick.of(env.teaching, legibility)
@@ -100,18 +109,27 @@ class Learner:
         td = agent.update(prims, rewards)
         self.trial += 1
         record = TrialRecord(
-            trial=self.trial, stage=self.stage + 1, slots=slots,
-            primitives=tuple(tuple(int(k) for k in p) for p in prims), n_primitives=len(prims),
-            n_via=count_via(prims), reached_end=ev.reached_end, rewards=rewards.flat, td_errors=tuple(td),
-            mean_error_mm=ev.mean_error_mm, max_error_mm=ev.max_error_mm, speed_minima=ev.speed_minima,
-            cost=ev.cost, failed=ev.failed,
+            trial=self.trial,
+            stage=self.stage + 1,
+            slots=slots,
+            primitives=tuple(tuple(int(k) for k in p) for p in prims),
+            n_primitives=len(prims),
+            n_via=count_via(prims),
+            reached_end=ev.reached_end,
+            rewards=rewards.flat,
+            td_errors=tuple(td),
+            mean_error_mm=ev.mean_error_mm,
+            max_error_mm=ev.max_error_mm,
+            speed_minima=ev.speed_minima,
+            cost=ev.cost,
+            failed=ev.failed,
         )
         self._advance(record)
         return record
 
     def _advance(self, record: TrialRecord) -> None:
         stage = self.current
-        self.stage_records = self.stage_records[-(self.window - 1):] + [record] if self.window > 1 else [record]
+        self.stage_records = self.stage_records[-(self.window - 1) :] + [record] if self.window > 1 else [record]
         self.stage_trials += 1
         last = self.stage == len(self.stages) - 1
         met = stage_met(self.stage_records, stage, self.yardstick, self.window)
@@ -133,9 +151,15 @@ class Learner:
     # -- checkpoint state -------------------------------------------------------------
     def state(self) -> tuple[dict, dict[str, np.ndarray]]:
         """(scalars, arrays) that restore this learner exactly: JSON-able values and named arrays."""
-        scalars = {"trial": self.trial, "stage": self.stage, "stage_trials": self.stage_trials, "growths": self.growths,
-                   "converged": self.converged, "rng": self.rng.bit_generator.state,
-                   "stage_records": [r.to_json() for r in self.stage_records]}
+        scalars = {
+            "trial": self.trial,
+            "stage": self.stage,
+            "stage_trials": self.stage_trials,
+            "growths": self.growths,
+            "converged": self.converged,
+            "rng": self.rng.bit_generator.state,
+            "stage_records": [r.to_json() for r in self.stage_records],
+        }
         prefix = "polish." if self.current.polish else "agent."  # the current stage's agent
         return scalars, {f"{prefix}{k}": v for k, v in self.active.state().items()}
 
@@ -146,5 +170,5 @@ class Learner:
         self.stage_records = [TrialRecord.from_json(r) for r in scalars["stage_records"]]
         self._begin_stage()  # the budget, and so the trial cap, may differ from the checkpointed run's
         prefix = "polish." if self.current.polish else "agent."
-        self.active.load_state({k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)})
+        self.active.load_state({k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)})
         self.rng.bit_generator.state = scalars["rng"]

@@ -43,12 +43,21 @@ class GridRBF2D:
     (stored 0-based).
     """
 
-    def __init__(self, S: int, K: int, shape_l: float, shape_k: float, initial_weight: float,
-                 bases: tuple[np.ndarray, np.ndarray] | None = None):
+    def __init__(
+        self,
+        S: int,
+        K: int,
+        shape_l: float,
+        shape_k: float,
+        initial_weight: float,
+        bases: tuple[np.ndarray, np.ndarray] | None = None,
+    ):
         # ``bases``: (Bl, Bk) shared by networks of one grid, which read and never write them (Bk is K x K).
         if bases is None:
-            bases = (normalized_gaussian(np.arange(S), np.arange(S), shape_l),
-                     normalized_gaussian(np.arange(K), np.arange(K), shape_k))
+            bases = (
+                normalized_gaussian(np.arange(S), np.arange(S), shape_l),
+                normalized_gaussian(np.arange(K), np.arange(K), shape_k),
+            )
         self.Bl, self.Bk = bases  # (S, S), (K, K)
         self.weights = np.full((S, K), float(initial_weight))
 

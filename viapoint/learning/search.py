@@ -178,8 +178,14 @@ class LocalSearch:
         params: the search's tries and steps.
     """
 
-    def __init__(self, start: list[tuple[int, ...]], limit: int, prune: bool = False,
-                 per_point: float | None = None, params: SearchParams = SearchParams()):
+    def __init__(
+        self,
+        start: list[tuple[int, ...]],
+        limit: int,
+        prune: bool = False,
+        per_point: float | None = None,
+        params: SearchParams = SearchParams(),
+    ):
         self.params = params
         self.best = [tuple(int(k) for k in p) for p in start]
         self.limit = int(limit)
@@ -240,10 +246,11 @@ class LocalSearch:
         if pick >= len(calm):
             return None
         i, j = calm[pick]
-        return [p[:j] + p[j + 1:] if n == i else p for n, p in enumerate(self.best)]
+        return [p[:j] + p[j + 1 :] if n == i else p for n, p in enumerate(self.best)]
 
-    def _relocation_moves(self) -> tuple[list[tuple[int, int]], list[tuple[int, int]],
-                                         list[tuple[tuple[int, int], tuple[int, int]]]]:
+    def _relocation_moves(
+        self,
+    ) -> tuple[list[tuple[int, int]], list[tuple[int, int]], list[tuple[tuple[int, int], tuple[int, int]]]]:
         """This round's insertions (primitive, new sample), removals (primitive, position) and splits.
 
         Insertions go in at the middle of the longer side of the worst windows,
@@ -281,8 +288,10 @@ class LocalSearch:
         inserts: list[tuple[tuple[int, int], ...]]
         calm: list[tuple[tuple[int, int], ...]]
         if round_.arity > 1:
-            inserts, calm = (list(itertools.combinations(m[:self.params.pair_tries], round_.arity))
-                             for m in (insert_moves, calm_moves))
+            inserts, calm = (
+                list(itertools.combinations(m[: self.params.pair_tries], round_.arity))
+                for m in (insert_moves, calm_moves)
+            )
             inserts += splits if round_.arity == 2 else []
         else:
             inserts, calm = [(m,) for m in insert_moves], [(m,) for m in calm_moves]
@@ -350,8 +359,10 @@ class LocalSearch:
         point in writing order, which place the relocations.
         """
         if rewards.kind is not RewardKind.WHOLE_THEN_POINTS:
-            raise InvalidInput(f"the polish search compares whole trials: it needs a whole-letter reward, "
-                               f"got {rewards.kind.value} rewards")
+            raise InvalidInput(
+                f"the polish search compares whole trials: it needs a whole-letter reward, "
+                f"got {rewards.kind.value} rewards"
+            )
         assert rewards.whole is not None, "Rewards holds a whole-letter reward exactly when its kind has one"
         primitives = [tuple(int(k) for k in p) for p in primitives]
         reward, windows = float(rewards.whole), np.asarray(rewards.values, dtype=float)
@@ -370,11 +381,15 @@ class LocalSearch:
             if kept:
                 self.best, self.best_reward, self.best_windows = primitives, reward, windows
             if isinstance(record, Relocate):
-                self.record = Relocate(rounds=record.rounds + 1, pruned=record.pruned) if kept else \
-                    dataclasses.replace(record, pair=record.pair + 1)
+                self.record = (
+                    Relocate(rounds=record.rounds + 1, pruned=record.pruned)
+                    if kept
+                    else dataclasses.replace(record, pair=record.pair + 1)
+                )
             elif isinstance(record, Sweep):  # a kept move goes on to the next point
-                self.record = Sweep(record.step, record.cursor + (2 - record.cursor % 2 if kept else 1),
-                                    record.improved or kept)
+                self.record = Sweep(
+                    record.step, record.cursor + (2 - record.cursor % 2 if kept else 1), record.improved or kept
+                )
         self._probe = None
         self.trials += 1
         self._check_limit()
@@ -389,10 +404,15 @@ class LocalSearch:
         """Named arrays: the best movement and its rewards, the trial counts, the phase by name and its
         record's fields as ``PHASE.FIELD`` (``prune.pick``, ``relocate.arity``, ``sweep.cursor``)."""
         lengths = np.array([len(p) for p in self.best], dtype=np.int64)
-        out = {"best": np.concatenate([np.asarray(p, dtype=np.int64) for p in self.best]), "lengths": lengths,
-               "limit": np.array(self.limit, dtype=np.int64), "trials": np.array(self.trials, dtype=np.int64),
-               "phase": np.array(self.phase.value),
-               "best_reward": np.array([self.best_reward]), "best_windows": self.best_windows.copy()}
+        out = {
+            "best": np.concatenate([np.asarray(p, dtype=np.int64) for p in self.best]),
+            "lengths": lengths,
+            "limit": np.array(self.limit, dtype=np.int64),
+            "trials": np.array(self.trials, dtype=np.int64),
+            "phase": np.array(self.phase.value),
+            "best_reward": np.array([self.best_reward]),
+            "best_windows": self.best_windows.copy(),
+        }
         for f in dataclasses.fields(self.record):
             out[f"{self.phase.value}.{f.name}"] = np.array(int(getattr(self.record, f.name)), dtype=np.int64)
         return out
@@ -403,8 +423,9 @@ class LocalSearch:
             raise InvalidInput(f"search state: missing {sorted(missing)}")
         flat, lengths = np.asarray(state["best"], dtype=np.int64), np.asarray(state["lengths"], dtype=np.int64)
         if lengths.ndim != 1 or flat.ndim != 1 or int(lengths.sum()) != len(flat) or (lengths < 2).any():
-            raise InvalidInput(f"search state: {len(flat)} points do not split into primitives of lengths "
-                               f"{lengths.tolist()}")
+            raise InvalidInput(
+                f"search state: {len(flat)} points do not split into primitives of lengths {lengths.tolist()}"
+            )
         edges = np.concatenate([[0], np.cumsum(lengths)])
         best = [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
         name = str(np.asarray(state["phase"]))
@@ -422,11 +443,13 @@ class LocalSearch:
         record = cls(**values)
         problem = self._out_of_range(record, best) or ("trials or limit" if min(limit, trials) < 0 else None)
         if problem:
-            raise InvalidInput(f"search state: {problem} out of range in {name} {values} "
-                               f"(limit {limit}, trials {trials})")
+            raise InvalidInput(
+                f"search state: {problem} out of range in {name} {values} (limit {limit}, trials {trials})"
+            )
         self.best, self.limit, self.trials = best, limit, trials
-        self.record = dataclasses.replace(record, improved=bool(record.improved)) if isinstance(record, Sweep) \
-            else record
+        self.record = (
+            dataclasses.replace(record, improved=bool(record.improved)) if isinstance(record, Sweep) else record
+        )
         self.best_windows = np.asarray(state["best_windows"], dtype=float).copy()
         self.best_reward = float(np.asarray(state["best_reward"])[0])
         self._probe = None
@@ -440,8 +463,11 @@ class LocalSearch:
             return "prune.pick"
         if isinstance(record, Relocate):
             several = math.comb(p.pair_tries, 2)
-            pairs = max(p.relocate_tries ** 2, (several + p.split_tries) * several,
-                        max(math.comb(p.pair_tries, a) ** 2 for a in range(1, p.relocate_arity + 1)))
+            pairs = max(
+                p.relocate_tries**2,
+                (several + p.split_tries) * several,
+                max(math.comb(p.pair_tries, a) ** 2 for a in range(1, p.relocate_arity + 1)),
+            )
             if record.pair > pairs:
                 return "relocate.pair"
             if not 1 <= record.arity <= p.relocate_arity + 1:
@@ -501,6 +527,6 @@ class PolishAgent:
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
         search = self._search
-        search.load_state({k[len("search."):]: v for k, v in state.items() if k.startswith("search.")})
+        search.load_state({k[len("search.") :]: v for k, v in state.items() if k.startswith("search.")})
         if search.cap is not None:  # the budget may differ from the checkpointed run's
             search._check_limit()

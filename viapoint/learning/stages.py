@@ -106,9 +106,11 @@ class Stage:
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise InvalidInput(f"stage {name} must be an integer >= 1, got {v!r}")
             check_at_most(v, "MAX_STAGE_COUNT", f"stage {name}")
-        if isinstance(self.threshold_pct, bool) or not (isinstance(self.threshold_pct, (int, float))
-                                                       and np.isfinite(self.threshold_pct)
-                                                       and 0 < self.threshold_pct <= 100):
+        if isinstance(self.threshold_pct, bool) or not (
+            isinstance(self.threshold_pct, (int, float))
+            and np.isfinite(self.threshold_pct)
+            and 0 < self.threshold_pct <= 100
+        ):
             raise InvalidInput(f"stage threshold_pct must be a percentage in (0, 100], got {self.threshold_pct!r}")
         if self.reward not in REWARDS:
             raise InvalidInput(f"unknown stage reward {self.reward!r}; choose one of {sorted(REWARDS)}")
@@ -121,20 +123,25 @@ class Stage:
             raise InvalidInput("stage grow needs settle = true: a stage grows when it settles above its threshold")
         v = self.polish_trials_per_via
         if isinstance(v, bool) or not (isinstance(v, (int, float)) and 0 <= v <= 1000):
-            raise InvalidInput(f"stage polish_trials_per_via must be a number of trials per via-point from 0 to 1000, "
-                               f"got {v!r}")
+            raise InvalidInput(
+                f"stage polish_trials_per_via must be a number of trials per via-point from 0 to 1000, got {v!r}"
+            )
         whole = sorted(n for n, s in SHAPINGS.items() if s.kind is RewardKind.WHOLE_THEN_POINTS)
         if self.polish and self.reward_kind is not RewardKind.WHOLE_THEN_POINTS:
-            raise InvalidInput(f"a polish stage compares whole trials: its reward must be one of {whole}, "
-                               f"got {self.reward!r}")
+            raise InvalidInput(
+                f"a polish stage compares whole trials: its reward must be one of {whole}, got {self.reward!r}"
+            )
         if self.reward_kind is RewardKind.WHOLE_THEN_POINTS and not self.polish:
-            raise InvalidInput(f"reward {self.reward!r} scores a whole trial, which only a polish stage compares "
-                               f"(set polish_trials_per_via > 0 or choose a per-primitive or per-point reward)")
+            raise InvalidInput(
+                f"reward {self.reward!r} scores a whole trial, which only a polish stage compares "
+                f"(set polish_trials_per_via > 0 or choose a per-primitive or per-point reward)"
+            )
         if self.prune and not self.polish:
             raise InvalidInput("stage prune needs polish_trials_per_via > 0: the polish search takes the points out")
         if self.polish and (not self.settle or self.grow):
-            raise InvalidInput("a polish stage needs settle = true and grow = 0: "
-                               "it ends by replaying its best movement")
+            raise InvalidInput(
+                "a polish stage needs settle = true and grow = 0: it ends by replaying its best movement"
+            )
         for name in ("per_samples", "max_trials"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
@@ -218,8 +225,10 @@ class Yardstick:
 
     def legible(self, record: TrialRecord | Evaluation) -> bool:
         """The trial's mean and maximum errors are within the rule's percentages of the letter size."""
-        return (self.percent(record.mean_error_mm) <= self.rule.mean_pct
-                and self.percent(record.max_error_mm) <= self.rule.max_pct)
+        return (
+            self.percent(record.mean_error_mm) <= self.rule.mean_pct
+            and self.percent(record.max_error_mm) <= self.rule.max_pct
+        )
 
     def acceptable(self, record: TrialRecord | Evaluation) -> bool:
         """Legible, where the rule requires it."""
@@ -243,8 +252,16 @@ DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(slots=1, cap=30, threshold_pct=4.6, reward="eq5", per_samples=130, max_trials=150),
     Stage(slots=5, cap=4, threshold_pct=5.25, reward="local_l8", per_samples=130, max_trials=150),
     Stage(slots=10, cap=1, threshold_pct=5.25, reward="local_l8", per_samples=130, settle=True, grow=0.5),
-    Stage(slots=10, cap=1, threshold_pct=5.25, reward="whole", per_samples=130, settle=True, polish_trials_per_via=16,
-          prune=True),
+    Stage(
+        slots=10,
+        cap=1,
+        threshold_pct=5.25,
+        reward="whole",
+        per_samples=130,
+        settle=True,
+        polish_trials_per_via=16,
+        prune=True,
+    ),
 )
 #: Trials over which the mean error is compared with a stage's threshold.
 WINDOW = 5
@@ -276,15 +293,20 @@ def settled(primitives: Sequence, stage: Stage, window: int = WINDOW) -> bool:
 def stage_met(records: Sequence[TrialRecord], stage: Stage, yardstick: Yardstick, window: int = WINDOW) -> bool:
     """The stage's threshold holds over the last ``window`` of ``records`` (all of one stage); a ``settle``
     stage has also settled, on a movement the yardstick accepts."""
-    return (window_passed([r.mean_error_mm for r in records], yardstick.threshold_mm(stage), window)
-            and settled([r.primitives for r in records], stage, window)
-            and (not stage.settle or yardstick.acceptable(records[-1])))
+    return (
+        window_passed([r.mean_error_mm for r in records], yardstick.threshold_mm(stage), window)
+        and settled([r.primitives for r in records], stage, window)
+        and (not stage.settle or yardstick.acceptable(records[-1]))
+    )
 
 
 def settled_above(records: Sequence[TrialRecord], stage: Stage, yardstick: Yardstick, window: int = WINDOW) -> bool:
     """A growing stage settled without meeting its threshold or legibility: time to grow."""
-    return bool(stage.grow) and settled([r.primitives for r in records], stage, window) and not stage_met(
-        records, stage, yardstick, window)
+    return (
+        bool(stage.grow)
+        and settled([r.primitives for r in records], stage, window)
+        and not stage_met(records, stage, yardstick, window)
+    )
 
 
 def one_movement(record: TrialRecord, strokes: int = 1) -> bool:
@@ -295,12 +317,20 @@ def one_movement(record: TrialRecord, strokes: int = 1) -> bool:
 def final_trial_passes(record: TrialRecord, final: Stage, yardstick: Yardstick, strokes: int = 1) -> bool:
     """In the last stage, once its window passed: the trial is one movement per stroke under the threshold,
     and legible where the yardstick requires it."""
-    return (one_movement(record, strokes) and record.mean_error_mm < yardstick.threshold_mm(final)
-            and yardstick.acceptable(record))
+    return (
+        one_movement(record, strokes)
+        and record.mean_error_mm < yardstick.threshold_mm(final)
+        and yardstick.acceptable(record)
+    )
 
 
-def converged(records: Sequence[TrialRecord], stages: Sequence[Stage], yardstick: Yardstick, window: int = WINDOW,
-              strokes: int = 1) -> bool:
+def converged(
+    records: Sequence[TrialRecord],
+    stages: Sequence[Stage],
+    yardstick: Yardstick,
+    window: int = WINDOW,
+    strokes: int = 1,
+) -> bool:
     """A run converged when, in its last stage, the mean error of the last ``window`` trials is
     below the stage's threshold and the last trial wrote the letter as one movement per pen-down
     stroke, under that threshold itself and legible (where the yardstick requires it).
@@ -311,4 +341,5 @@ def converged(records: Sequence[TrialRecord], stages: Sequence[Stage], yardstick
         return False
     last_stage = [r for r in records if r.stage == len(stages)]
     return stage_met(last_stage, stages[-1], yardstick, window) and final_trial_passes(
-        records[-1], stages[-1], yardstick, strokes)
+        records[-1], stages[-1], yardstick, strokes
+    )

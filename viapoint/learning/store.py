@@ -208,8 +208,7 @@ class PrimitiveStore:
         """Count an entry that is not used (it is recomputed and replaced); warn of the first."""
         self.stats.damaged += 1
         if not self._warned:
-            log.warning("ignoring stored primitive %s (%s): recomputing it; further ones are only counted",
-                        path, why)
+            log.warning("ignoring stored primitive %s (%s): recomputing it; further ones are only counted", path, why)
             self._warned = True
         return None
 
@@ -293,9 +292,9 @@ def _check(arrays: dict[str, np.ndarray], indices: tuple[int, ...], digest: str)
         failed = message.tobytes().decode() or None
     except UnicodeDecodeError:
         return None
-    t = values[2:2 + n]
-    q = values[2 + n:2 + 3 * n].reshape(n, 2)
-    pen = values[2 + 3 * n:].reshape(n, 2)
+    t = values[2 : 2 + n]
+    q = values[2 + n : 2 + 3 * n].reshape(n, 2)
+    pen = values[2 + 3 * n :].reshape(n, 2)
     return t, q, pen, float(values[0]), float(values[1]), failed
 
 

@@ -134,8 +134,9 @@ class Rewards:
 
     def __post_init__(self):
         if (self.whole is None) == (self.kind is RewardKind.WHOLE_THEN_POINTS):
-            raise InvalidInput(f"{self.kind.value} rewards {'need' if self.whole is None else 'take no'} "
-                               "whole-letter reward")
+            raise InvalidInput(
+                f"{self.kind.value} rewards {'need' if self.whole is None else 'take no'} whole-letter reward"
+            )
 
     @property
     def flat(self) -> tuple[float, ...]:
@@ -222,7 +223,7 @@ class TrialRecord:
 
     @property
     def counts(self) -> str:
-        """"1 primitive, 10 via-points": the trial's size as a caption says it."""
+        """ "1 primitive, 10 via-points": the trial's size as a caption says it."""
         plural = "" if self.n_primitives == 1 else "s"
         return f"{self.n_primitives} primitive{plural}, {self.n_via} via-points"
 
@@ -253,12 +254,19 @@ class TrialRecord:
             check_at_most(len(d["primitives"]), "MAX_PRIMITIVES_PER_RECORD", "field primitives: a count of")
         try:
             record = cls(
-                trial=_int(d["trial"]), stage=_int(d["stage"]), slots=_int(d["slots"]),
+                trial=_int(d["trial"]),
+                stage=_int(d["stage"]),
+                slots=_int(d["slots"]),
                 primitives=tuple(tuple(_int(k) for k in p) for p in d["primitives"]),
-                n_primitives=_int(d["n_primitives"]), n_via=_int(d["n_via"]), reached_end=_bool(d["reached_end"]),
-                rewards=tuple(_float(r) for r in d["rewards"]), td_errors=tuple(_float(e) for e in d["td_errors"]),
-                mean_error_mm=_float(d["mean_error_mm"]), max_error_mm=_float(d["max_error_mm"]),
-                speed_minima=_int(d["speed_minima"]), cost=_float(d["cost"]),
+                n_primitives=_int(d["n_primitives"]),
+                n_via=_int(d["n_via"]),
+                reached_end=_bool(d["reached_end"]),
+                rewards=tuple(_float(r) for r in d["rewards"]),
+                td_errors=tuple(_float(e) for e in d["td_errors"]),
+                mean_error_mm=_float(d["mean_error_mm"]),
+                max_error_mm=_float(d["max_error_mm"]),
+                speed_minima=_int(d["speed_minima"]),
+                cost=_float(d["cost"]),
                 failed=tuple(tuple(_int(k) for k in p) for p in d["failed"]),
             )
         except (TypeError, ValueError) as exc:
@@ -279,11 +287,14 @@ class TrialRecord:
         top = MAX_TEACHING_SAMPLES if K is None else K
         for i, p in enumerate(self.primitives):
             if len(p) < 2 or any(b <= a for a, b in zip(p, p[1:])) or p[0] < 0:
-                raise InvalidInput(f"field primitives: entry {i} is not increasing sample indices from 0: "
-                                   f"{list(p)[:8]}")
+                raise InvalidInput(
+                    f"field primitives: entry {i} is not increasing sample indices from 0: {list(p)[:8]}"
+                )
             if p[-1] >= top:
-                raise InvalidInput(f"field primitives: entry {i} holds sample index {p[-1]}, beyond the last "
-                                   f"sample {top - 1}" + ("" if K is not None else " of any trajectory"))
+                raise InvalidInput(
+                    f"field primitives: entry {i} holds sample index {p[-1]}, beyond the last "
+                    f"sample {top - 1}" + ("" if K is not None else " of any trajectory")
+                )
 
 
 def _int(v) -> int:
@@ -351,10 +362,19 @@ class TrialEnv:
         whole_point_power: power mean of the error in the "whole" reward's point rewards.
     """
 
-    def __init__(self, arm: Arm, teaching: Trajectory, criterion: str = "ctc", alpha: float = ALPHA,
-                 tau_ref: float = TAU_REF, workers: int = 1, store: Path | None = None,
-                 settings: PlannerSettings = DEFAULT, whole_max_weight: float = WHOLE_MAX_WEIGHT,
-                 whole_point_power: int = WHOLE_POINT_POWER):
+    def __init__(
+        self,
+        arm: Arm,
+        teaching: Trajectory,
+        criterion: str = "ctc",
+        alpha: float = ALPHA,
+        tau_ref: float = TAU_REF,
+        workers: int = 1,
+        store: Path | None = None,
+        settings: PlannerSettings = DEFAULT,
+        whole_max_weight: float = WHOLE_MAX_WEIGHT,
+        whole_point_power: int = WHOLE_POINT_POWER,
+    ):
         if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
             raise InvalidInput(f"workers must be a positive integer, got {workers!r}")
         check_at_most(workers, "MAX_PROCESSES", "workers:")
@@ -362,8 +382,10 @@ class TrialEnv:
         off_steps = np.abs(spacing / arm.timestep - np.round(spacing / arm.timestep))
         if len(off_steps) and off_steps.max() > 1e-6:
             # A primitive between samples would end between simulation steps, off the next one's start.
-            raise InvalidInput(f"{teaching.name}: sample spacing {spacing[off_steps.argmax()]:.6g} s is not a "
-                               f"multiple of the simulation step {arm.timestep:g} s")
+            raise InvalidInput(
+                f"{teaching.name}: sample spacing {spacing[off_steps.argmax()]:.6g} s is not a "
+                f"multiple of the simulation step {arm.timestep:g} s"
+            )
         self.arm, self.teaching = arm, teaching
         self.alpha, self.tau_ref = float(alpha), float(tau_ref)
         self.whole_max_weight, self.whole_point_power = float(whole_max_weight), int(whole_point_power)
@@ -376,9 +398,14 @@ class TrialEnv:
         if store is not None:
             from viapoint.learning.store import PrimitiveStore
 
-            context = {"teaching": teaching.fingerprint(), "model": arm.fingerprint(), "criterion": criterion,
-                       "planner": dataclasses.asdict(self.planner.settings), "max_iter": self.planner.max_iter,
-                       "jit": self.planner.jit}
+            context = {
+                "teaching": teaching.fingerprint(),
+                "model": arm.fingerprint(),
+                "criterion": criterion,
+                "planner": dataclasses.asdict(self.planner.settings),
+                "max_iter": self.planner.max_iter,
+                "jit": self.planner.jit,
+            }
             self.store = PrimitiveStore(store, context)
 
     @property
@@ -466,8 +493,15 @@ class TrialEnv:
                 pool = multiprocessing.get_context("fork").Pool(self.workers)
                 _WORKER_ENV = None
             else:
-                args = (self.arm.path, self.arm.fingerprint(), self.teaching, self.planner.criterion, self.alpha,
-                        self.tau_ref, self.planner.settings)
+                args = (
+                    self.arm.path,
+                    self.arm.fingerprint(),
+                    self.teaching,
+                    self.planner.criterion,
+                    self.alpha,
+                    self.tau_ref,
+                    self.planner.settings,
+                )
                 pool = multiprocessing.get_context("spawn").Pool(self.workers, _init_worker, args)
             self._pool = pool
             self._finalizer = weakref.finalize(self, pool.terminate)
@@ -492,8 +526,9 @@ class TrialEnv:
     def path(self, primitives: list[tuple[int, ...]]) -> Motion:
         """The executed motion of ``primitives``, pen-up transits inserted, on one time line."""
         T = self.teaching
-        pieces = sorted([(p, True) for p in primitives] + [(p, False) for p in self.transits()
-                                                            if p[1] <= primitives[-1][-1]])
+        pieces = sorted(
+            [(p, True) for p in primitives] + [(p, False) for p in self.transits() if p[1] <= primitives[-1][-1]]
+        )
         ts, qs, pens, downs = [], [], [], []
         for i, (p, down) in enumerate(pieces):
             res = self.primitive(p)
@@ -526,8 +561,7 @@ class TrialEnv:
     def primitive_reward(self, primitive: tuple[int, ...], reward: str) -> float:
         """The per-primitive reward ``reward`` of one executed primitive (no unreached rest charged)."""
         T, res = self.teaching, self.primitive(primitive)
-        return shaping(reward).function(res.integral, T.t[primitive[-1]] - T.t[primitive[0]], self.alpha,
-                                        self.tau_ref)
+        return shaping(reward).function(res.integral, T.t[primitive[-1]] - T.t[primitive[0]], self.alpha, self.tau_ref)
 
     def evaluate(self, primitives: list[tuple[int, ...]], reward: str = "eq5") -> Evaluation:
         """Execute ``primitives`` (cached) and score them with the named reward shaping.
@@ -556,8 +590,9 @@ class TrialEnv:
         # The error over the whole letter as one integral over its duration.
         if shape.kind is RewardKind.WHOLE_THEN_POINTS:
             duration = float(T.t[-1] - T.t[0])
-            whole = f(float(np.mean(err) + self.whole_max_weight * np.max(err)) * duration, duration,
-                      self.alpha, self.tau_ref)
+            whole = f(
+                float(np.mean(err) + self.whole_max_weight * np.max(err)) * duration, duration, self.alpha, self.tau_ref
+            )
         if shape.kind is RewardKind.PER_PRIMITIVE:
             for i, (p, res) in enumerate(zip(primitives, results)):
                 integral, duration = res.integral, T.t[p[-1]] - T.t[p[0]]
@@ -566,8 +601,9 @@ class TrialEnv:
                 values.append(f(integral, duration, self.alpha, self.tau_ref))
         else:  # a whole reward's point rewards say where the error is
             power = self.whole_point_power if shape.power is None else shape.power
-            for integral, duration in self._point_windows(primitives, t_all, err, rest_integral, rest_duration,
-                                                          to_go=shape.to_go, power=power):
+            for integral, duration in self._point_windows(
+                primitives, t_all, err, rest_integral, rest_duration, to_go=shape.to_go, power=power
+            ):
                 values.append(f(integral, duration, self.alpha, self.tau_ref))
         down = motion.pen_down
         return Evaluation(
@@ -575,8 +611,7 @@ class TrialEnv:
             reached_end=bool(reached),
             mean_error_mm=float(np.mean(err) * 1e3),
             max_error_mm=float(np.max(err) * 1e3),
-            speed_minima=sum(int(len(speed_minima(motion.t[a:b], motion.pen[a:b])))
-                             for a, b in _runs(down)),
+            speed_minima=sum(int(len(speed_minima(motion.t[a:b], motion.pen[a:b]))) for a, b in _runs(down)),
             cost=float(sum(r.cost for r in results)),
             failed=tuple(p for p, r in zip(primitives, results) if r.failed),
         )
@@ -597,12 +632,14 @@ class TrialEnv:
             starts, ends = T.t[chain[:-1]], T.t[ends]
             e_start, e_end = np.interp(starts, t_all, e), np.interp(ends, t_all, e)
             lo, hi = np.searchsorted(t_all, starts, "right"), np.searchsorted(t_all, ends, "left")
-            for a, b, ea, eb, i, j in zip(starts.tolist(), ends.tolist(), e_start.tolist(), e_end.tolist(),
-                                          lo.tolist(), hi.tolist()):
+            for a, b, ea, eb, i, j in zip(
+                starts.tolist(), ends.tolist(), e_start.tolist(), e_end.tolist(), lo.tolist(), hi.tolist()
+            ):
                 # Each window on its own: a difference of one running integral of err**p would lose a
                 # quiet window beside large errors to rounding.
-                value = float(np.trapezoid(np.concatenate(([ea], e[i:j], [eb])),
-                                           np.concatenate(([a], t_all[i:j], [b]))))
+                value = float(
+                    np.trapezoid(np.concatenate(([ea], e[i:j], [eb])), np.concatenate(([a], t_all[i:j], [b])))
+                )
                 if power != 1:  # as an integral of the power mean, so the shaping sees exp(-alpha tau_ref mean_p)
                     value = float((max(value, 0.0) / (b - a)) ** (1.0 / power)) * (b - a)
                 out.append([value, b - a])

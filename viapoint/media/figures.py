@@ -38,8 +38,12 @@ def _pen_down_lines(ax, pen: np.ndarray, down: np.ndarray, style: str, **kw):
     """Plot the pen-down runs of a path as separate lines (pen-up parts are not drawn)."""
     edges = np.flatnonzero(np.diff(np.r_[0, down.astype(int), 0]))
     for i, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
-        ax.plot(pen[a:b, 0] * 1e3, pen[a:b, 1] * 1e3, style, **(kw if i == 0 else {k: v for k, v in kw.items()
-                                                                                   if k != "label"}))
+        ax.plot(
+            pen[a:b, 0] * 1e3,
+            pen[a:b, 1] * 1e3,
+            style,
+            **(kw if i == 0 else {k: v for k, v in kw.items() if k != "label"}),
+        )
 
 
 def _draw(ax, T: Trajectory, record: TrialRecord, motion: Motion, title: str):
@@ -48,8 +52,7 @@ def _draw(ax, T: Trajectory, record: TrialRecord, motion: Motion, title: str):
     via = motion.via
     ax.plot(T.pen[via, 0] * 1e3, T.pen[via, 1] * 1e3, "o", mfc="none", color="C3", label="via-points")
     ax.set(
-        title=f"{title}\ntrial {record.trial}: {record.counts}, "
-        f"{record.mean_error_mm:.2f} mm",
+        title=f"{title}\ntrial {record.trial}: {record.counts}, {record.mean_error_mm:.2f} mm",
         xlabel="x [mm]",
         ylabel="y [mm]",
     )
@@ -73,12 +76,15 @@ def write_final_ink(T: Trajectory, record: TrialRecord, motion: Motion, summary:
     ax.plot(T.pen[via, 0] * 1e3, T.pen[via, 1] * 1e3, "o", ms=4, mfc="none", color="C3", label="via-points")
     leg = summary["legibility"]
     verdict = "legible" if leg["legible"] else "NOT legible"
-    ax.set(title=f"{T.name!r}: final movement, trial {record.trial}, {record.n_via} via-points "
-                 f"({record.n_primitives} primitives)\nmean error {record.mean_error_mm:.2f} mm "
-                 f"({leg['mean_error_pct']:.1f}%), max {record.max_error_mm:.2f} mm ({leg['max_error_pct']:.1f}%) "
-                 f"of the {leg['letter_size_mm']:.0f} mm letter size: {verdict} "
-                 f"(limits {leg['mean_limit_pct']:g}% / {leg['max_limit_pct']:g}%)",
-           xlabel="x [mm]", ylabel="y [mm]")
+    ax.set(
+        title=f"{T.name!r}: final movement, trial {record.trial}, {record.n_via} via-points "
+        f"({record.n_primitives} primitives)\nmean error {record.mean_error_mm:.2f} mm "
+        f"({leg['mean_error_pct']:.1f}%), max {record.max_error_mm:.2f} mm ({leg['max_error_pct']:.1f}%) "
+        f"of the {leg['letter_size_mm']:.0f} mm letter size: {verdict} "
+        f"(limits {leg['mean_limit_pct']:g}% / {leg['max_limit_pct']:g}%)",
+        xlabel="x [mm]",
+        ylabel="y [mm]",
+    )
     ax.title.set_fontsize(9)
     ax.set_aspect("equal")
     ax.legend(fontsize=7, loc="best")
@@ -97,8 +103,9 @@ def outcome_line(summary: dict) -> str:
     return f"NOT converged: stopped {summary['stopped']} after {summary['trials']} trials"
 
 
-def write_figures(T: Trajectory, records: list[TrialRecord], replay: Replay, config, summary: dict,
-                  out: Path) -> dict[str, Path]:
+def write_figures(
+    T: Trajectory, records: list[TrialRecord], replay: Replay, config, summary: dict, out: Path
+) -> dict[str, Path]:
     """Figs. 7-12 of a run on teaching trajectory ``T`` as PNGs in ``out``; ``replay`` gives the executed
     motion of the few records drawn. Returns their paths by name."""
     plt = pyplot()
@@ -133,8 +140,7 @@ def write_figures(T: Trajectory, records: list[TrialRecord], replay: Replay, con
         fig, axes = plt.subplots(1, len(later), figsize=(5.5 * len(later), 4.2), squeeze=False)
         for ax, s in zip(axes[0], later):
             polish = " (polished)" if config.stages[s - 1].polish else ""
-            _draw(ax, T, last_of[s], replay(last_of[s]),
-                  f"Fig. 9: {last_of[s].slots} via-points per primitive{polish}")
+            _draw(ax, T, last_of[s], replay(last_of[s]), f"Fig. 9: {last_of[s].slots} via-points per primitive{polish}")
         files["fig9_multi_via_paths"] = save_figure(fig, out / "fig9_multi_via_paths.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -143,10 +149,18 @@ def write_figures(T: Trajectory, records: list[TrialRecord], replay: Replay, con
     for row, s in enumerate(sorted(first_of)[1:]):
         ax.axvline(first_of[s].trial - 0.5, color="0.5", ls="--")
         # Each label on its own line: a stage can last only a few trials.
-        ax.text(first_of[s].trial, m.max(), "\n" * row + f" {_stage_label(config.stages[s - 1], first_of[s])}",
-                fontsize=8, va="top")
-    ax.set(title=f"Fig. 10: position error over the whole run (means of {w} trials)\n{outcome_line(summary)}",
-           xlabel="trial", ylabel="mean position error [mm]")
+        ax.text(
+            first_of[s].trial,
+            m.max(),
+            "\n" * row + f" {_stage_label(config.stages[s - 1], first_of[s])}",
+            fontsize=8,
+            va="top",
+        )
+    ax.set(
+        title=f"Fig. 10: position error over the whole run (means of {w} trials)\n{outcome_line(summary)}",
+        xlabel="trial",
+        ylabel="mean position error [mm]",
+    )
     ax.title.set_fontsize(10)
     files["fig10_whole_run_error"] = save_figure(fig, out / "fig10_whole_run_error.png")
 
@@ -241,8 +255,9 @@ def write_analysis_figures(trials: list, filtered: list, minima: list, teaching,
     files["fig3_speed_profiles"] = save_figure(fig, out / "fig3_speed_profiles.png")
 
     n = np.arange(1, len(trials) + 1)
-    fig, axes = plt.subplots(1, 2 if teaching is not None else 1, figsize=(11 if teaching is not None else 5.5, 4),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        1, 2 if teaching is not None else 1, figsize=(11 if teaching is not None else 5.5, 4), squeeze=False
+    )
     if teaching is not None:
         ax = axes[0][0]
         ax.plot(n, [r.time_aligned_error_mm for r in trials], "C0-o", ms=3, label="time-aligned")
@@ -262,8 +277,9 @@ def write_extraction_figure(extraction, teaching, out: Path) -> Path:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     axes[0].plot(extraction.counts, extraction.mean_error_mm, "C0-o", label="mean")
     axes[0].plot(extraction.counts, extraction.max_error_mm, "C1--s", label="max")
-    axes[0].set(title="Wada & Kawato extraction", xlabel="interior via-points", ylabel="position error [mm]",
-                yscale="log")
+    axes[0].set(
+        title="Wada & Kawato extraction", xlabel="interior via-points", ylabel="position error [mm]", yscale="log"
+    )
     axes[0].legend(fontsize=8)
     ax = axes[1]
     idx = extraction.indices
@@ -271,8 +287,11 @@ def write_extraction_figure(extraction, teaching, out: Path) -> Path:
     _pen_down_lines(ax, teach_pen, teaching.pen_down, "--", color="0.6", label="teaching")
     _pen_down_lines(ax, motion.pen, motion.pen_down, "C0-", label="executed")
     ax.plot(teach_pen[idx, 0] * 1e3, teach_pen[idx, 1] * 1e3, "o", mfc="none", color="C3", label="via-points")
-    ax.set(title=f"{extraction.counts[-1]} interior via-points, {extraction.mean_error_mm[-1]:.2f} mm",
-           xlabel="x [mm]", ylabel="y [mm]")
+    ax.set(
+        title=f"{extraction.counts[-1]} interior via-points, {extraction.mean_error_mm[-1]:.2f} mm",
+        xlabel="x [mm]",
+        ylabel="y [mm]",
+    )
     ax.set_aspect("equal")
     ax.legend(fontsize=8)
     return save_figure(fig, Path(out) / "extraction.png")

@@ -118,8 +118,9 @@ class Writer:
     Raises InvalidInput for an unknown camera or a size over the offscreen buffer.
     """
 
-    def __init__(self, arm: Arm | None = None, size: tuple[int, int] = (640, 480), camera: str = "top",
-                 antialias: bool = False):
+    def __init__(
+        self, arm: Arm | None = None, size: tuple[int, int] = (640, 480), camera: str = "top", antialias: bool = False
+    ):
         import copy
 
         arm = arm if arm is not None else scene_arm()
@@ -165,8 +166,9 @@ class Writer:
             if scene.ngeom >= scene.maxgeom:
                 return
             g = scene.geoms[scene.ngeom]
-            mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius),
-                                np.array([p[0], p[1], self._z]), _EYE, rgba)
+            mujoco.mjv_initGeom(
+                g, mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, radius), np.array([p[0], p[1], self._z]), _EYE, rgba
+            )
             scene.ngeom += 1
 
     def _frame_paper(self, movement: Movement) -> None:
@@ -246,12 +248,16 @@ def check_frame_count(durations: list[float], fps: float, speed: float, hold: fl
         check_at_most(float(d), "MAX_DURATION_S", "a clip of duration [s]")
     total = sum(d / speed * fps + 1 + hold * fps for d in durations)  # as a float: inf must not reach floor()
     if not total <= MAX_FRAMES + len(durations):
-        raise InvalidInput(f"{total:.3g} frames at {fps} fps and speed {speed} exceed the limit of {MAX_FRAMES}; "
-                           "lower --fps or raise --speed")
+        raise InvalidInput(
+            f"{total:.3g} frames at {fps} fps and speed {speed} exceed the limit of {MAX_FRAMES}; "
+            "lower --fps or raise --speed"
+        )
     total = sum(math.floor(d / speed * fps + 1e-9) + 1 + round(hold * fps) for d in durations)
     if total > MAX_FRAMES:
-        raise InvalidInput(f"{total} frames at {fps} fps and speed {speed} exceed the limit of {MAX_FRAMES}; "
-                           "lower --fps or raise --speed")
+        raise InvalidInput(
+            f"{total} frames at {fps} fps and speed {speed} exceed the limit of {MAX_FRAMES}; "
+            "lower --fps or raise --speed"
+        )
     return int(total)
 
 
@@ -295,7 +301,7 @@ def caption(image: np.ndarray, text: str) -> np.ndarray:
         raise InvalidInput(f"a caption is drawn on an (h, w, 3) RGB frame, got shape {image.shape}")
     (x0, y0), patch = _caption_patch(text, image.shape)
     out = image.copy()
-    out[y0:y0 + patch.shape[0], x0:x0 + patch.shape[1]] = patch[: out.shape[0] - y0, : out.shape[1] - x0]
+    out[y0 : y0 + patch.shape[0], x0 : x0 + patch.shape[1]] = patch[: out.shape[0] - y0, : out.shape[1] - x0]
     return out
 
 
@@ -315,7 +321,7 @@ def _caption_patch(text: str, shape: tuple[int, ...]) -> tuple[tuple[int, int], 
     x0, y0, x1, y1 = int(max(box[0] - 4, 0)), int(max(box[1] - 3, 0)), int(box[2] + 4), int(box[3] + 3)
     draw.rectangle((x0, y0, x1, y1), fill=(255, 255, 255))
     draw.multiline_text((8, 6), text, fill=(20, 20, 20), font=font)
-    patch = np.asarray(img)[y0:y1 + 1, x0:x1 + 1].copy()
+    patch = np.asarray(img)[y0 : y1 + 1, x0 : x1 + 1].copy()
     patch.flags.writeable = False
     return (x0, y0), patch
 
@@ -428,11 +434,21 @@ def motion_movement(motion, teaching, caption_text: str = "") -> Movement:
     """The :class:`Movement` of an executed motion (``t``, ``q``, ``pen``, ``pen_down``, ``via``: a learn
     trial's replay) over its teaching trajectory."""
     T = teaching
-    return Movement(t=motion.t, q=motion.q, pen=motion.pen, teaching=T.pen, via=T.pen[motion.via],
-                    caption=caption_text, pen_down=motion.pen_down, teaching_down=T.pen_down)
+    return Movement(
+        t=motion.t,
+        q=motion.q,
+        pen=motion.pen,
+        teaching=T.pen,
+        via=T.pen[motion.via],
+        caption=caption_text,
+        pen_down=motion.pen_down,
+        teaching_down=T.pen_down,
+    )
 
 
 def trial_caption(record, stages=None) -> str:
     """A learn trial's caption: its number, stage, via-points per primitive and error."""
-    return (f"trial {record.trial}  stage {record.stage} ({stage_text(record, stages)})\n"
-            f"{record.counts}, error {record.mean_error_mm:.2f} mm")
+    return (
+        f"trial {record.trial}  stage {record.stage} ({stage_text(record, stages)})\n"
+        f"{record.counts}, error {record.mean_error_mm:.2f} mm"
+    )

@@ -20,8 +20,9 @@ def _panels(plt, n: int, size=(5.2, 3.6)):
     cols = min(COLUMNS, n)
     rows = math.ceil(n / cols)
     # Constrained layout keeps the figure-wide legend outside the panels; one panel is widened for the title.
-    fig, axes = plt.subplots(rows, cols, figsize=(max(7.5, size[0] * cols), size[1] * rows + 0.9), squeeze=False,
-                             layout="constrained")
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(max(7.5, size[0] * cols), size[1] * rows + 0.9), squeeze=False, layout="constrained"
+    )
     for ax in axes.flat[n:]:
         ax.set_visible(False)
     return fig, list(axes.flat[:n])
@@ -65,13 +66,20 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
         curve = g["fig7"]
         _band(ax, curve, "C0", f"median over runs (means of {curve['block']} trials)")
         if g["threshold_mm"] is not None:
-            ax.axhline(g["threshold_mm"], color="C3", ls=":", lw=1,
-                       label=f"switch threshold {g['threshold_mm']:.2f} mm")
-        ax.axvline(paper["stage1_end_trial"], color="C2", ls="--", lw=1,
-                   label=f"paper: stage 1 ends near trial {paper['stage1_end_trial']}")
+            ax.axhline(
+                g["threshold_mm"], color="C3", ls=":", lw=1, label=f"switch threshold {g['threshold_mm']:.2f} mm"
+            )
+        ax.axvline(
+            paper["stage1_end_trial"],
+            color="C2",
+            ls="--",
+            lw=1,
+            label=f"paper: stage 1 ends near trial {paper['stage1_end_trial']}",
+        )
         left = g["stage1_end_trial"]
         tail = f"stage 1 left by {left['n']} of {g['finished']}" + (
-            f", median trial {left['median']:.0f}" if left["n"] else "")
+            f", median trial {left['median']:.0f}" if left["n"] else ""
+        )
         ax.set(title=f"{g['label']}: {tail}", xlabel="trial", ylabel="mean position error [mm]")
         ax.title.set_fontsize(9)
     _legend(fig, axes[0])
@@ -82,8 +90,13 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
     for ax, g in zip(axes, groups):
         curve = g["fig10"]
         _band(ax, curve, "C0", f"median (means of {curve['block']} trials)")
-        ax.axvline(paper["trials_to_one_movement"], color="C2", ls="--", lw=1,
-                   label=f"paper: one movement after about {paper['trials_to_one_movement']} trials")
+        ax.axvline(
+            paper["trials_to_one_movement"],
+            color="C2",
+            ls="--",
+            lw=1,
+            label=f"paper: one movement after about {paper['trials_to_one_movement']} trials",
+        )
         ends = g["stage1_end_trial"]
         if ends["n"]:
             ax.axvline(ends["median"], color="0.5", ls=":", lw=1, label="stage 1 end (median)")
@@ -104,8 +117,15 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
             ax.boxplot([data[i] for i in shown], positions=x[shown], widths=0.5, showfliers=True)
         for i in shown:
             ax.text(x[i] + 0.3, np.median(data[i]), f"n={len(data[i])}", fontsize=7, va="center", color="0.4")
-        ax.plot([1], [paper["stage1_end_primitives"]], "x", color="C3", ms=9, mew=2,
-                label=f"paper: {paper['stage1_end_primitives']} (stage 1), {paper['final_via']} (one movement)")
+        ax.plot(
+            [1],
+            [paper["stage1_end_primitives"]],
+            "x",
+            color="C3",
+            ms=9,
+            mew=2,
+            label=f"paper: {paper['stage1_end_primitives']} (stage 1), {paper['final_via']} (one movement)",
+        )
         ax.plot([len(data)], [paper["final_via"]], "x", color="C3", ms=9, mew=2)
         ax.set_xticks(x, [s.replace(": ", "\n") for s in g["stage_labels"]], fontsize=7)
         ax.set_xlim(0.4, len(data) + 0.8)
@@ -123,14 +143,22 @@ def write_length_figure(rows: list[dict], path: Path) -> Path:
     plt = pyplot()
     done = [r for r in rows if not r.get("error")]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), layout="constrained")
-    for ax, key, label in zip(axes, ("cpu_s", "trials", "final_via"), ("CPU time, one core [s]", "trials",
-                                                                        "via-points")):
+    for ax, key, label in zip(
+        axes, ("cpu_s", "trials", "final_via"), ("CPU time, one core [s]", "trials", "via-points")
+    ):
         for phrase, marker, name in ((False, "o", "words"), (True, "s", "phrase")):
             sel = [r for r in done if (" " in r["text"]) == phrase]
             if not sel:
                 continue
-            ax.plot([r["letters"] for r in sel], [float(r[key]) for r in sel], marker, mfc="none", color="C0",
-                    alpha=0.6, label=f"{name}: a run")
+            ax.plot(
+                [r["letters"] for r in sel],
+                [float(r[key]) for r in sel],
+                marker,
+                mfc="none",
+                color="C0",
+                alpha=0.6,
+                label=f"{name}: a run",
+            )
         texts = sorted({(r["letters"], r["text"]) for r in done})
         med = [float(np.median([float(r[key]) for r in done if r["text"] == t])) for _, t in texts]
         ax.plot([n for n, _ in texts], med, "C3-", lw=1.2, label="median over seeds")

@@ -48,9 +48,7 @@ def compare(plan: Plan, run: Execution) -> Comparison:
         inv_max = inv_rms = float("nan")
     else:
         inv_max, inv_rms = _max_rms(run.tau_inverse - plan.tau_at(run.t[1:-1]))
-    return Comparison(
-        *_max_rms(applied), inv_max, inv_rms, float(pen.max()), float(np.sqrt(np.mean(pen**2)))
-    )
+    return Comparison(*_max_rms(applied), inv_max, inv_rms, float(pen.max()), float(np.sqrt(np.mean(pen**2))))
 
 
 def write_report(plan: Plan, run: Execution, comparison: Comparison, out: Path) -> dict[str, Path]:

@@ -53,6 +53,16 @@ def kinematic_plan(arm: Arm, points: np.ndarray, times: np.ndarray, criterion: s
     cost = float(0.5 * np.trapezoid((jerk**2).sum(axis=1), t))
     nodes = np.searchsorted(t, times)
     return Plan(
-        t=t, q=q, qd=qd, qdd=qdd, tau=tau, pen=pen, points=points, pass_times=times, pass_nodes=nodes,
-        cost=cost, criterion=criterion, solver=SolverInfo("closed form", 0, time.perf_counter() - start),
+        t=t,
+        q=q,
+        qd=qd,
+        qdd=qdd,
+        tau=tau,
+        pen=pen,
+        points=points,
+        pass_times=times,
+        pass_nodes=nodes,
+        cost=cost,
+        criterion=criterion,
+        solver=SolverInfo("closed form", 0, time.perf_counter() - start),
     )

@@ -70,8 +70,11 @@ def interval_function(dyn: Dynamics, linear: bool, substeps: int) -> ca.Function
     v = ca.vertcat(x, u)
     hess, grad = ca.hessian(c - ca.dot(lam, F), v)
     # Dense outputs: the buffers that receive them are sized for every entry.
-    return ca.Function("interval", [x, u, h, lam],
-                       [ca.densify(F), c, ca.densify(ca.jacobian(F, v)), ca.densify(grad), ca.densify(hess)])
+    return ca.Function(
+        "interval",
+        [x, u, h, lam],
+        [ca.densify(F), c, ca.densify(ca.jacobian(F, v)), ca.densify(grad), ca.densify(hess)],
+    )
 
 
 def via_function(dyn: Dynamics) -> ca.Function:
@@ -79,8 +82,9 @@ def via_function(dyn: Dynamics) -> ca.Function:
     q, mu = ca.SX.sym("q", 2), ca.SX.sym("mu", 2)
     pen = dyn.pen(q)
     hess, grad = ca.hessian(ca.dot(mu, pen), q)
-    return ca.Function("via", [q, mu], [ca.densify(pen), ca.densify(ca.jacobian(pen, q)), ca.densify(grad),
-                                        ca.densify(hess)])
+    return ca.Function(
+        "via", [q, mu], [ca.densify(pen), ca.densify(ca.jacobian(pen, q)), ca.densify(grad), ca.densify(hess)]
+    )
 
 
 class KKTSystem:
@@ -110,8 +114,18 @@ class KKTSystem:
         self.var, self.q_via, self.via_row = var.ravel(), q_via.ravel(), via_row.ravel()
         # One output array for every function result; a map's (m, p*N) output is column-major,
         # so entry (k, b, a) of its (N, p, m) view is block k's (a, b).
-        sizes = {"F": nx * N, "c": N, "JF": nx * nv * N, "grad": nv * N, "hess": nv * nv * N,
-                 "pen": 2 * V, "Jp": 4 * V, "vgrad": 2 * V, "vhess": 4 * V, "one": 1}
+        sizes = {
+            "F": nx * N,
+            "c": N,
+            "JF": nx * nv * N,
+            "grad": nv * N,
+            "hess": nv * nv * N,
+            "pen": 2 * V,
+            "Jp": 4 * V,
+            "vgrad": 2 * V,
+            "vhess": 4 * V,
+            "one": 1,
+        }
         self.out = np.zeros(sum(sizes.values()))
         self.at, start = {}, 0
         for name, size in sizes.items():
@@ -147,8 +161,9 @@ class KKTSystem:
         reduced[self.keep] = np.arange(len(self.keep))
         kept = (reduced[rows] >= 0) & (reduced[cols] >= 0)
         size = len(self.keep)
-        self.sparsity, mapping = ca.Sparsity.triplet(size, size, reduced[rows[kept]].tolist(),
-                                                     reduced[cols[kept]].tolist(), True)
+        self.sparsity, mapping = ca.Sparsity.triplet(
+            size, size, reduced[rows[kept]].tolist(), reduced[cols[kept]].tolist(), True
+        )
         self.mapping, self.source, self.sign = np.asarray(mapping, dtype=np.int64), source[kept], sign[kept]
         self.nnz = self.sparsity.nnz()
         A, b = ca.MX.sym("A", self.sparsity), ca.MX.sym("b", size)
@@ -181,11 +196,17 @@ class KKTSystem:
         if self._bound is not None and self._bound[0] is interval and self._bound[1] is via:
             return
         nx, N, nw, y, out, at = self.nx, self.N, self.nw, self.y, self.out, self.at
-        calls = [self._buffer(interval, [y[: nx * N], y[nx * (N + 1): nw], self.h, y[nw: nw + nx * N]],
-                              [out[at[k]] for k in ("F", "c", "JF", "grad", "hess")])]
+        calls = [
+            self._buffer(
+                interval,
+                [y[: nx * N], y[nx * (N + 1) : nw], self.h, y[nw : nw + nx * N]],
+                [out[at[k]] for k in ("F", "c", "JF", "grad", "hess")],
+            )
+        ]
         if via is not None:
-            calls.append(self._buffer(via, [self.q, y[nw + nx * N:]],
-                                      [out[at[k]] for k in ("pen", "Jp", "vgrad", "vhess")]))
+            calls.append(
+                self._buffer(via, [self.q, y[nw + nx * N :]], [out[at[k]] for k in ("pen", "Jp", "vgrad", "vhess")])
+            )
         self._bound = (interval, via, calls, self._buffer(self.linear_solve, [self.values, self.rhs], [self.step]))
 
     def _evaluate(self, P: np.ndarray) -> float | None:
@@ -200,15 +221,24 @@ class KKTSystem:
                 return None
         r[:] = 0.0
         r[self.var] = out[at["grad"]]
-        r[nx: nx * (N + 1)] += y[nw: nw + nx * N]  # d/dx_{k+1} of lam_k' x_{k+1}
-        r[nw: nw + nx * N] = y[nx: nx * (N + 1)] - out[at["F"]]
+        r[nx : nx * (N + 1)] += y[nw : nw + nx * N]  # d/dx_{k+1} of lam_k' x_{k+1}
+        r[nw : nw + nx * N] = y[nx : nx * (N + 1)] - out[at["F"]]
         if self.V:
             r[self.q_via] += out[at["vgrad"]]
             r[self.via_row] = out[at["pen"]] - P.ravel()
         return float(out[at["c"]].sum())
 
-    def solve(self, interval: ca.Function, via: ca.Function | None, w0: np.ndarray, fixed_values,
-              h: np.ndarray, P: np.ndarray, tol: float, max_iter: int):
+    def solve(
+        self,
+        interval: ca.Function,
+        via: ca.Function | None,
+        w0: np.ndarray,
+        fixed_values,
+        h: np.ndarray,
+        P: np.ndarray,
+        tol: float,
+        max_iter: int,
+    ):
         """Newton's method from ``w0`` (its fixed entries set to ``fixed_values``) and zero multipliers;
         ``interval`` and ``via`` mapped over the N intervals and V via-points, ``h`` (N,) the interval
         lengths [s], ``P`` (V, 2) the via-points [m].
@@ -223,7 +253,7 @@ class KKTSystem:
         self._bind(interval, via)
         y, keep = self.y, self.keep
         y[: self.nw] = w0
-        y[self.nw:] = 0.0
+        y[self.nw :] = 0.0
         y[self.fixed] = fixed_values
         self.h[:] = h
         self.step[:] = 0.0
@@ -246,7 +276,8 @@ class KKTSystem:
             stationarity, feasibility = float(np.max(r[~constraint])), float(np.max(r[constraint]))
             if not (math.isfinite(stationarity) and math.isfinite(feasibility)):
                 return None, None, iteration
-            if (stationarity <= tol * max(1.0, float(np.max(np.abs(y))))
-                    and feasibility <= tol * max(1.0, float(np.max(np.abs(y[: self.nw]))))):
+            if stationarity <= tol * max(1.0, float(np.max(np.abs(y)))) and feasibility <= tol * max(
+                1.0, float(np.max(np.abs(y[: self.nw])))
+            ):
                 return y[: self.nw].copy(), cost, iteration
         return None, None, max_iter

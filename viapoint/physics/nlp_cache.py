@@ -130,8 +130,9 @@ def cache_folder() -> Path:
     except FileExistsError:
         pass  # checked below: reused only if it is this user's private folder
     except OSError as exc:
-        raise CacheError(f"neither the NLP cache {path} nor the fallback {fallback} can be created: "
-                         f"{exc.strerror}") from None
+        raise CacheError(
+            f"neither the NLP cache {path} nor the fallback {fallback} can be created: {exc.strerror}"
+        ) from None
     check_folder(fallback, private=True)
     log.warning("NLP cache %s is not writable; using the private fallback %s", path, fallback)
     return fallback
@@ -226,8 +227,9 @@ def _compile(build: Path, library: Path) -> None:
         raise PlanningError("no C compiler (gcc or cc) on PATH to compile the NLP", status="compile_failed")
     built = build / "nlp.so"
     # Relative names, so that the library's bytes do not depend on the build folder's random name.
-    result = subprocess.run([compiler, *JIT_FLAGS.split(), "nlp.c", "-o", "nlp.so"], cwd=build, capture_output=True,
-                            text=True)
+    result = subprocess.run(
+        [compiler, *JIT_FLAGS.split(), "nlp.c", "-o", "nlp.so"], cwd=build, capture_output=True, text=True
+    )
     if result.returncode != 0:
         raise PlanningError(f"compiling the NLP failed: {result.stderr[-500:]}", status="compile_failed")
     os.chmod(built, 0o755)  # whatever the umask: a library others may write is never loaded
@@ -326,10 +328,19 @@ def info() -> CacheInfo:
     """Counts and size of the cache folder's contents."""
     cache = cache_folder()
     libraries = _entries(cache)
-    builds = [p for p in cache.iterdir() if ours(p.name) and p.name.startswith((BUILD_PREFIX, LEGACY_BUILD_PREFIX))
-              and p.is_dir() and not p.is_symlink()]
-    return CacheInfo(cache, len(libraries), sum(defect(p) is None for p, _ in libraries),
-                     sum(st.st_size for _, st in libraries), CACHE_CAP_BYTES, len(builds))
+    builds = [
+        p
+        for p in cache.iterdir()
+        if ours(p.name) and p.name.startswith((BUILD_PREFIX, LEGACY_BUILD_PREFIX)) and p.is_dir() and not p.is_symlink()
+    ]
+    return CacheInfo(
+        cache,
+        len(libraries),
+        sum(defect(p) is None for p, _ in libraries),
+        sum(st.st_size for _, st in libraries),
+        CACHE_CAP_BYTES,
+        len(builds),
+    )
 
 
 def clear() -> tuple[Path, int, int]:
@@ -342,8 +353,9 @@ def clear() -> tuple[Path, int, int]:
     trust.check_marked(cache, "NLP cache")
     files, freed = 0, 0
     doomed = [p for p, _ in _entries(cache)]
-    doomed += [p for suffix in (CHECKSUM_SUFFIX, LEGACY_SUFFIX) for p in cache.glob(LIBRARY_GLOB + suffix)
-               if ours(p.name)]
+    doomed += [
+        p for suffix in (CHECKSUM_SUFFIX, LEGACY_SUFFIX) for p in cache.glob(LIBRARY_GLOB + suffix) if ours(p.name)
+    ]
     for p in doomed:
         try:
             st = os.lstat(p)

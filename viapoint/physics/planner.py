@@ -191,9 +191,17 @@ def _size_at_least(n: int) -> int:
 
 #: Today's default before the speed work: 100 intervals per movement, piecewise-constant
 #: torque rate, IPOPT with tolerance 1e-10 and MUMPS scaling; kept to measure against.
-BASELINE = PlannerSettings(control="constant", interval_s=None, intervals=DEFAULT_INTERVALS,
-                           min_intervals=MIN_INTERVALS, substeps=1, tol=1e-10, mumps_scaling=True,
-                           multiplier_estimate=True, solver="ipopt")
+BASELINE = PlannerSettings(
+    control="constant",
+    interval_s=None,
+    intervals=DEFAULT_INTERVALS,
+    min_intervals=MIN_INTERVALS,
+    substeps=1,
+    tol=1e-10,
+    mumps_scaling=True,
+    multiplier_estimate=True,
+    solver="ipopt",
+)
 #: The default: piecewise-linear torque rate, intervals of at most 50 ms and at least 8 per
 #: segment, one RK4 step per interval, Newton's method on fixed-time problems, IPOPT (tolerance
 #: 1e-6, no MUMPS scaling, zero initial multipliers) on free times (measured by
@@ -248,8 +256,16 @@ class _Problem(_CompiledCode):
     ``solver`` (IPOPT, built on first use) being the fallback; else by ``solver``.
     """
 
-    def __init__(self, dyn: Dynamics, segments: int, n: int, free_times: bool, settings: PlannerSettings,
-                 jit: bool, max_iter: int):
+    def __init__(
+        self,
+        dyn: Dynamics,
+        segments: int,
+        n: int,
+        free_times: bool,
+        settings: PlannerSettings,
+        jit: bool,
+        max_iter: int,
+    ):
         self.segments, self.n, self.free_times = segments, n, free_times
         self.linear = settings.control == "linear"
         self.nx = 8 if self.linear else 6
@@ -374,7 +390,6 @@ class _NewtonFunctions(_CompiledCode):
         code.add(self.interval)  # the virtual machine's functions: only those are compiled
         code.add(self.via)
         code.generate()
-
 
 
 #: Code of this process waiting for its compiled library (IPOPT structures and Newton's
@@ -566,19 +581,25 @@ class Planner:
             least = n * MIN_INTERVAL_S
             short = steps < least * (1 - 1e-9)  # the named shortest itself is allowed
             if duration is not None and short.any():
-                raise InvalidInput(f"duration {duration:.3g} s is too short for the planner's grid: {segments} "
-                                   f"segments of {n} intervals need at least {segments * least:.3g} s "
-                                   f"(MIN_INTERVAL_S = {MIN_INTERVAL_S} s per interval)")
+                raise InvalidInput(
+                    f"duration {duration:.3g} s is too short for the planner's grid: {segments} "
+                    f"segments of {n} intervals need at least {segments * least:.3g} s "
+                    f"(MIN_INTERVAL_S = {MIN_INTERVAL_S} s per interval)"
+                )
             if short.any():
                 i = int(np.flatnonzero(short)[0])
-                raise InvalidInput(f"segment {i} (times[{i}]={times[i]:.6g} to times[{i + 1}]={times[i + 1]:.6g}) "
-                                   f"lasts {steps[i]:.3g} s, too short for the planner's grid: with {n} intervals "
-                                   f"it must last at least {least:.3g} s (MIN_INTERVAL_S = {MIN_INTERVAL_S} s "
-                                   "per interval)")
+                raise InvalidInput(
+                    f"segment {i} (times[{i}]={times[i]:.6g} to times[{i + 1}]={times[i + 1]:.6g}) "
+                    f"lasts {steps[i]:.3g} s, too short for the planner's grid: with {n} intervals "
+                    f"it must last at least {least:.3g} s (MIN_INTERVAL_S = {MIN_INTERVAL_S} s "
+                    "per interval)"
+                )
         shortest = MIN_STEPS * self.arm.timestep
         if times[-1] < shortest * (1 - 1e-9):
-            raise InvalidInput(f"a movement of {times[-1]:.3g} s is too short: it must span at least {MIN_STEPS} "
-                               f"simulation steps of {self.arm.timestep} s, {shortest:.3g} s")
+            raise InvalidInput(
+                f"a movement of {times[-1]:.3g} s is too short: it must span at least {MIN_STEPS} "
+                f"simulation steps of {self.arm.timestep} s, {shortest:.3g} s"
+            )
 
     # -- solving ----------------------------------------------------------
     def plan(self, points, times=None, duration=None, free_times: bool = False) -> Plan:
@@ -601,8 +622,11 @@ class Planner:
             return dataclasses.replace(
                 fixed, solver=dataclasses.replace(fixed.solver, status=f"kept fixed times; free search: {exc.status}")
             )
-        total = SolverInfo(free.solver.status, fixed.solver.iterations + free.solver.iterations,
-                           fixed.solver.seconds + free.solver.seconds)
+        total = SolverInfo(
+            free.solver.status,
+            fixed.solver.iterations + free.solver.iterations,
+            fixed.solver.seconds + free.solver.seconds,
+        )
         # The free-time problem is nonconvex: never return worse than its start.
         if free.cost > fixed.cost:
             worse = dataclasses.replace(total, status="kept fixed times; free search ended worse")
@@ -621,8 +645,14 @@ class Planner:
             raise InvalidInput(f"plan_fixed is available for {OPTIMAL_CONTROL}, not for {self.criterion!r}")
         points, times = self._check(points, times, None, False)
         seg_T = np.diff(times)
-        return self._solve(points, self.arm.inverse_kinematics(points), seg_T,
-                           self.segment_intervals(seg_T, False), free=False, warm=warm)
+        return self._solve(
+            points,
+            self.arm.inverse_kinematics(points),
+            seg_T,
+            self.segment_intervals(seg_T, False),
+            free=False,
+            warm=warm,
+        )
 
     def _guess(self, q_pts, seg_T, prob: _Problem) -> tuple[np.ndarray, np.ndarray]:
         """Initial states and controls (X, U) from a clamped cubic spline through the via-points in joint space."""
@@ -673,8 +703,16 @@ class Planner:
         if prob.newton:
             interval_map, via_map = self._newton().mapped(N, segments - 1)  # ``compiling``, built above
             h = np.repeat(seg_T / n, n)
-            w, cost, newton_iterations = prob.system.solve(interval_map, via_map, w0, lbw[prob.system.fixed], h,
-                                                           points[1:-1], self.settings.newton_tol, NEWTON_MAX_ITER)
+            w, cost, newton_iterations = prob.system.solve(
+                interval_map,
+                via_map,
+                w0,
+                lbw[prob.system.fixed],
+                h,
+                points[1:-1],
+                self.settings.newton_tol,
+                NEWTON_MAX_ITER,
+            )
             if w is None:
                 self.newton_fallbacks += 1
         if w is not None:
@@ -683,8 +721,9 @@ class Planner:
             solver = prob.solver
             sol = solver(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=0.0, ubg=0.0)
             stats = solver.stats()
-            info = SolverInfo(str(stats["return_status"]), newton_iterations + int(stats["iter_count"]),
-                              time.perf_counter() - start)
+            info = SolverInfo(
+                str(stats["return_status"]), newton_iterations + int(stats["iter_count"]), time.perf_counter() - start
+            )
             if not stats["success"]:
                 after = f" (after {newton_iterations} of Newton's method)" if prob.newton else ""
                 raise PlanningError(
@@ -768,8 +807,15 @@ def held_planner(arm: Arm, criterion: str = "ctc", settings: PlannerSettings = D
     return planner
 
 
-def plan(arm: Arm, points, times=None, duration=None, free_times: bool = False, criterion: str = "ctc",
-         settings: PlannerSettings = DEFAULT) -> Plan:
+def plan(
+    arm: Arm,
+    points,
+    times=None,
+    duration=None,
+    free_times: bool = False,
+    criterion: str = "ctc",
+    settings: PlannerSettings = DEFAULT,
+) -> Plan:
     """Plan one movement of the pen through ``points``.
 
     Repeated calls reuse one :class:`Planner` per (arm, criterion, settings)
@@ -800,8 +846,11 @@ def check_solution(plan: Plan, what: str) -> None:
     ``MAX_JOINT_TORQUE``: such a plan is a numerical artefact, not a movement."""
     peak = float(np.abs(plan.tau).max())
     if plan.solver.status == ACCEPTABLE and not peak <= MAX_JOINT_TORQUE:
-        raise PlanningError(f"{what} reached only IPOPT's acceptable level, with joint torques up to {peak:.3g} N m, "
-                            f"beyond the physiological bound of {MAX_JOINT_TORQUE:g} N m", status=ACCEPTABLE)
+        raise PlanningError(
+            f"{what} reached only IPOPT's acceptable level, with joint torques up to {peak:.3g} N m, "
+            f"beyond the physiological bound of {MAX_JOINT_TORQUE:g} N m",
+            status=ACCEPTABLE,
+        )
 
 
 def _short(value) -> str:

@@ -121,7 +121,8 @@ def _prepare(arm: Arm, data: mujoco.MjData, plan: Plan) -> tuple[np.ndarray, np.
     peak = float(np.abs(ctrl).max())
     if peak > MAX_CTRL:  # MuJoCo would flag the value as unstable and write a warning log
         raise SimulationError(
-            f"the simulation would diverge: commanded torque {peak:.3g} N m exceeds {MAX_CTRL:.0e} N m")
+            f"the simulation would diverge: commanded torque {peak:.3g} N m exceeds {MAX_CTRL:.0e} N m"
+        )
     mujoco.mj_resetData(model, data)
     data.qpos[:] = plan.q[0]
     data.qvel[:] = plan.qd[0]
@@ -131,8 +132,9 @@ def _prepare(arm: Arm, data: mujoco.MjData, plan: Plan) -> tuple[np.ndarray, np.
     return start, ctrl
 
 
-def _finish(arm: Arm, datas: list[mujoco.MjData], plan: Plan, state: np.ndarray, sensors: np.ndarray,
-            inverse: bool) -> Execution:
+def _finish(
+    arm: Arm, datas: list[mujoco.MjData], plan: Plan, state: np.ndarray, sensors: np.ndarray, inverse: bool
+) -> Execution:
     dt = arm.timestep
     steps = len(state)
     qpos = np.vstack([plan.q[0], state[:, 1:3]])
@@ -179,8 +181,13 @@ def inverse_dynamics(arm: Arm, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray
     m11 = i1 + m1 * (c1x**2 + c1y**2) + i2 + m2 * (l1**2 + c2sq + 2 * p) + arm.armature[0]
     m12 = i2 + m2 * (c2sq + p)
     m22 = i2 + m2 * c2sq + arm.armature[1]
-    tau = np.stack([m11 * qdd[:, 0] + m12 * qdd[:, 1] - m2 * r * (2 * qd[:, 0] * qd[:, 1] + qd[:, 1] ** 2),
-                    m12 * qdd[:, 0] + m22 * qdd[:, 1] + m2 * r * qd[:, 0] ** 2], axis=-1)
+    tau = np.stack(
+        [
+            m11 * qdd[:, 0] + m12 * qdd[:, 1] - m2 * r * (2 * qd[:, 0] * qd[:, 1] + qd[:, 1] ** 2),
+            m12 * qdd[:, 0] + m22 * qdd[:, 1] + m2 * r * qd[:, 0] ** 2,
+        ],
+        axis=-1,
+    )
     return tau + qd @ arm.damping.T + (q - arm.q_rest) @ arm.stiffness.T
 
 

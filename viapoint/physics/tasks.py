@@ -14,8 +14,9 @@ SPEEDS = (0.05, 0.25)
 MIN_SEGMENT_S = 0.02
 
 
-def random_task(arm: Arm, rng: np.random.Generator, via: tuple[int, int] = (0, 10),
-                duration: tuple[float, float] = (0.3, 4.0)) -> tuple[np.ndarray, np.ndarray]:
+def random_task(
+    arm: Arm, rng: np.random.Generator, via: tuple[int, int] = (0, 10), duration: tuple[float, float] = (0.3, 4.0)
+) -> tuple[np.ndarray, np.ndarray]:
     """(points (m, 2) [m], pass times (m,) [s]) of one random movement.
 
     ``via`` interior via-points (uniform in the closed range) over a duration
