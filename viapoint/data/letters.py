@@ -105,16 +105,20 @@ def _smooth(poly: np.ndarray) -> np.ndarray:
 
 
 @functools.cache
+def _font_a_extent() -> tuple[float, float]:
+    """(width, height) [font units] of the font's 'a', which sets the size every text is measured by."""
+    width, height = np.ptp(_smooth(glyph_strokes("a")[0]), axis=0)
+    return float(width), float(height)
+
+
 def _font_letter_height() -> float:
     """Height [font units] of the font's 'a', the letter height every text's size is measured by."""
-    a = _smooth(glyph_strokes("a")[0])
-    return float(np.ptp(a[:, 1]))
+    return _font_a_extent()[1]
 
 
 def default_scale() -> float:
     """Metres per font unit of the default placement: the 'a' fitted into :data:`BOX`."""
-    a = _smooth(glyph_strokes("a")[0])
-    return fit_scale(np.ptp(a, axis=0), BOX)
+    return fit_scale(np.array(_font_a_extent()), BOX)
 
 
 def _workspace_scale(offsets: np.ndarray, centre: np.ndarray, outer: float) -> float:

@@ -144,6 +144,8 @@ class Writer:
         self.renderer = mujoco.Renderer(model, height=h, width=w, max_geom=budget)
         self._z: float | None = None
         self._framed: Movement | None = None  # the movement the "paper" camera was last placed over
+        self._measured: Movement | None = None  # the movement ``_segment_count`` was computed for
+        self._segment_count = MAX_INK_SEGMENTS
 
     def close(self) -> None:
         self.renderer.close()
@@ -198,7 +200,9 @@ class Writer:
         if self._z is None:
             self._z = float(data.site("pen").xpos[2]) + INK_Z
         self.renderer.update_scene(data, camera=self.camera)
-        segments = _segments(movement)
+        if self._measured is not movement:  # once per movement, not per frame
+            self._measured, self._segment_count = movement, _segments(movement)
+        segments = self._segment_count
         if movement.teaching is not None:
             for part in _thinned(_down_parts(movement.teaching, movement.teaching_down), segments):
                 self._add_lines(part, TEACH_RGBA, 2.0)
@@ -261,17 +265,11 @@ def check_frame_count(durations: list[float], fps: float, speed: float, hold: fl
     return int(total)
 
 
-@functools.lru_cache(maxsize=8)
-def _path_segments(pen_bytes: bytes, count: int) -> int:
-    pen = np.frombuffer(pen_bytes).reshape(count, 2)
-    length = float(np.linalg.norm(np.diff(pen, axis=0), axis=1).sum())
-    return int(np.clip(length / SEGMENT_LENGTH, MAX_INK_SEGMENTS, MAX_LONG_SEGMENTS))
-
-
 def _segments(movement: Movement) -> int:
     """Line segments for ``movement``'s ink (and its teaching trajectory): about one per ``SEGMENT_LENGTH``."""
-    pen = np.ascontiguousarray(movement.pen[:: max(1, len(movement.pen) // 2000)], dtype=float)
-    return _path_segments(pen.tobytes(), len(pen))
+    pen = np.asarray(movement.pen[:: max(1, len(movement.pen) // 2000)], dtype=float)
+    length = float(np.linalg.norm(np.diff(pen, axis=0), axis=1).sum())
+    return int(np.clip(length / SEGMENT_LENGTH, MAX_INK_SEGMENTS, MAX_LONG_SEGMENTS))
 
 
 def _thinned(parts: list[np.ndarray], segments: int) -> list[np.ndarray]:
