@@ -44,12 +44,12 @@ def _assert_rules(run, records, final, greedy, economy_open: bool = False):
     assert degradation(records) <= 1.25
     # Greedy extraction with fewer points than the learner's is never legible: the learner spends no more.
     fewer = [
-        (m, x)
-        for m, x in zip(greedy.mean_error_mm[:-1], greedy.max_error_mm[:-1])
-        if yardstick.percent(m) <= 2.5 and yardstick.percent(x) <= 12.0
+        int(c)
+        for c, m, x in zip(greedy.counts[:-1], greedy.mean_error_mm[:-1], greedy.max_error_mm[:-1])
+        if yardstick.legible_errors(m, x)
     ]
     if fewer and economy_open:
-        pytest.xfail(f"{ECONOMY_OPEN}: greedy is legible with {len(greedy.counts) - len(fewer)} fewer points")
+        pytest.xfail(f"{ECONOMY_OPEN}: greedy is legible with {fewer[0]}, the learner keeps {final.interior_via}")
     assert not fewer, fewer
 
 

@@ -110,9 +110,7 @@ def greedy_curve(config_toml: str, min_via: int, limit: int) -> dict:
         min_via=min(min_via, limit),
     )
     legible = [
-        int(c)
-        for c, m, x in zip(ex.counts, ex.mean_error_mm, ex.max_error_mm)
-        if yardstick.percent(m) <= yardstick.rule.mean_pct and yardstick.percent(x) <= yardstick.rule.max_pct
+        int(c) for c, m, x in zip(ex.counts, ex.mean_error_mm, ex.max_error_mm) if yardstick.legible_errors(m, x)
     ]
     return {
         "counts": ex.counts.tolist(),

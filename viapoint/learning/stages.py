@@ -225,10 +225,11 @@ class Yardstick:
 
     def legible(self, record: TrialRecord | Evaluation) -> bool:
         """The trial's mean and maximum errors are within the rule's percentages of the letter size."""
-        return (
-            self.percent(record.mean_error_mm) <= self.rule.mean_pct
-            and self.percent(record.max_error_mm) <= self.rule.max_pct
-        )
+        return self.legible_errors(record.mean_error_mm, record.max_error_mm)
+
+    def legible_errors(self, mean_error_mm: float, max_error_mm: float) -> bool:
+        """A mean and a maximum error [mm] within the rule's percentages of the letter size."""
+        return self.percent(mean_error_mm) <= self.rule.mean_pct and self.percent(max_error_mm) <= self.rule.max_pct
 
     def acceptable(self, record: TrialRecord | Evaluation) -> bool:
         """Legible, where the rule requires it."""
