@@ -26,7 +26,8 @@ import numpy as np
 
 from viapoint.data.sources import check_source, check_timing
 from viapoint.errors import InvalidInput
-from viapoint.learning.agent import AgentParams
+from viapoint.learning.agent import BASELINE_KINDS, AgentParams
+from viapoint.learning.baselines import BASELINE_STAGES, BaselineParams
 from viapoint.learning.search import SearchParams
 from viapoint.learning.stages import DEFAULT_STAGES, PAPER_STAGES, WINDOW, Legibility, Stage
 from viapoint.learning.trial import ALPHA, REWARDS, TAU_REF, WHOLE_MAX_WEIGHT, WHOLE_POINT_POWER
@@ -148,7 +149,7 @@ class RunConfig:
         planner: the planner's grid and solver settings by name, a key of ``PLANNER_SETTINGS``.
         model: the MJCF arm file, or "default".
         window: trials over which a stage's threshold is checked.
-        teaching, reward, agent, search, legibility: see their classes.
+        teaching, reward, agent, search, baseline, legibility: see their classes.
         stages: the curriculum, first stage first.
     """
 
@@ -164,6 +165,7 @@ class RunConfig:
     reward: RewardConfig = RewardConfig()
     agent: AgentParams = AgentParams()
     search: SearchParams = SearchParams()
+    baseline: BaselineParams = BaselineParams()
     legibility: Legibility = Legibility()
     stages: tuple[Stage, ...] = DEFAULT_STAGES
 
@@ -190,6 +192,17 @@ class RunConfig:
         check_at_most(self.window, "MAX_TRIALS", "window: a window [trials] of")
         if not self.stages:
             raise InvalidInput("stages must hold at least one stage")
+        if self.agent.kind in BASELINE_KINDS and (len(self.stages) != 1 or not self.stages[0].polish):
+            raise InvalidInput(
+                f"agent.kind {self.agent.kind!r} is a baseline: it searches one stage with "
+                f"polish_trials_per_via > 0 and reward 'whole' (the preset {self.agent.kind!r} has it), "
+                f"got {len(self.stages)} stages"
+            )
+        if self.agent.kind not in BASELINE_KINDS and self.stages[0].polish:
+            raise InvalidInput(
+                "the first stage cannot polish: a polish stage moves the points of the stage before it "
+                f"(only a baseline agent.kind, one of {list(BASELINE_KINDS)}, searches from the first)"
+            )
         if self.stages[-1].cap != 1:
             raise InvalidInput(
                 f"the last stage must allow exactly one primitive per stroke, got cap {self.stages[-1].cap}"
@@ -224,6 +237,19 @@ PRESETS: dict[str, tuple[str, RunConfig]] = {
         ),
     ),
 }
+#: The baselines, each on the one searching stage, with the default budget (a comparison gives each the
+#: learner's trial count instead: :mod:`viapoint.experiments.compare`).
+PRESETS.update(
+    {
+        kind: (what, RunConfig(agent=AgentParams(kind=kind), stages=BASELINE_STAGES))
+        for kind, what in (
+            ("random", "baseline: random via-point sets of a given count, the best kept"),
+            ("cma", "baseline: CMA-ES over a given count of via-points (the count given, not found)"),
+            ("cma_count", "baseline: CMA-ES restarted at counts grown by half until one is accepted"),
+            ("ppo", "baseline: PPO (Stable-Baselines3) with the movement's via-points as one continuous action"),
+        )
+    }
+)
 
 
 def preset(name: str) -> RunConfig:

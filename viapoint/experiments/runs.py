@@ -44,7 +44,8 @@ from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences, from_toml, to_toml
 from viapoint.io import atomic_write_bytes, atomic_write_text, open_regular, read_bytes, read_folder_text, real_folder
-from viapoint.learning.agent import check_stages_fit, make_agent
+from viapoint.learning.agent import LEARNING_KINDS, check_stages_fit, make_agent
+from viapoint.learning.baselines import make_search_agent
 from viapoint.learning.learner import Learner
 from viapoint.learning.search import PolishAgent
 from viapoint.learning.stages import Yardstick, converged
@@ -116,15 +117,19 @@ def build(
     """
     env = replay_env(config, workers, store=store, settings=settings, arm=arm)
     check_stages_fit(config.stages, env.strokes, env.K)  # before the first trial, not at the stage that fails
+    if config.agent.kind in LEARNING_KINDS:
+        agent, polish = make_agent(config.agent), PolishAgent(config.search)
+    else:  # a baseline searches the one stage of its run
+        agent = polish = make_search_agent(config.agent.kind, config.baseline)
     learner = Learner(
         env,
-        make_agent(config.agent),
+        agent,
         config.stages,
         config.seed,
         config.window,
         config.budget(env.K),
         config.legibility,
-        polish=PolishAgent(config.search),
+        polish=polish,
     )
     return Run(config, env.arm, env.teaching, env, learner)
 

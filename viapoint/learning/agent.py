@@ -85,7 +85,9 @@ class AgentParams:
             spacing of an even spread of the stroke's points, so that the reach window rarely cuts a
             choice short and neighbouring slots start apart.
         kind: which agent: "paper" (:class:`PaperAgent`) or "local_credit"
-            (:class:`LocalCreditAgent`).
+            (:class:`LocalCreditAgent`) learn a curriculum; "random", "cma", "cma_count" and "ppo"
+            are the baselines of :mod:`viapoint.learning.baselines`, which search one stage of one
+            movement per stroke (their settings are the ``[baseline]`` block).
     """
 
     M_actor_l: float = 10.0
@@ -139,7 +141,11 @@ class AgentParams:
 
 
 #: The agents a configuration can name (their classes are defined below).
-AGENT_KINDS = ("paper", "local_credit")
+#: The learning agents: an actor-critic per stage of a curriculum.
+LEARNING_KINDS = ("paper", "local_credit")
+#: The baseline agents (:mod:`viapoint.learning.baselines`): a search over one movement per stroke.
+BASELINE_KINDS = ("random", "cma", "cma_count", "ppo")
+AGENT_KINDS = LEARNING_KINDS + BASELINE_KINDS
 
 
 class ActorCritic:
@@ -432,5 +438,7 @@ class LocalCreditAgent(PaperAgent):
 
 
 def make_agent(params: AgentParams) -> TrialAgent:
-    """The agent ``params.kind`` names."""
+    """The learning agent ``params.kind`` names (the baselines: :func:`viapoint.learning.baselines.make_search_agent`)."""
+    if params.kind not in LEARNING_KINDS:
+        raise InvalidInput(f"agent kind {params.kind!r} is a baseline, not a learning agent")
     return {"paper": PaperAgent, "local_credit": LocalCreditAgent}[params.kind](params)

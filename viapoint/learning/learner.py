@@ -7,6 +7,7 @@ from its rewards, and :mod:`viapoint.experiments.runs` writes run folders.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
@@ -46,7 +47,12 @@ class Learner:
         polish: the agent of the polish stages (default a
             :class:`~viapoint.learning.search.PolishAgent` of the default search parameters).
             Each stage's agent gets a :class:`~viapoint.learning.agent.Handover`: the previous
-            stage's last movement and the trials the budget leaves the stage.
+            stage's last movement and the trials the budget leaves the stage. The learner gives a
+            polish stage's agent no reward for a trial above the threshold or illegible, unless the
+            agent sets ``raw_rewards = True`` (then it gets the rewards as scored, and the verdict in
+            ``Rewards.accepted``); one that sets ``needs_start = False`` may polish from the first
+            stage on. An agent with an ``upcoming()`` method names movements it will try next, which
+            the trial environment computes ahead on its workers.
     """
 
     def __init__(
@@ -60,8 +66,10 @@ class Learner:
         legibility: Legibility = Legibility(),
         polish: TrialAgent | None = None,
     ):
-        self.env, self.agent, self.stages, self.window = env, agent, check_stages(stages), int(window)
         self.polish: TrialAgent = PolishAgent() if polish is None else polish
+        searching_first = not getattr(self.polish, "needs_start", True)
+        self.env, self.agent, self.window = env, agent, int(window)
+        self.stages = check_stages(stages, searching_first)
         self.yardstick = Yardstick.of(env.teaching, legibility)
         self.budget = None if budget is None else int(budget)
         self.rng = np.random.default_rng(seed)
@@ -99,13 +107,17 @@ class Learner:
         agent = self.active
         prims = agent.choose(self.rng)
         self.last_movement = [tuple(int(k) for k in p) for p in prims]
+        ahead = getattr(agent, "upcoming", None)
+        if ahead is not None and self.env.workers > 1:  # independent candidates: computed on all workers at once
+            self.env.prefetch([*prims, *(p for movement in ahead() for p in movement)])
         ev = self.env.evaluate(prims, stage.reward)
         rewards, slots = ev.reward, stage.slots
         if stage.polish:
             slots = max(len(p) - 1 for p in prims)  # the points come from the movement it polishes
-            # Never keep a movement that would not converge.
-            if ev.mean_error_mm >= self.yardstick.threshold_mm(stage) or not self.yardstick.acceptable(ev):
-                rewards = rewards.zeroed()
+            accepted = ev.mean_error_mm < self.yardstick.threshold_mm(stage) and self.yardstick.acceptable(ev)
+            rewards = dataclasses.replace(rewards, accepted=accepted)
+            if not accepted and not getattr(agent, "raw_rewards", False):
+                rewards = rewards.zeroed()  # never keep a movement that would not converge
         td = agent.update(prims, rewards)
         self.trial += 1
         record = TrialRecord(

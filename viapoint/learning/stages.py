@@ -268,11 +268,13 @@ DEFAULT_STAGES: tuple[Stage, ...] = (
 WINDOW = 5
 
 
-def check_stages(stages: Sequence[Stage]) -> tuple[Stage, ...]:
+def check_stages(stages: Sequence[Stage], searching_first: bool = False) -> tuple[Stage, ...]:
+    """``stages`` as a tuple, checked; ``searching_first``: the first stage may be a searching (polish)
+    stage, for an agent that needs no movement handed over (the baselines)."""
     stages = tuple(stages)
     if not stages or not all(isinstance(s, Stage) for s in stages):
         raise InvalidInput("stages must be a non-empty list of Stage")
-    if stages[0].polish:
+    if stages[0].polish and not searching_first:
         raise InvalidInput("the first stage cannot polish: a polish stage moves the points of the stage before it")
     return stages
 

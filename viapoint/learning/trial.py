@@ -126,11 +126,14 @@ class Rewards:
         kind: per primitive, per chosen point, or a whole-letter reward then per chosen point.
         values: one per scored primitive (``PER_PRIMITIVE``) or one per chosen point in writing order.
         whole: the whole-letter reward (``WHOLE_THEN_POINTS``), else None.
+        accepted: in a searching stage, the learner's verdict on the trial (under the stage's threshold
+            and legible where required); None elsewhere.
     """
 
     kind: RewardKind
     values: tuple[float, ...]
     whole: float | None = None
+    accepted: bool | None = None
 
     def __post_init__(self):
         if (self.whole is None) == (self.kind is RewardKind.WHOLE_THEN_POINTS):
@@ -145,7 +148,7 @@ class Rewards:
 
     def zeroed(self) -> Rewards:
         """The same kind and count of rewards, all zero (a trial that earns nothing)."""
-        return Rewards(self.kind, (0.0,) * len(self.values), None if self.whole is None else 0.0)
+        return Rewards(self.kind, (0.0,) * len(self.values), None if self.whole is None else 0.0, self.accepted)
 
 
 # -- value types --------------------------------------------------------------
