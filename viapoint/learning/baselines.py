@@ -38,7 +38,6 @@ from viapoint.learning.trial import RewardKind, Rewards
 from viapoint.limits import check_at_most
 
 
-
 @dataclasses.dataclass(frozen=True)
 class BaselineParams:
     """The baseline agents' settings (the ``[baseline]`` block).
