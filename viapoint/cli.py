@@ -441,8 +441,36 @@ def _recording(source: str):
     return load_recording(source)
 
 
+def _cmd_compare(args) -> int:
+    from viapoint.experiments.compare import CASES, run_comparison, summarize
+    from viapoint.experiments.suite import expand_sources
+
+    if args.config or args.preset != "default" or args.set:
+        raise InvalidInput("--agents compares presets as they are: give no --config, --preset or --set with it")
+    sources = expand_sources(args.sources or list(CASES))
+    out = Path(args.out)
+    rows = run_comparison(
+        sources, args.seeds, out, args.agents, jobs=args.jobs, budget=args.budget, progress=not args.quiet
+    )
+    for s in summarize(rows):
+        print(
+            f"{s['budget']:>5} {s['source']:>14} {s['agent']:>10}: {s['legible']} of {s['runs']} legible, "
+            f"median mean error {s['final_mean_error_mm'] or float('nan'):.2f} mm"
+        )
+    failed = [r for r in rows if r.get("error")]
+    for r in failed:
+        print(f"  failed: {r['agent']} {r['source']} seed {r['seed']}: {r['error']}")
+    print(f"wrote {out / 'compare.md'}, compare.csv and compare_*.png")
+    return 1 if failed else 0
+
+
 def _cmd_suite(args) -> int:
     from viapoint.experiments.suite import expand_sources, run_suite
+
+    if args.agents:
+        return _cmd_compare(args)
+    if args.budget is not None:
+        raise InvalidInput("--budget is for a comparison of agents: give --agents too")
 
     base = _base_config(args)
     sources = expand_sources(args.sources or ["letters", "words", "phrases", "lasa"])
@@ -690,6 +718,17 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a base configuration field")
     suite.add_argument("--out", default="runs/suite", help="suite folder (default runs/suite)")
     suite.add_argument("--quiet", action="store_true", help="no progress bar")
+    suite.add_argument(
+        "--agents",
+        nargs="+",
+        metavar="PRESET",
+        help="compare agents (presets, e.g. default paper random cma cma_count ppo) at the default learner's "
+        "trial count on each case and seed, instead of the learner beside greedy extraction (default sources: "
+        "'a', five letters, three words, three LASA shapes)",
+    )
+    suite.add_argument(
+        "--budget", type=_positive(int), default=None, help="with --agents: also run every agent at this many trials"
+    )
     suite.set_defaults(func=_cmd_suite)
 
     cache = _subparser(

@@ -7,6 +7,7 @@ how many converged; the paper's numbers are drawn as marks where it gives one.
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -165,3 +166,46 @@ def write_length_figure(rows: list[dict], path: Path) -> Path:
         ax.set(xscale="log", yscale="log", xlabel="letters", ylabel=label, title=label)
     axes[0].legend(fontsize=7)
     return save_figure(fig, path)
+
+
+def write_comparison_figure(rows: list[dict], path: Path, budget: str) -> Path:
+    """Per case, the best mean error so far of one-movement trials against trials: the median over seeds and
+    its interquartile band, one line per agent (a seed counts from its first such trial on)."""
+    plt = pyplot()
+    cases = list(dict.fromkeys(r["source"] for r in rows if "curve" in r))
+    agents = list(dict.fromkeys(r["agent"] for r in rows if "curve" in r))
+    colors = {a: f"C{i}" for i, a in enumerate(agents)}
+    fig, axes = _panels(plt, max(len(cases), 1))
+    for ax, case in zip(axes, cases):
+        for agent in agents:
+            curves = [r["curve"] for r in rows if r["source"] == case and r["agent"] == agent and "curve" in r]
+            if not curves:
+                continue
+            n = max(len(c) for c in curves)
+            values = np.full((len(curves), n), np.nan)
+            for i, c in enumerate(curves):
+                c = [np.nan if v is None else v for v in c]
+                values[i, : len(c)] = c
+                values[i, len(c) :] = c[-1] if c else np.nan  # a run that stopped keeps its best
+            seen = np.isfinite(values).any(axis=0)
+            t = np.arange(1, n + 1)[seen]
+            if not len(t):
+                continue
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # trials before some seed's first such movement
+                med, q25, q75 = (np.nanpercentile(values[:, seen], q, axis=0) for q in (50, 25, 75))
+            ax.fill_between(t, q25, q75, color=colors[agent], alpha=0.2, lw=0)
+            ax.plot(t, med, color=colors[agent], lw=1.5, label=f"{agent} ({len(curves)} seeds)")
+        ax.set_yscale("log")
+        ax.set_title(case, fontsize=9)
+        ax.set_xlabel("trial", fontsize=8)
+        ax.set_ylabel("best mean error so far [mm]", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=6, loc="upper right")
+    fig.suptitle(
+        f"Best mean error of a one-movement trial so far; median and interquartile band over seeds; budget: {budget}",
+        fontsize=9,
+    )
+    save_figure(fig, path)
+    return path

@@ -1,0 +1,272 @@
+"""Agents side by side on the same cases, seeds and trial budgets: the learner against the baselines.
+
+The default learner runs first, on every case and seed, and stops when it converges. Every other agent
+(a preset: ``paper``, ``random``, ``cma``, ``cma_count``, ``ppo``) then gets, on the same case and seed,
+the learner's trial count as its budget, and the baselines of a given count (``random``, ``cma``,
+``ppo``) the learner's final interior via-point count as that count: information the learner had to
+find itself. With ``budget``, every agent, the learner included, also runs at that one fixed budget.
+
+Each run is an ordinary run folder (``report``, ``render`` read it), in one sweep folder per
+budget: ``reference/`` (the learner), ``equal/`` and ``fixed/``. The tables give per case and agent
+the final mean and max error, the interior via-points, legibility, the trials to the first legible
+movement of one primitive per stroke and the wall time; the figure the best mean error so far of such
+movements against trials, median and interquartile band over seeds, one line per agent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from viapoint.errors import InvalidInput
+from viapoint.experiments.config import preset
+from viapoint.experiments.suite import suite_runs
+from viapoint.experiments.sweep import SweepRun, run_folder, run_sweep, write_results
+from viapoint.io import atomic_write_text
+from viapoint.learning.stages import Yardstick, one_movement
+
+#: The agent every budget is measured on.
+REFERENCE = "default"
+#: The agents of a comparison by default (presets).
+AGENTS = ("default", "paper", "random", "cma", "cma_count", "ppo")
+#: The baselines that are given the learner's count of points.
+GIVEN_COUNT = ("random", "cma", "ppo")
+#: The comparison's cases: 'a' and five other letters, three words, three LASA shapes.
+CASES = ("a", "b", "e", "m", "s", "z", "nun", "sun", "wave", "lasa:Sshape", "lasa:GShape", "lasa:Worm")
+#: Cases nobody tuned on (compare seeds 100 and above on them).
+HELD_OUT = ("k", "moon", "lasa:Angle:3")
+
+
+def check_agents(agents) -> list[str]:
+    """The agents as a list, each a preset, none twice."""
+    from viapoint.experiments.config import PRESETS
+
+    agents = list(agents)
+    for i, name in enumerate(agents):
+        if name not in PRESETS:
+            raise InvalidInput(f"unknown agent {name!r}: an agent is a preset, one of {sorted(PRESETS)}")
+        if name in agents[:i]:
+            raise InvalidInput(f"agent {name!r} is given twice; give each agent once")
+    if not agents:
+        raise InvalidInput("a comparison needs at least one agent")
+    return agents
+
+
+def _varied(run: SweepRun, agent: str) -> dict:
+    return {"agent": agent, **run.varied}
+
+
+def _agent_runs(reference: list[SweepRun], rows: list[dict], agents, trials: int | None) -> list[SweepRun]:
+    """Every agent's run per reference run: the reference's trial count (or ``trials``) as its budget."""
+    out = []
+    for ref, row in zip(reference, rows):
+        if row.get("error") or row.get("trials") is None:
+            continue  # no budget to give: the reference run failed (its row says why)
+        interior = int(row["final_via"]) - int(row["final_primitives"])
+        for agent in agents:
+            base = preset(agent)
+            config = dataclasses.replace(
+                base,
+                seed=ref.config.seed,
+                teaching=ref.config.teaching,
+                trials=int(row["trials"]) if trials is None else int(trials),
+            )
+            if agent in GIVEN_COUNT:
+                config = dataclasses.replace(config, baseline=dataclasses.replace(config.baseline, points=interior))
+            name = f"{agent}_{ref.name}"
+            out.append(SweepRun(name, _varied(ref, agent), config))
+    return out
+
+
+def run_comparison(
+    sources,
+    seeds,
+    out: Path,
+    agents=AGENTS,
+    jobs: int = 2,
+    budget: int | None = None,
+    progress: bool = True,
+) -> list[dict]:
+    """Run the comparison (see the module) into ``out``; write its tables and figure; return its rows."""
+    agents = check_agents(agents)
+    out = Path(out)
+    reference = suite_runs(sources, seeds, preset(REFERENCE))
+    ref_rows = run_sweep(reference, out / "reference", jobs=jobs, progress=progress)
+    equal = _agent_runs(reference, ref_rows, [a for a in agents if a != REFERENCE], None)
+    phases: list[tuple[str, list[SweepRun]]] = [("reference", reference), ("equal", equal)]
+    if budget is not None:
+        phases.append(("fixed", _agent_runs(reference, ref_rows, agents, budget)))
+    rows: list[dict] = []
+    for phase, runs in phases:
+        table = ref_rows if phase == "reference" else run_sweep(runs, out / phase, jobs=jobs, progress=progress)
+        for run, row in zip(runs, table):
+            agent = REFERENCE if phase == "reference" else run.varied["agent"]
+            rows.append(_row(phase, agent, run, row, out / phase))
+    write_results(rows, out / "compare.csv", first=COLUMNS)
+    atomic_write_text(out / "compare.md", markdown(rows))
+    from viapoint.media.sweep_figures import write_comparison_figure
+
+    for phase in sorted({r["budget"] for r in rows}):
+        chosen = [r for r in rows if r["budget"] == phase or (phase == "equal" and r["budget"] == "reference")]
+        write_comparison_figure(chosen, out / f"compare_{phase}.png", _BUDGETS[phase])
+    curves = [{k: r[k] for k in ("budget", "agent", "source", "seed", "curve")} for r in rows if "curve" in r]
+    atomic_write_text(out / "curves.json", json.dumps(curves))
+    return rows
+
+
+_BUDGETS = {"reference": "the learner's own run", "equal": "the learner's trial count", "fixed": "one fixed budget"}
+
+COLUMNS = (
+    "budget",
+    "agent",
+    "source",
+    "seed",
+    "converged",
+    "legible",
+    "trials",
+    "interior_via",
+    "final_mean_error_mm",
+    "final_max_error_mm",
+    "final_mean_error_pct",
+    "final_max_error_pct",
+    "trials_to_legible",
+    "best_mean_error_mm",
+    "wall_s",
+    "cpu_s",
+)
+
+
+def _row(phase: str, agent: str, run: SweepRun, row: dict, sweep: Path) -> dict:
+    """One run's comparison row, with its best-so-far curve and trials to legibility from its trials."""
+    entry = {
+        "budget": "equal" if phase == "reference" else phase,
+        "agent": agent,
+        "source": run.varied["teaching.source"],
+        "seed": run.config.seed,
+        "error": row.get("error") or "",
+    }
+    if entry["error"]:
+        return entry
+    for key in ("converged", "legible", "trials", "final_mean_error_mm", "final_max_error_mm"):
+        entry[key] = row.get(key)
+    for key in ("final_mean_error_pct", "final_max_error_pct", "wall_s", "cpu_s"):
+        entry[key] = row.get(key)
+    entry["interior_via"] = int(row["final_via"]) - int(row["final_primitives"])
+    entry.update(_curve(run, run_folder(sweep, run.name)))
+    return entry
+
+
+def _curve(run: SweepRun, folder: Path) -> dict:
+    """The running best mean error [mm] of trials of one primitive per stroke (NaN before the first), and the
+    first such trial that is legible."""
+    from viapoint.data.sources import teaching_trajectory
+    from viapoint.experiments.runs import read_trials
+    from viapoint.physics.arm import load_arm
+
+    records = read_trials(folder)
+    t = run.config.teaching
+    teaching = teaching_trajectory(
+        t.source, load_arm(run.config.model_path), size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s
+    )
+    yardstick = Yardstick.of(teaching, run.config.legibility)
+    strokes = len(teaching.strokes)
+    best, curve, first = np.inf, [], None
+    for r in records:
+        if one_movement(r, strokes):
+            best = min(best, r.mean_error_mm)
+            if first is None and yardstick.legible(r):
+                first = r.trial
+        curve.append(best if np.isfinite(best) else None)
+    return {"trials_to_legible": first, "best_mean_error_mm": None if not np.isfinite(best) else best, "curve": curve}
+
+
+def _median(values) -> float | None:
+    values = [float(v) for v in values if v is not None]
+    return float(np.median(values)) if values else None
+
+
+def summarize(rows: list[dict]) -> list[dict]:
+    """Per budget, case and agent: medians over seeds, and counts of converged and legible runs."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["budget"], r["source"], r["agent"]), []).append(r)
+    out = []
+    for (budget, source, agent), runs in groups.items():
+        done = [r for r in runs if not r.get("error")]
+        out.append(
+            {
+                "budget": budget,
+                "source": source,
+                "agent": agent,
+                "runs": len(runs),
+                "failed": len(runs) - len(done),
+                "converged": sum(bool(r.get("converged")) for r in done),
+                "legible": sum(bool(r.get("legible")) for r in done),
+                **{
+                    key: _median(r.get(key) for r in done)
+                    for key in (
+                        "trials",
+                        "interior_via",
+                        "final_mean_error_mm",
+                        "final_max_error_mm",
+                        "trials_to_legible",
+                        "wall_s",
+                    )
+                },
+                "never_legible": sum(r.get("trials_to_legible") is None for r in done),
+            }
+        )
+    return out
+
+
+def _cell(value, digits: int = 2) -> str:
+    if value is None:
+        return "-"
+    return f"{value:.{digits}f}" if isinstance(value, float) and digits else f"{value:.0f}"
+
+
+def markdown(rows: list[dict]) -> str:
+    """One table per budget and case: an agent per row, medians over its seeds."""
+    lines = []
+    summary = summarize(rows)
+    for budget in ("equal", "fixed"):
+        cases = list(dict.fromkeys(s["source"] for s in summary if s["budget"] == budget))
+        if not cases:
+            continue
+        lines.append(f"## Budget: {_BUDGETS[budget]}\n")
+        for source in cases:
+            lines += [
+                f"### {source}\n",
+                "| agent | runs | converged | legible | trials | interior via-points | mean / max error [mm] "
+                "| trials to legible | wall [s] |",
+                "|---|---|---|---|---|---|---|---|---|",
+            ]
+            for s in summary:
+                if s["budget"] != budget or s["source"] != source:
+                    continue
+                never = f" ({s['never_legible']} never)" if s["never_legible"] else ""
+                failed = f" ({s['failed']} failed)" if s["failed"] else ""
+                lines.append(
+                    f"| {s['agent']} | {s['runs']}{failed} "
+                    f"| {s['converged']} | {s['legible']} | {_cell(s['trials'], 0)} | {_cell(s['interior_via'], 0)} "
+                    f"| {_cell(s['final_mean_error_mm'])} / {_cell(s['final_max_error_mm'])} "
+                    f"| {_cell(s['trials_to_legible'], 0)}{never} | {_cell(s['wall_s'], 0)} |"
+                )
+            lines.append("")
+    from viapoint.learning.store import default_store_dir
+
+    store = default_store_dir()
+    lines.append(
+        "Medians over seeds. Trials to legible: the first trial of one primitive per stroke that is legible "
+        "(never: runs without one). A baseline's final movement is its best, replayed; "
+        "random, cma and ppo were given the learner's final count of interior via-points. Wall: one core per "
+        + (
+            "run, each computing all its primitives (the primitive store off).\n"
+            if store is None
+            else f"run, with primitives shared through the store {store} (off: VIAPOINT_PRIMITIVE_CACHE=off).\n"
+        )
+    )
+    return "\n".join(lines)
