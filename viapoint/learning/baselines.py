@@ -212,6 +212,13 @@ class BaselineAgent:
             self._learn(value, accepted)
         self._pending = None
 
+    def _layout(self, total: int) -> PointLayout:
+        """``total`` points over the strokes; raises InvalidInput naming the count if they do not fit."""
+        try:
+            return PointLayout.of(self.strokes, total)
+        except InvalidInput as exc:
+            raise InvalidInput(f"baseline.points = {total}: {exc}") from None
+
     def upcoming(self) -> list[list[tuple[int, ...]]]:
         """Movements the agent will propose next whatever their rewards (computed ahead on all cores)."""
         return []
@@ -233,7 +240,7 @@ class RandomSearchAgent(BaselineAgent):
     def _seeded(self, seed: int) -> None:
         assert self._stage is not None
         total = self.params.points or stage_points(self._stage, self.strokes)
-        self.layout = PointLayout.of(self.strokes, total)
+        self.layout = self._layout(total)
         self._rng = np.random.default_rng(seed)
 
     def _propose(self) -> list[tuple[int, ...]]:
@@ -270,8 +277,7 @@ class CMAAgent(BaselineAgent):
     def _restart(self, total: int) -> None:
         import cma
 
-        room = int(sum(max(b - a - 1, 0) for a, b in self.strokes))
-        self.layout = PointLayout.of(self.strokes, min(total, room))
+        self.layout = self._layout(total)
         self.generation, self.count_accepted = 0, False
         self._population: list[np.ndarray] = []
         self._values: list[float] = []
@@ -323,7 +329,7 @@ class CMAAgent(BaselineAgent):
         room = int(sum(max(b - a - 1, 0) for a, b in self.strokes))
         if n >= room:
             return False
-        self._restart(max(n + 1, math.ceil(1.5 * n)))
+        self._restart(min(room, max(n + 1, math.ceil(1.5 * n))))
         return True
 
 

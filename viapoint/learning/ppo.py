@@ -26,7 +26,6 @@ import numpy as np
 
 from viapoint.errors import InvalidInput
 from viapoint.learning.baselines import BaselineAgent, stage_points
-from viapoint.learning.points import PointLayout
 
 #: Hidden layers of the policy and value networks (Stable-Baselines3's default MLP).
 NET_ARCH = (64, 64)
@@ -56,7 +55,7 @@ class PPOAgent(BaselineAgent):
 
         assert self._stage is not None
         total = self.params.points or stage_points(self._stage, self.strokes)
-        self.layout = PointLayout.of(self.strokes, total)
+        self.layout = self._layout(total)
         n = max(self.layout.size, 1)  # a movement with no points still gets a (meaningless) action
 
         class Spaces(gymnasium.Env):  # what PPO needs of an env to build its networks and buffer
