@@ -20,7 +20,7 @@ the peak memory and time of ``viapoint analyze`` on a generated 1.7 M-row
 recording, and sweeps (the speed-up of 2 jobs over 1, Ray's overhead per run
 against the process pool); ``--fresh`` adds a first run on an empty NLP
 cache (compilation included), ``--hit-rate`` the primitive store's hit rate
-over seeds 0-4, ``--only analyze|planning|sweeps|render|simulation|text-length`` runs one section.
+over seeds 0-4, ``--only analyze|planning|sweeps|render|simulation|text-length|cma-workers`` runs one section.
 """
 
 from __future__ import annotations
@@ -915,6 +915,33 @@ def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders"
     }
 
 
+def bench_cma_workers(repeats: int = 3, trials: int = 200) -> dict:
+    """Wall time of a CMA-ES run on 'a' (9 points, seed 0) whose generations are computed on 1 and on 2
+    worker processes (the candidates of a generation are independent), alternately; the trials must be
+    the same bit for bit."""
+    import dataclasses
+
+    from viapoint.experiments.config import preset
+    from viapoint.experiments.runs import build, learn_in_memory
+
+    config = dataclasses.replace(preset("cma"), trials=trials)
+    config = dataclasses.replace(config, baseline=dataclasses.replace(config.baseline, points=9))
+    trials_of: dict[int, list[str]] = {}
+
+    def run(workers: int):
+        records = learn_in_memory(build(config, workers=workers, store=None))
+        trials_of[workers] = [r.to_json() for r in records]
+
+    wall = race({"1 worker": lambda: run(1), "2 workers": lambda: run(2)}, repeats)
+    return {
+        "median wall [s], 1 worker": round(wall["1 worker"], 2),
+        "median wall [s], 2 workers": round(wall["2 workers"], 2),
+        "ratio 2 workers / 1": round(wall["2 workers"] / wall["1 worker"], 3),
+        "trials identical": trials_of[1] == trials_of[2],
+        "cores available": round(_cores_available(), 2),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=15)
@@ -922,7 +949,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
     parser.add_argument(
         "--only",
-        choices=["analyze", "planning", "sweeps", "render", "simulation", "text-length"],
+        choices=["analyze", "planning", "sweeps", "render", "simulation", "text-length", "cma-workers"],
         default=None,
         help="run one section only (printed, no JSON)",
     )
@@ -938,6 +965,9 @@ def main() -> None:
         return
     if args.only == "text-length":
         _print({"text length: whole runs, store off": bench_text_length(tuple(args.seeds))})
+        return
+    if args.only == "cma-workers":
+        _print({"CMA-ES generations on 1 and 2 workers, 200 trials of 'a'": bench_cma_workers()})
         return
     if args.only == "sweeps":
         _print({"sweeps: 8 runs, 1 and 2 jobs, process pool and Ray": bench_sweeps()})
@@ -974,6 +1004,7 @@ def main() -> None:
     results["rendering 640x480"] = bench_render(arm, teaching, indices)
     results["analyze, 1.7 M-row recording"] = bench_analyze()
     results["sweeps: 8 runs, 1 and 2 jobs, process pool and Ray"] = bench_sweeps()
+    results["CMA-ES generations on 1 and 2 workers, 200 trials of 'a'"] = bench_cma_workers()
     _print(results)
     print("\nlevers")
     for name, verdict, number in LEVERS:

@@ -117,3 +117,49 @@ def _numpy_seed(seed: int):
         yield
     finally:
         np.random.set_state(state)
+
+
+def letter_env_ppo(source: str = "a", episodes: int = 476, seed: int = 0, n_steps: int = 256) -> dict:
+    """Stable-Baselines3's PPO as it comes (``MlpPolicy``, ``learn``) on ``viapoint/Letter-v0``'s stage 1:
+    one episode per trial, one step per via-point choice. Trains for ``episodes`` episodes (whole
+    rollouts of ``n_steps`` steps, so a few more), then writes the letter with its deterministic policy.
+
+    Returns the episodes trained, the best and last training episodes' mean error [mm], and the
+    deterministic policy's mean error and primitives, to set beside the learner's at the same trials.
+    """
+    sb3, torch = _import()
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from viapoint.learning.gym_env import LetterEnv
+
+    torch.set_num_threads(1)
+    env = LetterEnv(source)
+    errors: list[float] = []
+
+    class Episodes(BaseCallback):
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                if "mean_error_mm" in info:
+                    errors.append(float(info["mean_error_mm"]))
+            return len(errors) < episodes
+
+    model = sb3.PPO("MlpPolicy", env, n_steps=n_steps, batch_size=64, seed=seed, device="cpu", verbose=0)
+    model.learn(total_timesteps=10**7, callback=Episodes())
+    obs, _ = env.reset(seed=seed)
+    info: dict = {}
+    done = False
+    while not done:
+        action, _ = model.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, info = env.step(int(action))
+        done = terminated or truncated
+    return {
+        "source": source,
+        "seed": seed,
+        "episodes": len(errors),
+        "best_training_mean_error_mm": min(errors),
+        "last_training_mean_error_mm": errors[-1],
+        "policy_mean_error_mm": info["mean_error_mm"],
+        "policy_max_error_mm": info["max_error_mm"],
+        "policy_primitives": len(info["primitives"]),
+        "policy_reached_end": not truncated,
+    }

@@ -1,0 +1,19 @@
+"""PPO as it comes on viapoint/Letter-v0 (one episode per trial, one step per via-point), at the learner's
+trial count: is that design hopeless for a standard RL agent? Prints one JSON line per seed.
+
+    .venv/bin/python scripts/ppo_letter_env.py --episodes 476 --seeds 0 1 2
+"""
+
+import argparse
+import json
+
+from viapoint.learning.ppo import letter_env_ppo
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--source", default="a")
+    parser.add_argument("--episodes", type=int, default=476, help="the learner's trial count on 'a', seed 0")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    args = parser.parse_args()
+    for seed in args.seeds:
+        print(json.dumps(letter_env_ppo(args.source, args.episodes, seed)), flush=True)
