@@ -35,7 +35,7 @@ AGENTS = ("default", "paper", "random", "cma", "cma_count", "ppo")
 #: The baselines that are given the learner's count of points.
 GIVEN_COUNT = ("random", "cma", "ppo")
 #: The comparison's cases: 'a' and five other letters, three words, three LASA shapes.
-CASES = ("a", "b", "e", "m", "s", "z", "nun", "sun", "wave", "lasa:Sshape", "lasa:GShape", "lasa:Worm")
+CASES = ("a", "b", "e", "m", "s", "z", "nun", "sun", "mix", "lasa:Sshape", "lasa:GShape", "lasa:Worm")
 #: Cases nobody tuned on (compare seeds 100 and above on them).
 HELD_OUT = ("k", "moon", "lasa:Angle:3")
 
