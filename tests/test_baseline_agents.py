@@ -247,3 +247,28 @@ def test_learn_and_finish_on_a_baseline_writes_the_learners_files(tmp_path):
     run, summary = learn_and_finish(small("cma", trials=15), tmp_path / "run", progress=False, store=None)
     assert summary["trials"] == 15 and len(read_trials(tmp_path / "run")) == 15
     assert {"converged", "legibility", "final"} <= set(summary)
+
+
+def test_suite_agents_runs_each_baseline_at_the_learners_trial_count(tmp_path):
+    # The whole loop: the learner on 'a', then two baselines at its trial count and its final count of points.
+    from viapoint.cli import main
+    from viapoint.experiments.summary import read_summary
+
+    out = tmp_path / "compare"
+    assert (
+        main(["suite", "a", "--seeds", "0", "--agents", "default", "cma", "random", "--out", str(out)] + ["--quiet"])
+        == 0
+    )
+    learner = read_summary(next((out / "reference/runs").iterdir()) / "summary.json")
+    assert learner["converged"] and learner["legibility"]["legible"]
+    interior = learner["final"]["n_via"] - learner["final"]["n_primitives"]
+    for kind in ("cma", "random"):
+        run = out / "equal/runs" / f"{kind}_source-a_seed-0"
+        summary = read_summary(run / "summary.json")
+        assert summary["trials"] <= learner["trials"]  # CMA-ES may stop early, never later
+        assert summary["final"]["n_via"] - summary["final"]["n_primitives"] == interior
+        assert len(read_trials(run)) == summary["trials"]
+    text = (out / "compare.md").read_text()
+    assert "### a" in text and "| cma | 1 |" in text and "| random | 1 |" in text
+    assert (out / "compare_equal.png").stat().st_size > 10_000
+    assert main(["report", str(out / "equal")]) == 0
