@@ -13,6 +13,7 @@ from viapoint.experiments.runs import build, learn, learn_and_finish, learn_in_m
 from viapoint.learning.agent import AgentParams
 from viapoint.learning.baselines import BASELINE_STAGES, BaselineParams, objective
 from viapoint.learning.points import PointLayout, split_points, triangle
+from viapoint.learning.stages import DEFAULT_STAGES
 
 HAS_PPO = all(importlib.util.find_spec(m) for m in ("stable_baselines3", "torch"))
 needs_ppo = pytest.mark.skipif(
@@ -143,12 +144,16 @@ def test_a_baseline_kind_on_the_learners_curriculum_is_refused_naming_the_preset
         RunConfig(agent=AgentParams(kind="cma"))
     with pytest.raises(InvalidInput, match="first stage cannot polish"):
         RunConfig(stages=BASELINE_STAGES)
+    plain = dataclasses.replace(DEFAULT_STAGES[-1], polish_trials_per_via=0, reward="local_l8", prune=False)
+    with pytest.raises(InvalidInput, match="got stages.0.polish_trials_per_via = 0"):
+        RunConfig(agent=AgentParams(kind="random"), stages=(plain,))
 
 
 @pytest.mark.parametrize(
     "key, value, match",
     [
-        ("baseline.points", "-1", "baseline.points must be an integer >= 0"),
+        ("baseline.points", "-1", 'baseline.points must be an integer >= 0 or "auto"'),
+        ("baseline.popsize", "1", "baseline.popsize must be 0 .cma's default. or at least 2, got 1"),
         ("baseline.sigma", "0", "baseline.sigma must be a number from"),
         ("baseline.ppo_steps", "1", "baseline.ppo_steps must be an integer >= 2"),
         ("baseline.ppo_epochs", "1000", "baseline.ppo_epochs must be an integer from 1 to 100"),
@@ -160,10 +165,13 @@ def test_bad_baseline_settings_are_refused_naming_the_value(key, value, match):
         override(preset("cma"), [f"{key}={value}"])
 
 
-def test_a_count_that_does_not_fit_the_strokes_is_refused_before_the_first_trial():
+def test_a_count_that_does_not_fit_the_strokes_is_refused_when_the_run_is_built(tmp_path):
     for kind in ("cma", "random"):
         with pytest.raises(InvalidInput, match="baseline.points = 5000: 5000 interior via-points do not fit"):
-            learn_in_memory(build(small(kind, points=5000), store=None))
+            build(small(kind, points=5000), store=None)
+        with pytest.raises(InvalidInput, match="do not fit"):
+            learn(small(kind, points=5000), tmp_path / kind, progress=False, store=None)
+        assert not (tmp_path / kind).exists()  # nothing written
 
 
 def test_the_objective_is_the_mean_plus_weighted_max_error():
@@ -176,7 +184,19 @@ def test_the_objective_is_the_mean_plus_weighted_max_error():
 
 def test_baseline_params_defaults_are_documented_numbers():
     p = BaselineParams()
-    assert (p.points, p.popsize, p.restart_generations) == (0, 0, 10)
+    assert (p.points, p.popsize, p.restart_generations) == ("auto", 0, 10)
+
+
+def test_a_given_count_of_zero_is_kept_and_not_read_as_auto():
+    records = learn_in_memory(build(small("cma", trials=12, points=0), store=None))
+    assert {r.interior_via for r in records} == {0}
+
+
+def test_a_search_that_played_its_best_stays_ended_when_resumed_with_more_trials(tmp_path):
+    learn(small("random", trials=20, points=4), tmp_path / "run", progress=False, store=None)
+    learn(small("random", trials=30, points=4), tmp_path / "run", resume=True, progress=False, store=None)
+    records = read_trials(tmp_path / "run")
+    assert len(records) == 30 and all(r.primitives == records[15].primitives for r in records[15:])
 
 
 # -- the comparison --------------------------------------------------------------------------
@@ -196,7 +216,7 @@ def test_every_agent_gets_the_learners_trial_count_and_the_given_count_its_point
     by = {(r.varied["agent"], r.varied["teaching.source"], r.config.seed): r.config for r in runs}
     assert by[("cma", "a", 0)].trials == 476 and by[("cma", "a", 0)].baseline.points == 8
     assert by[("paper", "b", 0)].trials == 900 and by[("paper", "b", 0)].agent.kind == "paper"
-    assert by[("cma_count", "b", 101)].baseline.points == 0  # it searches the count itself
+    assert by[("cma_count", "b", 101)].baseline.points == "auto"  # it searches the count itself
     fixed = _agent_runs(reference, rows, ["default"], 1000)
     assert {c.config.trials for c in fixed} == {1000}
 

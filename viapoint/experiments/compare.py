@@ -7,7 +7,7 @@ the learner's trial count as its budget, and the baselines of a given count (``r
 find itself. With ``budget``, every agent, the learner included, also runs at that one fixed budget.
 
 Each run is an ordinary run folder (``report``, ``render`` read it), in one sweep folder per
-budget: ``reference/`` (the learner), ``equal/`` and ``fixed/``. The tables give per case and agent
+budget: ``reference/`` (the learner), ``equal/`` and ``fixed_N/``. The tables give per case and agent
 the final mean and max error, the interior via-points, legibility, the trials to the first legible
 movement of one primitive per stroke and the wall time; the figure the best mean error so far of such
 movements against trials, median and interquartile band over seeds, one line per agent.
@@ -96,28 +96,34 @@ def run_comparison(
     reference = suite_runs(sources, seeds, preset(REFERENCE))
     ref_rows = run_sweep(reference, out / "reference", jobs=jobs, progress=progress)
     equal = _agent_runs(reference, ref_rows, [a for a in agents if a != REFERENCE], None)
-    phases: list[tuple[str, list[SweepRun]]] = [("reference", reference), ("equal", equal)]
+    # (budget label, sweep folder, runs); a fixed budget's folder names it, so another budget never reuses its runs
+    phases: list[tuple[str, str, list[SweepRun]]] = [("equal", "reference", reference), ("equal", "equal", equal)]
     if budget is not None:
-        phases.append(("fixed", _agent_runs(reference, ref_rows, agents, budget)))
+        phases.append((f"fixed {budget}", f"fixed_{budget}", _agent_runs(reference, ref_rows, agents, budget)))
     rows: list[dict] = []
-    for phase, runs in phases:
-        table = ref_rows if phase == "reference" else run_sweep(runs, out / phase, jobs=jobs, progress=progress)
+    for label, folder, runs in phases:
+        table = ref_rows if folder == "reference" else run_sweep(runs, out / folder, jobs=jobs, progress=progress)
         for run, row in zip(runs, table):
-            agent = REFERENCE if phase == "reference" else run.varied["agent"]
-            rows.append(_row(phase, agent, run, row, out / phase))
-    write_results(rows, out / "compare.csv", first=COLUMNS)
+            agent = REFERENCE if folder == "reference" else run.varied["agent"]
+            rows.append(_row(label, agent, run, row, out / folder))
+    write_results([{k: v for k, v in r.items() if k != "curve"} for r in rows], out / "compare.csv", first=COLUMNS)
     atomic_write_text(out / "compare.md", markdown(rows))
     from viapoint.media.sweep_figures import write_comparison_figure
 
-    for phase in sorted({r["budget"] for r in rows}):
-        chosen = [r for r in rows if r["budget"] == phase or (phase == "equal" and r["budget"] == "reference")]
-        write_comparison_figure(chosen, out / f"compare_{phase}.png", _BUDGETS[phase])
+    for label in dict.fromkeys(r["budget"] for r in rows):
+        name = "compare_equal.png" if label == "equal" else f"compare_fixed_{budget}.png"
+        write_comparison_figure([r for r in rows if r["budget"] == label], out / name, budget_text(label))
     curves = [{k: r[k] for k in ("budget", "agent", "source", "seed", "curve")} for r in rows if "curve" in r]
     atomic_write_text(out / "curves.json", json.dumps(curves))
     return rows
 
 
-_BUDGETS = {"reference": "the learner's own run", "equal": "the learner's trial count", "fixed": "one fixed budget"}
+def budget_text(label: str) -> str:
+    """A budget label ("equal", "fixed N") in words."""
+    if label == "equal":
+        return "the learner's trial count"
+    return f"one fixed budget of {label.split()[-1]} trials"
+
 
 COLUMNS = (
     "budget",
@@ -139,10 +145,10 @@ COLUMNS = (
 )
 
 
-def _row(phase: str, agent: str, run: SweepRun, row: dict, sweep: Path) -> dict:
+def _row(label: str, agent: str, run: SweepRun, row: dict, sweep: Path) -> dict:
     """One run's comparison row, with its best-so-far curve and trials to legibility from its trials."""
     entry = {
-        "budget": "equal" if phase == "reference" else phase,
+        "budget": label,
         "agent": agent,
         "source": run.varied["teaching.source"],
         "seed": run.config.seed,
@@ -232,11 +238,9 @@ def markdown(rows: list[dict]) -> str:
     """One table per budget and case: an agent per row, medians over its seeds."""
     lines = []
     summary = summarize(rows)
-    for budget in ("equal", "fixed"):
+    for budget in dict.fromkeys(s["budget"] for s in summary):
         cases = list(dict.fromkeys(s["source"] for s in summary if s["budget"] == budget))
-        if not cases:
-            continue
-        lines.append(f"## Budget: {_BUDGETS[budget]}\n")
+        lines.append(f"## Budget: {budget_text(budget)}\n")
         for source in cases:
             lines += [
                 f"### {source}\n",

@@ -193,10 +193,14 @@ class RunConfig:
         if not self.stages:
             raise InvalidInput("stages must hold at least one stage")
         if self.agent.kind in BASELINE_KINDS and (len(self.stages) != 1 or not self.stages[0].polish):
+            got = (
+                f"{len(self.stages)} stages"
+                if len(self.stages) != 1
+                else f"stages.0.polish_trials_per_via = {self.stages[0].polish_trials_per_via}"
+            )
             raise InvalidInput(
                 f"agent.kind {self.agent.kind!r} is a baseline: it searches one stage with "
-                f"polish_trials_per_via > 0 and reward 'whole' (the preset {self.agent.kind!r} has it), "
-                f"got {len(self.stages)} stages"
+                f"polish_trials_per_via > 0 and reward 'whole' (the preset {self.agent.kind!r} has it), got {got}"
             )
         if self.agent.kind not in BASELINE_KINDS and self.stages[0].polish:
             raise InvalidInput(

@@ -44,11 +44,12 @@ class BaselineParams:
 
     Attributes:
         points: interior via-points of the movement in all [points], split over the strokes by length;
-            0: the searching stage's slots (per its ``per_samples``) less each primitive's end, the count
-            the learner's one-movement stage starts with. ``cma_count`` ignores it.
+            "auto": the searching stage's slots (per its ``per_samples``) less each primitive's end, the
+            count the learner's one-movement stage starts with. ``cma_count`` ignores it.
         sigma: CMA-ES's initial step [spacings of an even spread]: 0.8 moves a point most of the way to
             its neighbour's place.
-        popsize: CMA-ES candidates per generation [trials]; 0: cma's default, 4 + 3 ln n for n points.
+        popsize: CMA-ES candidates per generation [trials], at least 2; 0: cma's default, 4 + 3 ln n for
+            n points.
         restart_generations: generations ``cma_count`` gives a count to find an accepted movement before
             it grows the count by half [generations].
         ppo_steps: trials per PPO update (Stable-Baselines3's ``n_steps``) [trials].
@@ -58,7 +59,7 @@ class BaselineParams:
             spacings, about CMA-ES's first step.
     """
 
-    points: int = 0
+    points: int | str = "auto"
     sigma: float = 0.8
     popsize: int = 0
     restart_generations: int = 10
@@ -68,7 +69,15 @@ class BaselineParams:
     ppo_log_std: float = -0.5
 
     def __post_init__(self):
-        for name, low in (("points", 0), ("popsize", 0), ("restart_generations", 1), ("ppo_steps", 2)):
+        if self.points != "auto" and (
+            isinstance(self.points, bool) or not isinstance(self.points, (int, np.integer)) or self.points < 0
+        ):
+            raise InvalidInput(f'baseline.points must be an integer >= 0 or "auto", got {self.points!r}')
+        if self.points != "auto":
+            check_at_most(self.points, "MAX_TRIALS", "baseline.points: a count of")
+        if self.popsize == 1:
+            raise InvalidInput("baseline.popsize must be 0 (cma's default) or at least 2, got 1")
+        for name, low in (("popsize", 0), ("restart_generations", 1), ("ppo_steps", 2)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < low:
                 raise InvalidInput(f"baseline.{name} must be an integer >= {low}, got {v!r}")
@@ -84,7 +93,7 @@ class BaselineParams:
 
 #: The searching stage of a baseline run: one movement per stroke, scored by the whole-letter reward,
 #: converged (as the learner's last stage) when its best movement, replayed, is under the threshold
-#: and legible. Its slots per 130 samples give the default count (``BaselineParams.points``).
+#: and legible. Its slots per 130 samples give the "auto" count (``BaselineParams.points``).
 BASELINE_STAGES: tuple[Stage, ...] = (
     Stage(
         slots=10,
@@ -134,6 +143,7 @@ class BaselineAgent:
             )
         handover = handover or Handover()
         self._stage, self.strokes, self.cap = stage, np.asarray(strokes), handover.trial_cap
+        self.layout = self._first_layout()  # a count that does not fit is refused before the first trial
         self.seed: int | None = None
         self.history: list[tuple[float, bool, bool]] = []  # (objective, accepted, explored) per trial
         self.best: list[tuple[int, ...]] | None = None
@@ -184,6 +194,8 @@ class BaselineAgent:
             movement = self._propose() if probe else self._best()
             self._pending = movement if probe else None
             self._observe(movement, float(value), bool(ok))
+        if not all(explored):  # it played its best: its search ended, and stays ended whatever the budget now
+            self.finished = True
 
     # -- shared mechanics --------------------------------------------------------------
     def _start(self, seed: int) -> None:
@@ -212,12 +224,20 @@ class BaselineAgent:
             self._learn(value, accepted)
         self._pending = None
 
-    def _layout(self, total: int) -> PointLayout:
-        """``total`` points over the strokes; raises InvalidInput naming the count if they do not fit."""
+    def given_points(self) -> int:
+        """The movement's interior points: ``baseline.points``, or the searching stage's count ("auto")."""
+        assert self._stage is not None, "begin_stage comes first"
+        points = self.params.points
+        return stage_points(self._stage, self.strokes) if points == "auto" else int(points)
+
+    def _first_layout(self) -> PointLayout:
+        """The layout the search starts on; raises InvalidInput naming the count if it does not fit."""
+        total = self.given_points()
         try:
             return PointLayout.of(self.strokes, total)
         except InvalidInput as exc:
-            raise InvalidInput(f"baseline.points = {total}: {exc}") from None
+            where = "" if self.params.points == "auto" else "baseline.points = "
+            raise InvalidInput(f"{where}{total}: {exc}") from None
 
     def upcoming(self) -> list[list[tuple[int, ...]]]:
         """Movements the agent will propose next whatever their rewards (computed ahead on all cores)."""
@@ -238,9 +258,6 @@ class RandomSearchAgent(BaselineAgent):
     """Random search: every trial a movement of the given count whose points are drawn uniformly."""
 
     def _seeded(self, seed: int) -> None:
-        assert self._stage is not None
-        total = self.params.points or stage_points(self._stage, self.strokes)
-        self.layout = self._layout(total)
         self._rng = np.random.default_rng(seed)
 
     def _propose(self) -> list[tuple[int, ...]]:
@@ -263,21 +280,26 @@ class CMAAgent(BaselineAgent):
     def __init__(self, params: BaselineParams = BaselineParams(), search_count: bool = False):
         super().__init__(params)
         self.search_count = search_count
+        try:
+            import cma  # noqa: F401 - the optional extra, checked when the run is built
+        except ImportError:
+            kind = "cma_count" if search_count else "cma"
+            raise InvalidInput(
+                f"agent.kind {kind!r} needs the cma package: pip install 'viapoint[baselines]'"
+            ) from None
+
+    def given_points(self) -> int:
+        """One point per stroke to start from when it searches the count, else the given count."""
+        return len(self.strokes) if self.search_count else super().given_points()
 
     def _seeded(self, seed: int) -> None:
-        try:
-            import cma  # noqa: F401 - the optional extra, checked before the first trial
-        except ImportError:
-            raise InvalidInput("agent.kind 'cma' needs the cma package: pip install 'viapoint[baselines]'") from None
-        assert self._stage is not None
         self._gen = np.random.default_rng(seed)  # CMA-ES's every normal draw: never numpy's global generator
-        first = len(self.strokes) if self.search_count else self.params.points
-        self._restart(first or stage_points(self._stage, self.strokes))
+        self._restart(self.layout)
 
-    def _restart(self, total: int) -> None:
+    def _restart(self, layout: PointLayout) -> None:
         import cma
 
-        self.layout = self._layout(total)
+        self.layout = layout
         self.generation, self.count_accepted = 0, False
         self._population: list[np.ndarray] = []
         self._values: list[float] = []
@@ -303,12 +325,17 @@ class CMAAgent(BaselineAgent):
         return self.layout.decode(self._population[len(self._values)])
 
     def upcoming(self) -> list[list[tuple[int, ...]]]:
-        return [self.layout.decode(x) for x in self._population[len(self._values) + 1 :]]
+        if not self._exploring():
+            return []
+        left = self._population[len(self._values) + 1 :]
+        if self.cap is not None:  # not past the trials the budget leaves the search
+            left = left[: max(self.cap - len(self.history) - 1, 0)]
+        return [self.layout.decode(x) for x in left]
 
     def _learn(self, value: float, accepted: bool) -> None:
         self.count_accepted |= accepted
-        if self.es is None:
-            self.finished = self.count_accepted or not self._grow()
+        if self.es is None:  # nothing to search at this count
+            self.finished = not self.search_count or self.count_accepted or not self._grow()
             return
         self._values.append(value)
         if len(self._values) < len(self._population):
@@ -329,7 +356,7 @@ class CMAAgent(BaselineAgent):
         room = int(sum(max(b - a - 1, 0) for a, b in self.strokes))
         if n >= room:
             return False
-        self._restart(min(room, max(n + 1, math.ceil(1.5 * n))))
+        self._restart(PointLayout.of(self.strokes, min(room, max(n + 1, math.ceil(1.5 * n)))))
         return True
 
 

@@ -25,7 +25,7 @@ import contextlib
 import numpy as np
 
 from viapoint.errors import InvalidInput
-from viapoint.learning.baselines import BaselineAgent, stage_points
+from viapoint.learning.baselines import BaselineAgent, BaselineParams
 
 #: Hidden layers of the policy and value networks (Stable-Baselines3's default MLP).
 NET_ARCH = (64, 64)
@@ -38,8 +38,9 @@ def _import():
         import torch
     except ImportError:
         raise InvalidInput(
-            "agent.kind 'ppo' needs Stable-Baselines3 and torch: pip install 'viapoint[ppo]' "
-            "(torch's CPU wheel: pip install torch==2.13.0 first, or pip picks a CUDA build)"
+            "agent.kind 'ppo' needs Stable-Baselines3 and torch: pip install 'viapoint[ppo]' (where PyPI's "
+            "torch is a CUDA build, take the CPU wheel first: pip install torch==2.13.0 "
+            "--index-url https://download.pytorch.org/whl/cpu)"
         ) from None
     return stable_baselines3, torch
 
@@ -47,15 +48,16 @@ def _import():
 class PPOAgent(BaselineAgent):
     """PPO over one movement's via-points: every trial one action, an update every ``ppo_steps`` trials."""
 
+    def __init__(self, params: BaselineParams = BaselineParams()):
+        super().__init__(params)
+        _import()  # the optional extra, checked when the run is built
+
     def _seeded(self, seed: int) -> None:
         sb3, torch = _import()
         import gymnasium
         from gymnasium import spaces
         from stable_baselines3.common.logger import configure
 
-        assert self._stage is not None
-        total = self.params.points or stage_points(self._stage, self.strokes)
-        self.layout = self._layout(total)
         n = max(self.layout.size, 1)  # a movement with no points still gets a (meaningless) action
 
         class Spaces(gymnasium.Env):  # what PPO needs of an env to build its networks and buffer
@@ -121,8 +123,8 @@ def _numpy_seed(seed: int):
 
 def letter_env_ppo(source: str = "a", episodes: int = 476, seed: int = 0, n_steps: int = 256) -> dict:
     """Stable-Baselines3's PPO as it comes (``MlpPolicy``, ``learn``) on ``viapoint/Letter-v0``'s stage 1:
-    one episode per trial, one step per via-point choice. Trains for ``episodes`` episodes (whole
-    rollouts of ``n_steps`` steps, so a few more), then writes the letter with its deterministic policy.
+    one episode per trial, one step per via-point choice. Stops after ``episodes`` episodes (the
+    rollout then in progress is not trained on), then writes the letter with its deterministic policy.
 
     Returns the episodes trained, the best and last training episodes' mean error [mm], and the
     deterministic policy's mean error and primitives, to set beside the learner's at the same trials.
