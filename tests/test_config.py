@@ -33,10 +33,12 @@ def _other(obj, name: str):
         return (100.0, 200.0)
     if name == "duration_s":
         return 2.5
-    if name == "trials":
+    if name in ("trials", "points"):
         return 7 if value == "auto" else "auto"
     if name == "steps":
         return (3, 1)
+    if name == "popsize":  # 1 is refused: CMA-ES needs two candidates to rank
+        return 12
     if name == "grow":  # growing needs settle, which flips too
         return 0.5 if value == 0 else 0.0
     if name == "stages":
