@@ -228,6 +228,56 @@ def summarize(rows: list[dict]) -> list[dict]:
     return out
 
 
+def overall(rows: list[dict]) -> list[dict]:
+    """Per budget and agent, over every case and seed: runs converged and legible, and its final mean error
+    and interior via-points against the learner's on the same case and seed (median ratio, share lower)."""
+    learner = {
+        (r["source"], r["seed"]): r
+        for r in rows
+        if r["agent"] == REFERENCE and r["budget"] == "equal" and not r["error"]
+    }
+    out = []
+    for budget in dict.fromkeys(r["budget"] for r in rows):
+        for agent in dict.fromkeys(r["agent"] for r in rows if r["budget"] == budget):
+            runs = [r for r in rows if r["budget"] == budget and r["agent"] == agent]
+            done = [r for r in runs if not r["error"]]
+            paired = [(r, learner[(r["source"], r["seed"])]) for r in done if (r["source"], r["seed"]) in learner]
+            ratios = [r["final_mean_error_mm"] / ref["final_mean_error_mm"] for r, ref in paired]
+            out.append(
+                {
+                    "budget": budget,
+                    "agent": agent,
+                    "runs": len(runs),
+                    "failed": len(runs) - len(done),
+                    "legible": sum(bool(r.get("converged")) and bool(r.get("legible")) for r in done),
+                    "median_mean_ratio": _median(ratios),
+                    "lower_mean": sum(x < 1 for x in ratios),
+                    "fewer_via": sum(r["interior_via"] < ref["interior_via"] for r, ref in paired),
+                    "more_via": sum(r["interior_via"] > ref["interior_via"] for r, ref in paired),
+                    "paired": len(paired),
+                    "trials_to_legible": _median(r.get("trials_to_legible") for r in done),
+                }
+            )
+    return out
+
+
+def overall_markdown(rows: list[dict]) -> str:
+    """:func:`overall` as a table."""
+    lines = [
+        "| budget | agent | runs | converged and legible | mean error / learner's, median | lower mean error "
+        "| fewer / more interior via-points | trials to legible, median |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for o in overall(rows):
+        failed = f" ({o['failed']} failed)" if o["failed"] else ""
+        lines.append(
+            f"| {budget_text(o['budget'])} | {o['agent']} | {o['runs']}{failed} | {o['legible']} "
+            f"| {_cell(o['median_mean_ratio'])} | {o['lower_mean']} of {o['paired']} "
+            f"| {o['fewer_via']} / {o['more_via']} | {_cell(o['trials_to_legible'], 0)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def _cell(value, digits: int = 2) -> str:
     if value is None:
         return "-"
@@ -236,7 +286,7 @@ def _cell(value, digits: int = 2) -> str:
 
 def markdown(rows: list[dict]) -> str:
     """One table per budget and case: an agent per row, medians over its seeds."""
-    lines = []
+    lines = ["## Over all cases and seeds\n", overall_markdown(rows)]
     summary = summarize(rows)
     for budget in dict.fromkeys(s["budget"] for s in summary):
         cases = list(dict.fromkeys(s["source"] for s in summary if s["budget"] == budget))
