@@ -222,7 +222,7 @@ def test_every_agent_gets_the_learners_trial_count_and_the_given_count_its_point
 
 
 def test_the_comparison_tables_give_medians_per_case_and_agent(tmp_path):
-    from viapoint.experiments.compare import markdown, summarize
+    from viapoint.experiments.compare import markdown, overall, summarize
     from viapoint.media.sweep_figures import write_comparison_figure
 
     rows = [
@@ -245,11 +245,17 @@ def test_the_comparison_tables_give_medians_per_case_and_agent(tmp_path):
         for seed in (0, 1, 2)
     ]
     rows.append({"budget": "equal", "agent": "cma", "source": "a", "seed": 3, "error": "PlanningError: x"})
+    for r in rows:
+        r.setdefault("error", "")
     s = {x["agent"]: x for x in summarize(rows)}
     assert s["default"]["final_mean_error_mm"] == 2.0 and s["default"]["legible"] == 2
     assert s["cma"]["failed"] == 1 and s["cma"]["never_legible"] == 1 and s["cma"]["trials"] == 401
     text = markdown(rows)
     assert "| cma | 4 (1 failed) | 3 | 2 | 401 | 8 | 3.00 / 5.00 | 100 (1 never) | 10 |" in text
+    o = {x["agent"]: x for x in overall(rows)}
+    assert o["cma"]["median_mean_ratio"] == pytest.approx(1.5) and o["cma"]["lower_mean"] == 0
+    assert (o["cma"]["runs"], o["cma"]["failed"], o["cma"]["legible"], o["cma"]["paired"]) == (4, 1, 2, 3)
+    assert "| the learner's trial count | cma | 4 (1 failed) | 2 | 1.50 | 0 of 3 | 0 / 0 | 100 |" in text
     path = write_comparison_figure(rows, tmp_path / "c.png", "test")
     assert path.stat().st_size > 10_000
 
