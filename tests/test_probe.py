@@ -1002,10 +1002,27 @@ def _in_process(args, capsys) -> tuple[int, str, float, float]:
     return status, captured.out + captured.err, seconds, peak
 
 
+#: Runs ``viapoint.cli`` and, at exit, writes the process's own peak RSS (``VmHWM``, of its memory after
+#: exec): ``ru_maxrss`` of a forked child also counts the pages it shared with this test process before
+#: exec, which is large once another test has imported torch.
+CHILD_MAIN = """
+import atexit, runpy, sys
+path = sys.argv.pop(1)
+def peak():
+    for line in open('/proc/self/status'):
+        if line.startswith('VmHWM:'):
+            open(path, 'w').write(line.split()[1])
+atexit.register(peak)
+sys.argv[0] = 'viapoint'
+runpy.run_module('viapoint.cli', run_name='__main__', alter_sys=True)
+"""
+
+
 def _child(args, cwd: Path) -> tuple[int, str, float, float]:
     """(status, output, seconds, peak RSS MB) of ``viapoint ARGS`` in a child process of bounded address space."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": "egl", "VIAPOINT_PRIMITIVE_CACHE": "off"}
     log = cwd / ".child-output"
+    peak_file = cwd / ".child-peak"
 
     def bound():
         resource.setrlimit(resource.RLIMIT_AS, (CHILD_AS_BYTES, CHILD_AS_BYTES))
@@ -1013,7 +1030,7 @@ def _child(args, cwd: Path) -> tuple[int, str, float, float]:
     start = time.perf_counter()
     with open(log, "wb") as out:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "viapoint.cli", *args],
+            [sys.executable, "-c", CHILD_MAIN, str(peak_file), *args],
             cwd=cwd,
             env=env,
             stdout=out,
@@ -1030,7 +1047,11 @@ def _child(args, cwd: Path) -> tuple[int, str, float, float]:
     seconds = time.perf_counter() - start
     text = log.read_text(errors="replace")
     log.unlink()
-    return proc.returncode, text, seconds, usage.ru_maxrss / 1024
+    peak_mb = usage.ru_maxrss / 1024  # a killed child writes no peak of its own
+    if peak_file.exists():
+        peak_mb = int(peak_file.read_text() or 0) / 1024
+        peak_file.unlink()
+    return proc.returncode, text, seconds, peak_mb
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])

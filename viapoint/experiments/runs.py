@@ -44,8 +44,8 @@ from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences, from_toml, to_toml
 from viapoint.io import atomic_write_bytes, atomic_write_text, open_regular, read_bytes, read_folder_text, real_folder
-from viapoint.learning.agent import LEARNING_KINDS, check_stages_fit, make_agent
-from viapoint.learning.baselines import make_search_agent
+from viapoint.learning.agent import BASELINE_KINDS, LEARNING_KINDS, check_stages_fit, make_agent
+from viapoint.learning.baselines import BaselineParams, CMAAgent, RandomSearchAgent
 from viapoint.learning.learner import Learner
 from viapoint.learning.search import PolishAgent
 from viapoint.learning.stages import Yardstick, converged
@@ -132,6 +132,19 @@ def build(
         polish=polish,
     )
     return Run(config, env.arm, env.teaching, env, learner)
+
+
+def make_search_agent(kind: str, params: BaselineParams = BaselineParams()):
+    """The baseline agent ``kind`` (``agent.kind``: one of :data:`~viapoint.learning.agent.BASELINE_KINDS`)."""
+    if kind == "random":
+        return RandomSearchAgent(params)
+    if kind in ("cma", "cma_count"):
+        return CMAAgent(params, search_count=kind == "cma_count")
+    if kind == "ppo":
+        from viapoint.learning.ppo import PPOAgent  # torch, only when asked for
+
+        return PPOAgent(params)
+    raise InvalidInput(f"unknown baseline agent {kind!r}; choose one of {list(BASELINE_KINDS)}")
 
 
 def replay_env(

@@ -438,7 +438,7 @@ class LocalCreditAgent(PaperAgent):
 
 
 def make_agent(params: AgentParams) -> TrialAgent:
-    """The learning agent ``params.kind`` names (baselines: :func:`~viapoint.learning.baselines.make_search_agent`)."""
+    """The learning agent ``params.kind`` names (baselines: :func:`~viapoint.experiments.runs.make_search_agent`)."""
     if params.kind not in LEARNING_KINDS:
         raise InvalidInput(f"agent kind {params.kind!r} is a baseline, not a learning agent")
     return {"paper": PaperAgent, "local_credit": LocalCreditAgent}[params.kind](params)

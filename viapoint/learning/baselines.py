@@ -31,7 +31,7 @@ import math
 import numpy as np
 
 from viapoint.errors import InvalidInput, LearningError
-from viapoint.learning.agent import BASELINE_KINDS, Handover
+from viapoint.learning.agent import Handover
 from viapoint.learning.points import PointLayout
 from viapoint.learning.stages import Stage
 from viapoint.learning.trial import RewardKind, Rewards
@@ -368,16 +368,3 @@ def _quiet():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         yield
-
-
-def make_search_agent(kind: str, params: BaselineParams = BaselineParams()):
-    """The baseline agent ``kind`` (one of :data:`BASELINE_KINDS`)."""
-    if kind == "random":
-        return RandomSearchAgent(params)
-    if kind in ("cma", "cma_count"):
-        return CMAAgent(params, search_count=kind == "cma_count")
-    if kind == "ppo":
-        from viapoint.learning.ppo import PPOAgent
-
-        return PPOAgent(params)
-    raise InvalidInput(f"unknown baseline agent {kind!r}; choose one of {list(BASELINE_KINDS)}")
