@@ -106,14 +106,17 @@ def run_comparison(
         for run, row in zip(runs, table):
             agent = REFERENCE if folder == "reference" else run.varied["agent"]
             rows.append(_row(label, agent, run, row, out / folder))
-    write_results([{k: v for k, v in r.items() if k != "curve"} for r in rows], out / "compare.csv", first=COLUMNS)
+    curve_keys = ("curve", "curve_any_count")
+    write_results(
+        [{k: v for k, v in r.items() if k not in curve_keys} for r in rows], out / "compare.csv", first=COLUMNS
+    )
     atomic_write_text(out / "compare.md", markdown(rows))
     from viapoint.media.sweep_figures import write_comparison_figure
 
     for label in dict.fromkeys(r["budget"] for r in rows):
         name = "compare_equal.png" if label == "equal" else f"compare_fixed_{budget}.png"
         write_comparison_figure([r for r in rows if r["budget"] == label], out / name, budget_text(label))
-    curves = [{k: r[k] for k in ("budget", "agent", "source", "seed", "curve")} for r in rows if "curve" in r]
+    curves = [{k: r[k] for k in ("budget", "agent", "source", "seed", *curve_keys)} for r in rows if "curve" in r]
     atomic_write_text(out / "curves.json", json.dumps(curves))
     return rows
 
@@ -166,8 +169,10 @@ def _row(label: str, agent: str, run: SweepRun, row: dict, sweep: Path) -> dict:
 
 
 def _curve(run: SweepRun, folder: Path) -> dict:
-    """The running best mean error [mm] of trials of one primitive per stroke (NaN before the first), and the
-    first such trial that is legible."""
+    """From a run's trials: the running best mean error [mm] of trials of one primitive per stroke with at most
+    the run's final count of interior via-points (``curve``; None before the first), the same of any count
+    (``curve_any_count``: the learner's one-movement stage starts with more points than its polish leaves),
+    and the first legible such trial of any count."""
     from viapoint.data.sources import teaching_trajectory
     from viapoint.experiments.runs import read_trials
     from viapoint.physics.arm import load_arm
@@ -178,15 +183,21 @@ def _curve(run: SweepRun, folder: Path) -> dict:
         t.source, load_arm(run.config.model_path), size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s
     )
     yardstick = Yardstick.of(teaching, run.config.legibility)
-    strokes = len(teaching.strokes)
-    best, curve, first = np.inf, [], None
+    strokes, final = len(teaching.strokes), records[-1].interior_via
+    best = {"curve": np.inf, "curve_any_count": np.inf}
+    curves: dict[str, list] = {k: [] for k in best}
+    first = None
     for r in records:
         if one_movement(r, strokes):
-            best = min(best, r.mean_error_mm)
+            best["curve_any_count"] = min(best["curve_any_count"], r.mean_error_mm)
+            if r.interior_via <= final:
+                best["curve"] = min(best["curve"], r.mean_error_mm)
             if first is None and yardstick.legible(r):
                 first = r.trial
-        curve.append(best if np.isfinite(best) else None)
-    return {"trials_to_legible": first, "best_mean_error_mm": None if not np.isfinite(best) else best, "curve": curve}
+        for k, v in best.items():
+            curves[k].append(v if np.isfinite(v) else None)
+    low = best["curve"]
+    return {"trials_to_legible": first, "best_mean_error_mm": None if not np.isfinite(low) else low, **curves}
 
 
 def _median(values) -> float | None:

@@ -168,9 +168,26 @@ def write_length_figure(rows: list[dict], path: Path) -> Path:
     return save_figure(fig, path)
 
 
+def _seed_band(curves: list[list]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(trials, median, q25, q75) over seeds of best-so-far curves (None before a seed's first value; a run
+    that stopped keeps its last), at the trials where any seed has a value."""
+    n = max(len(c) for c in curves)
+    values = np.full((len(curves), n), np.nan)
+    for i, c in enumerate(curves):
+        row = [np.nan if v is None else v for v in c]
+        values[i, : len(row)] = row
+        values[i, len(row) :] = row[-1] if row else np.nan
+    seen = np.isfinite(values).any(axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # trials before some seed's first value
+        med, q25, q75 = (np.nanpercentile(values[:, seen], q, axis=0) for q in (50, 25, 75))
+    return np.arange(1, n + 1)[seen], med, q25, q75
+
+
 def write_comparison_figure(rows: list[dict], path: Path, budget: str) -> Path:
-    """Per case, the best mean error so far of one-movement trials against trials: the median over seeds and
-    its interquartile band, one line per agent (a seed counts from its first such trial on)."""
+    """Per case, the best mean error so far of one-movement trials against trials: the median over seeds and its
+    interquartile band, one line per agent; solid: movements with at most the run's final count of interior
+    via-points, dashed (where it differs): of any count."""
     plt = pyplot()
     cases = list(dict.fromkeys(r["source"] for r in rows if "curve" in r))
     agents = list(dict.fromkeys(r["agent"] for r in rows if "curve" in r))
@@ -178,24 +195,16 @@ def write_comparison_figure(rows: list[dict], path: Path, budget: str) -> Path:
     fig, axes = _panels(plt, max(len(cases), 1))
     for ax, case in zip(axes, cases):
         for agent in agents:
-            curves = [r["curve"] for r in rows if r["source"] == case and r["agent"] == agent and "curve" in r]
-            if not curves:
+            mine = [r for r in rows if r["source"] == case and r["agent"] == agent and "curve" in r]
+            if not mine or not any(v is not None for r in mine for v in r["curve"]):
                 continue
-            n = max(len(c) for c in curves)
-            values = np.full((len(curves), n), np.nan)
-            for i, c in enumerate(curves):
-                c = [np.nan if v is None else v for v in c]
-                values[i, : len(c)] = c
-                values[i, len(c) :] = c[-1] if c else np.nan  # a run that stopped keeps its best
-            seen = np.isfinite(values).any(axis=0)
-            t = np.arange(1, n + 1)[seen]
-            if not len(t):
-                continue
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)  # trials before some seed's first such movement
-                med, q25, q75 = (np.nanpercentile(values[:, seen], q, axis=0) for q in (50, 25, 75))
+            t, med, q25, q75 = _seed_band([r["curve"] for r in mine])
             ax.fill_between(t, q25, q75, color=colors[agent], alpha=0.2, lw=0)
-            ax.plot(t, med, color=colors[agent], lw=1.5, label=f"{agent} ({len(curves)} seeds)")
+            ax.plot(t, med, color=colors[agent], lw=1.5, label=f"{agent} ({len(mine)} seeds)")
+            anyc = [r.get("curve_any_count") or r["curve"] for r in mine]
+            if anyc != [r["curve"] for r in mine]:
+                t2, med2, _, _ = _seed_band(anyc)
+                ax.plot(t2, med2, color=colors[agent], lw=0.9, ls="--", label=f"{agent}, any count")
         ax.set_yscale("log")
         ax.set_title(case, fontsize=9)
         ax.set_xlabel("trial", fontsize=8)
@@ -204,7 +213,9 @@ def write_comparison_figure(rows: list[dict], path: Path, budget: str) -> Path:
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=6, loc="upper right")
     fig.suptitle(
-        f"Best mean error of a one-movement trial so far; median and interquartile band over seeds; budget: {budget}",
+        "Best mean error so far of a trial of one primitive per stroke, with at most the run's final count of "
+        "interior via-points (dashed: any count)\n"
+        f"median and interquartile band over seeds; budget: {budget}",
         fontsize=9,
     )
     save_figure(fig, path)
