@@ -213,8 +213,8 @@ def write_comparison_figure(rows: list[dict], path: Path, budget: str) -> Path:
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=6, loc="upper right")
     fig.suptitle(
-        "Best mean error so far of a trial of one primitive per stroke, with at most the run's final count of "
-        "interior via-points (dashed: any count)\n"
+        "Best mean error so far of a trial of one primitive per stroke\n"
+        "with at most the run's final count of interior via-points (dashed: any count)\n"
         f"median and interquartile band over seeds; budget: {budget}",
         fontsize=9,
     )
