@@ -33,7 +33,7 @@ import numpy as np
 from viapoint.errors import InvalidInput, LearningError
 from viapoint.learning.agent import Handover
 from viapoint.learning.points import PointLayout
-from viapoint.learning.stages import Stage
+from viapoint.learning.stages import DEFAULT_STAGES, Stage
 from viapoint.learning.trial import RewardKind, Rewards
 from viapoint.limits import check_at_most
 
@@ -91,20 +91,10 @@ class BaselineParams:
                 raise InvalidInput(f"baseline.{name} must be a number from {low:g} to {high:g}, got {v!r}")
 
 
-#: The searching stage of a baseline run: one movement per stroke, scored by the whole-letter reward,
-#: converged (as the learner's last stage) when its best movement, replayed, is under the threshold
-#: and legible. Its slots per 130 samples give the "auto" count (``BaselineParams.points``).
-BASELINE_STAGES: tuple[Stage, ...] = (
-    Stage(
-        slots=10,
-        cap=1,
-        threshold_pct=5.25,
-        reward="whole",
-        per_samples=130,
-        settle=True,
-        polish_trials_per_via=16,
-    ),
-)
+#: The searching stage of a baseline run: the learner's last stage (one movement per stroke, scored by the
+#: whole-letter reward) without its pruning, converged when its best movement, replayed, is under the
+#: threshold and legible. Its slots per 130 samples give the "auto" count (``BaselineParams.points``).
+BASELINE_STAGES: tuple[Stage, ...] = (dataclasses.replace(DEFAULT_STAGES[-1], prune=False),)
 
 
 def objective(rewards: Rewards) -> float:
