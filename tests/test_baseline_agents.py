@@ -73,7 +73,7 @@ def test_a_baseline_resumes_bit_for_bit(kind, tmp_path):
     assert (tmp_path / "whole/trials.jsonl").read_bytes() == (tmp_path / "cut/trials.jsonl").read_bytes()
 
 
-@pytest.mark.parametrize("kind", ["cma", pytest.param("ppo", marks=needs_ppo)])
+@pytest.mark.parametrize("kind", KINDS)
 def test_a_baseline_run_folder_is_read_by_render_and_report(kind, tmp_path):
     from viapoint.cli import main
 
