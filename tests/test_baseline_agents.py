@@ -298,3 +298,23 @@ def test_suite_agents_runs_each_baseline_at_the_learners_trial_count(tmp_path):
     assert "### a" in text and "| cma | 1 |" in text and "| random | 1 |" in text
     assert (out / "compare_equal.png").stat().st_size > 10_000
     assert main(["report", str(out / "equal")]) == 0
+
+
+@needs_ppo
+def test_stable_baselines3_accepts_the_letter_env():
+    from stable_baselines3.common.env_checker import check_env
+
+    from viapoint.learning.gym_env import LetterEnv
+
+    check_env(LetterEnv("a"), warn=False)
+
+
+@needs_ppo
+@pytest.mark.slow
+def test_ppo_as_it_comes_on_the_letter_env_is_far_from_the_learner_at_its_budget():
+    # Measured on seeds 0-2: 12.4-28.3 mm mean error after 476 episodes; the learner's 'a' ends at 1.42 mm.
+    from viapoint.learning.ppo import letter_env_ppo
+
+    result = letter_env_ppo("a", episodes=476, seed=0)
+    assert result["episodes"] == 476
+    assert result["policy_mean_error_mm"] > 5 * 1.42
