@@ -318,3 +318,10 @@ def test_ppo_as_it_comes_on_the_letter_env_is_far_from_the_learner_at_its_budget
     result = letter_env_ppo("a", episodes=476, seed=0)
     assert result["episodes"] == 476
     assert result["policy_mean_error_mm"] > 5 * 1.42
+
+
+def test_cma_count_refuses_a_given_count_and_a_learner_kind_on_a_baseline_stage_names_itself():
+    with pytest.raises(InvalidInput, match="'cma_count' searches the count itself: baseline.points must be \"auto\""):
+        override(preset("cma_count"), ["baseline.points=8"])
+    with pytest.raises(InvalidInput, match="agent.kind 'paper' learns a curriculum"):
+        override(preset("cma"), ['agent.kind="paper"'])

@@ -155,6 +155,7 @@ def _cmd_learn(args) -> int:
 
     from viapoint.data.sources import source_label
     from viapoint.experiments.runs import learn_and_finish
+    from viapoint.learning.agent import BASELINE_KINDS
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     config = _run_config(args)
@@ -166,7 +167,13 @@ def _cmd_learn(args) -> int:
     else:
         print(
             f"NOT converged: stopped {summary['stopped']} after {summary['trials']} trials "
-            f"(stage {summary['final']['stage']} of {len(config.stages)}); continue with --resume --trials N"
+            f"(stage {summary['final']['stage']} of {len(config.stages)}); "
+            + (
+                "a baseline plays its best movement once its search has used its trials: "
+                "more trials with --resume replay it, a larger --trials from the start searches longer"
+                if config.agent.kind in BASELINE_KINDS
+                else "continue with --resume --trials N"
+            )
         )
     print(f"wrote {out}/config.toml, trials.jsonl, summary.json, final.npz and figures fig7-fig12 and final_ink.png")
     return 0

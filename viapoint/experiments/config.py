@@ -205,7 +205,13 @@ class RunConfig:
         if self.agent.kind not in BASELINE_KINDS and self.stages[0].polish:
             raise InvalidInput(
                 "the first stage cannot polish: a polish stage moves the points of the stage before it "
-                f"(only a baseline agent.kind, one of {list(BASELINE_KINDS)}, searches from the first)"
+                f"(agent.kind {self.agent.kind!r} learns a curriculum, as in the presets 'default' and 'paper'; "
+                f"only a baseline agent.kind, one of {list(BASELINE_KINDS)}, searches from the first)"
+            )
+        if self.agent.kind == "cma_count" and self.baseline.points != "auto":
+            raise InvalidInput(
+                f"agent.kind 'cma_count' searches the count itself: baseline.points must be \"auto\", "
+                f"got {self.baseline.points!r} (agent.kind 'cma' takes a count)"
             )
         if self.stages[-1].cap != 1:
             raise InvalidInput(

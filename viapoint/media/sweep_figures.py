@@ -200,7 +200,8 @@ def write_comparison_figure(rows: list[dict], path: Path, budget: str) -> Path:
                 continue
             t, med, q25, q75 = _seed_band([r["curve"] for r in mine])
             ax.fill_between(t, q25, q75, color=colors[agent], alpha=0.2, lw=0)
-            ax.plot(t, med, color=colors[agent], lw=1.5, label=f"{agent} ({len(mine)} seeds)")
+            seeds = f"{len(mine)} seed{'s' if len(mine) > 1 else ''}"
+            ax.plot(t, med, color=colors[agent], lw=1.5, label=f"{agent} ({seeds})")
             anyc = [r.get("curve_any_count") or r["curve"] for r in mine]
             if anyc != [r["curve"] for r in mine]:
                 t2, med2, _, _ = _seed_band(anyc)
@@ -214,7 +215,8 @@ def write_comparison_figure(rows: list[dict], path: Path, budget: str) -> Path:
         ax.legend(fontsize=6, loc="upper right")
     fig.suptitle(
         "Best mean error so far of a trial of one primitive per stroke\n"
-        "with at most the run's final count of interior via-points (dashed: any count)\n"
+        "with at most the run's final count of interior via-points (dashed: any count); a run's final movement "
+        "is its best by mean + 0.2 max, so its mean can lie above the curve\n"
         f"median and interquartile band over seeds; budget: {budget}",
         fontsize=9,
     )
