@@ -215,8 +215,8 @@ def write_comparison_figure(rows: list[dict], path: Path, budget: str) -> Path:
         ax.legend(fontsize=6, loc="upper right")
     fig.suptitle(
         "Best mean error so far of a trial of one primitive per stroke\n"
-        "with at most the run's final count of interior via-points (dashed: any count); a run's final movement "
-        "is its best by mean + 0.2 max, so its mean can lie above the curve\n"
+        "with at most the run's final count of interior via-points (dashed: any count);\n"
+        "a run's final movement is its best by mean + 0.2 max, so its mean can lie above the curve\n"
         f"median and interquartile band over seeds; budget: {budget}",
         fontsize=9,
     )
