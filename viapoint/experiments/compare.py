@@ -16,17 +16,18 @@ movements against trials, median and interquartile band over seeds, one line per
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from pathlib import Path
 
 import numpy as np
 
 from viapoint.errors import InvalidInput
-from viapoint.experiments.config import preset
+from viapoint.experiments.config import RunConfig, TeachingConfig, preset
 from viapoint.experiments.suite import suite_runs
-from viapoint.experiments.sweep import SweepRun, run_folder, run_sweep, write_results
+from viapoint.experiments.sweep import SweepRun, interior_via, run_folder, run_sweep, write_results
 from viapoint.io import atomic_write_text
-from viapoint.learning.stages import Yardstick, one_movement
+from viapoint.learning.stages import Legibility, Yardstick, one_movement
 
 #: The agent every budget is measured on.
 REFERENCE = "default"
@@ -65,7 +66,7 @@ def _agent_runs(reference: list[SweepRun], rows: list[dict], agents, trials: int
     for ref, row in zip(reference, rows):
         if row.get("error") or row.get("trials") is None:
             continue  # no budget to give: the reference run failed (its row says why)
-        interior = int(row["final_via"]) - int(row["final_primitives"])
+        interior = interior_via(row)
         for agent in agents:
             base = preset(agent)
             config = dataclasses.replace(
@@ -159,11 +160,10 @@ def _row(label: str, agent: str, run: SweepRun, row: dict, sweep: Path) -> dict:
     }
     if entry["error"]:
         return entry
-    for key in ("converged", "legible", "trials", "final_mean_error_mm", "final_max_error_mm"):
+    outcomes = ("converged", "legible", "trials", "final_mean_error_mm", "final_max_error_mm")
+    for key in (*outcomes, "final_mean_error_pct", "final_max_error_pct", "wall_s", "cpu_s"):
         entry[key] = row.get(key)
-    for key in ("final_mean_error_pct", "final_max_error_pct", "wall_s", "cpu_s"):
-        entry[key] = row.get(key)
-    entry["interior_via"] = int(row["final_via"]) - int(row["final_primitives"])
+    entry["interior_via"] = interior_via(row)
     entry.update(_curve(run, run_folder(sweep, run.name)))
     return entry
 
@@ -173,17 +173,11 @@ def _curve(run: SweepRun, folder: Path) -> dict:
     the run's final count of interior via-points (``curve``; None before the first), the same of any count
     (``curve_any_count``: the learner's one-movement stage starts with more points than its polish leaves),
     and the first legible such trial of any count."""
-    from viapoint.data.sources import teaching_trajectory
     from viapoint.experiments.runs import read_trials
-    from viapoint.physics.arm import load_arm
 
     records = read_trials(folder)
-    t = run.config.teaching
-    teaching = teaching_trajectory(
-        t.source, load_arm(run.config.model_path), size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s
-    )
-    yardstick = Yardstick.of(teaching, run.config.legibility)
-    strokes, final = len(teaching.strokes), records[-1].interior_via
+    yardstick, strokes = _judge(run.config.teaching, run.config.model, run.config.legibility)
+    final = records[-1].interior_via
     best = {"curve": np.inf, "curve_any_count": np.inf}
     curves: dict[str, list] = {k: [] for k in best}
     first = None
@@ -198,6 +192,18 @@ def _curve(run: SweepRun, folder: Path) -> dict:
             curves[k].append(v if np.isfinite(v) else None)
     low = best["curve"]
     return {"trials_to_legible": first, "best_mean_error_mm": None if not np.isfinite(low) else low, **curves}
+
+
+@functools.cache
+def _judge(teaching: TeachingConfig, model: str, legibility: Legibility) -> tuple[Yardstick, int]:
+    """The yardstick and stroke count of a placed teaching trajectory, once per case (every agent and
+    budget of a case shares it)."""
+    from viapoint.experiments.runs import placed_teaching
+    from viapoint.physics.arm import load_arm
+
+    config = RunConfig(teaching=teaching, model=model)
+    placed = placed_teaching(config, load_arm(config.model_path))
+    return Yardstick.of(placed, legibility), len(placed.strokes)
 
 
 def _median(values) -> float | None:

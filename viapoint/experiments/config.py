@@ -29,7 +29,7 @@ from viapoint.errors import InvalidInput
 from viapoint.learning.agent import BASELINE_KINDS, AgentParams
 from viapoint.learning.baselines import BASELINE_STAGES, BaselineParams
 from viapoint.learning.search import SearchParams
-from viapoint.learning.stages import DEFAULT_STAGES, PAPER_STAGES, WINDOW, Legibility, Stage
+from viapoint.learning.stages import DEFAULT_STAGES, PAPER_STAGES, WINDOW, Legibility, Stage, check_stages
 from viapoint.learning.trial import ALPHA, REWARDS, TAU_REF, WHOLE_MAX_WEIGHT, WHOLE_POINT_POWER
 from viapoint.limits import check_at_most
 from viapoint.physics.planner import BASELINE, CRITERIA, DEFAULT, PlannerSettings
@@ -202,12 +202,13 @@ class RunConfig:
                 f"agent.kind {self.agent.kind!r} is a baseline: it searches one stage with "
                 f"polish_trials_per_via > 0 and reward 'whole' (the preset {self.agent.kind!r} has it), got {got}"
             )
-        if self.agent.kind not in BASELINE_KINDS and self.stages[0].polish:
+        try:
+            check_stages(self.stages, searching_first=self.agent.kind in BASELINE_KINDS)
+        except InvalidInput as exc:
             raise InvalidInput(
-                "the first stage cannot polish: a polish stage moves the points of the stage before it "
-                f"(agent.kind {self.agent.kind!r} learns a curriculum, as in the presets 'default' and 'paper'; "
-                f"only a baseline agent.kind, one of {list(BASELINE_KINDS)}, searches from the first)"
-            )
+                f"{exc} (agent.kind {self.agent.kind!r} learns a curriculum, as in the presets 'default' and "
+                f"'paper'; only a baseline agent.kind, one of {list(BASELINE_KINDS)}, searches from the first)"
+            ) from None
         if self.agent.kind == "cma_count" and self.baseline.points != "auto":
             raise InvalidInput(
                 f"agent.kind 'cma_count' searches the count itself: baseline.points must be \"auto\", "

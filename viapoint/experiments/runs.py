@@ -157,8 +157,7 @@ def replay_env(
     """The trial environment of a run, e.g. to replay its records (``store``, ``settings``, ``arm``: see
     :func:`build`)."""
     arm = load_arm(config.model_path) if arm is None else arm
-    t = config.teaching
-    teaching = teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
+    teaching = placed_teaching(config, arm)
     return TrialEnv(
         arm,
         teaching,
@@ -171,6 +170,12 @@ def replay_env(
         whole_max_weight=config.reward.whole_max_weight,
         whole_point_power=config.reward.whole_point_power,
     )
+
+
+def placed_teaching(config: RunConfig, arm: Arm) -> Trajectory:
+    """The teaching trajectory of ``config`` (its ``[teaching]`` block) placed for ``arm``."""
+    t = config.teaching
+    return teaching_trajectory(t.source, arm, size=t.size_m, duration=t.duration, sample_dt=t.sample_dt_s)
 
 
 def learn_in_memory(run: Run) -> list[TrialRecord]:

@@ -24,7 +24,7 @@ import numpy as np
 
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, TeachingConfig, brief, from_toml, to_toml
-from viapoint.experiments.sweep import SweepRun, run_folder, run_name, run_sweep, write_results
+from viapoint.experiments.sweep import SweepRun, interior_via, run_folder, run_name, run_sweep, write_results
 from viapoint.io import atomic_write_text
 from viapoint.learning.stages import Yardstick
 from viapoint.limits import check_at_most
@@ -196,7 +196,7 @@ def run_suite(
         }
         if row.get("final_via") and source in cache:
             g = cache[source]
-            interior = int(row["final_via"]) - int(row["final_primitives"])
+            interior = interior_via(row)
             i = min(int(np.searchsorted(g["counts"], interior)), len(g["counts"]) - 1)
             entry.update(
                 interior_via=interior,

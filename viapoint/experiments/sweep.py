@@ -381,6 +381,12 @@ def outcome_row(summary: dict) -> dict:
     return row
 
 
+def interior_via(row: dict) -> int:
+    """Interior via-points of a run's final movement, from its outcome row (``final_via`` counts each
+    primitive's end too)."""
+    return int(row["final_via"]) - int(row["final_primitives"])
+
+
 def _guarded(fn, *args) -> dict:
     """``fn(*args)``, or a row recording its error: one failed run does not stop a sweep."""
     try:

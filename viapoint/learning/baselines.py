@@ -32,8 +32,8 @@ import numpy as np
 
 from viapoint.errors import InvalidInput, LearningError
 from viapoint.learning.agent import Handover
-from viapoint.learning.points import PointLayout
-from viapoint.learning.stages import DEFAULT_STAGES, Stage
+from viapoint.learning.points import PointLayout, stroke_room
+from viapoint.learning.stages import DEFAULT_STAGES, Stage, grow_count
 from viapoint.learning.trial import RewardKind, Rewards
 from viapoint.limits import check_at_most
 
@@ -97,6 +97,11 @@ class BaselineParams:
 BASELINE_STAGES: tuple[Stage, ...] = (dataclasses.replace(DEFAULT_STAGES[-1], prune=False),)
 
 
+#: How much ``cma_count`` grows its count at a restart [fraction]: by half, as the default curriculum's
+#: one-movement stage grows its slots (its ``grow``).
+COUNT_GROWTH = 0.5
+
+
 def objective(rewards: Rewards) -> float:
     """What a baseline minimizes: minus the log of the whole-letter reward (alpha tau_ref (mean + w max))."""
     if rewards.kind is not RewardKind.WHOLE_THEN_POINTS or rewards.whole is None:
@@ -148,10 +153,10 @@ class BaselineAgent:
 
     def update(self, primitives: list[tuple[int, ...]], rewards: Rewards) -> list[float]:
         """Learn from one trial; returns the objective's gain over the best so far, then zeros."""
-        before = self.best_key[1]
+        before, value = self.best_key[1], objective(rewards)
         movement = [tuple(int(k) for k in p) for p in primitives]
-        self._observe(movement, objective(rewards), rewards.accepted is not False)
-        gain = before - objective(rewards) if math.isfinite(before) else 0.0
+        self._observe(movement, value, rewards.accepted is not False)
+        gain = before - value if math.isfinite(before) else 0.0
         return [gain] + [0.0] * len(rewards.values)
 
     def state(self) -> dict[str, np.ndarray]:
@@ -342,11 +347,10 @@ class CMAAgent(BaselineAgent):
 
     def _grow(self) -> bool:
         """Restart at a count grown by half; False when the strokes hold no more points."""
-        n = self.layout.size
-        room = int(sum(max(b - a - 1, 0) for a, b in self.strokes))
+        n, room = self.layout.size, stroke_room(self.strokes)
         if n >= room:
             return False
-        self._restart(PointLayout.of(self.strokes, min(room, max(n + 1, math.ceil(1.5 * n)))))
+        self._restart(PointLayout.of(self.strokes, min(room, grow_count(n, COUNT_GROWTH))))
         return True
 
 

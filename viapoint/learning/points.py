@@ -19,11 +19,21 @@ import numpy as np
 from viapoint.errors import InvalidInput
 
 
+def _room(lengths: np.ndarray) -> np.ndarray:
+    """Samples strictly inside each stroke of ``lengths`` samples: where its interior points can go."""
+    return np.maximum(lengths - 2, 0)
+
+
+def stroke_room(strokes) -> int:
+    """Interior samples of all ``strokes`` (s, 2): the most interior points a movement can have."""
+    return int(_room(np.array([b - a + 1 for a, b in np.asarray(strokes)], dtype=np.int64)).sum())
+
+
 def split_points(total: int, lengths) -> tuple[int, ...]:
     """``total`` interior points split over strokes in proportion to their ``lengths`` [samples] (largest
     remainders first), none with more than its stroke's interior samples."""
     lengths = np.asarray(lengths, dtype=np.int64)
-    room = np.maximum(lengths - 2, 0)  # samples strictly inside each stroke
+    room = _room(lengths)
     if isinstance(total, bool) or not isinstance(total, (int, np.integer)) or total < 0:
         raise InvalidInput(f"an interior via-point count must be an integer >= 0, got {total!r}")
     if total > int(room.sum()):

@@ -26,6 +26,11 @@ from viapoint.learning.trial import REWARDS, SHAPINGS, Evaluation, RewardKind, T
 from viapoint.limits import check_at_most
 
 
+def grow_count(count: int, fraction: float) -> int:
+    """``count`` grown by ``fraction`` (rounded up), and by one at least."""
+    return max(count + 1, math.ceil(count * (1 + fraction)))
+
+
 @dataclasses.dataclass(frozen=True)
 class Stage:
     """One stage of the curriculum.
@@ -152,7 +157,7 @@ class Stage:
         """This stage after its slots grew ``times`` times."""
         slots = self.slots
         for _ in range(times):
-            slots = max(slots + 1, math.ceil(slots * (1 + self.grow)))
+            slots = grow_count(slots, self.grow)
         return dataclasses.replace(self, slots=slots)
 
     def slots_for(self, samples: int) -> int:
