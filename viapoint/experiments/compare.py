@@ -327,17 +327,11 @@ def markdown(rows: list[dict]) -> str:
                     f"| {_cell(s['trials_to_legible'], 0)}{never} | {_cell(s['wall_s'], 0)} |"
                 )
             lines.append("")
-    from viapoint.learning.store import default_store_dir
-
-    store = default_store_dir()
     lines.append(
         "Medians over seeds. Trials to legible: the first trial of one primitive per stroke that is legible "
         "(never: runs without one). A baseline's final movement is its best, replayed; "
         "random, cma and ppo were given the learner's final count of interior via-points. Wall: one core per "
-        + (
-            "run, each computing all its primitives (the primitive store off).\n"
-            if store is None
-            else f"run, with primitives shared through the store {store} (off: VIAPOINT_PRIMITIVE_CACHE=off).\n"
-        )
+        "run; runs reuse primitives that earlier runs left in the primitive store unless they ran with "
+        "VIAPOINT_PRIMITIVE_CACHE=off, so walls compare only within a comparison run that way.\n"
     )
     return "\n".join(lines)
