@@ -26,8 +26,10 @@ every run of three neighbouring interior points of one primitive together, the
 same way). A trial whose whole-letter reward
 beats the best so far is kept. A kept relocation (of one point or two)
 starts a new round of single-point relocations. Relocations end when a
-two-point round keeps nothing, or after as many kept relocations as half the
-number of points. When a sweep over every point keeps nothing, the step
+two-point round keeps nothing, after as many kept relocations as half the
+number of points, or when only the sweeps' share of the trial limit is left
+(half of what the limit gives the points left), so that the search ends on
+fine moves and its last trials lie close to its best. When a sweep over every point keeps nothing, the step
 shrinks; after the last step, or when the trial limit is spent, the search
 plays its best movement from then on.
 
@@ -47,6 +49,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import hashlib
 import itertools
 import math
 from typing import Any, ClassVar
@@ -196,6 +199,7 @@ class LocalSearch:
         self.cap: int | None = None  # trials the run's budget leaves the search (set by the learner)
         self.record: Prune | Relocate | Sweep | Done = Prune() if prune else Relocate()
         self._probe: list[tuple[int, ...]] | None = None
+        self.tried: set[bytes] = set()  # keys (:func:`movement_key`) of every movement this search has tried
 
     @property
     def phase(self) -> Phase:
@@ -305,7 +309,19 @@ class LocalSearch:
         return [tuple(p) for p in out]
 
     def choose(self) -> list[tuple[int, ...]]:
-        """The next trial: the start (first), the next relocation or sweep probe, or the best once done."""
+        """The next trial: the start (first), the next relocation or sweep probe, or the best once done.
+
+        A probe of a movement already tried is passed over as kept-nothing without a trial: its
+        reward is the same (the physics is deterministic), and it would keep nothing again, since
+        the best reward at one count only rises and a pruning tried before earned no reward.
+        """
+        while True:
+            movement = self._next()
+            if self._probe is None or movement_key(self._probe) not in self.tried:
+                return movement
+            self._keep_nothing(self.record)
+
+    def _next(self) -> list[tuple[int, ...]]:
         self._probe = None
         if self.trials and not self._points():  # nothing to move
             self.finish()
@@ -324,7 +340,11 @@ class LocalSearch:
                 return list(self.best)
         if isinstance(self.record, Relocate):
             round_ = self.record
-            while round_.rounds < len(self._points()) // 2 and round_.arity <= self.params.relocate_arity:
+            while (
+                round_.rounds < len(self._points()) // 2
+                and round_.arity <= self.params.relocate_arity
+                and self.trials < self._sweeps_from()
+            ):
                 self._probe = self._relocation(round_)
                 if self._probe is not None:
                     self.record = round_
@@ -333,7 +353,7 @@ class LocalSearch:
                 round_ = dataclasses.replace(round_, arity=round_.arity + 1, pair=0)
             if round_.pruned:  # the relocated points may spare more: prune and relocate again
                 self.record = Prune()
-                return self.choose()
+                return self._next()
             self.record = Sweep()
         sweep = self.record
         assert isinstance(sweep, Sweep)
@@ -368,6 +388,7 @@ class LocalSearch:
         reward, windows = float(rewards.whole), np.asarray(rewards.values, dtype=float)
         gain = float(reward - self.best_reward) if self.trials else 0.0
         record, probed = self.record, self._probe is not None and primitives == self._probe
+        self.tried.add(movement_key(primitives))
         if self.trials == 0:
             self.best_reward, self.best_windows = reward, windows
         elif probed and isinstance(record, Prune):
@@ -375,25 +396,36 @@ class LocalSearch:
                 self.best, self.best_reward, self.best_windows = primitives, reward, windows
                 self.record = Prune(pick=0, pruned=record.pruned + 1)
             else:
-                self.record = dataclasses.replace(record, pick=record.pick + 1)
-        elif probed:
-            kept = reward > self.best_reward
-            if kept:
-                self.best, self.best_reward, self.best_windows = primitives, reward, windows
+                self._keep_nothing(record)
+        elif probed and reward > self.best_reward:
+            self.best, self.best_reward, self.best_windows = primitives, reward, windows
             if isinstance(record, Relocate):
-                self.record = (
-                    Relocate(rounds=record.rounds + 1, pruned=record.pruned)
-                    if kept
-                    else dataclasses.replace(record, pair=record.pair + 1)
-                )
+                self.record = Relocate(rounds=record.rounds + 1, pruned=record.pruned)
             elif isinstance(record, Sweep):  # a kept move goes on to the next point
-                self.record = Sweep(
-                    record.step, record.cursor + (2 - record.cursor % 2 if kept else 1), record.improved or kept
-                )
+                self.record = Sweep(record.step, record.cursor + 2 - record.cursor % 2, True)
+        elif probed:
+            self._keep_nothing(record)
         self._probe = None
         self.trials += 1
         self._check_limit()
         return gain
+
+    def _sweeps_from(self) -> float:
+        """The trial from which the sweeps have the rest: with ``per_point``, half of what the limit
+        gives the points left (coarse moves first, fine moves last), else the limit."""
+        end = min(self.limit, self.cap or self.limit)
+        if self.per_point is None:
+            return end
+        return end - search_limit(self.best, self.per_point) / 2
+
+    def _keep_nothing(self, record: Prune | Relocate | Sweep | Done) -> None:
+        """Go on past a probe that kept nothing: the next pick, pair or move."""
+        if isinstance(record, Prune):
+            self.record = dataclasses.replace(record, pick=record.pick + 1)
+        elif isinstance(record, Relocate):
+            self.record = dataclasses.replace(record, pair=record.pair + 1)
+        elif isinstance(record, Sweep):
+            self.record = dataclasses.replace(record, cursor=record.cursor + 1)
 
     def _check_limit(self) -> None:
         if self.trials >= min(self.limit, self.cap or self.limit):
@@ -412,6 +444,7 @@ class LocalSearch:
             "phase": np.array(self.phase.value),
             "best_reward": np.array([self.best_reward]),
             "best_windows": self.best_windows.copy(),
+            "tried": np.array(sorted(self.tried), dtype=f"S{KEY_BYTES}").view(np.uint8).reshape(-1, KEY_BYTES),
         }
         for f in dataclasses.fields(self.record):
             out[f"{self.phase.value}.{f.name}"] = np.array(int(getattr(self.record, f.name)), dtype=np.int64)
@@ -452,6 +485,10 @@ class LocalSearch:
         )
         self.best_windows = np.asarray(state["best_windows"], dtype=float).copy()
         self.best_reward = float(np.asarray(state["best_reward"])[0])
+        tried = np.asarray(state.get("tried", np.zeros((0, KEY_BYTES), dtype=np.uint8)))
+        if tried.dtype != np.uint8 or tried.ndim != 2 or tried.shape[1] != KEY_BYTES:
+            raise InvalidInput(f"search state: 'tried' must be (n, {KEY_BYTES}) bytes, got {tried.dtype} {tried.shape}")
+        self.tried = {bytes(row) for row in tried}
         self._probe = None
 
     def _out_of_range(self, record, best) -> str | None:
@@ -480,6 +517,16 @@ class LocalSearch:
             if int(record.improved) > 1:
                 return "sweep.improved"
         return None
+
+
+#: Bytes of a movement's key: a 128-bit BLAKE2b digest, so two movements of a search never share one.
+KEY_BYTES = 16
+
+
+def movement_key(primitives) -> bytes:
+    """A movement's key: a digest of its primitives' sample indices, each primitive delimited."""
+    flat = np.concatenate([np.r_[len(p), np.asarray(p, dtype=np.int64)] for p in primitives]).astype(np.int64)
+    return hashlib.blake2b(flat.tobytes(), digest_size=KEY_BYTES).digest()
 
 
 def search_limit(start: list[tuple[int, ...]], per_point: float) -> int:
