@@ -445,3 +445,51 @@ def test_the_block_shift_switch_is_a_search_field_of_a_run_config():
     assert override(RunConfig(), ["search.block_shift=true"]).search == SearchParams(block_shift=True)
     with pytest.raises(InvalidInput, match="block_shift"):
         SearchParams(block_shift=1)
+
+
+def _windowed(prims) -> Rewards:
+    """TARGET's separable reward, with each point's window reward minus its distance from its target."""
+    (p,) = prims
+    if len(p) != len(TARGET):
+        return _w(-100.0, *([-100.0] * (len(p) - 1)))
+    return _w(_reward(prims), *(-abs(x - t) for x, t in zip(p[1:], TARGET[1:])))
+
+
+def test_the_search_never_tries_a_movement_twice_before_it_replays_its_best():
+    # A sweep that keeps a move by +2 would next try -2 from there: the movement it came from.
+    search = LocalSearch(START, limit=200)
+    chosen = []
+    while not search.done:
+        chosen.append(search.choose())
+        search.update(chosen[-1], _w(_reward(chosen[-1])))
+    assert chosen[-1] == search.best == [TARGET]  # the search ended on a replay of its best
+    keys = [tuple(map(tuple, p)) for p in chosen[:-1]]
+    assert len(set(keys)) == len(keys) == len(search.tried)  # each trial's movement, remembered
+
+
+def test_a_restored_search_remembers_what_it_tried():
+    first = LocalSearch(START, limit=200)
+    part = _run(first, 9)
+    resumed = LocalSearch([(0, 40)], limit=1)
+    resumed.load_state({k: v.copy() for k, v in first.state().items()})
+    assert resumed.tried == first.tried and len(resumed.tried) == len({tuple(map(tuple, p)) for p in part})
+    rest = _run(resumed, 20)
+    assert not {tuple(map(tuple, p)) for p in rest[: resumed.trials - 9 - 1]} & {tuple(map(tuple, p)) for p in part}
+
+
+def test_relocations_leave_the_sweeps_the_last_half_of_the_trials_the_points_get():
+    start = [(0, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50, 55, 60)]
+    per_point = 4.0
+    limit = search_limit(start, per_point)  # 44 trials for 11 points
+    search = LocalSearch(start, limit=limit, per_point=per_point)
+    phases = []
+    for k in range(limit):
+        probe = search.choose()
+        phases.append(search.phase)
+        # Nothing beats the start: left alone, the relocation rounds (25 single moves, then 15 pairs)
+        # would take 40 of the 44 trials.
+        windows = np.linspace(0.1, 0.99, len(probe[0]) - 1)
+        search.update(probe, _w(1.0 if k == 0 else 0.5, *windows))
+    relocating = [k for k, p in enumerate(phases) if p is Phase.RELOCATE]
+    assert relocating and max(relocating) < limit - limit / 2
+    assert Phase.SWEEP in phases[limit // 2 :]
