@@ -93,7 +93,12 @@ def _canonical(source: str) -> str:
 
 def greedy_curve(config_toml: str, min_via: int, limit: int) -> dict:
     """Greedy extraction errors on a run's teaching trajectory from 0 interior via-points to ``min_via`` or more,
-    until it is legible (by the run's legibility rule) or has ``limit`` points."""
+    until it is legible (by the run's legibility rule) and under the last stage's threshold (the learner's
+    acceptance), or has ``limit`` points.
+
+    ``legible_via``: the first count legible by the rule; ``accepted_via``: the first count the learner
+    would accept (legible and under the threshold); None where ``limit`` points are not enough.
+    """
     from viapoint.experiments.runs import replay_env
     from viapoint.learning.extract import extract
 
@@ -102,21 +107,28 @@ def greedy_curve(config_toml: str, min_via: int, limit: int) -> dict:
     yardstick = Yardstick.of(env.teaching, config.legibility)
     limit = min(limit, int(env.teaching.pen_down.sum()) - 2 * len(env.strokes))  # every pen-down sample
     start = time.perf_counter()
+    threshold_mm = yardstick.threshold_mm(config.stages[-1])
     ex = extract(
         env,
         max_via=limit,
-        threshold_mm=yardstick.rule.mean_pct / 100 * yardstick.letter_size_mm,
+        threshold_mm=min(yardstick.rule.mean_pct / 100 * yardstick.letter_size_mm, threshold_mm),
         max_threshold_mm=yardstick.rule.max_pct / 100 * yardstick.letter_size_mm,
         min_via=min(min_via, limit),
     )
     legible = [
         int(c) for c, m, x in zip(ex.counts, ex.mean_error_mm, ex.max_error_mm) if yardstick.legible_errors(m, x)
     ]
+    accepted = [
+        int(c)
+        for c, m, x in zip(ex.counts, ex.mean_error_mm, ex.max_error_mm)
+        if yardstick.legible_errors(m, x) and m < threshold_mm
+    ]
     return {
         "counts": ex.counts.tolist(),
         "mean": ex.mean_error_mm.tolist(),
         "max": ex.max_error_mm.tolist(),
         "legible_via": legible[0] if legible else None,
+        "accepted_via": accepted[0] if accepted else None,
         "letter_size_mm": yardstick.letter_size_mm,
         "strokes": int(len(env.strokes)),
         "K": int(env.K),
@@ -163,7 +175,7 @@ def run_suite(
     todo = {
         s: n
         for s, n in need.items()
-        if s not in cache or "legible_via" not in cache[s] or cache[s]["counts"][-1] < min(n, greedy_limit)
+        if s not in cache or "accepted_via" not in cache[s] or cache[s]["counts"][-1] < min(n, greedy_limit)
     }
     configs = {r.varied["teaching.source"]: r.config for r in runs}
     with ProcessPoolExecutor(max_workers=max(1, min(jobs, len(todo)))) as pool:
@@ -201,6 +213,7 @@ def run_suite(
             entry.update(
                 interior_via=interior,
                 greedy_legible_via=g["legible_via"],
+                greedy_accepted_via=g["accepted_via"],
                 greedy_mean_mm=g["mean"][i],
                 greedy_max_mm=g["max"][i],
                 ratio_mean=row["final_mean_error_mm"] / g["mean"][i],
@@ -226,10 +239,14 @@ RULES = {
 
 def outcomes(rows: list[dict]) -> dict:
     """The suite's numbers for :data:`RULES`, and via-point economy: runs whose learner used no more interior
-    via-points than greedy extraction needs to be legible."""
+    via-points than greedy extraction needs to be legible by the rule, and than it needs to meet the learner's
+    own acceptance (legible and under the last stage's threshold, a percentage of the letter height)."""
     done = [r for r in rows if not r.get("error") and "ratio_mean" in r]
     good = [r for r in rows if not r.get("error") and r.get("converged") and r.get("legible")]
     economy = [r for r in done if r.get("greedy_legible_via") is None or r["interior_via"] <= r["greedy_legible_via"]]
+    accepted = [
+        r for r in done if r.get("greedy_accepted_via") is None or r["interior_via"] <= r["greedy_accepted_via"]
+    ]
     return {
         "runs": len(rows),
         "converged_and_legible": len(good) / max(len(rows), 1),
@@ -238,6 +255,7 @@ def outcomes(rows: list[dict]) -> dict:
         "worst_ratio_max": max((r["ratio_max"] for r in done), default=None),
         "worst_degradation": max((r["degradation"] for r in done), default=None),
         "no_more_via_than_greedy_needs": len(economy) / max(len(done), 1),
+        "no_more_via_than_greedy_accepted": len(accepted) / max(len(done), 1),
     }
 
 
@@ -257,6 +275,10 @@ def outcome_lines(numbers: dict) -> str:
     lines.append(
         f"- no more interior via-points than greedy extraction needs to be legible: "
         f"{numbers['no_more_via_than_greedy_needs']:.0%} of runs"
+    )
+    lines.append(
+        f"- no more interior via-points than greedy extraction needs to meet the learner's acceptance "
+        f"(legible and under the last stage's threshold): {numbers['no_more_via_than_greedy_accepted']:.0%} of runs"
     )
     return "\n".join(lines) + "\n"
 
@@ -278,7 +300,7 @@ def _read_greedy(path: Path) -> dict:
 
 def markdown(rows: list[dict]) -> str:
     lines = [
-        "| source | seed | converged | legible | trials | via-points (interior) | greedy's for legible "
+        "| source | seed | converged | legible | trials | via-points (interior) | greedy's for legible / accepted "
         "| learner mean / max [mm] | of letter size [%] | greedy mean / max [mm] | ratio mean / max "
         "| degradation | wall [s] |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
@@ -289,11 +311,14 @@ def markdown(rows: list[dict]) -> str:
             continue
         g = f"{r['greedy_mean_mm']:.2f} / {r['greedy_max_mm']:.2f}" if "greedy_mean_mm" in r else "-"
         ratio = f"{r['ratio_mean']:.2f} / {r['ratio_max']:.2f}" if "ratio_mean" in r else "-"
-        needed = r.get("greedy_legible_via")
+        needed = " / ".join(
+            str(v) if v is not None else f"over {GREEDY_LIMIT}"
+            for v in (r.get("greedy_legible_via"), r.get("greedy_accepted_via"))
+        )
         lines.append(
             f"| {r['source']} | {r['seed']} | {'yes' if r['converged'] else 'NO'} | {'yes' if r['legible'] else 'NO'} "
             f"| {r['trials']} | {r['final_via']} ({r.get('interior_via', '-')}) "
-            f"| {needed if needed is not None else 'over ' + str(GREEDY_LIMIT)} "
+            f"| {needed} "
             f"| {r['final_mean_error_mm']:.2f} / {r['final_max_error_mm']:.2f} "
             f"| {r['final_mean_error_pct']:.2f} / {r['final_max_error_pct']:.1f} | {g} | {ratio} "
             f"| {r.get('degradation', float('nan')):.2f} | {r['wall_s'] or 0:.0f} |"
