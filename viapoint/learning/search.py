@@ -40,7 +40,9 @@ are the ``[search]`` configuration block (:class:`SearchParams`). The polish sta
 agent is :class:`PolishAgent`, which the learner hands a polish stage to.
 
 It is deterministic: no random draws, and the same rewards give the same
-probes. Every probe is a trial, scored from the simulated pen like any other.
+probes. Every probe is a trial, scored from the simulated pen like any other,
+and no movement is tried twice: a probe tried before would earn the same
+reward and keep nothing, so it is passed over without a trial.
 After pruning the number of points never changes (a relocation takes as
 many out as it puts in), and the ends of every primitive stay where they are.
 """
