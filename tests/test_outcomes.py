@@ -62,3 +62,23 @@ def test_default_learner_writes_c_as_one_movement_as_well_as_greedy_extraction(t
 def test_default_learner_on_cases_it_was_not_tuned_on(source, seed, tmp_path):
     # Every other rule is asserted; economy is an expected failure only for the word and the phrase.
     _assert_rules(*_outcome(source, seed, tmp_path), economy_open=source in ("brave", "sun moon"))
+
+
+def test_greedy_counts_the_points_the_rule_needs_and_those_the_learners_stricter_threshold_needs():
+    from viapoint.experiments.config import assign
+    from viapoint.experiments.runs import replay_env
+    from viapoint.experiments.suite import greedy_extraction
+
+    config = RunConfig(teaching=dataclasses.replace(TeachingConfig(), source="c"))
+    env = replay_env(config)
+    yardstick = Yardstick.of(env.teaching)
+    _, legible_via, accepted_via = greedy_extraction(env, config, 0, 40)
+    assert legible_via is not None and accepted_via == legible_via  # on 'c' the rule is the stricter one
+    strict = assign(config, {"stages.3.threshold_pct": 1.0})  # 1% of the letter height
+    ex, legible_strict, accepted_strict = greedy_extraction(env, strict, 0, 40)
+    assert legible_strict == legible_via and accepted_strict is not None and accepted_strict > legible_via
+    threshold = yardstick.threshold_mm(strict.stages[3])
+    errors = list(zip(ex.mean_error_mm, ex.max_error_mm))
+    assert errors[accepted_strict][0] < threshold and yardstick.legible_errors(*errors[accepted_strict])
+    assert not any(m < threshold and yardstick.legible_errors(m, x) for m, x in errors[:accepted_strict])
+    env.close()

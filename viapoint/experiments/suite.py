@@ -91,22 +91,18 @@ def _canonical(source: str) -> str:
     return f"{source}:0" if is_lasa(source) and source.count(":") == 1 else source
 
 
-def greedy_curve(config_toml: str, min_via: int, limit: int) -> dict:
-    """Greedy extraction errors on a run's teaching trajectory from 0 interior via-points to ``min_via`` or more,
-    until it is legible (by the run's legibility rule) and under the last stage's threshold (the learner's
-    acceptance), or has ``limit`` points.
+def greedy_extraction(env, config: RunConfig, min_via: int, limit: int):
+    """Greedy extraction on ``env``'s teaching trajectory from 0 interior via-points to ``min_via`` or more,
+    until it is legible (by ``config``'s legibility rule) and under the last stage's threshold (the
+    learner's acceptance), or has ``limit`` points.
 
-    ``legible_via``: the first count legible by the rule; ``accepted_via``: the first count the learner
-    would accept (legible and under the threshold); None where ``limit`` points are not enough.
+    Returns (extraction, legible_via, accepted_via): the first count legible by the rule, and the first
+    the learner would accept (legible and under the threshold); None where ``limit`` points are not enough.
     """
-    from viapoint.experiments.runs import replay_env
     from viapoint.learning.extract import extract
 
-    config = from_toml(config_toml)
-    env = replay_env(config)
     yardstick = Yardstick.of(env.teaching, config.legibility)
     limit = min(limit, int(env.teaching.pen_down.sum()) - 2 * len(env.strokes))  # every pen-down sample
-    start = time.perf_counter()
     threshold_mm = yardstick.threshold_mm(config.stages[-1])
     ex = extract(
         env,
@@ -115,20 +111,27 @@ def greedy_curve(config_toml: str, min_via: int, limit: int) -> dict:
         max_threshold_mm=yardstick.rule.max_pct / 100 * yardstick.letter_size_mm,
         min_via=min(min_via, limit),
     )
-    legible = [
-        int(c) for c, m, x in zip(ex.counts, ex.mean_error_mm, ex.max_error_mm) if yardstick.legible_errors(m, x)
-    ]
-    accepted = [
-        int(c)
-        for c, m, x in zip(ex.counts, ex.mean_error_mm, ex.max_error_mm)
-        if yardstick.legible_errors(m, x) and m < threshold_mm
-    ]
+    errors = list(zip(ex.counts.tolist(), ex.mean_error_mm.tolist(), ex.max_error_mm.tolist()))
+    legible = [c for c, m, x in errors if yardstick.legible_errors(m, x)]
+    accepted = [c for c, m, x in errors if yardstick.legible_errors(m, x) and m < threshold_mm]
+    return ex, (legible[0] if legible else None), (accepted[0] if accepted else None)
+
+
+def greedy_curve(config_toml: str, min_via: int, limit: int) -> dict:
+    """:func:`greedy_extraction` on a run's teaching trajectory, as JSON-able curves and counts."""
+    from viapoint.experiments.runs import replay_env
+
+    config = from_toml(config_toml)
+    env = replay_env(config)
+    yardstick = Yardstick.of(env.teaching, config.legibility)
+    start = time.perf_counter()
+    ex, legible_via, accepted_via = greedy_extraction(env, config, min_via, limit)
     return {
         "counts": ex.counts.tolist(),
         "mean": ex.mean_error_mm.tolist(),
         "max": ex.max_error_mm.tolist(),
-        "legible_via": legible[0] if legible else None,
-        "accepted_via": accepted[0] if accepted else None,
+        "legible_via": legible_via,
+        "accepted_via": accepted_via,
         "letter_size_mm": yardstick.letter_size_mm,
         "strokes": int(len(env.strokes)),
         "K": int(env.K),

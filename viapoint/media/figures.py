@@ -295,3 +295,25 @@ def write_extraction_figure(extraction, teaching, out: Path) -> Path:
     ax.set_aspect("equal")
     ax.legend(fontsize=8)
     return save_figure(fig, Path(out) / "extraction.png")
+
+
+def write_ink_panels(panels: list[tuple[Trajectory, Motion, str]], out: Path, columns: int = 2) -> Path:
+    """Executed ink over its teaching trajectory, one panel per (teaching, motion, title), ``columns`` a row:
+    e.g. one text at two via-point counts side by side. Writes and returns ``out`` (a .png path)."""
+    plt = pyplot()
+    rows = -(-len(panels) // columns)
+    fig, axes = plt.subplots(
+        rows, columns, figsize=(7.0 * columns, 3.9 * rows), squeeze=False, layout="constrained"
+    )
+    for ax, (T, motion, title) in zip(axes.flat, panels):
+        _pen_down_lines(ax, T.pen, T.pen_down, "-", color="0.75", lw=3.0, label="teaching", solid_capstyle="round")
+        _pen_down_lines(ax, motion.pen, motion.pen_down, "C0-", lw=1.2, label="executed ink")
+        via = motion.via
+        ax.plot(T.pen[via, 0] * 1e3, T.pen[via, 1] * 1e3, "o", ms=3, mfc="none", color="C3", label="via-points")
+        ax.set(title=title, xlabel="x [mm]", ylabel="y [mm]")
+        ax.title.set_fontsize(9)
+        ax.set_aspect("equal")
+    for ax in list(axes.flat)[len(panels) :]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=7, loc="best")
+    return save_figure(fig, Path(out))
