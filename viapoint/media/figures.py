@@ -302,9 +302,7 @@ def write_ink_panels(panels: list[tuple[Trajectory, Motion, str]], out: Path, co
     e.g. one text at two via-point counts side by side. Writes and returns ``out`` (a .png path)."""
     plt = pyplot()
     rows = -(-len(panels) // columns)
-    fig, axes = plt.subplots(
-        rows, columns, figsize=(7.0 * columns, 3.9 * rows), squeeze=False, layout="constrained"
-    )
+    fig, axes = plt.subplots(rows, columns, figsize=(7.0 * columns, 3.9 * rows), squeeze=False, layout="constrained")
     for ax, (T, motion, title) in zip(axes.flat, panels):
         _pen_down_lines(ax, T.pen, T.pen_down, "-", color="0.75", lw=3.0, label="teaching", solid_capstyle="round")
         _pen_down_lines(ax, motion.pen, motion.pen_down, "C0-", lw=1.2, label="executed ink")
