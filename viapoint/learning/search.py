@@ -80,8 +80,11 @@ class SearchParams:
             [probes per side]: fewer than ``relocate_tries``, since the sets grow combinatorially.
         split_tries: splits a two-point round also tries [splits]: two points at the thirds of a worst
             window's longer side, the first this many distinct ones from the worst window.
-        prune_tries: calmest points a pruning round tries to take out [trials]: a few, since a point whose
-            removal costs the reward in its calm window rarely spares one in a busier one.
+        prune_tries: calmest points a pruning round tries to take out [trials]: 100, every point of the
+            movements the suite writes, since on a long word the calmest few are often the ones its shape
+            needs while busier windows can spare one (3 left 'minimum' 8 points above greedy extraction's
+            count); a round that keeps nothing then costs a trial per point, once per count (probes are
+            never repeated).
         block_shift: a sweep, after its single points, also moves each run of three neighbouring interior
             points of one primitive together by its step, earlier then later: where the error wants a stretch
             of the letter earlier or later, which single moves reach only through worse movements. Off by
@@ -93,7 +96,7 @@ class SearchParams:
     relocate_arity: int = 2
     pair_tries: int = 3
     split_tries: int = 2
-    prune_tries: int = 3
+    prune_tries: int = 100
     block_shift: bool = False
 
     def __post_init__(self):
