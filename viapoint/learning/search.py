@@ -107,8 +107,9 @@ class SearchParams:
         for name in ("relocate_tries", "relocate_arity", "pair_tries", "split_tries", "prune_tries"):
             v = getattr(self, name)
             low = 1 if name == "relocate_arity" else 0
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not low <= v <= 100:
-                raise InvalidInput(f"search.{name} must be an integer from {low} to 100, got {v!r}")
+            high = 1000 if name == "prune_tries" else 100  # a pruning round's tries go one by one
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not low <= v <= high:
+                raise InvalidInput(f"search.{name} must be an integer from {low} to {high}, got {v!r}")
         if not isinstance(self.block_shift, (bool, np.bool_)):
             raise InvalidInput(f"search.block_shift must be true or false, got {self.block_shift!r}")
         object.__setattr__(self, "block_shift", bool(self.block_shift))
