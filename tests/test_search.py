@@ -496,3 +496,20 @@ def test_relocations_leave_the_sweeps_the_last_half_of_the_trials_the_points_get
     relocating = [k for k, p in enumerate(phases) if p is Phase.RELOCATE]
     assert relocating and max(relocating) < limit - limit / 2
     assert Phase.SWEEP in phases[limit // 2 :]
+
+
+def test_a_pruning_round_tries_every_point_calmest_first_until_one_can_go():
+    start = [(0, 10, 20, 30, 40, 50, 60, 70)]
+    search = LocalSearch(start, limit=100, prune=True)
+    windows = (0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.3)  # 10 is the calmest, then 20, 30, ...
+    search.update(search.choose(), _w(1.0, *windows))
+    tried = []
+    while len(tried) < 6:
+        probe = search.choose()
+        tried.append(probe)
+        spared = probe == [(0, 10, 20, 30, 40, 60, 70)]  # only 50, the fifth calmest, can go
+        search.update(probe, _w(0.5 if spared else 0.0, *windows[:-1]))
+        if spared:
+            break
+    assert [next(k for k in start[0] if k not in p[0]) for p in tried] == [10, 20, 30, 40, 50]
+    assert search.best == [(0, 10, 20, 30, 40, 60, 70)]
