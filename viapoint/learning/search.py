@@ -29,9 +29,9 @@ starts a new round of single-point relocations. Relocations end when a
 two-point round keeps nothing, after as many kept relocations as half the
 number of points, or when only the sweeps' share of the trial limit is left
 (half of what the limit gives the points left), so that the search ends on
-fine moves and its last trials lie close to its best. When a sweep over every point keeps nothing, the step
-shrinks; after the last step, or when the trial limit is spent, the search
-plays its best movement from then on.
+fine moves and its last trials lie close to its best. When a sweep over
+every point keeps nothing, the step shrinks; after the last step, or when
+the trial limit is spent, the search plays its best movement from then on.
 
 Its phases are explicit (:class:`Phase`): PRUNE, RELOCATE, SWEEP and DONE, each
 with its own small record of counters (:class:`Prune`, :class:`Relocate`,
