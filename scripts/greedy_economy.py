@@ -7,13 +7,12 @@ descenders the letter size is several letter heights, and the two differ. Prints
 """
 
 import argparse
-import dataclasses
 import json
 from pathlib import Path
 
 from viapoint.experiments.config import RunConfig
 from viapoint.experiments.runs import replay_env
-from viapoint.experiments.suite import GREEDY_LIMIT, greedy_extraction
+from viapoint.experiments.suite import GREEDY_LIMIT, greedy_extraction, teaching_of
 from viapoint.learning.stages import Yardstick
 from viapoint.media.figures import write_ink_panels
 
@@ -24,7 +23,7 @@ if __name__ == "__main__":
     args = parser.parse_args()
     panels = []
     for source in args.sources:
-        config = dataclasses.replace(RunConfig(), teaching=dataclasses.replace(RunConfig().teaching, source=source))
+        config = RunConfig(teaching=teaching_of(source))
         env = replay_env(config)
         yardstick = Yardstick.of(env.teaching, config.legibility)
         ex, legible_via, accepted_via = greedy_extraction(env, config, 0, GREEDY_LIMIT)

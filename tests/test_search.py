@@ -450,14 +450,6 @@ def test_the_block_shift_switch_is_a_search_field_of_a_run_config():
         SearchParams(block_shift=1)
 
 
-def _windowed(prims) -> Rewards:
-    """TARGET's separable reward, with each point's window reward minus its distance from its target."""
-    (p,) = prims
-    if len(p) != len(TARGET):
-        return _w(-100.0, *([-100.0] * (len(p) - 1)))
-    return _w(_reward(prims), *(-abs(x - t) for x, t in zip(p[1:], TARGET[1:])))
-
-
 def test_the_search_never_tries_a_movement_twice_before_it_replays_its_best():
     # A sweep that keeps a move by +2 would next try -2 from there: the movement it came from.
     search = LocalSearch(START, limit=200)

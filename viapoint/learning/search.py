@@ -325,7 +325,7 @@ class LocalSearch:
             movement = self._next()
             if self._probe is None or movement_key(self._probe) not in self.tried:
                 return movement
-            self._keep_nothing(self.record)
+            self._keep_nothing()
 
     def _next(self) -> list[tuple[int, ...]]:
         self._probe = None
@@ -402,7 +402,7 @@ class LocalSearch:
                 self.best, self.best_reward, self.best_windows = primitives, reward, windows
                 self.record = Prune(pick=0, pruned=record.pruned + 1)
             else:
-                self._keep_nothing(record)
+                self._keep_nothing()
         elif probed and reward > self.best_reward:
             self.best, self.best_reward, self.best_windows = primitives, reward, windows
             if isinstance(record, Relocate):
@@ -410,7 +410,7 @@ class LocalSearch:
             elif isinstance(record, Sweep):  # a kept move goes on to the next point
                 self.record = Sweep(record.step, record.cursor + 2 - record.cursor % 2, True)
         elif probed:
-            self._keep_nothing(record)
+            self._keep_nothing()
         self._probe = None
         self.trials += 1
         self._check_limit()
@@ -424,8 +424,9 @@ class LocalSearch:
             return end
         return end - search_limit(self.best, self.per_point) / 2
 
-    def _keep_nothing(self, record: Prune | Relocate | Sweep | Done) -> None:
+    def _keep_nothing(self) -> None:
         """Go on past a probe that kept nothing: the next pick, pair or move."""
+        record = self.record
         if isinstance(record, Prune):
             self.record = dataclasses.replace(record, pick=record.pick + 1)
         elif isinstance(record, Relocate):

@@ -60,6 +60,14 @@ def _draw(ax, T: Trajectory, record: TrialRecord, motion: Motion, title: str):
     ax.set_aspect("equal")
 
 
+def _ink(ax, T: Trajectory, motion: Motion, teaching_lw: float, ink_lw: float, marker_size: float):
+    """The executed ink over a broad grey teaching trajectory, with the movement's via-points."""
+    _pen_down_lines(ax, T.pen, T.pen_down, "-", color="0.75", lw=teaching_lw, label="teaching", solid_capstyle="round")
+    _pen_down_lines(ax, motion.pen, motion.pen_down, "C0-", lw=ink_lw, label="executed ink")
+    via = motion.via
+    ax.plot(T.pen[via, 0] * 1e3, T.pen[via, 1] * 1e3, "o", ms=marker_size, mfc="none", color="C3", label="via-points")
+
+
 def write_final_ink(T: Trajectory, record: TrialRecord, motion: Motion, summary: dict, out: Path) -> Path:
     """The final movement's ink (``motion``, the replay of ``record``) over the teaching trajectory ``T``,
     with its via-points, both errors in mm and as a share of the letter size, and whether it is legible:
@@ -70,10 +78,7 @@ def write_final_ink(T: Trajectory, record: TrialRecord, motion: Motion, summary:
     width_in = float(np.clip(4.0 * aspect, 6.0, 16.0))  # wide enough for the two-line title
     # The axes' height follows the ink, within a page.
     fig, ax = plt.subplots(figsize=(width_in + 1.0, min(width_in / aspect + 1.6, 9.0)))
-    _pen_down_lines(ax, T.pen, T.pen_down, "-", color="0.75", lw=4.0, label="teaching", solid_capstyle="round")
-    _pen_down_lines(ax, motion.pen, motion.pen_down, "C0-", lw=1.4, label="executed ink")
-    via = motion.via
-    ax.plot(T.pen[via, 0] * 1e3, T.pen[via, 1] * 1e3, "o", ms=4, mfc="none", color="C3", label="via-points")
+    _ink(ax, T, motion, teaching_lw=4.0, ink_lw=1.4, marker_size=4)
     leg = summary["legibility"]
     verdict = "legible" if leg["legible"] else "NOT legible"
     ax.set(
@@ -304,10 +309,7 @@ def write_ink_panels(panels: list[tuple[Trajectory, Motion, str]], out: Path, co
     rows = -(-len(panels) // columns)
     fig, axes = plt.subplots(rows, columns, figsize=(7.0 * columns, 3.9 * rows), squeeze=False, layout="constrained")
     for ax, (T, motion, title) in zip(axes.flat, panels):
-        _pen_down_lines(ax, T.pen, T.pen_down, "-", color="0.75", lw=3.0, label="teaching", solid_capstyle="round")
-        _pen_down_lines(ax, motion.pen, motion.pen_down, "C0-", lw=1.2, label="executed ink")
-        via = motion.via
-        ax.plot(T.pen[via, 0] * 1e3, T.pen[via, 1] * 1e3, "o", ms=3, mfc="none", color="C3", label="via-points")
+        _ink(ax, T, motion, teaching_lw=3.0, ink_lw=1.2, marker_size=3)
         ax.set(title=title, xlabel="x [mm]", ylabel="y [mm]")
         ax.title.set_fontsize(9)
         ax.set_aspect("equal")
