@@ -325,3 +325,44 @@ def test_report_reads_a_folder_of_runs_without_a_spec(pool_sweep, tmp_path):
     assert [(label, len(members)) for label, _, members in conditions(runs)] == [("source a", 2), ("source c", 2)]
     with pytest.raises(InvalidInput, match="not a sweep folder"):
         load_runs(tmp_path / "runs")
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_a_terminated_sweep_stops_its_workers_and_a_rerun_resumes_them(tmp_path, capsys):
+    spec = tmp_path / "long.toml"
+    spec.write_text('[base]\ntrials = 400\n[axes]\nteaching.source = ["a", "c"]\n')
+    out = tmp_path / "terminated"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "viapoint.cli", "sweep", str(spec), "--out", str(out), "--jobs", "2", "--quiet"],
+        cwd=ROOT,
+        env=env,
+        start_new_session=True,  # the driver and its workers form one process group
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    trials = [out / "runs" / name / "trials.jsonl" for name in ("source-a", "source-c")]
+    deadline = time.monotonic() + 240
+    while not all(t.is_file() and t.stat().st_size for t in trials) and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()[1].decode()[-500:]
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)  # the driver only, as `kill PID` sends it
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM
+    assert "interrupted" in err.decode()
+    deadline = time.monotonic() + 10
+    while _group_alive(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _group_alive(proc.pid), "a worker outlived its terminated sweep"
+    assert not any((out / "runs" / n / "summary.json").exists() for n in ("source-a", "source-c"))
+    # The workers' run locks went with them, so the rerun resumes both runs.
+    capsys.readouterr()
+    assert main(["sweep", str(spec), "--out", str(out), "--jobs", "2", "--quiet"]) == 0
+    assert "2 ran now, 0 skipped (finished before), 0 failed; 2 converged" in capsys.readouterr().out

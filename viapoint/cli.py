@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from viapoint.errors import InvalidInput, ViapointError
+from viapoint.errors import InvalidInput, Terminated, ViapointError
 from viapoint.physics.planner import CRITERIA
 
 #: The default `check` movement, relative to the writing area's centre [m].
@@ -211,11 +211,11 @@ def _cmd_sweep(args) -> int:
     print(f"sweep of {len(runs)} runs into {out} on {where[args.backend]}")
     try:
         table = run_sweep(runs, out, jobs=jobs, progress=not args.quiet, backend=args.backend, address=args.address)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Terminated) as exc:
         print(
             f"interrupted: finished runs are kept; rerun `viapoint sweep {out}` to complete the rest", file=sys.stderr
         )
-        return 130
+        return _interrupted_status(exc)
     counts = {s: sum(1 for r in table if r["status"] == s) for s in ("finished", "skipped", "failed")}
     converged = sum(1 for r in table if r.get("converged") is True)
     print(
@@ -760,6 +760,17 @@ def main(argv: list[str] | None = None) -> int:
     except (ViapointError, OSError) as exc:
         print(f"viapoint {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except (KeyboardInterrupt, Terminated) as exc:
+        print(
+            f"viapoint {args.command}: interrupted; finished runs are kept and the same command resumes the rest",
+            file=sys.stderr,
+        )
+        return _interrupted_status(exc)
+
+
+def _interrupted_status(exc: BaseException) -> int:
+    """The shell's exit status of a process ended by the signal behind ``exc``: 128 + its number."""
+    return exc.code if isinstance(exc, Terminated) and isinstance(exc.code, int) else 130
 
 
 if __name__ == "__main__":

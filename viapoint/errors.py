@@ -45,3 +45,10 @@ class RenderError(ViapointError):
 class CacheError(ViapointError):
     """A cache folder (compiled NLPs, primitives) or the cache key is unusable or unsafe (wrong owner or
     permissions, not viapoint's)."""
+
+
+class Terminated(SystemExit):
+    """A sweep's driver got SIGTERM; its workers were stopped. ``code`` is the shell's 128 + SIGTERM.
+
+    Not a :class:`ViapointError`: like ``KeyboardInterrupt``, it ends the command, and finished runs are kept.
+    """

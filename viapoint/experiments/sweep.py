@@ -37,6 +37,7 @@ it in a temporary folder and sends the run's files back to the driver.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
@@ -47,7 +48,9 @@ import multiprocessing
 import os
 import re
 import secrets
+import signal
 import tempfile
+import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -55,7 +58,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
-from viapoint.errors import InvalidInput
+from viapoint.errors import InvalidInput, Terminated
 from viapoint.experiments.config import RunConfig, assign, brief, differences, from_data, to_data, to_toml
 from viapoint.experiments.summary import read_summary
 from viapoint.io import atomic_write_bytes, atomic_write_text, check_component, read_bytes, real_folder, safe_component
@@ -485,14 +488,34 @@ def run_sweep(
                 bar.update(1)
 
         try:
-            if todo and backend == "ray":
-                _run_ray(todo, out, jobs, address, done)
-            elif todo:
-                _run_local(todo, out, jobs, done)
+            with _termination_raises():
+                if todo and backend == "ray":
+                    _run_ray(todo, out, jobs, address, done)
+                elif todo:
+                    _run_local(todo, out, jobs, done)
         finally:
             if bar is not None:
                 bar.close()
     return _write_table(runs, rows, out)
+
+
+@contextlib.contextmanager
+def _termination_raises():
+    """While the sweep runs, SIGTERM raises :class:`Terminated`, so the cleanup that stops the
+    workers runs as it does for Ctrl-C (by default SIGTERM ends the driver at once and leaves its
+    workers running, holding their run folders' locks). Only the main thread can set a handler."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def terminated(signum, frame):
+        raise Terminated(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _run_local(todo: list[SweepRun], out: Path, jobs: int, done: Callable[[str, dict], None]) -> None:
@@ -511,8 +534,12 @@ def _run_local(todo: list[SweepRun], out: Path, jobs: int, done: Callable[[str, 
                     row = _error_row(f"{type(exc).__name__}: {exc}")
                 done(futures[future], row)
         except BaseException:
+            # An interrupted sweep stops its running runs too (their checkpoints let a rerun resume them):
+            # the executor's own shutdown would wait for them, and has no public way to end its workers.
             for f in futures:
                 f.cancel()
+            for process in list((pool._processes or {}).values()):
+                process.terminate()
             raise
 
 
