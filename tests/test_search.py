@@ -505,3 +505,62 @@ def test_a_pruning_round_tries_every_point_calmest_first_until_one_can_go():
             break
     assert [next(k for k in start[0] if k not in p[0]) for p in tried] == [10, 20, 30, 40, 50]
     assert search.best == [(0, 10, 20, 30, 40, 60, 70)]
+
+
+def _spare_after_sweep(prims) -> float:
+    """Three interior points score best at (10, 22, 30); of two, only (22, 30) is still accepted (> 0)."""
+    interior = prims[0][1:-1]
+    if len(interior) == 3:
+        return 1.0 - 0.01 * float(np.abs(np.subtract(interior, (10, 22, 30))).sum())
+    return 0.5 if tuple(interior) == (22, 30) else 0.0
+
+
+def _prune_sweep_run(params: SearchParams, stop_after: int | None = None):
+    search = LocalSearch(START, limit=200, prune=True, params=params)
+    chosen = []
+    while not search.done and (stop_after is None or len(chosen) < stop_after):
+        chosen.append(search.choose())
+        search.update(chosen[-1], _spare_rewards(chosen[-1]))
+    return search, chosen
+
+
+def _spare_rewards(prims) -> Rewards:
+    return _w(_spare_after_sweep(prims), *np.linspace(0.9, 0.6, len(prims[0]) - 1))
+
+
+def test_a_point_the_sweeps_made_spare_is_taken_out_unless_reprune_is_off():
+    assert SearchParams().reprune is True
+    plain, _ = _prune_sweep_run(SearchParams(reprune=False))
+    assert plain.best == [(0, 10, 22, 30, 40)]  # every removal failed before the sweep moved 20 to 22
+    search, chosen = _prune_sweep_run(SearchParams(reprune=True))
+    assert search.best == [(0, 22, 30, 40)] and chosen[-1] == search.best
+    assert [(0, 22, 30, 40)] in chosen and chosen.index([(0, 22, 30, 40)]) > chosen.index([(0, 10, 22, 30, 40)])
+    keys = [tuple(map(tuple, p)) for p in chosen[:-1]]
+    assert len(set(keys)) == len(keys)  # no movement tried twice
+
+
+def test_no_pruning_round_comes_again_in_the_sweeps_half_of_the_trials():
+    search = LocalSearch(START, limit=200, prune=True, per_point=16, params=SearchParams(reprune=True))
+    search.update(search.choose(), _w(1.0, 0.9, 0.8, 0.7, 0.6))
+    search.best_reward, search.pruned_reward = 1.0, 0.5  # the moves since the last pruning round helped
+    search.trials = 200 - 16 * 3 // 2  # the sweeps' half: 8 trials for each of the three points left
+    assert search._may_prune_again()
+    search.trials += 1
+    assert not search._may_prune_again()
+    search.trials, search.pruned_reward = 100, 1.0  # nothing bettered since the last round
+    assert not search._may_prune_again()
+
+
+def test_a_search_restored_after_a_failed_pruning_round_reprunes_exactly_as_the_original():
+    params = SearchParams(reprune=True)
+    whole, whole_chosen = _prune_sweep_run(params)
+    for stop in (5, 12):
+        part, chosen = _prune_sweep_run(params, stop_after=stop)
+        assert part.pruned_reward > -np.inf  # the first pruning round has ended
+        resumed = LocalSearch(START, limit=1, prune=True, params=params)
+        resumed.load_state({k: v.copy() for k, v in part.state().items()})
+        assert resumed.pruned_reward == part.pruned_reward
+        while not resumed.done:
+            chosen.append(resumed.choose())
+            resumed.update(chosen[-1], _spare_rewards(chosen[-1]))
+        assert chosen == whole_chosen and resumed.best == whole.best

@@ -89,6 +89,11 @@ class SearchParams:
             points of one primitive together by its step, earlier then later: where the error wants a stretch
             of the letter earlier or later, which single moves reach only through worse movements. Off by
             default (the sweeps of every earlier run).
+        reprune: with pruning, a pruning round comes again whenever the moves since the last round that
+            kept nothing have raised the best reward (after the relocations, and after a sweep over the
+            points), before the sweeps' half of the trials: a movement that the moves have bettered can
+            often spare a point its first placement needed (on the 78 letter runs, 73 instead of 70 need
+            no more points than greedy extraction). False: the search of earlier versions.
     """
 
     steps: tuple[int, ...] = (2, 1)
@@ -98,6 +103,7 @@ class SearchParams:
     split_tries: int = 2
     prune_tries: int = 100
     block_shift: bool = False
+    reprune: bool = True
 
     def __post_init__(self):
         steps = tuple(self.steps)
@@ -204,6 +210,8 @@ class LocalSearch:
         self.per_point = per_point
         self.cap: int | None = None  # trials the run's budget leaves the search (set by the learner)
         self.record: Prune | Relocate | Sweep | Done = Prune() if prune else Relocate()
+        self.prune = bool(prune)
+        self.pruned_reward = -np.inf  # the best reward when the last pruning round kept nothing
         self._probe: list[tuple[int, ...]] | None = None
         self.tried: set[bytes] = set()  # keys (:func:`movement_key`) of every movement this search has tried
 
@@ -338,6 +346,7 @@ class LocalSearch:
             if self._probe is not None:
                 return self._probe
             # No calm point could go: the count is what the criteria need for now.
+            self.pruned_reward = self.best_reward
             if self.per_point is not None:  # polish the fewer points at the same rate
                 self.limit = min(self.limit, self.trials + search_limit(self.best, self.per_point))
             self.record = Relocate(pruned=self.record.pruned)
@@ -357,7 +366,7 @@ class LocalSearch:
                     return self._probe
                 # Moving this many kept nothing: move one more at once.
                 round_ = dataclasses.replace(round_, arity=round_.arity + 1, pair=0)
-            if round_.pruned:  # the relocated points may spare more: prune and relocate again
+            if round_.pruned or self._may_prune_again():
                 self.record = Prune()
                 return self._next()
             self.record = Sweep()
@@ -365,6 +374,9 @@ class LocalSearch:
         assert isinstance(sweep, Sweep)
         while True:
             if sweep.cursor >= 2 * len(self._sweep_moves(self.best)):  # the sweep is over
+                if self._may_prune_again():
+                    self.record = Prune()
+                    return self._next()
                 sweep = dataclasses.replace(sweep, cursor=0)
                 if not sweep.improved:
                     sweep = dataclasses.replace(sweep, step=sweep.step + 1)
@@ -424,6 +436,17 @@ class LocalSearch:
             return end
         return end - search_limit(self.best, self.per_point) / 2
 
+    def _may_prune_again(self) -> bool:
+        """With ``reprune``: the moves since the last pruning round that kept nothing have raised the best
+        reward, so a point may go now, and the sweeps' half has not begun (a pruning, like a relocation, is
+        a coarse move: the search ends on fine ones)."""
+        return (
+            self.params.reprune
+            and self.prune
+            and self.best_reward > self.pruned_reward
+            and self.trials <= self._sweeps_from()
+        )
+
     def _keep_nothing(self) -> None:
         """Go on past a probe that kept nothing: the next pick, pair or move."""
         record = self.record
@@ -451,6 +474,7 @@ class LocalSearch:
             "phase": np.array(self.phase.value),
             "best_reward": np.array([self.best_reward]),
             "best_windows": self.best_windows.copy(),
+            "pruned_reward": np.array([self.pruned_reward]),
             "tried": np.array(sorted(self.tried), dtype=f"S{KEY_BYTES}").view(np.uint8).reshape(-1, KEY_BYTES),
         }
         for f in dataclasses.fields(self.record):
@@ -492,6 +516,7 @@ class LocalSearch:
         )
         self.best_windows = np.asarray(state["best_windows"], dtype=float).copy()
         self.best_reward = float(np.asarray(state["best_reward"])[0])
+        self.pruned_reward = float(np.asarray(state.get("pruned_reward", [-np.inf])).reshape(-1)[0])
         tried = np.asarray(state.get("tried", np.zeros((0, KEY_BYTES), dtype=np.uint8)))
         if tried.dtype != np.uint8 or tried.ndim != 2 or tried.shape[1] != KEY_BYTES:
             raise InvalidInput(f"search state: 'tried' must be (n, {KEY_BYTES}) bytes, got {tried.dtype} {tried.shape}")
