@@ -9,7 +9,10 @@ removal is kept when the trial still earns a reward (the learner gives none
 to a movement above the stage's threshold or illegible), and pruning ends
 when none of them is kept. After the relocations that follow, a pruning
 that took points out starts again, since the relocated points may spare
-more; the sweeps come once the count holds. The relocations: it
+more; the sweeps come once the count holds. With ``reprune``, a pruning
+round also comes again after relocations or a sweep over the points that
+bettered the movement the last round left, until the sweeps' half of the
+trials begins. The relocations: it
 takes a point out where its window's reward is highest (the error there is
 smallest) and puts one in where a window's reward is lowest, trying the
 first ``relocate_tries`` distinct insertions, walking down from the worst
