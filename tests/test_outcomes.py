@@ -29,7 +29,7 @@ def _outcome(source: str, seed: int, tmp_path):
 
 #: The rule not met yet (docs/results.md): on tall words and phrases the learner's thresholds follow the
 #: letter height, stricter there than the legibility rule, so it keeps more points than greedy needs; on
-#: 8 of 78 letter runs (and 'x' seed 111) its pruning stops one point above greedy's count.
+#: 5 of 78 letter runs (and 'x' seed 111) its pruning stops one point above greedy's count.
 ECONOMY_OPEN = "via-point economy is not met yet on tall words, phrases and some letters"
 
 
@@ -59,7 +59,7 @@ def test_default_learner_writes_c_as_one_movement_as_well_as_greedy_extraction(t
 
 
 #: Not met yet (docs/results.md): a one-movement stage that grew to 118 points leaves the polish hundreds of
-#: pruning trials whose error rises, so its last 50 trials are 1.39x its first 50.
+#: pruning trials whose error rises, so its last 50 trials are 1.63x its first 50.
 DEGRADATION_OPEN = "degradation in a polish stage that prunes from a much grown movement is not met yet"
 
 

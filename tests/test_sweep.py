@@ -212,17 +212,22 @@ def test_a_ray_worker_that_cannot_see_the_sweep_folder_sends_the_run_back(ray_se
     assert not (tmp_path / "elsewhere").exists()
 
 
-def test_an_interrupted_sweep_reruns_only_what_is_unfinished(spec_file, pool_sweep, tmp_path, capsys):
-    out = tmp_path / "killed"
+def _sweep_process(spec: Path, out: Path, jobs: int, stderr=subprocess.DEVNULL) -> subprocess.Popen:
+    """`viapoint sweep` of this tree in a new session: the driver and its workers form one process group."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "viapoint.cli", "sweep", str(spec_file), "--out", str(out), "--jobs", "1", "--quiet"],
+    return subprocess.Popen(
+        [sys.executable, "-m", "viapoint.cli", "sweep", str(spec), "--out", str(out), "--jobs", str(jobs), "--quiet"],
         cwd=ROOT,
         env=env,
         start_new_session=True,
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=stderr,
     )
+
+
+def test_an_interrupted_sweep_reruns_only_what_is_unfinished(spec_file, pool_sweep, tmp_path, capsys):
+    out = tmp_path / "killed"
+    proc = _sweep_process(spec_file, out, jobs=1)
     first = out / "runs" / NAMES[0] / "summary.json"
     deadline = time.monotonic() + 240
     while not first.is_file() and proc.poll() is None and time.monotonic() < deadline:
@@ -339,15 +344,7 @@ def test_a_terminated_sweep_stops_its_workers_and_a_rerun_resumes_them(tmp_path,
     spec = tmp_path / "long.toml"
     spec.write_text('[base]\ntrials = 400\n[axes]\nteaching.source = ["a", "c"]\n')
     out = tmp_path / "terminated"
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "viapoint.cli", "sweep", str(spec), "--out", str(out), "--jobs", "2", "--quiet"],
-        cwd=ROOT,
-        env=env,
-        start_new_session=True,  # the driver and its workers form one process group
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-    )
+    proc = _sweep_process(spec, out, jobs=2, stderr=subprocess.PIPE)
     trials = [out / "runs" / name / "trials.jsonl" for name in ("source-a", "source-c")]
     deadline = time.monotonic() + 240
     while not all(t.is_file() and t.stat().st_size for t in trials) and time.monotonic() < deadline:
