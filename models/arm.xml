@@ -6,7 +6,9 @@
      B_ii - B_12. See models/README.md for the parameter table. -->
 <mujoco model="arm">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
-  <option timestep="0.002" integrator="RK4" gravity="0 0 0">
+  <!-- 4 ms RK4: the pen at the 20 ms teaching samples is within 2 um of a 32x finer
+       step on whole letters (see models/README.md). -->
+  <option timestep="0.004" integrator="RK4" gravity="0 0 0">
     <!-- The arm has no contacts, limits or equality constraints: skipping the
          constraint stage changes no number and saves a tenth of a step. -->
     <flag contact="disable" constraint="disable"/>

@@ -497,7 +497,7 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
         rows[f"seed {seed}: baseline, 1 process [s]"] = wall_b
         rows[f"seed {seed}: default at 1 ms, 1 process [s]"] = wall_m
         rows[f"seed {seed}: default, 1 process [s]"] = wall_1
-        rows[f"seed {seed}: 1 ms / 2 ms step (1 process)"] = wall_m / wall_1
+        rows[f"seed {seed}: 1 ms / {env.arm.timestep * 1e3:g} ms step (1 process)"] = wall_m / wall_1
         rows[f"seed {seed}: default, {workers} workers [s]"] = wall_w
         rows[f"seed {seed}: default, {workers} workers, filling an empty primitive store [s]"] = wall_f
         rows[f"seed {seed}: default, {workers} workers, warm primitive store [s]"] = wall_s

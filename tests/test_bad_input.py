@@ -34,11 +34,11 @@ def test_a_duration_too_short_for_the_grid_names_the_shortest_allowed(arm):
         r"for the planner's grid: with 12 intervals it must last at least 0.0012 s",
     ):
         viapoint.plan(arm, pts, times=[0.0, 0.5, 0.501, 1.0, 1.5])
-    with pytest.raises(InvalidInput, match=r"must span at least 2 simulation steps of 0.002 s, 0.004 s"):
+    with pytest.raises(InvalidInput, match=r"must span at least 2 simulation steps of 0.004 s, 0.008 s"):
         viapoint.plan(arm, pts, duration=0.001, criterion="hand_jerk")
-    with pytest.raises(InvalidInput, match=r"must span at least 2 simulation steps of 0.002 s, 0.004 s"):
-        viapoint.plan(arm, pts, duration=0.0032)  # long enough for the grid, not for the simulation
-    assert viapoint.plan(arm, pts, duration=0.004).solver.status in SOLVED  # the named shortest works
+    with pytest.raises(InvalidInput, match=r"must span at least 2 simulation steps of 0.004 s, 0.008 s"):
+        viapoint.plan(arm, pts, duration=0.0064)  # long enough for the grid, not for the simulation
+    assert viapoint.plan(arm, pts, duration=0.008).solver.status in SOLVED  # the named shortest works
 
 
 def test_check_with_a_sub_millisecond_duration_exits_with_the_error(tmp_path, capsys):
@@ -81,9 +81,9 @@ def test_a_sample_spacing_off_the_simulation_steps_is_invalid_input(arm):
     from viapoint.learning.trial import TrialEnv
 
     with pytest.raises(
-        InvalidInput, match=r"a: sample spacing 0.015 s is not a multiple of the simulation step 0.002 s"
+        InvalidInput, match=r"a: sample spacing 0.01 s is not a multiple of the simulation step 0.004 s"
     ):
-        TrialEnv(arm, teaching_trajectory("a", arm, sample_dt=0.015))
+        TrialEnv(arm, teaching_trajectory("a", arm, sample_dt=0.01))
     assert TrialEnv(arm, teaching_trajectory("a", arm, sample_dt=0.016)).K > 0
 
 

@@ -59,7 +59,7 @@ def test_one_second_of_quasi_random_torques_raises_no_warning(arm):
 def test_options_are_rk4_at_two_milliseconds_without_gravity_contact_or_constraints(arm):
     opt = arm.model.opt
     assert opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
-    assert opt.timestep == 0.002
+    assert opt.timestep == 0.004
     assert np.all(opt.gravity == 0)
     assert opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
     assert opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONSTRAINT

@@ -40,18 +40,18 @@ def _finer(arm, factor: int):
     return viapoint.physics.arm.arm_from_model(model, arm.path)
 
 
-def test_the_model_time_step_is_converged_to_a_micrometre(arm, ten_via_run):
+def test_the_model_time_step_is_converged_to_a_few_micrometres(arm, ten_via_run):
     plan, run = ten_via_run
     fine = viapoint.execute(_finer(arm, 16), plan)
     samples = np.arange(0.0, 2.6 + 1e-9, 0.02)  # the teaching samples the rewards read
     gap = np.abs(run.pen_at(samples) - fine.pen_at(samples)).max()
-    assert gap < 1e-6  # RK4 with the torque held over each step converges as dt^2: about 0.7 um
+    assert gap < 4e-6  # RK4 with the torque held over each step converges as dt^2: about 2.6 um
     assert gap > 0  # the finer step is a different computation
 
 
-def test_a_one_sample_stroke_executes_within_0_15_mm_of_a_fine_step(arm):
-    # The shortest primitive a trial can choose, 20 ms from rest to rest: its torque changes fastest
-    # within one step, so holding it over the step costs most here (about 0.1 mm; 27 um at 1 ms).
+def test_a_one_sample_stroke_executes_within_half_a_millimetre_of_a_fine_step(arm):
+    # The shortest primitive a trial can choose, 20 ms from rest to rest (5 steps): its torque changes
+    # fastest within one step, so holding it over the step costs most here (0.43 mm; 0.11 mm at 2 ms).
     teaching = viapoint.letter("a", arm)
     fine_arm, worst = _finer(arm, 16), 0.0
     for k in range(0, len(teaching.t) - 1, 6):
@@ -59,7 +59,7 @@ def test_a_one_sample_stroke_executes_within_0_15_mm_of_a_fine_step(arm):
         samples = np.linspace(0.0, 0.02, 11)
         gap = viapoint.execute(arm, plan).pen_at(samples) - viapoint.execute(fine_arm, plan).pen_at(samples)
         worst = max(worst, float(np.abs(gap).max()))
-    assert 1e-6 < worst < 1.5e-4
+    assert 1e-6 < worst < 5e-4
 
 
 def test_execution_is_deterministic(arm, ten_via_run):

@@ -48,7 +48,8 @@ class TeachingConfig:
             own coordinates.
         duration_s: pen-down writing time [s], or "auto" (letters follow their
             path length, recordings keep their clock).
-        sample_dt_s: time between teaching samples [s].
+        sample_dt_s: time between teaching samples [s], a whole number of simulation steps (4 ms in the
+            packaged model).
     """
 
     source: str = "a"

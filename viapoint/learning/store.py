@@ -20,8 +20,8 @@ viapoint's (``.viapoint-cache``); an unsafe store is not used (a warning),
 which changes no result. Clearing and eviction delete only the context
 folders and entries viapoint names, in a marked store.
 
-Each entry is about 7 kB per 0.3 s of movement (times, joint angles and pen
-at every 2 ms simulation step, in float64 so that cached equals recomputed
+Each entry is about 4 kB per 0.3 s of movement (times, joint angles and pen
+at every simulation step, in float64 so that cached equals recomputed
 bit for bit); the default suite's 37 sources fill about 3.5 GB. The store
 is bounded by ``STORE_CAP_BYTES``: at most once every ``EVICT_EVERY_S`` a
 run measures it and deletes whole contexts, least recently used first, until
