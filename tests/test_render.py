@@ -41,7 +41,8 @@ def test_ink_is_visible_along_the_projected_pen_path(writer, movement):
     final_t = movement.t[-1]
     with_ink = writer.frame(Movement(movement.t, movement.q, movement.pen), final_t).astype(int)
     without = writer.frame(bare, final_t).astype(int)
-    pix = project(writer, movement.pen[::25]).round().astype(int)
+    every_50_ms = int(round(0.05 / (movement.t[1] - movement.t[0])))
+    pix = project(writer, movement.pen[::every_50_ms]).round().astype(int)
     inside = (pix[:, 0] >= 0) & (pix[:, 0] < 320) & (pix[:, 1] >= 0) & (pix[:, 1] < 240)
     assert inside.all()
     changed = [
