@@ -342,10 +342,10 @@ def _group_alive(pgid: int) -> bool:
 
 def test_a_terminated_sweep_stops_its_workers_and_a_rerun_resumes_them(tmp_path, capsys):
     spec = tmp_path / "long.toml"
-    spec.write_text('[base]\ntrials = 400\n[axes]\nteaching.source = ["a", "c"]\n')
+    spec.write_text('[base]\ntrials = 1000\n[axes]\nteaching.source = ["l", "n"]\n')  # both converge by 500
     out = tmp_path / "terminated"
     proc = _sweep_process(spec, out, jobs=2, stderr=subprocess.PIPE)
-    trials = [out / "runs" / name / "trials.jsonl" for name in ("source-a", "source-c")]
+    trials = [out / "runs" / name / "trials.jsonl" for name in ("source-l", "source-n")]
     deadline = time.monotonic() + 240
     while not all(t.is_file() and t.stat().st_size for t in trials) and time.monotonic() < deadline:
         assert proc.poll() is None, proc.communicate()[1].decode()[-500:]
@@ -358,7 +358,7 @@ def test_a_terminated_sweep_stops_its_workers_and_a_rerun_resumes_them(tmp_path,
     while _group_alive(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not _group_alive(proc.pid), "a worker outlived its terminated sweep"
-    assert not any((out / "runs" / n / "summary.json").exists() for n in ("source-a", "source-c"))
+    assert not any((out / "runs" / n / "summary.json").exists() for n in ("source-l", "source-n"))
     # The workers' run locks went with them, so the rerun resumes both runs.
     capsys.readouterr()
     assert main(["sweep", str(spec), "--out", str(out), "--jobs", "2", "--quiet"]) == 0
