@@ -29,7 +29,7 @@ def _outcome(source: str, seed: int, tmp_path):
 
 #: The rule not met yet (docs/results.md): on tall words and phrases the learner's thresholds follow the
 #: letter height, stricter there than the legibility rule, so it keeps more points than greedy needs; on
-#: 5 of 78 letter runs (and 'x' seed 111) its pruning stops one point above greedy's count.
+#: 4 of 78 letter runs (and 'x' seed 111) its pruning stops one point above greedy's count.
 ECONOMY_OPEN = "via-point economy is not met yet on tall words, phrases and some letters"
 
 

@@ -25,7 +25,8 @@ at every simulation step, in float64 so that cached equals recomputed bit
 for bit); the default suite's 37 sources filled about 3.5 GB at a 2 ms step,
 twice the steps of the current 4 ms. The store is bounded by
 ``STORE_CAP_BYTES``: at most once every ``EVICT_EVERY_S`` a run measures it
-and deletes whole contexts, least recently used first, until it fits. A run whose context is deleted under it only recomputes.
+and deletes whole contexts, least recently used first, until it fits. A run
+whose context is deleted under it only recomputes.
 """
 
 from __future__ import annotations
