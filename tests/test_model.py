@@ -56,7 +56,7 @@ def test_one_second_of_quasi_random_torques_raises_no_warning(arm):
     assert np.isfinite(data.qpos).all() and np.abs(data.qvel).max() > 0.1
 
 
-def test_options_are_rk4_at_two_milliseconds_without_gravity_contact_or_constraints(arm):
+def test_options_are_rk4_at_four_milliseconds_without_gravity_contact_or_constraints(arm):
     opt = arm.model.opt
     assert opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
     assert opt.timestep == 0.004

@@ -95,8 +95,8 @@ class SearchParams:
         reprune: with pruning, a pruning round comes again whenever the moves since the last round that
             kept nothing have raised the best reward (after the relocations, and after a sweep over the
             points), before the sweeps' half of the trials: a movement that the moves have bettered can
-            often spare a point its first placement needed (on the 78 letter runs, 73 instead of 70 need
-            no more points than greedy extraction). False: the search of earlier versions.
+            often spare a point its first placement needed (on the 78 letter runs at the 2 ms step, 73
+            instead of 70 need no more points than greedy extraction). False: the search of earlier versions.
     """
 
     steps: tuple[int, ...] = (2, 1)
