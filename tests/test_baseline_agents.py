@@ -13,7 +13,7 @@ from viapoint.experiments.runs import build, learn, learn_and_finish, learn_in_m
 from viapoint.learning.agent import AgentParams
 from viapoint.learning.baselines import BASELINE_STAGES, BaselineParams, objective
 from viapoint.learning.points import PointLayout, split_points, triangle
-from viapoint.learning.stages import DEFAULT_STAGES
+from viapoint.learning.stages import POLISH_STAGE
 
 HAS_PPO = all(importlib.util.find_spec(m) for m in ("stable_baselines3", "torch"))
 needs_ppo = pytest.mark.skipif(
@@ -144,7 +144,7 @@ def test_a_baseline_kind_on_the_learners_curriculum_is_refused_naming_the_preset
         RunConfig(agent=AgentParams(kind="cma"))
     with pytest.raises(InvalidInput, match="first stage cannot polish"):
         RunConfig(stages=BASELINE_STAGES)
-    plain = dataclasses.replace(DEFAULT_STAGES[-1], polish_trials_per_via=0, reward="local_l8", prune=False)
+    plain = dataclasses.replace(POLISH_STAGE, polish_trials_per_via=0, reward="local_l8", prune=False)
     with pytest.raises(InvalidInput, match="got stages.0.polish_trials_per_via = 0"):
         RunConfig(agent=AgentParams(kind="random"), stages=(plain,))
 

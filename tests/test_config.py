@@ -59,7 +59,7 @@ def _changed(obj, last: bool = False, first: bool = False):
     whole-letter reward, settle and no growth, so a polish stage becomes a
     plain one, a later stage that does not grow becomes a polish stage (its
     grow stays 0), and the first stage (which cannot polish) and a growing
-    stage keep polish 0 (and so do not prune).
+    stage keep polish 0 (and so do not prune, nor stop unpruned).
     """
     values = {f.name: _other(obj, f.name) for f in dataclasses.fields(obj)}
     if last:
@@ -71,6 +71,8 @@ def _changed(obj, last: bool = False, first: bool = False):
             values.update(polish_trials_per_via=8.0, reward="whole", settle=True, grow=0.0)
         if not values["polish_trials_per_via"]:
             values["prune"] = False  # only a polish stage prunes
+        if not values["prune"]:
+            values["stop_unpruned"] = False  # only a pruning stage stops unpruned
     return type(obj)(**values)
 
 
@@ -87,11 +89,15 @@ def test_every_field_is_reachable_from_toml_and_from_set():
     assert [k for k in keys(default) if _get(a, k) == _get(b, k)] == [
         "stages.0.polish_trials_per_via",
         "stages.0.prune",
+        "stages.0.stop_unpruned",
         "stages.1.grow",
         "stages.2.polish_trials_per_via",
         "stages.2.prune",
-        "stages.3.cap",
+        "stages.2.stop_unpruned",
         "stages.3.grow",
+        "stages.3.stop_unpruned",
+        "stages.4.cap",
+        "stages.4.grow",
     ]
     assert from_toml(to_toml(every)) == every
     # The same configuration from the defaults and one --set per key.
@@ -157,7 +163,7 @@ def test_learn_takes_a_file_then_set_then_flags(tmp_path):
         ("seed=1.5", r"seed must be an integer, got a number 1.5"),
         ("trials=true", r"trials must be an integer or a string, got a boolean True"),
         ("trials=0", r"trials must be a positive integer or \"auto\", got 0"),
-        ("stages.5.cap=1", r"stages.5: index 5 is out of range \(the list has 4 entries\)"),
+        ("stages.5.cap=1", r"stages.5: index 5 is out of range \(the list has 5 entries\)"),
         ("stages.x.cap=1", r"stages.x: a list is indexed by a number, got 'x'"),
         ("stages.0.slots=0", r"stages.0: stage slots must be an integer >= 1, got 0"),
         ("stages.0.suppress=1", r"stages.0.suppress must be true or false, got an integer 1"),
@@ -173,7 +179,7 @@ def test_learn_takes_a_file_then_set_then_flags(tmp_path):
         ("agent.kind=foo", r"agent: unknown agent kind 'foo'"),
         ("reward.alpha=-1", r"reward.alpha must be positive and finite, got -1.0"),
         ("reward.tau_ref_s=nan", r"reward.tau_ref_s must be positive and finite, got nan"),
-        ("stages.3.cap=2", r"the last stage must allow exactly one primitive per stroke"),
+        ("stages.4.cap=2", r"the last stage must allow exactly one primitive per stroke"),
         ("seed", r"an override is key=value, got 'seed'"),
     ],
 )

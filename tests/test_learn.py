@@ -65,7 +65,8 @@ def test_resumed_run_equals_uninterrupted_run_bit_for_bit(tmp_path):
 
 
 def _loose(polish_threshold_pct: float = 100.0) -> tuple[Stage, ...]:
-    """The default stages with thresholds so loose that each is met after its 5-trial window."""
+    """The default stages up to the polish with thresholds so loose that each is met after its 5-trial
+    window (the second pruning, which this polish does not prune for, is left out)."""
     return tuple(
         Stage(
             s.slots,
@@ -75,7 +76,7 @@ def _loose(polish_threshold_pct: float = 100.0) -> tuple[Stage, ...]:
             settle=bool(s.polish),
             polish_trials_per_via=s.polish_trials_per_via,
         )
-        for s in RunConfig().stages
+        for s in RunConfig().stages[:4]
     )
 
 

@@ -89,10 +89,11 @@ def test_greedy_counts_the_points_the_rule_needs_and_those_the_learners_stricter
     yardstick = Yardstick.of(env.teaching)
     _, legible_via, accepted_via = greedy_extraction(env, config, 0, 40)
     assert legible_via is not None and accepted_via == legible_via  # on 'c' the rule is the stricter one
-    strict = assign(config, {"stages.3.threshold_pct": 1.0})  # 1% of the letter height
+    last = len(config.stages) - 1
+    strict = assign(config, {f"stages.{last}.threshold_pct": 1.0})  # 1% of the letter height
     ex, legible_strict, accepted_strict = greedy_extraction(env, strict, 0, 40)
     assert legible_strict == legible_via and accepted_strict is not None and accepted_strict > legible_via
-    threshold = yardstick.threshold_mm(strict.stages[3])
+    threshold = yardstick.threshold_mm(strict.stages[last])
     errors = list(zip(ex.mean_error_mm, ex.max_error_mm))
     assert errors[accepted_strict][0] < threshold and yardstick.legible_errors(*errors[accepted_strict])
     assert not any(m < threshold and yardstick.legible_errors(m, x) for m, x in errors[:accepted_strict])

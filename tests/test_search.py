@@ -564,3 +564,46 @@ def test_a_search_restored_after_a_failed_pruning_round_reprunes_exactly_as_the_
             chosen.append(resumed.choose())
             resumed.update(chosen[-1], _spare_rewards(chosen[-1]))
         assert chosen == whole_chosen and resumed.best == whole.best
+
+
+def test_a_search_that_stops_unpruned_ends_after_a_first_pruning_round_that_keeps_nothing():
+    def trials(search, count):
+        chosen = []
+        for _ in range(count):
+            chosen.append(search.choose())
+            windows = (0.9, 0.8, 0.7, 0.6)[: len(chosen[-1][0]) - 1]
+            search.update(chosen[-1], _w(1.0 if chosen[-1] == START else 0.0, *windows))
+        return chosen
+
+    stopping = LocalSearch(START, limit=200, prune=True, per_point=16, stop_unpruned=True)
+    chosen = trials(stopping, 6)
+    assert [len(p[0]) for p in chosen[1:4]] == [4, 4, 4]  # the start, then one removal of each interior point
+    assert stopping.done and chosen[4:] == [START, START]  # then it replays the start
+    plain = LocalSearch(START, limit=200, prune=True, per_point=16)
+    chosen = trials(plain, 6)
+    assert not plain.done and plain.phase is Phase.RELOCATE and chosen[4] != START  # without it, relocations follow
+
+
+def test_a_search_that_stops_unpruned_polishes_on_once_a_point_went():
+    def rewards(prims) -> Rewards:  # of two interior points, any is accepted and (14, 30) is best; one is not
+        interior = prims[0][1:-1]
+        whole = 1.0 if len(interior) == 3 else 0.0
+        if len(interior) == 2:
+            whole = 0.5 - 0.01 * float(np.abs(np.subtract(interior, (14, 30))).sum())
+        return _w(whole, *np.linspace(0.9, 0.6, len(prims[0]) - 1))
+
+    search = LocalSearch(START, limit=200, prune=True, per_point=16, stop_unpruned=True)
+    chosen = []
+    while not search.done:
+        chosen.append(search.choose())
+        search.update(chosen[-1], rewards(chosen[-1]))
+    assert [(0, 20, 30, 40)] in chosen  # the calmest point, 10, went
+    assert search.best == [(0, 14, 30, 40)]  # then the search moved the points left
+    resumed = LocalSearch(START, limit=1, prune=True, stop_unpruned=True)
+    resumed.load_state({k: v.copy() for k, v in search.state().items()})
+    assert resumed.done and resumed.best == search.best
+
+
+def test_stop_unpruned_needs_a_pruning_stage():
+    with pytest.raises(InvalidInput, match="stop_unpruned needs prune"):
+        Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, stop_unpruned=True)

@@ -19,17 +19,18 @@ from viapoint.experiments.presets import preset
 from viapoint.experiments.sweep import load_spec, open_sweep, parse_spec, ray_runtime_env, ray_task, run_sweep
 
 ROOT = Path(viapoint.__file__).resolve().parents[1]
-#: 2 letters x 2 seeds, 4 trials; stages so loose that each is met after one trial (a window of one
-#: trial also settles the polish stage at its first), so every run passes all four stages and
-#: converges at trial 4.
+#: 2 letters x 2 seeds, 5 trials; stages so loose that each is met after one trial (a window of one
+#: trial also settles a polish stage at its first), so every run passes all five stages and
+#: converges at trial 5.
 SPEC = """
 [base]
-trials = 4
+trials = 5
 window = 1
 "stages.0.threshold_pct" = 100.0
 "stages.1.threshold_pct" = 100.0
 "stages.2.threshold_pct" = 100.0
 "stages.3.threshold_pct" = 100.0
+"stages.4.threshold_pct" = 100.0
 "legibility.required" = false
 
 [axes]
@@ -77,8 +78,8 @@ def test_spec_expands_to_the_product_with_names_and_full_configurations():
     assert [r.name for r in runs] == NAMES
     assert runs[1].varied == {"teaching.source": "a", "seed": 1}
     assert runs[2].config.teaching.source == "c" and runs[2].config.seed == 0
-    assert all(r.config.trials == 4 and r.config.window == 1 for r in runs)
-    assert [s.threshold_pct for s in runs[0].config.stages] == [100.0] * 4
+    assert all(r.config.trials == 5 and r.config.window == 1 for r in runs)
+    assert [s.threshold_pct for s in runs[0].config.stages] == [100.0] * 5
     listed = parse_spec(
         'preset = "paper"\n[[runs]]\nteaching.source = "hello"\n[[runs]]\nseed = 2\n"agent.gamma" = 0.3\n'
     )
@@ -120,8 +121,8 @@ def test_a_sweep_folder_refuses_a_different_spec_and_names_the_difference(tmp_pa
     open_sweep(tmp_path / "s", SPEC, runs)
     assert (tmp_path / "s" / "sweep.toml").read_text() == SPEC
     open_sweep(tmp_path / "s", SPEC + "\n# a comment changes nothing\n", runs)  # the same sweep
-    other = SPEC.replace("trials = 4", "trials = 5")
-    with pytest.raises(InvalidInput, match=r"holds a different sweep: run source-a_seed-0: trials: 4 -> 5"):
+    other = SPEC.replace("trials = 5", "trials = 6")
+    with pytest.raises(InvalidInput, match=r"holds a different sweep: run source-a_seed-0: trials: 5 -> 6"):
         open_sweep(tmp_path / "s", other, parse_spec(other))
     fewer = SPEC.replace('["a", "c"]', '["a"]')
     with pytest.raises(InvalidInput, match=r"run source-c_seed-0 is not in the new spec"):
@@ -132,7 +133,7 @@ def test_a_sweep_folder_refuses_a_different_spec_and_names_the_difference(tmp_pa
         open_sweep(tmp_path / "busy", SPEC, runs)
     (tmp_path / "other.toml").write_text(other)
     assert main(["sweep", str(tmp_path / "other.toml"), "--out", str(tmp_path / "s"), "--quiet"]) == 2
-    assert "trials: 4 -> 5" in capsys.readouterr().err
+    assert "trials: 5 -> 6" in capsys.readouterr().err
 
 
 # -- running ----------------------------------------------------------------------------
@@ -141,7 +142,7 @@ def test_pool_sweep_runs_equal_the_same_runs_started_alone_with_learn(pool_sweep
     assert [r["run"] for r in rows] == NAMES
     assert [r["teaching.source"] for r in rows] == ["a", "a", "c", "c"] and [r["seed"] for r in rows] == list("0101")
     for r in rows:
-        assert r["converged"] == "True" and r["trials"] == "4" and r["trials_to_one_movement"] == "3"
+        assert r["converged"] == "True" and r["trials"] == "5" and r["trials_to_one_movement"] == "3"
         assert (r["stage1_end_trial"], r["stage2_end_trial"], r["stage3_end_trial"]) == ("1", "2", "3")
         assert r["final_primitives"] == "1" and 5 <= int(r["final_via"]) <= 10 and r["error"] == ""
         assert float(r["final_mean_error_mm"]) < float(r["final_max_error_mm"])
@@ -150,7 +151,7 @@ def test_pool_sweep_runs_equal_the_same_runs_started_alone_with_learn(pool_sweep
         assert int(r["final_via"]) == summary["final"]["n_via"]
         assert float(r["final_mean_error_mm"]) == summary["final"]["mean_error_mm"]
     trials = _trials(pool_sweep)
-    assert len(set(trials.values())) == 4 and all(t.count(b"\n") == 4 for t in trials.values())
+    assert len(set(trials.values())) == 4 and all(t.count(b"\n") == 5 for t in trials.values())
     for name in NAMES:
         alone = tmp_path / name
         assert (
@@ -161,7 +162,7 @@ def test_pool_sweep_runs_equal_the_same_runs_started_alone_with_learn(pool_sweep
         assert (alone / "config.toml").read_bytes() == (pool_sweep / "runs" / name / "config.toml").read_bytes()
     # The same run from flags rather than the stored configuration.
     flags = ["--set", "window=1", "--set", "legibility.required=false"] + [
-        a for s in range(4) for a in ("--set", f"stages.{s}.threshold_pct=100")
+        a for s in range(5) for a in ("--set", f"stages.{s}.threshold_pct=100")
     ]
     assert (
         main(
@@ -172,7 +173,7 @@ def test_pool_sweep_runs_equal_the_same_runs_started_alone_with_learn(pool_sweep
                 "--seed",
                 "1",
                 "--trials",
-                "4",
+                "5",
                 *flags,
                 "--out",
                 str(tmp_path / "flags"),
@@ -290,8 +291,8 @@ def test_report_gives_figures_tables_and_numbers_across_seeds(pool_sweep, tmp_pa
         assert g["runs"] == 2 and g["converged"] == 2 and g["trials_to_one_movement"]["median"] == 3
         via = sorted(int(r["final_via"]) for r in mine)
         assert sorted(g["final_via"]["values"]) == via and g["final_via"]["median"] == sum(via) / 2
-        assert [s["n"] for s in g["stage_end_via"]] == [2, 2, 2, 2]
-        assert g["fig10"]["trial"] == [1.0, 2.0, 3.0, 4.0] and g["fig10"]["runs"] == [2, 2, 2, 2]
+        assert [s["n"] for s in g["stage_end_via"]] == [2, 2, 2, 2, 2]
+        assert g["fig10"]["trial"] == [1.0, 2.0, 3.0, 4.0, 5.0] and g["fig10"]["runs"] == [2, 2, 2, 2, 2]
         assert g["fig7"]["trial"] == [1.0]  # one stage-1 trial per run
         errors = [float(r["final_mean_error_mm"]) for r in mine]
         assert g["fig10"]["median"][-1] == pytest.approx(sum(errors) / 2)

@@ -33,7 +33,7 @@ import numpy as np
 from viapoint.errors import InvalidInput, LearningError
 from viapoint.learning.agent import Handover
 from viapoint.learning.points import PointLayout, stroke_room
-from viapoint.learning.stages import DEFAULT_STAGES, Stage, grow_count
+from viapoint.learning.stages import POLISH_STAGE, Stage, grow_count
 from viapoint.learning.trial import RewardKind, Rewards
 from viapoint.limits import check_at_most
 
@@ -94,7 +94,7 @@ class BaselineParams:
 #: The searching stage of a baseline run: the learner's last stage (one movement per stroke, scored by the
 #: whole-letter reward) without its pruning, converged when its best movement, replayed, is under the
 #: threshold and legible. Its slots per 130 samples give the "auto" count (``BaselineParams.points``).
-BASELINE_STAGES: tuple[Stage, ...] = (dataclasses.replace(DEFAULT_STAGES[-1], prune=False),)
+BASELINE_STAGES: tuple[Stage, ...] = (dataclasses.replace(POLISH_STAGE, prune=False),)
 
 
 #: How much ``cma_count`` grows its count at a restart [fraction]: by half, as the default curriculum's

@@ -97,7 +97,8 @@ class Learner:
         cap = None
         if self.budget is not None:  # a polish search's best movement can then settle before the budget
             first = self.trial - self.stage_trials  # trials before this stage
-            cap = max(1, self.budget - first - self.window)
+            later = len(self.stages) - 1 - self.stage  # each stage after this one settles in a window too
+            cap = max(1, self.budget - first - self.window * (1 + later))
         start = None if self.last_movement is None else list(self.last_movement)
         self.active.begin_stage(self.current, self.env.strokes, self.env.K, Handover(start=start, trial_cap=cap))
 

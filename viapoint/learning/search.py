@@ -194,6 +194,8 @@ class LocalSearch:
         per_point: with pruning, the limit shrinks when a pruning ends, to the
             trials so far plus this many per movable via-point left.
         params: the search's tries and steps.
+        stop_unpruned: with pruning, end the search when its first pruning round
+            takes nothing out (``start`` is polished already).
     """
 
     def __init__(
@@ -203,8 +205,10 @@ class LocalSearch:
         prune: bool = False,
         per_point: float | None = None,
         params: SearchParams = SearchParams(),
+        stop_unpruned: bool = False,
     ):
         self.params = params
+        self.stop_unpruned = bool(stop_unpruned)
         self.best = [tuple(int(k) for k in p) for p in start]
         self.limit = int(limit)
         self.best_reward = -np.inf
@@ -349,7 +353,11 @@ class LocalSearch:
             if self._probe is not None:
                 return self._probe
             # No calm point could go: the count is what the criteria need for now.
+            first_round = self.pruned_reward == -np.inf
             self.pruned_reward = self.best_reward
+            if self.stop_unpruned and first_round and not self.record.pruned:
+                self.finish()
+                return list(self.best)
             if self.per_point is not None:  # polish the fewer points at the same rate
                 self.limit = min(self.limit, self.trials + search_limit(self.best, self.per_point))
             self.record = Relocate(pruned=self.record.pruned)
@@ -592,7 +600,9 @@ class PolishAgent:
         handover = handover or Handover()
         start = handover.start or [tuple(int(k) for k in s) for s in np.asarray(strokes)]
         per_via = stage.polish_trials_per_via
-        self.search = LocalSearch(start, search_limit(start, per_via), stage.prune, per_via, self.params)
+        self.search = LocalSearch(
+            start, search_limit(start, per_via), stage.prune, per_via, self.params, stage.stop_unpruned
+        )
         self.search.cap = handover.trial_cap
         if handover.trial_cap is not None:
             self.search._check_limit()

@@ -80,6 +80,9 @@ class Stage:
         prune: a polish stage first takes points out while its trials still earn
             a reward (under the threshold and legible): the movement keeps as
             few via-points as the criteria need.
+        stop_unpruned: with ``prune``, the search ends when its first pruning round
+            takes nothing out: a stage after a polish, whose movement is polished
+            already, spends its trials only where a point could go.
     """
 
     slots: int
@@ -94,6 +97,7 @@ class Stage:
     grow: float = 0.0
     polish_trials_per_via: float = 0.0
     prune: bool = False
+    stop_unpruned: bool = False
 
     @property
     def polish(self) -> bool:
@@ -119,7 +123,7 @@ class Stage:
             raise InvalidInput(f"stage threshold_pct must be a percentage in (0, 100], got {self.threshold_pct!r}")
         if self.reward not in REWARDS:
             raise InvalidInput(f"unknown stage reward {self.reward!r}; choose one of {sorted(REWARDS)}")
-        for name in ("suppress", "force_end", "settle", "prune"):
+        for name in ("suppress", "force_end", "settle", "prune", "stop_unpruned"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidInput(f"stage {name} must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.grow, bool) or not (isinstance(self.grow, (int, float)) and 0 <= self.grow <= 10):
@@ -143,6 +147,10 @@ class Stage:
             )
         if self.prune and not self.polish:
             raise InvalidInput("stage prune needs polish_trials_per_via > 0: the polish search takes the points out")
+        if self.stop_unpruned and not self.prune:
+            raise InvalidInput(
+                "stage stop_unpruned needs prune = true: it stops a search whose pruning took nothing out"
+            )
         if self.polish and (not self.settle or self.grow):
             raise InvalidInput(
                 "a polish stage needs settle = true and grow = 0: it ends by replaying its best movement"
@@ -249,25 +257,29 @@ PAPER_STAGES: tuple[Stage, ...] = (
     Stage(slots=5, cap=4, threshold_pct=5.25),
     Stage(slots=10, cap=1, threshold_pct=5.25),
 )
+#: The default polish: a local search that prunes and moves the settled movement's via-points.
+POLISH_STAGE = Stage(
+    slots=10,
+    cap=1,
+    threshold_pct=5.25,
+    reward="whole",
+    per_samples=130,
+    settle=True,
+    polish_trials_per_via=16,
+    prune=True,
+)
 #: The default curriculum: the paper's numbers per 130 samples of each stroke (its K), local
 #: credit after stage 1, a safeguard on the intermediate stages' length, a one-movement stage
 #: that ends only when the learned policy has settled, and grows its via-points if it settled
-#: above its threshold or illegible, then a local search that prunes and moves the settled movement's
-#: via-points.
+#: above its threshold or illegible, then the polish, then a second pruning of the polished
+#: movement (the polish's moves often make a point spare that its first pruning needed), which
+#: polishes again, at 4 trials per via-point, only where a point went.
 DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(slots=1, cap=30, threshold_pct=4.6, reward="eq5", per_samples=130, max_trials=150),
     Stage(slots=5, cap=4, threshold_pct=5.25, reward="local_l8", per_samples=130, max_trials=150),
     Stage(slots=10, cap=1, threshold_pct=5.25, reward="local_l8", per_samples=130, settle=True, grow=0.5),
-    Stage(
-        slots=10,
-        cap=1,
-        threshold_pct=5.25,
-        reward="whole",
-        per_samples=130,
-        settle=True,
-        polish_trials_per_via=16,
-        prune=True,
-    ),
+    POLISH_STAGE,
+    dataclasses.replace(POLISH_STAGE, polish_trials_per_via=4, stop_unpruned=True),
 )
 #: Trials over which the mean error is compared with a stage's threshold.
 WINDOW = 5
