@@ -20,7 +20,8 @@ the peak memory and time of ``viapoint analyze`` on a generated 1.7 M-row
 recording, and sweeps (the speed-up of 2 jobs over 1, Ray's overhead per run
 against the process pool); ``--fresh`` adds a first run on an empty NLP
 cache (compilation included), ``--hit-rate`` the primitive store's hit rate
-over seeds 0-4, ``--only analyze|planning|sweeps|render|simulation|text-length|cma-workers`` runs one section.
+over seeds 0-4, ``--only analyze|planning|sweeps|render|simulation|text-length|second-pruning|cma-workers``
+runs one section.
 """
 
 from __future__ import annotations
@@ -942,6 +943,38 @@ def bench_cma_workers(repeats: int = 3, trials: int = 200) -> dict:
     }
 
 
+def bench_second_pruning(seeds=(0, 1, 2), text: str = "hello", jobs: int = 2) -> dict:
+    """CPU time (one core, store off) of whole runs of ``text`` with the default curriculum and with it
+    cut before its second pruning, the two of each seed run at once so that they share the machine."""
+    import tempfile
+
+    from viapoint.experiments.sweep import SweepRun, run_name, run_sweep
+
+    default = viapoint.RunConfig()
+    curricula = {"all stages": default.stages, "without the second pruning": default.stages[:-1]}
+    runs = []
+    for seed in seeds:
+        for label, stages in curricula.items():
+            varied = {"seed": seed, "stages": len(stages)}
+            config = dataclasses.replace(
+                default, seed=seed, stages=stages, teaching=dataclasses.replace(default.teaching, source=text)
+            )
+            runs.append((label, SweepRun(run_name(varied), varied, config)))
+    with tempfile.TemporaryDirectory() as tmp, _primitive_store("off"):
+        table = run_sweep([r for _, r in runs], Path(tmp), jobs=jobs, progress=False)
+    rows: dict[str, list] = {label: [] for label in curricula}
+    for (label, _), row in zip(runs, table):
+        rows[label].append(row)
+    out = {}
+    for label, done in rows.items():
+        out[f"{text!r}, {label}: CPU s, median of {len(done)} seeds"] = _median([r["cpu_s"] for r in done])
+        out[f"{text!r}, {label}: trials, median"] = _median([r["trials"] for r in done])
+        out[f"{text!r}, {label}: via-points, median"] = _median([r["final_via"] for r in done])
+    with_it, without = (_median([r["cpu_s"] for r in rows[label]]) for label in curricula)
+    out["CPU ratio, all stages / without the second pruning"] = with_it / without
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=15)
@@ -949,7 +982,16 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
     parser.add_argument(
         "--only",
-        choices=["analyze", "planning", "sweeps", "render", "simulation", "text-length", "cma-workers"],
+        choices=[
+            "analyze",
+            "planning",
+            "sweeps",
+            "render",
+            "simulation",
+            "text-length",
+            "second-pruning",
+            "cma-workers",
+        ],
         default=None,
         help="run one section only (printed, no JSON)",
     )
@@ -965,6 +1007,9 @@ def main() -> None:
         return
     if args.only == "text-length":
         _print({"text length: whole runs, store off": bench_text_length(tuple(args.seeds))})
+        return
+    if args.only == "second-pruning":
+        _print({"the second pruning's cost on whole runs, side by side": bench_second_pruning(tuple(args.seeds))})
         return
     if args.only == "cma-workers":
         _print({"CMA-ES generations on 1 and 2 workers, 200 trials of 'a'": bench_cma_workers()})

@@ -174,9 +174,11 @@ def test_a_caption_names_the_polish_stage_instead_of_its_unused_slots():
     from viapoint.media.render import stage_text
 
     stages = RunConfig().stages
-    polish = SimpleNamespace(stage=len(stages), slots=9, trial=3)
+    polish = SimpleNamespace(stage=len(stages) - 1, slots=9, trial=3)
+    again = SimpleNamespace(stage=len(stages), slots=9, trial=4)
     learned = SimpleNamespace(stage=2, slots=5, trial=2)
     assert stage_text(polish, stages) == "polish" and stage_text(learned, stages) == "5 via/primitive"
+    assert stage_text(again, stages) == "prune again"
     first = SimpleNamespace(stage=1, slots=1, trial=1)
     labels = [label for label, _ in montage_records([first, learned, polish, polish], stages)]
     assert labels == [

@@ -105,6 +105,11 @@ class Stage:
         return bool(self.polish_trials_per_via)
 
     @property
+    def polish_name(self) -> str:
+        """What a polish stage does, as figures and captions name it."""
+        return "prune again" if self.stop_unpruned else "polish"
+
+    @property
     def reward_kind(self) -> RewardKind:
         """What the stage's rewards are (:data:`~viapoint.learning.trial.SHAPINGS`)."""
         return SHAPINGS[self.reward].kind

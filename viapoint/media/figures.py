@@ -98,7 +98,7 @@ def write_final_ink(T: Trajectory, record: TrialRecord, motion: Motion, summary:
 
 def _stage_label(stage, first: TrialRecord) -> str:
     """A stage as its tick says it: its via-points per primitive, or that it polishes."""
-    return "polish" if stage.polish else f"{first.slots} via/prim"
+    return stage.polish_name if stage.polish else f"{first.slots} via/prim"
 
 
 def outcome_line(summary: dict) -> str:
@@ -144,7 +144,7 @@ def write_figures(
     if later:
         fig, axes = plt.subplots(1, len(later), figsize=(5.5 * len(later), 4.2), squeeze=False)
         for ax, s in zip(axes[0], later):
-            polish = " (polished)" if config.stages[s - 1].polish else ""
+            polish = f" ({config.stages[s - 1].polish_name})" if config.stages[s - 1].polish else ""
             _draw(ax, T, last_of[s], replay(last_of[s]), f"Fig. 9: {last_of[s].slots} via-points per primitive{polish}")
         files["fig9_multi_via_paths"] = save_figure(fig, out / "fig9_multi_via_paths.png")
 

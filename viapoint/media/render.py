@@ -424,7 +424,7 @@ def stage_text(record, stages=None) -> str:
     """A record's stage as a caption says it: its via-points per primitive, or that it polishes
     (``stages``: the run's stages; without them every stage reads as its slots)."""
     if stages is not None and stages[record.stage - 1].polish:
-        return "polish"
+        return stages[record.stage - 1].polish_name
     return f"{record.slots} via/primitive"
 
 
