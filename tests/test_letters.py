@@ -192,7 +192,7 @@ def test_stage_thresholds_scale_with_the_letter_height_and_keep_the_default_as_s
 
     stages = RunConfig().stages
     a = Yardstick.of(letter("a", arm))
-    assert [round(a.threshold_mm(s), 2) for s in stages] == [3.5, 4.0, 4.0, 4.0]  # set for the default 'a'
+    assert [round(a.threshold_mm(s), 2) for s in stages] == [3.5, 4.0, 4.0, 4.0, 4.0]  # set for the default 'a'
     small = Yardstick.of(letter("a", arm, size=(0.065, 0.125)))  # half the size: half the thresholds
     assert small.threshold_mm(stages[0]) == pytest.approx(a.threshold_mm(stages[0]) / 2, rel=1e-9)
 

@@ -625,7 +625,7 @@ TRACEBACK_CASES = [
     C("render-index-negative", "render run --out v.mp4", ("line 2", "[-5, 3]"), setup=_s_record(primitives=[[-5, 3]])),
     C("render-index-decreasing", "render run --out v.mp4", ("line 2", "[9, 3]"), setup=_s_record(primitives=[[9, 3]])),
     C("render-index-alone", "render run --out v.mp4", ("line 2", "[7]"), setup=_s_record(primitives=[[7]])),
-    C("render-unknown-stage", "render run --out v.mp4", ("line 2", "stage is 9", "1 to 4"), setup=_s_record(stage=9)),
+    C("render-unknown-stage", "render run --out v.mp4", ("line 2", "stage is 9", "1 to 5"), setup=_s_record(stage=9)),
     C("render-stage-0", "render run --out v.mp4", ("line 2", "stage is 0"), setup=_s_record(stage=0)),
     C(
         "render-no-primitives",
