@@ -143,7 +143,7 @@ class RunConfig:
         trials: the trial budget, or "auto": ``max(budget_min_trials, budget_trials_per_sample * K)`` for a
             teaching trajectory of K samples (1000 for the default 'a', K = 130).
         budget_min_trials: the "auto" budget's least number of trials [trials]: enough for a short letter's
-            four stages and their windows.
+            five stages and their windows.
         budget_trials_per_sample: the "auto" budget's trials per teaching sample [trials per sample]:
             runs converged within about 3 trials per sample, so 6 leaves room.
         criterion: the planning criterion ("ctc", "tc", "hand_jerk", "angle_jerk").

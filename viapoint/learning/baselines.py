@@ -91,7 +91,7 @@ class BaselineParams:
                 raise InvalidInput(f"baseline.{name} must be a number from {low:g} to {high:g}, got {v!r}")
 
 
-#: The searching stage of a baseline run: the learner's last stage (one movement per stroke, scored by the
+#: The searching stage of a baseline run: the learner's polish stage (one movement per stroke, scored by the
 #: whole-letter reward) without its pruning, converged when its best movement, replayed, is under the
 #: threshold and legible. Its slots per 130 samples give the "auto" count (``BaselineParams.points``).
 BASELINE_STAGES: tuple[Stage, ...] = (dataclasses.replace(POLISH_STAGE, prune=False),)
