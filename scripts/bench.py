@@ -905,9 +905,7 @@ def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders"
     medians = {}
     for n, text in TEXT_LENGTHS:
         done = [r for r in rows if r["text"] == text and not r.get("error")]
-        medians[f"{text!r} ({n} letters): CPU s, median of {len(done)} seeds"] = _median([r["cpu_s"] for r in done])
-        medians[f"{text!r} ({n} letters): trials, median"] = _median([r["trials"] for r in done])
-        medians[f"{text!r} ({n} letters): via-points, median"] = _median([r["final_via"] for r in done])
+        medians.update(_run_medians(f"{text!r} ({n} letters)", done))
     return {
         **medians,
         **{f"slope: log {k} / log letters": v for k, v in fit.items()},
@@ -946,8 +944,6 @@ def bench_cma_workers(repeats: int = 3, trials: int = 200) -> dict:
 def bench_second_pruning(seeds=(0, 1, 2), text: str = "hello", jobs: int = 2) -> dict:
     """CPU time (one core, store off) of whole runs of ``text`` with the default curriculum and with it
     cut before its second pruning, the two of each seed run at once so that they share the machine."""
-    import tempfile
-
     from viapoint.experiments.sweep import SweepRun, run_name, run_sweep
 
     default = viapoint.RunConfig()
@@ -967,12 +963,19 @@ def bench_second_pruning(seeds=(0, 1, 2), text: str = "hello", jobs: int = 2) ->
         rows[label].append(row)
     out = {}
     for label, done in rows.items():
-        out[f"{text!r}, {label}: CPU s, median of {len(done)} seeds"] = _median([r["cpu_s"] for r in done])
-        out[f"{text!r}, {label}: trials, median"] = _median([r["trials"] for r in done])
-        out[f"{text!r}, {label}: via-points, median"] = _median([r["final_via"] for r in done])
+        out.update(_run_medians(f"{text!r}, {label}", done))
     with_it, without = (_median([r["cpu_s"] for r in rows[label]]) for label in curricula)
     out["CPU ratio, all stages / without the second pruning"] = with_it / without
     return out
+
+
+def _run_medians(name: str, done: list[dict]) -> dict:
+    """Median CPU time, trials and via-points of finished runs' result rows."""
+    return {
+        f"{name}: CPU s, median of {len(done)} seeds": _median([r["cpu_s"] for r in done]),
+        f"{name}: trials, median": _median([r["trials"] for r in done]),
+        f"{name}: via-points, median": _median([r["final_via"] for r in done]),
+    }
 
 
 def main() -> None:
