@@ -555,7 +555,10 @@ UNITS: dict[tuple[type, str], str] = {
     (Stage, "max_trials"): "trials",
     (Stage, "grow"): "fraction",
     (Stage, "polish_trials_per_via"): "trials per via-point",
-    **{(Stage, name): "-" for name in ("reward", "suppress", "force_end", "settle", "prune", "stop_unpruned")},
+    **{
+        (Stage, name): "-"
+        for name in ("reward", "suppress", "force_end", "settle", "prune", "stop_unpruned", "prune_best")
+    },
 }
 #: One-line meanings of the fields whose docstring entry is too long for a table row, or names no choices.
 MEANINGS: dict[tuple[type, str], str] = {

@@ -151,7 +151,7 @@ class KKTSystem:
         rows = np.concatenate([t[0] for t in triplets])
         cols = np.concatenate([t[1] for t in triplets])
         source = np.concatenate([t[2] for t in triplets])
-        sign = np.concatenate([np.full(len(t[0]), t[3]) for t in triplets])
+        sign = np.concatenate([np.full(np.size(t[0]), t[3]) for t in triplets])
         # The reduced system: fixed entries of w lose their rows and columns.
         keep = np.ones(nw + self.ng, dtype=bool)
         keep[self.fixed] = False
