@@ -59,7 +59,7 @@ def _changed(obj, last: bool = False, first: bool = False):
     whole-letter reward, settle and no growth, so a polish stage becomes a
     plain one, a later stage that does not grow becomes a polish stage (its
     grow stays 0), and the first stage (which cannot polish) and a growing
-    stage keep polish 0 (and so do not prune, stop unpruned or pick their removals).
+    stage keep polish 0 (and so do not prune, stop unpruned or merge).
     """
     values = {f.name: _other(obj, f.name) for f in dataclasses.fields(obj)}
     if last:
@@ -72,7 +72,7 @@ def _changed(obj, last: bool = False, first: bool = False):
         if not values["polish_trials_per_via"]:
             values["prune"] = False  # only a polish stage prunes
         if not values["prune"]:
-            values["stop_unpruned"] = values["prune_best"] = False  # only a pruning stage stops unpruned or picks
+            values["stop_unpruned"] = values["prune_merges"] = False  # only a pruning stage stops unpruned or merges
     return type(obj)(**values)
 
 
@@ -90,15 +90,15 @@ def test_every_field_is_reachable_from_toml_and_from_set():
         "stages.0.polish_trials_per_via",
         "stages.0.prune",
         "stages.0.stop_unpruned",
-        "stages.0.prune_best",
+        "stages.0.prune_merges",
         "stages.1.grow",
         "stages.2.polish_trials_per_via",
         "stages.2.prune",
         "stages.2.stop_unpruned",
-        "stages.2.prune_best",
+        "stages.2.prune_merges",
         "stages.3.grow",
         "stages.3.stop_unpruned",
-        "stages.3.prune_best",
+        "stages.3.prune_merges",
         "stages.4.cap",
         "stages.4.grow",
     ]

@@ -195,7 +195,7 @@ _SWEEP = {"phase": np.array("sweep"), "sweep.step": 0, "sweep.cursor": 0, "sweep
         ({"relocate.arity": 4}, "relocate.arity out of range"),  # beyond relocations' end
         ({**_SWEEP, "sweep.improved": 2}, "sweep.improved out of range"),  # a flag
         (
-            {"phase": np.array("prune"), "prune.pick": SearchParams().prune_tries + 1, "prune.pruned": 0},
+            {"phase": np.array("prune"), "prune.pick": 2 * SearchParams().prune_tries + 1, "prune.pruned": 0},
             "prune.pick out of range",
         ),
         ({"phase": np.array("wander")}, "unknown phase"),
@@ -607,63 +607,3 @@ def test_a_search_that_stops_unpruned_polishes_on_once_a_point_went():
 def test_stop_unpruned_needs_a_pruning_stage():
     with pytest.raises(InvalidInput, match="stop_unpruned needs prune"):
         Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, stop_unpruned=True)
-
-
-def _removal_rewards(prims) -> Rewards:
-    """Every removal of one point is accepted, the loss of 30 costs least; no second removal is."""
-    interior = prims[0][1:-1]
-    whole = {3: 1.0, 2: {(10, 20): 0.8, (10, 30): 0.5, (20, 30): 0.3}.get(tuple(interior), 0.0)}.get(len(interior), 0.0)
-    return _w(whole, *np.linspace(0.9, 0.6, len(prims[0]) - 1))  # the calmest point is 10
-
-
-def test_a_best_removal_pruning_takes_out_the_point_whose_loss_costs_least():
-    first = LocalSearch(START, limit=200, prune=True, per_point=16, stop_unpruned=True)
-    best = LocalSearch(START, limit=200, prune=True, per_point=16, stop_unpruned=True, prune_best=True)
-    for search in (first, best):
-        chosen = [search.choose()]
-        search.update(chosen[-1], _removal_rewards(chosen[-1]))
-        while search.phase is Phase.PRUNE and not search.done:
-            chosen.append(search.choose())
-            search.update(chosen[-1], _removal_rewards(chosen[-1]))
-        search.chosen = chosen
-    assert first.chosen[1] == [(0, 20, 30, 40)]  # the first acceptable removal: the calmest point
-    assert first.best == [(0, 20, 30, 40)]  # and no second removal is accepted
-    # the best-removal round tries all three, keeps the best, then tries both of the two left
-    assert [len(p[0]) for p in best.chosen[1:6]] == [4, 4, 4, 3, 3]
-    assert best.best == [(0, 10, 20, 40)] and best.phase is Phase.RELOCATE
-
-
-def test_a_best_removal_pruning_resumes_mid_round_with_its_candidate():
-    def play(search, count):
-        chosen = []
-        while len(chosen) < count and not search.done:
-            chosen.append(search.choose())
-            search.update(chosen[-1], _removal_rewards(chosen[-1]))
-        return chosen
-
-    whole = LocalSearch(START, limit=60, prune=True, per_point=16, prune_best=True)
-    expected = play(whole, 60)
-    part = LocalSearch(START, limit=60, prune=True, per_point=16, prune_best=True)
-    chosen = play(part, 3)  # the start and two removals: a candidate is pending
-    assert part.round_best is not None and part.phase is Phase.PRUNE
-    resumed = LocalSearch(START, limit=1, prune=True, prune_best=True)
-    resumed.load_state({k: v.copy() for k, v in part.state().items()})
-    assert resumed.round_best[0] == part.round_best[0] and resumed.round_best[1] == part.round_best[1]
-    chosen += play(resumed, 57)
-    assert chosen == expected and resumed.best == whole.best
-
-
-def test_a_best_removal_state_without_its_reward_is_refused():
-    search = LocalSearch(START, limit=60, prune=True, prune_best=True)
-    for _ in range(2):
-        prims = search.choose()
-        search.update(prims, _removal_rewards(prims))
-    state = search.state()
-    del state["round_best_reward"]
-    with pytest.raises(InvalidInput, match="round_best"):
-        LocalSearch(START, limit=1, prune=True, prune_best=True).load_state(state)
-
-
-def test_prune_best_needs_a_pruning_stage():
-    with pytest.raises(InvalidInput, match="prune_best needs prune"):
-        Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, prune_best=True)

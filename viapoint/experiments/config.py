@@ -557,7 +557,7 @@ UNITS: dict[tuple[type, str], str] = {
     (Stage, "polish_trials_per_via"): "trials per via-point",
     **{
         (Stage, name): "-"
-        for name in ("reward", "suppress", "force_end", "settle", "prune", "stop_unpruned", "prune_best")
+        for name in ("reward", "suppress", "force_end", "settle", "prune", "stop_unpruned", "prune_merges")
     },
 }
 #: One-line meanings of the fields whose docstring entry is too long for a table row, or names no choices.

@@ -73,8 +73,9 @@ class AgentParams:
             made almost every stage-1 trial stray from the learned chain).
         eta_preference: step of the softmax actors of :class:`LocalCreditAgent`
             per unit of normalized advantage (0.7 with ``explore_fraction``
-            0.3: the final movement of 'a' settles in about 300 trials; 1.0
-            settles sooner on worse placements, 0.5 takes about 430).
+            0.3: the final movement of 'a' first settles after 321-437 trials
+            on seeds 0-2, the paper's about 300; when it was chosen, 1.0
+            settled sooner on worse placements and 0.5 took about 430).
         baseline_rate: rate of the running reward baseline (the critic) and
             of the running advantage scale of :class:`LocalCreditAgent`.
         explore_fraction: chance that a slot of :class:`LocalCreditAgent`

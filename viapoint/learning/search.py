@@ -196,8 +196,8 @@ class LocalSearch:
         params: the search's tries and steps.
         stop_unpruned: with pruning, end the search when its first pruning round
             takes nothing out (``start`` is polished already).
-        prune_best: with pruning, a round tries every point and then takes out the one whose removal
-            earned the best reward (else the first removal that earns one).
+        merges: with pruning, a round tries, after every single removal, each pair of neighbouring
+            interior points merged into one at their middle sample.
     """
 
     def __init__(
@@ -208,13 +208,11 @@ class LocalSearch:
         per_point: float | None = None,
         params: SearchParams = SearchParams(),
         stop_unpruned: bool = False,
-        prune_best: bool = False,
+        merges: bool = False,
     ):
         self.params = params
         self.stop_unpruned = bool(stop_unpruned)
-        self.prune_best = bool(prune_best)
-        # With ``prune_best``: this round's best removal so far (movement, reward, per-point rewards), or None.
-        self.round_best: tuple[list[tuple[int, ...]], float, np.ndarray] | None = None
+        self.merges = bool(merges)
         self.best = [tuple(int(k) for k in p) for p in start]
         self.limit = int(limit)
         self.best_reward = -np.inf
@@ -272,12 +270,18 @@ class LocalSearch:
         return [flat[n] for n in sorted(interior, key=lambda n: (-w[n], n))[:count]]
 
     def _pruned(self, pick: int) -> list[tuple[int, ...]] | None:
-        """The best movement without its ``pick``-th calmest point, None once the round's points are spent."""
+        """The best movement without its ``pick``-th calmest point, then (with ``merges``) with its
+        ``pick - points``-th pair of neighbouring interior points merged into one at their middle; None once
+        the round's probes are spent."""
         calm = self._calm(self.params.prune_tries)
-        if pick >= len(calm):
+        if pick < len(calm):
+            i, j = calm[pick]
+            return [p[:j] + p[j + 1 :] if n == i else p for n, p in enumerate(self.best)]
+        pairs = [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p) - 2)] if self.merges and calm else []
+        if pick - len(calm) >= len(pairs):
             return None
-        i, j = calm[pick]
-        return [p[:j] + p[j + 1 :] if n == i else p for n, p in enumerate(self.best)]
+        i, j = pairs[pick - len(calm)]
+        return [p[:j] + ((p[j] + p[j + 1]) // 2,) + p[j + 2 :] if n == i else p for n, p in enumerate(self.best)]
 
     def _relocation_moves(
         self,
@@ -358,11 +362,6 @@ class LocalSearch:
             self._probe = self._pruned(self.record.pick)
             if self._probe is not None:
                 return self._probe
-            if self.round_best is not None:  # the round is over: take out its best removal, then prune on
-                self.best, self.best_reward, self.best_windows = self.round_best
-                self.round_best = None
-                self.record = Prune(pick=0, pruned=self.record.pruned + 1)
-                return self._next()
             # No calm point could go: the count is what the criteria need for now.
             first_round = self.pruned_reward == -np.inf
             self.pruned_reward = self.best_reward
@@ -432,11 +431,7 @@ class LocalSearch:
         if self.trials == 0:
             self.best_reward, self.best_windows = reward, windows
         elif probed and isinstance(record, Prune):
-            if reward > 0.0 and self.prune_best:  # a candidate: the round goes on to every point
-                if self.round_best is None or reward > self.round_best[1]:
-                    self.round_best = (primitives, reward, windows)
-                self._keep_nothing()
-            elif reward > 0.0:  # a trial the learner still rewards: one point fewer is enough
+            if reward > 0.0:  # a trial the learner still rewards: one point fewer is enough
                 self.best, self.best_reward, self.best_windows = primitives, reward, windows
                 self.record = Prune(pick=0, pruned=record.pruned + 1)
             else:
@@ -505,29 +500,19 @@ class LocalSearch:
         }
         for f in dataclasses.fields(self.record):
             out[f"{self.phase.value}.{f.name}"] = np.array(int(getattr(self.record, f.name)), dtype=np.int64)
-        if self.round_best is not None:
-            movement, reward, windows = self.round_best
-            out["round_best"] = np.concatenate([np.asarray(p, dtype=np.int64) for p in movement])
-            out["round_best_lengths"] = np.array([len(p) for p in movement], dtype=np.int64)
-            out["round_best_reward"] = np.array([reward])
-            out["round_best_windows"] = np.asarray(windows, dtype=float).copy()
         return out
 
     def load_state(self, state: dict[str, np.ndarray]) -> None:
         missing = {"best", "lengths", "limit", "trials", "phase", "best_reward", "best_windows"} - set(state)
         if missing:
             raise InvalidInput(f"search state: missing {sorted(missing)}")
-        best = _movement(state["best"], state["lengths"])
-        round_best = None
-        if "round_best" in state:
-            keys = ("round_best_lengths", "round_best_reward", "round_best_windows")
-            if any(k not in state for k in keys):
-                raise InvalidInput(f"search state: 'round_best' needs {list(keys)}")
-            round_best = (
-                _movement(state["round_best"], state["round_best_lengths"]),
-                float(np.asarray(state["round_best_reward"]).reshape(-1)[0]),
-                np.asarray(state["round_best_windows"], dtype=float).copy(),
+        flat, lengths = np.asarray(state["best"], dtype=np.int64), np.asarray(state["lengths"], dtype=np.int64)
+        if lengths.ndim != 1 or flat.ndim != 1 or int(lengths.sum()) != len(flat) or (lengths < 2).any():
+            raise InvalidInput(
+                f"search state: {len(flat)} points do not split into primitives of lengths {lengths.tolist()}"
             )
+        edges = np.concatenate([[0], np.cumsum(lengths)])
+        best = [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
         name = str(np.asarray(state["phase"]))
         phases = {p.value: p for p in Phase}
         if name not in phases:
@@ -557,7 +542,6 @@ class LocalSearch:
         if tried.dtype != np.uint8 or tried.ndim != 2 or tried.shape[1] != KEY_BYTES:
             raise InvalidInput(f"search state: 'tried' must be (n, {KEY_BYTES}) bytes, got {tried.dtype} {tried.shape}")
         self.tried = {bytes(row) for row in tried}
-        self.round_best = round_best
         self._probe = None
 
     def _out_of_range(self, record, best) -> str | None:
@@ -565,7 +549,7 @@ class LocalSearch:
         p = self.params
         if any(int(getattr(record, f.name)) < 0 for f in dataclasses.fields(record)):
             return "a negative counter"
-        if isinstance(record, Prune) and record.pick > p.prune_tries:
+        if isinstance(record, Prune) and record.pick > 2 * p.prune_tries:
             return "prune.pick"
         if isinstance(record, Relocate):
             several = math.comb(p.pair_tries, 2)
@@ -586,17 +570,6 @@ class LocalSearch:
             if int(record.improved) > 1:
                 return "sweep.improved"
         return None
-
-
-def _movement(flat, lengths) -> list[tuple[int, ...]]:
-    """Primitives from their concatenated sample indices and their lengths (checkpoint arrays)."""
-    flat, lengths = np.asarray(flat, dtype=np.int64), np.asarray(lengths, dtype=np.int64)
-    if lengths.ndim != 1 or flat.ndim != 1 or int(lengths.sum()) != len(flat) or (lengths < 2).any():
-        raise InvalidInput(
-            f"search state: {len(flat)} points do not split into primitives of lengths {lengths.tolist()}"
-        )
-    edges = np.concatenate([[0], np.cumsum(lengths)])
-    return [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
 
 
 #: Bytes of a movement's key: a 128-bit BLAKE2b digest, so two movements of a search never share one.
@@ -644,7 +617,7 @@ class PolishAgent:
             per_via,
             self.params,
             stage.stop_unpruned,
-            stage.prune_best,
+            stage.prune_merges,
         )
         self.search.cap = handover.trial_cap
         if handover.trial_cap is not None:

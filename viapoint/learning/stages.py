@@ -83,11 +83,9 @@ class Stage:
         stop_unpruned: with ``prune``, the search ends when its first pruning round
             takes nothing out: a stage after a polish, whose movement is polished
             already, spends its trials only where a point could go.
-        prune_best: with ``prune``, a pruning round tries every point and takes out the one whose
-            removal keeps the best whole-letter reward, not the first that still earns one: the
-            first acceptable removal can be a point that a feature of the letter needs, whose
-            loss its relocations and sweeps cannot repair (a round that keeps nothing costs the
-            same either way).
+        prune_merges: with ``prune``, a pruning round that could take out no single point goes on to
+            merge each pair of neighbouring interior points into one at their middle sample, in
+            writing order: where no point can go alone, two that share a feature can often be one.
     """
 
     slots: int
@@ -103,7 +101,7 @@ class Stage:
     polish_trials_per_via: float = 0.0
     prune: bool = False
     stop_unpruned: bool = False
-    prune_best: bool = False
+    prune_merges: bool = False
 
     @property
     def polish(self) -> bool:
@@ -134,7 +132,7 @@ class Stage:
             raise InvalidInput(f"stage threshold_pct must be a percentage in (0, 100], got {self.threshold_pct!r}")
         if self.reward not in REWARDS:
             raise InvalidInput(f"unknown stage reward {self.reward!r}; choose one of {sorted(REWARDS)}")
-        for name in ("suppress", "force_end", "settle", "prune", "stop_unpruned", "prune_best"):
+        for name in ("suppress", "force_end", "settle", "prune", "stop_unpruned", "prune_merges"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidInput(f"stage {name} must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.grow, bool) or not (isinstance(self.grow, (int, float)) and 0 <= self.grow <= 10):
@@ -162,8 +160,8 @@ class Stage:
             raise InvalidInput(
                 "stage stop_unpruned needs prune = true: it stops a search whose pruning took nothing out"
             )
-        if self.prune_best and not self.prune:
-            raise InvalidInput("stage prune_best needs prune = true: it chooses which point a pruning takes out")
+        if self.prune_merges and not self.prune:
+            raise InvalidInput("stage prune_merges needs prune = true: merging two points is a pruning")
         if self.polish and (not self.settle or self.grow):
             raise InvalidInput(
                 "a polish stage needs settle = true and grow = 0: it ends by replaying its best movement"
@@ -292,7 +290,7 @@ DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(slots=5, cap=4, threshold_pct=5.25, reward="local_l8", per_samples=130, max_trials=150),
     Stage(slots=10, cap=1, threshold_pct=5.25, reward="local_l8", per_samples=130, settle=True, grow=0.5),
     POLISH_STAGE,
-    dataclasses.replace(POLISH_STAGE, polish_trials_per_via=4, stop_unpruned=True, prune_best=True),
+    dataclasses.replace(POLISH_STAGE, polish_trials_per_via=4, stop_unpruned=True, prune_merges=True),
 )
 #: Trials over which the mean error is compared with a stage's threshold.
 WINDOW = 5
