@@ -607,3 +607,41 @@ def test_a_search_that_stops_unpruned_polishes_on_once_a_point_went():
 def test_stop_unpruned_needs_a_pruning_stage():
     with pytest.raises(InvalidInput, match="stop_unpruned needs prune"):
         Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, stop_unpruned=True)
+
+
+def _merge_rewards(prims) -> Rewards:
+    """No single point of START can go; its points 20 and 30 merged into 25 earn a reward, nothing else does."""
+    whole = {(10, 20, 30): 1.0, (10, 25): 0.5}.get(tuple(prims[0][1:-1]), 0.0)
+    return _w(whole, *np.linspace(0.9, 0.6, len(prims[0]) - 1))
+
+
+def _prune_round(search: LocalSearch, rewards) -> list:
+    chosen = [search.choose()]
+    search.update(chosen[-1], rewards(chosen[-1]))
+    while search.phase is Phase.PRUNE and not search.done:
+        chosen.append(search.choose())
+        search.update(chosen[-1], rewards(chosen[-1]))
+    return chosen
+
+
+def test_a_merging_pruning_merges_two_neighbours_into_one_where_no_single_point_can_go():
+    search = LocalSearch(START, limit=200, prune=True, per_point=16, stop_unpruned=True, merges=True)
+    chosen = _prune_round(search, _merge_rewards)
+    removals = [[(0, 20, 30, 40)], [(0, 10, 30, 40)], [(0, 10, 20, 40)]]
+    assert sorted(chosen[1:4]) == sorted(removals)  # every single removal first
+    assert chosen[4:6] == [[(0, 15, 30, 40)], [(0, 10, 25, 40)]]  # then merges in writing order, until one is kept
+    assert search.best == [(0, 10, 25, 40)] and not search.done  # and the search polishes on
+    plain = LocalSearch(START, limit=200, prune=True, per_point=16, stop_unpruned=True)
+    chosen = _prune_round(plain, _merge_rewards)
+    assert len(chosen) == 5 and chosen[-1] == START and plain.done  # without merges: the removals, then a replay
+
+
+def test_a_merging_pruning_that_keeps_nothing_ends_a_search_that_stops_unpruned():
+    search = LocalSearch(START, limit=200, prune=True, per_point=16, stop_unpruned=True, merges=True)
+    chosen = _prune_round(search, lambda prims: _w(1.0 if prims == START else 0.0, *[0.5] * (len(prims[0]) - 1)))
+    assert len(chosen) == 1 + 3 + 2 + 1 and chosen[-1] == START and search.done  # 3 removals, 2 merges, a replay
+
+
+def test_prune_merges_needs_a_pruning_stage():
+    with pytest.raises(InvalidInput, match="prune_merges needs prune"):
+        Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, prune_merges=True)
