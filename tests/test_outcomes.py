@@ -29,8 +29,8 @@ def _outcome(source: str, seed: int, tmp_path):
 
 #: The rule not met yet (docs/results.md): on tall words and phrases the learner's thresholds follow the
 #: letter height, stricter there than the legibility rule, so it keeps more points than greedy needs; on
-#: 1 of 78 letter runs and 15 of 90 LASA runs ('x' seed 111 too) no point of the polished movement can go,
-#: one above greedy's count.
+#: 1 of 78 letter runs and 8 of 90 LASA runs ('x' seed 111 too) no point of the polished movement can go,
+#: nor two neighbours be merged into one, one above greedy's count.
 ECONOMY_OPEN = "via-point economy is not met yet on tall words, phrases, some letters and LASA shapes"
 
 
