@@ -29,8 +29,8 @@ def _outcome(source: str, seed: int, tmp_path):
 
 #: The rule not met yet (docs/results.md): on tall words and phrases the learner's thresholds follow the
 #: letter height, stricter there than the legibility rule, so it keeps more points than greedy needs; on
-#: 1 of 78 letter runs and 8 of 90 LASA runs ('x' seed 111 too) no point of the polished movement can go,
-#: nor two neighbours be merged into one, one above greedy's count.
+#: 1 of 78 letter runs and 8 of 90 LASA runs no point of the polished movement can go, nor two neighbours
+#: be merged into one, one above greedy's count.
 ECONOMY_OPEN = "via-point economy is not met yet on tall words, phrases, some letters and LASA shapes"
 
 
@@ -75,8 +75,8 @@ DEGRADATION_OPEN = "degradation in a polish stage that prunes from a much grown 
     ],
 )
 def test_default_learner_on_cases_it_was_not_tuned_on(source, seed, tmp_path):
-    # Every other rule is asserted; economy may be an expected failure for the word, the phrase and 'x'.
-    _assert_rules(*_outcome(source, seed, tmp_path), economy_open=source in ("x", "brave", "sun moon"))
+    # Every other rule is asserted; economy may be an expected failure for the tall word and the phrase.
+    _assert_rules(*_outcome(source, seed, tmp_path), economy_open=source in ("brave", "sun moon"))
 
 
 def test_greedy_counts_the_points_the_rule_needs_and_those_the_learners_stricter_threshold_needs():
