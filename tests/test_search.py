@@ -195,7 +195,7 @@ _SWEEP = {"phase": np.array("sweep"), "sweep.step": 0, "sweep.cursor": 0, "sweep
         ({"relocate.arity": 4}, "relocate.arity out of range"),  # beyond relocations' end
         ({**_SWEEP, "sweep.improved": 2}, "sweep.improved out of range"),  # a flag
         (
-            {"phase": np.array("prune"), "prune.pick": 2 * SearchParams().prune_tries + 1, "prune.pruned": 0},
+            {"phase": np.array("prune"), "prune.pick": SearchParams().prune_tries + 3, "prune.pruned": 0},
             "prune.pick out of range",
         ),
         ({"phase": np.array("wander")}, "unknown phase"),
@@ -645,3 +645,15 @@ def test_a_merging_pruning_that_keeps_nothing_ends_a_search_that_stops_unpruned(
 def test_prune_merges_needs_a_pruning_stage():
     with pytest.raises(InvalidInput, match="prune_merges needs prune"):
         Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, prune_merges=True)
+
+
+def test_a_pruning_checkpoint_past_a_hundred_merges_on_a_long_movement_resumes():
+    long = [tuple(range(0, 1220, 10))]  # 120 interior points: 100 removals tried, then 119 merges
+    state = LocalSearch(long, limit=1000, prune=True, merges=True).state()
+    state.update({"prune.pick": np.array(100 + 119)})  # every probe of the round spent
+    resumed = LocalSearch(long, limit=1, prune=True, merges=True)
+    resumed.load_state(state)
+    assert resumed.record.pick == 219
+    state.update({"prune.pick": np.array(100 + 120)})
+    with pytest.raises(InvalidInput, match="prune.pick out of range"):
+        LocalSearch(long, limit=1, prune=True, merges=True).load_state(state)

@@ -549,7 +549,7 @@ class LocalSearch:
         p = self.params
         if any(int(getattr(record, f.name)) < 0 for f in dataclasses.fields(record)):
             return "a negative counter"
-        if isinstance(record, Prune) and record.pick > 2 * p.prune_tries:
+        if isinstance(record, Prune) and record.pick > p.prune_tries + sum(max(0, len(q) - 3) for q in best):
             return "prune.pick"
         if isinstance(record, Relocate):
             several = math.comb(p.pair_tries, 2)
