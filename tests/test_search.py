@@ -195,7 +195,7 @@ _SWEEP = {"phase": np.array("sweep"), "sweep.step": 0, "sweep.cursor": 0, "sweep
         ({"relocate.arity": 4}, "relocate.arity out of range"),  # beyond relocations' end
         ({**_SWEEP, "sweep.improved": 2}, "sweep.improved out of range"),  # a flag
         (
-            {"phase": np.array("prune"), "prune.pick": SearchParams().prune_tries + 3, "prune.pruned": 0},
+            {"phase": np.array("prune"), "prune.pick": SearchParams().prune_tries + 1, "prune.pruned": 0},
             "prune.pick out of range",
         ),
         ({"phase": np.array("wander")}, "unknown phase"),

@@ -7,9 +7,11 @@ that movement. With ``prune``, it first takes points out, the calmest first
 (its window's reward highest), trying the ``prune_tries`` calmest: a
 removal is kept when the trial still earns a reward (the learner gives none
 to a movement above the stage's threshold or illegible), and pruning ends
-when none of them is kept. After the relocations that follow, a pruning
-that took points out starts again, since the relocated points may spare
-more; the sweeps come once the count holds. With ``reprune``, a pruning
+when none of them is kept (with ``merges``, a round then tries each pair of
+neighbouring interior points merged into one at their middle sample, and ends
+when none of those is kept either). After the relocations that follow, a
+pruning that took points out starts again, since the relocated points may
+spare more; the sweeps come once the count holds. With ``reprune``, a pruning
 round also comes again after relocations or a sweep over the points that
 bettered the movement the last round left, until the sweeps' half of the
 trials begins. The relocations: it
@@ -277,11 +279,16 @@ class LocalSearch:
         if pick < len(calm):
             i, j = calm[pick]
             return [p[:j] + p[j + 1 :] if n == i else p for n, p in enumerate(self.best)]
-        pairs = [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p) - 2)] if self.merges and calm else []
+        pairs = self._merge_pairs(self.best) if calm else []
         if pick - len(calm) >= len(pairs):
             return None
         i, j = pairs[pick - len(calm)]
         return [p[:j] + ((p[j] + p[j + 1]) // 2,) + p[j + 2 :] if n == i else p for n, p in enumerate(self.best)]
+
+    def _merge_pairs(self, best: list[tuple[int, ...]]) -> list[tuple[int, int]]:
+        """With ``merges``, the (primitive, first position) of every pair of neighbouring interior points of
+        ``best`` in writing order, which a pruning round merges; else none."""
+        return [(i, j) for i, p in enumerate(best) for j in range(1, len(p) - 2)] if self.merges else []
 
     def _relocation_moves(
         self,
@@ -549,7 +556,7 @@ class LocalSearch:
         p = self.params
         if any(int(getattr(record, f.name)) < 0 for f in dataclasses.fields(record)):
             return "a negative counter"
-        if isinstance(record, Prune) and record.pick > p.prune_tries + sum(max(0, len(q) - 3) for q in best):
+        if isinstance(record, Prune) and record.pick > p.prune_tries + len(self._merge_pairs(best)):
             return "prune.pick"
         if isinstance(record, Relocate):
             several = math.comb(p.pair_tries, 2)
