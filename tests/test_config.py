@@ -72,7 +72,8 @@ def _changed(obj, last: bool = False, first: bool = False):
         if not values["polish_trials_per_via"]:
             values["prune"] = False  # only a polish stage prunes
         if not values["prune"]:
-            values["stop_unpruned"] = values["prune_merges"] = False  # only a pruning stage stops unpruned or merges
+            # only a pruning stage stops unpruned, merges or closes gaps
+            values["stop_unpruned"] = values["prune_merges"] = values["prune_closings"] = False
     return type(obj)(**values)
 
 
@@ -91,14 +92,17 @@ def test_every_field_is_reachable_from_toml_and_from_set():
         "stages.0.prune",
         "stages.0.stop_unpruned",
         "stages.0.prune_merges",
+        "stages.0.prune_closings",
         "stages.1.grow",
         "stages.2.polish_trials_per_via",
         "stages.2.prune",
         "stages.2.stop_unpruned",
         "stages.2.prune_merges",
+        "stages.2.prune_closings",
         "stages.3.grow",
         "stages.3.stop_unpruned",
         "stages.3.prune_merges",
+        "stages.3.prune_closings",
         "stages.4.cap",
         "stages.4.grow",
     ]

@@ -647,6 +647,59 @@ def test_prune_merges_needs_a_pruning_stage():
         Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, prune_merges=True)
 
 
+def _closing_rewards(prims) -> Rewards:
+    """Neither a single removal nor a merge of START earns a reward; its point 20 taken out and the neighbours 10
+    and 30 moved into the gap (to 13 and 27) does."""
+    whole = {(10, 20, 30): 1.0, (13, 27): 0.5}.get(tuple(prims[0][1:-1]), 0.0)
+    return _w(whole, *np.linspace(0.9, 0.6, len(prims[0]) - 1))
+
+
+def test_a_closing_pruning_moves_a_removed_points_neighbours_into_its_gap():
+    search = LocalSearch(START, limit=200, prune=True, per_point=16, stop_unpruned=True, merges=True, closings=True)
+    chosen = _prune_round(search, _closing_rewards)
+    assert len(chosen[1:4]) == 3 and chosen[4:6] == [[(0, 15, 30, 40)], [(0, 10, 25, 40)]]  # removals, merges
+    # The calmest point, 10, first: the start cannot move, so only 20 moves into the gap, by a third, then a sixth
+    # (the probes that would move nothing, or repeat one, are passed over without a trial).
+    assert chosen[6:8] == [[(0, 14, 30, 40)], [(0, 17, 30, 40)]]
+    # Then 20: 10 moves later by a third of its gap, 30 earlier by a third, then both by a sixth, which is kept.
+    assert chosen[8:11] == [[(0, 16, 30, 40)], [(0, 10, 24, 40)], [(0, 13, 27, 40)]]
+    assert search.best == [(0, 13, 27, 40)] and not search.done  # and the search polishes on
+
+
+def test_closings_are_tried_only_with_the_flag_and_only_for_the_calmest_points():
+    plain = LocalSearch(START, limit=200, prune=True, per_point=16, stop_unpruned=True, merges=True)
+    assert len(_prune_round(plain, _closing_rewards)) == 1 + 3 + 2 + 1 and plain.done  # no closings: a replay
+    one = LocalSearch(
+        START,
+        limit=200,
+        prune=True,
+        per_point=16,
+        params=SearchParams(close_tries=1),
+        stop_unpruned=True,
+        merges=True,
+        closings=True,
+    )
+    chosen = _prune_round(one, _closing_rewards)
+    assert len(chosen) == 1 + 3 + 2 + 2 + 1 and one.done and one.best == START  # only 10's closings, then a replay
+
+
+def test_prune_closings_needs_a_pruning_stage():
+    with pytest.raises(InvalidInput, match="prune_closings needs prune"):
+        Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, prune_closings=True)
+
+
+def test_a_checkpoint_of_a_closing_round_resumes_within_its_probes():
+    long = [tuple(range(0, 1220, 10))]  # 120 interior points: 100 removals, 119 merges, then 3 x 6 closings
+    state = LocalSearch(long, limit=1000, prune=True, merges=True, closings=True).state()
+    state.update({"prune.pick": np.array(100 + 119 + 18)})
+    resumed = LocalSearch(long, limit=1, prune=True, merges=True, closings=True)
+    resumed.load_state(state)
+    assert resumed.record.pick == 237
+    state.update({"prune.pick": np.array(100 + 119 + 19)})
+    with pytest.raises(InvalidInput, match="prune.pick out of range"):
+        LocalSearch(long, limit=1, prune=True, merges=True, closings=True).load_state(state)
+
+
 def test_a_pruning_checkpoint_past_a_hundred_merges_on_a_long_movement_resumes():
     long = [tuple(range(0, 1220, 10))]  # 120 interior points: 100 removals tried, then 119 merges
     state = LocalSearch(long, limit=1000, prune=True, merges=True).state()

@@ -557,7 +557,16 @@ UNITS: dict[tuple[type, str], str] = {
     (Stage, "polish_trials_per_via"): "trials per via-point",
     **{
         (Stage, name): "-"
-        for name in ("reward", "suppress", "force_end", "settle", "prune", "stop_unpruned", "prune_merges")
+        for name in (
+            "reward",
+            "suppress",
+            "force_end",
+            "settle",
+            "prune",
+            "stop_unpruned",
+            "prune_merges",
+            "prune_closings",
+        )
     },
 }
 #: One-line meanings of the fields whose docstring entry is too long for a table row, or names no choices.

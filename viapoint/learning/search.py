@@ -8,8 +8,10 @@ that movement. With ``prune``, it first takes points out, the calmest first
 removal is kept when the trial still earns a reward (the learner gives none
 to a movement above the stage's threshold or illegible), and pruning ends
 when none of them is kept (with ``merges``, a round then tries each pair of
-neighbouring interior points merged into one at their middle sample, and ends
-when none of those is kept either). After the relocations that follow, a
+neighbouring interior points merged into one at their middle sample; with
+``closings``, then the removals of the ``close_tries`` calmest points again,
+each with its two neighbours moved into the gap it leaves by the fractions of
+:data:`CLOSINGS`; the round ends when none of those is kept either). After the relocations that follow, a
 pruning that took points out starts again, since the relocated points may
 spare more; the sweeps come once the count holds. With ``reprune``, a pruning
 round also comes again after relocations or a sweep over the points that
@@ -85,6 +87,9 @@ class SearchParams:
             [probes per side]: fewer than ``relocate_tries``, since the sets grow combinatorially.
         split_tries: splits a two-point round also tries [splits]: two points at the thirds of a worst
             window's longer side, the first this many distinct ones from the worst window.
+        close_tries: calmest points whose removal a closing pruning round (``closings``) tries again with
+            its neighbours moved into the gap [points]: each costs up to ``len(CLOSINGS)`` trials, and the
+            calmest few are where a closed gap most often still writes the letter.
         prune_tries: calmest points a pruning round tries to take out [trials]: 100, every point of the
             movements the suite writes, since on a long word the calmest few are often the ones its shape
             needs while busier windows can spare one (3 left 'minimum' 8 points above greedy extraction's
@@ -107,6 +112,7 @@ class SearchParams:
     pair_tries: int = 3
     split_tries: int = 2
     prune_tries: int = 100
+    close_tries: int = 3
     block_shift: bool = False
     reprune: bool = True
 
@@ -115,7 +121,7 @@ class SearchParams:
         if not steps or any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1 for v in steps):
             raise InvalidInput(f"search.steps must be a non-empty list of integers >= 1, got {list(steps)!r}")
         object.__setattr__(self, "steps", tuple(int(v) for v in steps))
-        for name in ("relocate_tries", "relocate_arity", "pair_tries", "split_tries", "prune_tries"):
+        for name in ("relocate_tries", "relocate_arity", "pair_tries", "split_tries", "prune_tries", "close_tries"):
             v = getattr(self, name)
             low = 1 if name == "relocate_arity" else 0
             high = 1000 if name == "prune_tries" else 100  # a pruning round's tries go one by one
@@ -128,6 +134,17 @@ class SearchParams:
 
 #: Neighbouring interior points a block shift (``SearchParams.block_shift``) moves together.
 BLOCK = 3
+#: A closing's moves, in the order a round tries them: (left, right) fractions of the gap a removed point
+#: leaves, by which its left neighbour moves later and its right neighbour earlier (a primitive's ends stay).
+#: Neither moves past a third, so the two keep their order.
+CLOSINGS: tuple[tuple[float, float], ...] = (
+    (1 / 3, 0),
+    (0, 1 / 3),
+    (1 / 6, 1 / 6),
+    (1 / 3, 1 / 3),
+    (1 / 6, 0),
+    (0, 1 / 6),
+)
 
 
 class Phase(enum.Enum):
@@ -200,6 +217,8 @@ class LocalSearch:
             takes nothing out (``start`` is polished already).
         merges: with pruning, a round tries, after every single removal, each pair of neighbouring
             interior points merged into one at their middle sample.
+        closings: with pruning, a round then tries the removals of its ``close_tries`` calmest points
+            again, each with its neighbours moved into the gap (:data:`CLOSINGS`).
     """
 
     def __init__(
@@ -211,10 +230,12 @@ class LocalSearch:
         params: SearchParams = SearchParams(),
         stop_unpruned: bool = False,
         merges: bool = False,
+        closings: bool = False,
     ):
         self.params = params
         self.stop_unpruned = bool(stop_unpruned)
         self.merges = bool(merges)
+        self.closings = bool(closings)
         self.best = [tuple(int(k) for k in p) for p in start]
         self.limit = int(limit)
         self.best_reward = -np.inf
@@ -272,23 +293,40 @@ class LocalSearch:
         return [flat[n] for n in sorted(interior, key=lambda n: (-w[n], n))[:count]]
 
     def _pruned(self, pick: int) -> list[tuple[int, ...]] | None:
-        """The best movement without its ``pick``-th calmest point, then (with ``merges``) with its
-        ``pick - points``-th pair of neighbouring interior points merged into one at their middle; None once
-        the round's probes are spent."""
+        """This round's ``pick``-th probe: the best movement without one of its calmest points, then (with
+        ``merges``) with a pair of neighbouring interior points merged into one at their middle, then (with
+        ``closings``) without one of its calmest points and that point's neighbours moved into the gap;
+        None once the round's probes are spent."""
         calm = self._calm(self.params.prune_tries)
         if pick < len(calm):
             i, j = calm[pick]
             return [p[:j] + p[j + 1 :] if n == i else p for n, p in enumerate(self.best)]
+        pick -= len(calm)
         pairs = self._merge_pairs(self.best) if calm else []
-        if pick - len(calm) >= len(pairs):
+        if pick < len(pairs):
+            i, j = pairs[pick]
+            return [p[:j] + ((p[j] + p[j + 1]) // 2,) + p[j + 2 :] if n == i else p for n, p in enumerate(self.best)]
+        pick -= len(pairs)
+        if pick >= self._closing_count(len(calm)):
             return None
-        i, j = pairs[pick - len(calm)]
-        return [p[:j] + ((p[j] + p[j + 1]) // 2,) + p[j + 2 :] if n == i else p for n, p in enumerate(self.best)]
+        (i, j), (left, right) = calm[pick // len(CLOSINGS)], CLOSINGS[pick % len(CLOSINGS)]
+        q = list(self.best[i][:j] + self.best[i][j + 1 :])
+        gap = q[j] - q[j - 1]
+        if j - 1 > 0:  # the left neighbour is interior (a primitive's start stays)
+            q[j - 1] += int(left * gap)
+        if j < len(q) - 1:
+            q[j] -= int(right * gap)
+        # Where neither neighbour can move, the probe is the plain removal: tried already, so passed over.
+        return [tuple(q) if n == i else p for n, p in enumerate(self.best)]
 
     def _merge_pairs(self, best: list[tuple[int, ...]]) -> list[tuple[int, int]]:
         """With ``merges``, the (primitive, first position) of every pair of neighbouring interior points of
         ``best`` in writing order, which a pruning round merges; else none."""
         return [(i, j) for i, p in enumerate(best) for j in range(1, len(p) - 2)] if self.merges else []
+
+    def _closing_count(self, calm: int) -> int:
+        """With ``closings``, the closing probes of a round whose removals tried ``calm`` points; else none."""
+        return min(calm, self.params.close_tries) * len(CLOSINGS) if self.closings else 0
 
     def _relocation_moves(
         self,
@@ -556,7 +594,9 @@ class LocalSearch:
         p = self.params
         if any(int(getattr(record, f.name)) < 0 for f in dataclasses.fields(record)):
             return "a negative counter"
-        if isinstance(record, Prune) and record.pick > p.prune_tries + len(self._merge_pairs(best)):
+        if isinstance(record, Prune) and record.pick > p.prune_tries + len(self._merge_pairs(best)) + (
+            self._closing_count(p.prune_tries)
+        ):
             return "prune.pick"
         if isinstance(record, Relocate):
             several = math.comb(p.pair_tries, 2)
@@ -625,6 +665,7 @@ class PolishAgent:
             self.params,
             stage.stop_unpruned,
             stage.prune_merges,
+            stage.prune_closings,
         )
         self.search.cap = handover.trial_cap
         if handover.trial_cap is not None:

@@ -86,6 +86,10 @@ class Stage:
         prune_merges: with ``prune``, a pruning round that could take out no single point goes on to
             merge each pair of neighbouring interior points into one at their middle sample, in
             writing order: where no point can go alone, two that share a feature can often be one.
+        prune_closings: with ``prune``, a pruning round that kept nothing so far tries the removals of its
+            calmest points again (``search.close_tries``), each with the removed point's neighbours moved
+            into the gap it leaves: a removal that alone leaves too large a gap can still write the letter
+            once its neighbours share the gap.
     """
 
     slots: int
@@ -102,6 +106,7 @@ class Stage:
     prune: bool = False
     stop_unpruned: bool = False
     prune_merges: bool = False
+    prune_closings: bool = False
 
     @property
     def polish(self) -> bool:
@@ -132,7 +137,7 @@ class Stage:
             raise InvalidInput(f"stage threshold_pct must be a percentage in (0, 100], got {self.threshold_pct!r}")
         if self.reward not in REWARDS:
             raise InvalidInput(f"unknown stage reward {self.reward!r}; choose one of {sorted(REWARDS)}")
-        for name in ("suppress", "force_end", "settle", "prune", "stop_unpruned", "prune_merges"):
+        for name in ("suppress", "force_end", "settle", "prune", "stop_unpruned", "prune_merges", "prune_closings"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidInput(f"stage {name} must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.grow, bool) or not (isinstance(self.grow, (int, float)) and 0 <= self.grow <= 10):
@@ -162,6 +167,8 @@ class Stage:
             )
         if self.prune_merges and not self.prune:
             raise InvalidInput("stage prune_merges needs prune = true: merging two points is a pruning")
+        if self.prune_closings and not self.prune:
+            raise InvalidInput("stage prune_closings needs prune = true: a closed gap follows a removal")
         if self.polish and (not self.settle or self.grow):
             raise InvalidInput(
                 "a polish stage needs settle = true and grow = 0: it ends by replaying its best movement"
@@ -284,14 +291,17 @@ POLISH_STAGE = Stage(
 #: that ends only when the learned policy has settled, and grows its via-points if it settled
 #: above its threshold or illegible, then the polish, then a second pruning of the polished
 #: movement (the polish's moves often make a point spare that its first pruning needed), which
-#: also merges two neighbouring points where no single one can go, and polishes again, at 4
+#: also merges two neighbouring points where no single one can go, or closes the gap a removal leaves
+#: by moving its neighbours, and polishes again, at 4
 #: trials per via-point, only where a point went.
 DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(slots=1, cap=30, threshold_pct=4.6, reward="eq5", per_samples=130, max_trials=150),
     Stage(slots=5, cap=4, threshold_pct=5.25, reward="local_l8", per_samples=130, max_trials=150),
     Stage(slots=10, cap=1, threshold_pct=5.25, reward="local_l8", per_samples=130, settle=True, grow=0.5),
     POLISH_STAGE,
-    dataclasses.replace(POLISH_STAGE, polish_trials_per_via=4, stop_unpruned=True, prune_merges=True),
+    dataclasses.replace(
+        POLISH_STAGE, polish_trials_per_via=4, stop_unpruned=True, prune_merges=True, prune_closings=True
+    ),
 )
 #: Trials over which the mean error is compared with a stage's threshold.
 WINDOW = 5
