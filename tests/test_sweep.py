@@ -341,6 +341,28 @@ def _group_alive(pgid: int) -> bool:
     return True
 
 
+def test_the_workers_of_a_killed_sweep_end_and_a_rerun_resumes_them(tmp_path, capsys):
+    spec = tmp_path / "long.toml"
+    spec.write_text('[base]\ntrials = 1000\n[axes]\nteaching.source = ["l", "n"]\n')  # both converge by 500
+    out = tmp_path / "killed"
+    proc = _sweep_process(spec, out, jobs=2, stderr=subprocess.DEVNULL)
+    trials = [out / "runs" / name / "trials.jsonl" for name in ("source-l", "source-n")]
+    deadline = time.monotonic() + 240
+    while not all(t.is_file() and t.stat().st_size for t in trials) and time.monotonic() < deadline:
+        assert proc.poll() is None
+        time.sleep(0.05)
+    proc.kill()  # SIGKILL: the driver runs no cleanup
+    proc.wait(timeout=10)
+    deadline = time.monotonic() + 20
+    while _group_alive(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _group_alive(proc.pid), "a worker outlived its killed sweep"
+    assert not any((out / "runs" / n / "summary.json").exists() for n in ("source-l", "source-n"))
+    capsys.readouterr()
+    assert main(["sweep", str(spec), "--out", str(out), "--jobs", "2", "--quiet"]) == 0
+    assert "2 ran now, 0 skipped (finished before), 0 failed; 2 converged" in capsys.readouterr().out
+
+
 def test_a_terminated_sweep_stops_its_workers_and_a_rerun_resumes_them(tmp_path, capsys):
     spec = tmp_path / "long.toml"
     spec.write_text('[base]\ntrials = 1000\n[axes]\nteaching.source = ["l", "n"]\n')  # both converge by 500

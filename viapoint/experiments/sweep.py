@@ -524,7 +524,12 @@ def _run_local(todo: list[SweepRun], out: Path, jobs: int, done: Callable[[str, 
         for name, task in tasks.items():
             done(name, _guarded(run_one, *task))
         return
-    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=_pool_context()) as pool:
+    with ProcessPoolExecutor(
+        max_workers=min(jobs, len(tasks)),
+        mp_context=_pool_context(),
+        initializer=_end_with_driver,
+        initargs=(os.getpid(),),
+    ) as pool:
         futures = {pool.submit(_guarded, run_one, *task): name for name, task in tasks.items()}
         try:
             for future in as_completed(futures):
@@ -541,6 +546,33 @@ def _run_local(todo: list[SweepRun], out: Path, jobs: int, done: Callable[[str, 
             for process in list((pool._processes or {}).values()):
                 process.terminate()
             raise
+
+
+#: How often a sweep's worker checks that its driver is alive [s].
+DRIVER_POLL_S = 0.5
+
+
+def _end_with_driver(driver: int) -> None:
+    """In a sweep's worker: end the worker once the driver process ``driver`` is gone. A driver killed by
+    SIGKILL runs no cleanup, and its workers would go on with their runs, holding their folders' locks (the
+    fork server they are forked from lives as long as they do); ended, they leave checkpoints a rerun
+    resumes."""
+
+    def alive() -> bool:
+        try:
+            os.kill(driver, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:  # a process of another user took the number: the driver is gone
+            return False
+        return True
+
+    def watch():
+        while alive():
+            time.sleep(DRIVER_POLL_S)
+        os._exit(128 + signal.SIGKILL)
+
+    threading.Thread(target=watch, name="viapoint-parent-watch", daemon=True).start()
 
 
 def _pool_context():

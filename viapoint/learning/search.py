@@ -88,7 +88,7 @@ class SearchParams:
         split_tries: splits a two-point round also tries [splits]: two points at the thirds of a worst
             window's longer side, the first this many distinct ones from the worst window.
         close_tries: calmest points whose removal a closing pruning round (``closings``) tries again with
-            its neighbours moved into the gap [points]: each costs up to ``len(CLOSINGS)`` trials, and the
+            its neighbours moved into the gap [points]: each costs up to 6 trials (:data:`CLOSINGS`), and the
             calmest few are where a closed gap most often still writes the letter.
         prune_tries: calmest points a pruning round tries to take out [trials]: 100, every point of the
             movements the suite writes, since on a long word the calmest few are often the ones its shape
