@@ -9,9 +9,10 @@ removal is kept when the trial still earns a reward (the learner gives none
 to a movement above the stage's threshold or illegible), and pruning ends
 when none of them is kept (with ``merges``, a round then tries each pair of
 neighbouring interior points merged into one at their middle sample; with
-``closings``, then the removals of the ``close_tries`` calmest points again,
-each with its two neighbours moved into the gap it leaves by the fractions of
-:data:`CLOSINGS`; the round ends when none of those is kept either). After the relocations that follow, a
+``closings``, in the search's first round only, then the removals of the
+``close_tries`` calmest points again, each with its two neighbours moved into
+the gap it leaves by the fractions of :data:`CLOSINGS`; the round ends when
+none of those is kept either). After the relocations that follow, a
 pruning that took points out starts again, since the relocated points may
 spare more; the sweeps come once the count holds. With ``reprune``, a pruning
 round also comes again after relocations or a sweep over the points that
@@ -217,8 +218,9 @@ class LocalSearch:
             takes nothing out (``start`` is polished already).
         merges: with pruning, a round tries, after every single removal, each pair of neighbouring
             interior points merged into one at their middle sample.
-        closings: with pruning, a round then tries the removals of its ``close_tries`` calmest points
-            again, each with its neighbours moved into the gap (:data:`CLOSINGS`).
+        closings: with pruning, the first round, if it has kept nothing, then tries the removals of its
+            ``close_tries`` calmest points again, each with its neighbours moved into the gap
+            (:data:`CLOSINGS`).
     """
 
     def __init__(
@@ -307,7 +309,7 @@ class LocalSearch:
             i, j = pairs[pick]
             return [p[:j] + ((p[j] + p[j + 1]) // 2,) + p[j + 2 :] if n == i else p for n, p in enumerate(self.best)]
         pick -= len(pairs)
-        if pick >= self._closing_count(len(calm)):
+        if not self._first_round() or pick >= self._closing_count(len(calm)):
             return None
         (i, j), (left, right) = calm[pick // len(CLOSINGS)], CLOSINGS[pick % len(CLOSINGS)]
         q = list(self.best[i][:j] + self.best[i][j + 1 :])
@@ -325,8 +327,13 @@ class LocalSearch:
         return [(i, j) for i, p in enumerate(best) for j in range(1, len(p) - 2)] if self.merges else []
 
     def _closing_count(self, calm: int) -> int:
-        """With ``closings``, the closing probes of a round whose removals tried ``calm`` points; else none."""
+        """With ``closings``, the closing probes of a first round whose removals tried ``calm`` points; else none."""
         return min(calm, self.params.close_tries) * len(CLOSINGS) if self.closings else 0
+
+    def _first_round(self) -> bool:
+        """The search's first pruning round is on and has kept nothing yet. Only it closes gaps: a later round
+        follows a kept pruning, whose polish its closings would spend."""
+        return self.pruned_reward == -np.inf and isinstance(self.record, Prune) and not self.record.pruned
 
     def _relocation_moves(
         self,
