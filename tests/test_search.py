@@ -683,15 +683,18 @@ def test_closings_are_tried_only_with_the_flag_and_only_for_the_calmest_points()
     assert len(chosen) == 1 + 3 + 2 + 2 + 1 and one.done and one.best == START  # only 10's closings, then a replay
 
 
-def test_only_the_first_pruning_round_closes_gaps():
-    def rewards(prims):  # 10 can go; of the two points left none can, but a closing would be rewarded
-        whole = {(10, 20, 30): 1.0, (20, 30): 0.9, (26,): 0.5}.get(tuple(prims[0][1:-1]), 0.0)
-        return _w(whole, *np.linspace(0.9, 0.6, len(prims[0]) - 1))
-
-    search = LocalSearch(START, limit=200, prune=True, per_point=16, stop_unpruned=True, merges=True, closings=True)
-    chosen = _prune_round(search, rewards)
-    assert search.best == [(0, 20, 30, 40)] and search.phase is Phase.RELOCATE  # the second round closed nothing
-    assert chosen[2:5] == [[(0, 30, 40)], [(0, 20, 40)], [(0, 25, 40)]] and [(0, 26, 40)] not in chosen
+def test_closings_take_no_trials_from_the_limit():
+    # 7 trials: the start, 3 removals and 2 merges leave one; the closings run past it and one is kept.
+    search = LocalSearch(START, limit=7, prune=True, per_point=16, stop_unpruned=True, merges=True, closings=True)
+    chosen = _prune_round(search, _closing_rewards)
+    assert chosen[6:11] == [
+        [(0, 14, 30, 40)],
+        [(0, 17, 30, 40)],
+        [(0, 16, 30, 40)],
+        [(0, 10, 24, 40)],
+        [(0, 13, 27, 40)],
+    ]
+    assert search.best == [(0, 13, 27, 40)]  # 11 trials of a limit of 7: the 5 closings did not count
 
 
 def test_prune_closings_needs_a_pruning_stage():

@@ -9,9 +9,9 @@ removal is kept when the trial still earns a reward (the learner gives none
 to a movement above the stage's threshold or illegible), and pruning ends
 when none of them is kept (with ``merges``, a round then tries each pair of
 neighbouring interior points merged into one at their middle sample; with
-``closings``, in the search's first round only, then the removals of the
-``close_tries`` calmest points again, each with its two neighbours moved into
-the gap it leaves by the fractions of :data:`CLOSINGS`; the round ends when
+``closings``, then the removals of the ``close_tries`` calmest points again,
+each with its two neighbours moved into the gap it leaves by the fractions of
+:data:`CLOSINGS`, trials that the limit does not count; the round ends when
 none of those is kept either). After the relocations that follow, a
 pruning that took points out starts again, since the relocated points may
 spare more; the sweeps come once the count holds. With ``reprune``, a pruning
@@ -218,9 +218,9 @@ class LocalSearch:
             takes nothing out (``start`` is polished already).
         merges: with pruning, a round tries, after every single removal, each pair of neighbouring
             interior points merged into one at their middle sample.
-        closings: with pruning, the first round, if it has kept nothing, then tries the removals of its
-            ``close_tries`` calmest points again, each with its neighbours moved into the gap
-            (:data:`CLOSINGS`).
+        closings: with pruning, a round then tries the removals of its ``close_tries`` calmest points
+            again, each with its neighbours moved into the gap (:data:`CLOSINGS`); the limit grows by
+            each such trial, so a round whose closings keep nothing leaves the search as it was.
     """
 
     def __init__(
@@ -249,6 +249,7 @@ class LocalSearch:
         self.prune = bool(prune)
         self.pruned_reward = -np.inf  # the best reward when the last pruning round kept nothing
         self._probe: list[tuple[int, ...]] | None = None
+        self._closing = False  # the probe closes a removal's gap (a trial the limit does not count)
         self.tried: set[bytes] = set()  # keys (:func:`movement_key`) of every movement this search has tried
 
     @property
@@ -309,8 +310,9 @@ class LocalSearch:
             i, j = pairs[pick]
             return [p[:j] + ((p[j] + p[j + 1]) // 2,) + p[j + 2 :] if n == i else p for n, p in enumerate(self.best)]
         pick -= len(pairs)
-        if not self._first_round() or pick >= self._closing_count(len(calm)):
+        if pick >= self._closing_count(len(calm)):
             return None
+        self._closing = True
         (i, j), (left, right) = calm[pick // len(CLOSINGS)], CLOSINGS[pick % len(CLOSINGS)]
         q = list(self.best[i][:j] + self.best[i][j + 1 :])
         gap = q[j] - q[j - 1]
@@ -327,13 +329,8 @@ class LocalSearch:
         return [(i, j) for i, p in enumerate(best) for j in range(1, len(p) - 2)] if self.merges else []
 
     def _closing_count(self, calm: int) -> int:
-        """With ``closings``, the closing probes of a first round whose removals tried ``calm`` points; else none."""
+        """With ``closings``, the closing probes of a round whose removals tried ``calm`` points; else none."""
         return min(calm, self.params.close_tries) * len(CLOSINGS) if self.closings else 0
-
-    def _first_round(self) -> bool:
-        """The search's first pruning round is on and has kept nothing yet. Only it closes gaps: a later round
-        follows a kept pruning, whose polish its closings would spend."""
-        return self.pruned_reward == -np.inf and isinstance(self.record, Prune) and not self.record.pruned
 
     def _relocation_moves(
         self,
@@ -405,7 +402,7 @@ class LocalSearch:
             self._keep_nothing()
 
     def _next(self) -> list[tuple[int, ...]]:
-        self._probe = None
+        self._probe, self._closing = None, False
         if self.trials and not self._points():  # nothing to move
             self.finish()
         if self.trials == 0 or self.done:
@@ -483,6 +480,8 @@ class LocalSearch:
         if self.trials == 0:
             self.best_reward, self.best_windows = reward, windows
         elif probed and isinstance(record, Prune):
+            if self._closing:  # a closing is a trial beyond the stage's per-via-point share
+                self.limit += 1
             if reward > 0.0:  # a trial the learner still rewards: one point fewer is enough
                 self.best, self.best_reward, self.best_windows = primitives, reward, windows
                 self.record = Prune(pick=0, pruned=record.pruned + 1)

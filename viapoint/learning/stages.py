@@ -86,11 +86,11 @@ class Stage:
         prune_merges: with ``prune``, a pruning round that could take out no single point goes on to
             merge each pair of neighbouring interior points into one at their middle sample, in
             writing order: where no point can go alone, two that share a feature can often be one.
-        prune_closings: with ``prune``, the stage's first pruning round, if no removal or merge is kept,
-            tries the removals of its calmest points again (``search.close_tries``), each with the removed
-            point's neighbours moved into the gap it leaves: a removal that alone leaves too large a gap can
-            still write the letter once its neighbours share it. Later rounds follow a kept pruning and
-            do not close gaps, which would spend the trials that pruning's polish has.
+        prune_closings: with ``prune``, a pruning round in which no removal or merge is kept tries the
+            removals of its calmest points again (``search.close_tries``), each with the removed point's
+            neighbours moved into the gap it leaves: a removal that alone leaves too large a gap can still
+            write the letter once its neighbours share it. These trials come on top of
+            ``polish_trials_per_via``, so that they take none from the polish after a kept pruning.
     """
 
     slots: int
