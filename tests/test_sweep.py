@@ -341,16 +341,22 @@ def _group_alive(pgid: int) -> bool:
     return True
 
 
-def test_the_workers_of_a_killed_sweep_end_and_a_rerun_resumes_them(tmp_path, capsys):
+def _long_sweep_under_way(tmp_path: Path, name: str, stderr=subprocess.DEVNULL):
+    """(spec, out, driver) of a 2-run sweep started in its own process group, once both runs are writing trials."""
     spec = tmp_path / "long.toml"
     spec.write_text('[base]\ntrials = 1000\n[axes]\nteaching.source = ["l", "n"]\n')  # both converge by 500
-    out = tmp_path / "killed"
-    proc = _sweep_process(spec, out, jobs=2, stderr=subprocess.DEVNULL)
-    trials = [out / "runs" / name / "trials.jsonl" for name in ("source-l", "source-n")]
+    out = tmp_path / name
+    proc = _sweep_process(spec, out, jobs=2, stderr=stderr)
+    trials = [out / "runs" / run / "trials.jsonl" for run in ("source-l", "source-n")]
     deadline = time.monotonic() + 240
     while not all(t.is_file() and t.stat().st_size for t in trials) and time.monotonic() < deadline:
-        assert proc.poll() is None
+        assert proc.poll() is None, proc.communicate()[1].decode()[-500:] if stderr is subprocess.PIPE else ""
         time.sleep(0.05)
+    return spec, out, proc
+
+
+def test_the_workers_of_a_killed_sweep_end_and_a_rerun_resumes_them(tmp_path, capsys):
+    spec, out, proc = _long_sweep_under_way(tmp_path, "killed")
     proc.kill()  # SIGKILL: the driver runs no cleanup
     proc.wait(timeout=10)
     deadline = time.monotonic() + 20
@@ -364,15 +370,7 @@ def test_the_workers_of_a_killed_sweep_end_and_a_rerun_resumes_them(tmp_path, ca
 
 
 def test_a_terminated_sweep_stops_its_workers_and_a_rerun_resumes_them(tmp_path, capsys):
-    spec = tmp_path / "long.toml"
-    spec.write_text('[base]\ntrials = 1000\n[axes]\nteaching.source = ["l", "n"]\n')  # both converge by 500
-    out = tmp_path / "terminated"
-    proc = _sweep_process(spec, out, jobs=2, stderr=subprocess.PIPE)
-    trials = [out / "runs" / name / "trials.jsonl" for name in ("source-l", "source-n")]
-    deadline = time.monotonic() + 240
-    while not all(t.is_file() and t.stat().st_size for t in trials) and time.monotonic() < deadline:
-        assert proc.poll() is None, proc.communicate()[1].decode()[-500:]
-        time.sleep(0.05)
+    spec, out, proc = _long_sweep_under_way(tmp_path, "terminated", stderr=subprocess.PIPE)
     proc.send_signal(signal.SIGTERM)  # the driver only, as `kill PID` sends it
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 128 + signal.SIGTERM
