@@ -561,9 +561,7 @@ def _end_with_driver(driver: int) -> None:
     def alive() -> bool:
         try:
             os.kill(driver, 0)
-        except ProcessLookupError:
-            return False
-        except PermissionError:  # a process of another user took the number: the driver is gone
+        except (ProcessLookupError, PermissionError):  # gone, or its number taken by another user's process
             return False
         return True
 
@@ -572,7 +570,7 @@ def _end_with_driver(driver: int) -> None:
             time.sleep(DRIVER_POLL_S)
         os._exit(128 + signal.SIGKILL)
 
-    threading.Thread(target=watch, name="viapoint-parent-watch", daemon=True).start()
+    threading.Thread(target=watch, name="viapoint-driver-watch", daemon=True).start()
 
 
 def _pool_context():

@@ -284,7 +284,11 @@ class LocalSearch:
             p[m] += self.params.steps[sweep.step] * (1 if sweep.cursor % 2 else -1)
         if not (p[j - 1] < p[j] and p[j + width - 1] < p[j + width]):  # the moved keep their order among themselves
             return None
-        return [tuple(p) if n == i else q for n, q in enumerate(self.best)]
+        return self._best_with(i, p)
+
+    def _best_with(self, i: int, primitive) -> list[tuple[int, ...]]:
+        """The best movement with its ``i``-th primitive replaced by ``primitive``."""
+        return [tuple(primitive) if n == i else p for n, p in enumerate(self.best)]
 
     def _calm(self, count: int) -> list[tuple[int, int]]:
         """The ``count`` calmest movable points (primitive, position): the highest per-point rewards first."""
@@ -303,25 +307,26 @@ class LocalSearch:
         calm = self._calm(self.params.prune_tries)
         if pick < len(calm):
             i, j = calm[pick]
-            return [p[:j] + p[j + 1 :] if n == i else p for n, p in enumerate(self.best)]
+            return self._best_with(i, self.best[i][:j] + self.best[i][j + 1 :])
         pick -= len(calm)
         pairs = self._merge_pairs(self.best) if calm else []
         if pick < len(pairs):
             i, j = pairs[pick]
-            return [p[:j] + ((p[j] + p[j + 1]) // 2,) + p[j + 2 :] if n == i else p for n, p in enumerate(self.best)]
+            p = self.best[i]
+            return self._best_with(i, p[:j] + ((p[j] + p[j + 1]) // 2,) + p[j + 2 :])
         pick -= len(pairs)
         if pick >= self._closing_count(len(calm)):
             return None
         self._closing = True
         (i, j), (left, right) = calm[pick // len(CLOSINGS)], CLOSINGS[pick % len(CLOSINGS)]
-        q = list(self.best[i][:j] + self.best[i][j + 1 :])
+        q = list(self.best[i][:j] + self.best[i][j + 1 :])  # the plain removal, then its neighbours move
         gap = q[j] - q[j - 1]
         if j - 1 > 0:  # the left neighbour is interior (a primitive's start stays)
             q[j - 1] += int(left * gap)
         if j < len(q) - 1:
             q[j] -= int(right * gap)
         # Where neither neighbour can move, the probe is the plain removal: tried already, so passed over.
-        return [tuple(q) if n == i else p for n, p in enumerate(self.best)]
+        return self._best_with(i, q)
 
     def _merge_pairs(self, best: list[tuple[int, ...]]) -> list[tuple[int, int]]:
         """With ``merges``, the (primitive, first position) of every pair of neighbouring interior points of

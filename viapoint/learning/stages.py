@@ -293,8 +293,7 @@ POLISH_STAGE = Stage(
 #: above its threshold or illegible, then the polish, then a second pruning of the polished
 #: movement (the polish's moves often make a point spare that its first pruning needed), which
 #: also merges two neighbouring points where no single one can go, or closes the gap a removal leaves
-#: by moving its neighbours, and polishes again, at 4
-#: trials per via-point, only where a point went.
+#: by moving its neighbours, and polishes again, at 4 trials per via-point, only where a point went.
 DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(slots=1, cap=30, threshold_pct=4.6, reward="eq5", per_samples=130, max_trials=150),
     Stage(slots=5, cap=4, threshold_pct=5.25, reward="local_l8", per_samples=130, max_trials=150),
