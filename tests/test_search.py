@@ -1,5 +1,7 @@
 """The polish stage's local search: probes one point at a time, keeps only what beats the best."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -618,7 +620,7 @@ def _merge_rewards(prims) -> Rewards:
 def _prune_round(search: LocalSearch, rewards) -> list:
     chosen = [search.choose()]
     search.update(chosen[-1], rewards(chosen[-1]))
-    while search.phase is Phase.PRUNE and not search.done:
+    while search.phase in (Phase.PRUNE, Phase.CLIMB) and not search.done:
         chosen.append(search.choose())
         search.update(chosen[-1], rewards(chosen[-1]))
     return chosen
@@ -674,13 +676,94 @@ def test_closings_are_tried_only_with_the_flag_and_only_for_the_calmest_points()
         limit=200,
         prune=True,
         per_point=16,
-        params=SearchParams(close_tries=1),
+        params=SearchParams(close_tries=1, climb_trials=0),
         stop_unpruned=True,
         merges=True,
         closings=True,
     )
     chosen = _prune_round(one, _closing_rewards)
     assert len(chosen) == 1 + 3 + 2 + 2 + 1 and one.done and one.best == START  # only 10's closings, then a replay
+
+
+CLIMB_TARGET = (0, 12, 22, 40)
+
+
+def _climb_rewards(prims) -> Rewards:
+    """START earns a reward, and so does CLIMB_TARGET; every other movement earns none, but scores the higher
+    the nearer its two interior points lie to the target's (12 and 22)."""
+    p = prims[0]
+    windows = np.linspace(0.9, 0.6, len(p) - 1)
+    if tuple(p) in (START[0], CLIMB_TARGET):
+        return _w(1.0 if p == START[0] else 0.5, *windows)
+    scored = -abs(p[1] - 12) - abs(p[2] - 22) if len(p) == 4 else -100.0
+    return Rewards(RewardKind.WHOLE_THEN_POINTS, (0.0,) * len(windows), whole=0.0, scored=float(scored))
+
+
+def _until_a_point_goes(search: LocalSearch) -> list:
+    chosen = []
+    while not chosen or search.best == START:
+        chosen.append(search.choose())
+        search.update(chosen[-1], _climb_rewards(chosen[-1]))
+    return chosen
+
+
+def _climbing(**params) -> LocalSearch:
+    return LocalSearch(
+        START, limit=200, prune=True, per_point=16, params=SearchParams(**params), stop_unpruned=True, closings=True
+    )
+
+
+def test_a_climb_after_the_closings_moves_the_gaps_neighbours_while_the_score_rises_until_one_is_rewarded():
+    search = _climbing(close_tries=1)
+    chosen = _until_a_point_goes(search)
+    assert chosen[4:6] == [[(0, 14, 30, 40)], [(0, 17, 30, 40)]]  # the calmest point 10's closings
+    # From 10's removal (0, 20, 30, 40): 20 earlier by 8 scores higher, so the climb goes on from there; 20
+    # earlier again scores lower, later is the removal (tried: passed over); 30 earlier by 8 is rewarded.
+    assert chosen[6:] == [[(0, 12, 30, 40)], [(0, 4, 30, 40)], [CLIMB_TARGET]]
+    assert search.phase is Phase.PRUNE and search.record.pruned == 1  # one point fewer: a new round from it
+    assert search.limit == 200 + 2 + 3  # the closings and the climb took nothing from the limit
+    no_climb = _climbing(close_tries=1, climb_trials=0)
+    assert len(_prune_round(no_climb, _climb_rewards)) == 1 + 3 + 2 + 1 and no_climb.best == START
+
+
+def test_a_climb_takes_at_most_climb_trials_per_point_then_climbs_from_the_next_point():
+    calls = []
+
+    def rising(prims):  # every new movement scores higher than the last: the climb never stops by itself
+        calls.append(prims)
+        r = _climb_rewards(prims)
+        return r if r.whole else dataclasses.replace(r, scored=float(len(calls)))
+
+    search = _climbing(close_tries=2, climb_trials=2)
+    phases = []
+    chosen = [search.choose()]
+    search.update(chosen[-1], rising(chosen[-1]))
+    while not search.done:
+        chosen.append(search.choose())
+        phases.append((search.phase, getattr(search.record, "point", None)))
+        search.update(chosen[-1], rising(chosen[-1]))
+    climbs = [point for phase, point in phases if phase is Phase.CLIMB]
+    assert climbs == [0, 0, 1, 1] and search.best == START  # two trials from each of the 2 calmest points
+
+
+def test_a_search_restored_mid_climb_goes_on_as_the_uninterrupted_one():
+    whole = _climbing(close_tries=1)
+    expected = _until_a_point_goes(whole)
+    part = _climbing(close_tries=1)
+    chosen = [part.choose()]
+    part.update(chosen[-1], _climb_rewards(chosen[-1]))
+    while len(chosen) < 7:  # the start, 3 removals, 2 closings and the climb's first move
+        chosen.append(part.choose())
+        part.update(chosen[-1], _climb_rewards(chosen[-1]))
+    assert part.phase is Phase.CLIMB and part.climbed == [(0, 12, 30, 40)]
+    resumed = _climbing(close_tries=1)
+    resumed.load_state({k: v.copy() for k, v in part.state().items()})
+    assert resumed.climbed == part.climbed and resumed.climbed_score == part.climbed_score
+    assert dict(resumed.scores) == dict(part.scores)
+    while resumed.phase is Phase.CLIMB:
+        chosen.append(resumed.choose())
+        resumed.update(chosen[-1], _climb_rewards(chosen[-1]))
+    assert chosen == expected and resumed.best == whole.best == [CLIMB_TARGET]
 
 
 def test_closings_take_no_trials_from_the_limit():

@@ -135,7 +135,8 @@ def test_rewards_say_what_they_are_and_flatten_as_trials_jsonl_lists_them():
     per_primitive = Rewards(RewardKind.PER_PRIMITIVE, (0.5, 0.25))
     whole = Rewards(RewardKind.WHOLE_THEN_POINTS, (0.5, 0.25), whole=0.75)
     assert per_primitive.flat == (0.5, 0.25) and whole.flat == (0.75, 0.5, 0.25)
-    assert whole.zeroed() == Rewards(RewardKind.WHOLE_THEN_POINTS, (0.0, 0.0), whole=0.0)
+    assert whole.zeroed() == Rewards(RewardKind.WHOLE_THEN_POINTS, (0.0, 0.0), whole=0.0, scored=0.75)
+    assert whole.zeroed().flat == (0.0, 0.0, 0.0)  # trials.jsonl lists what the trial earned
     with pytest.raises(InvalidInput, match="need whole-letter reward"):
         Rewards(RewardKind.WHOLE_THEN_POINTS, (0.5,))
     with pytest.raises(InvalidInput, match="take no whole-letter reward"):

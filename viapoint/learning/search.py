@@ -91,6 +91,13 @@ class SearchParams:
         close_tries: calmest points whose removal a closing pruning round (``closings``) tries again with
             its neighbours moved into the gap [points]: each costs up to 6 trials (:data:`CLOSINGS`), and the
             calmest few are where a closed gap most often still writes the letter.
+        climb_trials: trials a closing round's climb may take per point [trials], after the fixed
+            closings kept nothing: from the point's removal, the two neighbours on each side of the gap
+            move by ``climb_steps`` while the trial's whole-letter reward as scored rises, until a trial
+            earns a reward. Where fixed moves cannot close a gap, one to three neighbours often must move
+            together (the three LASA runs and the letter whose closings kept nothing took 16-19). 0: no
+            climb.
+        climb_steps: the climb's steps, largest first [samples]: a fifth to a third of the gaps it closes.
         prune_tries: calmest points a pruning round tries to take out [trials]: 100, every point of the
             movements the suite writes, since on a long word the calmest few are often the ones its shape
             needs while busier windows can spare one (3 left 'minimum' 8 points above greedy extraction's
@@ -114,15 +121,19 @@ class SearchParams:
     split_tries: int = 2
     prune_tries: int = 100
     close_tries: int = 3
+    climb_trials: int = 20
+    climb_steps: tuple[int, ...] = (8, 4)
     block_shift: bool = False
     reprune: bool = True
 
     def __post_init__(self):
-        steps = tuple(self.steps)
-        if not steps or any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1 for v in steps):
-            raise InvalidInput(f"search.steps must be a non-empty list of integers >= 1, got {list(steps)!r}")
-        object.__setattr__(self, "steps", tuple(int(v) for v in steps))
-        for name in ("relocate_tries", "relocate_arity", "pair_tries", "split_tries", "prune_tries", "close_tries"):
+        for name in ("steps", "climb_steps"):
+            steps = tuple(getattr(self, name))
+            if not steps or any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1 for v in steps):
+                raise InvalidInput(f"search.{name} must be a non-empty list of integers >= 1, got {list(steps)!r}")
+            object.__setattr__(self, name, tuple(int(v) for v in steps))
+        tries = ("relocate_tries", "relocate_arity", "pair_tries", "split_tries", "prune_tries", "close_tries")
+        for name in (*tries, "climb_trials"):
             v = getattr(self, name)
             low = 1 if name == "relocate_arity" else 0
             high = 1000 if name == "prune_tries" else 100  # a pruning round's tries go one by one
@@ -152,6 +163,7 @@ class Phase(enum.Enum):
     """What the search does next."""
 
     PRUNE = "prune"
+    CLIMB = "climb"
     RELOCATE = "relocate"
     SWEEP = "sweep"
     DONE = "done"
@@ -164,6 +176,21 @@ class Prune:
 
     phase: ClassVar[Phase] = Phase.PRUNE
     pick: int = 0
+    pruned: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class Climb:
+    """A closing round's climb, once its fixed closings kept nothing. ``point``: index into the round's
+    ``close_tries`` calmest points; ``step``: index into ``climb_steps``; ``cursor``: index into the
+    step's (neighbour, direction) moves of the climb's movement; ``used``: trials this point's climb took;
+    ``pruned``: as :class:`Prune`'s."""
+
+    phase: ClassVar[Phase] = Phase.CLIMB
+    point: int = 0
+    step: int = 0
+    cursor: int = 0
+    used: int = 0
     pruned: int = 0
 
 
@@ -200,7 +227,7 @@ class Done:
 
 
 #: Each phase's record class.
-RECORDS = {cls.phase: cls for cls in (Prune, Relocate, Sweep, Done)}
+RECORDS = {cls.phase: cls for cls in (Prune, Climb, Relocate, Sweep, Done)}
 
 
 class LocalSearch:
@@ -219,8 +246,9 @@ class LocalSearch:
         merges: with pruning, a round tries, after every single removal, each pair of neighbouring
             interior points merged into one at their middle sample.
         closings: with pruning, a round then tries the removals of its ``close_tries`` calmest points
-            again, each with its neighbours moved into the gap (:data:`CLOSINGS`); the limit grows by
-            each such trial, so a round whose closings keep nothing leaves the search as it was.
+            again, each with its neighbours moved into the gap (:data:`CLOSINGS`), then climbs from each
+            removal (``climb_trials``); the limit grows by each such trial, so a round whose closings keep
+            nothing leaves the search as it was.
     """
 
     def __init__(
@@ -245,12 +273,20 @@ class LocalSearch:
         self.best_windows = np.zeros(0)  # the best movement's per-point rewards, in writing order
         self.per_point = per_point
         self.cap: int | None = None  # trials the run's budget leaves the search (set by the learner)
-        self.record: Prune | Relocate | Sweep | Done = Prune() if prune else Relocate()
+        self.record: Prune | Climb | Relocate | Sweep | Done = Prune() if prune else Relocate()
         self.prune = bool(prune)
         self.pruned_reward = -np.inf  # the best reward when the last pruning round kept nothing
         self._probe: list[tuple[int, ...]] | None = None
         self._closing = False  # the probe closes a removal's gap (a trial the limit does not count)
-        self.tried: set[bytes] = set()  # keys (:func:`movement_key`) of every movement this search has tried
+        # The whole-letter reward as scored of every movement this search has tried, by key (:func:`movement_key`).
+        self.scores: dict[bytes, float] = {}
+        self.climbed: list[tuple[int, ...]] | None = None  # the climb's movement, once a climb begins
+        self.climbed_score = -np.inf
+
+    @property
+    def tried(self):
+        """The keys of every movement this search has tried."""
+        return self.scores.keys()
 
     @property
     def phase(self) -> Phase:
@@ -327,6 +363,53 @@ class LocalSearch:
             q[j] -= int(right * gap)
         # Where neither neighbour can move, the probe is the plain removal: tried already, so passed over.
         return self._best_with(i, q)
+
+    def _pruning_probe(self) -> list[tuple[int, ...]] | None:
+        """This round's next pruning probe (a removal, merge, closing, then a climb's move); None once the
+        round has nothing left to try."""
+        if isinstance(self.record, Prune):
+            probe = self._pruned(self.record.pick)
+            if probe is not None or not (self.closings and self.params.climb_trials):
+                return probe
+            self.record, self.climbed = Climb(pruned=self.record.pruned), None
+        return self._climb_probe()
+
+    def _climb_probe(self) -> list[tuple[int, ...]] | None:
+        """The climb's next move: a neighbour of the gap moved by the step, from the climb's movement.
+
+        A move tried before is not tried again: its reward as scored is known, and it is taken as
+        the climb's movement where it scores higher. None once every point's climb is over.
+        """
+        p = self.params
+        while True:
+            record = self.record
+            assert isinstance(record, Climb)
+            calm = self._calm(min(p.close_tries, p.prune_tries))
+            if record.point >= len(calm):
+                return None
+            i, j = calm[record.point]
+            if self.climbed is None:  # the climb begins at the plain removal, tried already
+                self.climbed = self._best_with(i, self.best[i][:j] + self.best[i][j + 1 :])
+                self.climbed_score = self.scores.get(movement_key(self.climbed), -np.inf)
+            moves = [(a, d) for a in range(j - 2, j + 2) for d in (-1, 1) if 0 < a < len(self.climbed[i]) - 1]
+            if record.used >= p.climb_trials or record.step >= len(p.climb_steps):
+                self.record, self.climbed = Climb(point=record.point + 1, pruned=record.pruned), None
+                continue
+            if record.cursor >= len(moves):  # no move of this step scores higher: a finer step
+                self.record = dataclasses.replace(record, step=record.step + 1, cursor=0)
+                continue
+            (a, d), q = moves[record.cursor], list(self.climbed[i])
+            q[a] += d * p.climb_steps[record.step]
+            probe = [tuple(q) if n == i else r for n, r in enumerate(self.climbed)]
+            known = self.scores.get(movement_key(probe)) if q[a - 1] < q[a] < q[a + 1] else -np.inf
+            if known is None:
+                self._closing = True
+                return probe
+            if known > self.climbed_score:
+                self.climbed, self.climbed_score = probe, known
+                self.record = dataclasses.replace(record, cursor=0)
+            else:
+                self.record = dataclasses.replace(record, cursor=record.cursor + 1)
 
     def _merge_pairs(self, best: list[tuple[int, ...]]) -> list[tuple[int, int]]:
         """With ``merges``, the (primitive, first position) of every pair of neighbouring interior points of
@@ -412,8 +495,8 @@ class LocalSearch:
             self.finish()
         if self.trials == 0 or self.done:
             return list(self.best)
-        if isinstance(self.record, Prune):
-            self._probe = self._pruned(self.record.pick)
+        if isinstance(self.record, (Prune, Climb)):
+            self._probe = self._pruning_probe()
             if self._probe is not None:
                 return self._probe
             # No calm point could go: the count is what the criteria need for now.
@@ -479,9 +562,10 @@ class LocalSearch:
         assert rewards.whole is not None, "Rewards holds a whole-letter reward exactly when its kind has one"
         primitives = [tuple(int(k) for k in p) for p in primitives]
         reward, windows = float(rewards.whole), np.asarray(rewards.values, dtype=float)
+        scored = reward if rewards.scored is None else float(rewards.scored)
         gain = float(reward - self.best_reward) if self.trials else 0.0
         record, probed = self.record, self._probe is not None and primitives == self._probe
-        self.tried.add(movement_key(primitives))
+        self.scores[movement_key(primitives)] = scored
         if self.trials == 0:
             self.best_reward, self.best_windows = reward, windows
         elif probed and isinstance(record, Prune):
@@ -492,6 +576,16 @@ class LocalSearch:
                 self.record = Prune(pick=0, pruned=record.pruned + 1)
             else:
                 self._keep_nothing()
+        elif probed and isinstance(record, Climb):
+            self.limit += 1  # a closing's trial
+            if reward > 0.0:  # the climb reached a movement the learner rewards: one point fewer
+                self.best, self.best_reward, self.best_windows = primitives, reward, windows
+                self.record, self.climbed = Prune(pick=0, pruned=record.pruned + 1), None
+            elif scored > self.climbed_score:  # higher: the climb goes on from here, from its first move
+                self.climbed, self.climbed_score = primitives, scored
+                self.record = dataclasses.replace(record, cursor=0, used=record.used + 1)
+            else:
+                self.record = dataclasses.replace(record, cursor=record.cursor + 1, used=record.used + 1)
         elif probed and reward > self.best_reward:
             self.best, self.best_reward, self.best_windows = primitives, reward, windows
             if isinstance(record, Relocate):
@@ -529,6 +623,8 @@ class LocalSearch:
         record = self.record
         if isinstance(record, Prune):
             self.record = dataclasses.replace(record, pick=record.pick + 1)
+        elif isinstance(record, Climb):
+            self.record = dataclasses.replace(record, cursor=record.cursor + 1)
         elif isinstance(record, Relocate):
             self.record = dataclasses.replace(record, pair=record.pair + 1)
         elif isinstance(record, Sweep):
@@ -542,17 +638,22 @@ class LocalSearch:
     def state(self) -> dict[str, np.ndarray]:
         """Named arrays: the best movement and its rewards, the trial counts, the phase by name and its
         record's fields as ``PHASE.FIELD`` (``prune.pick``, ``relocate.arity``, ``sweep.cursor``)."""
-        lengths = np.array([len(p) for p in self.best], dtype=np.int64)
+        tried = sorted(self.scores)
+        climbed = self.climbed or []
         out = {
-            "best": np.concatenate([np.asarray(p, dtype=np.int64) for p in self.best]),
-            "lengths": lengths,
+            "best": _flat(self.best),
+            "lengths": np.array([len(p) for p in self.best], dtype=np.int64),
             "limit": np.array(self.limit, dtype=np.int64),
             "trials": np.array(self.trials, dtype=np.int64),
             "phase": np.array(self.phase.value),
             "best_reward": np.array([self.best_reward]),
             "best_windows": self.best_windows.copy(),
             "pruned_reward": np.array([self.pruned_reward]),
-            "tried": np.array(sorted(self.tried), dtype=f"S{KEY_BYTES}").view(np.uint8).reshape(-1, KEY_BYTES),
+            "tried": np.array(tried, dtype=f"S{KEY_BYTES}").view(np.uint8).reshape(-1, KEY_BYTES),
+            "scores": np.array([self.scores[k] for k in tried], dtype=float),
+            "climbed": _flat(climbed),
+            "climbed_lengths": np.array([len(p) for p in climbed], dtype=np.int64),
+            "climbed_score": np.array([self.climbed_score]),
         }
         for f in dataclasses.fields(self.record):
             out[f"{self.phase.value}.{f.name}"] = np.array(int(getattr(self.record, f.name)), dtype=np.int64)
@@ -562,13 +663,7 @@ class LocalSearch:
         missing = {"best", "lengths", "limit", "trials", "phase", "best_reward", "best_windows"} - set(state)
         if missing:
             raise InvalidInput(f"search state: missing {sorted(missing)}")
-        flat, lengths = np.asarray(state["best"], dtype=np.int64), np.asarray(state["lengths"], dtype=np.int64)
-        if lengths.ndim != 1 or flat.ndim != 1 or int(lengths.sum()) != len(flat) or (lengths < 2).any():
-            raise InvalidInput(
-                f"search state: {len(flat)} points do not split into primitives of lengths {lengths.tolist()}"
-            )
-        edges = np.concatenate([[0], np.cumsum(lengths)])
-        best = [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
+        best = _primitives(state["best"], state["lengths"])
         name = str(np.asarray(state["phase"]))
         phases = {p.value: p for p in Phase}
         if name not in phases:
@@ -597,7 +692,14 @@ class LocalSearch:
         tried = np.asarray(state.get("tried", np.zeros((0, KEY_BYTES), dtype=np.uint8)))
         if tried.dtype != np.uint8 or tried.ndim != 2 or tried.shape[1] != KEY_BYTES:
             raise InvalidInput(f"search state: 'tried' must be (n, {KEY_BYTES}) bytes, got {tried.dtype} {tried.shape}")
-        self.tried = {bytes(row) for row in tried}
+        # A checkpoint from before the climbs holds no scores: its tries then climb nowhere.
+        scores = np.asarray(state.get("scores", np.full(len(tried), -np.inf)), dtype=float).reshape(-1)
+        if len(scores) != len(tried):
+            raise InvalidInput(f"search state: {len(scores)} scores for {len(tried)} movements tried")
+        self.scores = {bytes(row): float(v) for row, v in zip(tried, scores)}
+        climbed = _primitives(state.get("climbed", np.zeros(0)), state.get("climbed_lengths", np.zeros(0)))
+        self.climbed = climbed if isinstance(record, Climb) and climbed else None
+        self.climbed_score = float(np.asarray(state.get("climbed_score", [-np.inf])).reshape(-1)[0])
         self._probe = None
 
     def _out_of_range(self, record, best) -> str | None:
@@ -609,6 +711,12 @@ class LocalSearch:
             self._closing_count(p.prune_tries)
         ):
             return "prune.pick"
+        if isinstance(record, Climb):
+            for name, high in (("point", p.close_tries), ("step", len(p.climb_steps)), ("used", p.climb_trials)):
+                if int(getattr(record, name)) > high:
+                    return f"climb.{name}"
+            if record.cursor > 8:  # two directions for each of four neighbours
+                return "climb.cursor"
         if isinstance(record, Relocate):
             several = math.comb(p.pair_tries, 2)
             pairs = max(
@@ -628,6 +736,22 @@ class LocalSearch:
             if int(record.improved) > 1:
                 return "sweep.improved"
         return None
+
+
+def _flat(primitives) -> np.ndarray:
+    """A movement's sample indices, end to end (its primitives' lengths say where each ends)."""
+    return np.concatenate([np.asarray(p, dtype=np.int64) for p in primitives]) if primitives else np.zeros(0, np.int64)
+
+
+def _primitives(flat, lengths) -> list[tuple[int, ...]]:
+    """The movement that :func:`_flat` and its primitives' ``lengths`` wrote."""
+    flat, lengths = np.asarray(flat, dtype=np.int64), np.asarray(lengths, dtype=np.int64)
+    if lengths.ndim != 1 or flat.ndim != 1 or int(lengths.sum()) != len(flat) or (lengths < 2).any():
+        raise InvalidInput(
+            f"search state: {len(flat)} points do not split into primitives of lengths {lengths.tolist()}"
+        )
+    edges = np.concatenate([[0], np.cumsum(lengths)])
+    return [tuple(int(k) for k in flat[a:b]) for a, b in zip(edges[:-1], edges[1:])]
 
 
 #: Bytes of a movement's key: a 128-bit BLAKE2b digest, so two movements of a search never share one.

@@ -128,12 +128,15 @@ class Rewards:
         whole: the whole-letter reward (``WHOLE_THEN_POINTS``), else None.
         accepted: in a searching stage, the learner's verdict on the trial (under the stage's threshold
             and legible where required); None elsewhere.
+        scored: for rewards the learner zeroed (a trial it does not reward), the whole-letter reward
+            the trial scored; None elsewhere. A search may climb on it toward a movement it rewards.
     """
 
     kind: RewardKind
     values: tuple[float, ...]
     whole: float | None = None
     accepted: bool | None = None
+    scored: float | None = None
 
     def __post_init__(self):
         if (self.whole is None) == (self.kind is RewardKind.WHOLE_THEN_POINTS):
@@ -147,8 +150,10 @@ class Rewards:
         return self.values if self.whole is None else (self.whole, *self.values)
 
     def zeroed(self) -> Rewards:
-        """The same kind and count of rewards, all zero (a trial that earns nothing)."""
-        return Rewards(self.kind, (0.0,) * len(self.values), None if self.whole is None else 0.0, self.accepted)
+        """The same kind and count of rewards, all zero (a trial that earns nothing); ``scored`` keeps
+        the whole-letter reward as scored."""
+        zero = None if self.whole is None else 0.0
+        return Rewards(self.kind, (0.0,) * len(self.values), zero, self.accepted, self.whole)
 
 
 # -- value types --------------------------------------------------------------
