@@ -726,24 +726,31 @@ def test_a_climb_after_the_closings_moves_the_gaps_neighbours_while_the_score_ri
     assert len(_prune_round(no_climb, _climb_rewards)) == 1 + 3 + 2 + 1 and no_climb.best == START
 
 
-def test_a_climb_takes_at_most_climb_trials_per_point_then_climbs_from_the_next_point():
-    calls = []
-
-    def rising(prims):  # every new movement scores higher than the last: the climb never stops by itself
-        calls.append(prims)
+def test_a_rounds_climb_takes_at_most_climb_trials_from_the_calmest_points_in_turn():
+    def flat(prims):  # no move scores higher: each point's climb ends after its moves at both steps
         r = _climb_rewards(prims)
-        return r if r.whole else dataclasses.replace(r, scored=float(len(calls)))
+        return r if r.whole else dataclasses.replace(r, scored=-100.0)
 
-    search = _climbing(close_tries=2, climb_trials=2)
-    phases = []
-    chosen = [search.choose()]
-    search.update(chosen[-1], rising(chosen[-1]))
-    while not search.done:
-        chosen.append(search.choose())
-        phases.append((search.phase, getattr(search.record, "point", None)))
-        search.update(chosen[-1], rising(chosen[-1]))
-    climbs = [point for phase, point in phases if phase is Phase.CLIMB]
-    assert climbs == [0, 0, 1, 1] and search.best == START  # two trials from each of the 2 calmest points
+    def rising(prims):  # every movement scores higher than the last: a climb never ends by itself
+        r = _climb_rewards(prims)
+        rising.calls += 1
+        return r if r.whole else dataclasses.replace(r, scored=float(rising.calls))
+
+    rising.calls = 0
+    for rewards, params, expected in (
+        # 4 moves at 8 samples and 3 at 4 for each point (its fourth at 4 samples was a closing, tried already)
+        (flat, {"close_tries": 2}, [0] * 7 + [1] * 7),
+        (rising, {"close_tries": 2, "climb_trials": 3}, [0, 0, 0]),
+    ):
+        search = _climbing(**params)
+        climbs = []
+        search.update(search.choose(), rewards(START))
+        while not search.done:
+            probe = search.choose()
+            if search.phase is Phase.CLIMB:
+                climbs.append(search.record.point)
+            search.update(probe, rewards(probe))
+        assert climbs == expected and search.best == START
 
 
 def test_a_search_restored_mid_climb_goes_on_as_the_uninterrupted_one():

@@ -91,11 +91,12 @@ class SearchParams:
         close_tries: calmest points whose removal a closing pruning round (``closings``) tries again with
             its neighbours moved into the gap [points]: each costs up to 6 trials (:data:`CLOSINGS`), and the
             calmest few are where a closed gap most often still writes the letter.
-        climb_trials: trials a closing round's climb may take per point [trials], after the fixed
-            closings kept nothing: from the point's removal, the two neighbours on each side of the gap
-            move by ``climb_steps`` while the trial's whole-letter reward as scored rises, until a trial
-            earns a reward. Where fixed moves cannot close a gap, one to three neighbours often must move
-            together (the three LASA runs and the letter whose closings kept nothing took 16-19). 0: no
+        climb_trials: trials a closing round's climb may take [trials], once its fixed closings kept
+            nothing: from the calmest point's removal (then, while trials are left, the next calmest's of
+            the ``close_tries``), the two neighbours on each side of the gap move by ``climb_steps`` while
+            the trial's whole-letter reward as scored rises, until a trial earns a reward. Where fixed moves
+            cannot close a gap, one to three neighbours often must move together (on the three LASA runs
+            and the letter whose closings kept nothing, a climb from the calmest point took 16-19). 0: no
             climb.
         climb_steps: the climb's steps, largest first [samples]: a fifth to a third of the gaps it closes.
         prune_tries: calmest points a pruning round tries to take out [trials]: 100, every point of the
@@ -183,7 +184,7 @@ class Prune:
 class Climb:
     """A closing round's climb, once its fixed closings kept nothing. ``point``: index into the round's
     ``close_tries`` calmest points; ``step``: index into ``climb_steps``; ``cursor``: index into the
-    step's (neighbour, direction) moves of the climb's movement; ``used``: trials this point's climb took;
+    step's (neighbour, direction) moves of the climb's movement; ``used``: trials the round's climb took;
     ``pruned``: as :class:`Prune`'s."""
 
     phase: ClassVar[Phase] = Phase.CLIMB
@@ -385,15 +386,15 @@ class LocalSearch:
             record = self.record
             assert isinstance(record, Climb)
             calm = self._calm(min(p.close_tries, p.prune_tries))
-            if record.point >= len(calm):
+            if record.point >= len(calm) or record.used >= p.climb_trials:
                 return None
             i, j = calm[record.point]
             if self.climbed is None:  # the climb begins at the plain removal, tried already
                 self.climbed = self._best_with(i, self.best[i][:j] + self.best[i][j + 1 :])
                 self.climbed_score = self.scores.get(movement_key(self.climbed), -np.inf)
             moves = [(a, d) for a in range(j - 2, j + 2) for d in (-1, 1) if 0 < a < len(self.climbed[i]) - 1]
-            if record.used >= p.climb_trials or record.step >= len(p.climb_steps):
-                self.record, self.climbed = Climb(point=record.point + 1, pruned=record.pruned), None
+            if record.step >= len(p.climb_steps):  # no step scores higher: the next calmest point's removal
+                self.record, self.climbed = Climb(point=record.point + 1, used=record.used, pruned=record.pruned), None
                 continue
             if record.cursor >= len(moves):  # no move of this step scores higher: a finer step
                 self.record = dataclasses.replace(record, step=record.step + 1, cursor=0)
