@@ -35,7 +35,7 @@ def _other(obj, name: str):
         return 2.5
     if name in ("trials", "points"):
         return 7 if value == "auto" else "auto"
-    if name in ("steps", "climb_steps"):
+    if name in ("steps", "close_steps"):
         return (3, 1)
     if name == "popsize":  # 1 is refused: CMA-ES needs two candidates to rank
         return 12

@@ -620,7 +620,7 @@ def _merge_rewards(prims) -> Rewards:
 def _prune_round(search: LocalSearch, rewards) -> list:
     chosen = [search.choose()]
     search.update(chosen[-1], rewards(chosen[-1]))
-    while search.phase in (Phase.PRUNE, Phase.CLIMB) and not search.done:
+    while search.phase in (Phase.PRUNE, Phase.CLOSE) and not search.done:
         chosen.append(search.choose())
         search.update(chosen[-1], rewards(chosen[-1]))
     return chosen
@@ -649,142 +649,102 @@ def test_prune_merges_needs_a_pruning_stage():
         Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, prune_merges=True)
 
 
+CLOSED = (0, 12, 22, 40)
+
+
 def _closing_rewards(prims) -> Rewards:
-    """Neither a single removal nor a merge of START earns a reward; its point 20 taken out and the neighbours 10
-    and 30 moved into the gap (to 13 and 27) does."""
-    whole = {(10, 20, 30): 1.0, (13, 27): 0.5}.get(tuple(prims[0][1:-1]), 0.0)
-    return _w(whole, *np.linspace(0.9, 0.6, len(prims[0]) - 1))
-
-
-def test_a_closing_pruning_moves_a_removed_points_neighbours_into_its_gap():
-    search = LocalSearch(START, limit=200, prune=True, per_point=16, stop_unpruned=True, merges=True, closings=True)
-    chosen = _prune_round(search, _closing_rewards)
-    assert len(chosen[1:4]) == 3 and chosen[4:6] == [[(0, 15, 30, 40)], [(0, 10, 25, 40)]]  # removals, merges
-    # The calmest point, 10, first: the start cannot move, so only 20 moves into the gap, by a third, then a sixth
-    # (the probes that would move nothing, or repeat one, are passed over without a trial).
-    assert chosen[6:8] == [[(0, 14, 30, 40)], [(0, 17, 30, 40)]]
-    # Then 20: 10 moves later by a third of its gap, 30 earlier by a third, then both by a sixth, which is kept.
-    assert chosen[8:11] == [[(0, 16, 30, 40)], [(0, 10, 24, 40)], [(0, 13, 27, 40)]]
-    assert search.best == [(0, 13, 27, 40)] and not search.done  # and the search polishes on
-
-
-def test_closings_are_tried_only_with_the_flag_and_only_for_the_calmest_points():
-    plain = LocalSearch(START, limit=200, prune=True, per_point=16, stop_unpruned=True, merges=True)
-    assert len(_prune_round(plain, _closing_rewards)) == 1 + 3 + 2 + 1 and plain.done  # no closings: a replay
-    one = LocalSearch(
-        START,
-        limit=200,
-        prune=True,
-        per_point=16,
-        params=SearchParams(close_tries=1, climb_trials=0),
-        stop_unpruned=True,
-        merges=True,
-        closings=True,
-    )
-    chosen = _prune_round(one, _closing_rewards)
-    assert len(chosen) == 1 + 3 + 2 + 2 + 1 and one.done and one.best == START  # only 10's closings, then a replay
-
-
-CLIMB_TARGET = (0, 12, 22, 40)
-
-
-def _climb_rewards(prims) -> Rewards:
-    """START earns a reward, and so does CLIMB_TARGET; every other movement earns none, but scores the higher
-    the nearer its two interior points lie to the target's (12 and 22)."""
+    """START earns a reward, and so does CLOSED (START without 10, its neighbours 20 and 30 moved to 12 and
+    22); no other movement does, but it scores the higher the nearer its two interior points lie to 12 and
+    22."""
     p = prims[0]
-    windows = np.linspace(0.9, 0.6, len(p) - 1)
-    if tuple(p) in (START[0], CLIMB_TARGET):
+    windows = np.linspace(0.9, 0.6, len(p) - 1)  # 10 is the calmest point, then 20, then 30
+    if tuple(p) in (START[0], CLOSED):
         return _w(1.0 if p == START[0] else 0.5, *windows)
     scored = -abs(p[1] - 12) - abs(p[2] - 22) if len(p) == 4 else -100.0
     return Rewards(RewardKind.WHOLE_THEN_POINTS, (0.0,) * len(windows), whole=0.0, scored=float(scored))
 
 
-def _until_a_point_goes(search: LocalSearch) -> list:
-    chosen = []
-    while not chosen or search.best == START:
-        chosen.append(search.choose())
-        search.update(chosen[-1], _climb_rewards(chosen[-1]))
-    return chosen
-
-
-def _climbing(**params) -> LocalSearch:
+def _closing(limit: int = 200, closings: bool = True, **params) -> LocalSearch:
     return LocalSearch(
-        START, limit=200, prune=True, per_point=16, params=SearchParams(**params), stop_unpruned=True, closings=True
+        START, limit, prune=True, per_point=16, params=SearchParams(**params), stop_unpruned=True, closings=closings
     )
 
 
-def test_a_climb_after_the_closings_moves_the_gaps_neighbours_while_the_score_rises_until_one_is_rewarded():
-    search = _climbing(close_tries=1)
+def _until_a_point_goes(search: LocalSearch, rewards=_closing_rewards) -> list:
+    chosen = []
+    while not chosen or (search.best == START and not search.done):
+        chosen.append(search.choose())
+        search.update(chosen[-1], rewards(chosen[-1]))
+    return chosen
+
+
+def test_a_closing_moves_the_gaps_neighbours_while_the_score_rises_until_a_trial_is_rewarded():
+    search = _closing(close_tries=1)
     chosen = _until_a_point_goes(search)
-    assert chosen[4:6] == [[(0, 14, 30, 40)], [(0, 17, 30, 40)]]  # the calmest point 10's closings
-    # From 10's removal (0, 20, 30, 40): 20 earlier by 8 scores higher, so the climb goes on from there; 20
-    # earlier again scores lower, later is the removal (tried: passed over); 30 earlier by 8 is rewarded.
-    assert chosen[6:] == [[(0, 12, 30, 40)], [(0, 4, 30, 40)], [CLIMB_TARGET]]
-    assert search.phase is Phase.PRUNE and search.record.pruned == 1  # one point fewer: a new round from it
-    assert search.limit == 200 + 2 + 3  # the closings and the climb took nothing from the limit
-    no_climb = _climbing(close_tries=1, climb_trials=0)
-    assert len(_prune_round(no_climb, _climb_rewards)) == 1 + 3 + 2 + 1 and no_climb.best == START
+    assert sorted(chosen[1:4]) == sorted([[(0, 20, 30, 40)], [(0, 10, 30, 40)], [(0, 10, 20, 40)]])  # removals
+    # From the calmest point 10's removal (0, 20, 30, 40): 20 earlier by 8 scores higher, so the climb goes on
+    # from there; 20 earlier again scores lower, later is the removal (tried: passed over without a trial);
+    # 30 earlier by 8 is rewarded and kept.
+    assert chosen[4:] == [[(0, 12, 30, 40)], [(0, 4, 30, 40)], [CLOSED]]
+    assert search.best == [CLOSED] and search.phase is Phase.PRUNE and search.record.pruned == 1  # a new round
+    assert search.limit == 200 + 3  # the closing's trials took nothing from the limit
 
 
-def test_a_rounds_climb_takes_at_most_climb_trials_from_the_calmest_points_in_turn():
-    def flat(prims):  # no move scores higher: each point's climb ends after its moves at both steps
-        r = _climb_rewards(prims)
+def test_closings_come_only_with_the_flag_and_with_trials_to_take():
+    for search in (_closing(closings=False), _closing(close_trials=0)):
+        chosen = _until_a_point_goes(search)
+        assert len(chosen) == 1 + 3 + 1 and search.done and search.best == START  # 3 removals, then a replay
+
+
+def test_a_closing_runs_past_the_trial_limit():
+    search = _closing(limit=5, close_tries=1)  # the start and 3 removals leave one trial
+    assert _until_a_point_goes(search)[4:] == [[(0, 12, 30, 40)], [(0, 4, 30, 40)], [CLOSED]]
+    assert search.best == [CLOSED]  # 7 trials of a limit of 5: the closing's 3 did not count
+
+
+def test_a_rounds_closing_takes_at_most_close_trials_from_the_calmest_points_in_turn():
+    def flat(prims):  # no move scores higher: each point's climb ends after its 4 moves at each of 2 steps
+        r = _closing_rewards(prims)
         return r if r.whole else dataclasses.replace(r, scored=-100.0)
 
     def rising(prims):  # every movement scores higher than the last: a climb never ends by itself
-        r = _climb_rewards(prims)
         rising.calls += 1
+        r = _closing_rewards(prims)
         return r if r.whole else dataclasses.replace(r, scored=float(rising.calls))
 
     rising.calls = 0
     for rewards, params, expected in (
-        # 4 moves at 8 samples and 3 at 4 for each point (its fourth at 4 samples was a closing, tried already)
-        (flat, {"close_tries": 2}, [0] * 7 + [1] * 7),
-        (rising, {"close_tries": 2, "climb_trials": 3}, [0, 0, 0]),
+        (flat, {"close_tries": 2}, [0] * 8 + [1] * 8),
+        (flat, {"close_tries": 2, "close_trials": 10}, [0] * 8 + [1] * 2),
+        (rising, {"close_tries": 2, "close_trials": 3}, [0, 0, 0]),
     ):
-        search = _climbing(**params)
-        climbs = []
+        search = _closing(**params)
+        points = []
         search.update(search.choose(), rewards(START))
         while not search.done:
             probe = search.choose()
-            if search.phase is Phase.CLIMB:
-                climbs.append(search.record.point)
+            if search.phase is Phase.CLOSE:
+                points.append(search.record.point)
             search.update(probe, rewards(probe))
-        assert climbs == expected and search.best == START
+        assert points == expected and search.best == START
 
 
-def test_a_search_restored_mid_climb_goes_on_as_the_uninterrupted_one():
-    whole = _climbing(close_tries=1)
+def test_a_search_restored_mid_closing_goes_on_as_the_uninterrupted_one():
+    whole = _closing(close_tries=1)
     expected = _until_a_point_goes(whole)
-    part = _climbing(close_tries=1)
+    part = _closing(close_tries=1)
     chosen = [part.choose()]
-    part.update(chosen[-1], _climb_rewards(chosen[-1]))
-    while len(chosen) < 7:  # the start, 3 removals, 2 closings and the climb's first move
+    part.update(chosen[-1], _closing_rewards(chosen[-1]))
+    while len(chosen) < 5:  # the start, 3 removals and the closing's first move
         chosen.append(part.choose())
-        part.update(chosen[-1], _climb_rewards(chosen[-1]))
-    assert part.phase is Phase.CLIMB and part.climbed == [(0, 12, 30, 40)]
-    resumed = _climbing(close_tries=1)
+        part.update(chosen[-1], _closing_rewards(chosen[-1]))
+    assert part.phase is Phase.CLOSE and part.closing == [(0, 12, 30, 40)]
+    resumed = _closing(close_tries=1)
     resumed.load_state({k: v.copy() for k, v in part.state().items()})
-    assert resumed.climbed == part.climbed and resumed.climbed_score == part.climbed_score
+    assert resumed.closing == part.closing and resumed.closing_score == part.closing_score
     assert dict(resumed.scores) == dict(part.scores)
-    while resumed.phase is Phase.CLIMB:
-        chosen.append(resumed.choose())
-        resumed.update(chosen[-1], _climb_rewards(chosen[-1]))
-    assert chosen == expected and resumed.best == whole.best == [CLIMB_TARGET]
-
-
-def test_closings_take_no_trials_from_the_limit():
-    # 7 trials: the start, 3 removals and 2 merges leave one; the closings run past it and one is kept.
-    search = LocalSearch(START, limit=7, prune=True, per_point=16, stop_unpruned=True, merges=True, closings=True)
-    chosen = _prune_round(search, _closing_rewards)
-    assert chosen[6:11] == [
-        [(0, 14, 30, 40)],
-        [(0, 17, 30, 40)],
-        [(0, 16, 30, 40)],
-        [(0, 10, 24, 40)],
-        [(0, 13, 27, 40)],
-    ]
-    assert search.best == [(0, 13, 27, 40)]  # 11 trials of a limit of 7: the 5 closings did not count
+    chosen += _until_a_point_goes(resumed)
+    assert chosen == expected and resumed.best == whole.best == [CLOSED]
 
 
 def test_prune_closings_needs_a_pruning_stage():
@@ -792,16 +752,22 @@ def test_prune_closings_needs_a_pruning_stage():
         Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, prune_closings=True)
 
 
-def test_a_checkpoint_of_a_closing_round_resumes_within_its_probes():
-    long = [tuple(range(0, 1220, 10))]  # 120 interior points: 100 removals, 119 merges, then 3 x 6 closings
-    state = LocalSearch(long, limit=1000, prune=True, merges=True, closings=True).state()
-    state.update({"prune.pick": np.array(100 + 119 + 18)})
-    resumed = LocalSearch(long, limit=1, prune=True, merges=True, closings=True)
-    resumed.load_state(state)
-    assert resumed.record.pick == 237
-    state.update({"prune.pick": np.array(100 + 119 + 19)})
-    with pytest.raises(InvalidInput, match="prune.pick out of range"):
-        LocalSearch(long, limit=1, prune=True, merges=True, closings=True).load_state(state)
+def test_a_closing_checkpoint_resumes_within_its_points_and_trials():
+    part = _closing(close_tries=1)
+    part.update(part.choose(), _closing_rewards(START))
+    while part.phase is not Phase.CLOSE:
+        probe = part.choose()
+        part.update(probe, _closing_rewards(probe))
+    state = part.state()
+    for key, value, ok in (("close.point", 1, True), ("close.point", 2, False), ("close.used", 21, False)):
+        resumed = _closing(close_tries=1)
+        changed = {**{k: v.copy() for k, v in state.items()}, key: np.array(value)}
+        if ok:
+            resumed.load_state(changed)
+            assert getattr(resumed.record, key.split(".")[1]) == value
+        else:
+            with pytest.raises(InvalidInput, match=f"{key} out of range"):
+                resumed.load_state(changed)
 
 
 def test_a_pruning_checkpoint_past_a_hundred_merges_on_a_long_movement_resumes():

@@ -9,10 +9,13 @@ removal is kept when the trial still earns a reward (the learner gives none
 to a movement above the stage's threshold or illegible), and pruning ends
 when none of them is kept (with ``merges``, a round then tries each pair of
 neighbouring interior points merged into one at their middle sample; with
-``closings``, then the removals of the ``close_tries`` calmest points again,
-each with its two neighbours moved into the gap it leaves by the fractions of
-:data:`CLOSINGS`, trials that the limit does not count; the round ends when
-none of those is kept either). After the relocations that follow, a
+``closings``, then a climb from the removals of the ``close_tries`` calmest
+points in turn, which closes the gap a removal leaves: the two neighbours on
+each side of the gap move by ``close_steps`` while the trial's whole-letter
+reward as scored rises, at most ``close_trials`` trials a round; the learner
+rewards none of these probes until one is kept, so the climb follows the
+reward each trial scored. The closing's trials are trials that the limit does
+not count; the round ends when none of them is kept either). After the relocations that follow, a
 pruning that took points out starts again, since the relocated points may
 spare more; the sweeps come once the count holds. With ``reprune``, a pruning
 round also comes again after relocations or a sweep over the points that
@@ -88,17 +91,15 @@ class SearchParams:
             [probes per side]: fewer than ``relocate_tries``, since the sets grow combinatorially.
         split_tries: splits a two-point round also tries [splits]: two points at the thirds of a worst
             window's longer side, the first this many distinct ones from the worst window.
-        close_tries: calmest points whose removal a closing pruning round (``closings``) tries again with
-            its neighbours moved into the gap [points]: each costs up to 6 trials (:data:`CLOSINGS`), and the
-            calmest few are where a closed gap most often still writes the letter.
-        climb_trials: trials a closing round's climb may take [trials], once its fixed closings kept
-            nothing: from the calmest point's removal (then, while trials are left, the next calmest's of
-            the ``close_tries``), the two neighbours on each side of the gap move by ``climb_steps`` while
-            the trial's whole-letter reward as scored rises, until a trial earns a reward. Where fixed moves
-            cannot close a gap, one to three neighbours often must move together (on the three LASA runs
-            and the letter whose closings kept nothing, a climb from the calmest point took 16-19). 0: no
-            climb.
-        climb_steps: the climb's steps, largest first [samples]: a fifth to a third of the gaps it closes.
+        close_tries: calmest points whose removal a closing pruning round (``closings``) climbs from, in
+            turn [points]: the calmest few are where a closed gap most often still writes the letter.
+        close_trials: trials a closing round may take [trials]: from the calmest point's removal (then,
+            while trials are left, the next calmest's), the two neighbours on each side of the gap move by
+            ``close_steps`` while the trial's whole-letter reward as scored rises, until a trial earns a
+            reward. One to three neighbours often must move together: of the final movements of 4 runs
+            whose gaps fixed fractions of the gap could not close, a climb from the calmest removal closed 3,
+            in 16-19 trials. 0: no closings.
+        close_steps: the closing's steps, largest first [samples]: a fifth to a third of the gaps it closes.
         prune_tries: calmest points a pruning round tries to take out [trials]: 100, every point of the
             movements the suite writes, since on a long word the calmest few are often the ones its shape
             needs while busier windows can spare one (3 left 'minimum' 8 points above greedy extraction's
@@ -122,19 +123,19 @@ class SearchParams:
     split_tries: int = 2
     prune_tries: int = 100
     close_tries: int = 3
-    climb_trials: int = 20
-    climb_steps: tuple[int, ...] = (8, 4)
+    close_trials: int = 20
+    close_steps: tuple[int, ...] = (8, 4)
     block_shift: bool = False
     reprune: bool = True
 
     def __post_init__(self):
-        for name in ("steps", "climb_steps"):
+        for name in ("steps", "close_steps"):
             steps = tuple(getattr(self, name))
             if not steps or any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1 for v in steps):
                 raise InvalidInput(f"search.{name} must be a non-empty list of integers >= 1, got {list(steps)!r}")
             object.__setattr__(self, name, tuple(int(v) for v in steps))
         tries = ("relocate_tries", "relocate_arity", "pair_tries", "split_tries", "prune_tries", "close_tries")
-        for name in (*tries, "climb_trials"):
+        for name in (*tries, "close_trials"):
             v = getattr(self, name)
             low = 1 if name == "relocate_arity" else 0
             high = 1000 if name == "prune_tries" else 100  # a pruning round's tries go one by one
@@ -147,24 +148,13 @@ class SearchParams:
 
 #: Neighbouring interior points a block shift (``SearchParams.block_shift``) moves together.
 BLOCK = 3
-#: A closing's moves, in the order a round tries them: (left, right) fractions of the gap a removed point
-#: leaves, by which its left neighbour moves later and its right neighbour earlier (a primitive's ends stay).
-#: Neither moves past a third, so the two keep their order.
-CLOSINGS: tuple[tuple[float, float], ...] = (
-    (1 / 3, 0),
-    (0, 1 / 3),
-    (1 / 6, 1 / 6),
-    (1 / 3, 1 / 3),
-    (1 / 6, 0),
-    (0, 1 / 6),
-)
 
 
 class Phase(enum.Enum):
     """What the search does next."""
 
     PRUNE = "prune"
-    CLIMB = "climb"
+    CLOSE = "close"
     RELOCATE = "relocate"
     SWEEP = "sweep"
     DONE = "done"
@@ -181,13 +171,13 @@ class Prune:
 
 
 @dataclasses.dataclass(frozen=True)
-class Climb:
-    """A closing round's climb, once its fixed closings kept nothing. ``point``: index into the round's
-    ``close_tries`` calmest points; ``step``: index into ``climb_steps``; ``cursor``: index into the
-    step's (neighbour, direction) moves of the climb's movement; ``used``: trials the round's climb took;
-    ``pruned``: as :class:`Prune`'s."""
+class Close:
+    """Closing the gap a removal leaves, once no removal or merge of the round was kept: a climb.
+    ``point``: index into the round's ``close_tries`` calmest points; ``step``: index into
+    ``close_steps``; ``cursor``: index into the step's (neighbour, direction) moves of the closing
+    movement; ``used``: trials the round's closing took; ``pruned``: as :class:`Prune`'s."""
 
-    phase: ClassVar[Phase] = Phase.CLIMB
+    phase: ClassVar[Phase] = Phase.CLOSE
     point: int = 0
     step: int = 0
     cursor: int = 0
@@ -228,7 +218,7 @@ class Done:
 
 
 #: Each phase's record class.
-RECORDS = {cls.phase: cls for cls in (Prune, Climb, Relocate, Sweep, Done)}
+RECORDS = {cls.phase: cls for cls in (Prune, Close, Relocate, Sweep, Done)}
 
 
 class LocalSearch:
@@ -247,9 +237,8 @@ class LocalSearch:
         merges: with pruning, a round tries, after every single removal, each pair of neighbouring
             interior points merged into one at their middle sample.
         closings: with pruning, a round then tries the removals of its ``close_tries`` calmest points
-            again, each with its neighbours moved into the gap (:data:`CLOSINGS`), then climbs from each
-            removal (``climb_trials``); the limit grows by each such trial, so a round whose closings keep
-            nothing leaves the search as it was.
+            again, climbing to close the gap each leaves (``close_trials``); the limit grows by each such
+            trial, so a round whose closing keeps nothing leaves the search as it was.
     """
 
     def __init__(
@@ -274,15 +263,14 @@ class LocalSearch:
         self.best_windows = np.zeros(0)  # the best movement's per-point rewards, in writing order
         self.per_point = per_point
         self.cap: int | None = None  # trials the run's budget leaves the search (set by the learner)
-        self.record: Prune | Climb | Relocate | Sweep | Done = Prune() if prune else Relocate()
+        self.record: Prune | Close | Relocate | Sweep | Done = Prune() if prune else Relocate()
         self.prune = bool(prune)
         self.pruned_reward = -np.inf  # the best reward when the last pruning round kept nothing
         self._probe: list[tuple[int, ...]] | None = None
-        self._closing = False  # the probe closes a removal's gap (a trial the limit does not count)
         # The whole-letter reward as scored of every movement this search has tried, by key (:func:`movement_key`).
         self.scores: dict[bytes, float] = {}
-        self.climbed: list[tuple[int, ...]] | None = None  # the climb's movement, once a climb begins
-        self.climbed_score = -np.inf
+        self.closing: list[tuple[int, ...]] | None = None  # the movement a closing climbs from, once it begins
+        self.closing_score = -np.inf
 
     @property
     def tried(self):
@@ -338,9 +326,8 @@ class LocalSearch:
 
     def _pruned(self, pick: int) -> list[tuple[int, ...]] | None:
         """This round's ``pick``-th probe: the best movement without one of its calmest points, then (with
-        ``merges``) with a pair of neighbouring interior points merged into one at their middle, then (with
-        ``closings``) without one of its calmest points and that point's neighbours moved into the gap;
-        None once the round's probes are spent."""
+        ``merges``) with a pair of neighbouring interior points merged into one at their middle; None once
+        the round's probes are spent."""
         calm = self._calm(self.params.prune_tries)
         if pick < len(calm):
             i, j = calm[pick]
@@ -351,63 +338,51 @@ class LocalSearch:
             i, j = pairs[pick]
             p = self.best[i]
             return self._best_with(i, p[:j] + ((p[j] + p[j + 1]) // 2,) + p[j + 2 :])
-        pick -= len(pairs)
-        if pick >= self._closing_count(len(calm)):
-            return None
-        self._closing = True
-        (i, j), (left, right) = calm[pick // len(CLOSINGS)], CLOSINGS[pick % len(CLOSINGS)]
-        q = list(self.best[i][:j] + self.best[i][j + 1 :])  # the plain removal, then its neighbours move
-        gap = q[j] - q[j - 1]
-        if j - 1 > 0:  # the left neighbour is interior (a primitive's start stays)
-            q[j - 1] += int(left * gap)
-        if j < len(q) - 1:
-            q[j] -= int(right * gap)
-        # Where neither neighbour can move, the probe is the plain removal: tried already, so passed over.
-        return self._best_with(i, q)
+        return None
 
     def _pruning_probe(self) -> list[tuple[int, ...]] | None:
-        """This round's next pruning probe (a removal, merge, closing, then a climb's move); None once the
-        round has nothing left to try."""
+        """This round's next pruning probe (a removal, a merge, then with ``closings`` a closing's move);
+        None once the round has nothing left to try."""
         if isinstance(self.record, Prune):
             probe = self._pruned(self.record.pick)
-            if probe is not None or not (self.closings and self.params.climb_trials):
+            if probe is not None or not (self.closings and self.params.close_trials):
                 return probe
-            self.record, self.climbed = Climb(pruned=self.record.pruned), None
-        return self._climb_probe()
+            self.record, self.closing = Close(pruned=self.record.pruned), None
+        return self._closing_probe()
 
-    def _climb_probe(self) -> list[tuple[int, ...]] | None:
-        """The climb's next move: a neighbour of the gap moved by the step, from the climb's movement.
+    def _closing_probe(self) -> list[tuple[int, ...]] | None:
+        """The closing's next move: a neighbour of the gap moved by the step, from the closing movement.
 
-        A move tried before is not tried again: its reward as scored is known, and it is taken as
-        the climb's movement where it scores higher. None once every point's climb is over.
+        The closing movement starts as the plain removal (tried already). A move tried before is not
+        tried again: its reward as scored is known, and it becomes the closing movement where it scores
+        higher. None once the round's closing is over.
         """
         p = self.params
         while True:
             record = self.record
-            assert isinstance(record, Climb)
+            assert isinstance(record, Close)
             calm = self._calm(min(p.close_tries, p.prune_tries))
-            if record.point >= len(calm) or record.used >= p.climb_trials:
+            if record.point >= len(calm) or record.used >= p.close_trials:
                 return None
             i, j = calm[record.point]
-            if self.climbed is None:  # the climb begins at the plain removal, tried already
-                self.climbed = self._best_with(i, self.best[i][:j] + self.best[i][j + 1 :])
-                self.climbed_score = self.scores.get(movement_key(self.climbed), -np.inf)
-            moves = [(a, d) for a in range(j - 2, j + 2) for d in (-1, 1) if 0 < a < len(self.climbed[i]) - 1]
-            if record.step >= len(p.climb_steps):  # no step scores higher: the next calmest point's removal
-                self.record, self.climbed = Climb(point=record.point + 1, used=record.used, pruned=record.pruned), None
+            if self.closing is None:
+                self.closing = self._best_with(i, self.best[i][:j] + self.best[i][j + 1 :])
+                self.closing_score = self.scores.get(movement_key(self.closing), -np.inf)
+            moves = [(a, d) for a in range(j - 2, j + 2) for d in (-1, 1) if 0 < a < len(self.closing[i]) - 1]
+            if record.step >= len(p.close_steps):  # no step scores higher: the next calmest point's removal
+                self.record, self.closing = Close(point=record.point + 1, used=record.used, pruned=record.pruned), None
                 continue
             if record.cursor >= len(moves):  # no move of this step scores higher: a finer step
                 self.record = dataclasses.replace(record, step=record.step + 1, cursor=0)
                 continue
-            (a, d), q = moves[record.cursor], list(self.climbed[i])
-            q[a] += d * p.climb_steps[record.step]
-            probe = [tuple(q) if n == i else r for n, r in enumerate(self.climbed)]
+            (a, d), q = moves[record.cursor], list(self.closing[i])
+            q[a] += d * p.close_steps[record.step]
+            probe = [tuple(q) if n == i else r for n, r in enumerate(self.closing)]
             known = self.scores.get(movement_key(probe)) if q[a - 1] < q[a] < q[a + 1] else -np.inf
             if known is None:
-                self._closing = True
                 return probe
-            if known > self.climbed_score:
-                self.climbed, self.climbed_score = probe, known
+            if known > self.closing_score:
+                self.closing, self.closing_score = probe, known
                 self.record = dataclasses.replace(record, cursor=0)
             else:
                 self.record = dataclasses.replace(record, cursor=record.cursor + 1)
@@ -416,10 +391,6 @@ class LocalSearch:
         """With ``merges``, the (primitive, first position) of every pair of neighbouring interior points of
         ``best`` in writing order, which a pruning round merges; else none."""
         return [(i, j) for i, p in enumerate(best) for j in range(1, len(p) - 2)] if self.merges else []
-
-    def _closing_count(self, calm: int) -> int:
-        """With ``closings``, the closing probes of a round whose removals tried ``calm`` points; else none."""
-        return min(calm, self.params.close_tries) * len(CLOSINGS) if self.closings else 0
 
     def _relocation_moves(
         self,
@@ -491,12 +462,12 @@ class LocalSearch:
             self._keep_nothing()
 
     def _next(self) -> list[tuple[int, ...]]:
-        self._probe, self._closing = None, False
+        self._probe = None
         if self.trials and not self._points():  # nothing to move
             self.finish()
         if self.trials == 0 or self.done:
             return list(self.best)
-        if isinstance(self.record, (Prune, Climb)):
+        if isinstance(self.record, (Prune, Close)):
             self._probe = self._pruning_probe()
             if self._probe is not None:
                 return self._probe
@@ -570,20 +541,18 @@ class LocalSearch:
         if self.trials == 0:
             self.best_reward, self.best_windows = reward, windows
         elif probed and isinstance(record, Prune):
-            if self._closing:  # a closing is a trial beyond the stage's per-via-point share
-                self.limit += 1
             if reward > 0.0:  # a trial the learner still rewards: one point fewer is enough
                 self.best, self.best_reward, self.best_windows = primitives, reward, windows
                 self.record = Prune(pick=0, pruned=record.pruned + 1)
             else:
                 self._keep_nothing()
-        elif probed and isinstance(record, Climb):
-            self.limit += 1  # a closing's trial
-            if reward > 0.0:  # the climb reached a movement the learner rewards: one point fewer
+        elif probed and isinstance(record, Close):
+            self.limit += 1  # a closing is a trial beyond the stage's per-via-point share
+            if reward > 0.0:  # the closing reached a movement the learner rewards: one point fewer
                 self.best, self.best_reward, self.best_windows = primitives, reward, windows
-                self.record, self.climbed = Prune(pick=0, pruned=record.pruned + 1), None
-            elif scored > self.climbed_score:  # higher: the climb goes on from here, from its first move
-                self.climbed, self.climbed_score = primitives, scored
+                self.record, self.closing = Prune(pick=0, pruned=record.pruned + 1), None
+            elif scored > self.closing_score:  # higher: the climb goes on from here, from its first move
+                self.closing, self.closing_score = primitives, scored
                 self.record = dataclasses.replace(record, cursor=0, used=record.used + 1)
             else:
                 self.record = dataclasses.replace(record, cursor=record.cursor + 1, used=record.used + 1)
@@ -624,7 +593,7 @@ class LocalSearch:
         record = self.record
         if isinstance(record, Prune):
             self.record = dataclasses.replace(record, pick=record.pick + 1)
-        elif isinstance(record, Climb):
+        elif isinstance(record, Close):
             self.record = dataclasses.replace(record, cursor=record.cursor + 1)
         elif isinstance(record, Relocate):
             self.record = dataclasses.replace(record, pair=record.pair + 1)
@@ -640,7 +609,7 @@ class LocalSearch:
         """Named arrays: the best movement and its rewards, the trial counts, the phase by name and its
         record's fields as ``PHASE.FIELD`` (``prune.pick``, ``relocate.arity``, ``sweep.cursor``)."""
         tried = sorted(self.scores)
-        climbed = self.climbed or []
+        closing = self.closing or []
         out = {
             "best": _flat(self.best),
             "lengths": np.array([len(p) for p in self.best], dtype=np.int64),
@@ -652,9 +621,9 @@ class LocalSearch:
             "pruned_reward": np.array([self.pruned_reward]),
             "tried": np.array(tried, dtype=f"S{KEY_BYTES}").view(np.uint8).reshape(-1, KEY_BYTES),
             "scores": np.array([self.scores[k] for k in tried], dtype=float),
-            "climbed": _flat(climbed),
-            "climbed_lengths": np.array([len(p) for p in climbed], dtype=np.int64),
-            "climbed_score": np.array([self.climbed_score]),
+            "closing": _flat(closing),
+            "closing_lengths": np.array([len(p) for p in closing], dtype=np.int64),
+            "closing_score": np.array([self.closing_score]),
         }
         for f in dataclasses.fields(self.record):
             out[f"{self.phase.value}.{f.name}"] = np.array(int(getattr(self.record, f.name)), dtype=np.int64)
@@ -693,14 +662,14 @@ class LocalSearch:
         tried = np.asarray(state.get("tried", np.zeros((0, KEY_BYTES), dtype=np.uint8)))
         if tried.dtype != np.uint8 or tried.ndim != 2 or tried.shape[1] != KEY_BYTES:
             raise InvalidInput(f"search state: 'tried' must be (n, {KEY_BYTES}) bytes, got {tried.dtype} {tried.shape}")
-        # A checkpoint from before the climbs holds no scores: its tries then climb nowhere.
+        # A checkpoint from before the closings climbed holds no scores: its tries then climb nowhere.
         scores = np.asarray(state.get("scores", np.full(len(tried), -np.inf)), dtype=float).reshape(-1)
         if len(scores) != len(tried):
             raise InvalidInput(f"search state: {len(scores)} scores for {len(tried)} movements tried")
         self.scores = {bytes(row): float(v) for row, v in zip(tried, scores)}
-        climbed = _primitives(state.get("climbed", np.zeros(0)), state.get("climbed_lengths", np.zeros(0)))
-        self.climbed = climbed if isinstance(record, Climb) and climbed else None
-        self.climbed_score = float(np.asarray(state.get("climbed_score", [-np.inf])).reshape(-1)[0])
+        closing = _primitives(state.get("closing", np.zeros(0)), state.get("closing_lengths", np.zeros(0)))
+        self.closing = closing if isinstance(record, Close) and closing else None
+        self.closing_score = float(np.asarray(state.get("closing_score", [-np.inf])).reshape(-1)[0])
         self._probe = None
 
     def _out_of_range(self, record, best) -> str | None:
@@ -708,16 +677,14 @@ class LocalSearch:
         p = self.params
         if any(int(getattr(record, f.name)) < 0 for f in dataclasses.fields(record)):
             return "a negative counter"
-        if isinstance(record, Prune) and record.pick > p.prune_tries + len(self._merge_pairs(best)) + (
-            self._closing_count(p.prune_tries)
-        ):
+        if isinstance(record, Prune) and record.pick > p.prune_tries + len(self._merge_pairs(best)):
             return "prune.pick"
-        if isinstance(record, Climb):
-            for name, high in (("point", p.close_tries), ("step", len(p.climb_steps)), ("used", p.climb_trials)):
+        if isinstance(record, Close):
+            for name, high in (("point", p.close_tries), ("step", len(p.close_steps)), ("used", p.close_trials)):
                 if int(getattr(record, name)) > high:
-                    return f"climb.{name}"
+                    return f"close.{name}"
             if record.cursor > 8:  # two directions for each of four neighbours
-                return "climb.cursor"
+                return "close.cursor"
         if isinstance(record, Relocate):
             several = math.comb(p.pair_tries, 2)
             pairs = max(

@@ -86,11 +86,12 @@ class Stage:
         prune_merges: with ``prune``, a pruning round that could take out no single point goes on to
             merge each pair of neighbouring interior points into one at their middle sample, in
             writing order: where no point can go alone, two that share a feature can often be one.
-        prune_closings: with ``prune``, a pruning round in which no removal or merge is kept tries the
-            removals of its calmest points again (``search.close_tries``), each with the removed point's
-            neighbours moved into the gap it leaves: a removal that alone leaves too large a gap can still
-            write the letter once its neighbours share it. These trials come on top of
-            ``polish_trials_per_via``, so that they take none from the polish after a kept pruning.
+        prune_closings: with ``prune``, a pruning round in which no removal or merge is kept goes back to
+            the removals of its calmest points (``search.close_tries``) and moves the removed point's
+            neighbours while the reward each trial scored rises (``search.close_trials``): a removal that
+            alone leaves too large a gap can still write the letter once its neighbours share it. These
+            trials come on top of ``polish_trials_per_via``, so that they take none from the polish after a
+            kept pruning.
     """
 
     slots: int
