@@ -15,9 +15,9 @@ each side of the gap move by ``close_steps`` while the trial's whole-letter
 reward as scored rises, at most ``close_trials`` trials a round; the learner
 rewards none of these probes until one is kept, so the climb follows the
 reward each trial scored. The closing's trials are trials that the limit does
-not count; the round ends when none of them is kept either). After the relocations that follow, a
-pruning that took points out starts again, since the relocated points may
-spare more; the sweeps come once the count holds. With ``reprune``, a pruning
+not count; the round ends when none of them is kept either). After the
+relocations that follow, a pruning that took points out starts again, since
+the relocated points may spare more; the sweeps come once the count holds. With ``reprune``, a pruning
 round also comes again after relocations or a sweep over the points that
 bettered the movement the last round left, until the sweeps' half of the
 trials begins. The relocations: it
