@@ -270,12 +270,16 @@ class LocalSearch:
         # The whole-letter reward as scored of every movement this search has tried, by key (:func:`movement_key`).
         self.scores: dict[bytes, float] = {}
         self.closing: list[tuple[int, ...]] | None = None  # the movement a closing climbs from, once it begins
-        self.closing_score = -np.inf
 
     @property
     def tried(self):
         """The keys of every movement this search has tried."""
         return self.scores.keys()
+
+    @property
+    def closing_score(self) -> float:
+        """The whole-letter reward as scored of the closing movement (-inf if none, or none known)."""
+        return -np.inf if self.closing is None else self.scores.get(movement_key(self.closing), -np.inf)
 
     @property
     def phase(self) -> Phase:
@@ -313,7 +317,7 @@ class LocalSearch:
 
     def _best_with(self, i: int, primitive) -> list[tuple[int, ...]]:
         """The best movement with its ``i``-th primitive replaced by ``primitive``."""
-        return [tuple(primitive) if n == i else p for n, p in enumerate(self.best)]
+        return _replaced(self.best, i, primitive)
 
     def _calm(self, count: int) -> list[tuple[int, int]]:
         """The ``count`` calmest movable points (primitive, position): the highest per-point rewards first."""
@@ -358,16 +362,15 @@ class LocalSearch:
         higher. None once the round's closing is over.
         """
         p = self.params
+        calm = self._calm(min(p.close_tries, p.prune_tries))  # the best movement stays while a closing runs
         while True:
             record = self.record
             assert isinstance(record, Close)
-            calm = self._calm(min(p.close_tries, p.prune_tries))
             if record.point >= len(calm) or record.used >= p.close_trials:
                 return None
             i, j = calm[record.point]
             if self.closing is None:
                 self.closing = self._best_with(i, self.best[i][:j] + self.best[i][j + 1 :])
-                self.closing_score = self.scores.get(movement_key(self.closing), -np.inf)
             moves = [(a, d) for a in range(j - 2, j + 2) for d in (-1, 1) if 0 < a < len(self.closing[i]) - 1]
             if record.step >= len(p.close_steps):  # no step scores higher: the next calmest point's removal
                 self.record, self.closing = Close(point=record.point + 1, used=record.used, pruned=record.pruned), None
@@ -377,12 +380,12 @@ class LocalSearch:
                 continue
             (a, d), q = moves[record.cursor], list(self.closing[i])
             q[a] += d * p.close_steps[record.step]
-            probe = [tuple(q) if n == i else r for n, r in enumerate(self.closing)]
+            probe = _replaced(self.closing, i, q)
             known = self.scores.get(movement_key(probe)) if q[a - 1] < q[a] < q[a + 1] else -np.inf
             if known is None:
                 return probe
             if known > self.closing_score:
-                self.closing, self.closing_score = probe, known
+                self.closing = probe
                 self.record = dataclasses.replace(record, cursor=0)
             else:
                 self.record = dataclasses.replace(record, cursor=record.cursor + 1)
@@ -552,7 +555,7 @@ class LocalSearch:
                 self.best, self.best_reward, self.best_windows = primitives, reward, windows
                 self.record, self.closing = Prune(pick=0, pruned=record.pruned + 1), None
             elif scored > self.closing_score:  # higher: the climb goes on from here, from its first move
-                self.closing, self.closing_score = primitives, scored
+                self.closing = primitives
                 self.record = dataclasses.replace(record, cursor=0, used=record.used + 1)
             else:
                 self.record = dataclasses.replace(record, cursor=record.cursor + 1, used=record.used + 1)
@@ -623,7 +626,6 @@ class LocalSearch:
             "scores": np.array([self.scores[k] for k in tried], dtype=float),
             "closing": _flat(closing),
             "closing_lengths": np.array([len(p) for p in closing], dtype=np.int64),
-            "closing_score": np.array([self.closing_score]),
         }
         for f in dataclasses.fields(self.record):
             out[f"{self.phase.value}.{f.name}"] = np.array(int(getattr(self.record, f.name)), dtype=np.int64)
@@ -669,7 +671,6 @@ class LocalSearch:
         self.scores = {bytes(row): float(v) for row, v in zip(tried, scores)}
         closing = _primitives(state.get("closing", np.zeros(0)), state.get("closing_lengths", np.zeros(0)))
         self.closing = closing if isinstance(record, Close) and closing else None
-        self.closing_score = float(np.asarray(state.get("closing_score", [-np.inf])).reshape(-1)[0])
         self._probe = None
 
     def _out_of_range(self, record, best) -> str | None:
@@ -704,6 +705,11 @@ class LocalSearch:
             if int(record.improved) > 1:
                 return "sweep.improved"
         return None
+
+
+def _replaced(movement, i: int, primitive) -> list[tuple[int, ...]]:
+    """``movement`` with its ``i``-th primitive replaced by ``primitive``."""
+    return [tuple(primitive) if n == i else p for n, p in enumerate(movement)]
 
 
 def _flat(primitives) -> np.ndarray:
