@@ -49,6 +49,30 @@ def test_a_word_is_as_wide_as_its_letters_need(arm):
     assert 0.44 < width < 0.45 and word.letter_size == pytest.approx(height)  # its height is the smaller side
 
 
+def test_a_smoothed_stroke_stays_within_a_font_unit_of_its_glyph(arm):
+    from viapoint.data.letters import MAX_STRAY, _distance_to_polyline, _smooth, default_scale, glyph_strokes
+
+    # After the sharp turn of 'p' into its long straight descender the spline once swung out by 5 font
+    # units, and by 33 in 'jumps' (whose letters then shrank to keep the spike in the workspace).
+    for text in ("p", "d", "t", "jumps", "apple"):
+        for poly in glyph_strokes(text):
+            assert _distance_to_polyline(_smooth(poly), poly).max() <= MAX_STRAY
+    jumps = letter("jumps", arm)
+    assert jumps.letter_height == pytest.approx(letter("a", arm).letter_height, rel=1e-12)
+    font_height = np.ptp(np.vstack(glyph_strokes("jumps"))[:, 1])  # 26 units, from the j's dot to the descenders
+    assert np.ptp(jumps.pen[jumps.pen_down, 1]) < (font_height + 2 * MAX_STRAY) * default_scale()
+
+
+def test_a_stroke_the_spline_follows_is_fitted_once(arm):
+    from scipy.interpolate import splev, splprep
+
+    from viapoint.data.letters import DENSE_POINTS, SMOOTHING, _smooth, glyph_strokes
+
+    (poly,) = glyph_strokes("a")  # the default 'a' keeps its teaching trajectory bit for bit
+    tck, _ = splprep(poly.T, s=SMOOTHING * len(poly), k=3)
+    np.testing.assert_array_equal(_smooth(poly), np.array(splev(np.linspace(0, 1, DENSE_POINTS), tck)).T)
+
+
 def test_a_text_too_wide_for_the_workspace_gets_smaller_letters_that_just_fit(arm):
     word = letter("minimum", arm)
     assert word.letter_height < letter("a", arm).letter_height

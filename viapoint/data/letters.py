@@ -37,6 +37,13 @@ MIN_CURVATURE = 5.0
 RAMP_LENGTH = 0.015
 #: Spline smoothing per glyph point, in squared font units.
 SMOOTHING = 0.15
+#: Farthest [font units] a smoothed stroke may stray from its glyph polyline (the font's x-height is 9).
+#: The spline rounds the font's corners by up to 0.96 units over the 26 letters; after a sharp turn
+#: into a long straight segment (the descenders of 'p' and 'j', the stems of 'd' and 't') it can swing
+#: out by 3-33 units, which once made 'jumps' twice as tall as its glyphs.
+MAX_STRAY = 1.0
+#: Fits of one stroke at most while segments are split (each split halves a straying segment).
+MAX_REFITS = 8
 #: Largest gap [font units] between glyph strokes that still counts as joined (bridged by the spline).
 JOIN_GAP = 4.0
 #: Shortest pen-up transit [s] between strokes.
@@ -94,14 +101,32 @@ def glyph_polyline(text: str) -> np.ndarray:
 
 
 def _smooth(poly: np.ndarray) -> np.ndarray:
-    """``DENSE_POINTS`` points (n, 2) along the smoothing spline of a stroke polyline."""
+    """``DENSE_POINTS`` points (n, 2) along the smoothing spline of a stroke polyline, within
+    :data:`MAX_STRAY` of the polyline: a segment the spline strays from gets its midpoint, and the
+    spline is fitted again."""
     k = min(3, len(poly) - 1)
     if k < 1:
         return np.repeat(poly[:1], DENSE_POINTS, axis=0)
     from scipy.interpolate import splev, splprep  # scipy.interpolate adds 0.4 s to every import of viapoint
 
-    tck, _ = splprep(poly.T, s=SMOOTHING * len(poly) if k == 3 else 0.0, k=k)
-    return np.array(splev(np.linspace(0, 1, DENSE_POINTS), tck)).T
+    u_dense = np.linspace(0, 1, DENSE_POINTS)
+    for _ in range(MAX_REFITS):
+        tck, u = splprep(poly.T, s=SMOOTHING * len(poly) if k == 3 else 0.0, k=k)
+        dense = np.array(splev(u_dense, tck)).T
+        stray = _distance_to_polyline(dense, poly) > MAX_STRAY
+        if not stray.any():
+            break
+        split = np.unique(np.clip(np.searchsorted(u, u_dense[stray], side="right") - 1, 0, len(poly) - 2))
+        poly = np.insert(poly, split + 1, 0.5 * (poly[split] + poly[split + 1]), axis=0)
+    return dense
+
+
+def _distance_to_polyline(points: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance (n,) of each of ``points`` (n, 2) to the nearest segment of ``poly`` (m, 2)."""
+    a, ab = poly[:-1], np.diff(poly, axis=0)
+    along = np.einsum("nmd,md->nm", points[:, None, :] - a[None], ab) / np.maximum((ab * ab).sum(axis=1), 1e-300)
+    nearest = a[None] + np.clip(along, 0.0, 1.0)[..., None] * ab[None]
+    return np.linalg.norm(points[:, None, :] - nearest, axis=2).min(axis=1)
 
 
 @functools.cache
