@@ -104,3 +104,33 @@ def test_learn_takes_a_trial_budget_or_auto():
 def test_suite_refuses_a_config_file_beside_a_preset(capsys):
     assert main(["suite", "a", "--config", "base.toml", "--preset", "paper"]) == 2
     assert "give --config or --preset, not both" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "args, named",
+    [
+        (["learn", "--size", "-5x10"], "'-5x10'"),  # a negative size is a value, not an option
+        (["learn", "--trials", "0"], "'0'"),
+        (["learn", "--seed", "abc"], "'abc'"),
+    ],
+)
+def test_a_usage_error_is_one_line_naming_the_value(args, named, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(args)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and err.count("\n") == 1 and named in err
+    assert err.startswith("viapoint learn: error: ") and "(see viapoint learn --help)" in err
+
+
+def test_a_preset_run_gets_its_own_default_folder(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["learn", "--trials", "2", "--quiet"]) == 0
+    assert main(["learn", "--preset", "paper", "--trials", "2", "--quiet"]) == 0
+    assert (tmp_path / "runs" / "a-seed0" / "summary.json").is_file()
+    assert (tmp_path / "runs" / "a-paper-seed0" / "summary.json").is_file()
+    assert "--resume --trials N" in capsys.readouterr().out  # 2 trials do not converge; the hint says how to go on
+
+
+def test_a_size_the_workspace_cannot_hold_is_named(tmp_path, capsys):
+    assert main(["learn", "--size", "900x900", "--trials", "2", "--out", str(tmp_path / "run")]) == 2
+    assert "at size 900 x 900 mm the text leaves the workspace" in capsys.readouterr().err

@@ -156,6 +156,18 @@ def test_existing_run_is_not_overwritten_and_resume_needs_a_run(tmp_path):
         learn(RunConfig(seed=1, trials=2), tmp_path / "run", progress=False, resume=True)
 
 
+def test_a_new_run_in_a_folder_of_other_files_is_refused_and_leaves_them_as_they_were(tmp_path):
+    folder = tmp_path / "notes"
+    folder.mkdir()
+    (folder / "summary.json").write_text("mine")
+    with pytest.raises(InvalidInput, match=r"holds no run but 1 other entries \('summary.json' first\)"):
+        learn(RunConfig(seed=0, trials=2), folder, progress=False)
+    assert sorted(p.name for p in folder.iterdir()) == ["summary.json"]
+    assert (folder / "summary.json").read_text() == "mine"
+    (tmp_path / "empty").mkdir()
+    learn(RunConfig(seed=0, trials=2), tmp_path / "empty", progress=False)  # an empty folder is fine
+
+
 def test_bad_config_is_rejected():
     with pytest.raises(InvalidInput, match="exactly one primitive"):
         RunConfig(stages=(Stage(1, 30, 3.5), Stage(5, 2, 4.0)))

@@ -20,8 +20,15 @@ from viapoint.physics.planner import CRITERIA
 DEFAULT_CHECK_OFFSETS = ((-0.06, -0.02), (-0.02, 0.03), (0.02, -0.01), (0.05, 0.025), (0.07, -0.02))
 #: Spacing [s] of the executed path that `extract` writes to its JSON.
 EXECUTED_PATH_DT = 0.01
-#: A point argument "x,y": argparse must not read "-0.05,0.4" as an option.
-_POINT = re.compile(r"^-\d+$|^-\d*\.\d+$|^-?[0-9.eE+-]+,-?[0-9.eE+-]+$")
+#: A point argument "x,y" or a size "WxH": argparse must not read "-0.05,0.4" or "-5x10" as an option.
+_POINT = re.compile(r"^-\d+$|^-\d*\.\d+$|^-?[0-9.eE+-]+[,x]-?[0-9.eE+-]+$")
+
+
+class _Parser(argparse.ArgumentParser):
+    """Usage errors on one line, as every other error of the command line."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _point(text: str) -> tuple[float, float]:
@@ -159,11 +166,14 @@ def _cmd_learn(args) -> int:
 
     logging.basicConfig(level=logging.WARNING, format="%(name)s: %(message)s")
     config = _run_config(args)
-    out = Path(args.out or f"runs/{source_label(config.teaching.source)}-seed{config.seed}")
+    preset = "" if args.config or args.preset == "default" else f"-{args.preset}"
+    out = Path(args.out or f"runs/{source_label(config.teaching.source)}{preset}-seed{config.seed}")
     _, summary = learn_and_finish(config, out, resume=args.resume, progress=not args.quiet, workers=args.workers)
     print(json.dumps(summary["final"]))
     if summary["converged"]:
-        print(f"converged: one movement per stroke after {summary['trials']} trials")
+        at_budget = summary["trials"] == summary["budget"]
+        spent = " (the polish stages are sized to use the trials the budget leaves)" if at_budget else ""
+        print(f"converged: one movement per stroke after {summary['trials']} trials{spent}")
     else:
         print(
             f"NOT converged: stopped {summary['stopped']} after {summary['trials']} trials "
@@ -172,7 +182,7 @@ def _cmd_learn(args) -> int:
                 "a baseline plays its best movement once its search has used its trials: "
                 "more trials with --resume replay it, a larger --trials from the start searches longer"
                 if config.agent.kind in BASELINE_KINDS
-                else "continue with --resume --trials N"
+                else "continue with the same command and --out, plus --resume --trials N (a larger budget)"
             )
         )
     print(f"wrote {out}/config.toml, trials.jsonl, summary.json, final.npz and figures fig7-fig12 and final_ink.png")
@@ -333,7 +343,7 @@ def _cmd_render(args) -> int:
             name = f"{run_dir.name}-trial{record.trial}"
     hold = 0.8 if len(movements) > 1 else 0.5
     check_frame_count([m.t[-1] - m.t[0] for m in movements], args.fps, args.speed, hold)
-    out = check_video_path(Path(args.out or f"renders/{name}.mp4"))
+    out = check_video_path(Path(args.out or f"runs/{name}.mp4"))
     if args.strip:
         strip_path = write_png(keyframe_strip(writer, movements[-1], count=args.strip_frames), Path(args.strip))
         print(f"wrote {strip_path}")
@@ -600,9 +610,7 @@ def _add_sweep_commands(sub) -> None:
 def build_parser() -> argparse.ArgumentParser:
     from viapoint.experiments.presets import PRESETS
 
-    parser = argparse.ArgumentParser(
-        prog="viapoint", description="Learn a handwritten letter through via-points on a simulated arm."
-    )
+    parser = _Parser(prog="viapoint", description="Learn a handwritten letter through via-points on a simulated arm.")
     parser.add_argument("--model", default=None, help="MJCF arm file (default models/arm.xml)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     check = _subparser(sub, "check", "plan a movement, execute it in MuJoCo, compare torques and paths")
@@ -615,8 +623,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     check.add_argument("--duration", type=_positive(float), default=1.6, help="movement time [s] (default 1.6)")
     check.add_argument("--free-times", action="store_true", help="optimize the pass times")
-    check.add_argument("--criterion", choices=CRITERIA, default="ctc", help="planning criterion")
-    check.add_argument("--out", default="renders/check", help="output folder (default renders/check)")
+    check.add_argument("--criterion", choices=CRITERIA, default="ctc", help="planning criterion (default ctc)")
+    check.add_argument("--out", default="runs/check", help="output folder (default runs/check)")
     check.set_defaults(func=_cmd_check)
 
     learn = _subparser(sub, "learn", "learn a letter through via-points (the paper's experiment)")
@@ -639,10 +647,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--trials",
         type=_trial_budget,
         default=None,
-        help="trial budget, a number or auto (default auto: max(1000, 6 x teaching samples))",
+        help="trial budget, a number or auto (default auto: max(1000, 6 x teaching samples)); the polish "
+        "stage is sized to use the trials its stages before it leave",
     )
     learn.add_argument("--criterion", choices=CRITERIA, default=None, help="planning criterion (default ctc)")
-    learn.add_argument("--out", default=None, help="run folder (default runs/SOURCE-seedSEED)")
+    learn.add_argument(
+        "--out",
+        default=None,
+        help="run folder (default runs/SOURCE-seedSEED; runs/SOURCE-PRESET-seedSEED with --preset)",
+    )
     learn.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
     learn.add_argument("--quiet", action="store_true", help="no progress bar")
     learn.add_argument(
@@ -656,16 +669,23 @@ def build_parser() -> argparse.ArgumentParser:
     learn.set_defaults(func=_cmd_learn)
 
     config = _subparser(sub, "config", "print a full run configuration as TOML (the defaults, or a preset)")
-    config.add_argument("--preset", choices=sorted(PRESETS), default="default", help="which configuration")
+    config.add_argument(
+        "--preset", choices=sorted(PRESETS), default="default", help="which configuration (default default)"
+    )
     config.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a configuration field")
     config.set_defaults(func=_cmd_config)
 
     extract = _subparser(sub, "extract", "Wada & Kawato greedy via-point extraction (the baseline)")
     _teaching_options(extract, "a")
-    extract.add_argument("--max-via", type=int, default=12, help="via-point budget (default 12)")
+    extract.add_argument(
+        "--max-via",
+        type=int,
+        default=12,
+        help="most interior via-points, between the movement's ends (default 12; learn's counts add the end)",
+    )
     extract.add_argument("--threshold", type=float, default=0.0, help="stop at this mean error [mm] (default 0)")
-    extract.add_argument("--criterion", choices=CRITERIA, default="ctc", help="planning criterion")
-    extract.add_argument("--out", default="renders/extract", help="output folder (default renders/extract)")
+    extract.add_argument("--criterion", choices=CRITERIA, default="ctc", help="planning criterion (default ctc)")
+    extract.add_argument("--out", default="runs/extract", help="output folder (default runs/extract)")
     extract.set_defaults(func=_cmd_extract)
 
     analyze = _subparser(sub, "analyze", "speed minima (and errors against a teaching trajectory) of pen recordings")
@@ -683,7 +703,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="with --teach: its box in mm, or auto (default, as for learn)",
     )
     analyze.add_argument("--cutoff", type=_positive(float), default=10.0, help="low-pass cut-off [Hz] (default 10)")
-    analyze.add_argument("--out", default="renders/analysis", help="output folder (default renders/analysis)")
+    analyze.add_argument("--out", default="runs/analysis", help="output folder (default runs/analysis)")
     analyze.set_defaults(func=_cmd_analyze)
 
     render = _subparser(sub, "render", "headless video of a learn run's trial, a montage, or a planned movement")
@@ -700,7 +720,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument(
         "--speed", type=_positive(float), default=1.0, help="simulated seconds per video second (default 1)"
     )
-    render.add_argument("--out", default=None, help="video path, .mp4 (h264) or .gif (default renders/NAME.mp4)")
+    render.add_argument("--out", default=None, help="video path, .mp4 (h264) or .gif (default runs/NAME.mp4)")
     render.add_argument(
         "--antialias", action="store_true", help="multisampled frames: smoother lines, about 1.6x slower"
     )
@@ -721,7 +741,9 @@ def build_parser() -> argparse.ArgumentParser:
     suite.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default 0 1 2)")
     suite.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default all cores)")
     suite.add_argument("--config", default=None, help="base TOML run configuration")
-    suite.add_argument("--preset", choices=sorted(PRESETS), default="default", help="base configuration")
+    suite.add_argument(
+        "--preset", choices=sorted(PRESETS), default="default", help="base configuration (default default)"
+    )
     suite.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a base configuration field")
     suite.add_argument("--out", default="runs/suite", help="suite folder (default runs/suite)")
     suite.add_argument("--quiet", action="store_true", help="no progress bar")

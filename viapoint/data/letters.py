@@ -273,7 +273,15 @@ def letter(
         strokes=np.array(strokes),
         font_letter_height=_font_letter_height() * scale,
     )
-    return check_reachable(traj, arm)
+    if isinstance(size, str):
+        return check_reachable(traj, arm)
+    try:
+        return check_reachable(traj, arm)
+    except Unreachable as exc:
+        raise Unreachable(
+            f"{exc}: at size {size[0] * 1e3:g} x {size[1] * 1e3:g} mm the text leaves the workspace; "
+            "give a smaller --size, or leave it out for the default placement"
+        ) from None
 
 
 def _auto_scale(text: str, offsets: np.ndarray, centre: np.ndarray, arm) -> float:

@@ -423,6 +423,13 @@ def _folder(out, resume: bool) -> Path:
     real_folder(out, create=False)  # a link is refused before anything is written
     if resume and not any(os.path.lexists(out / name) for name in (CHECKPOINT, CONFIG, LOCK)):
         raise InvalidInput(f"--resume: no run to resume in {out} (no {CHECKPOINT})")
+    if not resume and out.is_dir() and not any(os.path.lexists(out / name) for name in (CHECKPOINT, CONFIG)):
+        others = sorted(p.name for p in out.iterdir() if p.name != LOCK)
+        if others:  # a run would overwrite its summary.json, figures and the like
+            raise InvalidInput(
+                f"--out {out} is a folder that holds no run but {len(others)} other entries ({others[0]!r} first); "
+                "a new run needs a new or empty folder: choose another --out"
+            )
     return real_folder(out)
 
 
