@@ -134,3 +134,13 @@ def test_a_preset_run_gets_its_own_default_folder(tmp_path, monkeypatch, capsys)
 def test_a_size_the_workspace_cannot_hold_is_named(tmp_path, capsys):
     assert main(["learn", "--size", "900x900", "--trials", "2", "--out", str(tmp_path / "run")]) == 2
     assert "at size 900 x 900 mm the text leaves the workspace" in capsys.readouterr().err
+
+
+def test_a_resumed_run_goes_on_with_its_own_configuration(tmp_path, capsys):
+    out = str(tmp_path / "hi")
+    assert main(["learn", "--letter", "hi", "--seed", "3", "--trials", "2", "--quiet", "--out", out]) == 0
+    assert main(["learn", "--resume", "--trials", "4", "--quiet", "--out", out]) == 0
+    summary = json.loads((tmp_path / "hi" / "summary.json").read_text())
+    assert (summary["source"], summary["seed"], summary["trials"]) == ("hi", 3, 4)
+    assert main(["learn", "--resume", "--seed", "4", "--trials", "5", "--quiet", "--out", out]) == 2
+    assert "differing fields: seed: 3 -> 4" in capsys.readouterr().err  # a flag still changes it, and is refused

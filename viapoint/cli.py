@@ -87,6 +87,10 @@ def _base_config(args):
     path = getattr(args, "config", None)
     if path and args.preset != "default":
         raise InvalidInput("give --config or --preset, not both")
+    if not path and args.preset == "default" and getattr(args, "resume", False) and getattr(args, "out", None):
+        saved = Path(args.out) / "config.toml"
+        if saved.is_file():  # a resumed run goes on with its own configuration; flags still change it
+            path = saved
     return override(load_config(path) if path else preset(args.preset), args.set or [])
 
 
@@ -182,7 +186,7 @@ def _cmd_learn(args) -> int:
                 "a baseline plays its best movement once its search has used its trials: "
                 "more trials with --resume replay it, a larger --trials from the start searches longer"
                 if config.agent.kind in BASELINE_KINDS
-                else "continue with the same command and --out, plus --resume --trials N (a larger budget)"
+                else "continue with --out FOLDER --resume --trials N (a larger budget)"
             )
         )
     print(f"wrote {out}/config.toml, trials.jsonl, summary.json, final.npz and figures fig7-fig12 and final_ink.png")
