@@ -144,3 +144,8 @@ def test_a_resumed_run_goes_on_with_its_own_configuration(tmp_path, capsys):
     assert (summary["source"], summary["seed"], summary["trials"]) == ("hi", 3, 4)
     assert main(["learn", "--resume", "--seed", "4", "--trials", "5", "--quiet", "--out", out]) == 2
     assert "differing fields: seed: 3 -> 4" in capsys.readouterr().err  # a flag still changes it, and is refused
+
+
+def test_analyze_of_a_folder_says_it_is_a_folder(tmp_path, capsys):
+    assert main(["analyze", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    assert "is a folder, not a recording" in capsys.readouterr().err

@@ -154,6 +154,8 @@ def test_existing_run_is_not_overwritten_and_resume_needs_a_run(tmp_path):
         learn(config, tmp_path / "empty", progress=False, resume=True)
     with pytest.raises(InvalidInput, match=r"another configuration; differing fields: seed: 0 -> 1"):
         learn(RunConfig(seed=1, trials=2), tmp_path / "run", progress=False, resume=True)
+    with pytest.raises(InvalidInput, match=r"a budget of 1 trials: the run in .* has done 2 already"):
+        learn(RunConfig(seed=0, trials=1), tmp_path / "run", progress=False, resume=True)
 
 
 def test_a_new_run_in_a_folder_of_other_files_is_refused_and_leaves_them_as_they_were(tmp_path):

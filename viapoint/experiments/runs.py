@@ -453,6 +453,12 @@ def _learn(
     run = build(config, workers, store)
     if resume and has_checkpoint:
         _restore(run, out)
+        budget = config.budget(run.env.K)
+        if run.learner.trial > budget:
+            raise InvalidInput(
+                f"--resume with a budget of {budget} trials: the run in {out} has done {run.learner.trial} "
+                "already; give a larger --trials to continue it"
+            )
     elif resume:  # a run killed before its first checkpoint: nothing to keep
         log.warning("%s holds no checkpoint yet (its run was stopped before trial 1): restarting from trial 0", out)
     if run.learner.trial == 0:

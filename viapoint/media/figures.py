@@ -84,8 +84,9 @@ def write_final_ink(T: Trajectory, record: TrialRecord, motion: Motion, summary:
     ax.set(
         title=f"{T.name!r}: final movement, trial {record.trial}, {record.n_via} via-points "
         f"({record.n_primitives} primitives)\nmean error {record.mean_error_mm:.2f} mm "
-        f"({leg['mean_error_pct']:.1f}%), max {record.max_error_mm:.2f} mm ({leg['max_error_pct']:.1f}%) "
-        f"of the {leg['letter_size_mm']:.0f} mm letter size: {verdict} "
+        f"({leg['mean_error_pct']:.1f}%), max {record.max_error_mm:.2f} mm ({leg['max_error_pct']:.1f}%)"
+        + ("\n" if aspect < 2.0 else " ")  # a narrow figure takes the title on three lines
+        + f"of the {leg['letter_size_mm']:.0f} mm letter size: {verdict} "
         f"(limits {leg['mean_limit_pct']:g}% / {leg['max_limit_pct']:g}%)",
         xlabel="x [mm]",
         ylabel="y [mm]",
