@@ -29,9 +29,9 @@ def _outcome(source: str, seed: int, tmp_path):
 
 #: The rule not met yet (docs/results.md): on tall words and phrases the learner's thresholds follow the
 #: letter height, stricter there than the legibility rule, so it keeps more points than greedy needs; on
-#: 1 of 78 letter runs and 8 of 90 LASA runs no point of the polished movement can go, nor two neighbours
-#: be merged into one, one above greedy's count.
-ECONOMY_OPEN = "via-point economy is not met yet on tall words, phrases, some letters and LASA shapes"
+#: 2 of 90 LASA runs no point of the polished movement can go, nor two neighbours be merged into one, nor
+#: a gap be closed, one above greedy's count.
+ECONOMY_OPEN = "via-point economy is not met yet on tall words, phrases and some LASA shapes"
 
 
 def _assert_rules(run, records, final, greedy, economy_open: bool = False):
