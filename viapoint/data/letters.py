@@ -273,11 +273,11 @@ def letter(
         strokes=np.array(strokes),
         font_letter_height=_font_letter_height() * scale,
     )
-    if isinstance(size, str):
-        return check_reachable(traj, arm)
     try:
         return check_reachable(traj, arm)
     except Unreachable as exc:
+        if isinstance(size, str):
+            raise
         raise Unreachable(
             f"{exc}: at size {size[0] * 1e3:g} x {size[1] * 1e3:g} mm the text leaves the workspace; "
             "give a smaller --size, or leave it out for the default placement"
