@@ -3,7 +3,7 @@ rule (mean at most 2.5%, max at most 12% of the letter size) and the first the l
 and under its last stage's threshold, a percentage of the letter height). On a word with tall ascenders or
 descenders the letter size is several letter heights, and the two differ. Prints one JSON line per text.
 
-    .venv/bin/python scripts/greedy_economy.py jumps apple quick --out renders/figures/greedy_economy.png
+    .venv/bin/python scripts/greedy_economy.py quick apple --out renders/figures/greedy_economy.png
 """
 
 import argparse
