@@ -1,8 +1,8 @@
 """Teaching trajectories of Hershey cursive letters and words, timed and placed.
 
-Each pen-down stroke of the glyphs is smoothed by a cubic smoothing spline and
-timed along its path by the two-thirds power law (speed proportional to
-curvature^(-1/3)). By default every text is written at one letter size, the
+Each pen-down stroke of the glyphs is smoothed by a cubic smoothing spline, kept
+within :data:`MAX_STRAY` of the glyph, and timed along its path by the two-thirds
+power law (speed proportional to curvature^(-1/3)). By default every text is written at one letter size, the
 default 'a''s (130 mm wide, 76 mm tall: the paper's teaching pattern), so a
 word is as wide as its letters need; a text that would leave the arm's
 workspace at that size is written smaller, down to :data:`MIN_LETTER_HEIGHT`,
