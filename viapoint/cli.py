@@ -88,9 +88,10 @@ def _base_config(args):
     if path and args.preset != "default":
         raise InvalidInput("give --config or --preset, not both")
     if not path and args.preset == "default" and getattr(args, "resume", False) and getattr(args, "out", None):
-        saved = Path(args.out) / "config.toml"
-        if saved.is_file():  # a resumed run goes on with its own configuration; flags still change it
-            path = saved
+        from viapoint.experiments.runs import CONFIG, run_config
+
+        if os.path.lexists(Path(args.out) / CONFIG):  # a resumed run goes on with its own configuration
+            return override(run_config(Path(args.out)), args.set or [])  # read as the run folder's files are
     return override(load_config(path) if path else preset(args.preset), args.set or [])
 
 
