@@ -9,6 +9,18 @@ import pytest
 from viapoint.cli import build_parser, main
 
 
+def test_version_is_the_installed_package_s(capsys):
+    import importlib.metadata
+
+    import viapoint
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0
+    assert capsys.readouterr().out.strip() == f"viapoint {viapoint.__version__}"
+    assert viapoint.__version__ == importlib.metadata.version("viapoint")
+
+
 def test_help_lists_the_commands():
     out = subprocess.run([sys.executable, "-m", "viapoint.cli", "--help"], capture_output=True, text=True, check=True)
     assert "check" in out.stdout

@@ -19,10 +19,16 @@ Public API::
     run = viapoint.learn(viapoint.preset("default"), "runs/a-seed0")   # agent: LocalCreditAgent
 """
 
+import importlib.metadata
 import os
 
 # Headless rendering: EGL unless the user chose a backend; must precede `import mujoco`.
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+try:
+    __version__ = importlib.metadata.version("viapoint")
+except importlib.metadata.PackageNotFoundError:  # a checkout on sys.path that was never installed
+    __version__ = "unknown"
 
 from viapoint import errors  # noqa: E402
 from viapoint.data.letters import letter  # noqa: E402
@@ -44,6 +50,7 @@ from viapoint.physics.simulate import Execution, Simulator, execute  # noqa: E40
 
 __all__ = [
     "PRESETS",
+    "__version__",
     "AgentParams",
     "Arm",
     "Comparison",
