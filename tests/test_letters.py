@@ -57,6 +57,14 @@ def test_a_smoothed_stroke_stays_within_a_font_unit_of_its_glyph(arm):
     for text in ("p", "d", "t", "jumps", "apple"):
         for poly in glyph_strokes(text):
             assert _distance_to_polyline(_smooth(poly), poly).max() <= MAX_STRAY
+    # Every glyph of the font gets there within MAX_REFITS fits (else _smooth raises naming the stroke).
+    from HersheyFonts import HersheyFonts
+
+    font = HersheyFonts()
+    font.load_default_font("scripts")
+    for ch in sorted(set(font.all_glyphs) - {" "}):
+        for poly in glyph_strokes(ch) if list(font.strokes_for_text(ch)) else []:
+            assert _distance_to_polyline(_smooth(poly), poly).max() <= MAX_STRAY, ch
     jumps = letter("jumps", arm)
     assert jumps.letter_height == pytest.approx(letter("a", arm).letter_height, rel=1e-12)
     font_height = np.ptp(np.vstack(glyph_strokes("jumps"))[:, 1])  # 26 units, from the j's dot to the descenders

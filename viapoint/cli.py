@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from viapoint import __version__
 from viapoint.errors import InvalidInput, Terminated, ViapointError
 from viapoint.physics.planner import CRITERIA
 
@@ -612,18 +613,12 @@ def _add_sweep_commands(sub) -> None:
     report.set_defaults(func=_cmd_report)
 
 
-def _version() -> str:
-    from viapoint import __version__
-
-    return __version__
-
-
 def build_parser() -> argparse.ArgumentParser:
     from viapoint.experiments.presets import PRESETS
 
     parser = _Parser(prog="viapoint", description="Learn a handwritten letter through via-points on a simulated arm.")
     parser.add_argument("--model", default=None, help="MJCF arm file (default models/arm.xml)")
-    parser.add_argument("--version", action="version", version=f"viapoint {_version()}")
+    parser.add_argument("--version", action="version", version=f"viapoint {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     check = _subparser(sub, "check", "plan a movement, execute it in MuJoCo, compare torques and paths")
     check.add_argument(

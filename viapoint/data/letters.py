@@ -113,12 +113,16 @@ def _smooth(poly: np.ndarray) -> np.ndarray:
     for _ in range(MAX_REFITS):
         tck, u = splprep(poly.T, s=SMOOTHING * len(poly) if k == 3 else 0.0, k=k)
         dense = np.array(splev(u_dense, tck)).T
-        stray = _distance_to_polyline(dense, poly) > MAX_STRAY
+        distance = _distance_to_polyline(dense, poly)
+        stray = distance > MAX_STRAY
         if not stray.any():
-            break
+            return dense
         split = np.unique(np.clip(np.searchsorted(u, u_dense[stray], side="right") - 1, 0, len(poly) - 2))
         poly = np.insert(poly, split + 1, 0.5 * (poly[split] + poly[split + 1]), axis=0)
-    return dense
+    raise InvalidInput(  # no glyph of the font gets here (tests/test_letters.py tries every one)
+        f"the glyph stroke from {poly[0].tolist()} strays {distance.max():.2f} font units from its polyline "
+        f"after {MAX_REFITS} fits (MAX_REFITS), over MAX_STRAY = {MAX_STRAY}"
+    )
 
 
 def _distance_to_polyline(points: np.ndarray, poly: np.ndarray) -> np.ndarray:

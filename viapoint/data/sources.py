@@ -67,12 +67,12 @@ def check_source(source) -> str:
     if is_recording(source):
         return source
     shown = repr(source) if len(source) <= 60 else repr(source[:60]) + "..."
-    if _PATH_LIKE.search(source) and os.path.isdir(source):
-        raise InvalidInput(
-            f"{shown} is a folder, not a recording: a recording is a .csv or .npy file of t,x,y or x,y rows "
-            "(for a LASA shape write lasa:SHAPE)"
-        )
     if _PATH_LIKE.search(source):
+        if os.path.isdir(source):
+            raise InvalidInput(
+                f"{shown} is a folder, not a recording: a recording is a .csv or .npy file of t,x,y or x,y rows "
+                "(for a LASA shape write lasa:SHAPE)"
+            )
         raise InvalidInput(
             f"teaching source {shown} looks like a file path, but a recording is a .csv or .npy "
             f"file (for a LASA shape write lasa:SHAPE); letters and words hold no '/' and end in no "
