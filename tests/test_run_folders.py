@@ -1,6 +1,7 @@
 """Run folders are data, have one writer, and survive kills: planted code, two processes, SIGKILL, torn files."""
 
 import dataclasses
+import fcntl
 import json
 import os
 import pickle
@@ -149,14 +150,39 @@ def test_two_learn_processes_on_one_folder_one_fails_naming_the_other(reference,
     assert json.loads((out / "summary.json").read_text())["trials"] == TRIALS
 
 
-def test_a_held_lock_is_reported_with_its_pid_and_a_released_one_taken_over(reference, tmp_path):
+def test_a_held_lock_is_reported_with_its_pid_and_removed_when_released(reference, tmp_path):
     out = tmp_path / "run"
     with RunLock(out):
+        assert (out / ".lock").read_text() == str(os.getpid())
         with pytest.raises(InvalidInput, match=rf"in use by another viapoint process \(PID {os.getpid()}\)"):
             learn(CONFIG, out, progress=False)
-    assert (out / ".lock").read_text() == str(os.getpid())  # left behind, as by a killed process
+    assert not (out / ".lock").exists()
     learn(CONFIG, out, progress=False)
     assert _trials(out) == _trials(reference)
+    assert not (out / ".lock").exists()  # a finished run leaves no lock behind
+
+
+def test_a_lock_file_removed_between_its_opening_and_locking_is_not_held(tmp_path, monkeypatch):
+    # As when the holder exits just after this process opened its file: the lock must be on the file there.
+    out = tmp_path / "run"
+    out.mkdir()
+    real_flock, replaced = fcntl.flock, []
+
+    def flock(f, op):
+        if op & fcntl.LOCK_EX and not replaced:
+            (out / ".lock").unlink()
+            (out / ".lock").write_text("another")
+            replaced.append(os.fstat(f.fileno()).st_ino)
+        return real_flock(f, op)
+
+    monkeypatch.setattr(fcntl, "flock", flock)
+    with RunLock(out) as lock:
+        assert lock._file is not None
+        held = os.fstat(lock._file.fileno()).st_ino
+        assert held != replaced[0]
+        assert held == os.stat(out / ".lock").st_ino
+        assert (out / ".lock").read_text() == str(os.getpid())
+    assert not (out / ".lock").exists()
 
 
 # -- kills ----------------------------------------------------------------------------

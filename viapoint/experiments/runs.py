@@ -15,8 +15,8 @@ reads. A run folder and the files in it are never symbolic links: viapoint
 neither writes nor reads through one (:mod:`viapoint.io`). One process at a
 time writes a folder: an exclusive lock (``.lock``,
 holding the writer's PID) is held for the whole run (with
-:func:`learn_and_finish`, until its summary is written), and a lock left by
-a killed process is taken over. A kill at any moment leaves a folder that
+:func:`learn_and_finish`, until its summary is written) and removed after it,
+and a lock left by a killed process is taken over. A kill at any moment leaves a folder that
 ``resume`` continues bit for bit, or restarts cleanly from trial 0 when the
 run was killed before its first checkpoint; temporary files of interrupted
 writes are removed.
@@ -195,8 +195,9 @@ class RunLock:
     """An exclusive ``flock`` on ``folder/.lock`` that names its holder's PID.
 
     The kernel drops the lock when its process dies, so a lock file left by a
-    killed process is simply taken over. The folder must be a real one and the
-    lock a regular file with no other name (a link is refused, never written through).
+    killed process is simply taken over; a holder that exits removes it. The
+    folder must be a real one and the lock a regular file with no other name (a
+    link is refused, never written through).
     """
 
     def __init__(self, folder: Path):
@@ -205,6 +206,27 @@ class RunLock:
 
     def __enter__(self) -> RunLock:
         real_folder(self.path.parent)
+        while True:
+            f = self._try_lock()
+            # A holder removes the file as it exits: a lock taken on a file no longer at the path
+            # would not exclude the next process, which creates a new one. Take the one there.
+            try:
+                here = os.stat(self.path, follow_symlinks=False)
+            except FileNotFoundError:
+                here = None
+            held = os.fstat(f.fileno())
+            if here is not None and (here.st_dev, here.st_ino) == (held.st_dev, held.st_ino):
+                break
+            f.close()
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        self._file = f
+        return self
+
+    def _try_lock(self) -> TextIO:
+        """The lock file, opened and locked; raises InvalidInput naming the holder if another process holds it."""
         fd = open_regular(self.path, os.O_RDWR | os.O_CREAT, what="lock file", single_link=True)
         f = os.fdopen(fd, "r+")
         try:
@@ -219,15 +241,13 @@ class RunLock:
                 f"{self.path.parent} is in use by another viapoint process (PID {holder}); "
                 "wait for it or choose another --out"
             ) from None
-        f.seek(0)
-        f.truncate()
-        f.write(str(os.getpid()))
-        f.flush()
-        self._file = f
-        return self
+        return f
 
     def __exit__(self, *exc) -> None:
         if self._file is not None:
+            # Removed while still held: a process that opened it meanwhile finds it gone and retries.
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self.path)
             fcntl.flock(self._file, fcntl.LOCK_UN)
             self._file.close()
             self._file = None
