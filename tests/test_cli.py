@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -83,6 +84,17 @@ def test_analyze_compares_lasa_demonstrations_in_their_own_coordinates(tmp_path)
     assert trial["minima"] == 3 and 0.5 < trial["shape_error_mm"] < 5
 
 
+def test_analyze_refuses_a_size_it_would_not_use(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["analyze", "lasa:Sshape:0", "--teach", "lasa:Sshape:1", "--size", "50x50", "--out", str(out)]) == 2
+    assert "--size 50x50 places a text --teach; 'lasa:Sshape:1' is compared in its own coordinates" in (
+        capsys.readouterr().err
+    )
+    assert main(["analyze", "lasa:Sshape:0", "--size", "auto", "--out", str(out)]) == 2
+    assert "give --teach TEXT" in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_analyze_reports_a_bad_recording_clearly(tmp_path, capsys):
     bad = tmp_path / "bad.csv"
     bad.write_text("t,x,y\n0,0,0.4\n0,0,0.4\n")
@@ -103,6 +115,17 @@ def test_config_prints_the_preset_with_overrides(capsys):
     assert main(["config", "--preset", "paper", "--set", "seed=3", "--set", "planner=baseline"]) == 0
     text = capsys.readouterr().out
     assert "seed = 3\n" in text and 'planner = "baseline"\n' in text and 'kind = "paper"' in text
+
+
+def test_the_global_model_reaches_config_and_suite(capsys, tmp_path):
+    arm = tmp_path / "arm.xml"
+    arm.write_text((Path(__file__).parents[1] / "models" / "arm.xml").read_text())
+    assert main(["--model", str(arm), "config"]) == 0
+    assert f'model = "{arm}"' in capsys.readouterr().out
+    assert main(["--model", str(tmp_path / "none.xml"), "suite", "a", "--seeds", "0", "--out", str(tmp_path / "s")]) == 2
+    assert "none.xml" in capsys.readouterr().err  # refused before any run, naming the file
+    assert main(["--model", str(arm), "suite", "a", "--agents", "cma"]) == 2
+    assert "--model" in capsys.readouterr().err
 
 
 def test_learn_takes_a_trial_budget_or_auto():

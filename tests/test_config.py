@@ -216,3 +216,12 @@ def test_learn_with_a_bad_key_exits_before_any_work(tmp_path, capsys):
     assert main(["learn", "--set", "agent.gama=0.3", "--out", str(tmp_path / "run"), "--quiet"]) == 2
     assert "unknown configuration key 'agent.gama'" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+def test_a_stages_array_replaces_the_curriculum_and_its_left_out_keys_are_a_bare_stages(tmp_path):
+    path = tmp_path / "one.toml"
+    path.write_text("[[stages]]\nslots = 10\ncap = 1\nthreshold_pct = 5.25\n")
+    config = load_config(path)
+    assert config.stages == (Stage(slots=10, cap=1, threshold_pct=5.25),)
+    assert config.stages[0].reward == "duration_normalized" != DEFAULT_STAGES[-1].reward
+    assert config.agent == RunConfig().agent  # other blocks left out keep their defaults

@@ -81,19 +81,24 @@ def _size_mm(text: str):
 
 # -- configuration from the command line ----------------------------------------------
 def _base_config(args):
-    """The RunConfig of --config or --preset, then --set (for learn, config and suite)."""
+    """The RunConfig of --config or --preset, then --set, then the global --model (for learn, config and suite)."""
     from viapoint.experiments.config import load_config, override
     from viapoint.experiments.presets import preset
 
     path = getattr(args, "config", None)
     if path and args.preset != "default":
         raise InvalidInput("give --config or --preset, not both")
+    config = None
     if not path and args.preset == "default" and getattr(args, "resume", False) and getattr(args, "out", None):
         from viapoint.experiments.runs import CONFIG, run_config
 
         if os.path.lexists(Path(args.out) / CONFIG):  # a resumed run goes on with its own configuration
-            return override(run_config(Path(args.out)), args.set or [])  # read as the run folder's files are
-    return override(load_config(path) if path else preset(args.preset), args.set or [])
+            config = override(run_config(Path(args.out)), args.set or [])  # read as the run folder's files are
+    if config is None:
+        config = override(load_config(path) if path else preset(args.preset), args.set or [])
+    if getattr(args, "model", None) is not None:
+        config = dataclasses.replace(config, model=str(args.model))
+    return config
 
 
 def _run_config(args):
@@ -112,8 +117,6 @@ def _run_config(args):
     for name in ("seed", "trials", "criterion"):
         if getattr(args, name) is not None:
             changes[name] = getattr(args, name)
-    if args.model is not None:
-        changes["model"] = str(args.model)
     return RunConfig(**{**{f.name: getattr(config, f.name) for f in dataclasses.fields(config)}, **changes})
 
 
@@ -414,11 +417,17 @@ def _cmd_analyze(args) -> int:
 
     check_cutoff(args.cutoff)
     teaching = None
-    if args.teach is not None:
-        if is_recording(args.teach) or is_lasa(args.teach):
-            teaching = _recording(args.teach)  # in its own coordinates, like the recordings it is compared with
-        else:
-            teaching = _teaching(args.teach, _arm(args), args.size)
+    recorded = args.teach is not None and (is_recording(args.teach) or is_lasa(args.teach))
+    if args.size is not None and (args.teach is None or recorded):
+        size = args.size if isinstance(args.size, str) else "x".join(f"{v:g}" for v in args.size)
+        raise InvalidInput(
+            f"--size {size} places a text --teach; "
+            + ("give --teach TEXT" if args.teach is None else f"{args.teach!r} is compared in its own coordinates")
+        )
+    if recorded:
+        teaching = _recording(args.teach)  # in its own coordinates, like the recordings it is compared with
+    elif args.teach is not None:
+        teaching = _teaching(args.teach, _arm(args), args.size or "auto")
     results, filtered, minima = [], [], []
     for path in args.files:
         rec = _recording(path)
@@ -468,8 +477,10 @@ def _cmd_compare(args) -> int:
     from viapoint.experiments.compare import CASES, run_comparison, summarize
     from viapoint.experiments.suite import expand_sources
 
-    if args.config or args.preset != "default" or args.set:
-        raise InvalidInput("--agents compares presets as they are: give no --config, --preset or --set with it")
+    if args.config or args.preset != "default" or args.set or args.model is not None:
+        raise InvalidInput(
+            "--agents compares presets as they are, on the packaged arm: give no --config, --preset, --set or --model"
+        )
     sources = expand_sources(args.sources or list(CASES))
     out = Path(args.out)
     rows = run_comparison(
@@ -496,6 +507,10 @@ def _cmd_suite(args) -> int:
         raise InvalidInput("--budget is for a comparison of agents: give --agents too")
 
     base = _base_config(args)
+    if base.model_path is not None:  # a wrong --model is named before any run starts
+        from viapoint.physics.arm import load_arm
+
+        load_arm(base.model_path)
     sources = expand_sources(args.sources or ["letters", "words", "phrases", "lasa"])
     rows = run_suite(sources, args.seeds, Path(args.out), base=base, jobs=args.jobs, progress=not args.quiet)
     done = [r for r in rows if not r.get("error")]
@@ -705,9 +720,10 @@ def build_parser() -> argparse.ArgumentParser:
     analyze.add_argument(
         "--size",
         type=_size_mm,
-        default="auto",
+        default=None,
         metavar="WxH",
-        help="with --teach: its box in mm, or auto (default, as for learn)",
+        help="with a text --teach: its box in mm, or auto (default, as for learn); "
+        "recordings and LASA demonstrations keep their own coordinates",
     )
     analyze.add_argument("--cutoff", type=_positive(float), default=10.0, help="low-pass cut-off [Hz] (default 10)")
     analyze.add_argument("--out", default="runs/analysis", help="output folder (default runs/analysis)")

@@ -667,6 +667,9 @@ def reference_markdown() -> str:
     (:func:`keys`) with its default, the ``paper`` preset's value, its unit and its meaning, taken from the
     dataclass docstrings' ``Attributes:`` (and :data:`UNITS`, :data:`MEANINGS` where they fall short)."""
     default, paper = RunConfig(), preset("paper")
+    stage_fields = dataclasses.fields(Stage)
+    required = [f.name for f in stage_fields if f.default is dataclasses.MISSING]
+    optional = [f for f in stage_fields if f.default is not dataclasses.MISSING]
     lines = [
         "# Configuration reference",
         "",
@@ -674,7 +677,8 @@ def reference_markdown() -> str:
         "checks that it is current. Do not edit by hand. -->",
         "",
         "Every key of a run configuration, dotted as `--set KEY=VALUE`, sweep axes and `viapoint config` "
-        "name it. A TOML file read by `--config` may leave out any key, which then takes its default. "
+        "name it. A TOML file read by `--config` may leave out any key, which then takes its default "
+        "(a `[[stages]]` array is the exception: see [stages](#stages)). "
         '"default" is the preset `default` (what `viapoint learn` runs), "paper" the preset `paper` '
         f"({PRESETS['paper'][0]}).",
         "",
@@ -695,6 +699,11 @@ def reference_markdown() -> str:
                     "",
                     f"{_first_paragraph(owner)} The default curriculum has "
                     f"{len(default.stages)} stages, the preset `paper` {len(paper.stages)}.",
+                    "",
+                    "A `[[stages]]` array in a file replaces the whole curriculum: each of its tables needs "
+                    f"{', '.join(f'`{f}`' for f in required)}, and a key it leaves out takes the value of a "
+                    f"bare `Stage` ({', '.join(f'`{f.name} = {_toml_value(f.default)}`' for f in optional)}), "
+                    "not the default curriculum's. `--set stages.N.KEY=VALUE` changes one key of a stage.",
                     "",
                 ]
             lines += [f"### {head}: stage {n + 1}", ""]

@@ -85,10 +85,10 @@ class AgentParams:
         prior_width: width of :class:`LocalCreditAgent`'s initial Gaussian preferences [spacings]: one
             spacing of an even spread of the stroke's points, so that the reach window rarely cuts a
             choice short and neighbouring slots start apart.
-        kind: which agent: "paper" (:class:`PaperAgent`) or "local_credit"
-            (:class:`LocalCreditAgent`) learn a curriculum; "random", "cma", "cma_count" and "ppo"
-            are the baselines of :mod:`viapoint.learning.baselines`, which search one stage of one
-            movement per stroke (their settings are the ``[baseline]`` block).
+        kind: which agent: "paper" (:class:`PaperAgent`) and "local_credit" (:class:`LocalCreditAgent`)
+            learn a curriculum, the baselines "random", "cma", "cma_count" and "ppo" search one stage
+            of one movement per stroke (:mod:`viapoint.learning.baselines`; their settings are the
+            ``[baseline]`` block).
     """
 
     M_actor_l: float = 10.0
