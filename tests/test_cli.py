@@ -122,8 +122,10 @@ def test_the_global_model_reaches_config_and_suite(capsys, tmp_path):
     arm.write_text((Path(__file__).parents[1] / "models" / "arm.xml").read_text())
     assert main(["--model", str(arm), "config"]) == 0
     assert f'model = "{arm}"' in capsys.readouterr().out
-    assert main(["--model", str(tmp_path / "none.xml"), "suite", "a", "--seeds", "0", "--out", str(tmp_path / "s")]) == 2
+    suite = ["suite", "a", "--seeds", "0", "--out", str(tmp_path / "s")]
+    assert main(["--model", str(tmp_path / "none.xml"), *suite]) == 2
     assert "none.xml" in capsys.readouterr().err  # refused before any run, naming the file
+    assert not (tmp_path / "s").exists()
     assert main(["--model", str(arm), "suite", "a", "--agents", "cma"]) == 2
     assert "--model" in capsys.readouterr().err
 
