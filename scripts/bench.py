@@ -11,7 +11,9 @@ process, no primitive store, multisampled frames encoded after rendering. "defau
 configuration (Newton's method on fixed-time plans); "IPOPT" is the default
 grid solved by IPOPT, as before Newton's method. Candidates are timed
 alternately in one process (the machine is shared), and each lever is
-printed as kept or dropped with its number.
+printed with the package's decision (kept: in the code; dropped: left out)
+and this run's number; where a lever was decided on its speed and this
+run measured the other way, its line says so.
 
 Sections: planning, grid accuracy on random tasks, planner levers on a learn
 run's primitives, execution, whole learn runs, each criterion through the
@@ -52,6 +54,8 @@ LEVERS: list[tuple[str, str, str]] = []  # (lever, kept or dropped, measured num
 IPOPT = dataclasses.replace(DEFAULT, solver="ipopt")  # the default grid on IPOPT, as before Newton's method
 FIRST_TIMESTEP = 0.001  # [s] the first version's MuJoCo step
 REFERENCE_TIMESTEP = 0.000125  # [s] a step fine enough to count as exact (RK4 error falls as dt^2)
+PLAN_CALL_TARGET = 1.5  # a loop of viapoint.plan may take at most this many times a held planner's time
+LEVER_NOISE = 0.05  # a lever's measured gain this close to 1 is this shared machine's noise, not a verdict
 
 
 def first_version_arm():
@@ -61,8 +65,15 @@ def first_version_arm():
     return with_timestep(viapoint.load_arm(), FIRST_TIMESTEP, enable=mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
 
 
-def lever(name: str, kept: bool, number: str) -> None:
-    LEVERS.append((name, "kept" if kept else "dropped", number))
+def lever(name: str, kept: bool, number: str, speedup: float | None = None) -> None:
+    """Record a lever: ``kept`` is the package's decision, ``speedup`` (> 1: faster with the lever) this run's
+    measured gain where the decision rests on speed."""
+    verdict = "kept" if kept else "dropped"
+    if speedup is not None and kept and speedup < 1 - LEVER_NOISE:
+        verdict = "kept, but slower in this run"
+    elif speedup is not None and not kept and speedup > 1 + LEVER_NOISE:
+        verdict = "dropped, but faster in this run"
+    LEVERS.append((name, verdict, number))
 
 
 def rotations(names: list[str], rounds: int):
@@ -130,12 +141,14 @@ def bench_planning(arm, repeats: int) -> dict:
         True,
         f"{rows['10 via-points, fixed times: no jit / jit']:.1f}x on 10 via-points, "
         f"{rows['point-to-point 0.3 s: no jit / jit']:.1f}x on a 0.3 s stroke",
+        rows["10 via-points, fixed times: no jit / jit"],
     )
     lever(
         "Newton's method on the KKT equations instead of IPOPT (fixed times)",
         True,
         f"IPOPT takes {rows['point-to-point 0.3 s: IPOPT / Newton']:.2f}x the plan time on a 0.3 s stroke, "
         f"{rows['10 via-points, fixed times: IPOPT / Newton']:.2f}x on 10 via-points",
+        rows["10 via-points, fixed times: IPOPT / Newton"],
     )
     return rows
 
@@ -154,12 +167,14 @@ def bench_plan_calls(arm, repeats: int, tasks: int = 20) -> dict:
     ms = race(fns, repeats)
     rows = {f"random point-to-point tasks: {name} [ms]": 1e3 * v / tasks for name, v in ms.items()}
     cached, fresh = ms["viapoint.plan"] / ms["held Planner"], ms["a new Planner per call"] / ms["held Planner"]
-    rows["random point-to-point tasks: viapoint.plan / held Planner (target <= 1.5)"] = cached
+    rows[f"random point-to-point tasks: viapoint.plan / held Planner (target <= {PLAN_CALL_TARGET:g})"] = cached
     rows["random point-to-point tasks: a new Planner per call / held Planner"] = fresh
+    over = f", over its {PLAN_CALL_TARGET:g}x target" if cached > PLAN_CALL_TARGET else ""
     lever(
         "viapoint.plan reuses a planner per (arm, criterion, settings)",
         True,
-        f"{cached:.2f}x a held planner's time; a new planner per call {fresh:.1f}x",
+        f"{cached:.2f}x a held planner's time{over}; a new planner per call {fresh:.1f}x",
+        fresh / cached,
     )
     return rows
 
@@ -304,7 +319,7 @@ def bench_planner_levers(
         f"{rows['IPOPT: mean iterations']:.2f} iterations",
     )
     r = rows["2 RK4 substeps: total / default"]
-    lever("2 RK4 substeps per interval", False, f"{r:.2f}x the solver time; not needed for accuracy at 50 ms intervals")
+    lever("2 RK4 substeps per interval", False, f"{r:.2f}x the solver time; not needed at 50 ms intervals", 1 / r)
     lever(
         "planner settings together (on a learn run's primitives)",
         True,
@@ -409,6 +424,8 @@ def bench_simulation(arm, repeats: int) -> dict:
         True,
         f"{rows['baseline (1 ms, mj_inverse loop): simulated s per wall s']:.0f}x -> "
         f"{rows['1 ms, vectorized inverse: simulated s per wall s']:.0f}x real time with the check",
+        rows["1 ms, vectorized inverse: simulated s per wall s"]
+        / rows["baseline (1 ms, mj_inverse loop): simulated s per wall s"],
     )
     lever(
         f"MuJoCo step {arm.timestep * 1e3:g} ms instead of 1 ms, constraint stage off",
@@ -417,18 +434,20 @@ def bench_simulation(arm, repeats: int) -> dict:
         f"{rows['vectorized inverse: simulated s per wall s']:.0f}x real time with the check; the pen at the "
         f"20 ms samples {gap['default']:.2f} um from a {REFERENCE_TIMESTEP * 1e3:g} ms step "
         f"(1 ms: {gap['1 ms']:.2f} um)",
+        rows["vectorized inverse: simulated s per wall s"] / rows["1 ms, vectorized inverse: simulated s per wall s"],
     )
     lever(
         "sensors disabled",
         False,
         f"{rows['no inverse: per 2.6 s movement [ms]']:.2f} -> "
-        f"{rows['no inverse, sensors disabled: per 2.6 s movement [ms]']:.2f} ms",
+        f"{rows['no inverse, sensors disabled: per 2.6 s movement [ms]']:.2f} ms (the applied-torque check reads them)",
     )
     lever(
         "parallel rollouts, one MjData per thread (Simulator.execute_many)",
         True,
         f"{rows['8 movements, 1 thread: simulated s per wall s']:.0f}x -> "
         f"{rows['8 movements, 2 threads: simulated s per wall s']:.0f}x real time with the check",
+        rows["8 movements, 2 threads: simulated s per wall s"] / rows["8 movements, 1 thread: simulated s per wall s"],
     )
     return rows
 
@@ -517,6 +536,7 @@ def bench_runs(seeds: list[int]) -> tuple[dict, list[tuple[int, ...]], list]:
         f"planning the primitives of a trial on {workers} worker processes by default (`learn --workers` stays)",
         gain > 1.05,
         f"{gain:.2f}x on a whole run (bit-identical trials)",
+        gain,
     )
     lever(
         "primitive store on disk",
@@ -552,19 +572,20 @@ def bench_fresh() -> dict:
 
 def bench_hit_rate(seeds=(0, 1, 2, 3, 4)) -> dict:
     """Hits of the primitive store over consecutive default runs of seeds 0-4, starting empty."""
-    rows = {}
-    hits = lookups = 0
+    from viapoint.learning.store import StoreStats
+
+    rows, total = {}, StoreStats()
     with tempfile.TemporaryDirectory() as tmp:
         for seed in seeds:
             wall, records, env = _in_process_run(seed, DEFAULT, 1, Path(tmp))
             st = env.store.stats
-            n = st.hits + st.misses + st.damaged
-            hits, lookups = hits + st.hits, lookups + n
-            rows[f"seed {seed}: hits / lookups"] = f"{st.hits} / {n} ({st.hits / n:.1%})"
+            for name in ("hits", "misses", "damaged"):
+                setattr(total, name, getattr(total, name) + getattr(st, name))
+            rows[f"seed {seed}: hits / lookups"] = f"{st.hits} / {st.hits + st.misses + st.damaged} ({st.hit_rate:.1%})"
             rows[f"seed {seed}: trials / final error [mm] / wall [s]"] = (
                 f"{len(records)} / {records[-1].mean_error_mm:.4f} / {wall:.1f}"
             )
-    rows["seeds 0-4: hit rate"] = hits / lookups
+    rows["seeds 0-4: hit rate"] = total.hit_rate
     return rows
 
 
@@ -604,11 +625,11 @@ def bench_learning(arm, teaching, records_per_seed) -> tuple[dict, list[int]]:
         "extraction: wall [s]": time.perf_counter() - start,
     }
     from viapoint.experiments.summary import paper_criteria
-    from viapoint.learning.stages import Yardstick
+    from viapoint.learning.stages import Yardstick, one_movement
 
     trials, settled, via4, via2, final = [], [], [], [], []
     for records in records_per_seed:
-        one = [r for r in records if r.n_primitives == 1 and r.reached_end]
+        one = [r for r in records if one_movement(r, len(teaching.strokes))]
         trials.append(len(records))
         criteria = paper_criteria(records, viapoint.RunConfig(), Yardstick.of(teaching))
         settled.append(criteria["b_trials_to_one_movement"])
@@ -684,12 +705,14 @@ def bench_render(arm, teaching, indices) -> dict:
         "x264 preset veryfast instead of ffmpeg's medium",
         True,
         f"{medium:.1f} -> {fps['default (no multisampling, encoded while rendering)']:.1f} frames/s end to end",
+        fps["default (no multisampling, encoded while rendering)"] / medium,
     )
     lever(
         "no multisampling (--antialias brings it back)",
         True,
         f"{fps['multisampled, encoded while rendering']:.1f} -> "
         f"{fps['default (no multisampling, encoded while rendering)']:.1f} frames/s end to end",
+        fps["default (no multisampling, encoded while rendering)"] / fps["multisampled, encoded while rendering"],
     )
     return rows
 
@@ -851,7 +874,7 @@ def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders"
     import tempfile
 
     from viapoint.experiments.suite import suite_runs
-    from viapoint.experiments.sweep import run_sweep, write_results
+    from viapoint.experiments.sweep import interior_via, run_sweep, write_results
     from viapoint.media.sweep_figures import write_length_figure
 
     runs = suite_runs([text for _, text in TEXT_LENGTHS], seeds, viapoint.RunConfig())
@@ -870,6 +893,7 @@ def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders"
                     "legible",
                     "trials",
                     "final_via",
+                    "final_primitives",
                     "final_mean_error_pct",
                     "final_max_error_pct",
                     "cpu_s",
@@ -880,15 +904,17 @@ def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders"
         }
         for r, row in zip(runs, table)
     ]
+    for row in rows:  # as the suite tables count them: each primitive's end is not a via-point of its own
+        row["interior_via"] = None if row.get("error") else interior_via(row)
     write_results(rows, out / "text_length.csv")
     lines = [
-        "| text | letters | seed | converged | legible | trials | via-points | mean / max [% of letter size] "
+        "| text | letters | seed | converged | legible | trials | interior via-points | mean / max [% of letter size] "
         "| CPU [s] |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     lines += [
         f"| {r['text']} | {r['letters']} | {r['seed']} | {r['converged']} | {r['legible']} | {r['trials']} "
-        f"| {r['final_via']} | {r['final_mean_error_pct']:.2f} / {r['final_max_error_pct']:.1f} "
+        f"| {r['interior_via']} | {r['final_mean_error_pct']:.2f} / {r['final_max_error_pct']:.1f} "
         f"| {r['cpu_s']:.1f} |"
         for r in rows
         if not r.get("error")
@@ -896,7 +922,7 @@ def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders"
     words = [r for r in rows if " " not in r["text"] and not r.get("error")]
     fit = {
         name: float(np.polyfit(np.log([r["letters"] for r in words]), np.log([float(r[key]) for r in words]), 1)[0])
-        for name, key in (("CPU time", "cpu_s"), ("trials", "trials"), ("via-points", "final_via"))
+        for name, key in (("CPU time", "cpu_s"), ("trials", "trials"), ("interior via-points", "interior_via"))
     }
     lines.append("")
     lines += [f"slope of log {name} against log letters (words): {v:.2f}" for name, v in fit.items()]

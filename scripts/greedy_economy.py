@@ -17,7 +17,7 @@ from viapoint.learning.stages import Yardstick
 from viapoint.media.figures import write_ink_panels
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("sources", nargs="+")
     parser.add_argument("--out", type=Path, default=Path("renders/figures/greedy_economy.png"))
     args = parser.parse_args()

@@ -33,9 +33,12 @@ def main() -> None:
     parser.add_argument("--out", default="renders/lasa")
     args = parser.parse_args()
     run_dir = Path(args.run or f"runs/lasa-{args.shape}-seed0")
+    source = f"lasa:{args.shape}"
     if not (run_dir / CHECKPOINT).is_file():
-        config = RunConfig(teaching=dataclasses.replace(TeachingConfig(), source=f"lasa:{args.shape}"))
-        learn_and_finish(config, run_dir)
+        learn_and_finish(RunConfig(teaching=dataclasses.replace(TeachingConfig(), source=source)), run_dir)
+    learned = run_config(run_dir).teaching.source
+    if learned != source:
+        parser.error(f"--run {run_dir} learned {learned!r}, not {source!r}: give the run of --shape {args.shape}")
     records = read_trials(run_dir)
     env = replay_env(run_config(run_dir))
 
@@ -59,7 +62,7 @@ def main() -> None:
         axes[0].plot(
             motion.t / motion.t[-1], v / v.max(), style, lw=1.5, label=f"{label}: {record.speed_minima} minima"
         )
-    axes[0].plot([], [], color="0.6", label="people (7 demonstrations)")
+    axes[0].plot([], [], color="0.6", label=f"people ({len(people)} demonstrations)")
     axes[0].set(
         title=f"LASA {args.shape}: normalized tangential speed", xlabel="normalized time", ylabel="normalized speed"
     )

@@ -7,13 +7,18 @@ trial count: is that design hopeless for a standard RL agent? Prints one JSON li
 import argparse
 import json
 
+from viapoint.errors import InvalidInput
 from viapoint.learning.ppo import letter_env_ppo
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--source", default="a")
     parser.add_argument("--episodes", type=int, default=476, help="the learner's trial count on 'a', seed 0")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = parser.parse_args()
     for seed in args.seeds:
-        print(json.dumps(letter_env_ppo(args.source, args.episodes, seed)), flush=True)
+        try:
+            result = letter_env_ppo(args.source, args.episodes, seed)
+        except InvalidInput as exc:  # the ppo extra missing, or a bad source or count
+            parser.error(str(exc))
+        print(json.dumps(result), flush=True)

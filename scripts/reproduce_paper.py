@@ -30,7 +30,7 @@ def main() -> int:
     sweep += ["--jobs", args.jobs] if args.jobs else []
     sweep += ["--address", args.address] if args.address else []
     code = viapoint(sweep)
-    if code == 2:
+    if code == 2 or code >= 128:  # bad input, or stopped by a signal: no report of a partial sweep
         return code
     return viapoint(["report", args.out]) or code
 

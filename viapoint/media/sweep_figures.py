@@ -140,12 +140,12 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
 
 def write_length_figure(rows: list[dict], path: Path) -> Path:
     """CPU time, trials and via-points of whole runs against the text's letters (log-log), one point per run and
-    the median per text; phrases marked apart. ``rows``: dicts with text, letters, cpu_s, trials, final_via."""
+    the median per text; phrases marked apart. ``rows``: dicts with text, letters, cpu_s, trials, interior_via."""
     plt = pyplot()
     done = [r for r in rows if not r.get("error")]
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), layout="constrained")
     for ax, key, label in zip(
-        axes, ("cpu_s", "trials", "final_via"), ("CPU time, one core [s]", "trials", "via-points")
+        axes, ("cpu_s", "trials", "interior_via"), ("CPU time, one core [s]", "trials", "interior via-points")
     ):
         for phrase, marker, name in ((False, "o", "words"), (True, "s", "phrase")):
             sel = [r for r in done if (" " in r["text"]) == phrase]
