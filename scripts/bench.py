@@ -996,11 +996,13 @@ def bench_second_pruning(seeds=(0, 1, 2), text: str = "hello", jobs: int = 2) ->
 
 
 def _run_medians(name: str, done: list[dict]) -> dict:
-    """Median CPU time, trials and via-points of finished runs' result rows."""
+    """Median CPU time, trials and interior via-points of finished runs' result rows."""
+    from viapoint.experiments.sweep import interior_via
+
     return {
         f"{name}: CPU s, median of {len(done)} seeds": _median([r["cpu_s"] for r in done]),
         f"{name}: trials, median": _median([r["trials"] for r in done]),
-        f"{name}: via-points, median": _median([r["final_via"] for r in done]),
+        f"{name}: interior via-points, median": _median([interior_via(r) for r in done]),
     }
 
 
