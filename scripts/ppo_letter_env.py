@@ -1,7 +1,7 @@
 """PPO as it comes on viapoint/Letter-v0 (one episode per trial, one step per via-point), at the learner's
 trial count: is that design hopeless for a standard RL agent? Prints one JSON line per seed.
 
-    .venv/bin/python scripts/ppo_letter_env.py --episodes 476 --seeds 0 1 2
+    .venv/bin/python scripts/ppo_letter_env.py --seeds 0 1 2
 """
 
 import argparse
