@@ -833,13 +833,15 @@ SILENT_CASES = [
         ("'lasa:Sshape'", "'LASA:Sshape:0'", "twice"),
     ),
     C(
-        "suite-every-run-failed",
-        "suite a --seeds 0 1 --jobs 1 --out su --quiet --set model=nowhere.xml",
-        ("failed", "nowhere.xml"),
+        "suite-every-run-failed",  # a recording too short to learn fails in each run, not before
+        "suite short.csv --seeds 0 1 --jobs 1 --out su --quiet",
+        ("failed", "short.csv", "under 3 samples"),
         rc=1,
+        setup=_s_config("t,x,y\n0,0,0\n0.02,0.001,0\n", "short.csv"),
         seconds=WORK_S,
         mb=WORK_MB,
     ),
+    C("suite-model-missing", "suite a --seeds 0 --out su --quiet --set model=nowhere.xml", ("nowhere.xml",)),
     C(
         "suite-no-seed-over-limit",
         ["suite", "a", "--out", "su", "--quiet", "--seeds", *map(str, range(10_001))],
