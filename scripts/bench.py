@@ -45,6 +45,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's viapoint, whatever is installed
 import viapoint  # noqa: E402
 from viapoint.experiments.runs import build, learn_in_memory  # noqa: E402
+from viapoint.experiments.sweep import interior_via  # noqa: E402
 from viapoint.io import atomic_write_text  # noqa: E402
 from viapoint.physics.arm import with_timestep  # noqa: E402
 from viapoint.physics.planner import BASELINE, DEFAULT, Planner, finish_compiling  # noqa: E402
@@ -579,9 +580,8 @@ def bench_hit_rate(seeds=(0, 1, 2, 3, 4)) -> dict:
         for seed in seeds:
             wall, records, env = _in_process_run(seed, DEFAULT, 1, Path(tmp))
             st = env.store.stats
-            for name in ("hits", "misses", "damaged"):
-                setattr(total, name, getattr(total, name) + getattr(st, name))
-            rows[f"seed {seed}: hits / lookups"] = f"{st.hits} / {st.hits + st.misses + st.damaged} ({st.hit_rate:.1%})"
+            total = StoreStats(total.hits + st.hits, total.misses + st.misses, total.damaged + st.damaged)
+            rows[f"seed {seed}: hits / lookups"] = f"{st.hits} / {st.lookups} ({st.hit_rate:.1%})"
             rows[f"seed {seed}: trials / final error [mm] / wall [s]"] = (
                 f"{len(records)} / {records[-1].mean_error_mm:.4f} / {wall:.1f}"
             )
@@ -874,7 +874,7 @@ def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders"
     import tempfile
 
     from viapoint.experiments.suite import suite_runs
-    from viapoint.experiments.sweep import interior_via, run_sweep, write_results
+    from viapoint.experiments.sweep import run_sweep, write_results
     from viapoint.media.sweep_figures import write_length_figure
 
     runs = suite_runs([text for _, text in TEXT_LENGTHS], seeds, viapoint.RunConfig())
@@ -997,8 +997,6 @@ def bench_second_pruning(seeds=(0, 1, 2), text: str = "hello", jobs: int = 2) ->
 
 def _run_medians(name: str, done: list[dict]) -> dict:
     """Median CPU time, trials and interior via-points of finished runs' result rows."""
-    from viapoint.experiments.sweep import interior_via
-
     return {
         f"{name}: CPU s, median of {len(done)} seeds": _median([r["cpu_s"] for r in done]),
         f"{name}: trials, median": _median([r["trials"] for r in done]),

@@ -36,11 +36,13 @@ def main() -> None:
     source = f"lasa:{args.shape}"
     if not (run_dir / CHECKPOINT).is_file():
         learn_and_finish(RunConfig(teaching=dataclasses.replace(TeachingConfig(), source=source)), run_dir)
-    learned = run_config(run_dir).teaching.source
-    if learned != source:
-        parser.error(f"--run {run_dir} learned {learned!r}, not {source!r}: give the run of --shape {args.shape}")
+    config = run_config(run_dir)
+    if config.teaching.source != source:
+        parser.error(
+            f"--run {run_dir} learned {config.teaching.source!r}, not {source!r}: give the run of --shape {args.shape}"
+        )
     records = read_trials(run_dir)
-    env = replay_env(run_config(run_dir))
+    env = replay_env(config)
 
     people = []
     for demo in range(lasa.DEMOS):

@@ -130,9 +130,12 @@ class StoreStats:
     writes: int = 0
 
     @property
+    def lookups(self) -> int:
+        return self.hits + self.misses + self.damaged
+
+    @property
     def hit_rate(self) -> float:
-        lookups = self.hits + self.misses + self.damaged
-        return self.hits / lookups if lookups else float("nan")
+        return self.hits / self.lookups if self.lookups else float("nan")
 
 
 class PrimitiveStore:
