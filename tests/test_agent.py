@@ -80,12 +80,14 @@ def test_negative_td_error_does_not_suppress_later_points():
 
 def test_choices_stay_in_the_reach_window_and_are_seeded():
     agent = ActorCritic(AgentParams(reach=30), slots=1, S=4, K=130)
-    a = [agent.choose(0, 0, 100, np.random.default_rng(7)) for _ in range(50)]
-    b = [agent.choose(0, 0, 100, np.random.default_rng(7)) for _ in range(50)]
+    a = [agent.choose(0, 0, 10, np.random.default_rng(7)) for _ in range(50)]
+    b = [agent.choose(0, 0, 10, np.random.default_rng(7)) for _ in range(50)]
     assert a == b
     rng = np.random.default_rng(1)
-    picks = [agent.choose(0, 0, 100, rng) for _ in range(500)]
-    assert min(picks) >= 101 and max(picks) <= 129
+    picks = [agent.choose(0, 0, 10, rng) for _ in range(500)]
+    # Well inside the letter the window, not its end, bounds the choice: 11 ... 10 + reach, each drawn.
+    assert set(picks) == set(range(11, 41))
+    assert set(agent.choose(0, 0, 110, rng) for _ in range(500)) == set(range(111, 130))  # the end bounds it
 
 
 def test_bad_agent_parameter_is_rejected():

@@ -158,8 +158,7 @@ def test_utf16_and_utf8_bom_files_read_like_utf8(tmp_path):
 
 def test_values_beyond_the_largest_magnitude_are_rejected_naming_the_line(tmp_path, capsys):
     err = _analyze_error(_recording_with_line(tmp_path, 5, "0.016,1e300,0.4"), capsys)
-    assert "line 6 holds [0.016, 1e+300, 0.4], beyond the largest magnitude 1e+06" in err
-    assert MAX_ABS_VALUE == 1e6
+    assert f"line 6 holds [0.016, 1e+300, 0.4], beyond the largest magnitude {MAX_ABS_VALUE:g}" in err
 
 
 def test_a_motionless_pen_has_no_speed_minima(tmp_path):

@@ -11,7 +11,7 @@ from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, override, preset
 from viapoint.experiments.runs import build, learn, learn_and_finish, learn_in_memory, read_trials
 from viapoint.learning.agent import AgentParams
-from viapoint.learning.baselines import BASELINE_STAGES, BaselineParams, objective
+from viapoint.learning.baselines import BASELINE_STAGES, objective
 from viapoint.learning.points import PointLayout, split_points, triangle
 from viapoint.learning.stages import POLISH_STAGE
 
@@ -180,11 +180,6 @@ def test_the_objective_is_the_mean_plus_weighted_max_error():
     assert objective(Rewards(RewardKind.WHOLE_THEN_POINTS, (0.5,), whole=np.exp(-0.3))) == pytest.approx(0.3)
     with pytest.raises(InvalidInput, match="whole-letter reward"):
         objective(Rewards(RewardKind.PER_POINT, (0.5,)))
-
-
-def test_baseline_params_defaults_are_documented_numbers():
-    p = BaselineParams()
-    assert (p.points, p.popsize, p.restart_generations) == ("auto", 0, 10)
 
 
 def test_a_given_count_of_zero_is_kept_and_not_read_as_auto():

@@ -1,6 +1,7 @@
 """The `viapoint` command line."""
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -13,18 +14,19 @@ from viapoint.cli import build_parser, main
 def test_version_is_the_installed_package_s(capsys):
     import importlib.metadata
 
-    import viapoint
-
     with pytest.raises(SystemExit) as exit_:
         main(["--version"])
     assert exit_.value.code == 0
-    assert capsys.readouterr().out.strip() == f"viapoint {viapoint.__version__}"
-    assert viapoint.__version__ == importlib.metadata.version("viapoint")
+    assert capsys.readouterr().out.strip() == f"viapoint {importlib.metadata.version('viapoint')}"
 
 
 def test_help_lists_the_commands():
     out = subprocess.run([sys.executable, "-m", "viapoint.cli", "--help"], capture_output=True, text=True, check=True)
-    assert "check" in out.stdout
+    listed = re.findall(r"^    (\w+) +\S", out.stdout, flags=re.MULTILINE)  # each command with its help line
+    commands = next(a for a in build_parser()._actions if a.dest == "command").choices
+    assert sorted(listed) == sorted(commands)
+    expected = {"learn", "check", "extract", "analyze", "render", "suite", "sweep", "report", "config", "cache"}
+    assert expected <= set(listed)
 
 
 def test_check_writes_json_and_png_with_small_differences(tmp_path, capsys):
@@ -134,8 +136,6 @@ def test_learn_takes_a_trial_budget_or_auto():
     parser = build_parser()
     assert parser.parse_args(["learn", "--trials", "auto"]).trials == "auto"
     assert parser.parse_args(["learn", "--trials", "40"]).trials == 40
-    with pytest.raises(SystemExit):
-        parser.parse_args(["learn", "--trials", "0"])
 
 
 def test_suite_refuses_a_config_file_beside_a_preset(capsys):

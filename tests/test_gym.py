@@ -4,6 +4,7 @@ import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from helpers import project
 
 import viapoint  # noqa: F401  (registers viapoint/Letter-v0)
 from viapoint.learning.gym_env import LetterEnv
@@ -56,8 +57,18 @@ def test_episode_rewards_are_the_learner_rewards_of_its_primitives(trials):
 def test_rgb_array_render_shows_the_last_movement(trials):
     env = LetterEnv(env=trials, render_mode="rgb_array", size=(160, 120))
     env.reset(seed=0)
+    before = env.render().astype(int)  # the arm at the letter's start, the teaching trajectory, no ink
     for a in (5, 9, 14):
         env.step(a)
     frame = env.render()
-    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8 and frame.std() > 10
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
+    motion = trials.path(env._primitives)
+    assert motion.t[-1] > 0.3  # three primitives of ink
+    pix = project(env._writer, motion.pen[:: max(1, len(motion.pen) // 40)]).round().astype(int)
+    assert ((pix >= 0) & (pix < (160, 120))).all()
+    after = frame.astype(int)
+    inked = [
+        np.abs(after[r - 1 : r + 2, c - 1 : c + 2] - before[r - 1 : r + 2, c - 1 : c + 2]).sum() > 60 for c, r in pix
+    ]
+    assert np.mean(inked) > 0.8  # the last movement's ink lies along its executed pen path
     env.close()

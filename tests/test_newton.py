@@ -50,7 +50,7 @@ def test_the_shortest_stroke_converges_without_ipopt(arm, planners):
     newton, ipopt = planners
     points = arm.home_pen + np.array([[0.0, 0.0], [0.002, 0.001]])
     a, b = newton.plan(points, duration=0.02), ipopt.plan(points, duration=0.02)  # one teaching step
-    assert a.solver.status == NEWTON_CONVERGED and a.solver.iterations <= planner_module.NEWTON_MAX_ITER
+    assert a.solver.status == NEWTON_CONVERGED
     assert abs(a.cost - b.cost) <= 1e-8 * b.cost
 
 

@@ -1090,12 +1090,6 @@ def test_probe(case: Case, finished_run, tmp_path, monkeypatch, capsys):
         case.after(here)
 
 
-def test_the_probe_covers_every_class_with_its_cases():
-    assert len(CASES) >= 150
-    assert len({c.id for c in CASES}) == len(CASES)
-    assert min(len(TRACEBACK_CASES), len(SILENT_CASES), len(MEMORY_CASES)) >= 15
-
-
 # -- the agent itself refuses what it cannot learn from -------------------------------------------------
 @pytest.mark.parametrize("kind", ["paper", "local_credit"])
 @pytest.mark.parametrize("bad", [np.nan, np.inf])

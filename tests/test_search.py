@@ -158,8 +158,10 @@ def test_pruning_takes_out_the_calmest_point_while_trials_earn_a_reward_then_rel
     refused.append(search.choose())
     search.update(refused[-1], _w(0.0, 0.9, 0.8))
     assert refused == [[(0, 30, 40)], [(0, 10, 40)]] and search.best == [(0, 10, 30, 40)]  # 10 is calmer than 30
-    # A round of PRUNE_TRIES refusals (here every point of the movement) ends the pruning.
-    assert search.phase is not Phase.PRUNE or search.choose() not in refused
+    # A round of PRUNE_TRIES refusals (here every point of the movement) ends the pruning: the next choice
+    # relocates a point of the kept movement.
+    after = search.choose()
+    assert search.phase is Phase.RELOCATE and after not in refused and len(after[0]) == 4
     resumed = LocalSearch([(0, 40)], limit=1)
     resumed.load_state({k: v.copy() for k, v in search.state().items()})
     assert resumed.choose() == search.choose() and resumed.best == search.best

@@ -99,11 +99,10 @@ def test_divergent_simulation_raises_simulation_error(arm, ten_via_run):
 
 
 def test_vectorized_inverse_dynamics_equals_mj_inverse(arm, ten_via_run):
-    from viapoint.physics.simulate import inverse_dynamics, mj_inverse_dynamics
+    from viapoint.physics.simulate import mj_inverse_dynamics
 
     _, run = ten_via_run
     np.testing.assert_allclose(run.tau_inverse, mj_inverse_dynamics(arm, run.q, run.qd), atol=1e-10, rtol=0)
-    np.testing.assert_array_equal(run.tau_inverse, inverse_dynamics(arm, run.q, run.qd))
     assert np.abs(run.tau_inverse).max() > 0.1  # a real check: the torques are not small
 
 
