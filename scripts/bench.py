@@ -867,10 +867,32 @@ def bench_sweeps(trials: int = 50, letters=("a", "c", "o", "l"), seeds=(0, 1)) -
 TEXT_LENGTHS = ((1, "a"), (3, "mix"), (5, "hello"), (7, "minimum"), (11, "handwriting"), (13, "quick brown fox"))
 
 
+def rk4_step_us(repeats: int = 7, steps: int = 2000) -> float:
+    """The machine's speed in the unit a run spends most of its time in: one MuJoCo RK4 step of the
+    packaged arm [us], the median of ``repeats`` rollouts of ``steps`` steps on this thread."""
+    import mujoco
+    from mujoco import rollout
+
+    arm = viapoint.load_arm()
+    data = mujoco.MjData(arm.model)
+    kind = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    start = np.empty(mujoco.mj_stateSize(arm.model, kind))
+    mujoco.mj_getState(arm.model, data, start, kind)
+    control = np.zeros((1, steps, arm.model.nu))
+    times = []
+    for _ in range(repeats):
+        begin = time.perf_counter()
+        rollout.rollout(arm.model, data, start[None], control)
+        times.append(time.perf_counter() - begin)
+    return 1e6 * statistics.median(times) / steps
+
+
 def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders")) -> dict:
     """Trials, CPU time (one core) and via-points of whole learn runs against the text's length, with the store
     off so that every primitive is computed; the slope of log CPU time against log letters, fitted over the
-    words. Writes ``text_length.md`` and ``text_length.csv`` and the figure ``figures/text_length.png``."""
+    words. The machine's speed (:func:`rk4_step_us`) is measured before and after the runs, because the time
+    targets are for this machine and its speed varies from day to day. Writes ``text_length.md`` and
+    ``text_length.csv`` and the figure ``figures/text_length.png``."""
     import tempfile
 
     from viapoint.experiments.suite import suite_runs
@@ -878,8 +900,10 @@ def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders"
     from viapoint.media.sweep_figures import write_length_figure
 
     runs = suite_runs([text for _, text in TEXT_LENGTHS], seeds, viapoint.RunConfig())
+    step_before = rk4_step_us()
     with tempfile.TemporaryDirectory() as tmp, _primitive_store("off"):
         table = run_sweep(runs, Path(tmp), jobs=jobs, progress=False)
+    step_after = rk4_step_us()
     letters = dict((text, n) for n, text in TEXT_LENGTHS)
     rows = [
         {
@@ -926,6 +950,9 @@ def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders"
     }
     lines.append("")
     lines += [f"slope of log {name} against log letters (words): {v:.2f}" for name, v in fit.items()]
+    lines.append(
+        f"machine: one RK4 step of the arm took {step_before:.1f} us before the runs and {step_after:.1f} us after"
+    )
     atomic_write_text(out / "text_length.md", "\n".join(lines) + "\n")
     write_length_figure(rows, out / "figures" / "text_length.png")
     medians = {}
@@ -937,6 +964,7 @@ def bench_text_length(seeds=(0, 1, 2), jobs: int = 2, out: Path = Path("renders"
         **{f"slope: log {k} / log letters": v for k, v in fit.items()},
         "runs converged and legible": sum(bool(r["converged"]) and bool(r["legible"]) for r in rows),
         "runs": len(rows),
+        "RK4 step of the arm before / after the runs [us]": f"{step_before:.1f} / {step_after:.1f}",
     }
 
 
