@@ -104,12 +104,27 @@ def test_analyze_reports_a_bad_recording_clearly(tmp_path, capsys):
     assert "duplicate time stamp" in capsys.readouterr().err
 
 
-def test_learn_resume_from_the_command_line_continues_the_run(tmp_path):
+def test_learn_resume_from_the_command_line_continues_the_run(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["learn", "--trials", "3", "--out", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "NOT converged: stopped at its trial budget after 3 trials" in text
+    assert f"continue with --out {out} --resume --trials N (N > 3)" in text
+    last = json.loads((out / "summary.json").read_text())
+    rule = last["legibility"]
+    verdict = "legible" if rule["legible"] else "NOT legible"
+    assert f"last trial 3 (not yet one movement per stroke): {verdict}, mean error" in text
+    assert f"({rule['mean_error_pct']:.2f}%)" in text and f"of the {rule['letter_size_mm']:.0f} mm letter size" in text
     assert main(["learn", "--trials", "3", "--out", str(out), "--quiet"]) == 2  # refuses to overwrite
+    assert f"choose another --out (such as {out}-2)" in capsys.readouterr().err
+    # A bad value is named before the folder's state, which it would not get to use.
+    assert main(["learn", "--trials", "3", "--size", "5x5", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "5" in err and "letter height" in err and "already holds" not in err
     assert main(["learn", "--trials", "5", "--out", str(out), "--quiet", "--resume"]) == 0  # a larger budget
     assert len((out / "trials.jsonl").read_text().splitlines()) == 5
+    assert 'trials = 5\n' in (out / "config.toml").read_text()  # the budget the folder's summary reports
+    assert json.loads((out / "summary.json").read_text())["budget"] == 5
     assert main(["learn", "--trials", "5", "--seed", "1", "--out", str(out), "--quiet", "--resume"]) == 2
 
 
@@ -130,6 +145,17 @@ def test_the_global_model_reaches_config_and_suite(capsys, tmp_path):
     assert not (tmp_path / "s").exists()
     assert main(["--model", str(arm), "suite", "a", "--agents", "cma"]) == 2
     assert "--model" in capsys.readouterr().err
+
+
+def test_a_mistyped_option_is_named_with_the_nearest_one_and_its_commands_help(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["learn", "--leter", "sun"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "unrecognized arguments: --leter sun; did you mean --letter? (see viapoint learn --help)" in err
+    with pytest.raises(SystemExit):
+        main(["learn", "--zzzz"])
+    assert "unrecognized arguments: --zzzz (see viapoint learn --help)" in capsys.readouterr().err  # nothing near
 
 
 def test_learn_takes_a_trial_budget_or_auto():

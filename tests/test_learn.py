@@ -111,13 +111,19 @@ def test_the_polish_keeps_no_movement_above_its_threshold(tmp_path):
     assert all(r.primitives == start.primitives for r in polish[-5:])
 
 
-def test_a_polish_stage_stops_searching_in_time_to_converge_within_the_budget(tmp_path):
+def test_a_polish_stage_stops_searching_in_time_to_converge_within_the_budget(tmp_path, caplog):
     # Stages 1-3 take 15 trials; a search of 16 trials per via-point would outlast a budget of 30.
-    run = learn(RunConfig(seed=0, trials=30, stages=_loose(), legibility=ANY), tmp_path / "run", progress=False)
+    config = RunConfig(seed=0, trials=30, stages=_loose(), legibility=ANY)
+    run = learn(config, tmp_path / "run", progress=False)
     records = read_trials(tmp_path / "run")
     assert records[15].stage == 4 and len(records) <= 30
     assert run.learner.converged and is_converged(records, run.config, run.teaching)
     assert len({r.primitives for r in records[-5:]}) == 1
+    # A converged run resumed with a larger budget says so and learns nothing more.
+    again = learn(dataclasses.replace(config, trials=40), tmp_path / "run", progress=False, resume=True)
+    assert again.learner.trial == len(records) and read_trials(tmp_path / "run") == records
+    assert f"converged at trial {len(records)} already: nothing to learn" in caplog.text
+    assert "trials = 40\n" in (tmp_path / "run" / "config.toml").read_text()
 
 
 @pytest.mark.parametrize("first, then", [(60, 30), (30, 60)])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import difflib
 import json
 import math
 import os
@@ -191,11 +192,25 @@ def _cmd_learn(args) -> int:
                 "a baseline plays its best movement once its search has used its trials: "
                 "more trials with --resume replay it, a larger --trials from the start searches longer"
                 if config.agent.kind in BASELINE_KINDS
-                else "continue with --out FOLDER --resume --trials N (a larger budget)"
+                else f"continue with --out {out} --resume --trials N (N > {summary['budget']})"
             )
         )
+    print(_legibility_line(summary))
     print(f"wrote {out}/config.toml, trials.jsonl, summary.json, final.npz and figures fig7-fig12 and final_ink.png")
     return 0
+
+
+def _legibility_line(summary: dict) -> str:
+    """The last trial's errors against the letter size, and whether they read as the letter."""
+    final, rule = summary["final"], summary["legibility"]
+    one = final["n_primitives"] == summary["strokes"] and final["reached_end"]
+    return (
+        f"last trial {final['trial']}{'' if one else ' (not yet one movement per stroke)'}: "
+        f"{'legible' if rule['legible'] else 'NOT legible'}, mean error {final['mean_error_mm']:.2f} mm "
+        f"({rule['mean_error_pct']:.2f}%), max {final['max_error_mm']:.2f} mm ({rule['max_error_pct']:.1f}%) "
+        f"of the {rule['letter_size_mm']:.0f} mm letter size (limits {rule['mean_limit_pct']:g}% / "
+        f"{rule['max_limit_pct']:g}%)"
+    )
 
 
 def _cmd_config(args) -> int:
@@ -743,7 +758,11 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument(
         "--speed", type=_positive(float), default=1.0, help="simulated seconds per video second (default 1)"
     )
-    render.add_argument("--out", default=None, help="video path, .mp4 (h264) or .gif (default runs/NAME.mp4)")
+    render.add_argument(
+        "--out",
+        default=None,
+        help="video path, .mp4 (h264) or .gif (default runs/RUN-trialN.mp4, runs/RUN-montage.mp4 or runs/plan.mp4)",
+    )
     render.add_argument(
         "--antialias", action="store_true", help="multisampled frames: smoother lines, about 1.6x slower"
     )
@@ -794,9 +813,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _refuse_unknown(parser: argparse.ArgumentParser, command: str | None, extra: list[str]) -> None:
+    """Exit with a usage error naming the unknown arguments, the nearest option of ``command`` and its help."""
+    commands = next((a.choices for a in parser._actions if isinstance(a, argparse._SubParsersAction)), {})
+    target = commands.get(command, parser) if command else parser
+    options = [o for action in target._actions for o in action.option_strings if o.startswith("--")]
+    near = [m for e in extra if e.startswith("--") for m in difflib.get_close_matches(e.split("=")[0], options, n=1)]
+    hint = f"; did you mean {' or '.join(dict.fromkeys(near))}?" if near else ""
+    target.error(f"unrecognized arguments: {' '.join(extra)}{hint}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        _refuse_unknown(parser, args.command, extra)
     if args.command is None:
         parser.print_help()
         return 0

@@ -466,11 +466,14 @@ def _learn(
     remove_stale_temporaries(out)
     trials_path = out / TRIALS
     has_checkpoint = os.path.lexists(out / CHECKPOINT)
+    run = build(config, workers, store)  # a bad configuration is named before the folder's state
     if not resume and (has_checkpoint or (os.path.lexists(trials_path) and trials_path.lstat().st_size > 0)):
-        raise InvalidInput(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+        raise InvalidInput(
+            f"{out} already holds a run; pass --resume to continue it or choose another --out "
+            f"(such as {_free_sibling(out)})"
+        )
     if resume and os.path.lexists(out / CONFIG):
         _check_same_config(out, config)
-    run = build(config, workers, store)
     if resume and has_checkpoint:
         _restore(run, out)
         budget = config.budget(run.env.K)
@@ -479,6 +482,10 @@ def _learn(
                 f"--resume with a budget of {budget} trials: the run in {out} has done {run.learner.trial} "
                 "already; give a larger --trials to continue it"
             )
+        if run_config(out).trials != config.trials:  # the folder's configuration says the budget it runs to
+            atomic_write_text(out / CONFIG, to_toml(config))
+        if run.learner.converged:
+            log.warning("%s converged at trial %d already: nothing to learn", out, run.learner.trial)
     elif resume:  # a run killed before its first checkpoint: nothing to keep
         log.warning("%s holds no checkpoint yet (its run was stopped before trial 1): restarting from trial 0", out)
     if run.learner.trial == 0:
@@ -490,6 +497,14 @@ def _learn(
     finally:
         run.env.close()
     return run
+
+
+def _free_sibling(out: Path) -> Path:
+    """The first of ``out``-2, ``out``-3, ... that does not exist."""
+    n = 2
+    while os.path.lexists(out.with_name(f"{out.name}-{n}")):
+        n += 1
+    return out.with_name(f"{out.name}-{n}")
 
 
 def _check_same_config(out: Path, config: RunConfig) -> None:
