@@ -123,7 +123,7 @@ def test_learn_resume_from_the_command_line_continues_the_run(tmp_path, capsys):
     assert "5" in err and "letter height" in err and "already holds" not in err
     assert main(["learn", "--trials", "5", "--out", str(out), "--quiet", "--resume"]) == 0  # a larger budget
     assert len((out / "trials.jsonl").read_text().splitlines()) == 5
-    assert 'trials = 5\n' in (out / "config.toml").read_text()  # the budget the folder's summary reports
+    assert "trials = 5\n" in (out / "config.toml").read_text()  # the budget the folder's summary reports
     assert json.loads((out / "summary.json").read_text())["budget"] == 5
     assert main(["learn", "--trials", "5", "--seed", "1", "--out", str(out), "--quiet", "--resume"]) == 2
 

@@ -207,3 +207,18 @@ def test_the_paper_camera_frames_the_writing_so_its_ink_fills_the_frame(movement
     # The stroke is 100 x 50 mm: the width binds, and fills PAPER_FILL of the frame (less the line's ends).
     assert 0.75 < spans["paper"][0] < 0.95, spans
     assert spans["paper"][0] > 2.5 * spans["top"][0], spans
+
+
+def test_figure_labels_name_a_grown_stage_by_both_counts_and_a_run_that_spent_its_budget():
+    from types import SimpleNamespace
+
+    from viapoint.learning.stages import DEFAULT_STAGES
+    from viapoint.media.figures import _stage_label, outcome_line
+
+    grown, polish = DEFAULT_STAGES[2], DEFAULT_STAGES[3]
+    first, last = SimpleNamespace(slots=10), SimpleNamespace(slots=15)
+    assert _stage_label(grown, first, last) == "10-15 via/prim"
+    assert _stage_label(grown, first, first) == "10 via/prim" and _stage_label(polish, first, last) == "polish"
+    done = {"converged": True, "trials": 1000, "budget": 1000}
+    assert outcome_line(done) == "converged at trial 1000 (its budget: the polish stages use the trials it leaves)"
+    assert outcome_line({**done, "trials": 600}) == "converged at trial 600"

@@ -97,15 +97,20 @@ def write_final_ink(T: Trajectory, record: TrialRecord, motion: Motion, summary:
     return save_figure(fig, Path(out) / "final_ink.png")
 
 
-def _stage_label(stage, first: TrialRecord) -> str:
-    """A stage as its tick says it: its via-points per primitive, or that it polishes."""
-    return stage.polish_name if stage.polish else f"{first.slots} via/prim"
+def _stage_label(stage, first: TrialRecord, last: TrialRecord) -> str:
+    """A stage as its tick says it: its via-points per primitive (from its first to its last trial, where
+    it grew), or that it polishes."""
+    if stage.polish:
+        return stage.polish_name
+    return f"{first.slots} via/prim" if first.slots == last.slots else f"{first.slots}-{last.slots} via/prim"
 
 
 def outcome_line(summary: dict) -> str:
     """How the run ended, for figure titles: converged at trial N, or stopped without converging."""
     if summary["converged"]:
-        return f"converged at trial {summary['trials']}"
+        at_budget = summary["trials"] == summary["budget"]
+        spent = " (its budget: the polish stages use the trials it leaves)" if at_budget else ""
+        return f"converged at trial {summary['trials']}{spent}"
     return f"NOT converged: stopped {summary['stopped']} after {summary['trials']} trials"
 
 
@@ -147,6 +152,7 @@ def write_figures(
         for ax, s in zip(axes[0], later):
             polish = f" ({config.stages[s - 1].polish_name})" if config.stages[s - 1].polish else ""
             _draw(ax, T, last_of[s], replay(last_of[s]), f"Fig. 9: {last_of[s].slots} via-points per primitive{polish}")
+        axes[0][0].legend(fontsize=7)
         files["fig9_multi_via_paths"] = save_figure(fig, out / "fig9_multi_via_paths.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -158,7 +164,7 @@ def write_figures(
         ax.text(
             first_of[s].trial,
             m.max(),
-            "\n" * row + f" {_stage_label(config.stages[s - 1], first_of[s])}",
+            "\n" * row + f" {_stage_label(config.stages[s - 1], first_of[s], last_of[s])}",
             fontsize=8,
             va="top",
         )
@@ -179,7 +185,7 @@ def write_figures(
     ax.bar(x + 0.2, mean, 0.4, color="C0", alpha=0.35, label="stage mean")
     for i, v in enumerate(needed):
         ax.text(i - 0.2, v, f"{v:.1f}", ha="center", va="bottom", fontsize=8)
-    ax.set_xticks(x, [_stage_label(config.stages[s - 1], first_of[s]) for s in stages])
+    ax.set_xticks(x, [_stage_label(config.stages[s - 1], first_of[s], last_of[s]) for s in stages])
     ax.set(title="Fig. 11: via-points for the whole letter, per stage", ylabel="via-points per trial")
     ax.legend(fontsize=8)
     files["fig11_via_per_stage"] = save_figure(fig, out / "fig11_via_per_stage.png")
