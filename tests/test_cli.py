@@ -156,6 +156,13 @@ def test_a_mistyped_option_is_named_with_the_nearest_one_and_its_commands_help(c
     with pytest.raises(SystemExit):
         main(["learn", "--zzzz"])
     assert "unrecognized arguments: --zzzz (see viapoint learn --help)" in capsys.readouterr().err  # nothing near
+    with pytest.raises(SystemExit):
+        main(["learn", "-trials", "3", "--modle", "m.xml"])
+    err = capsys.readouterr().err  # one dash, and a global option in the command's place
+    assert "did you mean --trials or --model (before the command)?" in err
+    with pytest.raises(SystemExit):
+        main(["learn", "--", "--letter", "b"])
+    assert "did you mean" not in capsys.readouterr().err  # a name spelled right is not corrected
 
 
 def test_learn_takes_a_trial_budget_or_auto():

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -119,11 +120,11 @@ def test_a_polish_stage_stops_searching_in_time_to_converge_within_the_budget(tm
     assert records[15].stage == 4 and len(records) <= 30
     assert run.learner.converged and is_converged(records, run.config, run.teaching)
     assert len({r.primitives for r in records[-5:]}) == 1
-    # A converged run resumed with a larger budget says so and learns nothing more.
+    # A converged run resumed with a larger budget says so, learns nothing more and keeps its budget.
     again = learn(dataclasses.replace(config, trials=40), tmp_path / "run", progress=False, resume=True)
     assert again.learner.trial == len(records) and read_trials(tmp_path / "run") == records
     assert f"converged at trial {len(records)} already: nothing to learn" in caplog.text
-    assert "trials = 40\n" in (tmp_path / "run" / "config.toml").read_text()
+    assert again.config.trials == 30 and "trials = 30\n" in (tmp_path / "run" / "config.toml").read_text()
 
 
 @pytest.mark.parametrize("first, then", [(60, 30), (30, 60)])
@@ -154,7 +155,10 @@ def test_curriculum_moves_through_every_stage_to_one_primitive(tmp_path):
 def test_existing_run_is_not_overwritten_and_resume_needs_a_run(tmp_path):
     config = RunConfig(seed=0, trials=2)
     learn(config, tmp_path / "run", progress=False)
-    with pytest.raises(InvalidInput, match="already holds a run"):
+    with pytest.raises(InvalidInput, match=r"already holds a run; .* another --out \(such as .*run-2\)"):
+        learn(config, tmp_path / "run", progress=False)
+    (tmp_path / "run-2").mkdir()
+    with pytest.raises(InvalidInput, match=r"\(such as .*run-3\)"):
         learn(config, tmp_path / "run", progress=False)
     with pytest.raises(InvalidInput, match="no run to resume"):
         learn(config, tmp_path / "empty", progress=False, resume=True)
@@ -265,3 +269,22 @@ def test_the_learner_hands_the_polish_stage_to_its_agent_through_the_protocol(tm
     assert [r.to_json() for r in records] == [r.to_json() for r in read_trials(tmp_path / "plain")]
     assert records[-1].stage == 4
     assert all(k.startswith("polish.search.") for k in learner.state()[1])  # saved under its own names
+
+
+def test_a_run_resumed_without_its_config_file_goes_on_and_writes_it_again(tmp_path):
+    config = RunConfig(seed=0, trials=4)
+    learn(config, tmp_path / "run", progress=False, stop_after=2)
+    (tmp_path / "run" / "config.toml").unlink()
+    run = learn(config, tmp_path / "run", progress=False, resume=True)
+    assert run.learner.trial == 4 and len(read_trials(tmp_path / "run")) == 4
+    assert "trials = 4\n" in (tmp_path / "run" / "config.toml").read_text()
+
+
+def test_the_free_folder_hint_of_a_refusal_is_a_sibling_and_nothing_for_the_root(tmp_path, monkeypatch):
+    from viapoint.experiments.runs import _free_sibling
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "runs" / "a-seed0-2").mkdir(parents=True)
+    assert _free_sibling(Path("runs/a-seed0")) == " (such as runs/a-seed0-3)"
+    assert _free_sibling(Path(".")) == f" (such as ../{tmp_path.name}-2)"
+    assert _free_sibling(Path("/")) == ""

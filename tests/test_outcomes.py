@@ -39,6 +39,7 @@ def _assert_rules(run, records, final, greedy, economy_open: bool = False):
     yardstick = Yardstick.of(run.teaching)
     assert yardstick.legible(final), (yardstick.percent(final.mean_error_mm), yardstick.percent(final.max_error_mm))
     assert final.n_primitives == len(run.teaching.strokes) and final.reached_end
+    assert greedy.counts[-1] == final.interior_via  # the ratios below compare at the same count
     assert final.mean_error_mm <= 1.25 * greedy.mean_error_mm[-1], (final.mean_error_mm, greedy.mean_error_mm[-1])
     assert final.max_error_mm <= 1.5 * greedy.max_error_mm[-1], (final.max_error_mm, greedy.max_error_mm[-1])
     assert degradation(records) <= 1.25

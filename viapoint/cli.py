@@ -9,6 +9,7 @@ import json
 import math
 import os
 import re
+import shlex
 import sys
 from pathlib import Path
 
@@ -192,7 +193,7 @@ def _cmd_learn(args) -> int:
                 "a baseline plays its best movement once its search has used its trials: "
                 "more trials with --resume replay it, a larger --trials from the start searches longer"
                 if config.agent.kind in BASELINE_KINDS
-                else f"continue with --out {out} --resume --trials N (N > {summary['budget']})"
+                else f"continue with --out {shlex.quote(str(out))} --resume --trials N (N > {summary['budget']})"
             )
         )
     print(_legibility_line(summary))
@@ -817,9 +818,13 @@ def _refuse_unknown(parser: argparse.ArgumentParser, command: str | None, extra:
     """Exit with a usage error naming the unknown arguments, the nearest option of ``command`` and its help."""
     commands = next((a.choices for a in parser._actions if isinstance(a, argparse._SubParsersAction)), {})
     target = commands.get(command, parser) if command else parser
-    options = [o for action in target._actions for o in action.option_strings if o.startswith("--")]
-    near = [m for e in extra if e.startswith("--") for m in difflib.get_close_matches(e.split("=")[0], options, n=1)]
-    hint = f"; did you mean {' or '.join(dict.fromkeys(near))}?" if near else ""
+    known = {o for p in {parser, target} for action in p._actions for o in action.option_strings}
+    options = sorted(o for o in known if o.startswith("--"))
+    typed = [e.split("=")[0] for e in extra if e.startswith("-") and e.split("=")[0] not in known]
+    near = [m for e in typed for m in difflib.get_close_matches("--" + e.lstrip("-"), options, n=1)]
+    own = {o for action in target._actions for o in action.option_strings}
+    near = [m if m in own else f"{m} (before the command)" for m in dict.fromkeys(near)]
+    hint = f"; did you mean {' or '.join(near)}?" if near else ""
     target.error(f"unrecognized arguments: {' '.join(extra)}{hint}")
 
 

@@ -275,7 +275,7 @@ def remove_stale_temporaries(folder: Path) -> list[Path]:
 
 # -- reading ------------------------------------------------------------------------
 def run_config(out: Path) -> RunConfig:
-    """The configuration a run in ``out`` was started with."""
+    """The configuration of the run in ``out`` (a resume with a larger budget writes its new ``trials``)."""
     path = Path(out) / CONFIG
     if not os.path.lexists(path):
         raise InvalidInput(f"{out} holds no {CONFIG}: not a learn run folder")
@@ -469,8 +469,7 @@ def _learn(
     run = build(config, workers, store)  # a bad configuration is named before the folder's state
     if not resume and (has_checkpoint or (os.path.lexists(trials_path) and trials_path.lstat().st_size > 0)):
         raise InvalidInput(
-            f"{out} already holds a run; pass --resume to continue it or choose another --out "
-            f"(such as {_free_sibling(out)})"
+            f"{out} already holds a run; pass --resume to continue it or choose another --out{_free_sibling(out)}"
         )
     if resume and os.path.lexists(out / CONFIG):
         _check_same_config(out, config)
@@ -482,10 +481,13 @@ def _learn(
                 f"--resume with a budget of {budget} trials: the run in {out} has done {run.learner.trial} "
                 "already; give a larger --trials to continue it"
             )
-        if run_config(out).trials != config.trials:  # the folder's configuration says the budget it runs to
-            atomic_write_text(out / CONFIG, to_toml(config))
-        if run.learner.converged:
+        stored = run_config(out) if os.path.lexists(out / CONFIG) else None
+        if run.learner.converged:  # its budget stays the one it converged under
             log.warning("%s converged at trial %d already: nothing to learn", out, run.learner.trial)
+            if stored is not None:
+                run = dataclasses.replace(run, config=dataclasses.replace(run.config, trials=stored.trials))
+        elif stored is None or stored.trials != config.trials:  # the folder says the budget it runs to
+            atomic_write_text(out / CONFIG, to_toml(config))
     elif resume:  # a run killed before its first checkpoint: nothing to keep
         log.warning("%s holds no checkpoint yet (its run was stopped before trial 1): restarting from trial 0", out)
     if run.learner.trial == 0:
@@ -499,12 +501,16 @@ def _learn(
     return run
 
 
-def _free_sibling(out: Path) -> Path:
-    """The first of ``out``-2, ``out``-3, ... that does not exist."""
+def _free_sibling(out: Path) -> str:
+    """A refusal's hint: the first of ``out``-2, ``out``-3, ... that does not exist, or nothing for a root."""
+    folder = Path(os.path.abspath(out))
+    if not folder.name:
+        return ""
     n = 2
-    while os.path.lexists(out.with_name(f"{out.name}-{n}")):
+    while os.path.lexists(folder.with_name(f"{folder.name}-{n}")):
         n += 1
-    return out.with_name(f"{out.name}-{n}")
+    sibling = folder.with_name(f"{folder.name}-{n}")
+    return f" (such as {sibling if Path(out).is_absolute() else os.path.relpath(sibling)})"
 
 
 def _check_same_config(out: Path, config: RunConfig) -> None:
