@@ -20,6 +20,18 @@ def test_version_is_the_installed_package_s(capsys):
     assert capsys.readouterr().out.strip() == f"viapoint {importlib.metadata.version('viapoint')}"
 
 
+def test_python_dash_m_viapoint_is_the_same_command_line():
+    import importlib.metadata
+
+    out = subprocess.run([sys.executable, "-m", "viapoint", "--version"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == f"viapoint {importlib.metadata.version('viapoint')}"
+    mistyped = [sys.executable, "-m", "viapoint", "learn", "--trails", "3"]
+    refused = subprocess.run(mistyped, capture_output=True, text=True)
+    assert refused.returncode == 2
+    assert refused.stderr.startswith("viapoint learn: error") and "did you mean --trials?" in refused.stderr
+
+
 def test_help_lists_the_commands():
     out = subprocess.run([sys.executable, "-m", "viapoint.cli", "--help"], capture_output=True, text=True, check=True)
     listed = re.findall(r"^    (\w+) +\S", out.stdout, flags=re.MULTILINE)  # each command with its help line
