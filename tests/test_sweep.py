@@ -289,6 +289,8 @@ def test_report_gives_figures_tables_and_numbers_across_seeds(pool_sweep, tmp_pa
     for g, letter in zip(data["conditions"], "ac"):
         mine = [rows[f"source-{letter}_seed-{s}"] for s in (0, 1)]
         assert g["runs"] == 2 and g["converged"] == 2 and g["trials_to_one_movement"]["median"] == 3
+        assert g["one_movement"] == sum(r["final_primitives"] == "1" for r in mine) == 2
+        assert g["legible"] == sum(r["legible"] == "True" for r in mine)
         via = sorted(int(r["final_via"]) for r in mine)
         assert sorted(g["final_via"]["values"]) == via and g["final_via"]["median"] == sum(via) / 2
         assert [s["n"] for s in g["stage_end_via"]] == [2, 2, 2, 2, 2]
@@ -300,7 +302,10 @@ def test_report_gives_figures_tables_and_numbers_across_seeds(pool_sweep, tmp_pa
     assert data["paper"]["stage1_end_trial"] == 87 and data["paper"]["final_via"] == 10
     md = (out / "report.md").read_text()
     assert "4 runs in 2 conditions: 4 finished, 4 of them converged" in md
-    assert "| source a | 2 | 2 of 2 | 3 |" in md and "| paper ('a', one run) | 1 | yes | about 300 | 87, 22 |" in md
+    legible_a = data["conditions"][0]["legible"]
+    assert f"| source a | 2 | 2 of 2 | 2 of 2 | {legible_a} of 2 | 3 |" in md
+    assert "| paper ('a', one run) | 1 | yes | yes | - | about 300 | 87, 22 |" in md
+    assert "a run whose budget ran out first did not, even if it ended on one movement" in md
     # The same sweep gives the same report, byte for byte.
     assert main(["report", str(pool_sweep), "--out", str(tmp_path / "again")]) == 0
     assert (tmp_path / "again" / "report.json").read_bytes() == (out / "report.json").read_bytes()
@@ -318,6 +323,20 @@ def test_run_sweep_refuses_a_bad_backend_or_job_count(tmp_path):
         run_sweep(parse_spec(SPEC), tmp_path, backend="slurm")
     with pytest.raises(InvalidInput, match="jobs must be a positive integer, got 0"):
         run_sweep(parse_spec(SPEC), tmp_path, jobs=0)
+
+
+def test_report_tells_a_run_on_one_movement_from_a_converged_one(tmp_path):
+    spec = tmp_path / "short.toml"
+    spec.write_text('[base]\ntrials = 120\n[[runs]]\nteaching.source = "a"\n')  # ends in the one-movement stage
+    out = tmp_path / "short"
+    assert main(["sweep", str(spec), "--out", str(out), "--jobs", "1", "--quiet"]) == 0
+    (row,) = _results(out)
+    assert row["converged"] == "False" and row["final_primitives"] == "1" and row["trials_to_one_movement"] == ""
+    assert main(["report", str(out)]) == 0
+    (g,) = json.loads((out / "report.json").read_text())["conditions"]
+    assert (g["converged"], g["one_movement"], g["trials_to_one_movement"]["n"]) == (0, 1, 0)
+    md = (out / "report.md").read_text()
+    assert "1 finished, 0 of them converged" in md and f"| 1 | 0 of 1 | 1 of 1 | {g['legible']} of 1 | - |" in md
 
 
 def test_report_reads_a_folder_of_runs_without_a_spec(pool_sweep, tmp_path):

@@ -176,6 +176,8 @@ def condition_numbers(label: str, fields: dict, members: list[dict]) -> dict:
         "runs": len(members),
         "finished": len(done),
         "converged": sum(1 for r in rows if r["converged"]),
+        "one_movement": sum(1 for r in rows if r["one_movement"]),
+        "legible": sum(1 for r in rows if r["legible"]),
         "unfinished": [r["name"] for r in members if r["status"] in ("unfinished", "missing")],
         "failed": {r["name"]: r["error"] for r in members if r["status"] == "failed"},
         "stages": stages,
@@ -218,6 +220,8 @@ def _run_numbers(run: dict) -> dict:
         "name": run["name"],
         "varied": run["varied"],
         "stage_end_via": [row.get(f"stage{s + 1}_end_via") for s in range(stages)],
+        # Ended on one movement per stroke, converged or not (a budget can run out in a settling stage).
+        "one_movement": row["final_primitives"] == run["summary"].get("strokes", 1),
     }
 
 
@@ -267,30 +271,36 @@ def markdown(data: dict) -> str:
         f"# Sweep {data['sweep']}",
         "",
         f"{data['runs']} runs in {len(groups)} condition{'s' if len(groups) != 1 else ''}: "
-        f"{data['finished']} finished, {data['converged']} of them converged to one movement; "
+        f"{data['finished']} finished, {data['converged']} of them converged; "
         f"{data['failed']} failed, {data['runs'] - data['finished'] - data['failed']} unfinished.",
+        "A run converged when its last stage settled under its threshold on one movement per stroke, legible "
+        "where its configuration requires it; a run whose budget ran out first did not, even if it ended on one "
+        "movement. Trials to one movement are those of the converged runs. Via-points at a stage's end are the "
+        "mean over its last window of trials, '-' for a stage the run was still in when it stopped.",
         "Numbers are medians [interquartile range] over each condition's finished runs; the paper's row is "
         "its one run on the letter 'a'.",
         "",
         "## Per condition",
         "",
-        "| condition | runs | converged | trials to one movement | end of stage 1: trial, primitives "
-        "| via-points at each stage's end | final via-points | final mean / max error [mm] "
-        "| speed minima first -> last | findings a-e held | wall [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| condition | runs | converged | ended on one movement | legible | trials to one movement "
+        "| end of stage 1: trial, primitives | via-points at each stage's end | final via-points "
+        "| final mean / max error [mm] | speed minima first -> last | findings a-e held | wall [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for g in groups:
         via = " -> ".join(_iqr(s, ".1f") if s["n"] else "-" for s in g["stage_end_via"])
         held = " ".join(f"{k} {n}/{g['finished']}" for k, n in g["findings_held"].items())
         lines.append(
-            f"| {g['label']} | {g['runs']} | {g['converged']} of {g['finished']} | {_iqr(g['trials_to_one_movement'])} "
+            f"| {g['label']} | {g['runs']} | {g['converged']} of {g['finished']} "
+            f"| {g['one_movement']} of {g['finished']} | {g['legible']} of {g['finished']} "
+            f"| {_iqr(g['trials_to_one_movement'])} "
             f"| {_iqr(g['stage1_end_trial'])}, {_iqr(g['stage1_end_primitives'])} | {via} | {_iqr(g['final_via'])} "
             f"| {_iqr(g['final_mean_error_mm'], '.2f')} / {_iqr(g['final_max_error_mm'], '.2f')} "
             f"| {_iqr(g['speed_minima_first'])} -> {_iqr(g['speed_minima_last'])} | {held} | {_iqr(g['wall_s'])} |"
         )
     p = data["paper"]
     lines.append(
-        f"| paper ('a', one run) | 1 | yes | about {p['trials_to_one_movement']} "
+        f"| paper ('a', one run) | 1 | yes | yes | - | about {p['trials_to_one_movement']} "
         f"| {p['stage1_end_trial']}, {p['stage1_end_primitives']} | {p['stage1_end_primitives']} -> ... -> "
         f"{p['final_via']} (falls) | {p['final_via']} | - | many -> few | - | - |"
     )
@@ -305,19 +315,20 @@ def markdown(data: dict) -> str:
     lines += [
         "## Per run",
         "",
-        "| run | converged | trials | end of stage 1: trial, primitives | via-points at each stage's end "
+        "| run | converged | legible | trials | end of stage 1: trial, primitives | via-points at each stage's end "
         "| final via-points | final mean / max error [mm] | speed minima first -> last | wall [s] |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in data["per_run"]:
         if "converged" not in r:
-            lines.append(f"| {r['name']} | {r['status']}{': ' + r['error'] if r['error'] else ''} | | | | | | | |")
+            lines.append(f"| {r['name']} | {r['status']}{': ' + r['error'] if r['error'] else ''} | | | | | | | | |")
             continue
         via = " -> ".join("-" if v is None else f"{v:.1f}" for v in r["stage_end_via"])
         s1 = "-" if r["stage1_end_trial"] is None else f"{r['stage1_end_trial']}, {r['stage1_end_primitives']}"
         wall = "-" if r["wall_s"] is None else f"{r['wall_s']:.0f}"
         lines.append(
-            f"| {r['name']} | {'yes' if r['converged'] else 'NO'} | {r['trials']} | {s1} | {via} "
+            f"| {r['name']} | {'yes' if r['converged'] else 'NO'} | {'yes' if r['legible'] else 'NO'} "
+            f"| {r['trials']} | {s1} | {via} "
             f"| {r['final_via']} | {r['final_mean_error_mm']:.2f} / {r['final_max_error_mm']:.2f} "
             f"| {r['speed_minima_first']} -> {r['speed_minima_last']} | {wall} |"
         )
