@@ -109,6 +109,10 @@ def test_the_paper_spec_is_the_paper_preset_over_five_seeds():
         ("[axes]\ntrials = [5, 500]\n[[runs]]\nseed = 1", r"give \[axes\] or \[\[runs\]\], not both"),
         ('preset = "nope"', r"unknown preset 'nope'"),
         ("[axes\nseed = [0]", r"is not valid TOML"),
+        (
+            '[axes]\n"teaching.source" = ["a", "\u00e9"]',
+            r"axis 'teaching.source' value '\u00e9': teaching: the Hershey 'scripts' font has no glyph for '\u00e9'",
+        ),
     ],
 )
 def test_bad_specs_are_clean_errors_naming_the_key(text, message):

@@ -58,24 +58,43 @@ MIN_BOX_LETTER_HEIGHT = 0.010
 AUTO = "auto"
 
 
+@functools.cache
+def _font():
+    from HersheyFonts import HersheyFonts
+
+    font = HersheyFonts()
+    font.load_default_font(FONT)
+    return font
+
+
+@functools.cache
+def writable_characters() -> frozenset[str]:
+    """The characters the font writes: those with a glyph of pen strokes, and the space (a word gap)."""
+    font = _font()
+    return frozenset(ch for ch in font.all_glyphs if ch == " " or list(font.strokes_for_text(ch)))
+
+
+def check_text(text) -> None:
+    """Raise InvalidInput, naming the character, unless the font writes every character of ``text``
+    and at least one of them is not a space."""
+    if not isinstance(text, str) or not text:
+        raise InvalidInput("letter text is empty")
+    check_at_most(len(text), "MAX_LETTER_CHARS", "letter text: a length of")
+    for ch in text:
+        if ch not in writable_characters():
+            raise InvalidInput(f"the Hershey {FONT!r} font has no glyph for {ch!r}")
+    if not text.strip(" "):
+        raise InvalidInput(f"letter text {text!r} has no writable glyph, only spaces")
+
+
 def glyph_strokes(text: str) -> list[np.ndarray]:
     """The Hershey ``scripts`` pen-down strokes of ``text``: polylines (n, 2), y up, in font units.
 
     Consecutive glyph strokes whose ends lie within ``JOIN_GAP`` font units
     are one stroke (the spline smooths the bridge); a larger gap is a pen lift.
     """
-    from HersheyFonts import HersheyFonts
-
-    if not isinstance(text, str) or not text:
-        raise InvalidInput("letter text is empty")
-    check_at_most(len(text), "MAX_LETTER_CHARS", "letter text: a length of")
-    font = HersheyFonts()
-    font.load_default_font(FONT)
-    for ch in text:
-        if ch not in font.all_glyphs or not (ch == " " or list(font.strokes_for_text(ch))):
-            raise InvalidInput(f"the Hershey {FONT!r} font has no glyph for {ch!r}")
-    if not text.strip(" "):
-        raise InvalidInput(f"letter text {text!r} has no writable glyph, only spaces")
+    check_text(text)
+    font = _font()
     strokes: list[np.ndarray] = []
     for s in font.strokes_for_text(text):
         s = np.array(list(s), dtype=float)
