@@ -7,6 +7,7 @@ from gymnasium.utils.env_checker import check_env
 from helpers import project
 
 import viapoint  # noqa: F401  (registers viapoint/Letter-v0)
+from viapoint.errors import InvalidInput
 from viapoint.learning.gym_env import LetterEnv
 from viapoint.learning.trial import TrialEnv
 
@@ -32,6 +33,13 @@ def test_env_is_registered_and_passes_the_gymnasium_checker(trials):
     assert isinstance(env.unwrapped, LetterEnv)
     check_env(env.unwrapped)
     assert env.action_space.n == 30 and list(env.observation_space.nvec) == [130, 30, 1]
+
+
+def test_an_action_outside_the_space_is_refused_naming_it(trials):
+    env = LetterEnv(env=trials)
+    env.reset(seed=0)
+    with pytest.raises(InvalidInput, match=r"action 99 is not in Discrete\(30\)"):
+        env.step(99)
 
 
 def test_same_seed_gives_the_same_episode(trials):

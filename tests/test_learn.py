@@ -155,10 +155,14 @@ def test_curriculum_moves_through_every_stage_to_one_primitive(tmp_path):
 def test_existing_run_is_not_overwritten_and_resume_needs_a_run(tmp_path):
     config = RunConfig(seed=0, trials=2)
     learn(config, tmp_path / "run", progress=False)
-    with pytest.raises(InvalidInput, match=r"already holds a run; .* another --out \(such as .*run-2\)"):
+    with pytest.raises(
+        InvalidInput,
+        match=r"already holds a run; resume it \(--resume, or resume=True from Python\) or choose another folder "
+        r"\(--out\), such as .*run-2$",
+    ):
         learn(config, tmp_path / "run", progress=False)
     (tmp_path / "run-2").mkdir()
-    with pytest.raises(InvalidInput, match=r"\(such as .*run-3\)"):
+    with pytest.raises(InvalidInput, match=r", such as .*run-3$"):
         learn(config, tmp_path / "run", progress=False)
     with pytest.raises(InvalidInput, match="no run to resume"):
         learn(config, tmp_path / "empty", progress=False, resume=True)
@@ -285,6 +289,6 @@ def test_the_free_folder_hint_of_a_refusal_is_a_sibling_and_nothing_for_the_root
 
     monkeypatch.chdir(tmp_path)
     (tmp_path / "runs" / "a-seed0-2").mkdir(parents=True)
-    assert _free_sibling(Path("runs/a-seed0")) == " (such as runs/a-seed0-3)"
-    assert _free_sibling(Path(".")) == f" (such as ../{tmp_path.name}-2)"
+    assert _free_sibling(Path("runs/a-seed0")) == ", such as runs/a-seed0-3"
+    assert _free_sibling(Path(".")) == f", such as ../{tmp_path.name}-2"
     assert _free_sibling(Path("/")) == ""

@@ -262,12 +262,13 @@ def test_resume_of_a_folder_without_a_run_leaves_it_untouched(tmp_path):
 
 
 def test_a_run_that_fails_before_it_starts_leaves_no_folder_behind(tmp_path):
-    bad = dataclasses.replace(CONFIG, teaching=dataclasses.replace(CONFIG.teaching, source="\u00e4"))
-    with pytest.raises(InvalidInput, match="glyph"):
+    # A valid configuration whose text does not fit its box: refused when the run places it.
+    bad = dataclasses.replace(CONFIG, teaching=dataclasses.replace(CONFIG.teaching, source="minimum", size_mm=[20, 5]))
+    with pytest.raises(InvalidInput, match="too small for 'minimum'"):
         learn(bad, tmp_path / "new", progress=False)
     assert not (tmp_path / "new").exists()
     (tmp_path / "mine").mkdir()  # a folder that was there before is left, lock file aside
-    with pytest.raises(InvalidInput, match="glyph"):
+    with pytest.raises(InvalidInput, match="too small for 'minimum'"):
         learn(bad, tmp_path / "mine", progress=False)
     assert (tmp_path / "mine").is_dir()
 

@@ -239,7 +239,7 @@ class RunLock:
             f.close()
             raise InvalidInput(
                 f"{self.path.parent} is in use by another viapoint process (PID {holder}); "
-                "wait for it or choose another --out"
+                "wait for it or choose another folder (--out)"
             ) from None
         return f
 
@@ -439,16 +439,16 @@ def _folder(out, resume: bool) -> Path:
     so that a wrong --out is left as it was)."""
     out = Path(out)
     if out.exists() and not out.is_dir() and not out.is_symlink():
-        raise InvalidInput(f"--out {out} is a file, not a folder")
+        raise InvalidInput(f"the run folder {out} is a file, not a folder")
     real_folder(out, create=False)  # a link is refused before anything is written
     if resume and not any(os.path.lexists(out / name) for name in (CHECKPOINT, CONFIG, LOCK)):
-        raise InvalidInput(f"--resume: no run to resume in {out} (no {CHECKPOINT})")
+        raise InvalidInput(f"no run to resume in {out} (no {CHECKPOINT})")
     if not resume and out.is_dir() and not any(os.path.lexists(out / name) for name in (CHECKPOINT, CONFIG)):
         others = sorted(p.name for p in out.iterdir() if p.name != LOCK)
         if others:  # a run would overwrite its summary.json, figures and the like
             raise InvalidInput(
-                f"--out {out} is a folder that holds no run but {len(others)} other entries ({others[0]!r} first); "
-                "a new run needs a new or empty folder: choose another --out"
+                f"the run folder {out} holds no run but {len(others)} other entries ({others[0]!r} first); "
+                "a new run needs a new or empty folder: choose another (--out)"
             )
     return real_folder(out)
 
@@ -469,7 +469,8 @@ def _learn(
     run = build(config, workers, store)  # a bad configuration is named before the folder's state
     if not resume and (has_checkpoint or (os.path.lexists(trials_path) and trials_path.lstat().st_size > 0)):
         raise InvalidInput(
-            f"{out} already holds a run; pass --resume to continue it or choose another --out{_free_sibling(out)}"
+            f"{out} already holds a run; resume it (--resume, or resume=True from Python) or choose another "
+            f"folder (--out){_free_sibling(out)}"
         )
     if resume and os.path.lexists(out / CONFIG):
         _check_same_config(out, config)
@@ -478,8 +479,8 @@ def _learn(
         budget = config.budget(run.env.K)
         if run.learner.trial > budget:
             raise InvalidInput(
-                f"--resume with a budget of {budget} trials: the run in {out} has done {run.learner.trial} "
-                "already; give a larger --trials to continue it"
+                f"resuming with a budget of {budget} trials: the run in {out} has done {run.learner.trial} "
+                "already; give a larger budget (--trials, or the configuration's trials) to continue it"
             )
         stored = run_config(out) if os.path.lexists(out / CONFIG) else None
         if run.learner.converged:  # its budget stays the one it converged under
@@ -510,14 +511,14 @@ def _free_sibling(out: Path) -> str:
     while os.path.lexists(folder.with_name(f"{folder.name}-{n}")):
         n += 1
     sibling = folder.with_name(f"{folder.name}-{n}")
-    return f" (such as {sibling if Path(out).is_absolute() else os.path.relpath(sibling)})"
+    return f", such as {sibling if Path(out).is_absolute() else os.path.relpath(sibling)}"
 
 
 def _check_same_config(out: Path, config: RunConfig) -> None:
     changed = differences(run_config(out), config, skip=("trials",))
     if changed:
         raise InvalidInput(
-            f"--resume: {out} was started with another configuration; differing fields: " + "; ".join(changed)
+            f"cannot resume: {out} was started with another configuration; differing fields: " + "; ".join(changed)
         )
 
 

@@ -24,7 +24,9 @@ unreached rest is charged to the last primitive, as in the learner.
 The episode terminates when the last stroke's end is reached, and is
 truncated when the last stroke's cap is spent before its end; ``info`` then
 holds the trial's ``mean_error_mm``, ``max_error_mm``, ``n_via`` and
-``primitives``. ``render_mode="rgb_array"`` gives EGL frames of the last movement.
+``primitives``. With ``render_mode="rgb_array"``, ``render()`` returns one EGL frame (H, W, 3): the arm at
+the end of the episode's movements so far, with their ink over the teaching trajectory; without a
+render mode it returns None, as Gymnasium has it.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from viapoint.errors import InvalidInput
 from viapoint.learning.agent import stroke_layout
 from viapoint.learning.stages import DEFAULT_STAGES, Stage
 from viapoint.learning.trial import RewardKind, TrialEnv
@@ -63,7 +66,7 @@ class LetterEnv(gymnasium.Env):
         size=(640, 480),
     ):
         if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise InvalidInput(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if stage.reward_kind is not RewardKind.PER_PRIMITIVE:
             raise ValueError(f"the environment rewards primitives; stage reward {stage.reward!r} rewards via-points")
         if env is None:
@@ -103,7 +106,7 @@ class LetterEnv(gymnasium.Env):
 
     def step(self, action):
         if not self.action_space.contains(action):
-            raise ValueError(f"action {action!r} is not in {self.action_space}")
+            raise InvalidInput(f"action {action!r} is not in {self.action_space}")
         stage, end = self.stage, self._stroke_end()
         slots, cap = self._layout[self._stroke]
         final = self._count_in_stroke() == cap - 1

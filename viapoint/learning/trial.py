@@ -429,7 +429,7 @@ class TrialEnv:
         indices = tuple(int(k) for k in indices)
         K = self.teaching.K
         if len(indices) < 2 or any(b <= a for a, b in zip(indices, indices[1:])) or indices[0] < 0 or indices[-1] >= K:
-            raise InvalidInput(f"a primitive is increasing sample indices in [0, {K - 1}], got {list(indices)}")
+            raise InvalidInput(f"a primitive must be increasing sample indices in [0, {K - 1}], got {list(indices)}")
         return indices
 
     def primitive(self, indices: tuple[int, ...]) -> Primitive:
