@@ -68,7 +68,7 @@ class LetterEnv(gymnasium.Env):
         if render_mode not in (None, "rgb_array"):
             raise InvalidInput(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if stage.reward_kind is not RewardKind.PER_PRIMITIVE:
-            raise ValueError(f"the environment rewards primitives; stage reward {stage.reward!r} rewards via-points")
+            raise InvalidInput(f"the environment rewards primitives; stage reward {stage.reward!r} rewards via-points")
         if env is None:
             from viapoint.data.sources import teaching_trajectory
             from viapoint.physics.arm import load_arm
