@@ -315,6 +315,21 @@ def test_report_gives_figures_tables_and_numbers_across_seeds(pool_sweep, tmp_pa
     assert (tmp_path / "again" / "report.json").read_bytes() == (out / "report.json").read_bytes()
 
 
+def test_fig11_marks_the_paper_s_one_movement_at_the_last_stage_before_the_polish_on_the_letter_a_only():
+    from viapoint.experiments.config import RunConfig
+    from viapoint.experiments.report import _stage_labels
+    from viapoint.media.sweep_figures import _one_movement_stage, _paper_letter, _ticks
+
+    labels = _stage_labels(RunConfig())
+    assert labels[:3] == [f"stage {i}: {n} via/prim per 130 samples" for i, n in ((1, 1), (2, 5), (3, 10))]
+    assert labels[3:] == ["stage 4: polish", "stage 5: polish"]
+    assert _one_movement_stage(labels) == 3
+    ticks, xlabel = _ticks(labels)
+    assert ticks[0] == "stage 1\n1 via/prim" and ticks[4] == "stage 5\npolish"
+    assert xlabel == "stage (via-points per primitive per 130 samples of a stroke)"
+    assert _paper_letter({"source": "a"}) and not _paper_letter({"source": "o"})
+
+
 def test_sweep_and_report_have_help(capsys):
     for command in ("sweep", "report"):
         with pytest.raises(SystemExit):

@@ -182,6 +182,7 @@ def condition_numbers(label: str, fields: dict, members: list[dict]) -> dict:
         "failed": {r["name"]: r["error"] for r in members if r["status"] == "failed"},
         "stages": stages,
         "stage_labels": _stage_labels(members[0]["config"]),
+        "source": members[0]["config"].teaching.source,
         "threshold_mm": done[0]["summary"]["stage_thresholds_mm"][0] if done else None,
         "trials_to_one_movement": spread(r["trials_to_one_movement"] for r in rows),
         "trials": spread(r["trials"] for r in rows),
@@ -204,7 +205,7 @@ def _stage_labels(config: RunConfig) -> list[str]:
     return [
         f"stage {i + 1}: polish"
         if s.polish
-        else f"stage {i + 1}: {s.slots} via/prim" + (f"/{s.per_samples} samples" if s.per_samples else "")
+        else f"stage {i + 1}: {s.slots} via/prim" + (f" per {s.per_samples} samples" if s.per_samples else "")
         for i, s in enumerate(config.stages)
     ]
 

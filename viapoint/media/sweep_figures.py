@@ -11,6 +11,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 from viapoint.io import pyplot, save_figure
 
@@ -40,13 +41,51 @@ def _band(ax, curve: dict, color: str, label: str):
     twin = ax.twinx()
     twin.step(t, curve["runs"], where="mid", color="0.55", lw=0.8, alpha=0.7)
     twin.set_ylim(0, max(curve["runs"]) * 1.6 + 0.5)
+    twin.yaxis.set_major_locator(MaxNLocator(integer=True))  # a count of runs
     twin.set_ylabel("runs in the band", fontsize=7, color="0.45")
     twin.tick_params(labelsize=7, colors="0.45")
 
 
-def _legend(fig, ax):
-    handles, labels = ax.get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncol=min(3, len(labels)), fontsize=7, frameon=False)
+def _legend(fig, axes):
+    """One legend for the figure, of every label on any panel (the paper's marks are on some panels only)."""
+    entries: dict[str, object] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            entries.setdefault(label, handle)
+    if not entries:  # e.g. Fig. 11 with no finished run and no letter 'a'
+        return
+    fig.legend(
+        list(entries.values()),
+        list(entries),
+        loc="outside lower center",
+        ncol=min(3, len(entries)),
+        fontsize=7,
+        frameon=False,
+    )
+
+
+def _paper_letter(g: dict) -> bool:
+    """The paper's numbers are of its letter 'a': they are drawn only on a panel of that letter."""
+    return g.get("source") == "a"
+
+
+def _one_movement_stage(labels: list[str]) -> int:
+    """Position (from 1) of the last stage before the polish: where the paper's one movement is."""
+    unpolished = [i for i, label in enumerate(labels) if not label.endswith("polish")]
+    return (unpolished[-1] if unpolished else len(labels) - 1) + 1
+
+
+def _ticks(labels: list[str]) -> tuple[list[str], str]:
+    """Tick labels of the stages on two lines, and the axis label: a "per N samples" that every stage
+    that draws points shares is said once there, not under each tick."""
+    tails = {label.partition(" per ")[2] for label in labels if " per " in label}
+    if len(tails) == 1:
+        (tail,) = tails
+        labels = [label.replace(f" per {tail}", "") for label in labels]
+        return [
+            label.replace(": ", "\n") for label in labels
+        ], f"stage (via-points per primitive per {tail} of a stroke)"
+    return [label.replace(": ", "\n") for label in labels], "stage"
 
 
 def _count(g: dict) -> str:
@@ -70,20 +109,21 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
             ax.axhline(
                 g["threshold_mm"], color="C3", ls=":", lw=1, label=f"switch threshold {g['threshold_mm']:.2f} mm"
             )
-        ax.axvline(
-            paper["stage1_end_trial"],
-            color="C2",
-            ls="--",
-            lw=1,
-            label=f"paper: stage 1 ends near trial {paper['stage1_end_trial']}",
-        )
+        if _paper_letter(g):
+            ax.axvline(
+                paper["stage1_end_trial"],
+                color="C2",
+                ls="--",
+                lw=1,
+                label=f"paper ('a'): stage 1 ends near trial {paper['stage1_end_trial']}",
+            )
         left = g["stage1_end_trial"]
         tail = f"stage 1 left by {left['n']} of {g['finished']}" + (
             f", median trial {left['median']:.0f}" if left["n"] else ""
         )
         ax.set(title=f"{g['label']}: {tail}", xlabel="trial", ylabel="mean position error [mm]")
         ax.title.set_fontsize(9)
-    _legend(fig, axes[0])
+    _legend(fig, axes)
     fig.suptitle("Fig. 7 across seeds: position error in stage 1 (point-to-point)", fontsize=11)
     files["fig7_across_seeds"] = save_figure(fig, out / "fig7_across_seeds.png")
 
@@ -91,13 +131,14 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
     for ax, g in zip(axes, groups):
         curve = g["fig10"]
         _band(ax, curve, "C0", f"median (means of {curve['block']} trials)")
-        ax.axvline(
-            paper["trials_to_one_movement"],
-            color="C2",
-            ls="--",
-            lw=1,
-            label=f"paper: one movement after about {paper['trials_to_one_movement']} trials",
-        )
+        if _paper_letter(g):
+            ax.axvline(
+                paper["trials_to_one_movement"],
+                color="C2",
+                ls="--",
+                lw=1,
+                label=f"paper ('a'): one movement after about {paper['trials_to_one_movement']} trials",
+            )
         ends = g["stage1_end_trial"]
         if ends["n"]:
             ax.axvline(ends["median"], color="0.5", ls=":", lw=1, label="stage 1 end (median)")
@@ -105,7 +146,7 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
         tail = _count(g) + (f", median {t1['median']:.0f} trials" if t1["n"] else "")
         ax.set(title=f"{g['label']}: {tail}", xlabel="trial", ylabel="mean position error [mm]")
         ax.title.set_fontsize(9)
-    _legend(fig, axes[0])
+    _legend(fig, axes)
     fig.suptitle("Fig. 10 across seeds: position error over the whole run (the paper's falls)", fontsize=11)
     files["fig10_across_seeds"] = save_figure(fig, out / "fig10_across_seeds.png")
 
@@ -118,21 +159,23 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
             ax.boxplot([data[i] for i in shown], positions=x[shown], widths=0.5, showfliers=True)
         for i in shown:
             ax.text(x[i] + 0.3, np.median(data[i]), f"n={len(data[i])}", fontsize=7, va="center", color="0.4")
-        ax.plot(
-            [1],
-            [paper["stage1_end_primitives"]],
-            "x",
-            color="C3",
-            ms=9,
-            mew=2,
-            label=f"paper: {paper['stage1_end_primitives']} (stage 1), {paper['final_via']} (one movement)",
-        )
-        ax.plot([len(data)], [paper["final_via"]], "x", color="C3", ms=9, mew=2)
-        ax.set_xticks(x, [s.replace(": ", "\n") for s in g["stage_labels"]], fontsize=7)
+        if _paper_letter(g):
+            ax.plot(
+                [1, _one_movement_stage(g["stage_labels"])],
+                [paper["stage1_end_primitives"], paper["final_via"]],
+                "x",
+                color="C3",
+                ms=9,
+                mew=2,
+                label=f"paper ('a'): {paper['stage1_end_primitives']} (stage 1), {paper['final_via']} (one movement)",
+            )
+        ticks, xlabel = _ticks(g["stage_labels"])
+        ax.set_xticks(x, ticks, fontsize=7)
+        ax.set_xlabel(xlabel, fontsize=8)
         ax.set_xlim(0.4, len(data) + 0.8)
         ax.set(title=f"{g['label']}: {_count(g)}", ylabel="via-points at the stage's end")
         ax.title.set_fontsize(9)
-    _legend(fig, axes[0])
+    _legend(fig, axes)
     fig.suptitle("Fig. 11 across seeds: via-points for the whole letter at the end of each stage", fontsize=11)
     files["fig11_across_seeds"] = save_figure(fig, out / "fig11_across_seeds.png")
     return files
