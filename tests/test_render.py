@@ -1,5 +1,7 @@
 """Headless EGL rendering: frames, ink, video files, errors."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from helpers import project, read_video_frames
@@ -156,6 +158,21 @@ def test_render_cli_writes_a_learn_trial_video(tmp_path, capsys):
     assert main(["render", str(run), "--trial", "first", "--size", "320x240", "--fps", "10", "--out", str(out)]) == 0
     frames = read_video_frames(out)
     assert len(frames) == int(np.floor(2.58 * 10 + 1e-9)) + 1 + 5
+
+
+def test_render_cli_writes_beside_the_run_so_same_named_runs_of_two_sweeps_do_not_collide(
+    tmp_path, monkeypatch, capsys
+):
+    from viapoint.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    for sweep in ("one", "two"):
+        run = Path(sweep) / "runs" / "source-a_seed-0"
+        assert main(["learn", "--trials", "2", "--out", str(run), "--quiet"]) == 0
+        assert main(["render", str(run), "--trial", "first", "--size", "32x24", "--fps", "2"]) == 0
+        assert f"wrote {sweep}/runs/source-a_seed-0-trial1.mp4:" in capsys.readouterr().out
+    assert all((tmp_path / s / "runs" / "source-a_seed-0-trial1.mp4").stat().st_size > 0 for s in ("one", "two"))
+    assert not (tmp_path / "runs").exists()
 
 
 def test_render_cli_rejects_a_bad_video_path_before_rendering(tmp_path, capsys):

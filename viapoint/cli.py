@@ -327,7 +327,7 @@ def _cmd_render(args) -> int:
         pl = Planner(arm).plan(points, duration=args.duration)
         run = execute(arm, pl, inverse=False)
         movements = [Movement(run.t, run.q, run.pen, via=points, caption=f"planned movement, {len(points)} points")]
-        name = "plan"
+        default_out = Path("runs/plan.mp4")
     else:
         if args.run_dir is None:
             raise InvalidInput("give a learn run folder, or --plan")
@@ -361,14 +361,19 @@ def _cmd_render(args) -> int:
                 trial_movement(env, r, f"{label}\ntrial {r.trial}: {r.n_via} via-points, {r.mean_error_mm:.2f} mm")
                 for label, r in picks
             ]
-            name = f"{run_dir.name}-montage"
+            name = "montage"
         else:
             record = picks[0][1]
             movements = [trial_movement(env, record, stages=config.stages)]
-            name = f"{run_dir.name}-trial{record.trial}"
+            name = f"trial{record.trial}"
+        # Beside the run folder, named after it: runs of different sweeps that share a name do not collide.
+        folder = Path(os.path.abspath(run_dir))
+        default_out = folder.parent / f"{folder.name}-{name}.mp4"
+        if not run_dir.is_absolute():
+            default_out = Path(os.path.relpath(default_out))
     hold = 0.8 if len(movements) > 1 else 0.5
     check_frame_count([m.t[-1] - m.t[0] for m in movements], args.fps, args.speed, hold)
-    out = check_video_path(Path(args.out or f"runs/{name}.mp4"))
+    out = check_video_path(Path(args.out) if args.out else default_out)
     if args.strip:
         strip_path = write_png(keyframe_strip(writer, movements[-1], count=args.strip_frames), Path(args.strip))
         print(f"wrote {strip_path}")
@@ -762,7 +767,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument(
         "--out",
         default=None,
-        help="video path, .mp4 (h264) or .gif (default runs/RUN-trialN.mp4, runs/RUN-montage.mp4 or runs/plan.mp4)",
+        help="video path, .mp4 (h264) or .gif (default: beside the run folder RUN, RUN-trialN.mp4 or "
+        "RUN-montage.mp4; runs/plan.mp4 for --plan)",
     )
     render.add_argument(
         "--antialias", action="store_true", help="multisampled frames: smoother lines, about 1.6x slower"
