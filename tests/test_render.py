@@ -147,6 +147,9 @@ def test_render_cli_errors_on_a_run_directory_without_results(tmp_path, capsys):
 
     assert main(["render", str(tmp_path), "--out", str(tmp_path / "x.mp4")]) == 2
     assert "not a learn run folder" in capsys.readouterr().err
+    (tmp_path / "runs").mkdir()  # a sweep's folder
+    assert main(["render", str(tmp_path), "--out", str(tmp_path / "x.mp4")]) == 2
+    assert f"not a learn run folder; its runs are in {tmp_path / 'runs'}" in capsys.readouterr().err
 
 
 def test_render_cli_writes_a_learn_trial_video(tmp_path, capsys):

@@ -278,6 +278,8 @@ def run_config(out: Path) -> RunConfig:
     """The configuration of the run in ``out`` (a resume with a larger budget writes its new ``trials``)."""
     path = Path(out) / CONFIG
     if not os.path.lexists(path):
+        if os.path.isdir(Path(out) / "runs"):  # a sweep's or a suite's folder: its runs are inside
+            raise InvalidInput(f"{out} holds no {CONFIG}: not a learn run folder; its runs are in {Path(out) / 'runs'}")
         raise InvalidInput(f"{out} holds no {CONFIG}: not a learn run folder")
     return from_toml(read_folder_text(path, "configuration file"), str(path))
 
