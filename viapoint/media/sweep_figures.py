@@ -69,6 +69,12 @@ def _paper_letter(g: dict) -> bool:
     return g.get("source") == "a"
 
 
+def _paper_trial(ax, g: dict, trial: int, what: str) -> None:
+    """The paper's trial of an event as a dashed line, on a panel of its letter."""
+    if _paper_letter(g):
+        ax.axvline(trial, color="C2", ls="--", lw=1, label=f"paper ('a'): {what}")
+
+
 def _one_movement_stage(labels: list[str]) -> int:
     """Position (from 1) of the last stage before the polish: where the paper's one movement is."""
     unpolished = [i for i, label in enumerate(labels) if not label.endswith("polish")]
@@ -109,14 +115,7 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
             ax.axhline(
                 g["threshold_mm"], color="C3", ls=":", lw=1, label=f"switch threshold {g['threshold_mm']:.2f} mm"
             )
-        if _paper_letter(g):
-            ax.axvline(
-                paper["stage1_end_trial"],
-                color="C2",
-                ls="--",
-                lw=1,
-                label=f"paper ('a'): stage 1 ends near trial {paper['stage1_end_trial']}",
-            )
+        _paper_trial(ax, g, paper["stage1_end_trial"], f"stage 1 ends near trial {paper['stage1_end_trial']}")
         left = g["stage1_end_trial"]
         tail = f"stage 1 left by {left['n']} of {g['finished']}" + (
             f", median trial {left['median']:.0f}" if left["n"] else ""
@@ -131,14 +130,9 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
     for ax, g in zip(axes, groups):
         curve = g["fig10"]
         _band(ax, curve, "C0", f"median (means of {curve['block']} trials)")
-        if _paper_letter(g):
-            ax.axvline(
-                paper["trials_to_one_movement"],
-                color="C2",
-                ls="--",
-                lw=1,
-                label=f"paper ('a'): one movement after about {paper['trials_to_one_movement']} trials",
-            )
+        _paper_trial(
+            ax, g, paper["trials_to_one_movement"], f"one movement after about {paper['trials_to_one_movement']} trials"
+        )
         ends = g["stage1_end_trial"]
         if ends["n"]:
             ax.axvline(ends["median"], color="0.5", ls=":", lw=1, label="stage 1 end (median)")
