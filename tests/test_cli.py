@@ -128,7 +128,7 @@ def test_learn_resume_from_the_command_line_continues_the_run(tmp_path, capsys):
     assert f"last trial 3 (not yet one movement per stroke): {verdict}, mean error" in text
     assert f"({rule['mean_error_pct']:.2f}%)" in text and f"of the {rule['letter_size_mm']:.0f} mm letter size" in text
     assert main(["learn", "--trials", "3", "--out", str(out), "--quiet"]) == 2  # refuses to overwrite
-    assert f"choose another folder (--out), such as {out}-2" in capsys.readouterr().err
+    assert f"choose another folder (--out, or out from Python), such as {out}-2" in capsys.readouterr().err
     # A bad value is named before the folder's state, which it would not get to use.
     assert main(["learn", "--trials", "3", "--size", "5x5", "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err

@@ -42,6 +42,17 @@ def test_an_action_outside_the_space_is_refused_naming_it(trials):
         env.step(99)
 
 
+def test_a_render_mode_or_a_stage_reward_it_cannot_give_is_refused_naming_it(trials):
+    import dataclasses
+
+    from viapoint.learning.stages import DEFAULT_STAGES
+
+    with pytest.raises(InvalidInput, match="render_mode must be None or 'rgb_array', got 'human'"):
+        LetterEnv(env=trials, render_mode="human")
+    with pytest.raises(InvalidInput, match="stage reward 'local_l8' rewards via-points"):
+        LetterEnv(env=trials, stage=dataclasses.replace(DEFAULT_STAGES[0], reward="local_l8"))
+
+
 def test_same_seed_gives_the_same_episode(trials):
     env = LetterEnv(env=trials)
     a, info_a = _episode(env, 11)

@@ -158,7 +158,7 @@ def test_existing_run_is_not_overwritten_and_resume_needs_a_run(tmp_path):
     with pytest.raises(
         InvalidInput,
         match=r"already holds a run; resume it \(--resume, or resume=True from Python\) or choose another folder "
-        r"\(--out\), such as .*run-2$",
+        r"\(--out, or out from Python\), such as .*run-2$",
     ):
         learn(config, tmp_path / "run", progress=False)
     (tmp_path / "run-2").mkdir()

@@ -178,6 +178,23 @@ def test_render_cli_writes_beside_the_run_so_same_named_runs_of_two_sweeps_do_no
     assert not (tmp_path / "runs").exists()
 
 
+@pytest.mark.parametrize("given", ["absolute", "dot"])
+def test_render_cli_s_default_video_is_beside_a_run_folder_given_absolute_or_as_dot(
+    given, tmp_path, monkeypatch, capsys
+):
+    from viapoint.cli import main
+
+    run = tmp_path / "runs" / "mine"
+    assert main(["learn", "--trials", "2", "--out", str(run), "--quiet"]) == 0
+    if given == "dot":
+        monkeypatch.chdir(run)
+    capsys.readouterr()
+    assert main(["render", str(run) if given == "absolute" else ".", "--size", "32x24", "--fps", "2"]) == 0
+    shown = str(run.parent / "mine-trial2.mp4") if given == "absolute" else "../mine-trial2.mp4"
+    assert f"wrote {shown}:" in capsys.readouterr().out
+    assert (run.parent / "mine-trial2.mp4").stat().st_size > 0
+
+
 def test_render_cli_rejects_a_bad_video_path_before_rendering(tmp_path, capsys):
     from viapoint.cli import main
 

@@ -315,19 +315,37 @@ def test_report_gives_figures_tables_and_numbers_across_seeds(pool_sweep, tmp_pa
     assert (tmp_path / "again" / "report.json").read_bytes() == (out / "report.json").read_bytes()
 
 
-def test_fig11_marks_the_paper_s_one_movement_at_the_last_stage_before_the_polish_on_the_letter_a_only():
-    from viapoint.experiments.config import RunConfig
-    from viapoint.experiments.report import _stage_labels
-    from viapoint.media.sweep_figures import _one_movement_stage, _paper_letter, _ticks
+def test_the_paper_s_marks_are_on_panels_of_its_letter_a_only_its_one_movement_before_the_polish(
+    pool_sweep, tmp_path, monkeypatch
+):
+    import viapoint.media.sweep_figures as sweep_figures
+    from viapoint.experiments.report import write_report
 
-    labels = _stage_labels(RunConfig())
-    assert labels[:3] == [f"stage {i}: {n} via/prim per 130 samples" for i, n in ((1, 1), (2, 5), (3, 10))]
-    assert labels[3:] == ["stage 4: polish", "stage 5: polish"]
-    assert _one_movement_stage(labels) == 3
-    ticks, xlabel = _ticks(labels)
-    assert ticks[0] == "stage 1\n1 via/prim" and ticks[4] == "stage 5\npolish"
-    assert xlabel == "stage (via-points per primitive per 130 samples of a stroke)"
-    assert _paper_letter({"source": "a"}) and not _paper_letter({"source": "o"})
+    drawn = {}
+    monkeypatch.setattr(sweep_figures, "save_figure", lambda fig, path: drawn.setdefault(path.name, fig) and path)
+    write_report(pool_sweep, tmp_path)
+
+    def paper_marks(name):
+        panels = [ax for ax in drawn[name].axes if ax.get_title()]  # the twin axes have no title
+        return {
+            ax.get_title().split(":")[0]: [
+                [float(x) for x in line.get_xdata()]
+                for line in ax.get_lines()
+                if line.get_label().startswith("paper ('a')")
+            ]
+            for ax in panels
+        }
+
+    assert paper_marks("fig7_across_seeds.png") == {"source a": [[87, 87]], "source c": []}
+    assert paper_marks("fig10_across_seeds.png") == {"source a": [[300, 300]], "source c": []}
+    assert paper_marks("fig11_across_seeds.png") == {"source a": [[1, 3]], "source c": []}  # stage 3: one movement
+    fig11 = [ax for ax in drawn["fig11_across_seeds.png"].axes if ax.get_title()][0]
+    assert [t.get_text() for t in fig11.get_xticklabels()][::2] == [
+        "stage 1\n1 via\nx 30 prim",
+        "stage 3\n10 via\none movement",
+        "stage 5\npolish",
+    ]
+    assert fig11.get_xlabel() == "stage (primitives, or one movement's via-points, per 130 samples of a stroke)"
 
 
 def test_sweep_and_report_have_help(capsys):
@@ -354,8 +372,10 @@ def test_report_tells_a_run_on_one_movement_from_a_converged_one(tmp_path):
     assert main(["report", str(out)]) == 0
     (g,) = json.loads((out / "report.json").read_text())["conditions"]
     assert (g["converged"], g["one_movement"], g["trials_to_one_movement"]["n"]) == (0, 1, 0)
+    assert g["legible"] == (row["legible"] == "True")
     md = (out / "report.md").read_text()
     assert "1 finished, 0 of them converged" in md and f"| 1 | 0 of 1 | 1 of 1 | {g['legible']} of 1 | - |" in md
+    assert "| source-a | NO | yes |" in md  # per run: not converged, ended on one movement
 
 
 def test_report_reads_a_folder_of_runs_without_a_spec(pool_sweep, tmp_path):

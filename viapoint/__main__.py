@@ -1,5 +1,6 @@
 """``python -m viapoint``: the same command line as the ``viapoint`` script."""
 
-from viapoint.cli import main
+if __name__ == "__main__":
+    from viapoint.cli import main
 
-raise SystemExit(main())
+    raise SystemExit(main())

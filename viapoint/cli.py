@@ -203,8 +203,10 @@ def _cmd_learn(args) -> int:
 
 def _legibility_line(summary: dict) -> str:
     """The last trial's errors against the letter size, and whether they read as the letter."""
+    from viapoint.experiments.summary import ended_on_one_movement
+
     final, rule = summary["final"], summary["legibility"]
-    one = final["n_primitives"] == summary["strokes"] and final["reached_end"]
+    one = ended_on_one_movement(summary)
     return (
         f"last trial {final['trial']}{'' if one else ' (not yet one movement per stroke)'}: "
         f"{'legible' if rule['legible'] else 'NOT legible'}, mean error {final['mean_error_mm']:.2f} mm "
@@ -355,22 +357,20 @@ def _cmd_render(args) -> int:
         check_frame_count(
             [record_duration(env, r) for _, r in picks], args.fps, args.speed, 0.8 if len(picks) > 1 else 0.5
         )
+        # Beside the run folder, named after it: runs of different sweeps that share a name do not collide.
+        folder = Path(os.path.abspath(run_dir))
+        default_out = folder.parent / f"{folder.name}-{'montage' if args.montage else f'trial{picks[0][1].trial}'}.mp4"
+        if not run_dir.is_absolute():
+            default_out = Path(os.path.relpath(default_out))
+        check_video_path(Path(args.out) if args.out else default_out)  # before the movements are replayed
         writer = Writer(size=size, camera=args.camera, antialias=args.antialias)
         if args.montage:
             movements = [
                 trial_movement(env, r, f"{label}\ntrial {r.trial}: {r.n_via} via-points, {r.mean_error_mm:.2f} mm")
                 for label, r in picks
             ]
-            name = "montage"
         else:
-            record = picks[0][1]
-            movements = [trial_movement(env, record, stages=config.stages)]
-            name = f"trial{record.trial}"
-        # Beside the run folder, named after it: runs of different sweeps that share a name do not collide.
-        folder = Path(os.path.abspath(run_dir))
-        default_out = folder.parent / f"{folder.name}-{name}.mp4"
-        if not run_dir.is_absolute():
-            default_out = Path(os.path.relpath(default_out))
+            movements = [trial_movement(env, picks[0][1], stages=config.stages)]
     hold = 0.8 if len(movements) > 1 else 0.5
     check_frame_count([m.t[-1] - m.t[0] for m in movements], args.fps, args.speed, hold)
     out = check_video_path(Path(args.out) if args.out else default_out)

@@ -23,7 +23,7 @@ import re
 from pathlib import Path
 
 from viapoint.data import lasa
-from viapoint.data.letters import AUTO, check_reachable, check_text, letter
+from viapoint.data.letters import AUTO, check_reachable, letter
 from viapoint.data.trajectory import BOX, SAMPLE_DT, Trajectory, check_box, load_recording, place, resample
 from viapoint.errors import InvalidInput
 from viapoint.limits import MAX_TEACHING_SAMPLES, MIN_TEACHING_SAMPLES, check_at_most, limit_text, show
@@ -79,7 +79,6 @@ def check_source(source) -> str:
             "file extension"
         )
     check_at_most(len(source), "MAX_LETTER_CHARS", f"letter text {shown}: a length of")
-    check_text(source)  # here, so that a configuration or a sweep spec is refused before any run
     return source
 
 

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from viapoint.data.sources import check_source, check_timing
+from viapoint.data.letters import check_text
+from viapoint.data.sources import check_source, check_timing, is_lasa, is_recording
 from viapoint.errors import InvalidInput
 from viapoint.learning.agent import BASELINE_KINDS, AgentParams
 from viapoint.learning.baselines import BASELINE_STAGES, BaselineParams
@@ -64,6 +65,8 @@ class TeachingConfig:
             object.__setattr__(self, "source", check_source(self.source))
         except InvalidInput as exc:
             raise InvalidInput(str(exc).replace("teaching source", "teaching.source", 1)) from None
+        if not (is_lasa(self.source) or is_recording(self.source)):
+            check_text(self.source)  # here, so that a configuration or a sweep spec is refused before any run
         if isinstance(self.size_mm, str):
             if self.size_mm not in ("auto", "native"):
                 raise InvalidInput(

@@ -181,7 +181,7 @@ def condition_numbers(label: str, fields: dict, members: list[dict]) -> dict:
         "unfinished": [r["name"] for r in members if r["status"] in ("unfinished", "missing")],
         "failed": {r["name"]: r["error"] for r in members if r["status"] == "failed"},
         "stages": stages,
-        "stage_labels": _stage_labels(members[0]["config"]),
+        **_stage_names(members[0]["config"]),
         "source": members[0]["config"].teaching.source,
         "threshold_mm": done[0]["summary"]["stage_thresholds_mm"][0] if done else None,
         "trials_to_one_movement": spread(r["trials_to_one_movement"] for r in rows),
@@ -201,17 +201,29 @@ def condition_numbers(label: str, fields: dict, members: list[dict]) -> dict:
     }
 
 
-def _stage_labels(config: RunConfig) -> list[str]:
-    return [
-        f"stage {i + 1}: polish"
-        if s.polish
-        else f"stage {i + 1}: {s.slots} via/prim" + (f" per {s.per_samples} samples" if s.per_samples else "")
-        for i, s in enumerate(config.stages)
+def _stage_names(config: RunConfig) -> dict:
+    """How the figures name the stages.
+
+    ``stage_counts``: each stage's via-points per primitive and primitives, on two lines ("1 via", "x 30 prim";
+    "10 via", "one movement"; or "polish"). ``stage_polish``: which stages are polish stages. ``stage_unit``:
+    the samples of a stroke that the count which scales (the primitives, or one movement's via-points) is
+    given per, where every stage that scales shares it ("" where none scales or they differ).
+    """
+    counts = [
+        "polish" if s.polish else (f"{s.slots} via\none movement" if s.cap == 1 else f"{s.slots} via\nx {s.cap} prim")
+        for s in config.stages
     ]
+    scaled = {s.per_samples for s in config.stages if s.per_samples and not s.polish}
+    return {
+        "stage_counts": counts,
+        "stage_polish": [s.polish for s in config.stages],
+        "stage_unit": f"per {scaled.pop()} samples of a stroke" if len(scaled) == 1 else "",
+    }
 
 
 def _run_numbers(run: dict) -> dict:
     """One finished run's numbers, from its summary (the same as its results.csv row)."""
+    from viapoint.experiments.summary import ended_on_one_movement
     from viapoint.experiments.sweep import outcome_row
 
     row = outcome_row(run["summary"])
@@ -221,8 +233,7 @@ def _run_numbers(run: dict) -> dict:
         "name": run["name"],
         "varied": run["varied"],
         "stage_end_via": [row.get(f"stage{s + 1}_end_via") for s in range(stages)],
-        # Ended on one movement per stroke, converged or not (a budget can run out in a settling stage).
-        "one_movement": row["final_primitives"] == run["summary"].get("strokes", 1),
+        "one_movement": ended_on_one_movement(run["summary"]),  # converged or not
     }
 
 
@@ -316,19 +327,21 @@ def markdown(data: dict) -> str:
     lines += [
         "## Per run",
         "",
-        "| run | converged | legible | trials | end of stage 1: trial, primitives | via-points at each stage's end "
-        "| final via-points | final mean / max error [mm] | speed minima first -> last | wall [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| run | converged | ended on one movement | legible | trials | end of stage 1: trial, primitives "
+        "| via-points at each stage's end | final via-points | final mean / max error [mm] "
+        "| speed minima first -> last | wall [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in data["per_run"]:
         if "converged" not in r:
-            lines.append(f"| {r['name']} | {r['status']}{': ' + r['error'] if r['error'] else ''} | | | | | | | | |")
+            lines.append(f"| {r['name']} | {r['status']}{': ' + r['error'] if r['error'] else ''} | | | | | | | | | |")
             continue
         via = " -> ".join("-" if v is None else f"{v:.1f}" for v in r["stage_end_via"])
         s1 = "-" if r["stage1_end_trial"] is None else f"{r['stage1_end_trial']}, {r['stage1_end_primitives']}"
         wall = "-" if r["wall_s"] is None else f"{r['wall_s']:.0f}"
         lines.append(
-            f"| {r['name']} | {'yes' if r['converged'] else 'NO'} | {'yes' if r['legible'] else 'NO'} "
+            f"| {r['name']} | {'yes' if r['converged'] else 'NO'} | {'yes' if r['one_movement'] else 'NO'} "
+            f"| {'yes' if r['legible'] else 'NO'} "
             f"| {r['trials']} | {s1} | {via} "
             f"| {r['final_via']} | {r['final_mean_error_mm']:.2f} / {r['final_max_error_mm']:.2f} "
             f"| {r['speed_minima_first']} -> {r['speed_minima_last']} | {wall} |"

@@ -239,7 +239,7 @@ class RunLock:
             f.close()
             raise InvalidInput(
                 f"{self.path.parent} is in use by another viapoint process (PID {holder}); "
-                "wait for it or choose another folder (--out)"
+                "wait for it or choose another folder (--out, or out from Python)"
             ) from None
         return f
 
@@ -444,13 +444,15 @@ def _folder(out, resume: bool) -> Path:
         raise InvalidInput(f"the run folder {out} is a file, not a folder")
     real_folder(out, create=False)  # a link is refused before anything is written
     if resume and not any(os.path.lexists(out / name) for name in (CHECKPOINT, CONFIG, LOCK)):
-        raise InvalidInput(f"no run to resume in {out} (no {CHECKPOINT})")
+        raise InvalidInput(
+            f"no run to resume in {out} (no {CHECKPOINT}); start one there without --resume (resume=False from Python)"
+        )
     if not resume and out.is_dir() and not any(os.path.lexists(out / name) for name in (CHECKPOINT, CONFIG)):
         others = sorted(p.name for p in out.iterdir() if p.name != LOCK)
         if others:  # a run would overwrite its summary.json, figures and the like
             raise InvalidInput(
                 f"the run folder {out} holds no run but {len(others)} other entries ({others[0]!r} first); "
-                "a new run needs a new or empty folder: choose another (--out)"
+                "a new run needs a new or empty folder: choose another (--out, or out from Python)"
             )
     return real_folder(out)
 
@@ -472,7 +474,7 @@ def _learn(
     if not resume and (has_checkpoint or (os.path.lexists(trials_path) and trials_path.lstat().st_size > 0)):
         raise InvalidInput(
             f"{out} already holds a run; resume it (--resume, or resume=True from Python) or choose another "
-            f"folder (--out){_free_sibling(out)}"
+            f"folder (--out, or out from Python){_free_sibling(out)}"
         )
     if resume and os.path.lexists(out / CONFIG):
         _check_same_config(out, config)

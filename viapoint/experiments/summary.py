@@ -154,6 +154,13 @@ def paper_criteria(records: list[TrialRecord], config: RunConfig, yardstick: Yar
     }
 
 
+def ended_on_one_movement(summary: dict) -> bool:
+    """The run's last trial wrote one primitive per pen-down stroke and reached the letter's end
+    (:func:`~viapoint.learning.stages.one_movement`, from ``summary.json``), converged or not."""
+    final = summary["final"]
+    return final["n_primitives"] == summary["strokes"] and bool(final["reached_end"])
+
+
 # -- reading a summary back -----------------------------------------------------------------
 _NUMBER = (int, float)
 _COUNT = int
@@ -161,7 +168,14 @@ _COUNT = int
 SUMMARY_FIELDS = {
     "converged": bool,
     "trials": _COUNT,
-    "final": {"n_via": _COUNT, "n_primitives": _COUNT, "mean_error_mm": _NUMBER, "max_error_mm": _NUMBER},
+    "strokes": _COUNT,
+    "final": {
+        "n_via": _COUNT,
+        "n_primitives": _COUNT,
+        "mean_error_mm": _NUMBER,
+        "max_error_mm": _NUMBER,
+        "reached_end": bool,
+    },
     "criteria": {"b_trials_to_one_movement": (int, type(None)), **{f"{k}_holds": bool for k in "abcde"}},
     "stage_first_trial": dict,
     "stage_end_via": dict,

@@ -75,23 +75,16 @@ def _paper_trial(ax, g: dict, trial: int, what: str) -> None:
         ax.axvline(trial, color="C2", ls="--", lw=1, label=f"paper ('a'): {what}")
 
 
-def _one_movement_stage(labels: list[str]) -> int:
+def _one_movement_stage(g: dict) -> int:
     """Position (from 1) of the last stage before the polish: where the paper's one movement is."""
-    unpolished = [i for i, label in enumerate(labels) if not label.endswith("polish")]
-    return (unpolished[-1] if unpolished else len(labels) - 1) + 1
+    unpolished = [i for i, polish in enumerate(g["stage_polish"]) if not polish]
+    return (unpolished[-1] if unpolished else len(g["stage_polish"]) - 1) + 1
 
 
-def _ticks(labels: list[str]) -> tuple[list[str], str]:
-    """Tick labels of the stages on two lines, and the axis label: a "per N samples" that every stage
-    that draws points shares is said once there, not under each tick."""
-    tails = {label.partition(" per ")[2] for label in labels if " per " in label}
-    if len(tails) == 1:
-        (tail,) = tails
-        labels = [label.replace(f" per {tail}", "") for label in labels]
-        return [
-            label.replace(": ", "\n") for label in labels
-        ], f"stage (via-points per primitive per {tail} of a stroke)"
-    return [label.replace(": ", "\n") for label in labels], "stage"
+def _ticks(g: dict) -> tuple[list[str], str]:
+    """Tick labels of the stages, and the axis label, which says once what the counts are per."""
+    ticks = [f"stage {i + 1}\n{counts}" for i, counts in enumerate(g["stage_counts"])]
+    return ticks, f"stage (primitives, or one movement's via-points, {g['stage_unit']})" if g["stage_unit"] else "stage"
 
 
 def _count(g: dict) -> str:
@@ -111,9 +104,18 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
     for ax, g in zip(axes, groups):
         curve = g["fig7"]
         _band(ax, curve, "C0", f"median over runs (means of {curve['block']} trials)")
-        if g["threshold_mm"] is not None:
-            ax.axhline(
-                g["threshold_mm"], color="C3", ls=":", lw=1, label=f"switch threshold {g['threshold_mm']:.2f} mm"
+        if g["threshold_mm"] is not None:  # one legend entry for every panel's line; each line says its value
+            ax.axhline(g["threshold_mm"], color="C3", ls=":", lw=1, label="stage 1's switch threshold")
+            ax.annotate(
+                f"{g['threshold_mm']:.2f} mm",
+                (1.0, g["threshold_mm"]),
+                xycoords=("axes fraction", "data"),
+                xytext=(-2, 2),
+                textcoords="offset points",
+                ha="right",
+                va="bottom",
+                fontsize=7,
+                color="C3",
             )
         _paper_trial(ax, g, paper["stage1_end_trial"], f"stage 1 ends near trial {paper['stage1_end_trial']}")
         left = g["stage1_end_trial"]
@@ -155,7 +157,7 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
             ax.text(x[i] + 0.3, np.median(data[i]), f"n={len(data[i])}", fontsize=7, va="center", color="0.4")
         if _paper_letter(g):
             ax.plot(
-                [1, _one_movement_stage(g["stage_labels"])],
+                [1, _one_movement_stage(g)],
                 [paper["stage1_end_primitives"], paper["final_via"]],
                 "x",
                 color="C3",
@@ -163,7 +165,7 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
                 mew=2,
                 label=f"paper ('a'): {paper['stage1_end_primitives']} (stage 1), {paper['final_via']} (one movement)",
             )
-        ticks, xlabel = _ticks(g["stage_labels"])
+        ticks, xlabel = _ticks(g)
         ax.set_xticks(x, ticks, fontsize=7)
         ax.set_xlabel(xlabel, fontsize=8)
         ax.set_xlim(0.4, len(data) + 0.8)
