@@ -14,8 +14,9 @@ from viapoint.analysis.movement import (
     time_aligned_error,
     zero_phase_lowpass,
 )
-from viapoint.data.trajectory import load_recording
+from viapoint.data.trajectory import Trajectory, load_recording
 from viapoint.errors import InvalidInput
+from viapoint.interp import interp_columns
 
 DISPLACEMENTS = np.array([[0.03, 0.01], [-0.01, 0.03], [-0.03, -0.01], [0.02, -0.03], [0.03, 0.02]])
 
@@ -95,6 +96,25 @@ def _write(path, data, header="t,x,y"):
     return path
 
 
+def test_a_tablet_s_jittered_time_stamps_give_the_minima_of_even_sampling():
+    fine = min_jerk_strokes(DISPLACEMENTS, 0.5, 0.35, fs=5000.0)
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, fine.t[-1] - 0.01, 1 / 200)
+    t[1:-1] += rng.uniform(-1e-3, 1e-3, len(t) - 2)  # +-1 ms on a 5 ms step, still increasing
+    pen = interp_columns(t, fine.t, fine.pen) + rng.normal(0.0, 5e-5, (len(t), 2))
+    result, filtered, minima = analyze(Trajectory(t=t, pen=pen, name="jittered"))
+    assert result.minima == len(DISPLACEMENTS) - 1  # filtered as if even, the jitter made dozens
+    assert filtered.shape == pen.shape
+    np.testing.assert_allclose(filtered, interp_columns(t, fine.t, fine.pen), atol=3e-4)
+
+
+def test_a_cut_off_far_below_the_sample_rate_filters_stably():
+    fast = min_jerk_strokes(DISPLACEMENTS, 0.5, 0.35, fs=300_000.0)  # 10 Hz is 3e-5 of the rate
+    result, filtered, _ = analyze(fast)
+    assert result.minima == len(DISPLACEMENTS) - 1
+    np.testing.assert_allclose(filtered, fast.pen, atol=2e-4)
+
+
 def test_recording_round_trip_and_analysis(tmp_path):
     rec = min_jerk_strokes(DISPLACEMENTS, 0.5, 0.35, noise_m=5e-5, rng=np.random.default_rng(0))
     path = _write(tmp_path / "trial.csv", np.c_[rec.t, rec.pen])
@@ -121,6 +141,32 @@ def test_bad_recordings_are_rejected_with_the_file_line(tmp_path, mutate, messag
     mutate(data)
     with pytest.raises(InvalidInput, match=message):
         load_recording(_write(tmp_path / "bad.csv", data))
+
+
+@pytest.mark.parametrize("header", ["t,y,x", "x,y,t", "Time [s],Y (m),X_m", '"t","x","y"'])
+def test_a_header_s_names_place_the_columns_in_any_order(tmp_path, header):
+    rec = min_jerk_strokes(DISPLACEMENTS, 0.5, 0.35)
+    by_name = {"t": rec.t, "time": rec.t, "x": rec.pen[:, 0], "y": rec.pen[:, 1]}
+    names = [c.strip('"').split()[0].split("_")[0].lower() for c in header.split(",")]
+    loaded = load_recording(_write(tmp_path / "named.csv", np.c_[tuple(by_name[n] for n in names)], header=header))
+    np.testing.assert_allclose(loaded.t, rec.t)
+    np.testing.assert_allclose(loaded.pen, rec.pen)
+
+
+@pytest.mark.parametrize(
+    "header, message",
+    [
+        ("t,x_mm,y_mm", r"line 1, column 2 gives x in a unit other than m; .* convert the column"),
+        ("t [ms],x,y", r"line 1, column 1 gives t in a unit other than s"),
+        ("t,posx,posy", r"line 1, column 2 is not a column name viapoint reads"),
+        ("t,x,x", r"line 1, column 3 names x a second time"),
+        ("x,y", r"line 1 names 2 columns, the data rows hold 3"),
+    ],
+)
+def test_a_header_naming_other_columns_or_units_is_refused_naming_the_column(tmp_path, header, message):
+    rec = min_jerk_strokes(DISPLACEMENTS, 0.5, 0.35)
+    with pytest.raises(InvalidInput, match=message):
+        load_recording(_write(tmp_path / "named.csv", np.c_[rec.t, rec.pen], header=header))
 
 
 def test_wrong_columns_and_too_short_recordings_are_rejected(tmp_path):

@@ -187,6 +187,43 @@ def test_a_non_numeric_cell_is_named_as_such_not_as_a_nan_gap(tmp_path, capsys):
     assert "line 21, column 2 is not a number" in err and "abc" not in err and "NaN" not in err
 
 
+def test_units_off_by_a_thousand_are_refused_with_the_likely_cause(tmp_path, capsys):
+    rec = min_jerk_strokes(np.array([[0.03, 0.01], [-0.01, 0.03], [0.02, -0.02]]), 0.5, 0.35)
+    mm = _recording(tmp_path, "mm.csv", pen=(rec.pen + [0.0, 0.4]) * 1e3)
+    err = _analyze_error(mm, capsys)
+    assert "mm.csv: the pen's peak speed is" in err and "are the positions in millimetres?" in err
+    assert main(["learn", "--letter", str(mm), "--size", "native", "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert "outside the reachable annulus" in err and "positions are in metres: are these in millimetres?" in err
+    ms = _recording(tmp_path, "ms.csv", t=rec.t * 1e3)
+    assert "are the time stamps in milliseconds?" in _analyze_error(ms, capsys)
+
+
+def test_x_y_recordings_are_analysed_with_their_duration_and_nothing_is_printed_before_a_bad_file(tmp_path, capsys):
+    good = _recording(tmp_path, "good.csv")
+    xy = tmp_path / "xy.csv"
+    xy.write_text("".join(line.split(",", 1)[1] + "\n" for line in good.read_text().splitlines()[1:]))
+    assert main(["analyze", str(good), str(xy), "--out", str(tmp_path / "out")]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and "xy.csv: x,y data have no time column; give their duration (--duration S" in err
+    assert not (tmp_path / "out").exists()
+    assert main(["analyze", str(xy), "--duration", "2.0", "--out", str(tmp_path / "out")]) == 0
+    assert "xy.csv: 2.00 s, 2 speed minima" in capsys.readouterr().out
+
+
+def test_a_semicolon_separated_file_is_told_what_separator_is_read(tmp_path, capsys):
+    path = tmp_path / "semi.csv"
+    path.write_text("t;x;y\n" + "".join(f"{i * 0.004};0,1;0,4\n" for i in range(50)))
+    err = _analyze_error(path, capsys)
+    assert "line 2, column 1 is not a number (cells are separated by commas, with a decimal point)" in err
+
+
+def test_a_recording_of_one_resting_point_is_refused_naming_the_file(tmp_path, capsys):
+    path = _recording(tmp_path, "still.csv", pen=np.tile([0.0, 0.4], (200, 1)), t=np.arange(200) * 0.004)
+    assert main(["learn", "--letter", str(path), "--out", str(tmp_path / "run")]) == 2
+    assert "still.csv: the shape has no extent: every sample is the same point" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     "text, message",
     [

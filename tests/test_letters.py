@@ -147,7 +147,7 @@ def test_csv_with_time_stamps_keeps_its_clock_at_20_ms(tmp_path, arm):
 def test_npy_xy_needs_a_duration(tmp_path, arm):
     path = tmp_path / "rec.npy"
     np.save(path, arm.home_pen + np.c_[np.linspace(0, 0.05, 200), np.zeros(200)])
-    with pytest.raises(InvalidInput, match="need a positive duration"):
+    with pytest.raises(InvalidInput, match=r"x,y data have no time column; give their duration \(--duration S"):
         teaching_trajectory(str(path), arm)
 
 

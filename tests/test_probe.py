@@ -835,7 +835,7 @@ SILENT_CASES = [
     C(
         "suite-every-run-failed",  # a recording too short to learn fails in each run, not before
         "suite short.csv --seeds 0 1 --jobs 1 --out su --quiet",
-        ("failed", "short.csv", "under 3 samples"),
+        ("failed", "short.csv", "under the 3 samples (MIN_TEACHING_SAMPLES)"),
         rc=1,
         setup=_s_config("t,x,y\n0,0,0\n0.02,0.001,0\n", "short.csv"),
         seconds=WORK_S,

@@ -145,7 +145,7 @@ def _teaching(source: str, arm, size="auto", duration=None):
 # -- commands ---------------------------------------------------------------------
 def _cmd_check(args) -> int:
     from viapoint.physics.check import compare, write_report
-    from viapoint.physics.planner import Planner
+    from viapoint.physics.planner import COST_UNITS, Planner
     from viapoint.physics.simulate import execute
 
     _check_points(args.points)
@@ -156,7 +156,8 @@ def _cmd_check(args) -> int:
     cmp = compare(pl, run)
     files = write_report(pl, run, cmp, Path(args.out))
     print(
-        f"{len(points)} points, {pl.duration:.3f} s, criterion {pl.criterion}, cost {pl.cost:.4f}, "
+        f"{len(points)} points, {pl.duration:.3f} s, criterion {pl.criterion}, "
+        f"cost {pl.cost:.4f} {COST_UNITS[pl.criterion]}, "
         f"solver {pl.solver.status} in {pl.solver.iterations} iterations ({pl.solver.seconds * 1e3:.1f} ms)"
     )
     print(f"{'':28s}{'max':>12s}{'rms':>12s}")
@@ -446,12 +447,12 @@ def _cmd_analyze(args) -> int:
             + ("give --teach TEXT" if args.teach is None else f"{args.teach!r} is compared in its own coordinates")
         )
     if recorded:
-        teaching = _recording(args.teach)  # in its own coordinates, like the recordings it is compared with
+        teaching = _recording(args.teach, args.duration)  # in its own coordinates, as the recordings are
     elif args.teach is not None:
         teaching = _teaching(args.teach, _arm(args), args.size or "auto")
-    results, filtered, minima = [], [], []
-    for path in args.files:
-        rec = _recording(path)
+    results, filtered, minima, lines = [], [], [], []
+    for path in args.files:  # every file is read and analysed before anything is printed or written
+        rec = _recording(path, args.duration)
         result, pen, mins = analyze(rec, teaching, cutoff=args.cutoff)
         results.append(result)
         filtered.append((rec.t, pen))
@@ -464,7 +465,8 @@ def _cmd_analyze(args) -> int:
                 f", error {result.time_aligned_error_mm:.2f} mm time-aligned, "
                 f"{result.shape_error_mm:.2f} mm shape against {teaching.name}"
             )
-        print(line)
+        lines.append(line)
+    print("\n".join(lines))
     out = Path(args.out)
     files = write_analysis_figures(results, filtered, minima, teaching, out)
     atomic_write_text(
@@ -482,8 +484,9 @@ def _cmd_analyze(args) -> int:
     return 0
 
 
-def _recording(source: str):
-    """A recording file, or a LASA demonstration in its own coordinates and clock."""
+def _recording(source: str, duration: float | None = None):
+    """A recording file (``duration`` [s]: that of an x,y file), or a LASA demonstration in its own
+    coordinates and clock."""
     from viapoint.data import lasa
     from viapoint.data.sources import _lasa_spec, check_source, is_lasa
     from viapoint.data.trajectory import load_recording
@@ -491,7 +494,7 @@ def _recording(source: str):
     source = check_source(source)
     if is_lasa(source):
         return lasa.demonstration(*_lasa_spec(source))
-    return load_recording(source)
+    return load_recording(source, duration)
 
 
 def _cmd_compare(args) -> int:
@@ -747,6 +750,13 @@ def build_parser() -> argparse.ArgumentParser:
         "recordings and LASA demonstrations keep their own coordinates",
     )
     analyze.add_argument("--cutoff", type=_positive(float), default=10.0, help="low-pass cut-off [Hz] (default 10)")
+    analyze.add_argument(
+        "--duration",
+        type=_positive(float),
+        default=None,
+        help="duration [s] of x,y recordings, which have no time column (taken as evenly sampled); "
+        "t,x,y recordings keep their own clock",
+    )
     analyze.add_argument("--out", default="runs/analysis", help="output folder (default runs/analysis)")
     analyze.set_defaults(func=_cmd_analyze)
 

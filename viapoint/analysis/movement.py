@@ -25,10 +25,17 @@ MOVING_FRACTION = 0.1
 #: Below this peak speed [m/s] the pen is at rest: the speed is noise and has no minima to count
 #: (handwriting moves at 50-300 mm/s; a resting pen's tablet noise, low-passed, is about 1 mm/s).
 MIN_MOVING_SPEED = 0.005
+#: Above this peak speed [m/s] a recording is not of a hand: handwriting peaks under about 0.5 m/s and the
+#: fastest arm movements under about 5 m/s. Positions in millimetres read as metres go a thousand times faster.
+MAX_PEN_SPEED = 10.0
 #: Longest signal :func:`prominent_peaks` searches in numpy (longer ones go to scipy.signal).
 NUMPY_PEAKS_MAX = 20_000
 #: Points of one chunk of :func:`shape_error` (bounds its working memory to a few tens of MB).
 SHAPE_ERROR_CHUNK = 65_536
+#: Largest deviation of a time step from the median step, as a fraction of it, for which a recording is
+#: filtered as sampled evenly; past it (a tablet's jitter), it is filtered on an even grid of its median
+#: step and taken back to its own time stamps. Time stamps rounded to 4 digits stay under it.
+JITTER_FRACTION = 1e-3
 
 
 def check_cutoff(cutoff, fs: float | None = None) -> float:
@@ -60,19 +67,21 @@ def zero_phase_lowpass(x: np.ndarray, fs: float, cutoff: float = CUTOFF_HZ, orde
     if not (fs > 0 and np.isfinite(fs)):
         raise InvalidInput(f"sampling rate {fs!r} Hz must be positive and finite")
     check_cutoff(cutoff, fs)
-    from scipy.signal import butter, filtfilt  # scipy.signal takes about a second to import
+    from scipy.signal import butter, sosfiltfilt  # scipy.signal takes about a second to import
 
     x = np.asarray(x, dtype=float)
     warped = np.tan(np.pi * cutoff / fs) / (np.sqrt(2.0) - 1.0) ** (1.0 / (2 * order))
     design = np.arctan(warped) * fs / np.pi
     if design >= fs / 2:
         raise InvalidInput(f"cut-off {cutoff} Hz is too close to the Nyquist frequency {fs / 2} Hz")
-    b, a = butter(order, design, fs=fs)
-    padlen = 3 * max(len(a), len(b))
+    # Second-order sections: the transfer-function form loses its precision, and the filter its
+    # stability, once the cut-off is a small fraction of the rate (below about 1e-4 of it).
+    sos = butter(order, design, fs=fs, output="sos")
+    padlen = 3 * (order + 1)
     if len(x) <= padlen:
         raise InvalidInput(f"{len(x)} samples are too few for the order-{order} filter; it needs more than {padlen}")
     # Even extension: no artificial slope at a noisy first or last sample.
-    return filtfilt(b, a, x, axis=0, padtype="even", padlen=min(len(x) - 1, 3 * padlen))
+    return sosfiltfilt(sos, x, axis=0, padtype="even", padlen=min(len(x) - 1, 3 * padlen))
 
 
 def tangential_speed(t: np.ndarray, pen: np.ndarray) -> np.ndarray:
@@ -227,14 +236,28 @@ def analyze(rec: Trajectory, teaching: Trajectory | None = None, cutoff: float =
     """
     if len(rec.t) < 2:
         raise InvalidInput(f"{rec.name}: {len(rec.t)} samples; a recording needs at least 2")
-    fs = 1.0 / np.median(np.diff(rec.t))
+    step = float(np.median(np.diff(rec.t)))
+    even = np.abs(np.diff(rec.t) - step).max() <= JITTER_FRACTION * step
+    # The filter assumes even samples; uneven ones are filtered on an even grid and taken back.
+    grid = rec.t if even else np.linspace(rec.t[0], rec.t[-1], int(round((rec.t[-1] - rec.t[0]) / step)) + 1)
     try:
-        pen = zero_phase_lowpass(rec.pen, fs, cutoff)
+        fs = 1.0 / step if even else (len(grid) - 1) / (grid[-1] - grid[0])
+        pen = zero_phase_lowpass(rec.pen if even else interp_columns(grid, rec.t, rec.pen), fs, cutoff)
     except InvalidInput as exc:
-        raise InvalidInput(f"{rec.name}: {exc}") from None
+        # A cut-off over the Nyquist frequency of a few hertz: time stamps in milliseconds read as seconds.
+        hint = f"; the samples are {step:g} s apart: are the time stamps in milliseconds?" if step > 0.05 else ""
+        raise InvalidInput(f"{rec.name}: {exc}{hint}") from None
+    if not even:
+        pen = interp_columns(rec.t, grid, pen)
     if not np.isfinite(pen).all():
         raise InvalidInput(
             f"{rec.name}: the filtered pen is not finite (values too large, up to {np.abs(rec.pen).max():.3g})"
+        )
+    peak = float(tangential_speed(rec.t, pen).max())
+    if peak > MAX_PEN_SPEED:
+        raise InvalidInput(
+            f"{rec.name}: the pen's peak speed is {peak:.4g} m/s, over the {MAX_PEN_SPEED:g} m/s of any hand "
+            "movement; recordings are in metres and seconds: are the positions in millimetres?"
         )
     minima = speed_minima(rec.t, pen)
     aligned = shape = None
@@ -245,7 +268,7 @@ def analyze(rec: Trajectory, teaching: Trajectory | None = None, cutoff: float =
         name=rec.name,
         duration_s=float(rec.t[-1] - rec.t[0]),
         minima=int(len(minima)),
-        peak_speed_m_s=float(tangential_speed(rec.t, pen).max()),
+        peak_speed_m_s=peak,
         time_aligned_error_mm=aligned,
         shape_error_mm=shape,
     )

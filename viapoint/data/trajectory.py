@@ -113,6 +113,10 @@ MAX_ABS_VALUE = 1e6
 #: A time step longer than this many median steps is a gap in the recording, not jitter.
 MAX_GAP_STEPS = 10.0
 #: Byte-order marks of the text encodings a CSV may use (what spreadsheet programs export).
+#: The names a CSV header may give a recording's columns (any case, in any order), and their units:
+#: a name may carry its unit, as in ``t [s]``, ``x (m)`` or ``y_m``; another unit is refused, not converted.
+COLUMN_NAMES = {"t": "t", "time": "t", "x": "x", "y": "y"}
+COLUMN_UNITS = {"t": "s", "x": "m", "y": "m"}
 _BOMS = ((b"\xef\xbb\xbf", "utf-8-sig"), (b"\xff\xfe", "utf-16"), (b"\xfe\xff", "utf-16"))
 
 
@@ -131,14 +135,18 @@ def load_recording(path: str | Path, duration: float | None = None) -> Trajector
     if not path.is_file():
         raise InvalidInput(f"trajectory file not found: {path}")
     if path.suffix.lower() == ".npy":
-        data = _read_npy(path)
+        data, header = _read_npy(path), None
 
         def where(i: int) -> str:
             return f"row {i}"
     else:
-        data, where = _read_csv(path)
+        data, where, header = _read_csv(path)
     if data.ndim != 2 or data.shape[1] not in (2, 3):
         raise InvalidInput(f"{path}: expected columns t,x,y or x,y, got shape {data.shape}")
+    if header is not None:
+        if len(header) != data.shape[1]:
+            raise InvalidInput(f"{path}: line 1 names {len(header)} columns, the data rows hold {data.shape[1]}")
+        data = data[:, _column_order(path, header)]
     if len(data) < 2:
         raise InvalidInput(f"{path}: {len(data)} samples; a recording needs at least 2")
     bad = ~np.isfinite(data).all(axis=1)
@@ -158,7 +166,10 @@ def load_recording(path: str | Path, duration: float | None = None) -> Trajector
         _check_times(path, t, where)
     else:
         if duration is None or not duration > 0:
-            raise InvalidInput(f"{path}: x,y data need a positive duration, got {duration!r}")
+            raise InvalidInput(
+                f"{path}: x,y data have no time column; give their duration (--duration S, or duration= from "
+                f"Python), got {duration!r}"
+            )
         t, pen = np.linspace(0.0, duration, len(data)), data
     return Trajectory(t=t, pen=pen, name=path.name)
 
@@ -223,7 +234,8 @@ def _decode(path: Path, raw: bytes) -> tuple[str, str]:
 
 
 def _read_csv(path: Path):
-    """(data (n, c), where(i) naming data row i's file line); parsed by numpy, checked line by line on error."""
+    """(data (n, c), where(i) naming data row i's file line, the header's cells or None); parsed by numpy,
+    checked line by line on error."""
     check_size(path.stat().st_size, str(path), "MAX_RECORDING_BYTES")
     text, encoding = _decode(path, path.read_bytes())
     if not re.search(r"\S", text):
@@ -232,7 +244,8 @@ def _read_csv(path: Path):
     if n_lines > MAX_RECORDING_ROWS + 1:  # a header line besides the rows
         raise InvalidInput(f"{path}: {n_lines} lines, over the limit of {limit_text('MAX_RECORDING_ROWS')}")
     end = text.find("\n")
-    skip = _header_rows(path, text[: end if end >= 0 else len(text)])
+    first_line = text[: end if end >= 0 else len(text)]
+    skip = _header_rows(path, first_line)
     if skip and (end < 0 or not re.search(r"\S", text[end:])):
         raise InvalidInput(f"{path}: no data rows after the header")
     try:
@@ -249,7 +262,40 @@ def _read_csv(path: Path):
             lines.extend(n for n, line in enumerate(text.splitlines()[skip:], start=skip + 1) if line.strip())
         return f"line {lines[i]}"
 
-    return data, where
+    return data, where, (first_line.split(",") if skip else None)
+
+
+def _column_order(path: Path, cells: list[str]) -> list[int]:
+    """The file's column of t, x and y (or x and y), in that order, from its header's names
+    (:data:`COLUMN_NAMES`); raises InvalidInput naming the column (not quoting the file) for a name
+    that is none of them, one given twice, or a unit other than seconds and metres."""
+    columns = []
+    for c, cell in enumerate(cells, start=1):
+        found = re.fullmatch(
+            r"([a-z]+)\s*(?:[\[(]\s*([a-z]+)\s*[\])]|_([a-z]+))?", cell.strip().strip("\"'").strip().lower()
+        )
+        column = COLUMN_NAMES.get(found.group(1)) if found else None
+        if found is None or column is None:
+            raise InvalidInput(
+                f"{path}: line 1, column {c} is not a column name viapoint reads; a header names the columns "
+                "t (or time), x and y, or x and y, in any order, each with an optional unit as in t [s] or x_m"
+            )
+        unit = found.group(2) or found.group(3)
+        if unit and unit != COLUMN_UNITS[column]:
+            raise InvalidInput(
+                f"{path}: line 1, column {c} gives {column} in a unit other than {COLUMN_UNITS[column]}; "
+                "recordings are read in seconds and metres: convert the column"
+            )
+        if column in columns:
+            raise InvalidInput(f"{path}: line 1, column {c} names {column} a second time")
+        columns.append(column)
+    wanted = ["t", "x", "y"] if "t" in columns else ["x", "y"]
+    missing = [name for name in wanted if name not in columns]
+    if missing or len(columns) != len(wanted):
+        raise InvalidInput(
+            f"{path}: line 1 names no column {', '.join(missing) or 't'}; a recording's columns are t,x,y or x,y"
+        )
+    return [columns.index(name) for name in wanted]
 
 
 def _numpy_cell(exc: ValueError, text: str, skip: int) -> str:
@@ -302,7 +348,9 @@ def _explain_csv(path: Path, text: str, skip: int) -> None:
                 float(cell)
             except ValueError:  # the cell's text is not shown: the file may be anything
                 what = "is empty" if not cell.strip() else "is not a number"
-                raise InvalidInput(f"{path}: line {n}, column {c} {what}") from None
+                # Said, not shown: a semicolon-separated file, or decimal commas, reads as one odd column.
+                hint = " (cells are separated by commas, with a decimal point)" if ";" in line else ""
+                raise InvalidInput(f"{path}: line {n}, column {c} {what}{hint}") from None
         if width is None:
             width = len(cells)
         elif len(cells) != width:
@@ -328,7 +376,10 @@ def resample(traj: Trajectory, sample_dt: float = SAMPLE_DT) -> Trajectory:
         )
     K = int(round(traj.duration / sample_dt)) + 1
     if K < 3:
-        raise InvalidInput(f"{traj.name}: {traj.duration:.3f} s is under 3 samples of {sample_dt} s")
+        raise InvalidInput(
+            f"{traj.name}: {traj.duration:.3g} s gives {K} samples {sample_dt:g} s apart, under the "
+            f"{limit_text('MIN_TEACHING_SAMPLES')} a teaching trajectory needs; give a longer --duration"
+        )
     # Sample the whole recording; its clock is stretched by under half a sample to keep the spacing exact.
     tk = np.linspace(traj.t[0], traj.t[-1], K)
     return Trajectory(t=np.arange(K) * sample_dt, pen=interp_columns(tk, traj.t, traj.pen), name=traj.name)
@@ -359,6 +410,9 @@ def check_box(box) -> tuple[float, float]:
 def place(traj: Trajectory, centre: np.ndarray, box: tuple[float, float] = BOX) -> Trajectory:
     """``traj`` scaled uniformly to fit ``box`` (width, height) [m] and centred on ``centre`` (2,) [m]."""
     lo, hi = traj.pen.min(axis=0), traj.pen.max(axis=0)
-    scale = fit_scale(hi - lo, box)
+    try:
+        scale = fit_scale(hi - lo, box)
+    except InvalidInput as exc:
+        raise InvalidInput(f"{traj.name}: {exc}") from None
     pen = (traj.pen - 0.5 * (lo + hi)) * scale + np.asarray(centre, dtype=float)
     return dataclasses.replace(traj, pen=pen)

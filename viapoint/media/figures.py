@@ -22,6 +22,8 @@ from viapoint.io import atomic_write_bytes, pyplot, save_figure
 #: (viapoint.learning.trial.Motion); media reads their fields and imports neither.
 TrialRecord = Any
 Motion = Any
+#: Up to this many analysed files, Figs. 4-5 name each file under its trial number.
+NAMED_TRIALS = 8
 Replay = Callable[[TrialRecord], Motion]
 
 
@@ -83,7 +85,8 @@ def write_final_ink(T: Trajectory, record: TrialRecord, motion: Motion, summary:
     verdict = "legible" if leg["legible"] else "NOT legible"
     ax.set(
         title=f"{T.name!r}: final movement, trial {record.trial}, {record.n_via} via-points "
-        f"({record.n_primitives} primitives)\nmean error {record.mean_error_mm:.2f} mm "
+        f"(each primitive's end among them; {record.n_primitives} "
+        f"primitive{'s' if record.n_primitives != 1 else ''})\nmean error {record.mean_error_mm:.2f} mm "
         f"({leg['mean_error_pct']:.1f}%), max {record.max_error_mm:.2f} mm ({leg['max_error_pct']:.1f}%)"
         + ("\n" if aspect < 2.0 else " ")  # a narrow figure takes the title on three lines
         + f"of the {leg['letter_size_mm']:.0f} mm letter size: {verdict} "
@@ -279,6 +282,17 @@ def write_analysis_figures(trials: list, filtered: list, minima: list, teaching,
     ax = axes[0][-1]
     ax.plot(n, [r.minima for r in trials], "C0-o", ms=3)
     ax.set(title="Fig. 5: speed minima per trial", xlabel="trial", ylabel="minima")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # a count
+    for ax in axes[0]:  # the files are the trials, in the order given
+        ax.set_xlim(0.5, len(trials) + 0.5)
+        if len(trials) <= NAMED_TRIALS:
+            ax.set_xticks(n, [f"{i}: {r.name}" for i, r in zip(n, trials)], rotation=20, ha="right", fontsize=7)
+        else:
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_xlabel("trial (the files in the order given)")
+    fig.tight_layout()  # room for the named ticks
     files["fig4_5_error_minima"] = save_figure(fig, out / "fig4_5_error_minima.png")
     return files
 

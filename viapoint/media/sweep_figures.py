@@ -11,7 +11,6 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from matplotlib.ticker import MaxNLocator
 
 from viapoint.io import pyplot, save_figure
 
@@ -41,6 +40,8 @@ def _band(ax, curve: dict, color: str, label: str):
     twin = ax.twinx()
     twin.step(t, curve["runs"], where="mid", color="0.55", lw=0.8, alpha=0.7)
     twin.set_ylim(0, max(curve["runs"]) * 1.6 + 0.5)
+    from matplotlib.ticker import MaxNLocator
+
     twin.yaxis.set_major_locator(MaxNLocator(integer=True))  # a count of runs
     twin.set_ylabel("runs in the band", fontsize=7, color="0.45")
     twin.tick_params(labelsize=7, colors="0.45")

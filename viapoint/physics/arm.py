@@ -106,9 +106,10 @@ class Arm:
         out = (r < inner) | (r > outer)
         if out.any():
             i = int(np.flatnonzero(out)[0])
+            mm = "; positions are in metres: are these in millimetres?" if r[i] > 10 * outer else ""
             raise Unreachable(
                 f"{what} {i} at {points[i].round(4).tolist()} m is {r[i]:.4f} m from the "
-                f"shoulder, outside the reachable annulus [{inner:.3f}, {outer:.3f}] m"
+                f"shoulder, outside the reachable annulus [{inner:.3f}, {outer:.3f}] m{mm}"
             )
         return points
 

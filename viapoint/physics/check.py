@@ -73,8 +73,11 @@ def write_report(plan: Plan, run: Execution, comparison: Comparison, out: Path) 
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
     dt = run.t[1] - run.t[0]
+    # The planned torque as the plan defines it between its nodes (quadratic there), not as chords.
+    fine = np.linspace(plan.t[0], plan.t[-1], max(400, 20 * len(plan.t)))
+    planned = plan.tau_at(fine)
     for j, (ax, name) in enumerate(zip(axes[:2], ("shoulder", "elbow"))):
-        ax.plot(plan.t, plan.tau[:, j], "k-", lw=2.5, label="planned")
+        ax.plot(fine, planned[:, j], "k-", lw=2.5, label="planned")
         ax.plot(run.t[:-1] + dt / 2, run.tau_applied[:, j], "C1--", lw=1.2, label="applied (actuator)")
         if run.tau_inverse is not None:
             ax.plot(run.t[1:-1], run.tau_inverse[:, j], "C0:", lw=1.2, label="mj_inverse of executed")

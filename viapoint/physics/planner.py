@@ -58,6 +58,8 @@ from viapoint.physics.nlp_cache import Compilation, indexed_library
 from viapoint.physics.plans import Plan, SolverInfo
 
 CRITERIA = ("ctc", "tc", "hand_jerk", "angle_jerk")
+#: The unit of each criterion's cost, 1/2 the integral of its squared rate (torque change, hand or joint jerk).
+COST_UNITS = {"ctc": "N^2 m^2 / s", "tc": "N^2 m^2 / s", "hand_jerk": "m^2 / s^5", "angle_jerk": "rad^2 / s^5"}
 #: Criteria solved as an optimal-control problem (the others are closed-form, see viapoint.physics.jerk).
 OPTIMAL_CONTROL = ("ctc", "tc")
 #: Grid intervals of a whole movement in the baseline's fixed-count grid.
