@@ -108,6 +108,12 @@ def test_a_tablet_s_jittered_time_stamps_give_the_minima_of_even_sampling():
     np.testing.assert_allclose(filtered, interp_columns(t, fine.t, fine.pen), atol=3e-4)
 
 
+def test_time_stamps_too_uneven_for_an_even_grid_are_refused_before_it_is_allocated():
+    t = np.r_[np.arange(150) * 1e-4, 1.0 + np.arange(50)]  # the median step: 0.1 ms of a 50 s span
+    with pytest.raises(InvalidInput, match="median time step 0.0001 s is under a tenth of its mean step"):
+        analyze(Trajectory(t=t, pen=np.zeros((200, 2)), name="odd"))
+
+
 def test_a_cut_off_far_below_the_sample_rate_filters_stably():
     fast = min_jerk_strokes(DISPLACEMENTS, 0.5, 0.35, fs=300_000.0)  # 10 Hz is 3e-5 of the rate
     result, filtered, _ = analyze(fast)

@@ -11,7 +11,7 @@ import dataclasses
 
 import numpy as np
 
-from viapoint.data.trajectory import Trajectory
+from viapoint.data.trajectory import MAX_GAP_STEPS, Trajectory
 from viapoint.errors import InvalidInput
 from viapoint.interp import interp_columns
 
@@ -237,9 +237,17 @@ def analyze(rec: Trajectory, teaching: Trajectory | None = None, cutoff: float =
     if len(rec.t) < 2:
         raise InvalidInput(f"{rec.name}: {len(rec.t)} samples; a recording needs at least 2")
     step = float(np.median(np.diff(rec.t)))
+    if not step > 0:
+        raise InvalidInput(f"{rec.name}: the time stamps must increase, got a median step of {step!r} s")
     even = np.abs(np.diff(rec.t) - step).max() <= JITTER_FRACTION * step
     # The filter assumes even samples; uneven ones are filtered on an even grid and taken back.
-    grid = rec.t if even else np.linspace(rec.t[0], rec.t[-1], int(round((rec.t[-1] - rec.t[0]) / step)) + 1)
+    grid_samples = (rec.t[-1] - rec.t[0]) / step + 1  # a float: bounded before it is allocated
+    if not even and grid_samples > MAX_GAP_STEPS * len(rec.t):
+        raise InvalidInput(
+            f"{rec.name}: its median time step {step:.3g} s is under a tenth of its mean step; "
+            "the samples are too uneven to filter"
+        )
+    grid = rec.t if even else np.linspace(rec.t[0], rec.t[-1], int(round(grid_samples)))
     try:
         fs = 1.0 / step if even else (len(grid) - 1) / (grid[-1] - grid[0])
         pen = zero_phase_lowpass(rec.pen if even else interp_columns(grid, rec.t, rec.pen), fs, cutoff)
