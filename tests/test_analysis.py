@@ -149,13 +149,16 @@ def test_bad_recordings_are_rejected_with_the_file_line(tmp_path, mutate, messag
         load_recording(_write(tmp_path / "bad.csv", data))
 
 
-@pytest.mark.parametrize("header", ["t,y,x", "x,y,t", "Time [s],Y (m),X_m", '"t","x","y"'])
+@pytest.mark.parametrize(
+    "header", ["t,y,x", "x,y,t", "Time [s],Y (m),X_m", '"t","x","y"', "t (sec),x [metres],y [meters]", "y,x"]
+)
 def test_a_header_s_names_place_the_columns_in_any_order(tmp_path, header):
     rec = min_jerk_strokes(DISPLACEMENTS, 0.5, 0.35)
     by_name = {"t": rec.t, "time": rec.t, "x": rec.pen[:, 0], "y": rec.pen[:, 1]}
     names = [c.strip('"').split()[0].split("_")[0].lower() for c in header.split(",")]
-    loaded = load_recording(_write(tmp_path / "named.csv", np.c_[tuple(by_name[n] for n in names)], header=header))
-    np.testing.assert_allclose(loaded.t, rec.t)
+    columns = np.c_[tuple(by_name[n] for n in names)]
+    loaded = load_recording(_write(tmp_path / "named.csv", columns, header=header), duration=float(rec.t[-1]))
+    np.testing.assert_allclose(loaded.t, rec.t, atol=1e-12)
     np.testing.assert_allclose(loaded.pen, rec.pen)
 
 
@@ -165,6 +168,7 @@ def test_a_header_s_names_place_the_columns_in_any_order(tmp_path, header):
         ("t,x_mm,y_mm", r"line 1, column 2 gives x in a unit other than m; .* convert the column"),
         ("t [ms],x,y", r"line 1, column 1 gives t in a unit other than s"),
         ("t,posx,posy", r"line 1, column 2 is not a column name viapoint reads"),
+        ("t,x [\u00b5m],y", r"line 1, column 2 gives x in a unit other than m"),
         ("t,x,x", r"line 1, column 3 names x a second time"),
         ("x,y", r"line 1 names 2 columns, the data rows hold 3"),
     ],

@@ -196,7 +196,7 @@ def test_units_off_by_a_thousand_are_refused_with_the_likely_cause(tmp_path, cap
     err = capsys.readouterr().err
     assert "outside the reachable annulus" in err and "positions are in metres: are these in millimetres?" in err
     ms = _recording(tmp_path, "ms.csv", t=rec.t * 1e3)
-    assert "are the time stamps in milliseconds?" in _analyze_error(ms, capsys)
+    assert "the samples are 4 s apart: are the time stamps in milliseconds" in _analyze_error(ms, capsys)
 
 
 def test_x_y_recordings_are_analysed_with_their_duration_and_nothing_is_printed_before_a_bad_file(tmp_path, capsys):
@@ -211,11 +211,21 @@ def test_x_y_recordings_are_analysed_with_their_duration_and_nothing_is_printed_
     assert "xy.csv: 2.00 s, 2 speed minima" in capsys.readouterr().out
 
 
+def test_a_recording_shorter_than_the_cut_off_s_period_is_refused_not_flattened(tmp_path, capsys):
+    t = np.arange(0.0, 0.05, 0.001)
+    path = _recording(tmp_path, "short.csv", pen=np.c_[0.3 * t / t[-1], np.full(len(t), 0.4)], t=t)
+    assert "0.049 s is shorter than one period of the 10 Hz cut-off" in _analyze_error(path, capsys)
+
+
 def test_a_semicolon_separated_file_is_told_what_separator_is_read(tmp_path, capsys):
     path = tmp_path / "semi.csv"
     path.write_text("t;x;y\n" + "".join(f"{i * 0.004};0,1;0,4\n" for i in range(50)))
     err = _analyze_error(path, capsys)
     assert "line 2, column 1 is not a number (cells are separated by commas, with a decimal point)" in err
+    path.write_text("t;x;y\n" + "".join(f"{i * 0.004},0.1,0.4\n" for i in range(50)))  # the header alone
+    assert "line 1 names 1 column, the data rows hold 3 (cells are separated by commas" in _analyze_error(path, capsys)
+    path.write_text("".join(f"{i * 0.004};0,1;0,4\n" for i in range(50)))  # no header
+    assert "is not a header either" in (err := _analyze_error(path, capsys)) and "separated by commas" in err
 
 
 def test_a_recording_of_one_resting_point_is_refused_naming_the_file(tmp_path, capsys):

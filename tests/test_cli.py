@@ -41,11 +41,18 @@ def test_help_lists_the_commands():
     assert expected <= set(listed)
 
 
+def test_every_criterion_has_its_cost_s_unit():
+    from viapoint.physics.planner import COST_UNITS, CRITERIA
+
+    assert set(COST_UNITS) == set(CRITERIA)
+
+
 def test_check_writes_json_and_png_with_small_differences(tmp_path, capsys):
     assert main(["check", "--out", str(tmp_path)]) == 0
     printed = capsys.readouterr().out
     assert "planned vs executed pen [mm]" in printed
     data = json.loads((tmp_path / "check.json").read_text())
+    assert f"criterion ctc, cost {data['cost']:.4f} N^2 m^2 / s, solver" in printed
     assert data["comparison"]["pen_max_mm"] < 0.05
     assert data["comparison"]["tau_applied_max"] < 1e-9
     assert (tmp_path / "check.png").stat().st_size > 10_000

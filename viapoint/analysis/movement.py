@@ -33,8 +33,8 @@ NUMPY_PEAKS_MAX = 20_000
 #: Points of one chunk of :func:`shape_error` (bounds its working memory to a few tens of MB).
 SHAPE_ERROR_CHUNK = 65_536
 #: Largest deviation of a time step from the median step, as a fraction of it, for which a recording is
-#: filtered as sampled evenly; past it (a tablet's jitter), it is filtered on an even grid of its median
-#: step and taken back to its own time stamps. Time stamps rounded to 4 digits stay under it.
+#: filtered as sampled evenly; past it (a tablet's jitter, or time stamps rounded to fewer digits than
+#: the rate needs), it is filtered on an even grid of its median step and taken back to its own time stamps.
 JITTER_FRACTION = 1e-3
 
 
@@ -252,8 +252,15 @@ def analyze(rec: Trajectory, teaching: Trajectory | None = None, cutoff: float =
         fs = 1.0 / step if even else (len(grid) - 1) / (grid[-1] - grid[0])
         pen = zero_phase_lowpass(rec.pen if even else interp_columns(grid, rec.t, rec.pen), fs, cutoff)
     except InvalidInput as exc:
-        # A cut-off over the Nyquist frequency of a few hertz: time stamps in milliseconds read as seconds.
-        hint = f"; the samples are {step:g} s apart: are the time stamps in milliseconds?" if step > 0.05 else ""
+        # A cut-off over the Nyquist frequency of a rate of a few hertz: time stamps in milliseconds read as
+        # seconds, or an x,y recording given too long a duration.
+        slow = 1.0 / step <= 2 * cutoff
+        hint = (
+            f"; the samples are {step:g} s apart: are the time stamps in milliseconds (or the duration of x,y "
+            "data too long)?"
+            if slow
+            else ""
+        )
         raise InvalidInput(f"{rec.name}: {exc}{hint}") from None
     if not even:
         pen = interp_columns(rec.t, grid, pen)
@@ -261,11 +268,17 @@ def analyze(rec: Trajectory, teaching: Trajectory | None = None, cutoff: float =
         raise InvalidInput(
             f"{rec.name}: the filtered pen is not finite (values too large, up to {np.abs(rec.pen).max():.3g})"
         )
+    if rec.t[-1] - rec.t[0] < 1.0 / cutoff:  # the low-pass would flatten the whole movement
+        raise InvalidInput(
+            f"{rec.name}: {rec.t[-1] - rec.t[0]:.3g} s is shorter than one period of the {cutoff:g} Hz cut-off, "
+            "which would flatten the movement; give a higher --cutoff (or the duration of x,y data)"
+        )
     peak = float(tangential_speed(rec.t, pen).max())
     if peak > MAX_PEN_SPEED:
         raise InvalidInput(
-            f"{rec.name}: the pen's peak speed is {peak:.4g} m/s, over the {MAX_PEN_SPEED:g} m/s of any hand "
-            "movement; recordings are in metres and seconds: are the positions in millimetres?"
+            f"{rec.name}: the pen's peak speed is {peak:.4g} m/s (low-passed at {cutoff:g} Hz), over the "
+            f"{MAX_PEN_SPEED:g} m/s of any hand movement; recordings are in metres and seconds: are the positions "
+            "in millimetres?"
         )
     minima = speed_minima(rec.t, pen)
     aligned = shape = None

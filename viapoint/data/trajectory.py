@@ -17,7 +17,7 @@ import numpy as np
 
 from viapoint.errors import InvalidInput
 from viapoint.interp import interp_columns
-from viapoint.limits import MAX_DURATION_S, MAX_RECORDING_ROWS, MAX_TEACHING_SAMPLES, limit_text
+from viapoint.limits import MAX_DURATION_S, MAX_RECORDING_ROWS, MAX_TEACHING_SAMPLES, MIN_TEACHING_SAMPLES, limit_text
 from viapoint.reader import check_size, npy_header
 
 #: Time between teaching samples [s] (the paper's K = 130 samples of the 'a' over 2.58 s).
@@ -112,11 +112,18 @@ class Trajectory:
 MAX_ABS_VALUE = 1e6
 #: A time step longer than this many median steps is a gap in the recording, not jitter.
 MAX_GAP_STEPS = 10.0
-#: Byte-order marks of the text encodings a CSV may use (what spreadsheet programs export).
 #: The names a CSV header may give a recording's columns (any case, in any order), and their units:
 #: a name may carry its unit, as in ``t [s]``, ``x (m)`` or ``y_m``; another unit is refused, not converted.
 COLUMN_NAMES = {"t": "t", "time": "t", "x": "x", "y": "y"}
 COLUMN_UNITS = {"t": "s", "x": "m", "y": "m"}
+#: The spellings of those units a header may use.
+UNIT_SPELLINGS = {
+    "s": ("s", "sec", "secs", "second", "seconds"),
+    "m": ("m", "metre", "metres", "meter", "meters"),
+}
+#: Said where a line holds a semicolon or a tab: a CSV of another separator reads as one odd column.
+SEPARATOR_HINT = " (cells are separated by commas, with a decimal point)"
+#: Byte-order marks of the text encodings a CSV may use (what spreadsheet programs export).
 _BOMS = ((b"\xef\xbb\xbf", "utf-8-sig"), (b"\xff\xfe", "utf-16"), (b"\xfe\xff", "utf-16"))
 
 
@@ -145,7 +152,11 @@ def load_recording(path: str | Path, duration: float | None = None) -> Trajector
         raise InvalidInput(f"{path}: expected columns t,x,y or x,y, got shape {data.shape}")
     if header is not None:
         if len(header) != data.shape[1]:
-            raise InvalidInput(f"{path}: line 1 names {len(header)} columns, the data rows hold {data.shape[1]}")
+            other_separator = any(sep in cell for cell in header for sep in (";", "\t"))
+            raise InvalidInput(
+                f"{path}: line 1 names {len(header)} column{'s' if len(header) != 1 else ''}, the data rows hold "
+                f"{data.shape[1]}{SEPARATOR_HINT if other_separator else ''}"
+            )
         data = data[:, _column_order(path, header)]
     if len(data) < 2:
         raise InvalidInput(f"{path}: {len(data)} samples; a recording needs at least 2")
@@ -271,8 +282,8 @@ def _column_order(path: Path, cells: list[str]) -> list[int]:
     that is none of them, one given twice, or a unit other than seconds and metres."""
     columns = []
     for c, cell in enumerate(cells, start=1):
-        found = re.fullmatch(
-            r"([a-z]+)\s*(?:[\[(]\s*([a-z]+)\s*[\])]|_([a-z]+))?", cell.strip().strip("\"'").strip().lower()
+        found = re.fullmatch(  # a name, then an optional unit of letters (any script: um is a unit too)
+            r"([a-z]+)\s*(?:[\[(]\s*([^\W\d_]+)\s*[\])]|_([^\W\d_]+))?", cell.strip().strip("\"'").strip().lower()
         )
         column = COLUMN_NAMES.get(found.group(1)) if found else None
         if found is None or column is None:
@@ -281,7 +292,7 @@ def _column_order(path: Path, cells: list[str]) -> list[int]:
                 "t (or time), x and y, or x and y, in any order, each with an optional unit as in t [s] or x_m"
             )
         unit = found.group(2) or found.group(3)
-        if unit and unit != COLUMN_UNITS[column]:
+        if unit and unit not in UNIT_SPELLINGS[COLUMN_UNITS[column]]:
             raise InvalidInput(
                 f"{path}: line 1, column {c} gives {column} in a unit other than {COLUMN_UNITS[column]}; "
                 "recordings are read in seconds and metres: convert the column"
@@ -325,6 +336,7 @@ def _header_rows(path: Path, first_line: str) -> int:
     raise InvalidInput(
         f"{path}: line 1, column {c} is not a number, but line 1 is not a header either (a header "
         "names every column, as in t,x,y; a data row holds only numbers)"
+        + (SEPARATOR_HINT if ";" in first_line or "\t" in first_line else "")
     )
 
 
@@ -349,7 +361,7 @@ def _explain_csv(path: Path, text: str, skip: int) -> None:
             except ValueError:  # the cell's text is not shown: the file may be anything
                 what = "is empty" if not cell.strip() else "is not a number"
                 # Said, not shown: a semicolon-separated file, or decimal commas, reads as one odd column.
-                hint = " (cells are separated by commas, with a decimal point)" if ";" in line else ""
+                hint = SEPARATOR_HINT if ";" in line or "\t" in line else ""
                 raise InvalidInput(f"{path}: line {n}, column {c} {what}{hint}") from None
         if width is None:
             width = len(cells)
@@ -375,7 +387,7 @@ def resample(traj: Trajectory, sample_dt: float = SAMPLE_DT) -> Trajectory:
             "give a shorter --duration"
         )
     K = int(round(traj.duration / sample_dt)) + 1
-    if K < 3:
+    if K < MIN_TEACHING_SAMPLES:
         raise InvalidInput(
             f"{traj.name}: {traj.duration:.3g} s gives {K} samples {sample_dt:g} s apart, under the "
             f"{limit_text('MIN_TEACHING_SAMPLES')} a teaching trajectory needs; give a longer --duration"

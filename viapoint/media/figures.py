@@ -277,11 +277,11 @@ def write_analysis_figures(trials: list, filtered: list, minima: list, teaching,
         ax = axes[0][0]
         ax.plot(n, [r.time_aligned_error_mm for r in trials], "C0-o", ms=3, label="time-aligned")
         ax.plot(n, [r.shape_error_mm for r in trials], "C1-s", ms=3, label="shape (nearest point)")
-        ax.set(title=f"Fig. 4: position error against {teaching.name}", xlabel="trial", ylabel="mean error [mm]")
+        ax.set(title=f"Fig. 4: position error against {teaching.name}", ylabel="mean error [mm]")
         ax.legend(fontsize=8)
     ax = axes[0][-1]
     ax.plot(n, [r.minima for r in trials], "C0-o", ms=3)
-    ax.set(title="Fig. 5: speed minima per trial", xlabel="trial", ylabel="minima")
+    ax.set(title="Fig. 5: speed minima per trial", ylabel="minima")
     from matplotlib.ticker import MaxNLocator
 
     ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # a count
