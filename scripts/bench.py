@@ -18,7 +18,7 @@ run measured the other way, its line says so.
 Sections: planning, grid accuracy on random tasks, planner levers on a learn
 run's primitives, execution, whole learn runs, each criterion through the
 same via-points, the learner against Wada & Kawato extraction, rendering,
-the peak memory and time of ``viapoint analyze`` on a generated 1.7 M-row
+the peak memory and time of ``viapoint analyze`` on a generated 1 M-row
 recording, and sweeps (the speed-up of 2 jobs over 1, Ray's overhead per run
 against the process pool); ``--fresh`` adds a first run on an empty NLP
 cache (compilation included), ``--hit-rate`` the primitive store's hit rate
@@ -47,6 +47,7 @@ import viapoint  # noqa: E402
 from viapoint.experiments.runs import build, learn_in_memory  # noqa: E402
 from viapoint.experiments.sweep import interior_via  # noqa: E402
 from viapoint.io import atomic_write_text  # noqa: E402
+from viapoint.limits import MAX_RECORDING_ROWS  # noqa: E402
 from viapoint.physics.arm import with_timestep  # noqa: E402
 from viapoint.physics.planner import BASELINE, DEFAULT, Planner, finish_compiling  # noqa: E402
 from viapoint.physics.tasks import random_task  # noqa: E402
@@ -717,8 +718,9 @@ def bench_render(arm, teaching, indices) -> dict:
     return rows
 
 
-#: Rows of the generated recording: 50 MB of CSV, 6800 s at 250 Hz.
-ANALYZE_ROWS = 1_700_000
+#: Rows of the generated recording: the most a recording may have (MAX_RECORDING_ROWS), 30 MB of CSV,
+#: 4000 s at 250 Hz.
+ANALYZE_ROWS = MAX_RECORDING_ROWS
 
 
 def write_long_recording(path: Path, rows: int = ANALYZE_ROWS, seed: int = 0) -> Path:
@@ -1057,7 +1059,7 @@ def main() -> None:
     parser.add_argument("--hit-rate", action="store_true", help="also measure the store's hit rate over seeds 0-4")
     args = parser.parse_args()
     if args.only == "analyze":
-        _print({"analyze, 1.7 M-row recording": bench_analyze()})
+        _print({"analyze, 1 M-row recording (the limit)": bench_analyze()})
         return
     if args.only == "planning":
         _print({"planning median": bench_planning(viapoint.load_arm(), args.repeats)})
@@ -1104,7 +1106,7 @@ def main() -> None:
     results["learner against extraction"], indices = bench_learning(arm, teaching, records)
     results["criteria through the extraction's 12 via-points"] = bench_criteria(arm, teaching, indices, args.repeats)
     results["rendering 640x480"] = bench_render(arm, teaching, indices)
-    results["analyze, 1.7 M-row recording"] = bench_analyze()
+    results["analyze, 1 M-row recording (the limit)"] = bench_analyze()
     results["sweeps: 8 runs, 1 and 2 jobs, process pool and Ray"] = bench_sweeps()
     results["CMA-ES generations on 1 and 2 workers, 200 trials of 'a'"] = bench_cma_workers()
     _print(results)

@@ -340,7 +340,7 @@ def test_a_negative_point_is_a_point_not_an_option(tmp_path, capsys, arm):
 
 
 @pytest.mark.slow
-def test_analyze_of_a_1_7_million_row_recording_stays_under_1_gb(tmp_path):
+def test_analyze_of_a_recording_of_the_most_rows_allowed_stays_under_1_gb(tmp_path):
     import importlib.util
     from pathlib import Path
 
@@ -348,5 +348,7 @@ def test_analyze_of_a_1_7_million_row_recording_stays_under_1_gb(tmp_path):
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
     result = bench.analyze_peak_memory(bench.write_long_recording(tmp_path / "long.csv"), tmp_path / "out")
-    assert result["rows"] == 1_700_000
+    from viapoint.limits import MAX_RECORDING_ROWS
+
+    assert result["rows"] == MAX_RECORDING_ROWS == 1_000_000
     assert result["peak resident memory [MB]"] < 1024, result
