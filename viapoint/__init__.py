@@ -37,11 +37,11 @@ from viapoint.data.trajectory import Trajectory, load_recording  # noqa: E402
 from viapoint.experiments.config import RunConfig, load_config  # noqa: E402
 from viapoint.experiments.presets import PRESETS, preset  # noqa: E402
 from viapoint.experiments.runs import learn  # noqa: E402
-from viapoint.learning.agent import AgentParams, LocalCreditAgent, PaperAgent, TrialAgent  # noqa: E402
+from viapoint.learning.agent import AgentParams, Handover, LocalCreditAgent, PaperAgent, TrialAgent  # noqa: E402
 from viapoint.learning.extract import Extraction, extract  # noqa: E402
 from viapoint.learning.learner import Learner  # noqa: E402
 from viapoint.learning.stages import Stage  # noqa: E402
-from viapoint.learning.trial import TrialEnv, TrialRecord  # noqa: E402
+from viapoint.learning.trial import Rewards, TrialEnv, TrialRecord  # noqa: E402
 from viapoint.physics.arm import Arm, load_arm  # noqa: E402
 from viapoint.physics.check import Comparison, compare  # noqa: E402
 from viapoint.physics.planner import Planner, plan  # noqa: E402
@@ -57,10 +57,12 @@ __all__ = [
     "Execution",
     "Extraction",
     "Learner",
+    "Handover",
     "LocalCreditAgent",
     "PaperAgent",
     "Plan",
     "Planner",
+    "Rewards",
     "RunConfig",
     "Simulator",
     "SolverInfo",

@@ -44,7 +44,7 @@ from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences, from_toml, to_toml
 from viapoint.io import atomic_write_bytes, atomic_write_text, open_regular, read_bytes, read_folder_text, real_folder
-from viapoint.learning.agent import BASELINE_KINDS, LEARNING_KINDS, check_stages_fit, make_agent
+from viapoint.learning.agent import BASELINE_KINDS, LEARNING_KINDS, TrialAgent, check_stages_fit, make_agent
 from viapoint.learning.baselines import BaselineParams, CMAAgent, RandomSearchAgent
 from viapoint.learning.learner import Learner
 from viapoint.learning.search import PolishAgent
@@ -63,6 +63,8 @@ TRIALS = "trials.jsonl"
 CHECKPOINT = "checkpoint.npz"
 SUMMARY = "summary.json"
 LOCK = ".lock"
+#: The classes of the agents a run was learned by, where they are not the configuration's (Python only).
+AGENTS = "agents.json"
 #: Format of checkpoint.npz; a different one is refused rather than misread.
 CHECKPOINT_FORMAT = 1
 #: Wall time [s] between checkpoints. A checkpoint costs an fsync and a rename (measured 4-9 ms
@@ -105,6 +107,8 @@ def build(
     store: Store = DEFAULT_STORE,
     settings: PlannerSettings | None = None,
     arm: Arm | None = None,
+    agent: TrialAgent | None = None,
+    polish: TrialAgent | None = None,
 ) -> Run:
     """Arm, teaching trajectory, trial environment and learner of ``config``.
 
@@ -114,13 +118,16 @@ def build(
     Neither changes a result. ``settings`` replaces the configuration's planner settings and ``arm`` the
     arm of its model file (e.g. :func:`viapoint.physics.arm.with_timestep`); both change results, and a
     run built with them is not one that ``config`` describes: use it in memory (:func:`learn_in_memory`).
+    ``agent`` and ``polish``: your own :class:`~viapoint.learning.agent.TrialAgent` for the learning stages
+    and for the polish stages, in place of those ``config`` names.
     """
     env = replay_env(config, workers, store=store, settings=settings, arm=arm)
     check_stages_fit(config.stages, env.strokes, env.K)  # before the first trial, not at the stage that fails
     if config.agent.kind in LEARNING_KINDS:
-        agent, polish = make_agent(config.agent), PolishAgent(config.search)
+        named, named_polish = make_agent(config.agent), PolishAgent(config.search)
     else:  # a baseline searches the one stage of its run
-        agent = polish = make_search_agent(config.agent.kind, config.baseline)
+        named = named_polish = make_search_agent(config.agent.kind, config.baseline)
+    agent, polish = (named if agent is None else agent), (named_polish if polish is None else polish)
     learner = Learner(
         env,
         agent,
@@ -386,6 +393,8 @@ def learn(
     stop_after: int | None = None,
     workers: int | None = None,
     store: Store = DEFAULT_STORE,
+    agent: TrialAgent | None = None,
+    polish: TrialAgent | None = None,
 ) -> Run:
     """Run (or resume) the learning run of ``config`` in folder ``out``.
 
@@ -395,9 +404,11 @@ def learn(
     left before its first checkpoint is restarted from trial 0.
     ``stop_after`` ends this call after that many trials, leaving a resumable run.
     ``workers``, ``store``: see :func:`build` (the run's files depend on neither).
+    ``agent``, ``polish``: your own agents (see :func:`build`); the folder's ``agents.json`` names their
+    classes, and a resume must give agents of the same classes.
     """
     with _locked_folder(out, resume) as out:
-        return _learn(config, out, resume, progress, stop_after, workers, store)
+        return _learn(config, out, resume, progress, stop_after, workers, store, agent, polish)
 
 
 def learn_and_finish(
@@ -407,13 +418,15 @@ def learn_and_finish(
     progress: bool = True,
     workers: int | None = None,
     store: Store = DEFAULT_STORE,
+    agent: TrialAgent | None = None,
+    polish: TrialAgent | None = None,
 ) -> tuple[Run, dict]:
     """:func:`learn`, then :func:`finish_run`, under one lock: (run, summary).
 
     No other process can change the folder between the last trial and the summary.
     """
     with _locked_folder(out, resume) as out:
-        run = _learn(config, out, resume, progress, None, workers, store)
+        run = _learn(config, out, resume, progress, None, workers, store, agent, polish)
         return run, finish_run(run, out)
 
 
@@ -465,12 +478,14 @@ def _learn(
     stop_after: int | None,
     workers: int | None = None,
     store: Store = DEFAULT_STORE,
+    agent: TrialAgent | None = None,
+    polish: TrialAgent | None = None,
 ) -> Run:
     """:func:`learn` with the lock held."""
     remove_stale_temporaries(out)
     trials_path = out / TRIALS
     has_checkpoint = os.path.lexists(out / CHECKPOINT)
-    run = build(config, workers, store)  # a bad configuration is named before the folder's state
+    run = build(config, workers, store, agent=agent, polish=polish)  # a bad value is named before the folder
     if not resume and (has_checkpoint or (os.path.lexists(trials_path) and trials_path.lstat().st_size > 0)):
         raise InvalidInput(
             f"{out} already holds a run; resume it (--resume, or resume=True from Python) or choose another "
@@ -478,6 +493,8 @@ def _learn(
         )
     if resume and os.path.lexists(out / CONFIG):
         _check_same_config(out, config)
+    if resume and has_checkpoint:
+        _check_same_agents(out, agent_names(agent, polish))
     if resume and has_checkpoint:
         _restore(run, out)
         budget = config.budget(run.env.K)
@@ -497,6 +514,10 @@ def _learn(
         log.warning("%s holds no checkpoint yet (its run was stopped before trial 1): restarting from trial 0", out)
     if run.learner.trial == 0:
         atomic_write_text(out / CONFIG, to_toml(config))
+        if agent_names(agent, polish):
+            atomic_write_text(out / AGENTS, json.dumps(agent_names(agent, polish), indent=1))
+        elif os.path.lexists(out / AGENTS):  # a restart from trial 0 with the configuration's agents
+            os.unlink(out / AGENTS)
         atomic_write_bytes(trials_path, b"")
         _write_checkpoint(out, run)
     try:
@@ -516,6 +537,46 @@ def _free_sibling(out: Path) -> str:
         n += 1
     sibling = folder.with_name(f"{folder.name}-{n}")
     return f", such as {sibling if Path(out).is_absolute() else os.path.relpath(sibling)}"
+
+
+def agent_names(agent: TrialAgent | None, polish: TrialAgent | None) -> dict[str, str]:
+    """The classes (module.name) of the agents given in place of the configuration's, by role."""
+    return {
+        role: f"{type(a).__module__}.{type(a).__qualname__}"
+        for role, a in (("agent", agent), ("polish", polish))
+        if a is not None
+    }
+
+
+def _check_same_agents(out: Path, given: dict[str, str]) -> None:
+    """Refuse to resume a run with agents other than those it was learned by (``agents.json``)."""
+    stored = (
+        parse_json(read_folder_text(out / AGENTS, "agents file"), str(out / AGENTS))
+        if os.path.lexists(out / AGENTS)
+        else {}
+    )
+    if not (
+        isinstance(stored, dict)
+        and all(isinstance(v, str) for v in stored.values())
+        and set(stored) <= {"agent", "polish"}
+    ):
+        raise InvalidInput(f"{out / AGENTS} is damaged: it must map agent and polish to class names")
+    if stored == given:
+        return
+
+    def named(agents: dict[str, str]) -> str:
+        return ", ".join(f"{role}={name}" for role, name in agents.items()) or "the configuration's agents"
+
+    raise InvalidInput(
+        f"cannot resume: {out} was learned by {named(stored)}, not {named(given)}; "
+        + (
+            "resume it from Python, with agents of those classes (viapoint.learn(..., resume=True, "
+            + ", ".join(f"{role}=..." for role in stored)
+            + "))"
+            if stored
+            else "resume it without agent= and polish="
+        )
+    )
 
 
 def _check_same_config(out: Path, config: RunConfig) -> None:

@@ -11,7 +11,7 @@ Any agent with the :class:`TrialAgent` methods can replace it in the learner.
 from __future__ import annotations
 
 import dataclasses
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -35,8 +35,19 @@ class Handover:
     trial_cap: int | None = None
 
 
+@runtime_checkable
 class TrialAgent(Protocol):
-    """What the learner needs of an agent."""
+    """What the learner needs of an agent.
+
+    The learner runs the learning stages with its ``agent`` and the polish stages (``stage.polish``; their
+    reward is the whole letter's) with its ``polish`` agent; an agent that searches a run alone is given as
+    both, on a curriculum of one polish stage (the ``random`` preset's). Optional attributes:
+
+    - ``needs_start = False``: the agent may polish from the first stage, with no movement handed over;
+    - ``raw_rewards = True``: in a polish stage it gets every trial's rewards as scored, and the learner's
+      verdict in ``Rewards.accepted`` (else a trial above the threshold or illegible earns zero);
+    - ``upcoming()``: movements it will try next, which the trial environment computes ahead on its workers.
+    """
 
     def begin_stage(self, stage: Stage, strokes: np.ndarray, K: int, handover: Handover | None = None) -> None:
         """Start a stage on a teaching trajectory of ``K`` samples with pen-down ``strokes`` (s, 2); ``handover``

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from viapoint.errors import InvalidInput
 from viapoint.learning.agent import Handover, TrialAgent
 from viapoint.learning.search import PolishAgent
 from viapoint.learning.stages import (
@@ -106,7 +107,10 @@ class Learner:
         """Run one trial: choose, execute and score, learn, and move through the curriculum."""
         stage = self.current
         agent = self.active
-        prims = agent.choose(self.rng)
+        try:
+            prims = self.env.check_movement(agent.choose(self.rng))
+        except InvalidInput as exc:
+            raise InvalidInput(f"{type(agent).__name__}.choose: {exc}") from None
         self.last_movement = [tuple(int(k) for k in p) for p in prims]
         ahead = getattr(agent, "upcoming", None)
         if ahead is not None and self.env.workers > 1:  # independent candidates: computed on all workers at once
@@ -120,6 +124,11 @@ class Learner:
             if not accepted and not getattr(agent, "raw_rewards", False):
                 rewards = rewards.zeroed()  # never keep a movement that would not converge
         td = agent.update(prims, rewards)
+        if len(td) != len(rewards.flat):
+            raise InvalidInput(
+                f"{type(agent).__name__}.update returned {len(td)} TD errors for the {len(rewards.flat)} entries "
+                "of rewards.flat; it returns one per entry"
+            )
         self.trial += 1
         record = TrialRecord(
             trial=self.trial,

@@ -425,7 +425,42 @@ class TrialEnv:
         """(s, 2) first and last sample of each pen-down stroke."""
         return self.teaching.strokes
 
+    def check_movement(self, primitives) -> list[tuple[int, ...]]:
+        """``primitives`` as tuples of ints, if they write the letter as a chain: the first starts at the first
+        stroke's start, each next one where the one before ended, or at the next stroke's start after one
+        that ended its stroke, and none crosses a pen lift (a trial may stop short of the letter's end).
+        Raises InvalidInput naming the first primitive that breaks the chain."""
+        if not primitives:
+            raise InvalidInput("a trial needs at least one primitive")
+        chain = [self._checked(p) for p in primitives]
+        starts, ends = [int(a) for a, _ in self.strokes], [int(b) for _, b in self.strokes]
+        stroke = 0
+        for i, p in enumerate(chain):
+            if i == 0:
+                expected = starts[0]
+            elif chain[i - 1][-1] == ends[stroke] and stroke + 1 < len(starts):
+                stroke, expected = stroke + 1, starts[stroke + 1]
+            else:
+                expected = chain[i - 1][-1]
+            if p[0] != expected:
+                raise InvalidInput(
+                    f"primitive {i} {list(p)} starts at sample {p[0]}; the chain needs it to start at {expected}, "
+                    + (
+                        "the first stroke's start"
+                        if i == 0
+                        else "where the one before it ended, or at the next stroke's start after a stroke's end"
+                    )
+                )
+            if p[-1] > ends[stroke]:
+                raise InvalidInput(
+                    f"primitive {i} {list(p)} crosses the pen lift after sample {ends[stroke]}: a primitive "
+                    "writes within one pen-down stroke"
+                )
+        return chain
+
     def _checked(self, indices) -> tuple[int, ...]:
+        if not all(isinstance(k, (int, np.integer)) and not isinstance(k, bool) for k in indices):
+            raise InvalidInput(f"sample indices must be integers, got {list(indices)}")
         indices = tuple(int(k) for k in indices)
         K = self.teaching.K
         if len(indices) < 2 or any(b <= a for a, b in zip(indices, indices[1:])) or indices[0] < 0 or indices[-1] >= K:
@@ -578,8 +613,7 @@ class TrialEnv:
         charged to its last primitive as error (the pen resting there).
         """
         shape = shaping(reward)
-        if not primitives:
-            raise InvalidInput("a trial needs at least one primitive")
+        primitives = self.check_movement(primitives)
         T, f = self.teaching, shape.function
         last = primitives[-1][-1]
         self.prefetch(list(primitives) + [p for p in self.transits() if p[1] <= last])
