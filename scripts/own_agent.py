@@ -11,8 +11,8 @@ polish stage of the ``random`` preset's curriculum, given to the runner as
 both the learning and the polish agent, so the run folder holds what any run
 writes (``config.toml``, ``trials.jsonl``, ``checkpoint.npz``,
 ``summary.json``, the figures) and ``agents.json``, which names this class:
-``viapoint.learn(..., resume=True, agent=..., polish=...)`` with a
-``HillClimber`` goes on bit for bit.
+``--resume``, or ``viapoint.learn(..., resume=True, agent=..., polish=...)``
+with a ``HillClimber`` imported from this file, goes on bit for bit.
 """
 
 from __future__ import annotations
@@ -38,7 +38,11 @@ class HillClimber:
         self.points = int(points)
 
     def begin_stage(self, stage, strokes, K, handover=None) -> None:
-        self.best = [tuple(int(round(k)) for k in np.linspace(a, b, self.points + 2)) for a, b in np.asarray(strokes)]
+        # As many points as each stroke holds samples between its ends, at most.
+        self.best = [
+            tuple(int(round(k)) for k in np.linspace(a, b, min(self.points, b - a - 1) + 2))
+            for a, b in np.asarray(strokes)
+        ]
         self.best_score = -np.inf  # the first trial measures the even spread
         self.trials = 0
         # The trials the budget leaves before the stage's final window, in which the best is played.

@@ -31,7 +31,7 @@ from viapoint.learning.agent import BASELINE_KINDS, AgentParams
 from viapoint.learning.baselines import BASELINE_STAGES, BaselineParams
 from viapoint.learning.search import SearchParams
 from viapoint.learning.stages import DEFAULT_STAGES, PAPER_STAGES, WINDOW, Legibility, Stage, check_stages
-from viapoint.learning.trial import ALPHA, REWARDS, TAU_REF, WHOLE_MAX_WEIGHT, WHOLE_POINT_POWER
+from viapoint.learning.trial import ALPHA, REWARDS, TAU_REF, WHOLE_MAX_WEIGHT, WHOLE_POINT_POWER, RewardKind
 from viapoint.limits import check_at_most
 from viapoint.physics.planner import BASELINE, CRITERIA, DEFAULT, PlannerSettings
 from viapoint.reader import SyntaxProblem, parse_toml, parse_toml_value, read_text
@@ -213,6 +213,19 @@ class RunConfig:
                 f"{exc} (agent.kind {self.agent.kind!r} learns a curriculum, as in the presets 'default' and "
                 f"'paper'; only a baseline agent.kind, one of {list(BASELINE_KINDS)}, searches from the first)"
             ) from None
+        if self.agent.kind == "paper":  # its TD errors pair each primitive with its one reward (eq. 10)
+            per_point = [
+                i
+                for i, st in enumerate(self.stages)
+                if not st.polish and st.reward_kind is not RewardKind.PER_PRIMITIVE
+            ]
+            if per_point:
+                i = per_point[0]
+                raise InvalidInput(
+                    f"agent.kind 'paper' learns from one reward per primitive, but stages.{i}.reward "
+                    f"{self.stages[i].reward!r} rewards each via-point; give it 'eq5' or 'duration_normalized', "
+                    "or agent.kind 'local_credit', which learns from per-point rewards"
+                )
         if self.agent.kind == "cma_count" and self.baseline.points != "auto":
             raise InvalidInput(
                 f"agent.kind 'cma_count' searches the count itself: baseline.points must be \"auto\", "

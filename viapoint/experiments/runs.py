@@ -121,13 +121,19 @@ def build(
     ``agent`` and ``polish``: your own :class:`~viapoint.learning.agent.TrialAgent` for the learning stages
     and for the polish stages, in place of those ``config`` names.
     """
+    for role, given in (("agent", agent), ("polish", polish)):
+        if given is not None and not isinstance(given, TrialAgent):
+            missing = [m for m in ("begin_stage", "choose", "update", "state", "load_state") if not hasattr(given, m)]
+            raise InvalidInput(f"{role}={type(given).__name__} is not a TrialAgent: it lacks {', '.join(missing)}")
     env = replay_env(config, workers, store=store, settings=settings, arm=arm)
     check_stages_fit(config.stages, env.strokes, env.K)  # before the first trial, not at the stage that fails
-    if config.agent.kind in LEARNING_KINDS:
-        named, named_polish = make_agent(config.agent), PolishAgent(config.search)
-    else:  # a baseline searches the one stage of its run
-        named = named_polish = make_search_agent(config.agent.kind, config.baseline)
-    agent, polish = (named if agent is None else agent), (named_polish if polish is None else polish)
+    if agent is None or polish is None:  # the configuration's, for the roles not given
+        if config.agent.kind in LEARNING_KINDS:
+            agent = make_agent(config.agent) if agent is None else agent
+            polish = PolishAgent(config.search) if polish is None else polish
+        else:  # a baseline searches the one stage of its run
+            named = make_search_agent(config.agent.kind, config.baseline)
+            agent, polish = (named if agent is None else agent), (named if polish is None else polish)
     learner = Learner(
         env,
         agent,
@@ -493,9 +499,9 @@ def _learn(
         )
     if resume and os.path.lexists(out / CONFIG):
         _check_same_config(out, config)
+    given_agents = agent_names(agent, polish)
     if resume and has_checkpoint:
-        _check_same_agents(out, agent_names(agent, polish))
-    if resume and has_checkpoint:
+        _check_same_agents(out, given_agents)  # before a checkpoint of other agents is loaded into these
         _restore(run, out)
         budget = config.budget(run.env.K)
         if run.learner.trial > budget:
@@ -514,8 +520,8 @@ def _learn(
         log.warning("%s holds no checkpoint yet (its run was stopped before trial 1): restarting from trial 0", out)
     if run.learner.trial == 0:
         atomic_write_text(out / CONFIG, to_toml(config))
-        if agent_names(agent, polish):
-            atomic_write_text(out / AGENTS, json.dumps(agent_names(agent, polish), indent=1))
+        if given_agents:
+            atomic_write_text(out / AGENTS, json.dumps(given_agents, indent=1))
         elif os.path.lexists(out / AGENTS):  # a restart from trial 0 with the configuration's agents
             os.unlink(out / AGENTS)
         atomic_write_bytes(trials_path, b"")
@@ -540,12 +546,9 @@ def _free_sibling(out: Path) -> str:
 
 
 def agent_names(agent: TrialAgent | None, polish: TrialAgent | None) -> dict[str, str]:
-    """The classes (module.name) of the agents given in place of the configuration's, by role."""
-    return {
-        role: f"{type(a).__module__}.{type(a).__qualname__}"
-        for role, a in (("agent", agent), ("polish", polish))
-        if a is not None
-    }
+    """The class names of the agents given in place of the configuration's, by role: without their module,
+    which is ``__main__`` in a script and the file's name where it is imported."""
+    return {role: type(a).__qualname__ for role, a in (("agent", agent), ("polish", polish)) if a is not None}
 
 
 def _check_same_agents(out: Path, given: dict[str, str]) -> None:

@@ -315,7 +315,10 @@ def check_stages(stages: Sequence[Stage], searching_first: bool = False) -> tupl
     if not stages or not all(isinstance(s, Stage) for s in stages):
         raise InvalidInput("stages must be a non-empty list of Stage")
     if stages[0].polish and not searching_first:
-        raise InvalidInput("the first stage cannot polish: a polish stage moves the points of the stage before it")
+        raise InvalidInput(
+            "the first stage cannot polish: a polish stage moves the points of the stage before it "
+            "(a polish agent that sets needs_start = False searches from the first stage)"
+        )
     return stages
 
 

@@ -427,38 +427,41 @@ class TrialEnv:
 
     def check_movement(self, primitives) -> list[tuple[int, ...]]:
         """``primitives`` as tuples of ints, if they write the letter as a chain: the first starts at the first
-        stroke's start, each next one where the one before ended, or at the next stroke's start after one
-        that ended its stroke, and none crosses a pen lift (a trial may stop short of the letter's end).
-        Raises InvalidInput naming the first primitive that breaks the chain."""
+        stroke's start, each next one where the one before ended or at the next stroke's start (a stage
+        without ``force_end`` leaves a stroke when its cap is spent, wherever its last primitive ended), and
+        none crosses a pen lift or the letter's end (a trial may stop short of it). Raises InvalidInput naming
+        the first primitive that breaks the chain."""
         if not primitives:
             raise InvalidInput("a trial needs at least one primitive")
         chain = [self._checked(p) for p in primitives]
         starts, ends = [int(a) for a, _ in self.strokes], [int(b) for _, b in self.strokes]
         stroke = 0
         for i, p in enumerate(chain):
-            if i == 0:
-                expected = starts[0]
-            elif chain[i - 1][-1] == ends[stroke] and stroke + 1 < len(starts):
-                stroke, expected = stroke + 1, starts[stroke + 1]
-            else:
-                expected = chain[i - 1][-1]
-            if p[0] != expected:
+            if i == 0 and p[0] != starts[0]:
                 raise InvalidInput(
-                    f"primitive {i} {list(p)} starts at sample {p[0]}; the chain needs it to start at {expected}, "
-                    + (
-                        "the first stroke's start"
-                        if i == 0
-                        else "where the one before it ended, or at the next stroke's start after a stroke's end"
-                    )
+                    f"primitive 0 {list(p)} starts at sample {p[0]}; the chain needs it to start at {starts[0]}, "
+                    "the first stroke's start"
                 )
+            if i > 0 and p[0] != chain[i - 1][-1]:
+                if not (stroke + 1 < len(starts) and p[0] == starts[stroke + 1]):
+                    following = (
+                        f" or at {starts[stroke + 1]}, the next stroke's start" if stroke + 1 < len(starts) else ""
+                    )
+                    raise InvalidInput(
+                        f"primitive {i} {list(p)} starts at sample {p[0]}; the chain needs it to start at "
+                        f"{chain[i - 1][-1]}, where the one before it ended{following}"
+                    )
+                stroke += 1
             if p[-1] > ends[stroke]:
+                past = "the letter's end" if stroke + 1 == len(ends) else "the pen lift"
                 raise InvalidInput(
-                    f"primitive {i} {list(p)} crosses the pen lift after sample {ends[stroke]}: a primitive "
-                    "writes within one pen-down stroke"
+                    f"primitive {i} {list(p)} crosses {past} after sample {ends[stroke]}: a primitive writes "
+                    "within one pen-down stroke"
                 )
         return chain
 
     def _checked(self, indices) -> tuple[int, ...]:
+        indices = tuple(indices)  # once: an iterator would be spent by the first pass
         if not all(isinstance(k, (int, np.integer)) and not isinstance(k, bool) for k in indices):
             raise InvalidInput(f"sample indices must be integers, got {list(indices)}")
         indices = tuple(int(k) for k in indices)
