@@ -59,18 +59,20 @@ def _changed(obj, last: bool = False, first: bool = False):
     whole-letter reward, settle and no growth, so a polish stage becomes a
     plain one, a later stage that does not grow becomes a polish stage (its
     grow stays 0), and the first stage (which cannot polish) and a growing
-    stage keep polish 0 (and so do not prune, stop unpruned or merge).
+    stage keep polish 0 (and so do not prune, stop unpruned or merge). A stage that does not polish
+    takes another reward of one per primitive, which the changed agent.kind ('paper') learns from.
     """
     values = {f.name: _other(obj, f.name) for f in dataclasses.fields(obj)}
     if last:
         values["cap"] = 1
     if isinstance(obj, Stage):
         if obj.polish:
-            values.update(polish_trials_per_via=0.0, reward="local", settle=False, grow=0.0)
+            values.update(polish_trials_per_via=0.0, reward="eq5", settle=False, grow=0.0)
         elif not obj.grow and not first:
             values.update(polish_trials_per_via=8.0, reward="whole", settle=True, grow=0.0)
         if not values["polish_trials_per_via"]:
             values["prune"] = False  # only a polish stage prunes
+            values["reward"] = "duration_normalized" if obj.reward == "eq5" else "eq5"
         if not values["prune"]:
             # only a pruning stage stops unpruned, merges or closes gaps
             values["stop_unpruned"] = values["prune_merges"] = values["prune_closings"] = False
