@@ -324,13 +324,13 @@ def _cmd_render(args) -> int:
 
         _check_points(args.points)
         check_frame_count([args.duration], args.fps, args.speed, 0.5)
+        out = check_video_path(Path(args.out) if args.out else Path("runs/plan.mp4"))
         writer = Writer(size=size, camera=args.camera, antialias=args.antialias)
         arm = _arm(args)
         points = np.array(args.points, dtype=float) if args.points else arm.home_pen + np.array(DEFAULT_CHECK_OFFSETS)
         pl = Planner(arm).plan(points, duration=args.duration)
         run = execute(arm, pl, inverse=False)
         movements = [Movement(run.t, run.q, run.pen, via=points, caption=f"planned movement, {len(points)} points")]
-        default_out = Path("runs/plan.mp4")
     else:
         if args.run_dir is None:
             raise InvalidInput("give a learn run folder, or --plan")
@@ -363,7 +363,7 @@ def _cmd_render(args) -> int:
         default_out = folder.parent / f"{folder.name}-{'montage' if args.montage else f'trial{picks[0][1].trial}'}.mp4"
         if not run_dir.is_absolute():
             default_out = Path(os.path.relpath(default_out))
-        check_video_path(Path(args.out) if args.out else default_out)  # before the movements are replayed
+        out = check_video_path(Path(args.out) if args.out else default_out)  # before the movements are replayed
         writer = Writer(size=size, camera=args.camera, antialias=args.antialias)
         if args.montage:
             movements = [
@@ -374,7 +374,6 @@ def _cmd_render(args) -> int:
             movements = [trial_movement(env, picks[0][1], stages=config.stages)]
     hold = 0.8 if len(movements) > 1 else 0.5
     check_frame_count([m.t[-1] - m.t[0] for m in movements], args.fps, args.speed, hold)
-    out = check_video_path(Path(args.out) if args.out else default_out)
     if args.strip:
         strip_path = write_png(keyframe_strip(writer, movements[-1], count=args.strip_frames), Path(args.strip))
         print(f"wrote {strip_path}")

@@ -497,8 +497,7 @@ def _learn(
             f"{out} already holds a run; resume it (--resume, or resume=True from Python) or choose another "
             f"folder (--out, or out from Python){_free_sibling(out)}"
         )
-    if resume and os.path.lexists(out / CONFIG):
-        _check_same_config(out, config)
+    stored = _check_same_config(out, config) if resume and os.path.lexists(out / CONFIG) else None
     given_agents = agent_names(agent, polish)
     if resume and has_checkpoint:
         _check_same_agents(out, given_agents)  # before a checkpoint of other agents is loaded into these
@@ -509,7 +508,6 @@ def _learn(
                 f"resuming with a budget of {budget} trials: the run in {out} has done {run.learner.trial} "
                 "already; give a larger budget (--trials, or the configuration's trials) to continue it"
             )
-        stored = run_config(out) if os.path.lexists(out / CONFIG) else None
         if run.learner.converged:  # its budget stays the one it converged under
             log.warning("%s converged at trial %d already: nothing to learn", out, run.learner.trial)
             if stored is not None:
@@ -582,12 +580,15 @@ def _check_same_agents(out: Path, given: dict[str, str]) -> None:
     )
 
 
-def _check_same_config(out: Path, config: RunConfig) -> None:
-    changed = differences(run_config(out), config, skip=("trials",))
+def _check_same_config(out: Path, config: RunConfig) -> RunConfig:
+    """The configuration stored in ``out``, if it is ``config`` but for the trial budget; else InvalidInput."""
+    stored = run_config(out)
+    changed = differences(stored, config, skip=("trials",))
     if changed:
         raise InvalidInput(
             f"cannot resume: {out} was started with another configuration; differing fields: " + "; ".join(changed)
         )
+    return stored
 
 
 def _restore(run: Run, out: Path) -> None:
