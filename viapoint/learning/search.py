@@ -109,6 +109,15 @@ class SearchParams:
             points of one primitive together by its step, earlier then later: where the error wants a stretch
             of the letter earlier or later, which single moves reach only through worse movements. Off by
             default (the sweeps of every earlier run).
+        stretch_windows: worst windows whose longer side a stretch round stretches into [windows]. A stretch
+            round is a relocation phase's first round, and the first again after each kept relocation: the
+            point next to that side moves into it and the points between it and an anchor point follow in
+            proportion, for every anchor of the primitive, nearest first, on both sides. Where a run of points
+            is spaced too closely for the letter and leaves a long side beyond it, every point of the run must
+            move by a different amount, which no move of one or a few points reaches without passing worse
+            movements. 0: no stretch rounds.
+        stretch_divisors: how far the point next to the side moves into it, as the side's length over each
+            divisor in turn [divisors]: 3 then 6, a third then a sixth of the side.
         reprune: with pruning, a pruning round comes again whenever the moves since the last round that
             kept nothing have raised the best reward (after the relocations, and after a sweep over the
             points), before the sweeps' half of the trials: a movement that the moves have bettered can
@@ -126,15 +135,18 @@ class SearchParams:
     close_trials: int = 20
     close_steps: tuple[int, ...] = (8, 4)
     block_shift: bool = False
+    stretch_windows: int = 2
+    stretch_divisors: tuple[int, ...] = (3, 6)
     reprune: bool = True
 
     def __post_init__(self):
-        for name in ("steps", "close_steps"):
+        for name in ("steps", "close_steps", "stretch_divisors"):
             steps = tuple(getattr(self, name))
             if not steps or any(isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1 for v in steps):
                 raise InvalidInput(f"search.{name} must be a non-empty list of integers >= 1, got {list(steps)!r}")
             object.__setattr__(self, name, tuple(int(v) for v in steps))
         tries = ("relocate_tries", "relocate_arity", "pair_tries", "split_tries", "prune_tries", "close_tries")
+        tries += ("stretch_windows",)
         for name in (*tries, "close_trials"):
             v = getattr(self, name)
             low = 1 if name == "relocate_arity" else 0
@@ -144,6 +156,12 @@ class SearchParams:
         if not isinstance(self.block_shift, (bool, np.bool_)):
             raise InvalidInput(f"search.block_shift must be true or false, got {self.block_shift!r}")
         object.__setattr__(self, "block_shift", bool(self.block_shift))
+
+    @property
+    def first_arity(self) -> int:
+        """The arity of a relocation phase's first round, and of the round after a kept relocation: 0, a
+        stretch round, with ``stretch_windows``; else 1."""
+        return 0 if self.stretch_windows else 1
 
 
 #: Neighbouring interior points a block shift (``SearchParams.block_shift``) moves together.
@@ -188,8 +206,8 @@ class Close:
 @dataclasses.dataclass(frozen=True)
 class Relocate:
     """Moving points out of calm windows into bad ones. ``rounds``: relocations kept; ``pair``: index into
-    this round's (insertions, removals) pairs; ``arity``: points this round moves at once; ``pruned``:
-    as :class:`Prune`'s."""
+    this round's (insertions, removals) pairs, or its stretches; ``arity``: points this round moves at once,
+    0 for a stretch round (with ``stretch_windows``); ``pruned``: as :class:`Prune`'s."""
 
     phase: ClassVar[Phase] = Phase.RELOCATE
     rounds: int = 0
@@ -263,7 +281,7 @@ class LocalSearch:
         self.best_windows = np.zeros(0)  # the best movement's per-point rewards, in writing order
         self.per_point = per_point
         self.cap: int | None = None  # trials the run's budget leaves the search (set by the learner)
-        self.record: Prune | Close | Relocate | Sweep | Done = Prune() if prune else Relocate()
+        self.record: Prune | Close | Relocate | Sweep | Done = Prune() if prune else Relocate(arity=params.first_arity)
         self.prune = bool(prune)
         self.pruned_reward = -np.inf  # the best reward when the last pruning round kept nothing
         self._probe: list[tuple[int, ...]] | None = None
@@ -428,8 +446,49 @@ class LocalSearch:
                 break
         return inserts, calm, splits
 
+    def _stretches(self) -> list[list[tuple[int, ...]]]:
+        """A stretch round's probes, in order.
+
+        For each of the ``stretch_windows`` first distinct longer sides of the worst windows (as the
+        insertions find them), for each divisor: the point before the side moves later by the side's length
+        over the divisor, and the points between it and an anchor follow in proportion to their distance
+        from the anchor, for each anchor from the nearest to the primitive's start; then the same from the
+        point after the side, towards the primitive's end. A primitive's ends stay.
+        """
+        flat = [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p))]  # the windows' points
+        w = self.best_windows
+        if len(w) != len(flat) or not self.params.stretch_windows:
+            return []
+        sides: list[tuple[int, int]] = []  # (primitive, position of the side's first point)
+        for n in sorted(range(len(flat)), key=lambda n: (w[n], n)):
+            i, j = flat[n]
+            q = self.best[i]
+            left, right = q[j] - q[j - 1], (q[j + 1] - q[j] if j + 1 < len(q) else 0)
+            side = (i, j - 1 if left >= right else j)
+            if side not in sides:
+                sides.append(side)
+            if len(sides) == self.params.stretch_windows:
+                break
+        probes = []
+        for i, u in sides:
+            q = self.best[i]
+            length = q[u + 1] - q[u]
+            for divisor in self.params.stretch_divisors:
+                move = max(1, round(length / divisor))
+                if move >= length:
+                    continue
+                # The point before the side moves later, anchored before it; then the point after it
+                # moves earlier, anchored after it; the nearest anchor first.
+                for point, anchors, shift in ((u, range(u - 1, -1, -1), move), (u + 1, range(u + 2, len(q)), -move)):
+                    if 0 < point < len(q) - 1:
+                        probes += [_replaced(self.best, i, _stretched(q, a, point, shift)) for a in anchors]
+        return [p for p in probes if all(a < b for q in p for a, b in zip(q, q[1:]))]
+
     def _relocation(self, round_: Relocate) -> list[tuple[int, ...]] | None:
         """The ``pair``-th relocation of this round, None once the round's pairs are spent."""
+        if round_.arity == 0:
+            stretches = self._stretches()
+            return stretches[round_.pair] if round_.pair < len(stretches) else None
         insert_moves, calm_moves, splits = self._relocation_moves()
         # Each entry: the (primitive, sample) insertions, or the (primitive, position) removals, made together.
         inserts: list[tuple[tuple[int, int], ...]]
@@ -482,7 +541,7 @@ class LocalSearch:
                 return list(self.best)
             if self.per_point is not None:  # polish the fewer points at the same rate
                 self.limit = min(self.limit, self.trials + search_limit(self.best, self.per_point))
-            self.record = Relocate(pruned=self.record.pruned)
+            self.record = Relocate(arity=self.params.first_arity, pruned=self.record.pruned)
             if not self._points():
                 self.finish()
                 return list(self.best)
@@ -562,7 +621,7 @@ class LocalSearch:
         elif probed and reward > self.best_reward:
             self.best, self.best_reward, self.best_windows = primitives, reward, windows
             if isinstance(record, Relocate):
-                self.record = Relocate(rounds=record.rounds + 1, pruned=record.pruned)
+                self.record = Relocate(record.rounds + 1, arity=self.params.first_arity, pruned=record.pruned)
             elif isinstance(record, Sweep):  # a kept move goes on to the next point
                 self.record = Sweep(record.step, record.cursor + 2 - record.cursor % 2, True)
         elif probed:
@@ -688,14 +747,17 @@ class LocalSearch:
                 return "close.cursor"
         if isinstance(record, Relocate):
             several = math.comb(p.pair_tries, 2)
-            pairs = max(
-                p.relocate_tries**2,
-                (several + p.split_tries) * several,
-                max(math.comb(p.pair_tries, a) ** 2 for a in range(1, p.relocate_arity + 1)),
-            )
+            if record.arity == 0:  # a stretch round: per side and divisor, an anchor a sample
+                pairs = 2 * p.stretch_windows * len(p.stretch_divisors) * max(map(len, best))
+            else:
+                pairs = max(
+                    p.relocate_tries**2,
+                    (several + p.split_tries) * several,
+                    max(math.comb(p.pair_tries, a) ** 2 for a in range(1, p.relocate_arity + 1)),
+                )
             if record.pair > pairs:
                 return "relocate.pair"
-            if not 1 <= record.arity <= p.relocate_arity + 1:
+            if not p.first_arity <= record.arity <= p.relocate_arity + 1:
                 return "relocate.arity"
         if isinstance(record, Sweep):
             if record.step > len(p.steps):
@@ -710,6 +772,14 @@ class LocalSearch:
 def _replaced(movement, i: int, primitive) -> list[tuple[int, ...]]:
     """``movement`` with its ``i``-th primitive replaced by ``primitive``."""
     return [tuple(primitive) if n == i else p for n, p in enumerate(movement)]
+
+
+def _stretched(q: tuple[int, ...], anchor: int, point: int, shift: int) -> tuple[int, ...]:
+    """``q`` with its ``point``-th sample moved by ``shift`` and the samples between it and the ``anchor``-th
+    (which stays) moved in proportion to their distance from the anchor."""
+    scale = (q[point] + shift - q[anchor]) / (q[point] - q[anchor])
+    between = range(min(anchor, point), max(anchor, point) + 1)
+    return tuple(q[anchor] + round((k - q[anchor]) * scale) if m in between else k for m, k in enumerate(q))
 
 
 def _flat(primitives) -> np.ndarray:
