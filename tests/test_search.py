@@ -21,6 +21,9 @@ def _w(whole, *windows) -> Rewards:
 
 TARGET = (0, 13, 18, 33, 40)
 
+#: Relocations of one and two points alone, without the stretch rounds that come first.
+ONE_AND_TWO_POINTS = SearchParams(stretch_windows=0)
+
 
 def _reward(prims) -> float:
     """A reward that peaks at TARGET: minus the distance of the via-points from it."""
@@ -104,7 +107,7 @@ def test_a_restored_search_continues_exactly_as_the_original():
 
 def test_a_two_point_relocation_takes_points_out_of_one_primitive_and_puts_them_into_another():
     start = [(0, 10, 20, 30), (30, 40, 50, 60)]
-    search = LocalSearch(start, limit=200)
+    search = LocalSearch(start, limit=200, params=ONE_AND_TWO_POINTS)
     windows = (0.99, 0.98, 0.5, 0.1, 0.2, 0.97)  # calmest 10, 20 (first primitive); worst 40's, 50's windows
     search.update(search.choose(), _w(1.0, *windows))
     while search.record.arity == 1:
@@ -124,11 +127,11 @@ def test_a_search_restored_inside_a_two_point_round_continues_exactly():
             search.update(chosen[-1], _w(0.0 if search.trials else 1.0, 0.9, 0.99, 0.5, 0.8, 0.95, 0.85))
         return chosen
 
-    whole = run(LocalSearch(start, limit=200), 40)
-    first = LocalSearch(start, limit=200)
+    whole = run(LocalSearch(start, limit=200, params=ONE_AND_TWO_POINTS), 40)
+    first = LocalSearch(start, limit=200, params=ONE_AND_TWO_POINTS)
     part = run(first, 28)
     assert first.record.arity == 2 and first.record.pair == 2
-    resumed = LocalSearch([(0, 60)], limit=1)
+    resumed = LocalSearch([(0, 60)], limit=1, params=ONE_AND_TWO_POINTS)
     resumed.load_state({k: v.copy() for k, v in first.state().items()})
     assert part + run(resumed, 12) == whole
 
@@ -195,7 +198,8 @@ _SWEEP = {"phase": np.array("sweep"), "sweep.step": 0, "sweep.cursor": 0, "sweep
         ({**_SWEEP, "sweep.step": 5}, "sweep.step out of range"),
         ({**_SWEEP, "sweep.cursor": -1}, "a negative counter out of range"),
         ({**_SWEEP, "sweep.cursor": 99}, "sweep.cursor out of range"),
-        ({"relocate.arity": 0}, "relocate.arity out of range"),  # a round moving no points
+        ({"relocate.arity": -1}, "a negative counter out of range"),
+        ({"relocate.arity": 0, "relocate.pair": 999}, "relocate.pair out of range"),  # past a stretch round's
         ({"relocate.arity": 4}, "relocate.arity out of range"),  # beyond relocations' end
         ({**_SWEEP, "sweep.improved": 2}, "sweep.improved out of range"),  # a flag
         (
@@ -257,7 +261,7 @@ def test_the_first_stage_cannot_polish():
 
 
 def test_a_relocation_moves_the_calmest_point_into_the_worst_window_first():
-    search = LocalSearch(START, limit=50)
+    search = LocalSearch(START, limit=50, params=ONE_AND_TWO_POINTS)
     search.update(search.choose(), _w(0.5, 0.9, 0.99, 0.5, 0.8))  # point 20's window is calmest, 30's worst
     probe = search.choose()
     assert probe == [(0, 10, 25, 30, 40)]  # 20 out, one in at the middle of the longer side of 30
@@ -278,7 +282,7 @@ def test_without_point_rewards_the_search_only_sweeps():
 
 def test_a_relocation_round_never_probes_the_same_movement_twice():
     start = [(0, 10, 20, 40, 50, 60, 70, 80, 90)]
-    search = LocalSearch(start, limit=200)
+    search = LocalSearch(start, limit=200, params=ONE_AND_TWO_POINTS)
     # The two worst windows, 20's and 40's, share their longer side: both would put a point in at 30.
     search.update(search.choose(), _w(0.0, 0.9, 0.1, 0.1, 0.3, 0.4, 0.5, 0.98, 0.99))
     probes = []
@@ -301,7 +305,7 @@ def test_a_relocation_round_never_probes_the_same_movement_twice():
 
 def test_when_moving_one_point_keeps_nothing_two_move_together_and_a_kept_pair_restarts_single_moves():
     start = [(0, 10, 20, 30, 40, 50, 60)]
-    search = LocalSearch(start, limit=200)
+    search = LocalSearch(start, limit=200, params=ONE_AND_TWO_POINTS)
     windows = (0.9, 0.99, 0.5, 0.8, 0.95, 0.85)  # calmest 20, 50, 10; worst windows 30's, 40's, 60's
     search.update(search.choose(), _w(1.0, *windows))
     for _ in range(25):  # 5 insertions x 5 calmest points, one at a time: nothing is kept
@@ -782,3 +786,81 @@ def test_a_pruning_checkpoint_past_a_hundred_merges_on_a_long_movement_resumes()
     state.update({"prune.pick": np.array(100 + 120)})
     with pytest.raises(InvalidInput, match="prune.pick out of range"):
         LocalSearch(long, limit=1, prune=True, merges=True).load_state(state)
+
+
+# -- stretch rounds ---------------------------------------------------------------------------------
+STRETCH_START = [(0, 10, 20, 30, 40, 70)]
+# Point 40's window is the worst, its longer side 40-70; then 10's (its side 0-10, whose first point is the start).
+STRETCH_WINDOWS = (0.5, 0.9, 0.8, 0.1, 0.7)
+
+
+def test_a_stretch_round_comes_first_and_moves_a_run_of_points_into_the_worst_side_in_proportion():
+    search = LocalSearch(STRETCH_START, limit=200)
+    search.update(search.choose(), _w(1.0, *STRETCH_WINDOWS))
+    probes = []
+    for _ in range(8):
+        probes.append(search.choose()[0])
+        assert search.phase is Phase.RELOCATE and search.record.arity == 0
+        search.update([probes[-1]], _w(0.0, *STRETCH_WINDOWS))
+    # 40 moves a third of the 30-sample side later; the points back to each anchor follow in proportion
+    # to their distance from it: anchored at 30 (40 alone), 20, 10, then the start 0.
+    assert probes[:4] == [
+        (0, 10, 20, 30, 50, 70),
+        (0, 10, 20, 35, 50, 70),
+        (0, 10, 23, 37, 50, 70),
+        (0, 12, 25, 38, 50, 70),
+    ]
+    assert probes[4:8] == [
+        (0, 10, 20, 30, 45, 70),
+        (0, 10, 20, 32, 45, 70),
+        (0, 10, 22, 33, 45, 70),
+        (0, 11, 22, 34, 45, 70),
+    ]
+    # The second worst window's longer side, 0-10, begins at the start, which stays: 10 moves earlier instead.
+    assert search.choose() == [(0, 7, 20, 30, 40, 70)]  # anchored at 20; a third of 10 samples is 3
+
+
+def test_a_kept_stretch_starts_a_new_stretch_round_and_one_that_keeps_nothing_moves_one_point():
+    search = LocalSearch(STRETCH_START, limit=200)
+    search.update(search.choose(), _w(1.0, *STRETCH_WINDOWS))
+    probe = search.choose()
+    search.update(probe, _w(2.0, *STRETCH_WINDOWS))
+    assert search.best == probe and (search.record.rounds, search.record.arity, search.record.pair) == (1, 0, 0)
+    while search.record.arity == 0:
+        probe = search.choose()
+        if search.record.arity == 0:
+            assert len(set(probe[0]) - set(search.best[0])) >= 1
+            search.update(probe, _w(0.0, *STRETCH_WINDOWS))
+    assert search.record.arity == 1 and len(set(probe[0]) - set(search.best[0])) == 1  # a one-point relocation
+
+
+def test_a_search_restored_inside_a_stretch_round_continues_exactly():
+    def run(search, trials):  # nothing beats the start
+        chosen = []
+        for _ in range(trials):
+            chosen.append(search.choose())
+            search.update(chosen[-1], _w(0.0 if search.trials else 1.0, *STRETCH_WINDOWS))
+        return chosen
+
+    whole = run(LocalSearch(STRETCH_START, limit=200), 30)
+    first = LocalSearch(STRETCH_START, limit=200)
+    part = run(first, 6)
+    assert first.record.arity == 0 and first.record.pair == 5
+    resumed = LocalSearch([(0, 70)], limit=1)
+    resumed.load_state({k: v.copy() for k, v in first.state().items()})
+    assert part + run(resumed, 24) == whole
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"stretch_windows": -1}, "search.stretch_windows must be an integer from 0 to 100, got -1"),
+        (
+            {"stretch_divisors": [3, 0]},
+            r"search.stretch_divisors must be a non-empty list of integers >= 1, got \[3, 0\]",
+        ),
+    ],
+)
+def test_bad_stretch_params_are_refused_naming_them(kwargs, message):
+    with pytest.raises(InvalidInput, match=message):
+        SearchParams(**kwargs)

@@ -118,6 +118,11 @@ class SearchParams:
             movements. 0: no stretch rounds.
         stretch_divisors: how far the point next to the side moves into it, as the side's length over each
             divisor in turn [divisors]: 3 then 6, a third then a sixth of the side.
+        close_stretch: a closing's step also stretches into the gap, as a stretch round does, by the gap's
+            length over the step's ``stretch_divisors``, before it moves the neighbours: the points of one
+            side of the gap often must all spread into it. False: the neighbours' moves alone.
+        close_by_score: a closing round climbs from the removals whose plain trials scored highest, not
+            from the calmest points' removals. False: the calmest.
         reprune: with pruning, a pruning round comes again whenever the moves since the last round that
             kept nothing have raised the best reward (after the relocations, and after a sweep over the
             points), before the sweeps' half of the trials: a movement that the moves have bettered can
@@ -137,6 +142,8 @@ class SearchParams:
     block_shift: bool = False
     stretch_windows: int = 2
     stretch_divisors: tuple[int, ...] = (3, 6)
+    close_stretch: bool = True
+    close_by_score: bool = True
     reprune: bool = True
 
     def __post_init__(self):
@@ -153,9 +160,10 @@ class SearchParams:
             high = 1000 if name == "prune_tries" else 100  # a pruning round's tries go one by one
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not low <= v <= high:
                 raise InvalidInput(f"search.{name} must be an integer from {low} to {high}, got {v!r}")
-        if not isinstance(self.block_shift, (bool, np.bool_)):
-            raise InvalidInput(f"search.block_shift must be true or false, got {self.block_shift!r}")
-        object.__setattr__(self, "block_shift", bool(self.block_shift))
+        for name in ("block_shift", "close_stretch", "close_by_score"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise InvalidInput(f"search.{name} must be true or false, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, bool(getattr(self, name)))
 
     @property
     def first_arity(self) -> int:
@@ -372,34 +380,73 @@ class LocalSearch:
             self.record, self.closing = Close(pruned=self.record.pruned), None
         return self._closing_probe()
 
+    def _closing_points(self) -> list[tuple[int, int]]:
+        """The points whose removals a closing round climbs from, in turn (primitive, position): the
+        ``close_tries`` whose plain removal scored highest in the round (``close_by_score``), else the
+        calmest. The best movement stays while a closing runs, so the order does too."""
+        p = self.params
+        calm = self._calm(p.prune_tries)
+        if p.close_by_score:
+            removed = [
+                self.scores.get(movement_key(self._best_with(i, self.best[i][:j] + self.best[i][j + 1 :])), -np.inf)
+                for i, j in calm
+            ]
+            calm = [calm[n] for n in sorted(range(len(calm)), key=lambda n: (-removed[n], n))]
+        return calm[: p.close_tries]
+
+    def _closing_moves(self, i: int, j: int, step: int) -> list[tuple[int, ...]]:
+        """A closing step's moves of the closing movement's ``i``-th primitive, whose gap lies between its
+        positions ``j - 1`` and ``j``: with ``close_stretch``, the stretches into the gap by its length over
+        the step's divisor (as a stretch round makes them); then each of the two neighbours on each side of
+        the gap by the step's ``close_steps``, earlier then later."""
+        p, q = self.params, self.closing[i] if self.closing else ()
+        moves: list[tuple[int, ...]] = []
+        if p.close_stretch and step < len(p.stretch_divisors):
+            shift = max(1, round((q[j] - q[j - 1]) / p.stretch_divisors[step]))
+            if shift < q[j] - q[j - 1]:
+                for point, anchors, signed in ((j - 1, range(j - 2, -1, -1), shift), (j, range(j + 1, len(q)), -shift)):
+                    if 0 < point < len(q) - 1:
+                        moves += [_stretched(q, a, point, signed) for a in anchors]
+        if step < len(p.close_steps):
+            for a in range(j - 2, j + 2):
+                for d in (-1, 1):
+                    if 0 < a < len(q) - 1:
+                        moved = list(q)
+                        moved[a] += d * p.close_steps[step]
+                        moves.append(tuple(moved))
+        return moves
+
+    def _closing_steps(self) -> int:
+        p = self.params
+        return max(len(p.close_steps), len(p.stretch_divisors) if p.close_stretch else 0)
+
     def _closing_probe(self) -> list[tuple[int, ...]] | None:
-        """The closing's next move: a neighbour of the gap moved by the step, from the closing movement.
+        """The closing's next move (:meth:`_closing_moves`), from the closing movement.
 
         The closing movement starts as the plain removal (tried already). A move tried before is not
         tried again: its reward as scored is known, and it becomes the closing movement where it scores
         higher. None once the round's closing is over.
         """
         p = self.params
-        calm = self._calm(min(p.close_tries, p.prune_tries))  # the best movement stays while a closing runs
+        points = self._closing_points()
         while True:
             record = self.record
             assert isinstance(record, Close)
-            if record.point >= len(calm) or record.used >= p.close_trials:
+            if record.point >= len(points) or record.used >= p.close_trials:
                 return None
-            i, j = calm[record.point]
+            i, j = points[record.point]
             if self.closing is None:
                 self.closing = self._best_with(i, self.best[i][:j] + self.best[i][j + 1 :])
-            moves = [(a, d) for a in range(j - 2, j + 2) for d in (-1, 1) if 0 < a < len(self.closing[i]) - 1]
-            if record.step >= len(p.close_steps):  # no step scores higher: the next calmest point's removal
+            if record.step >= self._closing_steps():  # no step scores higher: the next point's removal
                 self.record, self.closing = Close(point=record.point + 1, used=record.used, pruned=record.pruned), None
                 continue
+            moves = self._closing_moves(i, j, record.step)
             if record.cursor >= len(moves):  # no move of this step scores higher: a finer step
                 self.record = dataclasses.replace(record, step=record.step + 1, cursor=0)
                 continue
-            (a, d), q = moves[record.cursor], list(self.closing[i])
-            q[a] += d * p.close_steps[record.step]
+            q = moves[record.cursor]
             probe = _replaced(self.closing, i, q)
-            known = self.scores.get(movement_key(probe)) if q[a - 1] < q[a] < q[a + 1] else -np.inf
+            known = self.scores.get(movement_key(probe)) if all(a < b for a, b in zip(q, q[1:])) else -np.inf
             if known is None:
                 return probe
             if known > self.closing_score:
@@ -740,10 +787,10 @@ class LocalSearch:
         if isinstance(record, Prune) and record.pick > p.prune_tries + len(self._merge_pairs(best)):
             return "prune.pick"
         if isinstance(record, Close):
-            for name, high in (("point", p.close_tries), ("step", len(p.close_steps)), ("used", p.close_trials)):
+            for name, high in (("point", p.close_tries), ("step", self._closing_steps()), ("used", p.close_trials)):
                 if int(getattr(record, name)) > high:
                     return f"close.{name}"
-            if record.cursor > 8:  # two directions for each of four neighbours
+            if record.cursor > 8 + 2 * max(map(len, best)):  # four neighbours' two directions, a stretch an anchor
                 return "close.cursor"
         if isinstance(record, Relocate):
             several = math.comb(p.pair_tries, 2)
