@@ -612,6 +612,21 @@ def test_a_search_that_stops_unpruned_polishes_on_once_a_point_went():
     assert resumed.done and resumed.best == search.best
 
 
+def test_a_second_pruning_that_took_a_point_out_polishes_the_fewer_points_with_their_full_share():
+    start = [(0, 10, 20, 30, 40, 50, 60)]
+
+    def rewards(prims) -> Rewards:  # five interior points or four are accepted, three are not
+        whole = {5: 1.0, 4: 0.5}.get(len(prims[0]) - 2, 0.0)
+        return _w(whole, *np.linspace(0.9, 0.6, len(prims[0]) - 1))
+
+    # 20 trials at 4 per point; the start, a kept removal and the 4 failed removals of the next round take 6.
+    for stop_unpruned, limit in ((True, 6 + 4 * 4), (False, 20)):
+        search = LocalSearch(start, search_limit(start, 4), prune=True, per_point=4, stop_unpruned=stop_unpruned)
+        while (probe := search.choose()) and search.phase is Phase.PRUNE:
+            search.update(probe, rewards(probe))
+        assert search.phase is Phase.RELOCATE and search.trials == 6 and search.limit == limit
+
+
 def test_stop_unpruned_needs_a_pruning_stage():
     with pytest.raises(InvalidInput, match="stop_unpruned needs prune"):
         Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, stop_unpruned=True)
@@ -671,9 +686,10 @@ def _closing_rewards(prims) -> Rewards:
 
 
 def _closing(limit: int = 200, closings: bool = True, **params) -> LocalSearch:
-    return LocalSearch(
-        START, limit, prune=True, per_point=16, params=SearchParams(**params), stop_unpruned=True, closings=closings
-    )
+    """A second pruning's search from START; its closings move the neighbours alone, from the calmest
+    points' removals, unless ``params`` say otherwise."""
+    params = SearchParams(**{"close_stretch": False, "close_by_score": False, **params})
+    return LocalSearch(START, limit, prune=True, per_point=16, params=params, stop_unpruned=True, closings=closings)
 
 
 def _until_a_point_goes(search: LocalSearch, rewards=_closing_rewards) -> list:
@@ -751,6 +767,38 @@ def test_a_search_restored_mid_closing_goes_on_as_the_uninterrupted_one():
     assert dict(resumed.scores) == dict(part.scores)
     chosen += _until_a_point_goes(resumed)
     assert chosen == expected and resumed.best == whole.best == [CLOSED]
+
+
+def test_a_closing_stretches_into_the_gap_before_it_moves_the_neighbours():
+    def rewards(prims):  # as _closing_rewards, but (0, 13, 22, 40) is rewarded, not CLOSED
+        if prims == [(0, 13, 22, 40)]:
+            return _w(0.5, 0.9, 0.8, 0.7)
+        r = _closing_rewards(prims)
+        return r if prims != [CLOSED] else Rewards(RewardKind.WHOLE_THEN_POINTS, (0.0,) * 3, whole=0.0, scored=-0.5)
+
+    search = _closing(close_tries=1, close_stretch=True)
+    chosen = _until_a_point_goes(search, rewards)
+    # From 10's removal (0, 20, 30, 40), whose gap 0-20 begins at the start: 20 moves earlier by a third
+    # of the gap (7 samples), anchored at 30 (20 alone), which scores higher; the climb goes on from there,
+    # past 30 anchored at 40 and the neighbours by 8 samples, to 30 earlier by 8, which is rewarded.
+    assert chosen[4:] == [[(0, 13, 30, 40)], [(0, 9, 30, 40)], [(0, 9, 29, 40)], [(0, 5, 30, 40)]] + [
+        [(0, 21, 30, 40)],
+        [(0, 13, 22, 40)],
+    ]
+    assert search.best == [(0, 13, 22, 40)] and search.record.pruned == 1
+
+
+def test_a_closing_by_score_climbs_from_the_removal_that_scored_highest():
+    def rewards(prims):  # as _closing_rewards, but 30's removal scores highest of the three
+        r = _closing_rewards(prims)
+        return dataclasses.replace(r, scored=-1.0) if prims == [(0, 10, 20, 40)] else r
+
+    for by_score, first in ((False, (0, 20, 30, 40)), (True, (0, 10, 20, 40))):
+        search = _closing(close_tries=1, close_by_score=by_score)
+        search.update(search.choose(), rewards(START))
+        while (probe := search.choose()) and search.phase is not Phase.CLOSE:
+            search.update(probe, rewards(probe))
+        assert search.closing == [first]  # the removal the first closing move starts from
 
 
 def test_prune_closings_needs_a_pruning_stage():
