@@ -612,21 +612,6 @@ def test_a_search_that_stops_unpruned_polishes_on_once_a_point_went():
     assert resumed.done and resumed.best == search.best
 
 
-def test_a_second_pruning_that_took_a_point_out_polishes_the_fewer_points_with_their_full_share():
-    start = [(0, 10, 20, 30, 40, 50, 60)]
-
-    def rewards(prims) -> Rewards:  # five interior points or four are accepted, three are not
-        whole = {5: 1.0, 4: 0.5}.get(len(prims[0]) - 2, 0.0)
-        return _w(whole, *np.linspace(0.9, 0.6, len(prims[0]) - 1))
-
-    # 20 trials at 4 per point; the start, a kept removal and the 4 failed removals of the next round take 6.
-    for stop_unpruned, limit in ((True, 6 + 4 * 4), (False, 20)):
-        search = LocalSearch(start, search_limit(start, 4), prune=True, per_point=4, stop_unpruned=stop_unpruned)
-        while (probe := search.choose()) and search.phase is Phase.PRUNE:
-            search.update(probe, rewards(probe))
-        assert search.phase is Phase.RELOCATE and search.trials == 6 and search.limit == limit
-
-
 def test_stop_unpruned_needs_a_pruning_stage():
     with pytest.raises(InvalidInput, match="stop_unpruned needs prune"):
         Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, stop_unpruned=True)

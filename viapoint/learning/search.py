@@ -587,10 +587,7 @@ class LocalSearch:
                 self.finish()
                 return list(self.best)
             if self.per_point is not None:  # polish the fewer points at the same rate
-                share = self.trials + search_limit(self.best, self.per_point)
-                # A second pruning that took a point out polishes the fewer points with its full share: the
-                # pruning rounds' probes, a point fewer still and rewarded none, would otherwise have spent it.
-                self.limit = share if self.stop_unpruned and self.record.pruned else min(self.limit, share)
+                self.limit = min(self.limit, self.trials + search_limit(self.best, self.per_point))
             self.record = Relocate(arity=self.params.first_arity, pruned=self.record.pruned)
             if not self._points():
                 self.finish()
