@@ -296,6 +296,7 @@ class LocalSearch:
         # The whole-letter reward as scored of every movement this search has tried, by key (:func:`movement_key`).
         self.scores: dict[bytes, float] = {}
         self.closing: list[tuple[int, ...]] | None = None  # the movement a closing climbs from, once it begins
+        self.closed_at: set[int] = set()  # the interior via-point counts whose pruning rounds have closed
 
     @property
     def tried(self):
@@ -375,8 +376,11 @@ class LocalSearch:
         None once the round has nothing left to try."""
         if isinstance(self.record, Prune):
             probe = self._pruned(self.record.pick)
-            if probe is not None or not (self.closings and self.params.close_trials):
+            count = interior_points(self.best)
+            if probe is not None or not (self.closings and self.params.close_trials) or count in self.closed_at:
                 return probe
+            # One closing a count: after one that kept nothing, the moves since rarely open the same gaps.
+            self.closed_at.add(count)
             self.record, self.closing = Close(pruned=self.record.pruned), None
         return self._closing_probe()
 
@@ -732,6 +736,7 @@ class LocalSearch:
             "scores": np.array([self.scores[k] for k in tried], dtype=float),
             "closing": _flat(closing),
             "closing_lengths": np.array([len(p) for p in closing], dtype=np.int64),
+            "closed_at": np.array(sorted(self.closed_at), dtype=np.int64),
         }
         for f in dataclasses.fields(self.record):
             out[f"{self.phase.value}.{f.name}"] = np.array(int(getattr(self.record, f.name)), dtype=np.int64)
@@ -777,6 +782,7 @@ class LocalSearch:
         self.scores = {bytes(row): float(v) for row, v in zip(tried, scores)}
         closing = _primitives(state.get("closing", np.zeros(0)), state.get("closing_lengths", np.zeros(0)))
         self.closing = closing if isinstance(record, Close) and closing else None
+        self.closed_at = {int(k) for k in np.asarray(state.get("closed_at", np.zeros(0)), dtype=np.int64).reshape(-1)}
         self._probe = None
 
     def _out_of_range(self, record, best) -> str | None:
