@@ -37,6 +37,8 @@ def _other(obj, name: str):
         return 7 if value == "auto" else "auto"
     if name in ("steps", "close_steps"):
         return (3, 1)
+    if name == "stretch_divisors":
+        return (4, 8)
     if name == "popsize":  # 1 is refused: CMA-ES needs two candidates to rank
         return 12
     if name == "grow":  # growing needs settle, which flips too

@@ -184,6 +184,14 @@ def test_a_new_run_in_a_folder_of_other_files_is_refused_and_leaves_them_as_they
     learn(RunConfig(seed=0, trials=2), tmp_path / "empty", progress=False)  # an empty folder is fine
 
 
+def test_a_new_run_goes_where_a_killed_one_left_only_the_temporary_file_of_its_first_write(tmp_path):
+    folder = tmp_path / "killed"
+    folder.mkdir()
+    (folder / ".config.toml.543a1399.tmp").write_text("[teach")  # killed before its rename
+    run = learn(RunConfig(seed=0, trials=2), folder, progress=False)
+    assert run.learner.trial == 2 and (folder / "config.toml").is_file()
+
+
 def test_bad_config_is_rejected():
     with pytest.raises(InvalidInput, match="exactly one primitive"):
         RunConfig(stages=(Stage(1, 30, 3.5), Stage(5, 2, 4.0)))

@@ -786,6 +786,28 @@ def test_a_closing_by_score_climbs_from_the_removal_that_scored_highest():
         assert search.closing == [first]  # the removal the first closing move starts from
 
 
+def test_a_count_whose_closing_kept_nothing_is_not_closed_again_after_the_moves_better_it():
+    def rewards(prims) -> Rewards:  # three interior points score by their distance from (12, 22, 31); two earn none
+        p = prims[0]
+        if len(p) == 5:
+            return _w(1.0 - 0.01 * float(np.abs(np.subtract(p[1:4], (12, 22, 31))).sum()), 0.9, 0.8, 0.7, 0.6)
+        return Rewards(RewardKind.WHOLE_THEN_POINTS, (0.0,) * (len(p) - 1), whole=0.0, scored=-float(len(p)))
+
+    search = LocalSearch(START, 400, prune=True, per_point=100, params=SearchParams(), closings=True)
+    phases = []
+    while not search.done:
+        probe = search.choose()
+        phases.append(search.phase)
+        search.update(probe, rewards(probe))
+    blocks = [phase for n, phase in enumerate(phases) if n == 0 or phase is not phases[n - 1]]
+    assert blocks.count(Phase.PRUNE) >= 2  # the moves bettered the movement: its count was pruned again
+    assert blocks.count(Phase.CLOSE) == 1  # but closed once
+    assert search.closed_at == {3}
+    resumed = LocalSearch(START, 1, prune=True, per_point=100, closings=True)
+    resumed.load_state(search.state())
+    assert resumed.closed_at == {3}
+
+
 def test_prune_closings_needs_a_pruning_stage():
     with pytest.raises(InvalidInput, match="prune_closings needs prune"):
         Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, prune_closings=True)

@@ -43,7 +43,15 @@ from viapoint.data.sources import teaching_trajectory
 from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences, from_toml, to_toml
-from viapoint.io import atomic_write_bytes, atomic_write_text, open_regular, read_bytes, read_folder_text, real_folder
+from viapoint.io import (
+    atomic_leftover,
+    atomic_write_bytes,
+    atomic_write_text,
+    open_regular,
+    read_bytes,
+    read_folder_text,
+    real_folder,
+)
 from viapoint.learning.agent import BASELINE_KINDS, LEARNING_KINDS, TrialAgent, check_stages_fit, make_agent
 from viapoint.learning.baselines import BaselineParams, CMAAgent, RandomSearchAgent
 from viapoint.learning.learner import Learner
@@ -467,7 +475,8 @@ def _folder(out, resume: bool) -> Path:
             f"no run to resume in {out} (no {CHECKPOINT}); start one there without --resume (resume=False from Python)"
         )
     if not resume and out.is_dir() and not any(os.path.lexists(out / name) for name in (CHECKPOINT, CONFIG)):
-        others = sorted(p.name for p in out.iterdir() if p.name != LOCK)
+        # A run killed while it wrote its first file leaves that write's temporary file: a new run may go there.
+        others = sorted(p.name for p in out.iterdir() if p.name != LOCK and not atomic_leftover(p.name))
         if others:  # a run would overwrite its summary.json, figures and the like
             raise InvalidInput(
                 f"the run folder {out} holds no run but {len(others)} other entries ({others[0]!r} first); "
