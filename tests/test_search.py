@@ -673,7 +673,7 @@ def _closing_rewards(prims) -> Rewards:
 def _closing(limit: int = 200, closings: bool = True, **params) -> LocalSearch:
     """A second pruning's search from START; its closings move the neighbours alone, from the calmest
     points' removals, unless ``params`` say otherwise."""
-    params = SearchParams(**{"close_stretch": False, "close_by_score": False, **params})
+    params = SearchParams(**{"close_stretch": False, "close_by_score": False, "close_once": False, **params})
     return LocalSearch(START, limit, prune=True, per_point=16, params=params, stop_unpruned=True, closings=closings)
 
 
@@ -806,6 +806,14 @@ def test_a_count_whose_closing_kept_nothing_is_not_closed_again_after_the_moves_
     resumed = LocalSearch(START, 1, prune=True, per_point=100, closings=True)
     resumed.load_state(search.state())
     assert resumed.closed_at == {3}
+    again = LocalSearch(START, 400, prune=True, per_point=100, params=SearchParams(close_once=False), closings=True)
+    phases = []
+    while not again.done:
+        probe = again.choose()
+        phases.append(again.phase)
+        again.update(probe, rewards(probe))
+    blocks = [phase for n, phase in enumerate(phases) if n == 0 or phase is not phases[n - 1]]
+    assert blocks.count(Phase.CLOSE) > 1  # without close_once, every round that keeps nothing closes
 
 
 def test_prune_closings_needs_a_pruning_stage():

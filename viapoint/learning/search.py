@@ -9,10 +9,11 @@ removal is kept when the trial still earns a reward (the learner gives none
 to a movement above the stage's threshold or illegible), and pruning ends
 when none of them is kept (with ``merges``, a round then tries each pair of
 neighbouring interior points merged into one at their middle sample; with
-``closings``, then a climb from the removals of the ``close_tries`` calmest
-points in turn, which closes the gap a removal leaves: the two neighbours on
-each side of the gap move by ``close_steps`` while the trial's whole-letter
-reward as scored rises, at most ``close_trials`` trials a round; the learner
+``closings``, then a climb from the ``close_tries`` removals that scored
+highest in turn, which closes the gap a removal leaves: the points on each
+side stretch into it and the two neighbours on each side of the gap move by
+``close_steps`` while the trial's whole-letter reward as scored rises, at most
+``close_trials`` trials a round, once for each count of points; the learner
 rewards none of these probes until one is kept, so the climb follows the
 reward each trial scored. The closing's trials are trials that the limit does
 not count; the round ends when none of them is kept either). After the
@@ -20,7 +21,9 @@ relocations that follow, a pruning that took points out starts again, since
 the relocated points may spare more; the sweeps come once the count holds. With ``reprune``, a pruning
 round also comes again after relocations or a sweep over the points that
 bettered the movement the last round left, until the sweeps' half of the
-trials begins. The relocations: it
+trials begins. The relocations: a stretch round first moves the point next
+to a worst window's longer side into it, and the points back to an anchor in
+proportion (``stretch_windows``, ``stretch_divisors``); then it
 takes a point out where its window's reward is highest (the error there is
 smallest) and puts one in where a window's reward is lowest, trying the
 first ``relocate_tries`` distinct insertions, walking down from the worst
@@ -35,8 +38,8 @@ point alone can make it worse. Then it moves one via-point at a time by
 ``step`` samples, earlier then later (with ``block_shift``, each sweep then moves
 every run of three neighbouring interior points of one primitive together, the
 same way). A trial whose whole-letter reward
-beats the best so far is kept. A kept relocation (of one point or two)
-starts a new round of single-point relocations. Relocations end when a
+beats the best so far is kept. A kept relocation (a stretch, or of one point or two)
+starts a new stretch round. Relocations end when a
 two-point round keeps nothing, after as many kept relocations as half the
 number of points, or when only the sweeps' share of the trial limit is left
 (half of what the limit gives the points left), so that the search ends on
@@ -44,9 +47,9 @@ fine moves and its last trials lie close to its best. When a sweep over
 every point keeps nothing, the step shrinks; after the last step, or when
 the trial limit is spent, the search plays its best movement from then on.
 
-Its phases are explicit (:class:`Phase`): PRUNE, RELOCATE, SWEEP and DONE, each
-with its own small record of counters (:class:`Prune`, :class:`Relocate`,
-:class:`Sweep`, :class:`Done`), saved by name in checkpoints. Its tries and steps
+Its phases are explicit (:class:`Phase`): PRUNE, CLOSE, RELOCATE, SWEEP and DONE,
+each with its own small record of counters (:class:`Prune`, :class:`Close`,
+:class:`Relocate`, :class:`Sweep`, :class:`Done`), saved by name in checkpoints. Its tries and steps
 are the ``[search]`` configuration block (:class:`SearchParams`). The polish stage's
 agent is :class:`PolishAgent`, which the learner hands a polish stage to.
 
@@ -91,14 +94,14 @@ class SearchParams:
             [probes per side]: fewer than ``relocate_tries``, since the sets grow combinatorially.
         split_tries: splits a two-point round also tries [splits]: two points at the thirds of a worst
             window's longer side, the first this many distinct ones from the worst window.
-        close_tries: calmest points whose removal a closing pruning round (``closings``) climbs from, in
-            turn [points]: the calmest few are where a closed gap most often still writes the letter.
-        close_trials: trials a closing round may take [trials]: from the calmest point's removal (then,
-            while trials are left, the next calmest's), the two neighbours on each side of the gap move by
-            ``close_steps`` while the trial's whole-letter reward as scored rises, until a trial earns a
-            reward. One to three neighbours often must move together: of the final movements of 4 runs
-            whose gaps fixed fractions of the gap could not close, a climb from the calmest removal closed 3,
-            in 16-19 trials. 0: no closings.
+        close_tries: removals a closing pruning round (``closings``) climbs from, in turn [points]: those
+            that scored highest (``close_by_score``), else the calmest points'.
+        close_trials: trials a closing round may take [trials]: from the first removal (then, while trials
+            are left, the next), the points on each side of the gap stretch into it (``close_stretch``) and
+            the two neighbours on each side of the gap move by ``close_steps`` while the trial's whole-letter
+            reward as scored rises, until a trial earns a reward. One to three neighbours often must move
+            together: of the final movements of 4 runs whose gaps fixed fractions of the gap could not close,
+            a climb from the calmest removal closed 3, in 16-19 trials. 0: no closings.
         close_steps: the closing's steps, largest first [samples]: a fifth to a third of the gaps it closes.
         prune_tries: calmest points a pruning round tries to take out [trials]: 100, every point of the
             movements the suite writes, since on a long word the calmest few are often the ones its shape
@@ -123,6 +126,10 @@ class SearchParams:
             side of the gap often must all spread into it. False: the neighbours' moves alone.
         close_by_score: a closing round climbs from the removals whose plain trials scored highest, not
             from the calmest points' removals. False: the calmest.
+        close_once: a count of points is closed once: a later pruning round at the same count (after the
+            moves bettered the movement) ends without a closing, since small moves rarely open a gap the
+            last closing could not close, and its probes, a point fewer and rewarded none, would fill the
+            stage's last trials. False: every round that keeps nothing closes.
         reprune: with pruning, a pruning round comes again whenever the moves since the last round that
             kept nothing have raised the best reward (after the relocations, and after a sweep over the
             points), before the sweeps' half of the trials: a movement that the moves have bettered can
@@ -144,6 +151,7 @@ class SearchParams:
     stretch_divisors: tuple[int, ...] = (3, 6)
     close_stretch: bool = True
     close_by_score: bool = True
+    close_once: bool = True
     reprune: bool = True
 
     def __post_init__(self):
@@ -160,7 +168,7 @@ class SearchParams:
             high = 1000 if name == "prune_tries" else 100  # a pruning round's tries go one by one
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not low <= v <= high:
                 raise InvalidInput(f"search.{name} must be an integer from {low} to {high}, got {v!r}")
-        for name in ("block_shift", "close_stretch", "close_by_score"):
+        for name in ("block_shift", "close_stretch", "close_by_score", "close_once"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise InvalidInput(f"search.{name} must be true or false, got {getattr(self, name)!r}")
             object.__setattr__(self, name, bool(getattr(self, name)))
@@ -199,9 +207,11 @@ class Prune:
 @dataclasses.dataclass(frozen=True)
 class Close:
     """Closing the gap a removal leaves, once no removal or merge of the round was kept: a climb.
-    ``point``: index into the round's ``close_tries`` calmest points; ``step``: index into
-    ``close_steps``; ``cursor``: index into the step's (neighbour, direction) moves of the closing
-    movement; ``used``: trials the round's closing took; ``pruned``: as :class:`Prune`'s."""
+    ``point``: index into the round's closing points (``LocalSearch._closing_points``); ``step``: index
+    into the closing's steps (``close_steps``, and ``stretch_divisors`` with ``close_stretch``);
+    ``cursor``: index into the step's moves of the closing movement (its stretches, then each
+    neighbour's two directions); ``used``: trials the round's closing took; ``pruned``: as
+    :class:`Prune`'s."""
 
     phase: ClassVar[Phase] = Phase.CLOSE
     point: int = 0
@@ -377,9 +387,10 @@ class LocalSearch:
         if isinstance(self.record, Prune):
             probe = self._pruned(self.record.pick)
             count = interior_points(self.best)
-            if probe is not None or not (self.closings and self.params.close_trials) or count in self.closed_at:
+            if probe is not None or not (self.closings and self.params.close_trials):
                 return probe
-            # One closing a count: after one that kept nothing, the moves since rarely open the same gaps.
+            if self.params.close_once and count in self.closed_at:  # closed once already (``close_once``)
+                return None
             self.closed_at.add(count)
             self.record, self.closing = Close(pruned=self.record.pruned), None
         return self._closing_probe()
@@ -796,12 +807,14 @@ class LocalSearch:
             for name, high in (("point", p.close_tries), ("step", self._closing_steps()), ("used", p.close_trials)):
                 if int(getattr(record, name)) > high:
                     return f"close.{name}"
-            if record.cursor > 8 + 2 * max(map(len, best)):  # four neighbours' two directions, a stretch an anchor
+            if record.cursor > 8 + 2 * max(
+                map(len, best), default=0
+            ):  # four neighbours' two directions, a stretch an anchor
                 return "close.cursor"
         if isinstance(record, Relocate):
             several = math.comb(p.pair_tries, 2)
             if record.arity == 0:  # a stretch round: per side and divisor, an anchor a sample
-                pairs = 2 * p.stretch_windows * len(p.stretch_divisors) * max(map(len, best))
+                pairs = 2 * p.stretch_windows * len(p.stretch_divisors) * max(map(len, best), default=0)
             else:
                 pairs = max(
                     p.relocate_tries**2,

@@ -87,8 +87,9 @@ class Stage:
             merge each pair of neighbouring interior points into one at their middle sample, in
             writing order: where no point can go alone, two that share a feature can often be one.
         prune_closings: with ``prune``, a pruning round in which no removal or merge is kept goes back to
-            the removals of its calmest points (``search.close_tries``) and moves the removed point's
-            neighbours while the reward each trial scored rises (``search.close_trials``): a removal that
+            the removals that scored highest (``search.close_tries``, ``search.close_by_score``) and moves
+            points into the removed point's gap while the reward each trial scored rises
+            (``search.close_trials``, ``search.close_stretch``): a removal that
             alone leaves too large a gap can still write the letter once its neighbours share it. These
             trials come on top of ``polish_trials_per_via``, so that they take none from the polish after a
             kept pruning.
