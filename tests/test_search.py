@@ -786,6 +786,16 @@ def test_a_closing_by_score_climbs_from_the_removal_that_scored_highest():
         assert search.closing == [first]  # the removal the first closing move starts from
 
 
+def _phase_blocks(search: LocalSearch, rewards) -> list[Phase]:
+    """Run ``search`` to its end; the phases of its trials, each run of one phase once."""
+    phases = []
+    while not search.done:
+        probe = search.choose()
+        phases.append(search.phase)
+        search.update(probe, rewards(probe))
+    return [phase for n, phase in enumerate(phases) if n == 0 or phase is not phases[n - 1]]
+
+
 def test_a_count_whose_closing_kept_nothing_is_not_closed_again_after_the_moves_better_it():
     def rewards(prims) -> Rewards:  # three interior points score by their distance from (12, 22, 31); two earn none
         p = prims[0]
@@ -794,12 +804,7 @@ def test_a_count_whose_closing_kept_nothing_is_not_closed_again_after_the_moves_
         return Rewards(RewardKind.WHOLE_THEN_POINTS, (0.0,) * (len(p) - 1), whole=0.0, scored=-float(len(p)))
 
     search = LocalSearch(START, 400, prune=True, per_point=100, params=SearchParams(), closings=True)
-    phases = []
-    while not search.done:
-        probe = search.choose()
-        phases.append(search.phase)
-        search.update(probe, rewards(probe))
-    blocks = [phase for n, phase in enumerate(phases) if n == 0 or phase is not phases[n - 1]]
+    blocks = _phase_blocks(search, rewards)
     assert blocks.count(Phase.PRUNE) >= 2  # the moves bettered the movement: its count was pruned again
     assert blocks.count(Phase.CLOSE) == 1  # but closed once
     assert search.closed_at == {3}
@@ -807,13 +812,7 @@ def test_a_count_whose_closing_kept_nothing_is_not_closed_again_after_the_moves_
     resumed.load_state(search.state())
     assert resumed.closed_at == {3}
     again = LocalSearch(START, 400, prune=True, per_point=100, params=SearchParams(close_once=False), closings=True)
-    phases = []
-    while not again.done:
-        probe = again.choose()
-        phases.append(again.phase)
-        again.update(probe, rewards(probe))
-    blocks = [phase for n, phase in enumerate(phases) if n == 0 or phase is not phases[n - 1]]
-    assert blocks.count(Phase.CLOSE) > 1  # without close_once, every round that keeps nothing closes
+    assert _phase_blocks(again, rewards).count(Phase.CLOSE) > 1  # without close_once, every such round closes
 
 
 def test_prune_closings_needs_a_pruning_stage():
