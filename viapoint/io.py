@@ -210,15 +210,6 @@ def check_destination(path: Path) -> Path:
     return path
 
 
-def atomic_leftover(name: str) -> bool:
-    """Whether ``name`` is the temporary file of an atomic write (``.NAME.HEX.tmp``) that a killed
-    process left behind: it holds no result, since the rename never came."""
-    return bool(_ATOMIC_TMP.fullmatch(name))
-
-
-_ATOMIC_TMP = re.compile(r"\..+\.[0-9a-f]{8}\.tmp")
-
-
 def atomic_write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 

@@ -43,15 +43,7 @@ from viapoint.data.sources import teaching_trajectory
 from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences, from_toml, to_toml
-from viapoint.io import (
-    atomic_leftover,
-    atomic_write_bytes,
-    atomic_write_text,
-    open_regular,
-    read_bytes,
-    read_folder_text,
-    real_folder,
-)
+from viapoint.io import atomic_write_bytes, atomic_write_text, open_regular, read_bytes, read_folder_text, real_folder
 from viapoint.learning.agent import BASELINE_KINDS, LEARNING_KINDS, TrialAgent, check_stages_fit, make_agent
 from viapoint.learning.baselines import BaselineParams, CMAAgent, RandomSearchAgent
 from viapoint.learning.learner import Learner
@@ -285,10 +277,15 @@ def _holder(f) -> str:
     return "unknown"
 
 
+def stale_temporaries(folder: Path) -> list[Path]:
+    """The ``.NAME.*.tmp`` and ``.NAME.partial.*`` files that writes left in ``folder`` when their process
+    was killed before the rename: they hold no result."""
+    return [p for pattern in (".*.tmp", ".*.partial.*") for p in Path(folder).glob(pattern) if p.is_file()]
+
+
 def remove_stale_temporaries(folder: Path) -> list[Path]:
-    """Delete the ``.NAME.*.tmp`` files an atomic write left when its process was killed (call under the lock)."""
-    stale = [p for p in Path(folder).glob(".*.tmp") if p.is_file()]
-    stale += [p for p in Path(folder).glob(".*.partial.*") if p.is_file()]
+    """Delete :func:`stale_temporaries` (call under the lock)."""
+    stale = stale_temporaries(folder)
     for p in stale:
         p.unlink(missing_ok=True)
     return stale
@@ -475,8 +472,9 @@ def _folder(out, resume: bool) -> Path:
             f"no run to resume in {out} (no {CHECKPOINT}); start one there without --resume (resume=False from Python)"
         )
     if not resume and out.is_dir() and not any(os.path.lexists(out / name) for name in (CHECKPOINT, CONFIG)):
-        # A run killed while it wrote its first file leaves that write's temporary file: a new run may go there.
-        others = sorted(p.name for p in out.iterdir() if p.name != LOCK and not atomic_leftover(p.name))
+        # A run killed while it wrote its first file leaves only a stale temporary, which a new run removes.
+        stale = {p.name for p in stale_temporaries(out)}
+        others = sorted(p.name for p in out.iterdir() if p.name != LOCK and p.name not in stale)
         if others:  # a run would overwrite its summary.json, figures and the like
             raise InvalidInput(
                 f"the run folder {out} holds no run but {len(others)} other entries ({others[0]!r} first); "

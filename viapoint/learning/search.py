@@ -386,9 +386,9 @@ class LocalSearch:
         None once the round has nothing left to try."""
         if isinstance(self.record, Prune):
             probe = self._pruned(self.record.pick)
-            count = interior_points(self.best)
             if probe is not None or not (self.closings and self.params.close_trials):
                 return probe
+            count = interior_points(self.best)
             if self.params.close_once and count in self.closed_at:  # closed once already (``close_once``)
                 return None
             self.closed_at.add(count)
@@ -414,14 +414,13 @@ class LocalSearch:
         positions ``j - 1`` and ``j``: with ``close_stretch``, the stretches into the gap by its length over
         the step's divisor (as a stretch round makes them); then each of the two neighbours on each side of
         the gap by the step's ``close_steps``, earlier then later."""
-        p, q = self.params, self.closing[i] if self.closing else ()
-        moves: list[tuple[int, ...]] = []
-        if p.close_stretch and step < len(p.stretch_divisors):
-            shift = max(1, round((q[j] - q[j - 1]) / p.stretch_divisors[step]))
-            if shift < q[j] - q[j - 1]:
-                for point, anchors, signed in ((j - 1, range(j - 2, -1, -1), shift), (j, range(j + 1, len(q)), -shift)):
-                    if 0 < point < len(q) - 1:
-                        moves += [_stretched(q, a, point, signed) for a in anchors]
+        assert self.closing is not None, "the closing movement is set before its moves"
+        p, q = self.params, self.closing[i]
+        moves = (
+            _stretches_into(q, j - 1, p.stretch_divisors[step])
+            if p.close_stretch and step < len(p.stretch_divisors)
+            else []
+        )
         if step < len(p.close_steps):
             for a in range(j - 2, j + 2):
                 for d in (-1, 1):
@@ -496,8 +495,8 @@ class LocalSearch:
         splits: list[tuple[tuple[int, int], tuple[int, int]]] = []
         for n in sorted(range(len(flat)), key=lambda n: (w[n], n)):
             (ia, ja), qa = flat[n], self.best[flat[n][0]]
-            left, right = qa[ja] - qa[ja - 1], (qa[ja + 1] - qa[ja] if ja + 1 < len(qa) else 0)
-            lo, hi = (qa[ja - 1], qa[ja]) if left >= right else (qa[ja], qa[ja + 1])  # the longer side
+            side = _longer_side(qa, ja)
+            lo, hi = qa[side], qa[side + 1]
             new = (lo + hi) // 2
             if new not in qa and (ia, new) not in inserts and len(inserts) < tries:
                 inserts.append((ia, new))
@@ -524,27 +523,17 @@ class LocalSearch:
         sides: list[tuple[int, int]] = []  # (primitive, position of the side's first point)
         for n in sorted(range(len(flat)), key=lambda n: (w[n], n)):
             i, j = flat[n]
-            q = self.best[i]
-            left, right = q[j] - q[j - 1], (q[j + 1] - q[j] if j + 1 < len(q) else 0)
-            side = (i, j - 1 if left >= right else j)
+            side = (i, _longer_side(self.best[i], j))
             if side not in sides:
                 sides.append(side)
             if len(sides) == self.params.stretch_windows:
                 break
-        probes = []
-        for i, u in sides:
-            q = self.best[i]
-            length = q[u + 1] - q[u]
-            for divisor in self.params.stretch_divisors:
-                move = max(1, round(length / divisor))
-                if move >= length:
-                    continue
-                # The point before the side moves later, anchored before it; then the point after it
-                # moves earlier, anchored after it; the nearest anchor first.
-                for point, anchors, shift in ((u, range(u - 1, -1, -1), move), (u + 1, range(u + 2, len(q)), -move)):
-                    if 0 < point < len(q) - 1:
-                        probes += [_replaced(self.best, i, _stretched(q, a, point, shift)) for a in anchors]
-        return [p for p in probes if all(a < b for q in p for a, b in zip(q, q[1:]))]
+        return [
+            _replaced(self.best, i, q)
+            for i, u in sides
+            for divisor in self.params.stretch_divisors
+            for q in _stretches_into(self.best[i], u, divisor)
+        ]
 
     def _relocation(self, round_: Relocate) -> list[tuple[int, ...]] | None:
         """The ``pair``-th relocation of this round, None once the round's pairs are spent."""
@@ -838,6 +827,29 @@ class LocalSearch:
 def _replaced(movement, i: int, primitive) -> list[tuple[int, ...]]:
     """``movement`` with its ``i``-th primitive replaced by ``primitive``."""
     return [tuple(primitive) if n == i else p for n, p in enumerate(movement)]
+
+
+def _longer_side(q: tuple[int, ...], j: int) -> int:
+    """The position of the first point of the longer of the two sides of ``q``'s ``j``-th point (the side
+    before it where the two are as long, and where it is the primitive's end)."""
+    left, right = q[j] - q[j - 1], (q[j + 1] - q[j] if j + 1 < len(q) else 0)
+    return j - 1 if left >= right else j
+
+
+def _stretches_into(q: tuple[int, ...], u: int, divisor: int) -> list[tuple[int, ...]]:
+    """``q`` stretched into its side between positions ``u`` and ``u + 1`` by the side's length over
+    ``divisor``: the point before the side moves later, anchored at each point before it, nearest first;
+    then the point after the side moves earlier, anchored at each point after it. A primitive's ends
+    stay; none where the move would reach the side's other end. Each keeps the samples increasing."""
+    length = q[u + 1] - q[u]
+    move = max(1, round(length / divisor))
+    if move >= length:
+        return []
+    out = []
+    for point, anchors, shift in ((u, range(u - 1, -1, -1), move), (u + 1, range(u + 2, len(q)), -move)):
+        if 0 < point < len(q) - 1:
+            out += [_stretched(q, a, point, shift) for a in anchors]
+    return out
 
 
 def _stretched(q: tuple[int, ...], anchor: int, point: int, shift: int) -> tuple[int, ...]:
