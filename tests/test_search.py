@@ -926,3 +926,9 @@ def test_a_search_restored_inside_a_stretch_round_continues_exactly():
 def test_bad_stretch_params_are_refused_naming_them(kwargs, message):
     with pytest.raises(InvalidInput, match=message):
         SearchParams(**kwargs)
+
+
+@pytest.mark.parametrize("name", ["block_shift", "close_stretch", "close_by_score", "close_once", "reprune"])
+def test_a_search_switch_that_is_not_true_or_false_is_refused_naming_it(name):
+    with pytest.raises(InvalidInput, match=f"search.{name} must be true or false, got 'yes'"):
+        SearchParams(**{name: "yes"})

@@ -168,7 +168,7 @@ class SearchParams:
             high = 1000 if name == "prune_tries" else 100  # a pruning round's tries go one by one
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not low <= v <= high:
                 raise InvalidInput(f"search.{name} must be an integer from {low} to {high}, got {v!r}")
-        for name in ("block_shift", "close_stretch", "close_by_score", "close_once"):
+        for name in ("block_shift", "close_stretch", "close_by_score", "close_once", "reprune"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise InvalidInput(f"search.{name} must be true or false, got {getattr(self, name)!r}")
             object.__setattr__(self, name, bool(getattr(self, name)))
