@@ -234,6 +234,7 @@ def test_the_comparison_tables_give_medians_per_case_and_agent(tmp_path):
             "final_max_error_mm": 5.0,
             "trials_to_legible": None if seed == 2 else 100,
             "wall_s": 10.0,
+            "cpu_s": 4.0 + seed,
             "curve": [None, 5.0, m + seed],
         }
         for agent, m in (("default", 1.0), ("cma", 2.0))
@@ -246,7 +247,7 @@ def test_the_comparison_tables_give_medians_per_case_and_agent(tmp_path):
     assert s["default"]["final_mean_error_mm"] == 2.0 and s["default"]["legible"] == 2
     assert s["cma"]["failed"] == 1 and s["cma"]["never_legible"] == 1 and s["cma"]["trials"] == 401
     text = markdown(rows)
-    assert "| cma | 4 (1 failed) | 3 | 2 | 401 | 8 | 3.00 / 5.00 | 100 (1 never) | 10 |" in text
+    assert "| cma | 4 (1 failed) | 3 | 2 | 401 | 8 | 3.00 / 5.00 | 100 (1 never) | 10 | 5.0 |" in text
     o = {x["agent"]: x for x in overall(rows)}
     assert o["cma"]["median_mean_ratio"] == pytest.approx(1.5) and o["cma"]["lower_mean"] == 0
     assert (o["cma"]["runs"], o["cma"]["failed"], o["cma"]["legible"], o["cma"]["paired"]) == (4, 1, 2, 3)

@@ -237,6 +237,7 @@ def summarize(rows: list[dict]) -> list[dict]:
                         "final_max_error_mm",
                         "trials_to_legible",
                         "wall_s",
+                        "cpu_s",
                     )
                 },
                 "never_legible": sum(r.get("trials_to_legible") is None for r in done),
@@ -312,8 +313,8 @@ def markdown(rows: list[dict]) -> str:
             lines += [
                 f"### {source}\n",
                 "| agent | runs | converged | legible | trials | interior via-points | mean / max error [mm] "
-                "| trials to legible | wall [s] |",
-                "|---|---|---|---|---|---|---|---|---|",
+                "| trials to legible | wall [s] | CPU [s] |",
+                "|---|---|---|---|---|---|---|---|---|---|",
             ]
             for s in summary:
                 if s["budget"] != budget or s["source"] != source:
@@ -324,14 +325,16 @@ def markdown(rows: list[dict]) -> str:
                     f"| {s['agent']} | {s['runs']}{failed} "
                     f"| {s['converged']} | {s['legible']} | {_cell(s['trials'], 0)} | {_cell(s['interior_via'], 0)} "
                     f"| {_cell(s['final_mean_error_mm'])} / {_cell(s['final_max_error_mm'])} "
-                    f"| {_cell(s['trials_to_legible'], 0)}{never} | {_cell(s['wall_s'], 0)} |"
+                    f"| {_cell(s['trials_to_legible'], 0)}{never} | {_cell(s['wall_s'], 0)} "
+                    f"| {_cell(s['cpu_s'], 1)} |"
                 )
             lines.append("")
     lines.append(
         "Medians over seeds. Trials to legible: the first trial of one primitive per stroke that is legible "
         "(never: runs without one). A baseline's final movement is its best, replayed; "
-        "random, cma and ppo were given the learner's final count of interior via-points. Wall: one core per "
+        "random, cma and ppo were given the learner's final count of interior via-points. Wall and CPU: per "
         "run; runs reuse primitives that earlier runs left in the primitive store unless they ran with "
-        "VIAPOINT_PRIMITIVE_CACHE=off, so walls compare only within a comparison run that way.\n"
+        "VIAPOINT_PRIMITIVE_CACHE=off, so times compare only within a comparison run that way, and there the "
+        "CPU times, since runs at once share the machine's cores.\n"
     )
     return "\n".join(lines)
