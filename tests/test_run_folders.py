@@ -238,7 +238,7 @@ def test_a_killed_learn_always_resumes_to_the_uninterrupted_trials(reference, tm
     [
         [".lock"],
         [".lock", "config.toml"],
-        [".lock", "config.toml", "trials.jsonl", ".checkpoint.npz.k1ll3d.tmp"],
+        [".lock", "config.toml", "trials.jsonl", ".checkpoint.npz.0b1d2e3f.tmp"],
     ],
 )
 def test_a_folder_killed_before_its_first_checkpoint_restarts_from_trial_0(reference, tmp_path, caplog, left):
@@ -251,7 +251,21 @@ def test_a_folder_killed_before_its_first_checkpoint_restarts_from_trial_0(refer
         learn(CONFIG, out, resume=True, progress=False)
     assert "holds no checkpoint yet" in caplog.text
     assert _trials(out) == _trials(reference)
-    assert not (out / ".checkpoint.npz.k1ll3d.tmp").exists()
+    assert not (out / ".checkpoint.npz.0b1d2e3f.tmp").exists()
+
+
+def test_only_the_temporary_files_of_killed_writes_count_as_stale_not_a_users_own(tmp_path):
+    from viapoint.experiments.runs import remove_stale_temporaries
+
+    killed = [".config.toml.543a1399.tmp", ".video.partial.k1ll_3d9.mp4"]
+    mine = [".notes.tmp", ".draft.partial", ".config.toml.xyz.tmp", "video.partial.abcdefgh.mp4"]
+    for name in killed + mine:
+        (tmp_path / name).write_text("x")
+    assert sorted(p.name for p in remove_stale_temporaries(tmp_path)) == sorted(killed)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(mine)
+    with pytest.raises(InvalidInput, match="holds no run but 4 other entries"):  # nor a new run
+        learn(CONFIG, tmp_path, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(mine)
 
 
 def test_resume_of_a_folder_without_a_run_leaves_it_untouched(tmp_path):

@@ -158,6 +158,13 @@ def read_folder_text(path: Path, what: str = "file") -> str:
         raise InvalidInput(f"{path} is not a text file") from None
 
 
+#: The names of the temporary files this package's writes leave when killed before their rename, and
+#: only these (a user's own ``.notes.tmp`` is not one): :func:`atomic_write_bytes`'s
+#: ``.NAME.XXXXXXXX.tmp`` (8 hex digits) and a video being written, ``.STEM.partial.XXXXXXXX.SUFFIX``
+#: (``tempfile.mkstemp``'s 8 random characters).
+TEMPORARY_NAMES = (re.compile(r"\..+\.[0-9a-f]{8}\.tmp"), re.compile(r"\..+\.partial\.[a-z0-9_]{8}(\.\w+)?"))
+
+
 def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename.
 

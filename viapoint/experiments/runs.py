@@ -43,7 +43,15 @@ from viapoint.data.sources import teaching_trajectory
 from viapoint.data.trajectory import Trajectory
 from viapoint.errors import InvalidInput
 from viapoint.experiments.config import RunConfig, differences, from_toml, to_toml
-from viapoint.io import atomic_write_bytes, atomic_write_text, open_regular, read_bytes, read_folder_text, real_folder
+from viapoint.io import (
+    TEMPORARY_NAMES,
+    atomic_write_bytes,
+    atomic_write_text,
+    open_regular,
+    read_bytes,
+    read_folder_text,
+    real_folder,
+)
 from viapoint.learning.agent import BASELINE_KINDS, LEARNING_KINDS, TrialAgent, check_stages_fit, make_agent
 from viapoint.learning.baselines import BaselineParams, CMAAgent, RandomSearchAgent
 from viapoint.learning.learner import Learner
@@ -278,9 +286,11 @@ def _holder(f) -> str:
 
 
 def stale_temporaries(folder: Path) -> list[Path]:
-    """The ``.NAME.*.tmp`` and ``.NAME.partial.*`` files that writes left in ``folder`` when their process
-    was killed before the rename: they hold no result."""
-    return [p for pattern in (".*.tmp", ".*.partial.*") for p in Path(folder).glob(pattern) if p.is_file()]
+    """The temporary files that writes left in ``folder`` when their process was killed before the
+    rename (:data:`viapoint.io.TEMPORARY_NAMES`): they hold no result."""
+    return sorted(
+        p for p in Path(folder).glob(".*") if any(n.fullmatch(p.name) for n in TEMPORARY_NAMES) and p.is_file()
+    )
 
 
 def remove_stale_temporaries(folder: Path) -> list[Path]:
