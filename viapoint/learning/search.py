@@ -356,12 +356,24 @@ class LocalSearch:
         """The best movement with its ``i``-th primitive replaced by ``primitive``."""
         return _replaced(self.best, i, primitive)
 
+    def _best_without(self, i: int, j: int) -> list[tuple[int, ...]]:
+        """The best movement without the ``j``-th point of its ``i``-th primitive."""
+        return self._best_with(i, self.best[i][:j] + self.best[i][j + 1 :])
+
+    def _window_points(self) -> list[tuple[int, int]]:
+        """The point (primitive, position) of each per-point reward of the best movement, in writing order:
+        every point but a primitive's start. Empty where it has no such rewards to place by."""
+        flat = [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p))]
+        return flat if len(self.best_windows) == len(flat) else []
+
+    def _worst_first(self) -> list[tuple[int, int]]:
+        """:meth:`_window_points`, the lowest per-point reward (the worst window) first."""
+        flat, w = self._window_points(), self.best_windows
+        return [flat[n] for n in sorted(range(len(flat)), key=lambda n: (w[n], n))]
+
     def _calm(self, count: int) -> list[tuple[int, int]]:
         """The ``count`` calmest movable points (primitive, position): the highest per-point rewards first."""
-        flat = [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p))]  # the windows' points
-        w = self.best_windows
-        if len(w) != len(flat):
-            return []  # no per-point rewards to place by
+        flat, w = self._window_points(), self.best_windows
         interior = [n for n, (i, j) in enumerate(flat) if j < len(self.best[i]) - 1]
         return [flat[n] for n in sorted(interior, key=lambda n: (-w[n], n))[:count]]
 
@@ -372,7 +384,7 @@ class LocalSearch:
         calm = self._calm(self.params.prune_tries)
         if pick < len(calm):
             i, j = calm[pick]
-            return self._best_with(i, self.best[i][:j] + self.best[i][j + 1 :])
+            return self._best_without(i, j)
         pick -= len(calm)
         pairs = self._merge_pairs(self.best) if calm else []
         if pick < len(pairs):
@@ -402,10 +414,7 @@ class LocalSearch:
         p = self.params
         calm = self._calm(p.prune_tries)
         if p.close_by_score:
-            removed = [
-                self.scores.get(movement_key(self._best_with(i, self.best[i][:j] + self.best[i][j + 1 :])), -np.inf)
-                for i, j in calm
-            ]
+            removed = [self.scores.get(movement_key(self._best_without(i, j)), -np.inf) for i, j in calm]
             calm = [calm[n] for n in sorted(range(len(calm)), key=lambda n: (-removed[n], n))]
         return calm[: p.close_tries]
 
@@ -450,7 +459,7 @@ class LocalSearch:
                 return None
             i, j = points[record.point]
             if self.closing is None:
-                self.closing = self._best_with(i, self.best[i][:j] + self.best[i][j + 1 :])
+                self.closing = self._best_without(i, j)
             if record.step >= self._closing_steps():  # no step scores higher: the next point's removal
                 self.record, self.closing = Close(point=record.point + 1, used=record.used, pruned=record.pruned), None
                 continue
@@ -485,16 +494,12 @@ class LocalSearch:
         first ``split_tries`` distinct ones (a side under 3 samples has none);
         removals take the calmest points.
         """
-        flat = [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p))]  # the windows' points
-        w = self.best_windows
-        if len(w) != len(flat):
-            return [], [], []  # no per-point rewards to place by
         tries, split_tries = self.params.relocate_tries, self.params.split_tries
         calm = self._calm(tries)
         inserts: list[tuple[int, int]] = []
         splits: list[tuple[tuple[int, int], tuple[int, int]]] = []
-        for n in sorted(range(len(flat)), key=lambda n: (w[n], n)):
-            (ia, ja), qa = flat[n], self.best[flat[n][0]]
+        for ia, ja in self._worst_first():
+            qa = self.best[ia]
             side = _longer_side(qa, ja)
             lo, hi = qa[side], qa[side + 1]
             new = (lo + hi) // 2
@@ -516,13 +521,10 @@ class LocalSearch:
         from the anchor, for each anchor from the nearest to the primitive's start; then the same from the
         point after the side, towards the primitive's end. A primitive's ends stay.
         """
-        flat = [(i, j) for i, p in enumerate(self.best) for j in range(1, len(p))]  # the windows' points
-        w = self.best_windows
-        if len(w) != len(flat) or not self.params.stretch_windows:
+        if not self.params.stretch_windows:
             return []
         sides: list[tuple[int, int]] = []  # (primitive, position of the side's first point)
-        for n in sorted(range(len(flat)), key=lambda n: (w[n], n)):
-            i, j = flat[n]
+        for i, j in self._worst_first():
             side = (i, _longer_side(self.best[i], j))
             if side not in sides:
                 sides.append(side)
@@ -788,6 +790,7 @@ class LocalSearch:
     def _out_of_range(self, record, best) -> str | None:
         """The first field of ``record`` that no search on ``best`` with these params could hold, or None."""
         p = self.params
+        longest = max(map(len, best), default=0)  # points of the longest primitive
         if any(int(getattr(record, f.name)) < 0 for f in dataclasses.fields(record)):
             return "a negative counter"
         if isinstance(record, Prune) and record.pick > p.prune_tries + len(self._merge_pairs(best)):
@@ -796,14 +799,12 @@ class LocalSearch:
             for name, high in (("point", p.close_tries), ("step", self._closing_steps()), ("used", p.close_trials)):
                 if int(getattr(record, name)) > high:
                     return f"close.{name}"
-            if record.cursor > 8 + 2 * max(
-                map(len, best), default=0
-            ):  # four neighbours' two directions, a stretch an anchor
+            if record.cursor > 8 + 2 * longest:  # four neighbours' two directions, a stretch an anchor
                 return "close.cursor"
         if isinstance(record, Relocate):
             several = math.comb(p.pair_tries, 2)
             if record.arity == 0:  # a stretch round: per side and divisor, an anchor a sample
-                pairs = 2 * p.stretch_windows * len(p.stretch_divisors) * max(map(len, best), default=0)
+                pairs = 2 * p.stretch_windows * len(p.stretch_divisors) * longest
             else:
                 pairs = max(
                     p.relocate_tries**2,
