@@ -119,21 +119,14 @@ def test_a_two_point_relocation_takes_points_out_of_one_primitive_and_puts_them_
 
 def test_a_search_restored_inside_a_two_point_round_continues_exactly():
     start = [(0, 10, 20, 30, 40, 50, 60)]
-
-    def run(search, trials):  # window rewards that place relocations; nothing beats the start
-        chosen = []
-        for _ in range(trials):
-            chosen.append(search.choose())
-            search.update(chosen[-1], _w(0.0 if search.trials else 1.0, 0.9, 0.99, 0.5, 0.8, 0.95, 0.85))
-        return chosen
-
-    whole = run(LocalSearch(start, limit=200, params=ONE_AND_TWO_POINTS), 40)
+    windows = (0.9, 0.99, 0.5, 0.8, 0.95, 0.85)  # they place the relocations
+    whole = _run_below_start(LocalSearch(start, limit=200, params=ONE_AND_TWO_POINTS), 40, windows)
     first = LocalSearch(start, limit=200, params=ONE_AND_TWO_POINTS)
-    part = run(first, 28)
+    part = _run_below_start(first, 28, windows)
     assert first.record.arity == 2 and first.record.pair == 2
     resumed = LocalSearch([(0, 60)], limit=1, params=ONE_AND_TWO_POINTS)
     resumed.load_state({k: v.copy() for k, v in first.state().items()})
-    assert part + run(resumed, 12) == whole
+    assert part + _run_below_start(resumed, 12, windows) == whole
 
 
 def test_a_search_state_saves_its_phase_and_counters_by_name():
@@ -173,6 +166,15 @@ def test_pruning_takes_out_the_calmest_point_while_trials_earn_a_reward_then_rel
 def test_a_movement_without_via_points_is_replayed_once_measured():
     search = LocalSearch([(0, 20), (30, 40)], limit=5)
     assert _run_any(search, 4) == [[(0, 20), (30, 40)]] * 4 and search.done
+
+
+def _run_below_start(search: LocalSearch, trials: int, windows) -> list:
+    """``trials`` trials of which none beats the start (1.0, then 0.0), all with the window rewards ``windows``."""
+    chosen = []
+    for _ in range(trials):
+        chosen.append(search.choose())
+        search.update(chosen[-1], _w(0.0 if search.trials else 1.0, *windows))
+    return chosen
 
 
 def _run_any(search, trials):
@@ -897,20 +899,13 @@ def test_a_kept_stretch_starts_a_new_stretch_round_and_one_that_keeps_nothing_mo
 
 
 def test_a_search_restored_inside_a_stretch_round_continues_exactly():
-    def run(search, trials):  # nothing beats the start
-        chosen = []
-        for _ in range(trials):
-            chosen.append(search.choose())
-            search.update(chosen[-1], _w(0.0 if search.trials else 1.0, *STRETCH_WINDOWS))
-        return chosen
-
-    whole = run(LocalSearch(STRETCH_START, limit=200), 30)
+    whole = _run_below_start(LocalSearch(STRETCH_START, limit=200), 30, STRETCH_WINDOWS)
     first = LocalSearch(STRETCH_START, limit=200)
-    part = run(first, 6)
+    part = _run_below_start(first, 6, STRETCH_WINDOWS)
     assert first.record.arity == 0 and first.record.pair == 5
     resumed = LocalSearch([(0, 70)], limit=1)
     resumed.load_state({k: v.copy() for k, v in first.state().items()})
-    assert part + run(resumed, 24) == whole
+    assert part + _run_below_start(resumed, 24, STRETCH_WINDOWS) == whole
 
 
 @pytest.mark.parametrize(
