@@ -295,14 +295,14 @@ POLISH_STAGE = Stage(
 #: above its threshold or illegible, then the polish, then a second pruning of the polished
 #: movement (the polish's moves often make a point spare that its first pruning needed), which
 #: also merges two neighbouring points where no single one can go, or closes the gap a removal leaves
-#: by moving its neighbours, and polishes again, at 4 trials per via-point, only where a point went.
+#: by moving its neighbours, and polishes again, at 8 trials per via-point, only where a point went.
 DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(slots=1, cap=30, threshold_pct=4.6, reward="eq5", per_samples=130, max_trials=150),
     Stage(slots=5, cap=4, threshold_pct=5.25, reward="local_l8", per_samples=130, max_trials=150),
     Stage(slots=10, cap=1, threshold_pct=5.25, reward="local_l8", per_samples=130, settle=True, grow=0.5),
     POLISH_STAGE,
     dataclasses.replace(
-        POLISH_STAGE, polish_trials_per_via=4, stop_unpruned=True, prune_merges=True, prune_closings=True
+        POLISH_STAGE, polish_trials_per_via=8, stop_unpruned=True, prune_merges=True, prune_closings=True
     ),
 )
 #: Trials over which the mean error is compared with a stage's threshold.
