@@ -65,7 +65,7 @@ def test_options_are_rk4_at_four_milliseconds_without_gravity_contact_or_constra
     assert opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
 
 
-def test_arm_reads_model_md_defaults_out_of_the_mjcf(arm):
+def test_arm_reads_the_parameter_table_of_models_readme_out_of_the_mjcf(arm):
     np.testing.assert_allclose(arm.lengths, [0.25, 0.35])
     np.testing.assert_allclose(arm.masses, [0.9, 1.1])
     np.testing.assert_allclose(arm.com[:, 0], [0.11, 0.15])
