@@ -105,8 +105,6 @@ def test_every_field_is_reachable_from_toml_and_from_set():
         "stages.2.prune_closings",
         "stages.3.grow",
         "stages.3.stop_unpruned",
-        "stages.3.prune_merges",
-        "stages.3.prune_closings",
         "stages.4.cap",
         "stages.4.grow",
     ]

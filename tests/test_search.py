@@ -7,7 +7,7 @@ import pytest
 
 from viapoint.errors import InvalidInput
 from viapoint.learning.search import LocalSearch, Phase, SearchParams, search_limit
-from viapoint.learning.stages import Stage
+from viapoint.learning.stages import DEFAULT_STAGES, Stage
 from viapoint.learning.trial import RewardKind, Rewards
 
 START = [(0, 10, 20, 30, 40)]
@@ -815,6 +815,29 @@ def test_a_count_whose_closing_kept_nothing_is_not_closed_again_after_the_moves_
     assert resumed.closed_at == {3}
     again = LocalSearch(START, 400, prune=True, per_point=100, params=SearchParams(close_once=False), closings=True)
     assert _phase_blocks(again, rewards).count(Phase.CLOSE) > 1  # without close_once, every such round closes
+
+
+def test_without_late_closings_only_the_rounds_before_the_first_relocations_close():
+    def rewards(prims) -> Rewards:  # as above: the moves better three points, two earn no reward
+        p = prims[0]
+        if len(p) == 5:
+            return _w(1.0 - 0.01 * float(np.abs(np.subtract(p[1:4], (12, 22, 31))).sum()), 0.9, 0.8, 0.7, 0.6)
+        return Rewards(RewardKind.WHOLE_THEN_POINTS, (0.0,) * (len(p) - 1), whole=0.0, scored=-float(len(p)))
+
+    def search(late: bool) -> LocalSearch:
+        params = SearchParams(close_once=False)  # every round at the count would close, but for late_closings
+        return LocalSearch(START, 400, prune=True, per_point=100, params=params, closings=True, late_closings=late)
+
+    blocks = _phase_blocks(search(late=False), rewards)
+    assert blocks.count(Phase.PRUNE) >= 2  # the moves bettered the movement: its count was pruned again
+    assert blocks.count(Phase.CLOSE) == 1 and blocks.index(Phase.CLOSE) < blocks.index(Phase.RELOCATE)
+    assert _phase_blocks(search(late=True), rewards).count(Phase.CLOSE) > 1
+
+
+def test_late_closings_is_a_switch_of_the_stage():
+    assert [s.late_closings for s in DEFAULT_STAGES if s.prune_closings] == [False, True]  # the polish; the second pruning
+    with pytest.raises(InvalidInput, match="stage late_closings must be true or false, got 'no'"):
+        Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, prune=True, late_closings="no")
 
 
 def test_prune_closings_needs_a_pruning_stage():

@@ -582,6 +582,7 @@ UNITS: dict[tuple[type, str], str] = {
             "stop_unpruned",
             "prune_merges",
             "prune_closings",
+            "late_closings",
         )
     },
 }

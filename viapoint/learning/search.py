@@ -275,6 +275,8 @@ class LocalSearch:
         closings: with pruning, a round then tries the removals of its ``close_tries`` calmest points
             again, climbing to close the gap each leaves (``close_trials``); the limit grows by each such
             trial, so a round whose closing keeps nothing leaves the search as it was.
+        late_closings: with closings, the rounds after the first relocations close too; false: only
+            those before them.
     """
 
     def __init__(
@@ -287,11 +289,13 @@ class LocalSearch:
         stop_unpruned: bool = False,
         merges: bool = False,
         closings: bool = False,
+        late_closings: bool = True,
     ):
         self.params = params
         self.stop_unpruned = bool(stop_unpruned)
         self.merges = bool(merges)
         self.closings = bool(closings)
+        self.late_closings = bool(late_closings)
         self.best = [tuple(int(k) for k in p) for p in start]
         self.limit = int(limit)
         self.best_reward = -np.inf
@@ -400,6 +404,8 @@ class LocalSearch:
             probe = self._pruned(self.record.pick)
             if probe is not None or not (self.closings and self.params.close_trials):
                 return probe
+            if not self.late_closings and self.pruned_reward != -np.inf:  # a round after relocations
+                return None
             count = interior_points(self.best)
             if self.params.close_once and count in self.closed_at:  # closed once already (``close_once``)
                 return None
@@ -924,6 +930,7 @@ class PolishAgent:
             stage.stop_unpruned,
             stage.prune_merges,
             stage.prune_closings,
+            stage.late_closings,
         )
         self.search.cap = handover.trial_cap
         if handover.trial_cap is not None:

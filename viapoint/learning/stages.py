@@ -93,6 +93,10 @@ class Stage:
             alone leaves too large a gap can still write the letter once its neighbours share it. These
             trials come on top of ``polish_trials_per_via``, so that they take none from the polish after a
             kept pruning.
+        late_closings: with ``prune_closings``, every pruning round may close, also those that come
+            again after relocations or sweeps; false: only the rounds before the stage's first
+            relocations close. A late closing's probes (a point fewer, rewarded none until one is
+            kept) fall among the stage's last trials, which should lie close to its best movement.
     """
 
     slots: int
@@ -110,6 +114,7 @@ class Stage:
     stop_unpruned: bool = False
     prune_merges: bool = False
     prune_closings: bool = False
+    late_closings: bool = True
 
     @property
     def polish(self) -> bool:
@@ -140,7 +145,16 @@ class Stage:
             raise InvalidInput(f"stage threshold_pct must be a percentage in (0, 100], got {self.threshold_pct!r}")
         if self.reward not in REWARDS:
             raise InvalidInput(f"unknown stage reward {self.reward!r}; choose one of {sorted(REWARDS)}")
-        for name in ("suppress", "force_end", "settle", "prune", "stop_unpruned", "prune_merges", "prune_closings"):
+        for name in (
+            "suppress",
+            "force_end",
+            "settle",
+            "prune",
+            "stop_unpruned",
+            "prune_merges",
+            "prune_closings",
+            "late_closings",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidInput(f"stage {name} must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.grow, bool) or not (isinstance(self.grow, (int, float)) and 0 <= self.grow <= 10):
@@ -293,14 +307,16 @@ POLISH_STAGE = Stage(
 #: credit after stage 1, a safeguard on the intermediate stages' length, a one-movement stage
 #: that ends only when the learned policy has settled, and grows its via-points if it settled
 #: above its threshold or illegible, then the polish, then a second pruning of the polished
-#: movement (the polish's moves often make a point spare that its first pruning needed), which
-#: also merges two neighbouring points where no single one can go, or closes the gap a removal leaves
-#: by moving its neighbours, and polishes again, at 8 trials per via-point, only where a point went.
+#: movement (the polish's moves often make a point spare that its first pruning needed). Both
+#: merge two neighbouring points where no single one can go, or close the gap a removal leaves by
+#: moving its neighbours (the polish only before its first relocations, so that its last trials
+#: lie close to its best); the second pruning polishes again, at 8 trials per via-point, only
+#: where a point went.
 DEFAULT_STAGES: tuple[Stage, ...] = (
     Stage(slots=1, cap=30, threshold_pct=4.6, reward="eq5", per_samples=130, max_trials=150),
     Stage(slots=5, cap=4, threshold_pct=5.25, reward="local_l8", per_samples=130, max_trials=150),
     Stage(slots=10, cap=1, threshold_pct=5.25, reward="local_l8", per_samples=130, settle=True, grow=0.5),
-    POLISH_STAGE,
+    dataclasses.replace(POLISH_STAGE, prune_merges=True, prune_closings=True, late_closings=False),
     dataclasses.replace(
         POLISH_STAGE, polish_trials_per_via=8, stop_unpruned=True, prune_merges=True, prune_closings=True
     ),
