@@ -59,7 +59,7 @@ def test_default_learner_writes_c_as_one_movement_as_well_as_greedy_extraction(t
 
 
 #: Not met yet (docs/results.md): a one-movement stage that grew to 118 points leaves the polish hundreds of
-#: pruning trials whose error rises, so its last 50 trials are 1.80x its best 50.
+#: pruning trials whose error rises, so its last 50 trials are 1.87x its best 50.
 DEGRADATION_OPEN = "degradation in a polish stage that prunes from a much grown movement is not met yet"
 
 
