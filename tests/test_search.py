@@ -835,7 +835,8 @@ def test_without_late_closings_only_the_rounds_before_the_first_relocations_clos
 
 
 def test_late_closings_is_a_switch_of_the_stage():
-    assert [s.late_closings for s in DEFAULT_STAGES if s.prune_closings] == [False, True]  # the polish; the second pruning
+    # the polish, then the second pruning
+    assert [s.late_closings for s in DEFAULT_STAGES if s.prune_closings] == [False, True]
     with pytest.raises(InvalidInput, match="stage late_closings must be true or false, got 'no'"):
         Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, prune=True, late_closings="no")
 
