@@ -14,7 +14,7 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--source", default="a")
     parser.add_argument(
-        "--episodes", type=int, default=1000, help="default 1000, the learner's trial count on 'a', seed 0"
+        "--episodes", type=int, default=1000, help="default 1000, about the learner's trial count on 'a', seed 0 (999)"
     )
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = parser.parse_args()
