@@ -30,7 +30,15 @@ from viapoint.errors import InvalidInput
 from viapoint.learning.agent import BASELINE_KINDS, AgentParams
 from viapoint.learning.baselines import BASELINE_STAGES, BaselineParams
 from viapoint.learning.search import SearchParams
-from viapoint.learning.stages import DEFAULT_STAGES, PAPER_STAGES, WINDOW, Legibility, Stage, check_stages
+from viapoint.learning.stages import (
+    DEFAULT_STAGES,
+    PAPER_STAGES,
+    STAGE_SWITCHES,
+    WINDOW,
+    Legibility,
+    Stage,
+    check_stages,
+)
 from viapoint.learning.trial import ALPHA, REWARDS, TAU_REF, WHOLE_MAX_WEIGHT, WHOLE_POINT_POWER, RewardKind
 from viapoint.limits import check_at_most
 from viapoint.physics.planner import BASELINE, CRITERIA, DEFAULT, PlannerSettings
@@ -571,20 +579,7 @@ UNITS: dict[tuple[type, str], str] = {
     (Stage, "max_trials"): "trials",
     (Stage, "grow"): "fraction",
     (Stage, "polish_trials_per_via"): "trials per via-point",
-    **{
-        (Stage, name): "-"
-        for name in (
-            "reward",
-            "suppress",
-            "force_end",
-            "settle",
-            "prune",
-            "stop_unpruned",
-            "prune_merges",
-            "prune_closings",
-            "late_closings",
-        )
-    },
+    **{(Stage, name): "-" for name in ("reward", *STAGE_SWITCHES)},
 }
 #: One-line meanings of the fields whose docstring entry is too long for a table row, or names no choices.
 MEANINGS: dict[tuple[type, str], str] = {

@@ -31,6 +31,19 @@ def grow_count(count: int, fraction: float) -> int:
     return max(count + 1, math.ceil(count * (1 + fraction)))
 
 
+#: The true-or-false fields of a :class:`Stage`.
+STAGE_SWITCHES: tuple[str, ...] = (
+    "suppress",
+    "force_end",
+    "settle",
+    "prune",
+    "stop_unpruned",
+    "prune_merges",
+    "prune_closings",
+    "late_closings",
+)
+
+
 @dataclasses.dataclass(frozen=True)
 class Stage:
     """One stage of the curriculum.
@@ -145,16 +158,7 @@ class Stage:
             raise InvalidInput(f"stage threshold_pct must be a percentage in (0, 100], got {self.threshold_pct!r}")
         if self.reward not in REWARDS:
             raise InvalidInput(f"unknown stage reward {self.reward!r}; choose one of {sorted(REWARDS)}")
-        for name in (
-            "suppress",
-            "force_end",
-            "settle",
-            "prune",
-            "stop_unpruned",
-            "prune_merges",
-            "prune_closings",
-            "late_closings",
-        ):
+        for name in STAGE_SWITCHES:
             if not isinstance(getattr(self, name), bool):
                 raise InvalidInput(f"stage {name} must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.grow, bool) or not (isinstance(self.grow, (int, float)) and 0 <= self.grow <= 10):
