@@ -798,13 +798,16 @@ def _phase_blocks(search: LocalSearch, rewards) -> list[Phase]:
     return [phase for n, phase in enumerate(phases) if n == 0 or phase is not phases[n - 1]]
 
 
-def test_a_count_whose_closing_kept_nothing_is_not_closed_again_after_the_moves_better_it():
-    def rewards(prims) -> Rewards:  # three interior points score by their distance from (12, 22, 31); two earn none
-        p = prims[0]
-        if len(p) == 5:
-            return _w(1.0 - 0.01 * float(np.abs(np.subtract(p[1:4], (12, 22, 31))).sum()), 0.9, 0.8, 0.7, 0.6)
-        return Rewards(RewardKind.WHOLE_THEN_POINTS, (0.0,) * (len(p) - 1), whole=0.0, scored=-float(len(p)))
+def _three_points_near(prims) -> Rewards:
+    """Three interior points score by their distance from (12, 22, 31), so moves better them; two earn none."""
+    p = prims[0]
+    if len(p) == 5:
+        return _w(1.0 - 0.01 * float(np.abs(np.subtract(p[1:4], (12, 22, 31))).sum()), 0.9, 0.8, 0.7, 0.6)
+    return Rewards(RewardKind.WHOLE_THEN_POINTS, (0.0,) * (len(p) - 1), whole=0.0, scored=-float(len(p)))
 
+
+def test_a_count_whose_closing_kept_nothing_is_not_closed_again_after_the_moves_better_it():
+    rewards = _three_points_near
     search = LocalSearch(START, 400, prune=True, per_point=100, params=SearchParams(), closings=True)
     blocks = _phase_blocks(search, rewards)
     assert blocks.count(Phase.PRUNE) >= 2  # the moves bettered the movement: its count was pruned again
@@ -818,11 +821,7 @@ def test_a_count_whose_closing_kept_nothing_is_not_closed_again_after_the_moves_
 
 
 def test_without_late_closings_only_the_rounds_before_the_first_relocations_close():
-    def rewards(prims) -> Rewards:  # as above: the moves better three points, two earn no reward
-        p = prims[0]
-        if len(p) == 5:
-            return _w(1.0 - 0.01 * float(np.abs(np.subtract(p[1:4], (12, 22, 31))).sum()), 0.9, 0.8, 0.7, 0.6)
-        return Rewards(RewardKind.WHOLE_THEN_POINTS, (0.0,) * (len(p) - 1), whole=0.0, scored=-float(len(p)))
+    rewards = _three_points_near
 
     def search(late: bool) -> LocalSearch:
         params = SearchParams(close_once=False)  # every round at the count would close, but for late_closings

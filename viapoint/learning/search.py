@@ -323,6 +323,11 @@ class LocalSearch:
         return -np.inf if self.closing is None else self.scores.get(movement_key(self.closing), -np.inf)
 
     @property
+    def _first_cycle(self) -> bool:
+        """No pruning round has ended yet: the search has not relocated."""
+        return self.pruned_reward == -np.inf
+
+    @property
     def phase(self) -> Phase:
         return self.record.phase
 
@@ -404,7 +409,7 @@ class LocalSearch:
             probe = self._pruned(self.record.pick)
             if probe is not None or not (self.closings and self.params.close_trials):
                 return probe
-            if not self.late_closings and self.pruned_reward != -np.inf:  # a round after relocations
+            if not self.late_closings and not self._first_cycle:  # a round after relocations
                 return None
             count = interior_points(self.best)
             if self.params.close_once and count in self.closed_at:  # closed once already (``close_once``)
@@ -593,7 +598,7 @@ class LocalSearch:
             if self._probe is not None:
                 return self._probe
             # No calm point could go: the count is what the criteria need for now.
-            first_round = self.pruned_reward == -np.inf
+            first_round = self._first_cycle
             self.pruned_reward = self.best_reward
             if self.stop_unpruned and first_round and not self.record.pruned:
                 self.finish()
