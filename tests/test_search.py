@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from viapoint.errors import InvalidInput
-from viapoint.learning.search import LocalSearch, Phase, SearchParams, search_limit
+from viapoint.learning.agent import Handover
+from viapoint.learning.search import LocalSearch, Phase, PolishAgent, SearchParams, search_limit
 from viapoint.learning.stages import DEFAULT_STAGES, Stage
 from viapoint.learning.trial import RewardKind, Rewards
 
@@ -350,9 +351,6 @@ def _polish_stage():
 
 
 def test_the_polish_agent_resumes_bit_for_bit_from_its_named_state():
-    from viapoint.learning.agent import Handover
-    from viapoint.learning.search import PolishAgent
-
     start = [(0, 10, 20, 30, 40, 50, 60)]
     strokes = np.array([[0, 60]])
 
@@ -831,6 +829,41 @@ def test_without_late_closings_only_the_rounds_before_the_first_relocations_clos
     assert blocks.count(Phase.PRUNE) >= 2  # the moves bettered the movement: its count was pruned again
     assert blocks.count(Phase.CLOSE) == 1 and blocks.index(Phase.CLOSE) < blocks.index(Phase.RELOCATE)
     assert _phase_blocks(search(late=True), rewards).count(Phase.CLOSE) > 1
+
+
+def test_a_closing_kept_in_the_first_rounds_is_followed_by_another_without_late_closings():
+    def rewards(prims):  # as _closing_rewards; one interior point is rewarded at 30, scored by its distance
+        p = prims[0]
+        if len(p) != 3:
+            return _closing_rewards(prims)
+        if p[1] == 30:
+            return _w(0.25, 0.9, 0.6)
+        return Rewards(RewardKind.WHOLE_THEN_POINTS, (0.0, 0.0), whole=0.0, scored=-float(abs(p[1] - 30)))
+
+    params = SearchParams(close_tries=1, close_stretch=False, close_by_score=False, close_once=False)
+    search = LocalSearch(START, 200, prune=True, per_point=16, params=params, closings=True, late_closings=False)
+    blocks = _phase_blocks(search, rewards)
+    # Two rounds in a row keep a closing, from 3 interior points to CLOSED's 2, then from CLOSED without 12
+    # (0, 22, 40) to 22 later by 8: no round has kept nothing before them, so both may close.
+    assert search.best == [(0, 30, 40)]
+    assert blocks[:5] == [Phase.PRUNE, Phase.CLOSE, Phase.PRUNE, Phase.CLOSE, Phase.PRUNE]
+    assert Phase.CLOSE not in blocks[5:]
+
+
+def test_the_polish_agent_gives_its_search_the_stages_switches():
+    for stage in DEFAULT_STAGES[3:]:
+        agent = PolishAgent()
+        agent.begin_stage(stage, np.array([[0, 40]]), 41, Handover(start=START))
+        search = agent.search
+        assert search is not None
+        switches = (search.prune, search.stop_unpruned, search.merges, search.closings, search.late_closings)
+        assert switches == (
+            stage.prune,
+            stage.stop_unpruned,
+            stage.prune_merges,
+            stage.prune_closings,
+            stage.late_closings,
+        )
 
 
 def test_late_closings_is_a_switch_of_the_stage():

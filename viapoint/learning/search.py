@@ -13,7 +13,8 @@ neighbouring interior points merged into one at their middle sample; with
 highest in turn, which closes the gap a removal leaves: the points on each
 side stretch into it and the two neighbours on each side of the gap move by
 ``close_steps`` while the trial's whole-letter reward as scored rises, at most
-``close_trials`` trials a round, once for each count of points; the learner
+``close_trials`` trials a round, once for each count of points, and without
+``late_closings`` only in the rounds before the first relocations; the learner
 rewards none of these probes until one is kept, so the climb follows the
 reward each trial scored. The closing's trials are trials that the limit does
 not count; the round ends when none of them is kept either). After the
@@ -324,7 +325,8 @@ class LocalSearch:
 
     @property
     def _first_cycle(self) -> bool:
-        """No pruning round has ended yet: the search has not relocated."""
+        """No pruning round has kept nothing yet: with pruning, the search is still in its first rounds,
+        before its first relocations."""
         return self.pruned_reward == -np.inf
 
     @property
@@ -932,10 +934,10 @@ class PolishAgent:
             stage.prune,
             per_via,
             self.params,
-            stage.stop_unpruned,
-            stage.prune_merges,
-            stage.prune_closings,
-            stage.late_closings,
+            stop_unpruned=stage.stop_unpruned,
+            merges=stage.prune_merges,
+            closings=stage.prune_closings,
+            late_closings=stage.late_closings,
         )
         self.search.cap = handover.trial_cap
         if handover.trial_cap is not None:

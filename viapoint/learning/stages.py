@@ -296,7 +296,8 @@ PAPER_STAGES: tuple[Stage, ...] = (
     Stage(slots=5, cap=4, threshold_pct=5.25),
     Stage(slots=10, cap=1, threshold_pct=5.25),
 )
-#: The default polish: a local search that prunes and moves the settled movement's via-points.
+#: A polish: a local search that prunes and moves the settled movement's via-points, a single point
+#: at a time (the default curriculum's polish and second pruning add merges and closings).
 POLISH_STAGE = Stage(
     slots=10,
     cap=1,
