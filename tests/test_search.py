@@ -873,6 +873,17 @@ def test_late_closings_is_a_switch_of_the_stage():
         Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, prune=True, late_closings="no")
 
 
+def test_a_stage_without_pruning_names_every_pruning_switch_left_on_and_how_to_turn_it_off():
+    message = (
+        "stage prune_merges, prune_closings need prune = true .*; "
+        "to turn pruning off, set prune_merges = false and prune_closings = false too"
+    )
+    with pytest.raises(InvalidInput, match=message):
+        dataclasses.replace(DEFAULT_STAGES[3], prune=False)
+    off = dataclasses.replace(DEFAULT_STAGES[3], prune=False, prune_merges=False, prune_closings=False)
+    assert not off.prune
+
+
 def test_prune_closings_needs_a_pruning_stage():
     with pytest.raises(InvalidInput, match="prune_closings needs prune"):
         Stage(10, 1, 5.0, reward="whole", settle=True, polish_trials_per_via=16, prune_closings=True)

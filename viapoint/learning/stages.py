@@ -42,6 +42,12 @@ STAGE_SWITCHES: tuple[str, ...] = (
     "prune_closings",
     "late_closings",
 )
+#: The switches that only a pruning stage (``prune = true``) may turn on, and why.
+PRUNING_SWITCHES = {
+    "stop_unpruned": "it stops a search whose pruning took nothing out",
+    "prune_merges": "merging two points is a pruning",
+    "prune_closings": "a closed gap follows a removal",
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -182,14 +188,13 @@ class Stage:
             )
         if self.prune and not self.polish:
             raise InvalidInput("stage prune needs polish_trials_per_via > 0: the polish search takes the points out")
-        if self.stop_unpruned and not self.prune:
+        needing = [name for name in PRUNING_SWITCHES if getattr(self, name)] if not self.prune else []
+        if needing:
             raise InvalidInput(
-                "stage stop_unpruned needs prune = true: it stops a search whose pruning took nothing out"
+                f"stage {', '.join(needing)} need{'s' * (len(needing) == 1)} prune = true "
+                f"({'; '.join(f'{name}: {PRUNING_SWITCHES[name]}' for name in needing)}); "
+                f"to turn pruning off, set {' and '.join(f'{name} = false' for name in needing)} too"
             )
-        if self.prune_merges and not self.prune:
-            raise InvalidInput("stage prune_merges needs prune = true: merging two points is a pruning")
-        if self.prune_closings and not self.prune:
-            raise InvalidInput("stage prune_closings needs prune = true: a closed gap follows a removal")
         if self.polish and (not self.settle or self.grow):
             raise InvalidInput(
                 "a polish stage needs settle = true and grow = 0: it ends by replaying its best movement"
