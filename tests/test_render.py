@@ -7,7 +7,7 @@ import pytest
 from helpers import project, read_video_frames
 
 import viapoint
-from viapoint.errors import InvalidInput
+from viapoint.errors import InvalidInput, RenderError
 from viapoint.media.render import Movement, Writer, keyframe_strip, write_png, write_video
 
 
@@ -150,6 +150,25 @@ def test_render_cli_errors_on_a_run_directory_without_results(tmp_path, capsys):
     (tmp_path / "runs").mkdir()  # a sweep's folder
     assert main(["render", str(tmp_path), "--out", str(tmp_path / "x.mp4")]) == 2
     assert f"not a learn run folder; its runs are in {tmp_path / 'runs'}" in capsys.readouterr().err
+
+
+def test_render_cli_names_a_run_folder_that_does_not_exist(tmp_path, capsys):
+    from viapoint.cli import main
+
+    assert main(["render", str(tmp_path / "nothere")]) == 2
+    assert f"no run folder {tmp_path / 'nothere'}: it does not exist" in capsys.readouterr().err
+
+
+def test_a_machine_without_an_offscreen_gl_context_gets_a_render_error_naming_the_backend(monkeypatch):
+    import viapoint.media.render as render
+
+    def no_context(*args, **kwargs):
+        raise RuntimeError("EGL is not available")
+
+    monkeypatch.setattr(render.mujoco, "Renderer", no_context)
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")
+    with pytest.raises(RenderError, match=r"MUJOCO_GL='osmesa' \(RuntimeError: EGL is not available\).*Mesa's EGL"):
+        Writer()
 
 
 def test_render_cli_writes_a_learn_trial_video(tmp_path, capsys):

@@ -702,7 +702,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="run folder (default runs/SOURCE-seedSEED; runs/SOURCE-PRESET-seedSEED with --preset)",
     )
     learn.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
-    learn.add_argument("--quiet", action="store_true", help="no progress bar")
+    learn.add_argument(
+        "--quiet", action="store_true", help="no progress bar (none either where stderr is not a terminal)"
+    )
     learn.add_argument(
         "--workers",
         type=_positive(int),

@@ -305,6 +305,8 @@ def remove_stale_temporaries(folder: Path) -> list[Path]:
 def run_config(out: Path) -> RunConfig:
     """The configuration of the run in ``out`` (a resume with a larger budget writes its new ``trials``)."""
     path = Path(out) / CONFIG
+    if not os.path.lexists(out):
+        raise InvalidInput(f"no run folder {out}: it does not exist")
     if not os.path.lexists(path):
         if os.path.isdir(Path(out) / "runs"):  # a sweep's or a suite's folder: its runs are inside
             raise InvalidInput(f"{out} holds no {CONFIG}: not a learn run folder; its runs are in {Path(out) / 'runs'}")
@@ -642,7 +644,8 @@ def _loop(run: Run, out: Path, progress: bool, stop_after: int | None) -> None:
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=budget, initial=min(learner.trial, budget), unit="trial", dynamic_ncols=True)
+        # disable=None: no bar where stderr is not a terminal, whose log would take every trial's redraw.
+        bar = tqdm(total=budget, initial=min(learner.trial, budget), unit="trial", dynamic_ncols=True, disable=None)
     count = 0
     last_checkpoint = time.monotonic()
     try:

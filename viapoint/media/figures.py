@@ -87,7 +87,7 @@ def write_final_ink(T: Trajectory, record: TrialRecord, motion: Motion, summary:
         title=f"{T.name!r}: final movement, trial {record.trial}, {record.n_via} via-points "
         f"(each primitive's end among them; {record.n_primitives} "
         f"primitive{'s' if record.n_primitives != 1 else ''})\nmean error {record.mean_error_mm:.2f} mm "
-        f"({leg['mean_error_pct']:.1f}%), max {record.max_error_mm:.2f} mm ({leg['max_error_pct']:.1f}%)"
+        f"({leg['mean_error_pct']:.2f}%), max {record.max_error_mm:.2f} mm ({leg['max_error_pct']:.1f}%)"
         + ("\n" if aspect < 2.0 else " ")  # a narrow figure takes the title on three lines
         + f"of the {leg['letter_size_mm']:.0f} mm letter size: {verdict} "
         f"(limits {leg['mean_limit_pct']:g}% / {leg['max_limit_pct']:g}%)",

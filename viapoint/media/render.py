@@ -128,7 +128,7 @@ class Writer:
         self.arm = arm
         model = self.model
         if camera not in CAMERAS or mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) < 0:
-            raise InvalidInput(f"unknown camera {camera!r}; choose one of {CAMERAS}")
+            raise InvalidInput(f"unknown camera {camera!r}; choose one of {', '.join(CAMERAS)}")
         w, h = size
         bw, bh = model.vis.global_.offwidth, model.vis.global_.offheight
         if w < MIN_SIZE or h < MIN_SIZE:
@@ -141,7 +141,14 @@ class Writer:
         model.geom_rgba[arm_geoms, 3] = PAPER_ARM_ALPHA if camera == "paper" else ARM_ALPHA
         model.vis.quality.offsamples = ANTIALIAS_SAMPLES if antialias else 0
         budget = model.ngeom + 2 * MAX_LONG_SEGMENTS + MAX_VIA_MARKERS + 50  # 50: the parts' rounding
-        self.renderer = mujoco.Renderer(model, height=h, width=w, max_geom=budget)
+        try:
+            self.renderer = mujoco.Renderer(model, height=h, width=w, max_geom=budget)
+        except Exception as exc:  # the GL backend's own errors (PyOpenGL, MuJoCo, a missing library) vary
+            raise RenderError(
+                f"no offscreen OpenGL context with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} "
+                f"({type(exc).__name__}: {exc}); headless rendering needs Mesa's EGL and MUJOCO_GL=egl "
+                f"(Debian and Ubuntu: apt-get install libegl1 libgl1 libgles2 libegl-mesa0)"
+            ) from exc
         self._z: float | None = None
         self._framed: Movement | None = None  # the movement the "paper" camera was last placed over
         self._measured: Movement | None = None  # the movement ``_segment_count`` was computed for
