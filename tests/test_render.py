@@ -278,3 +278,18 @@ def test_figure_labels_name_a_grown_stage_by_both_counts_and_a_run_that_spent_it
     done = {"converged": True, "trials": 1000, "budget": 1000}
     assert outcome_line(done) == "converged at trial 1000 (its budget: the polish stages use the trials it leaves)"
     assert outcome_line({**done, "trials": 600}) == "converged at trial 600"
+
+
+def test_a_pen_that_touches_down_and_stands_is_drawn_as_a_dot_and_a_stroke_as_a_line():
+    from viapoint.media.figures import _pen_down_lines, pyplot
+
+    plt = pyplot()
+    fig, ax = plt.subplots()
+    pen = np.r_[np.linspace([0.0, 0.0], [0.02, 0.01], 20), np.full((10, 2), [0.03, 0.02])]  # a stroke, then a dot
+    down = np.r_[np.ones(20), np.zeros(1), np.ones(9)].astype(bool)
+    _pen_down_lines(ax, pen, down, "C0-", lw=1.4, label="executed ink")
+    stroke, dot = ax.lines
+    plt.close(fig)
+    assert stroke.get_marker() in ("None", None, "") and stroke.get_linestyle() == "-"
+    assert dot.get_marker() == "o" and dot.get_markersize() == 2.8
+    assert np.allclose(dot.get_xydata(), [30.0, 20.0])  # mm

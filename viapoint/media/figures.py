@@ -24,6 +24,8 @@ TrialRecord = Any
 Motion = Any
 #: Up to this many analysed files, Figs. 4-5 name each file under its trial number.
 NAMED_TRIALS = 8
+#: A pen-down run of the pen within this extent [m] is drawn as a dot: a line so short cannot be seen.
+DOT_M = 0.5e-3
 Replay = Callable[[TrialRecord], Motion]
 
 
@@ -40,11 +42,14 @@ def _pen_down_lines(ax, pen: np.ndarray, down: np.ndarray, style: str, **kw):
     """Plot the pen-down runs of a path as separate lines (pen-up parts are not drawn)."""
     edges = np.flatnonzero(np.diff(np.r_[0, down.astype(int), 0]))
     for i, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
+        # A pen that touches down and stands (a dot) leaves a line too short to see: draw it as a dot.
+        dot = {"marker": "o", "ms": 2 * kw.get("lw", 1.5)} if np.ptp(pen[a:b], axis=0).max() < DOT_M else {}
         ax.plot(
             pen[a:b, 0] * 1e3,
             pen[a:b, 1] * 1e3,
             style,
             **(kw if i == 0 else {k: v for k, v in kw.items() if k != "label"}),
+            **dot,
         )
 
 
