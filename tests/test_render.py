@@ -265,16 +265,17 @@ def test_the_paper_camera_frames_the_writing_so_its_ink_fills_the_frame(movement
     assert spans["paper"][0] > 2.5 * spans["top"][0], spans
 
 
-def test_figure_labels_name_a_grown_stage_by_both_counts_and_a_run_that_spent_its_budget():
+def test_figure_labels_name_a_grown_stage_by_both_counts_a_pruning_by_its_via_points_and_a_spent_budget():
     from types import SimpleNamespace
 
     from viapoint.learning.stages import DEFAULT_STAGES
     from viapoint.media.figures import _stage_label, outcome_line
 
     grown, polish = DEFAULT_STAGES[2], DEFAULT_STAGES[3]
-    first, last = SimpleNamespace(slots=10), SimpleNamespace(slots=15)
+    first, last = SimpleNamespace(slots=10, n_via=11), SimpleNamespace(slots=15, n_via=16)
     assert _stage_label(grown, first, last) == "10-15 via/prim"
-    assert _stage_label(grown, first, first) == "10 via/prim" and _stage_label(polish, first, last) == "polish"
+    assert _stage_label(grown, first, first) == "10 via/prim" and _stage_label(polish, first, first) == "polish"
+    assert _stage_label(polish, last, first) == "polish (16 to 11 via)"  # it pruned
     done = {"converged": True, "trials": 1000, "budget": 1000}
     assert outcome_line(done) == "converged at trial 1000 (its budget: the polish stages use the trials it leaves)"
     assert outcome_line({**done, "trials": 600}) == "converged at trial 600"

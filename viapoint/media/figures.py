@@ -107,9 +107,10 @@ def write_final_ink(T: Trajectory, record: TrialRecord, motion: Motion, summary:
 
 def _stage_label(stage, first: TrialRecord, last: TrialRecord) -> str:
     """A stage as its tick says it: its via-points per primitive (from its first to its last trial, where
-    it grew), or that it polishes."""
+    it grew), or that it polishes, with the via-points it pruned (its error rises as they go)."""
     if stage.polish:
-        return stage.polish_name
+        pruned = f" ({first.n_via} to {last.n_via} via)" if first.n_via != last.n_via else ""
+        return stage.polish_name + pruned
     return f"{first.slots} via/prim" if first.slots == last.slots else f"{first.slots}-{last.slots} via/prim"
 
 
@@ -193,7 +194,8 @@ def write_figures(
     ax.bar(x + 0.2, mean, 0.4, color="C0", alpha=0.35, label="stage mean")
     for i, v in enumerate(needed):
         ax.text(i - 0.2, v, f"{v:.1f}", ha="center", va="bottom", fontsize=8)
-    ax.set_xticks(x, [_stage_label(config.stages[s - 1], first_of[s], last_of[s]) for s in stages])
+    labels = [_stage_label(config.stages[s - 1], first_of[s], last_of[s]) for s in stages]
+    ax.set_xticks(x, [label.replace(" ", "\n", 1) for label in labels], fontsize=8)  # two lines: 5 fit
     ax.set(title="Fig. 11: via-points for the whole letter, per stage", ylabel="via-points per trial")
     ax.legend(fontsize=8)
     files["fig11_via_per_stage"] = save_figure(fig, out / "fig11_via_per_stage.png")
