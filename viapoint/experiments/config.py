@@ -63,7 +63,7 @@ class TeachingConfig:
 
     source: str = "a"
     size_mm: tuple[float, float] | str = "auto"
-    duration_s: float | str = "auto"
+    duration_s: float | typing.Literal["auto"] = "auto"
     sample_dt_s: float = 0.02
 
     def __post_init__(self):
@@ -166,7 +166,7 @@ class RunConfig:
     """
 
     seed: int = 0
-    trials: int | str = "auto"
+    trials: int | typing.Literal["auto"] = "auto"
     budget_min_trials: int = 1000
     budget_trials_per_sample: int = 6
     criterion: str = "ctc"
@@ -369,6 +369,8 @@ def _describe(tp) -> str:
         return f"a list of {len(args)} {_describe(args[0]).removeprefix('a ').removeprefix('an ')}s"
     if dataclasses.is_dataclass(tp):
         return "a table"
+    if origin is typing.Literal:
+        return " or ".join(f'"{a}"' for a in args)
     return {bool: "true or false", int: "an integer", float: "a number", str: "a string"}.get(tp, str(tp))
 
 
@@ -392,6 +394,10 @@ def _convert(tp, v, key: str):
         raise InvalidInput(f"{key} must be {' or '.join(_describe(o) for o in args)}, got {_kind(v)} {brief(v)}")
     if dataclasses.is_dataclass(tp):
         return from_data(tp, v, key)
+    if origin is typing.Literal:  # one of a few words, as "auto"
+        if isinstance(v, str) and v in args:
+            return v
+        raise InvalidInput(f"{key} must be {_describe(tp)}, got {_kind(v)} {brief(v)}")
     if origin is tuple:
         if not isinstance(v, (list, tuple)):
             raise InvalidInput(f"{key} must be a list, got {_kind(v)} {brief(v)}")

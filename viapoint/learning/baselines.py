@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import typing
 
 import numpy as np
 
@@ -59,7 +60,7 @@ class BaselineParams:
             spacings, about CMA-ES's first step.
     """
 
-    points: int | str = "auto"
+    points: int | typing.Literal["auto"] = "auto"
     sigma: float = 0.8
     popsize: int = 0
     restart_generations: int = 10
