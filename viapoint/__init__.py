@@ -36,7 +36,7 @@ from viapoint.data.sources import teaching_trajectory  # noqa: E402
 from viapoint.data.trajectory import Trajectory, load_recording  # noqa: E402
 from viapoint.experiments.config import RunConfig, load_config  # noqa: E402
 from viapoint.experiments.presets import PRESETS, preset  # noqa: E402
-from viapoint.experiments.runs import learn  # noqa: E402
+from viapoint.experiments.runs import learn, learn_and_finish  # noqa: E402
 from viapoint.learning.agent import AgentParams, Handover, LocalCreditAgent, PaperAgent, TrialAgent  # noqa: E402
 from viapoint.learning.extract import Extraction, extract  # noqa: E402
 from viapoint.learning.learner import Learner  # noqa: E402
@@ -76,6 +76,7 @@ __all__ = [
     "execute",
     "extract",
     "learn",
+    "learn_and_finish",
     "letter",
     "load_arm",
     "load_config",
