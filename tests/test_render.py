@@ -286,11 +286,12 @@ def test_a_pen_that_touches_down_and_stands_is_drawn_as_a_dot_and_a_stroke_as_a_
 
     plt = pyplot()
     fig, ax = plt.subplots()
-    pen = np.r_[np.linspace([0.0, 0.0], [0.02, 0.01], 20), np.full((10, 2), [0.03, 0.02])]  # a stroke, then a dot
-    down = np.r_[np.ones(20), np.zeros(1), np.ones(9)].astype(bool)
+    pen = np.r_[np.full((10, 2), [0.03, 0.02]), np.linspace([0.0, 0.0], [0.02, 0.01], 20)]  # a dot, then a stroke
+    down = np.r_[np.ones(9), np.zeros(1), np.ones(20)].astype(bool)
     _pen_down_lines(ax, pen, down, "C0-", lw=1.4, label="executed ink")
-    stroke, dot = ax.lines
+    dot, stroke = ax.lines
     plt.close(fig)
     assert stroke.get_marker() in ("None", None, "") and stroke.get_linestyle() == "-"
     assert dot.get_marker() == "o" and dot.get_markersize() == 2.8
     assert np.allclose(dot.get_xydata(), [30.0, 20.0])  # mm
+    assert stroke.get_label() == "executed ink" and dot.get_label().startswith("_")  # the legend shows the line

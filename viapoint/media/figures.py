@@ -41,15 +41,17 @@ def block_means(values: np.ndarray, size: int = 5) -> tuple[np.ndarray, np.ndarr
 def _pen_down_lines(ax, pen: np.ndarray, down: np.ndarray, style: str, **kw):
     """Plot the pen-down runs of a path as separate lines (pen-up parts are not drawn)."""
     edges = np.flatnonzero(np.diff(np.r_[0, down.astype(int), 0]))
-    for i, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
-        # A pen that touches down and stands (a dot) leaves a line too short to see: draw it as a dot.
-        dot = {"marker": "o", "ms": 2 * kw.get("lw", 1.5)} if np.ptp(pen[a:b], axis=0).max() < DOT_M else {}
+    runs = list(zip(edges[::2], edges[1::2]))
+    # A pen that touches down and stands (a dot) leaves a line too short to see: draw it as a dot.
+    dots = [bool(np.ptp(pen[a:b], axis=0).max() < DOT_M) for a, b in runs]
+    labelled = dots.index(False) if False in dots else 0  # the legend shows a line where there is one
+    for i, ((a, b), dot) in enumerate(zip(runs, dots)):
         ax.plot(
             pen[a:b, 0] * 1e3,
             pen[a:b, 1] * 1e3,
             style,
-            **(kw if i == 0 else {k: v for k, v in kw.items() if k != "label"}),
-            **dot,
+            **(kw if i == labelled else {k: v for k, v in kw.items() if k != "label"}),
+            **({"marker": "o", "ms": 2 * kw.get("lw", 1.5)} if dot else {}),
         )
 
 
