@@ -205,15 +205,15 @@ def _cmd_learn(args) -> int:
 def _legibility_line(summary: dict) -> str:
     """The last trial's errors against the letter size, and whether they read as the letter."""
     from viapoint.experiments.summary import ended_on_one_movement
+    from viapoint.media.figures import errors_of_letter_size, legibility_limits
 
     final, rule = summary["final"], summary["legibility"]
     one = ended_on_one_movement(summary)
     return (
         f"last trial {final['trial']}{'' if one else ' (not yet one movement per stroke)'}: "
-        f"{'legible' if rule['legible'] else 'NOT legible'}, mean error {final['mean_error_mm']:.2f} mm "
-        f"({rule['mean_error_pct']:.2f}%), max {final['max_error_mm']:.2f} mm ({rule['max_error_pct']:.1f}%) "
-        f"of the {rule['letter_size_mm']:.0f} mm letter size (limits {rule['mean_limit_pct']:g}% / "
-        f"{rule['max_limit_pct']:g}%)"
+        f"{'legible' if rule['legible'] else 'NOT legible'}, "
+        f"{errors_of_letter_size(final['mean_error_mm'], final['max_error_mm'], rule)} "
+        f"of the {rule['letter_size_mm']:.0f} mm letter size {legibility_limits(rule)}"
     )
 
 

@@ -77,6 +77,20 @@ def _ink(ax, T: Trajectory, motion: Motion, teaching_lw: float, ink_lw: float, m
     ax.plot(T.pen[via, 0] * 1e3, T.pen[via, 1] * 1e3, "o", ms=marker_size, mfc="none", color="C3", label="via-points")
 
 
+def errors_of_letter_size(mean_mm: float, max_mm: float, legibility: dict) -> str:
+    """Both errors in mm and as shares of the letter size (a summary's ``legibility`` block), as the
+    terminal and ``final_ink.png`` say them: "mean error 1.87 mm (2.46%), max 7.95 mm (10.4%)"."""
+    return (
+        f"mean error {mean_mm:.2f} mm ({legibility['mean_error_pct']:.2f}%), "
+        f"max {max_mm:.2f} mm ({legibility['max_error_pct']:.1f}%)"
+    )
+
+
+def legibility_limits(legibility: dict) -> str:
+    """The rule's limits as shares of the letter size: "(limits 2.5% / 12%)"."""
+    return f"(limits {legibility['mean_limit_pct']:g}% / {legibility['max_limit_pct']:g}%)"
+
+
 def write_final_ink(T: Trajectory, record: TrialRecord, motion: Motion, summary: dict, out: Path) -> Path:
     """The final movement's ink (``motion``, the replay of ``record``) over the teaching trajectory ``T``,
     with its via-points, both errors in mm and as a share of the letter size, and whether it is legible:
@@ -93,11 +107,10 @@ def write_final_ink(T: Trajectory, record: TrialRecord, motion: Motion, summary:
     ax.set(
         title=f"{T.name!r}: final movement, trial {record.trial}, {record.n_via} via-points "
         f"(each primitive's end among them; {record.n_primitives} "
-        f"primitive{'s' if record.n_primitives != 1 else ''})\nmean error {record.mean_error_mm:.2f} mm "
-        f"({leg['mean_error_pct']:.2f}%), max {record.max_error_mm:.2f} mm ({leg['max_error_pct']:.1f}%)"
+        f"primitive{'s' if record.n_primitives != 1 else ''})\n"
+        + errors_of_letter_size(record.mean_error_mm, record.max_error_mm, leg)
         + ("\n" if aspect < 2.0 else " ")  # a narrow figure takes the title on three lines
-        + f"of the {leg['letter_size_mm']:.0f} mm letter size: {verdict} "
-        f"(limits {leg['mean_limit_pct']:g}% / {leg['max_limit_pct']:g}%)",
+        + f"of the {leg['letter_size_mm']:.0f} mm letter size: {verdict} {legibility_limits(leg)}",
         xlabel="x [mm]",
         ylabel="y [mm]",
     )
