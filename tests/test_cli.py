@@ -238,3 +238,20 @@ def test_a_resumed_run_goes_on_with_its_own_configuration(tmp_path, capsys):
 def test_analyze_of_a_folder_says_it_is_a_folder(tmp_path, capsys):
     assert main(["analyze", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
     assert "is a folder, not a recording" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "args, named",
+    [
+        (["learn", "--letter", "o", "--set", "teaching.source=l"], "--letter and --set teaching.source=... both"),
+        (["learn", "--seed", "5", "--set", "seed=7"], "--seed and --set seed=... both set seed"),
+        (["config", "--set", "model=models/arm.xml"], None),  # no flag beside it: taken
+    ],
+)
+def test_a_set_of_a_field_that_a_flag_beside_it_sets_is_refused(args, named, tmp_path, capsys):
+    code = main([*args, "--out", str(tmp_path / "run")] if args[0] == "learn" else args)
+    err = capsys.readouterr().err
+    if named is None:
+        assert code == 0 and not err
+    else:
+        assert code == 2 and named in err and not (tmp_path / "run").exists()

@@ -442,3 +442,11 @@ def test_a_terminated_sweep_stops_its_workers_and_a_rerun_resumes_them(tmp_path,
     capsys.readouterr()
     assert main(["sweep", str(spec), "--out", str(out), "--jobs", "2", "--quiet"]) == 0
     assert "2 ran now, 0 skipped (finished before), 0 failed; 2 converged" in capsys.readouterr().out
+
+
+def test_a_sweep_into_a_log_draws_no_progress_bar(tmp_path, capsys):
+    spec = tmp_path / "one.toml"
+    spec.write_text(SPEC.replace('teaching.source = ["a", "c"]\nseed = [0, 1]', "seed = [0]"))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "sweep"), "--jobs", "1"]) == 0
+    err = capsys.readouterr().err
+    assert "sweep:" not in err and "\r" not in err  # stderr is not a terminal here, as in a log

@@ -82,11 +82,33 @@ def _size_mm(text: str):
 
 
 # -- configuration from the command line ----------------------------------------------
+QUIET_HELP = "no progress bar (none either where stderr is not a terminal)"
+#: The configuration field each named flag sets: a ``--set`` of the same field beside it is refused.
+FLAG_FIELDS = {
+    "letter": "teaching.source",
+    "size": "teaching.size_mm",
+    "duration": "teaching.duration_s",
+    "seed": "seed",
+    "trials": "trials",
+    "criterion": "criterion",
+    "model": "model",
+}
+
+
+def _check_set_beside_flags(args) -> None:
+    """Refuse a ``--set`` of a field that a named flag given beside it sets too: neither may win silently."""
+    keys = {item.partition("=")[0].strip() for item in getattr(args, "set", None) or []}
+    for flag, key in FLAG_FIELDS.items():
+        if getattr(args, flag, None) is not None and key in keys:
+            raise InvalidInput(f"--{flag} and --set {key}=... both set {key}: give one of them")
+
+
 def _base_config(args):
     """The RunConfig of --config or --preset, then --set, then the global --model (for learn, config and suite)."""
     from viapoint.experiments.config import load_config, override
     from viapoint.experiments.presets import preset
 
+    _check_set_beside_flags(args)
     path = getattr(args, "config", None)
     if path and args.preset != "default":
         raise InvalidInput("give --config or --preset, not both")
@@ -642,7 +664,7 @@ def _add_sweep_commands(sub) -> None:
         default=None,
         help="with --backend ray: the cluster, e.g. HEAD_IP:6379 (default: a local Ray instance)",
     )
-    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     sweep.set_defaults(func=_cmd_sweep)
 
     report = _subparser(sub, "report", "figures and tables across the seeds of a sweep, beside the paper's numbers")
@@ -702,9 +724,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="run folder (default runs/SOURCE-seedSEED; runs/SOURCE-PRESET-seedSEED with --preset)",
     )
     learn.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
-    learn.add_argument(
-        "--quiet", action="store_true", help="no progress bar (none either where stderr is not a terminal)"
-    )
+    learn.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     learn.add_argument(
         "--workers",
         type=_positive(int),
@@ -806,7 +826,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     suite.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a base configuration field")
     suite.add_argument("--out", default="runs/suite", help="suite folder (default runs/suite)")
-    suite.add_argument("--quiet", action="store_true", help="no progress bar")
+    suite.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     suite.add_argument(
         "--agents",
         nargs="+",

@@ -469,7 +469,7 @@ def run_sweep(
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(runs), initial=len(rows), unit="run", dynamic_ncols=True, desc="sweep")
+            bar = tqdm(total=len(runs), initial=len(rows), unit="run", dynamic_ncols=True, desc="sweep", disable=None)
 
         def done(name: str, row: dict) -> None:
             folder = out / RUNS / name
