@@ -450,3 +450,15 @@ def test_a_sweep_into_a_log_draws_no_progress_bar(tmp_path, capsys):
     assert main(["sweep", str(spec), "--out", str(tmp_path / "sweep"), "--jobs", "1"]) == 0
     err = capsys.readouterr().err
     assert "sweep:" not in err and "\r" not in err  # stderr is not a terminal here, as in a log
+
+
+def test_a_runs_entry_that_leaves_a_varied_field_out_is_reported_with_the_base_value(tmp_path):
+    base = SPEC.split("[axes]")[0]
+    spec = tmp_path / "runs.toml"
+    spec.write_text(base + '[[runs]]\nteaching.source = "c"\n[[runs]]\nteaching.source = "c"\n"agent.gamma" = 0.3\n')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "sweep"), "--jobs", "1", "--quiet"]) == 0
+    gammas = {r["run"]: r["agent.gamma"] for r in _results(tmp_path / "sweep")}
+    assert gammas == {"source-c": str(preset("default").agent.gamma), "source-c_gamma-0.3": "0.3"}
+    assert main(["report", str(tmp_path / "sweep"), "--out", str(tmp_path / "report")]) == 0
+    labels = [g["label"] for g in json.loads((tmp_path / "report" / "report.json").read_text())["conditions"]]
+    assert labels == [f"source c, gamma {preset('default').agent.gamma}", "source c, gamma 0.3"]

@@ -667,6 +667,14 @@ def _toml_value(value) -> str:
     return repr(value)
 
 
+def value_at(config: RunConfig, key: str):
+    """The value of a dotted ``key`` in ``config``, as its TOML holds it (``stages.2.threshold_pct``)."""
+    node = to_data(config)
+    for part in key.split("."):
+        node = node[int(part)] if isinstance(node, list) else node[part]
+    return node
+
+
 def _leaf(config: RunConfig, key: str):
     """(the dataclass that owns ``key``'s field, the field's name, its value), or None where ``config`` lacks it."""
     node, parts = config, key.split(".")

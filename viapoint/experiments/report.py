@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from viapoint.errors import InvalidInput
-from viapoint.experiments.config import RunConfig, differences
+from viapoint.experiments.config import RunConfig, differences, value_at
 from viapoint.io import atomic_write_text, open_regular, real_folder
 
 REPORT_MD = "report.md"
@@ -74,7 +74,7 @@ def load_runs(sweep: Path) -> list[dict]:
             raise InvalidInput(f"{sweep} holds neither {RESOLVED} nor run folders under {RUNS}/: not a sweep folder")
         configs = [run_config(p) for p in folders]
         keys = sorted({d.split(":")[0] for c in configs[1:] for d in differences(configs[0], c)})
-        runs = [(p.name, {k: _get(c, k) for k in keys}, c) for p, c in zip(folders, configs)]
+        runs = [(p.name, {k: value_at(c, k) for k in keys}, c) for p, c in zip(folders, configs)]
     out = []
     for name, varied, config in runs:  # names are plain folder names (checked by stored_runs, or listed)
         folder = real_folder(sweep / RUNS / name, within=sweep, create=False)
@@ -105,15 +105,6 @@ def _tail(path: Path, size: int = 4096) -> str:
         return f.read().decode("utf-8", "replace")
 
 
-def _get(config: RunConfig, key: str):
-    from viapoint.experiments.config import to_data
-
-    node = to_data(config)
-    for part in key.split("."):
-        node = node[int(part)] if isinstance(node, list) else node[part]
-    return node
-
-
 def conditions(runs: list[dict]) -> list[tuple[str, dict, list[dict]]]:
     """(label, fields, runs) per combination of the varied fields other than the seed, in sweep order."""
     keys = list(dict.fromkeys(k for r in runs for k in r["varied"] if k != "seed"))
@@ -123,7 +114,9 @@ def conditions(runs: list[dict]) -> list[tuple[str, dict, list[dict]]]:
     alone = f"source {next(iter(sources))}" if len(sources) == 1 else "all runs"  # no field but the seed varies
     groups: dict[str, tuple[dict, list]] = {}
     for r in runs:
-        fields = {k: r["varied"].get(k) for k in keys}
+        fields = {
+            k: r["varied"][k] if k in r["varied"] else value_at(r["config"], k) for k in keys
+        }  # a [[runs]] entry's base value
         label = ", ".join(f"{n} {_text(v)}" for n, v in zip(names, fields.values())) or alone
         groups.setdefault(label, (fields, []))[1].append(r)
     return [(label, fields, members) for label, (fields, members) in groups.items()]

@@ -59,7 +59,7 @@ from pathlib import Path
 from typing import Any
 
 from viapoint.errors import InvalidInput, Terminated
-from viapoint.experiments.config import RunConfig, assign, brief, differences, from_data, to_data, to_toml
+from viapoint.experiments.config import RunConfig, assign, brief, differences, from_data, to_data, to_toml, value_at
 from viapoint.experiments.summary import read_summary
 from viapoint.io import atomic_write_bytes, atomic_write_text, check_component, read_bytes, real_folder, safe_component
 from viapoint.limits import check_at_most
@@ -704,15 +704,21 @@ def _run_ray(
 
 # -- results.csv ------------------------------------------------------------------
 def _write_table(runs: list[SweepRun], rows: dict[str, dict], out: Path) -> list[dict]:
+    varied = list(dict.fromkeys(k for r in runs for k in r.varied))
     table = [
-        {"run": r.name, **{k: _cell(v) for k, v in r.varied.items()}, **rows[r.name]} for r in runs if r.name in rows
+        {"run": r.name, **{k: _cell(_value(r, k)) for k in varied}, **rows[r.name]} for r in runs if r.name in rows
     ]
     write_results(
         [{k: v for k, v in row.items() if k != "status"} for row in table],
         out / RESULTS,
-        first=["run", *dict.fromkeys(k for r in runs for k in r.varied), *OUTCOMES],
+        first=["run", *varied, *OUTCOMES],
     )
     return table
+
+
+def _value(run: SweepRun, key: str):
+    """The run's value of a varied field: its own, or the base's where its ``[[runs]]`` entry does not set it."""
+    return run.varied[key] if key in run.varied else value_at(run.config, key)
 
 
 def _cell(value):
