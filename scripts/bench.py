@@ -23,7 +23,8 @@ recording, and sweeps (the speed-up of 2 jobs over 1, Ray's overhead per run
 against the process pool); ``--fresh`` adds a first run on an empty NLP
 cache (compilation included), ``--hit-rate`` the primitive store's hit rate
 over seeds 0-4, ``--only analyze|planning|sweeps|render|simulation|text-length|second-pruning|cma-workers``
-runs one section.
+runs one section (also: the text-length table against letters, the second pruning's cost, CMA-ES's
+workers).
 """
 
 from __future__ import annotations
@@ -1036,8 +1037,12 @@ def _run_medians(name: str, done: list[dict]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=15)
-    parser.add_argument("--json", default="renders/bench.json")
+    parser.add_argument("--repeats", type=int, default=15, help="timings per candidate (default 15)")
+    parser.add_argument(
+        "--json",
+        default="renders/bench.json",
+        help="results file (default renders/bench.json, the tracked one: rewritten)",
+    )
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="seeds of whole learn runs (default 0)")
     parser.add_argument(
         "--only",

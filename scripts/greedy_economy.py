@@ -18,8 +18,13 @@ from viapoint.media.figures import write_ink_panels
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("sources", nargs="+")
-    parser.add_argument("--out", type=Path, default=Path("renders/figures/greedy_economy.png"))
+    parser.add_argument("sources", nargs="+", help="texts or recordings, e.g. quick apple")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("renders/figures/greedy_economy.png"),
+        help="figure (default renders/figures/greedy_economy.png, the tracked one: rewritten)",
+    )
     args = parser.parse_args()
     panels = []
     for source in args.sources:

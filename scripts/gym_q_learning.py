@@ -54,9 +54,9 @@ def paper_agent(trials_env: viapoint.TrialEnv, stage: viapoint.Stage, trials: in
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--letter", default="a")
-    parser.add_argument("--trials", type=int, default=150)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--letter", default="a", help="text or recording (default a)")
+    parser.add_argument("--trials", type=int, default=150, help="episodes (default 150)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     args = parser.parse_args()
 
     env = gymnasium.make("viapoint/Letter-v0", letter=args.letter)

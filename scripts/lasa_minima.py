@@ -28,9 +28,11 @@ from viapoint.io import atomic_write_text, pyplot, save_figure
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--shape", default="Sshape")
+    parser.add_argument("--shape", default="Sshape", help="LASA shape (default Sshape)")
     parser.add_argument("--run", default=None, help="learn run folder (default runs/lasa-SHAPE-seed0)")
-    parser.add_argument("--out", default="renders/lasa")
+    parser.add_argument(
+        "--out", default="renders/lasa", help="folder (default renders/lasa, the tracked one: rewritten)"
+    )
     args = parser.parse_args()
     run_dir = Path(args.run or f"runs/lasa-{args.shape}-seed0")
     source = f"lasa:{args.shape}"

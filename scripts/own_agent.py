@@ -94,12 +94,12 @@ def run(letter: str, seed: int, trials: int, points: int, out: str, resume: bool
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--letter", default="a")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--trials", type=int, default=400)
+    parser.add_argument("--letter", default="a", help="text or recording (default a)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--trials", type=int, default=400, help="trial budget (default 400)")
     parser.add_argument("--points", type=int, default=10, help="interior via-points per stroke (default 10)")
     parser.add_argument("--out", default=None, help="run folder (default runs/hill-LETTER-seedSEED)")
-    parser.add_argument("--resume", action="store_true")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out")
     args = parser.parse_args()
     out = args.out or f"runs/hill-{args.letter}-seed{args.seed}"
     _, summary = run(args.letter, args.seed, args.trials, args.points, out, args.resume)

@@ -12,11 +12,11 @@ from viapoint.learning.ppo import letter_env_ppo
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--source", default="a")
+    parser.add_argument("--source", default="a", help="text or recording (default a)")
     parser.add_argument(
         "--episodes", type=int, default=1000, help="default 1000, about the learner's trial count on 'a', seed 0 (999)"
     )
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds (default 0 1 2)")
     args = parser.parse_args()
     for seed in args.seeds:
         try:

@@ -21,13 +21,13 @@ SPEC = Path(__file__).with_name("paper.toml")
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", default="sweeps/paper")
-    parser.add_argument("--jobs", default=None, help="worker processes (default all cores)")
-    parser.add_argument("--backend", default="local", choices=("local", "ray"))
+    parser.add_argument("--out", default="sweeps/paper", help="sweep folder (default sweeps/paper)")
+    parser.add_argument("--jobs", type=int, default=None, help="worker processes (default all cores)")
+    parser.add_argument("--backend", default="local", choices=("local", "ray"), help="where runs go (default local)")
     parser.add_argument("--address", default=None, help="with --backend ray: the cluster's address")
     args = parser.parse_args()
     sweep = ["sweep", str(SPEC), "--out", args.out, "--backend", args.backend]
-    sweep += ["--jobs", args.jobs] if args.jobs else []
+    sweep += ["--jobs", str(args.jobs)] if args.jobs is not None else []
     sweep += ["--address", args.address] if args.address else []
     code = viapoint(sweep)
     if code == 2 or code >= 128:  # bad input, or stopped by a signal: no report of a partial sweep
