@@ -205,7 +205,7 @@ def test_x_y_recordings_are_analysed_with_their_duration_and_nothing_is_printed_
     xy.write_text("".join(line.split(",", 1)[1] + "\n" for line in good.read_text().splitlines()[1:]))
     assert main(["analyze", str(good), str(xy), "--out", str(tmp_path / "out")]) == 2
     out, err = capsys.readouterr()
-    assert out == "" and "xy.csv: x,y data have no time column; give their duration (--duration S" in err
+    assert out == "" and "xy.csv: x,y data have no time column; give their duration (--duration S, or duration= from Python), none given" in err
     assert not (tmp_path / "out").exists()
     assert main(["analyze", str(xy), "--duration", "2.0", "--out", str(tmp_path / "out")]) == 0
     assert "xy.csv: 2.00 s, 2 speed minima" in capsys.readouterr().out
@@ -237,7 +237,7 @@ def test_a_recording_of_one_resting_point_is_refused_naming_the_file(tmp_path, c
 @pytest.mark.parametrize(
     "text, message",
     [
-        ("t,x,y\n0,0.1,0.4\n", "1 samples; a recording needs at least 2"),
+        ("t,x,y\n0,0.1,0.4\n", "1 sample; a recording needs at least 2"),
         ("", "the file is empty"),
         ("\n  \n", "the file is empty"),
         ("t,x,y\n", "no data rows after the header"),
@@ -262,7 +262,7 @@ def test_npy_recordings_that_are_empty_or_objects_are_rejected(tmp_path, capsys)
 
 
 def test_a_one_sample_trajectory_given_to_analyze_is_invalid_input():
-    with pytest.raises(InvalidInput, match="one: 1 samples; a recording needs at least 2"):
+    with pytest.raises(InvalidInput, match="one: 1 sample; a recording needs at least 2"):
         analyze(viapoint.Trajectory(t=np.zeros(1), pen=np.zeros((1, 2)), name="one"))
 
 

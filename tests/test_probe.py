@@ -686,19 +686,19 @@ TRACEBACK_CASES = [
     C(
         "learn-npy-spanning-1e5-s",
         f"{LEARN} --letter long.npy --size native",
-        ("long.npy", "100000 s", "5e+06", "MAX_TEACHING_SAMPLES"),
+        ("long.npy", "100000 s", *DUR, "100000 s apart: are the time stamps in milliseconds?"),
         setup=_s_two_rows(1e5, ".npy"),
     ),
     C(
         "learn-csv-spanning-1e5-s",
         f"{LEARN} --letter long.csv",
-        ("long.csv", "MAX_TEACHING_SAMPLES"),
+        ("long.csv", *DUR, "milliseconds"),
         setup=_s_two_rows(1e5, ".csv"),
     ),
     C(
         "extract-csv-spanning-1e5-s",
         "extract --out out --letter long.csv",
-        ("long.csv", "MAX_TEACHING_SAMPLES"),
+        ("long.csv", *DUR, "milliseconds"),
         setup=_s_two_rows(1e5, ".csv"),
     ),
     C("learn-recording-duration-1e5", f"{LEARN} --letter rec.csv --duration 100000", ("100000", *DUR), setup=_s_csv()),

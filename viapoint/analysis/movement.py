@@ -235,7 +235,9 @@ def analyze(rec: Trajectory, teaching: Trajectory | None = None, cutoff: float =
     With ``teaching`` the recording is also compared with it, time-aligned and by shape.
     """
     if len(rec.t) < 2:
-        raise InvalidInput(f"{rec.name}: {len(rec.t)} samples; a recording needs at least 2")
+        raise InvalidInput(
+            f"{rec.name}: {len(rec.t)} sample{'' if len(rec.t) == 1 else 's'}; a recording needs at least 2"
+        )
     step = float(np.median(np.diff(rec.t)))
     if not step > 0:
         raise InvalidInput(f"{rec.name}: the time stamps must increase, got a median step of {step!r} s")

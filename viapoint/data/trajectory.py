@@ -107,6 +107,9 @@ class Trajectory:
         return float(sum(np.linalg.norm(np.diff(self.pen[a : b + 1], axis=0), axis=1).sum() for a, b in self.strokes))
 
 
+#: A recording whose samples are this far apart or more [s] is slower than any pen tablet samples: its
+#: time stamps are likely milliseconds read as seconds, which a refusal then asks about.
+SLOW_STEP_S = 1.0
 #: Largest magnitude a recording's value may have (metres, millimetres or pixels all fit; far enough
 #: below float overflow that squares, speeds and filters stay finite).
 MAX_ABS_VALUE = 1e6
@@ -159,7 +162,7 @@ def load_recording(path: str | Path, duration: float | None = None) -> Trajector
             )
         data = data[:, _column_order(path, header)]
     if len(data) < 2:
-        raise InvalidInput(f"{path}: {len(data)} samples; a recording needs at least 2")
+        raise InvalidInput(f"{path}: {len(data)} sample{'' if len(data) == 1 else 's'}; a recording needs at least 2")
     bad = ~np.isfinite(data).all(axis=1)
     if bad.any():
         rows = np.flatnonzero(bad)
@@ -179,7 +182,7 @@ def load_recording(path: str | Path, duration: float | None = None) -> Trajector
         if duration is None or not duration > 0:
             raise InvalidInput(
                 f"{path}: x,y data have no time column; give their duration (--duration S, or duration= from "
-                f"Python), got {duration!r}"
+                f"Python), {'none given' if duration is None else f'got {duration!r}'}"
             )
         t, pen = np.linspace(0.0, duration, len(data)), data
     return Trajectory(t=t, pen=pen, name=path.name)
@@ -375,16 +378,20 @@ def resample(traj: Trajectory, sample_dt: float = SAMPLE_DT) -> Trajectory:
         raise InvalidInput(f"sample_dt must be a positive number of seconds, got {sample_dt!r}")
     if len(traj.strokes) != 1:
         raise InvalidInput(f"{traj.name}: resample a trajectory with pen lifts stroke by stroke")
+    if not traj.duration <= MAX_DURATION_S:  # its one movement must stay plannable
+        step = float(np.median(np.diff(traj.t))) if len(traj.t) > 1 else 0.0
+        hint = (
+            f"; its samples are {step:g} s apart: are the time stamps in milliseconds?" if step >= SLOW_STEP_S else ""
+        )
+        raise InvalidInput(
+            f"{traj.name}: {traj.duration:.6g} s is over the limit of {limit_text('MAX_DURATION_S')}; "
+            f"give a shorter --duration{hint}"
+        )
     samples = traj.duration / sample_dt + 1  # checked as a float: a long recording must not reach int() or linspace
     if not samples <= MAX_TEACHING_SAMPLES:
         raise InvalidInput(
             f"{traj.name}: {traj.duration:.6g} s at samples {sample_dt:g} s apart makes {samples:.3g} "
             f"teaching samples, over the limit of {limit_text('MAX_TEACHING_SAMPLES')}"
-        )
-    if not traj.duration <= MAX_DURATION_S:  # its one movement must stay plannable
-        raise InvalidInput(
-            f"{traj.name}: {traj.duration:.6g} s is over the limit of {limit_text('MAX_DURATION_S')}; "
-            "give a shorter --duration"
         )
     K = int(round(traj.duration / sample_dt)) + 1
     if K < MIN_TEACHING_SAMPLES:
