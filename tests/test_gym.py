@@ -51,6 +51,22 @@ def test_a_render_mode_or_a_stage_reward_it_cannot_give_is_refused_naming_it(tri
         LetterEnv(env=trials, render_mode="human")
     with pytest.raises(InvalidInput, match="stage reward 'local_l8' rewards via-points"):
         LetterEnv(env=trials, stage=dataclasses.replace(DEFAULT_STAGES[0], reward="local_l8"))
+    with pytest.raises(InvalidInput, match="stage reward 'whole' rewards the whole letter"):
+        LetterEnv(env=trials, stage=DEFAULT_STAGES[3])  # the polish's
+    for reach in (0, -3, 2.5):
+        with pytest.raises(InvalidInput, match=f"reach must be a positive integer of samples, got {reach}"):
+            LetterEnv(env=trials, reach=reach)
+
+
+def test_a_step_outside_an_episode_is_refused_and_says_to_reset(trials):
+    env = LetterEnv(env=trials)
+    with pytest.raises(InvalidInput, match=r"no episode is running .* call reset\(\)"):
+        env.step(0)
+    _episode(env, 0)  # to its end
+    with pytest.raises(InvalidInput, match="no episode is running"):
+        env.step(0)
+    env.reset(seed=0)
+    env.step(0)  # a new episode steps again
 
 
 def test_same_seed_gives_the_same_episode(trials):

@@ -68,7 +68,10 @@ class LetterEnv(gymnasium.Env):
         if render_mode not in (None, "rgb_array"):
             raise InvalidInput(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if stage.reward_kind is not RewardKind.PER_PRIMITIVE:
-            raise InvalidInput(f"the environment rewards primitives; stage reward {stage.reward!r} rewards via-points")
+            what = "the whole letter" if stage.reward_kind is RewardKind.WHOLE_THEN_POINTS else "via-points"
+            raise InvalidInput(f"the environment rewards primitives; stage reward {stage.reward!r} rewards {what}")
+        if isinstance(reach, bool) or not isinstance(reach, (int, np.integer)) or reach < 1:
+            raise InvalidInput(f"reach must be a positive integer of samples, got {reach!r}")
         if env is None:
             from viapoint.data.sources import teaching_trajectory
             from viapoint.physics.arm import load_arm
@@ -84,6 +87,7 @@ class LetterEnv(gymnasium.Env):
         self._primitives: list[tuple[int, ...]] = []
         self._points: list[int] = []
         self._stroke = 0
+        self._over = True  # no episode before the first reset
 
     # -- state ---------------------------------------------------------------------
     def _obs(self) -> np.ndarray:
@@ -100,11 +104,15 @@ class LetterEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self._primitives, self._stroke = [], 0
+        self._primitives, self._stroke, self._over = [], 0, False
         self._points = [int(self.trial_env.strokes[0, 0])]
         return self._obs(), {}
 
     def step(self, action):
+        if self._over:
+            raise InvalidInput(
+                "no episode is running (it terminated or was truncated, or reset() was not called): call reset()"
+            )
         if not self.action_space.contains(action):
             raise InvalidInput(f"action {action!r} is not in {self.action_space}")
         stage, end = self.stage, self._stroke_end()
@@ -129,6 +137,7 @@ class LetterEnv(gymnasium.Env):
                 self._points = [choice]
         info = {}
         if terminated or truncated:
+            self._over = True
             ev = self.trial_env.evaluate(self._primitives, stage.reward)
             reward = ev.reward.values[-1]  # the rest of an unfinished letter is charged to the last primitive
             info = {
