@@ -209,11 +209,12 @@ def test_bad_overrides_are_errors_that_name_the_key(assignment, message):
         ("seed = 1\nseed = 2", r"is not valid TOML"),
     ],
 )
-def test_bad_configuration_files_are_errors_that_name_the_key(tmp_path, text, message):
+def test_bad_configuration_files_are_errors_that_name_the_file_and_the_key(tmp_path, text, message):
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    with pytest.raises(InvalidInput, match=message):
+    with pytest.raises(InvalidInput, match=message) as refused:
         load_config(path)
+    assert str(refused.value).startswith(str(path))
 
 
 def test_learn_with_a_bad_key_exits_before_any_work(tmp_path, capsys):

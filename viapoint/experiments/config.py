@@ -433,8 +433,15 @@ def to_toml(config: RunConfig) -> str:
     return tomli_w.dumps(to_data(config))
 
 
-def from_toml(text: str, where: str = "configuration") -> RunConfig:
-    return from_data(RunConfig, parse_toml(text, where))
+def from_toml(text: str, where: str | None = None) -> RunConfig:
+    """A RunConfig from TOML text; ``where`` (a file's name) begins any refusal of its keys or values."""
+    data = parse_toml(text, where or "configuration")
+    try:
+        return from_data(RunConfig, data)
+    except InvalidInput as exc:
+        if where is None:
+            raise
+        raise InvalidInput(f"{where}: {exc}") from None
 
 
 def load_config(path: str | Path) -> RunConfig:
