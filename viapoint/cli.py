@@ -677,7 +677,11 @@ def build_parser() -> argparse.ArgumentParser:
     from viapoint.experiments.presets import PRESETS
 
     parser = _Parser(prog="viapoint", description="Learn a handwritten letter through via-points on a simulated arm.")
-    parser.add_argument("--model", default=None, help="MJCF arm file (default models/arm.xml)")
+    parser.add_argument(
+        "--model",
+        default=None,
+        help="MJCF arm file (default models/arm.xml); not for sweep, whose spec names its model, or suite --agents",
+    )
     parser.add_argument("--version", action="version", version=f"viapoint {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     check = _subparser(sub, "check", "plan a movement, execute it in MuJoCo, compare torques and paths")
