@@ -170,6 +170,7 @@ def write_sweep_figures(groups: list[dict], paper: dict, out: Path) -> dict[str,
         ax.set_xticks(x, ticks, fontsize=7)
         ax.set_xlabel(xlabel, fontsize=8)
         ax.set_xlim(0.4, len(data) + 0.8)
+        ax.margins(y=0.1)  # a box at a panel's top or bottom edge stays whole
         ax.set(title=f"{g['label']}: {_count(g)}", ylabel="via-points at the stage's end")
         ax.title.set_fontsize(9)
     _legend(fig, axes)
