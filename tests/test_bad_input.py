@@ -205,7 +205,8 @@ def test_x_y_recordings_are_analysed_with_their_duration_and_nothing_is_printed_
     xy.write_text("".join(line.split(",", 1)[1] + "\n" for line in good.read_text().splitlines()[1:]))
     assert main(["analyze", str(good), str(xy), "--out", str(tmp_path / "out")]) == 2
     out, err = capsys.readouterr()
-    assert out == "" and "xy.csv: x,y data have no time column; give their duration (--duration S, or duration= from Python), none given" in err
+    assert out == "" and "xy.csv: x,y data have no time column; give their duration (--duration S" in err
+    assert "or duration= from Python), none given" in err
     assert not (tmp_path / "out").exists()
     assert main(["analyze", str(xy), "--duration", "2.0", "--out", str(tmp_path / "out")]) == 0
     assert "xy.csv: 2.00 s, 2 speed minima" in capsys.readouterr().out

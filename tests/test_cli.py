@@ -245,11 +245,15 @@ def test_analyze_of_a_folder_says_it_is_a_folder(tmp_path, capsys):
     [
         (["learn", "--letter", "o", "--set", "teaching.source=l"], "--letter and --set teaching.source=... both"),
         (["learn", "--seed", "5", "--set", "seed=7"], "--seed and --set seed=... both set seed"),
+        (["learn", "--letter", "o", "--set", 'teaching={source="l"}'], "--set teaching=... both set teaching.source"),
+        (["learn", "--seed", "5", "--set", "seed"], "an override is key=value, got 'seed'"),
+        (["suite", "c", "--seeds", "0", "--set", "seed=5"], "--seeds and --set seed=... both set seed"),
+        (["suite", "c", "--set", "teaching.source=b"], "the suite's sources and --set teaching.source=... both"),
         (["config", "--set", "model=models/arm.xml"], None),  # no flag beside it: taken
     ],
 )
 def test_a_set_of_a_field_that_a_flag_beside_it_sets_is_refused(args, named, tmp_path, capsys):
-    code = main([*args, "--out", str(tmp_path / "run")] if args[0] == "learn" else args)
+    code = main([*args, "--out", str(tmp_path / "run")] if args[0] != "config" else args)
     err = capsys.readouterr().err
     if named is None:
         assert code == 0 and not err

@@ -462,3 +462,21 @@ def test_a_runs_entry_that_leaves_a_varied_field_out_is_reported_with_the_base_v
     assert main(["report", str(tmp_path / "sweep"), "--out", str(tmp_path / "report")]) == 0
     labels = [g["label"] for g in json.loads((tmp_path / "report" / "report.json").read_text())["conditions"]]
     assert labels == [f"source c, gamma {preset('default').agent.gamma}", "source c, gamma 0.3"]
+
+
+def test_a_runs_entry_s_values_are_shown_as_the_configuration_holds_them_and_a_missing_one_is_empty():
+    from viapoint.experiments.report import conditions
+    from viapoint.experiments.sweep import varied_values
+
+    base = SPEC.split("[axes]")[0].replace("[base]\n", '[base]\n"agent.gamma" = 1.0\n')
+    runs = parse_spec(
+        base
+        + '[[runs]]\nseed = 0\n"agent.gamma" = 1\n[[runs]]\nseed = 1\n[[runs]]\nseed = 2\n"stages.4.max_trials" = 9\n'
+    )
+    keys = ["seed", "agent.gamma", "stages.4.max_trials"]
+    shown = [varied_values(r.varied, r.config, keys) for r in runs]
+    assert [v["agent.gamma"] for v in shown] == [1.0, 1.0, 1.0]  # 1 and 1.0 are one value
+    short = dataclasses.replace(runs[0].config, stages=runs[0].config.stages[:3])
+    assert varied_values({}, short, keys)["stages.4.max_trials"] is None  # a stage it does not have
+    groups = conditions([{"varied": r.varied, "config": r.config} for r in runs[:2]])
+    assert [label for label, _, _ in groups] == ["gamma 1.0"]  # one condition over both seeds

@@ -95,12 +95,14 @@ FLAG_FIELDS = {
 }
 
 
-def _check_set_beside_flags(args) -> None:
-    """Refuse a ``--set`` of a field that a named flag given beside it sets too: neither may win silently."""
-    keys = {item.partition("=")[0].strip() for item in getattr(args, "set", None) or []}
-    for flag, key in FLAG_FIELDS.items():
-        if getattr(args, flag, None) is not None and key in keys:
-            raise InvalidInput(f"--{flag} and --set {key}=... both set {key}: give one of them")
+def _check_set_beside(args, setters: dict[str, str]) -> None:
+    """Refuse a ``--set`` of a field, or of a table that holds it (``--set 'teaching={source="l"}'``), that
+    something else given sets too (``setters``: field -> what sets it): neither may win silently."""
+    keys = {item.partition("=")[0].strip() for item in getattr(args, "set", None) or [] if "=" in item}
+    for field, setter in setters.items():
+        for key in keys:
+            if field == key or field.startswith(key + "."):
+                raise InvalidInput(f"{setter} and --set {key}=... both set {field}: give one of them")
 
 
 def _base_config(args):
@@ -108,7 +110,9 @@ def _base_config(args):
     from viapoint.experiments.config import load_config, override
     from viapoint.experiments.presets import preset
 
-    _check_set_beside_flags(args)
+    _check_set_beside(
+        args, {f: f"--{flag}" for flag, f in FLAG_FIELDS.items() if getattr(args, flag, None) is not None}
+    )
     path = getattr(args, "config", None)
     if path and args.preset != "default":
         raise InvalidInput("give --config or --preset, not both")
@@ -551,6 +555,7 @@ def _cmd_suite(args) -> int:
     if args.budget is not None:
         raise InvalidInput("--budget is for a comparison of agents: give --agents too")
 
+    _check_set_beside(args, {"seed": "--seeds", "teaching.source": "the suite's sources"})
     base = _base_config(args)
     if base.model_path is not None:  # a wrong --model is named before any run starts
         from viapoint.physics.arm import load_arm

@@ -439,7 +439,7 @@ def from_toml(text: str, where: str | None = None) -> RunConfig:
     try:
         return from_data(RunConfig, data)
     except InvalidInput as exc:
-        if where is None:
+        if not where:
             raise
         raise InvalidInput(f"{where}: {exc}") from None
 
@@ -674,11 +674,17 @@ def _toml_value(value) -> str:
     return repr(value)
 
 
-def value_at(config: RunConfig, key: str):
-    """The value of a dotted ``key`` in ``config``, as its TOML holds it (``stages.2.threshold_pct``)."""
-    node = to_data(config)
+def value_at(config: RunConfig | dict, key: str, missing=None):
+    """The value of a dotted ``key`` in ``config`` (or its :func:`to_data`), as its TOML holds it
+    (``stages.2.threshold_pct``); ``missing`` where it holds no such key (a stage past its last, say)."""
+    node = to_data(config) if isinstance(config, RunConfig) else config
     for part in key.split("."):
-        node = node[int(part)] if isinstance(node, list) else node[part]
+        if isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        elif isinstance(node, dict) and part in node:
+            node = node[part]
+        else:
+            return missing
     return node
 
 

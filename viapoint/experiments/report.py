@@ -107,6 +107,8 @@ def _tail(path: Path, size: int = 4096) -> str:
 
 def conditions(runs: list[dict]) -> list[tuple[str, dict, list[dict]]]:
     """(label, fields, runs) per combination of the varied fields other than the seed, in sweep order."""
+    from viapoint.experiments.sweep import varied_values
+
     keys = list(dict.fromkeys(k for r in runs for k in r["varied"] if k != "seed"))
     shorts = [k.split(".")[-1] for k in keys]
     names = [s if shorts.count(s) == 1 else k for s, k in zip(shorts, keys)]
@@ -114,9 +116,7 @@ def conditions(runs: list[dict]) -> list[tuple[str, dict, list[dict]]]:
     alone = f"source {next(iter(sources))}" if len(sources) == 1 else "all runs"  # no field but the seed varies
     groups: dict[str, tuple[dict, list]] = {}
     for r in runs:
-        fields = {
-            k: r["varied"][k] if k in r["varied"] else value_at(r["config"], k) for k in keys
-        }  # a [[runs]] entry's base value
+        fields = varied_values(r["varied"], r["config"], keys)
         label = ", ".join(f"{n} {_text(v)}" for n, v in zip(names, fields.values())) or alone
         groups.setdefault(label, (fields, []))[1].append(r)
     return [(label, fields, members) for label, (fields, members) in groups.items()]

@@ -456,6 +456,8 @@ def run_sweep(
     real_folder(Path(out) / RUNS, within=Path(out))  # the sweep folder itself is no link either
     out = Path(out).resolve()
     rows: dict[str, dict] = {}
+    keys = list(dict.fromkeys(k for r in runs for k in r.varied))
+    values = {r.name: varied_values(r.varied, r.config, keys) for r in runs}  # once: the table is rewritten often
     todo = []
     for r in runs:
         summary = run_folder(out, r.name) / SUMMARY  # every run folder checked before any run starts
@@ -481,7 +483,7 @@ def run_sweep(
                 (folder / ERROR).unlink(missing_ok=True)
                 row["status"] = "finished"
             rows[name] = row
-            _write_table(runs, rows, out)  # a partial table survives an interrupted sweep
+            _write_table(runs, rows, out, values)  # a partial table survives an interrupted sweep
             if bar is not None:
                 failed = sum(1 for r in rows.values() if r["status"] == "failed")
                 bar.set_postfix(failed=failed, last=name)
@@ -496,7 +498,7 @@ def run_sweep(
         finally:
             if bar is not None:
                 bar.close()
-    return _write_table(runs, rows, out)
+    return _write_table(runs, rows, out, values)
 
 
 @contextlib.contextmanager
@@ -703,10 +705,25 @@ def _run_ray(
 
 
 # -- results.csv ------------------------------------------------------------------
-def _write_table(runs: list[SweepRun], rows: dict[str, dict], out: Path) -> list[dict]:
+#: Varied fields whose values are paths: shown as the spec gives them, not as the runs resolve them.
+PATH_FIELDS = ("teaching.source", "model")
+
+
+def varied_values(varied: dict, config: RunConfig, keys) -> dict:
+    """A run's value of each of ``keys``, the fields its sweep varies: as its configuration holds it, so
+    that ``1`` and ``1.0`` are one value and a ``[[runs]]`` entry that leaves a field out shows the base's
+    (a path as the spec gives it; None where the configuration has no such field)."""
+    data = to_data(config)
+    return {k: varied[k] if k in PATH_FIELDS and k in varied else value_at(data, k) for k in keys}
+
+
+def _write_table(runs: list[SweepRun], rows: dict[str, dict], out: Path, values: dict[str, dict]) -> list[dict]:
+    """``results.csv`` from the finished ``rows``; ``values``: each run's :func:`varied_values`."""
     varied = list(dict.fromkeys(k for r in runs for k in r.varied))
     table = [
-        {"run": r.name, **{k: _cell(_value(r, k)) for k in varied}, **rows[r.name]} for r in runs if r.name in rows
+        {"run": r.name, **{k: _cell(v) for k, v in values[r.name].items()}, **rows[r.name]}
+        for r in runs
+        if r.name in rows
     ]
     write_results(
         [{k: v for k, v in row.items() if k != "status"} for row in table],
@@ -714,11 +731,6 @@ def _write_table(runs: list[SweepRun], rows: dict[str, dict], out: Path) -> list
         first=["run", *varied, *OUTCOMES],
     )
     return table
-
-
-def _value(run: SweepRun, key: str):
-    """The run's value of a varied field: its own, or the base's where its ``[[runs]]`` entry does not set it."""
-    return run.varied[key] if key in run.varied else value_at(run.config, key)
 
 
 def _cell(value):
