@@ -137,7 +137,7 @@ def test_recording_round_trip_and_analysis(tmp_path):
         (lambda d: d.__setitem__((5, 0), d[3, 0]), "time stamps go back at line 7"),
         (
             lambda d: d.__setitem__((slice(10, 14), 1), np.nan),
-            r"line 12 holds NaN or inf \(4 rows in all, the last at line 15\)",
+            r"line 12 holds NaN or inf in its x \(4 rows in all, the last at line 15\)",
         ),
     ],
 )

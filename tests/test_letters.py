@@ -158,8 +158,12 @@ def test_file_errors_name_the_problem(tmp_path, arm):
     data = np.c_[np.linspace(0, 1, 200), np.full(200, 0.0), np.full(200, 0.4)]
     data[17, 1] = np.nan
     np.savetxt(nan, data, delimiter=",")
-    with pytest.raises(InvalidInput, match="line 18 holds NaN or inf"):
+    with pytest.raises(InvalidInput, match="line 18 holds NaN or inf in its x"):
         teaching_trajectory(str(nan), arm)
+    data[17, 1], data[2, 2] = 0.0, np.inf
+    np.save(tmp_path / "inf.npy", data)
+    with pytest.raises(InvalidInput, match=r"row 2 \(counting from 0\) holds NaN or inf in its y"):
+        teaching_trajectory(str(tmp_path / "inf.npy"), arm)
 
 
 def test_every_letter_of_the_alphabet_loads_at_the_default_size_and_is_reachable(arm):

@@ -148,7 +148,7 @@ def load_recording(path: str | Path, duration: float | None = None) -> Trajector
         data, header = _read_npy(path), None
 
         def where(i: int) -> str:
-            return f"row {i}"
+            return f"row {i} (counting from 0)"
     else:
         data, where, header = _read_csv(path)
     if data.ndim != 2 or data.shape[1] not in (2, 3):
@@ -166,8 +166,10 @@ def load_recording(path: str | Path, duration: float | None = None) -> Trajector
     bad = ~np.isfinite(data).all(axis=1)
     if bad.any():
         rows = np.flatnonzero(bad)
+        names = "txy"[3 - data.shape[1] :]  # the columns in t, x, y order, as read
+        column = names[int(np.flatnonzero(~np.isfinite(data[rows[0]]))[0])]
         more = f" ({len(rows)} rows in all, the last at {where(rows[-1])})" if len(rows) > 1 else ""
-        raise InvalidInput(f"{path}: {where(rows[0])} holds NaN or inf{more}; fill or cut them first")
+        raise InvalidInput(f"{path}: {where(rows[0])} holds NaN or inf in its {column}{more}; fill or cut them first")
     huge = (np.abs(data) > MAX_ABS_VALUE).any(axis=1)
     if huge.any():
         i = int(np.flatnonzero(huge)[0])
