@@ -243,6 +243,8 @@ def test_a_recording_of_one_resting_point_is_refused_naming_the_file(tmp_path, c
         ("\n  \n", "the file is empty"),
         ("t,x,y\n", "no data rows after the header"),
         ("t,x,y\n0,0.1,0.4\n0.004,0.1\n", "line 3 has 2 columns, the lines before it 3"),
+        ("t,x,y,\n0,0.1,0.4\n", "line 1, column 4 is empty (a comma at the end of the line?); a header names"),
+        ("0,0.1,0.4,\n0.004,0.1,0.4,\n", "line 1, column 4 is empty (a comma at the end of the line?); a data row"),
     ],
 )
 def test_too_short_and_empty_recordings_are_rejected_without_warnings(tmp_path, capsys, text, message):

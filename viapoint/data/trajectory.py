@@ -338,6 +338,10 @@ def _header_rows(path: Path, first_line: str) -> int:
     if all(named):
         return 1
     c = (numeric.index(False) if any(numeric) else named.index(False)) + 1
+    if not cells[c - 1].strip():
+        end = " (a comma at the end of the line?)" if c == len(cells) else ""
+        rule = "a data row holds a number in every column" if any(numeric) else "a header names every column, as t,x,y"
+        raise InvalidInput(f"{path}: line 1, column {c} is empty{end}; {rule}")
     raise InvalidInput(
         f"{path}: line 1, column {c} is not a number, but line 1 is not a header either (a header "
         "names every column, as in t,x,y; a data row holds only numbers)"
