@@ -970,13 +970,16 @@ CASES = TRACEBACK_CASES + SILENT_CASES + MEMORY_CASES
 
 # -- running a case ---------------------------------------------------------------------------------
 def _files(root: Path, skip: Path | None = None) -> dict[str, tuple[int, int]]:
-    """(size, mtime) of every file under ``root`` (caches and ``skip`` left out)."""
+    """(size, mtime) of every file under ``root`` (caches, virtual environments and ``skip`` left out: CI's
+    ``.venv`` in the checkout holds some 40,000 files, which every case would walk twice)."""
     out = {}
     for dirpath, dirnames, filenames in os.walk(root):
         dirnames[:] = [
             d
             for d in dirnames
-            if d not in (".git", "__pycache__", ".pytest_cache") and (skip is None or Path(dirpath, d) != skip)
+            if d not in (".git", "__pycache__", ".pytest_cache")
+            and not os.path.lexists(os.path.join(dirpath, d, "pyvenv.cfg"))
+            and (skip is None or Path(dirpath, d) != skip)
         ]
         for name in filenames:
             path = Path(dirpath, name)
