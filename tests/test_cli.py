@@ -56,6 +56,18 @@ def test_check_writes_json_and_png_with_small_differences(tmp_path, capsys):
     assert data["comparison"]["pen_max_mm"] < 0.05
     assert data["comparison"]["tau_applied_max"] < 1e-9
     assert (tmp_path / "check.png").stat().st_size > 10_000
+    assert data["departure"] is None and "the execution follows the plan: pen within 1 mm" in printed
+
+
+def test_a_check_too_fast_for_the_arm_says_the_execution_does_not_follow_and_exits_1(tmp_path, capsys):
+    # 5 points in 50 ms: the plan is solved, but its torques are far beyond a human arm's and the
+    # simulation's 4 ms step cannot follow it.
+    assert main(["check", "--duration", "0.05", "--out", str(tmp_path)]) == 1
+    printed = capsys.readouterr().out
+    assert "the execution does NOT follow the plan: the executed pen departs from the plan by" in printed
+    assert "joint torques reach" in printed and "give a longer --duration" in printed
+    data = json.loads((tmp_path / "check.json").read_text())
+    assert data["comparison"]["pen_max_mm"] > 1 and data["peak_torque_nm"] > 100 and data["departure"]
 
 
 def test_check_with_unreachable_point_exits_with_a_clear_error(tmp_path, capsys):

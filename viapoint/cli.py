@@ -170,7 +170,7 @@ def _teaching(source: str, arm, size="auto", duration=None):
 
 # -- commands ---------------------------------------------------------------------
 def _cmd_check(args) -> int:
-    from viapoint.physics.check import compare, write_report
+    from viapoint.physics.check import FOLLOW_MM, compare, departure, write_report
     from viapoint.physics.planner import COST_UNITS, Planner
     from viapoint.physics.simulate import execute
 
@@ -192,7 +192,15 @@ def _cmd_check(args) -> int:
     print(f"{'planned vs executed pen [mm]':28s}{cmp.pen_max_mm:12.3e}{cmp.pen_rms_mm:12.3e}")
     for path in files.values():
         print(f"wrote {path}")
-    return 0
+    why = departure(pl, cmp)
+    if why is None:
+        print(
+            f"the execution follows the plan: pen within {FOLLOW_MM:g} mm, joint torques up to "
+            f"{np.abs(pl.tau).max():.3g} N m"
+        )
+        return 0
+    print(f"the execution does NOT follow the plan: {why}; the movement is too fast: give a longer --duration")
+    return 1
 
 
 def _cmd_learn(args) -> int:

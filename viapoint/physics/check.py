@@ -8,8 +8,14 @@ from pathlib import Path
 
 import numpy as np
 
+from viapoint.physics.planner import MAX_JOINT_TORQUE
 from viapoint.physics.plans import Plan
 from viapoint.physics.simulate import Execution
+
+#: The executed pen may depart from its plan by at most this much [mm] for the execution to follow it:
+#: a handwriting movement departs by hundredths of a millimetre (0.03 mm on the default check), one
+#: too fast for the simulation's step by millimetres to metres.
+FOLLOW_MM = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,6 +57,18 @@ def compare(plan: Plan, run: Execution) -> Comparison:
     return Comparison(*_max_rms(applied), inv_max, inv_rms, float(pen.max()), float(np.sqrt(np.mean(pen**2))))
 
 
+def departure(plan: Plan, comparison: Comparison) -> str | None:
+    """Why the execution does not stand for the plan, or None: its pen departs from the plan by more than
+    ``FOLLOW_MM``, or the plan's joint torques exceed a human arm's (``MAX_JOINT_TORQUE``)."""
+    peak = float(np.abs(plan.tau).max())
+    why = []
+    if not comparison.pen_max_mm <= FOLLOW_MM:
+        why.append(f"the executed pen departs from the plan by {comparison.pen_max_mm:.3g} mm (over {FOLLOW_MM:g} mm)")
+    if not peak <= MAX_JOINT_TORQUE:
+        why.append(f"the plan's joint torques reach {peak:.3g} N m (a human arm's bound is {MAX_JOINT_TORQUE:g} N m)")
+    return "; ".join(why) or None
+
+
 def write_report(plan: Plan, run: Execution, comparison: Comparison, out: Path) -> dict[str, Path]:
     """Write ``check.json`` and ``check.png`` (torques per joint, both pen paths) into ``out``."""
     from viapoint.io import atomic_write_text, pyplot, save_figure
@@ -60,6 +78,8 @@ def write_report(plan: Plan, run: Execution, comparison: Comparison, out: Path) 
     out.mkdir(parents=True, exist_ok=True)
     data = {
         "comparison": comparison.as_dict(),
+        "peak_torque_nm": float(np.abs(plan.tau).max()),
+        "departure": departure(plan, comparison),
         "units": {"tau": "N m", "pen": "mm"},
         "points_m": plan.points.tolist(),
         "pass_times_s": plan.pass_times.tolist(),
