@@ -241,3 +241,8 @@ def test_a_box_too_small_for_its_letters_is_refused_naming_the_size_and_the_limi
     ):
         letter("hello", arm, size=(0.01, 0.01))
     assert letter("a", arm, size=(0.02, 0.04)).letter_height >= 0.010  # an 'a' 20 mm wide is still written
+
+
+def test_a_python_size_given_in_millimetres_is_refused_saying_it_is_metres_there(arm):
+    with pytest.raises(InvalidInput, match=r"size 130000 x 76000 mm has a side over the limit of 1000 mm .* in metres"):
+        letter("a", arm, size=(130, 76))

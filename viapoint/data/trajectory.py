@@ -17,7 +17,14 @@ import numpy as np
 
 from viapoint.errors import InvalidInput
 from viapoint.interp import interp_columns
-from viapoint.limits import MAX_DURATION_S, MAX_RECORDING_ROWS, MAX_TEACHING_SAMPLES, MIN_TEACHING_SAMPLES, limit_text
+from viapoint.limits import (
+    MAX_DURATION_S,
+    MAX_RECORDING_ROWS,
+    MAX_SIZE_MM,
+    MAX_TEACHING_SAMPLES,
+    MIN_TEACHING_SAMPLES,
+    limit_text,
+)
 from viapoint.reader import check_size, npy_header
 
 #: Time between teaching samples [s] (the paper's K = 130 samples of the 'a' over 2.58 s).
@@ -429,6 +436,11 @@ def check_box(box) -> tuple[float, float]:
         raise InvalidInput(f"size must be (width, height) in metres, got {box!r}") from None
     if not (np.isfinite(w) and np.isfinite(h) and w > 0 and h > 0):
         raise InvalidInput(f"size must be positive and finite, got {w!r} x {h!r} m")
+    if not max(w, h) <= MAX_SIZE_MM / 1e3:
+        raise InvalidInput(
+            f"size {w * 1e3:g} x {h * 1e3:g} mm has a side over the limit of {limit_text('MAX_SIZE_MM')} "
+            "(a size given from Python is in metres, the command line's --size in millimetres)"
+        )
     return w, h
 
 
