@@ -152,6 +152,16 @@ def test_render_cli_errors_on_a_run_directory_without_results(tmp_path, capsys):
     assert f"not a learn run folder; its runs are in {tmp_path / 'runs'}" in capsys.readouterr().err
 
 
+def test_render_cli_refuses_an_odd_size_and_points_without_a_plan_before_any_work(tmp_path, capsys):
+    from viapoint.cli import main
+
+    assert main(["render", "--plan", "--size", "641x481", "--out", str(tmp_path / "x.mp4")]) == 2
+    assert "size '641x481' has an odd side; H.264 video needs even ones, as 642x482" in capsys.readouterr().err
+    assert main(["render", str(tmp_path), "--points", "0,0.35", "0.05,0.4"]) == 2
+    assert "--points are the via-points of a --plan movement" in capsys.readouterr().err
+    assert not (tmp_path / "x.mp4").exists()
+
+
 def test_render_cli_names_a_run_folder_that_does_not_exist(tmp_path, capsys):
     from viapoint.cli import main
 
@@ -176,6 +186,7 @@ def test_render_cli_writes_a_learn_trial_video(tmp_path, capsys):
 
     run = tmp_path / "run"
     assert main(["learn", "--trials", "2", "--out", str(run), "--quiet"]) == 0
+    assert "figures fig7, fig8, fig10, fig11, fig12 and final_ink.png" in capsys.readouterr().out  # no Fig. 9 yet
     out = tmp_path / "trial.mp4"
     assert main(["render", str(run), "--trial", "first", "--size", "320x240", "--fps", "10", "--out", str(out)]) == 0
     frames = read_video_frames(out)

@@ -232,7 +232,10 @@ def _cmd_learn(args) -> int:
             )
         )
     print(_legibility_line(summary))
-    print(f"wrote {out}/config.toml, trials.jsonl, summary.json, final.npz and figures fig7-fig12 and final_ink.png")
+    # Figs. 7-12 as written: a run that never left stage 1 has no Fig. 9.
+    numbers = sorted(int(m.group(1)) for p in out.glob("fig*.png") if (m := re.match(r"fig(\d+)_", p.name)))
+    written = ", ".join(f"fig{n}" for n in numbers)
+    print(f"wrote {out}/config.toml, trials.jsonl, summary.json, final.npz, figures {written} and final_ink.png")
     return 0
 
 
@@ -368,6 +371,8 @@ def _cmd_render(args) -> int:
     else:
         if args.run_dir is None:
             raise InvalidInput("give a learn run folder, or --plan")
+        if args.points:
+            raise InvalidInput("--points are the via-points of a --plan movement: give --plan, or leave them out")
         from viapoint.experiments.runs import (
             montage_records,
             read_trials,
@@ -824,7 +829,13 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--strip", default=None, metavar="PNG", help="also write a keyframe strip of the last movement")
     render.add_argument("--strip-frames", type=_positive(int), default=6, help="keyframes in the strip (default 6)")
     render.add_argument("--plan", action="store_true", help="render a planned movement instead of a run")
-    render.add_argument("--points", type=_point, nargs="+", metavar="X,Y", help="with --plan: pen positions [m]")
+    render.add_argument(
+        "--points",
+        type=_point,
+        nargs="+",
+        metavar="X,Y",
+        help="with --plan: pen positions [m] (default the five points of check)",
+    )
     render.add_argument("--duration", type=_positive(float), default=1.6, help="with --plan: movement time [s]")
     render.set_defaults(func=_cmd_render)
 

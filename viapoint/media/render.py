@@ -93,6 +93,8 @@ def parse_size(text: str) -> tuple[int, int]:
         raise InvalidInput(f"size must look like 640x480, got {text!r}") from None
     if w < MIN_SIZE or h < MIN_SIZE:
         raise InvalidInput(f"size {text!r} is too small; frames are at least {MIN_SIZE}x{MIN_SIZE}")
+    if w % 2 or h % 2:  # an odd side makes the encoder fall back to 4:4:4 chroma, which most players refuse
+        raise InvalidInput(f"size {text!r} has an odd side; H.264 video needs even ones, as {w + w % 2}x{h + h % 2}")
     return w, h
 
 

@@ -100,7 +100,7 @@ def write_report(plan: Plan, run: Execution, comparison: Comparison, out: Path) 
         ax.plot(fine, planned[:, j], "k-", lw=2.5, label="planned")
         ax.plot(run.t[:-1] + dt / 2, run.tau_applied[:, j], "C1--", lw=1.2, label="applied (actuator)")
         if run.tau_inverse is not None:
-            ax.plot(run.t[1:-1], run.tau_inverse[:, j], "C0:", lw=1.2, label="mj_inverse of executed")
+            ax.plot(run.t[1:-1], run.tau_inverse[:, j], "C0:", lw=1.2, label="inverse dynamics of executed")
         ax.set(title=f"{name} commanded torque", xlabel="time [s]", ylabel="torque [N m]")
         ax.legend(fontsize=8)
     ax = axes[2]
