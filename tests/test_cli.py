@@ -83,9 +83,14 @@ def test_bad_point_syntax_is_an_argparse_error(capsys):
 
 def test_extract_prints_and_writes_error_against_via_points(tmp_path, capsys):
     assert main(["extract", "--max-via", "3", "--out", str(tmp_path)]) == 0
-    assert "via-points" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert (
+        "interior via-points" in printed
+        and "not legible (mean at most 2.5%, max at most 12% of the 76.1 mm letter size) up to 3 interior" in printed
+    )
     data = json.loads((tmp_path / "extraction.json").read_text())
-    assert data["via_points"] == [0, 1, 2, 3]
+    assert data["via_points"] == [0, 1, 2, 3] and data["legible"] == [False] * 4 and data["first_legible_via"] is None
+    assert data["letter_size_mm"] == pytest.approx(76.1, abs=0.05)
     assert data["mean_error_mm"][-1] < data["mean_error_mm"][0]
     assert data["indices"][0] == 0 and data["indices"][-1] == 129 and len(data["indices"]) == 5
     assert (tmp_path / "extraction.png").stat().st_size > 10_000

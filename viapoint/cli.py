@@ -436,6 +436,7 @@ def _cmd_render(args) -> int:
 def _cmd_extract(args) -> int:
     from viapoint.io import atomic_write_text
     from viapoint.learning.extract import extract
+    from viapoint.learning.stages import Yardstick
     from viapoint.learning.trial import TrialEnv
     from viapoint.limits import check_at_most
     from viapoint.media.figures import write_extraction_figure
@@ -444,9 +445,19 @@ def _cmd_extract(args) -> int:
     arm = _arm(args)
     teaching = _teaching(args.letter, arm, args.size, args.duration)
     ex = extract(TrialEnv(arm, teaching, args.criterion), max_via=args.max_via, threshold_mm=args.threshold)
-    print(f"{'via-points':>10s} {'mean [mm]':>10s} {'max [mm]':>10s}")
-    for n, m, x in zip(ex.counts, ex.mean_error_mm, ex.max_error_mm):
-        print(f"{n:10d} {m:10.3f} {x:10.3f}")
+    yardstick = Yardstick.of(teaching)
+    legible = [yardstick.legible_errors(m, x) for m, x in zip(ex.mean_error_mm, ex.max_error_mm)]
+    print(f"{'interior via-points':>19s} {'mean [mm]':>10s} {'max [mm]':>10s}  legible")
+    for n, m, x, ok in zip(ex.counts, ex.mean_error_mm, ex.max_error_mm, legible):
+        print(f"{n:19d} {m:10.3f} {x:10.3f}  {'yes' if ok else 'no'}")
+    first = next((int(n) for n, ok in zip(ex.counts, legible) if ok), None)
+    rule = yardstick.rule
+    size = f"{yardstick.letter_size_mm:.1f} mm letter size"
+    limits = f"mean at most {rule.mean_pct:g}%, max at most {rule.max_pct:g}% of the {size}"
+    if first is None:
+        print(f"not legible ({limits}) up to {int(ex.counts[-1])} interior via-points")
+    else:
+        print(f"legible ({limits}) first at {first} interior via-points")
     print(f"primitives: {[list(p) for p in ex.primitives]}")
     out = Path(args.out)
     stride = max(1, round(EXECUTED_PATH_DT / arm.timestep))
@@ -460,6 +471,9 @@ def _cmd_extract(args) -> int:
         "primitives": [list(p) for p in ex.primitives],
         "history": [[list(p) for p in step] for step in ex.history],
         "via_needed": {"4mm": ex.via_needed(4.0), "2mm": ex.via_needed(2.0)},
+        "letter_size_mm": yardstick.letter_size_mm,
+        "legible": legible,
+        "first_legible_via": first,
         "executed_t": ex.motion.t[::stride].tolist(),
         "executed_pen": ex.motion.pen[::stride].tolist(),
     }
