@@ -322,13 +322,16 @@ def write_analysis_figures(trials: list, filtered: list, minima: list, teaching,
 def write_extraction_figure(extraction, teaching, out: Path) -> Path:
     """Error against via-point count, and the final executed path with its via-points."""
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
     axes[0].plot(extraction.counts, extraction.mean_error_mm, "C0-o", label="mean")
     axes[0].plot(extraction.counts, extraction.max_error_mm, "C1--s", label="max")
     axes[0].set(
         title="Wada & Kawato extraction", xlabel="interior via-points", ylabel="position error [mm]", yscale="log"
     )
     axes[0].legend(fontsize=8)
+    from matplotlib.ticker import MaxNLocator
+
+    axes[0].xaxis.set_major_locator(MaxNLocator(integer=True))  # a count of points
     ax = axes[1]
     idx = extraction.indices
     teach_pen, motion = teaching.pen, extraction.motion
@@ -341,7 +344,7 @@ def write_extraction_figure(extraction, teaching, out: Path) -> Path:
         ylabel="y [mm]",
     )
     ax.set_aspect("equal")
-    ax.legend(fontsize=8)
+    fig.legend(*ax.get_legend_handles_labels(), fontsize=8, loc="outside lower right", ncols=3)  # off the ink
     return save_figure(fig, Path(out) / "extraction.png")
 
 
