@@ -67,7 +67,7 @@ def test_a_check_too_fast_for_the_arm_says_the_execution_does_not_follow_and_exi
     assert "the execution does NOT follow the plan: the executed pen departs from the plan by" in printed
     assert "joint torques reach" in printed and "give a longer --duration" in printed
     data = json.loads((tmp_path / "check.json").read_text())
-    assert data["comparison"]["pen_max_mm"] > 1 and data["peak_torque_nm"] > 100 and data["departure"]
+    assert data["comparison"]["pen_max_mm"] > 1 and data["comparison"]["peak_torque_nm"] > 100 and data["departure"]
 
 
 def test_check_with_unreachable_point_exits_with_a_clear_error(tmp_path, capsys):

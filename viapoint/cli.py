@@ -192,11 +192,11 @@ def _cmd_check(args) -> int:
     print(f"{'planned vs executed pen [mm]':28s}{cmp.pen_max_mm:12.3e}{cmp.pen_rms_mm:12.3e}")
     for path in files.values():
         print(f"wrote {path}")
-    why = departure(pl, cmp)
+    why = departure(cmp)
     if why is None:
         print(
             f"the execution follows the plan: pen within {FOLLOW_MM:g} mm, joint torques up to "
-            f"{np.abs(pl.tau).max():.3g} N m"
+            f"{cmp.peak_torque_nm:.3g} N m"
         )
         return 0
     print(f"the execution does NOT follow the plan: {why}; the movement is too fast: give a longer --duration")

@@ -483,7 +483,7 @@ def run_sweep(
                 (folder / ERROR).unlink(missing_ok=True)
                 row["status"] = "finished"
             rows[name] = row
-            _write_table(runs, rows, out, values)  # a partial table survives an interrupted sweep
+            _write_table(runs, rows, out, keys, values)  # a partial table survives an interrupted sweep
             if bar is not None:
                 failed = sum(1 for r in rows.values() if r["status"] == "failed")
                 bar.set_postfix(failed=failed, last=name)
@@ -498,7 +498,7 @@ def run_sweep(
         finally:
             if bar is not None:
                 bar.close()
-    return _write_table(runs, rows, out, values)
+    return _write_table(runs, rows, out, keys, values)
 
 
 @contextlib.contextmanager
@@ -717,9 +717,11 @@ def varied_values(varied: dict, config: RunConfig, keys) -> dict:
     return {k: varied[k] if k in PATH_FIELDS and k in varied else value_at(data, k) for k in keys}
 
 
-def _write_table(runs: list[SweepRun], rows: dict[str, dict], out: Path, values: dict[str, dict]) -> list[dict]:
-    """``results.csv`` from the finished ``rows``; ``values``: each run's :func:`varied_values`."""
-    varied = list(dict.fromkeys(k for r in runs for k in r.varied))
+def _write_table(
+    runs: list[SweepRun], rows: dict[str, dict], out: Path, keys: list[str], values: dict[str, dict]
+) -> list[dict]:
+    """``results.csv`` from the finished ``rows``; ``keys``: the varied fields, ``values``: each run's
+    :func:`varied_values` of them."""
     table = [
         {"run": r.name, **{k: _cell(v) for k, v in values[r.name].items()}, **rows[r.name]}
         for r in runs
@@ -728,7 +730,7 @@ def _write_table(runs: list[SweepRun], rows: dict[str, dict], out: Path, values:
     write_results(
         [{k: v for k, v in row.items() if k != "status"} for row in table],
         out / RESULTS,
-        first=["run", *varied, *OUTCOMES],
+        first=["run", *keys, *OUTCOMES],
     )
     return table
 

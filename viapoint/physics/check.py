@@ -22,7 +22,7 @@ FOLLOW_MM = 1.0
 class Comparison:
     """Max and RMS differences between a plan and its open-loop execution.
 
-    Torques in N m (both joints pooled), pen path in mm.
+    Torques in N m (both joints pooled), pen path in mm; ``peak_torque_nm``: the plan's largest joint torque.
     """
 
     tau_applied_max: float
@@ -31,6 +31,7 @@ class Comparison:
     tau_inverse_rms: float
     pen_max_mm: float
     pen_rms_mm: float
+    peak_torque_nm: float
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -54,13 +55,14 @@ def compare(plan: Plan, run: Execution) -> Comparison:
         inv_max = inv_rms = float("nan")
     else:
         inv_max, inv_rms = _max_rms(run.tau_inverse - plan.tau_at(run.t[1:-1]))
-    return Comparison(*_max_rms(applied), inv_max, inv_rms, float(pen.max()), float(np.sqrt(np.mean(pen**2))))
+    pen_max, pen_rms = float(pen.max()), float(np.sqrt(np.mean(pen**2)))
+    return Comparison(*_max_rms(applied), inv_max, inv_rms, pen_max, pen_rms, float(np.abs(plan.tau).max()))
 
 
-def departure(plan: Plan, comparison: Comparison) -> str | None:
+def departure(comparison: Comparison) -> str | None:
     """Why the execution does not stand for the plan, or None: its pen departs from the plan by more than
     ``FOLLOW_MM``, or the plan's joint torques exceed a human arm's (``MAX_JOINT_TORQUE``)."""
-    peak = float(np.abs(plan.tau).max())
+    peak = comparison.peak_torque_nm
     why = []
     if not comparison.pen_max_mm <= FOLLOW_MM:
         why.append(f"the executed pen departs from the plan by {comparison.pen_max_mm:.3g} mm (over {FOLLOW_MM:g} mm)")
@@ -78,8 +80,7 @@ def write_report(plan: Plan, run: Execution, comparison: Comparison, out: Path) 
     out.mkdir(parents=True, exist_ok=True)
     data = {
         "comparison": comparison.as_dict(),
-        "peak_torque_nm": float(np.abs(plan.tau).max()),
-        "departure": departure(plan, comparison),
+        "departure": departure(comparison),
         "units": {"tau": "N m", "pen": "mm"},
         "points_m": plan.points.tolist(),
         "pass_times_s": plan.pass_times.tolist(),
